@@ -1,0 +1,39 @@
+# The two commands a newcomer needs: `make demo` and `make test`.
+# Both set up .venv first (tools/setup.sh is idempotent and fast when nothing changed).
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+CLI := $(VENV)/bin/regen-suspension
+# Isolate this shell's DDS traffic from anything else on the machine.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+
+.PHONY: setup demo test test-fast lint bench clean help
+
+help:
+	@echo "make setup   create/refresh .venv (ROS 2 Jazzy from PyPI, interfaces, package)"
+	@echo "make demo    set up, then run the main job on built-in defaults"
+	@echo "make test    set up, then lint (ruff, mypy) and run the whole test suite"
+	@echo "make bench   set up, then run the benchmarks (bench-results/)"
+
+setup:
+	@tools/setup.sh
+
+demo: setup
+	$(CLI) demo
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
+
+test: lint
+	$(PY) -m pytest -q
+
+test-fast: setup
+	$(PY) -m pytest -q -m "not slow and not graph"
+
+bench: setup
+	$(CLI) benchmark
+
+clean:
+	rm -rf $(VENV) build install log bench-results .pytest_cache .mypy_cache .ruff_cache

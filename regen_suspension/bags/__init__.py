@@ -1,0 +1,1 @@
+"""MCAP bag writing, reading, recovery, replay and road-test analysis."""

@@ -1,0 +1,93 @@
+"""The ``regen-suspension`` command.
+
+Each sub-command lives in its own module under :mod:`regen_suspension.commands`
+and exposes ``register(subparsers)``; this file only assembles them, so adding a
+command never touches another command's code. Command modules import heavy
+dependencies (numpy, rclpy) inside their handlers, which keeps ``--help`` fast.
+
+Errors a user can cause (:class:`~regen_suspension.errors.UserError`, a bad
+flag, an unknown command) print one line and exit with status 2; an unexpected
+error prints one line too, and its traceback only with ``--debug``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import traceback
+from collections.abc import Sequence
+from typing import NoReturn
+
+from regen_suspension import __version__
+from regen_suspension.errors import UserError
+
+__all__ = ["COMMAND_MODULES", "PROG", "build_parser", "main"]
+
+PROG = "regen-suspension"
+
+# Order is the order in --help.
+COMMAND_MODULES: tuple[str, ...] = (
+    "regen_suspension.commands.doctor",
+    "regen_suspension.commands.benchmark",
+)
+
+
+class OneLineArgumentParser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are a single line naming the problem (no usage dump)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the full argument parser with every registered sub-command."""
+    parser = OneLineArgumentParser(
+        prog=PROG,
+        description=(
+            "Simulate, run, record and analyse a vehicle with regenerative electro-hydrostatic "
+            "shock absorbers on ROS 2 Jazzy. Units are SI unless a flag says otherwise."
+        ),
+        epilog=f"Run '{PROG} COMMAND --help' for the options of a command.",
+    )
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineArgumentParser)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def _fail(message: str, code: int = 2) -> int:
+    print(f"{PROG}: error: {message}", file=sys.stderr)
+    return code
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``regen-suspension`` console script; returns the exit status."""
+    parser = build_parser()
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(args_list)
+    if getattr(args, "func", None) is None:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except UserError as exc:
+        if args.debug:
+            traceback.print_exc()
+        return _fail(str(exc))
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+    except Exception as exc:
+        if args.debug:
+            traceback.print_exc()
+            return 1
+        return _fail(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)", 1)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Damping laws and the corner state machine (pure Python/numpy, no rclpy)."""

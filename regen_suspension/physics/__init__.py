@@ -1,0 +1,1 @@
+"""Physics models as plain numpy/scipy. Nothing in this package imports rclpy."""

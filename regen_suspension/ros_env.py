@@ -1,0 +1,101 @@
+"""Process environment for ROS 2: isolated DDS domains and clean child environments.
+
+No rclpy import here, so tests and the bring-up can prepare environments before
+any node exists.
+
+An isolated run uses ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (``OFF`` breaks
+cross-process discovery, TOOLCHAIN.md) and a ROS_DOMAIN_ID claimed with an
+exclusive file lock, so parallel runs on one machine never see each other.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import IO
+
+__all__ = ["DomainClaim", "claim_domain_id", "ros_child_env", "shm_segments"]
+
+# Fast DDS maps the domain id to UDP ports; 0..101 is the portable range. 0 is
+# the default domain that an unconfigured ROS tool would join, so never use it.
+_FIRST_DOMAIN = 1
+_LAST_DOMAIN = 101
+_LOCK_DIR = Path(tempfile.gettempdir()) / "regen_suspension_domains"
+
+
+class DomainClaim:
+    """An exclusively held ROS_DOMAIN_ID; released by :meth:`release` or on process exit."""
+
+    def __init__(self, domain_id: int, handle: IO[str]) -> None:
+        self.domain_id = domain_id
+        self._handle: IO[str] | None = handle
+
+    def release(self) -> None:
+        """Give the domain id back."""
+        if self._handle is not None:
+            fcntl.flock(self._handle, fcntl.LOCK_UN)
+            self._handle.close()
+            self._handle = None
+
+    def __enter__(self) -> DomainClaim:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def claim_domain_id(preferred: int | None = None) -> DomainClaim:
+    """Claim a ROS_DOMAIN_ID no other process on this machine holds.
+
+    Parameters
+    ----------
+    preferred
+        Try this id first (e.g. derived from the pid); fall back to any free one.
+
+    Raises
+    ------
+    RuntimeError
+        If all ids in 1..101 are taken.
+    """
+    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    ids = list(range(_FIRST_DOMAIN, _LAST_DOMAIN + 1))
+    if preferred is not None and _FIRST_DOMAIN <= preferred <= _LAST_DOMAIN:
+        ids.remove(preferred)
+        ids.insert(0, preferred)
+    for domain_id in ids:
+        handle = open(_LOCK_DIR / f"{domain_id}.lock", "w")  # noqa: SIM115 - held until release
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        handle.write(str(os.getpid()))
+        handle.flush()
+        return DomainClaim(domain_id, handle)
+    raise RuntimeError(f"no free ROS_DOMAIN_ID in {_FIRST_DOMAIN}..{_LAST_DOMAIN}")
+
+
+def ros_child_env(domain_id: int | None, base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Environment for a child process that runs nodes with this venv's Python.
+
+    Sets the domain and localhost-only discovery. The ROS wheel bootstrap
+    variables are kept: the child uses the same interpreter and libraries.
+    """
+    env = dict(os.environ if base is None else base)
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def shm_segments() -> set[str]:
+    """Names of the Fast DDS shared-memory files currently in /dev/shm."""
+    try:
+        return {p.name for p in Path("/dev/shm").iterdir() if "fastrtps" in p.name or "fastdds" in p.name}
+    except OSError:
+        return set()

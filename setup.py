@@ -1,0 +1,34 @@
+"""ament_python package regen_suspension (also pip-installable)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "regen_suspension"
+
+# One console script per node (ros2/demos convention) plus the project CLI.
+# The node table in regen_suspension/bringup.py names the same entry points.
+CONSOLE_SCRIPTS = [
+    "regen-suspension = regen_suspension.cli:main",
+]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    package_data={PACKAGE: ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="regen_suspension developers",
+    maintainer_email="dev@regen-suspension.org",
+    description="Regenerative EHA shock absorbers: simulation, control, logging and analysis on ROS 2 Jazzy.",
+    license="Apache-2.0",
+    python_requires=">=3.11",
+    entry_points={"console_scripts": CONSOLE_SCRIPTS},
+)
