@@ -103,9 +103,7 @@ def require(data: Mapping[str, Any], key: str, kind: type[T], source: str | None
     if kind is float and isinstance(node, int) and not isinstance(node, bool):
         node = float(node)
     if not isinstance(node, kind) or (kind is not bool and isinstance(node, bool)):
-        raise ConfigError(
-            f"expected {kind.__name__}, got {type(node).__name__} ({node!r})", key=key, source=source
-        )
+        raise ConfigError(f"expected {kind.__name__}, got {type(node).__name__} ({node!r})", key=key, source=source)
     return node
 
 

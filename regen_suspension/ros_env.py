@@ -66,7 +66,7 @@ def claim_domain_id(preferred: int | None = None) -> DomainClaim:
         ids.remove(preferred)
         ids.insert(0, preferred)
     for domain_id in ids:
-        handle = open(_LOCK_DIR / f"{domain_id}.lock", "w")  # noqa: SIM115 - held until release
+        handle = open(_LOCK_DIR / f"{domain_id}.lock", "w")
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:

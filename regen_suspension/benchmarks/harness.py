@@ -250,8 +250,7 @@ def format_table(results: list[Result], machine: dict[str, Any] | None = None) -
             continue
         m = r.measurement
         checks = "; ".join(
-            f"{'PASS' if c.passed else 'FAIL'} {c.name} {_fmt(c.measured)} {c.op} {_fmt(c.limit)}"
-            for c in r.checks
+            f"{'PASS' if c.passed else 'FAIL'} {c.name} {_fmt(c.measured)} {c.op} {_fmt(c.limit)}" for c in r.checks
         )
         rows.append(
             (

@@ -59,9 +59,7 @@ def run(args: argparse.Namespace) -> int:
     if unknown:
         raise UserError(f"no benchmark matches {', '.join(unknown)} (see --list)")
     machine = machine_info()
-    results = run_benchmarks(
-        args.names, quick=args.quick, progress=lambda s: print(s, file=sys.stderr, flush=True)
-    )
+    results = run_benchmarks(args.names, quick=args.quick, progress=lambda s: print(s, file=sys.stderr, flush=True))
     table = format_table(results, machine)
     print(table)
     write_json(results, args.json, machine)
