@@ -1,0 +1,91 @@
+"""A dependency-free progress line on stderr for long CLI runs.
+
+Shows a bar, percentage, rate and ETA on a TTY; on a pipe or file it prints a
+line at most every ``min_interval_s`` seconds (so CI logs stay short).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from types import TracebackType
+from typing import TextIO
+
+__all__ = ["Progress"]
+
+
+class Progress:
+    """Progress over ``total`` units, used as a context manager.
+
+    Parameters
+    ----------
+    total
+        Number of units (steps, seconds of simulated time, ...).
+    label
+        Shown before the bar.
+    unit
+        Unit name for the rate, e.g. ``"s sim"``.
+    enabled
+        False silences it (``--quiet``).
+    """
+
+    def __init__(
+        self,
+        total: float,
+        label: str = "",
+        unit: str = "",
+        enabled: bool = True,
+        stream: TextIO | None = None,
+        min_interval_s: float | None = None,
+    ) -> None:
+        self.total = max(float(total), 1e-12)
+        self.label = label
+        self.unit = unit
+        self.enabled = enabled
+        self.stream = stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.min_interval_s = min_interval_s if min_interval_s is not None else (0.1 if self.tty else 10.0)
+        self.done = 0.0
+        self._t0 = time.monotonic()
+        self._last = -1e9
+        self.extra = ""
+
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, et: type[BaseException] | None, ev: BaseException | None, tb: TracebackType | None) -> None:
+        self.close()
+
+    def update(self, done: float, extra: str = "") -> None:
+        """Set progress to ``done`` units (absolute), with optional trailing text."""
+        self.done = float(done)
+        self.extra = extra
+        now = time.monotonic()
+        if self.enabled and now - self._last >= self.min_interval_s:
+            self._last = now
+            self._draw(now)
+
+    def _draw(self, now: float) -> None:
+        frac = min(self.done / self.total, 1.0)
+        elapsed = now - self._t0
+        rate = self.done / elapsed if elapsed > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else float("nan")
+        bar = "#" * int(frac * 24)
+        text = (
+            f"{self.label} [{bar:<24}] {100 * frac:5.1f}% {rate:.3g} {self.unit}/s"
+            f" ETA {eta:4.0f} s {self.extra}".rstrip()
+        )
+        if self.tty:
+            self.stream.write("\r" + text[:150].ljust(150))
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        """Draw the final state and end the line."""
+        if not self.enabled:
+            return
+        self._draw(time.monotonic())
+        if self.tty:
+            self.stream.write("\n")
+        self.stream.flush()
