@@ -17,7 +17,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import IO
 
-__all__ = ["DomainClaim", "claim_domain_id", "ros_child_env", "shm_segments"]
+__all__ = ["DomainClaim", "claim_domain_id", "leaked_shm_segments", "ros_child_env", "shm_segments"]
 
 # Fast DDS maps the domain id to UDP ports; 0..101 is the portable range. 0 is
 # the default domain that an unconfigured ROS tool would join, so never use it.
@@ -99,3 +99,41 @@ def shm_segments() -> set[str]:
         return {p.name for p in Path("/dev/shm").iterdir() if "fastrtps" in p.name or "fastdds" in p.name}
     except OSError:
         return set()
+
+
+def _mapped_shm_names() -> set[str]:
+    """Names of /dev/shm files that some live process has mapped or open."""
+    names: set[str] = set()
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            with open(proc / "maps") as f:
+                for line in f:
+                    i = line.find("/dev/shm/")
+                    if i >= 0:
+                        names.add(line[i + 9 :].strip().split(" ")[0])
+        except OSError:
+            continue
+        try:
+            for fd in (proc / "fd").iterdir():
+                target = os.readlink(fd)
+                if target.startswith("/dev/shm/"):
+                    names.add(target[9:])
+        except OSError:
+            continue
+    return names
+
+
+def leaked_shm_segments(before: set[str]) -> set[str]:
+    """Fast DDS segments that appeared since ``before`` and no live process uses.
+
+    Fast DDS keeps a lock file (``*_el``) and a data file per segment; a cleanly
+    closed participant removes both. Whatever is new, unmapped and unopened was
+    left behind by a process that died without closing it.
+    """
+    new = shm_segments() - before
+    if not new:
+        return set()
+    in_use = _mapped_shm_names()
+    return {n for n in new if n not in in_use and n.removesuffix("_el") not in in_use}

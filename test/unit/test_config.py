@@ -1,0 +1,56 @@
+"""Config loading errors name the key and the file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from regen_suspension.config import find_config, load_yaml, require, require_number
+from regen_suspension.errors import ConfigError
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"nope\.yaml: file not found"):
+        load_yaml(tmp_path / "nope.yaml")
+
+
+def test_malformed_yaml_reports_line(tmp_path: Path) -> None:
+    f = tmp_path / "bad.yaml"
+    f.write_text("a: 1\nb: [1, 2\n")
+    with pytest.raises(ConfigError, match=r"bad\.yaml: invalid YAML at line \d+"):
+        load_yaml(f)
+
+
+def test_top_level_must_be_mapping(tmp_path: Path) -> None:
+    f = tmp_path / "list.yaml"
+    f.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="top level must be a mapping"):
+        load_yaml(f)
+
+
+def test_require_names_key_and_source() -> None:
+    data = {"quarter_car": {"front": {"m_s": 416.5, "name": "x", "flag": True}}}
+    assert require(data, "quarter_car.front.m_s", float, "v.yaml") == 416.5
+    with pytest.raises(ConfigError, match=r"^v\.yaml: quarter_car\.front\.k_s: missing key$"):
+        require(data, "quarter_car.front.k_s", float, "v.yaml")
+    with pytest.raises(ConfigError, match="expected float, got str"):
+        require(data, "quarter_car.front.name", float, "v.yaml")
+    with pytest.raises(ConfigError, match="expected float, got bool"):
+        require(data, "quarter_car.front.flag", float, "v.yaml")
+
+
+def test_require_number_ranges() -> None:
+    data = {"a": 1500, "b": -1.0, "c": float("nan")}
+    assert require_number(data, "a", min_value=0.0) == 1500.0
+    with pytest.raises(ConfigError, match=r"b: must be > 0"):
+        require_number(data, "b", min_value=0.0, min_inclusive=False)
+    with pytest.raises(ConfigError, match="must be finite"):
+        require_number(data, "c")
+    with pytest.raises(ConfigError, match="must be <= 100"):
+        require_number(data, "a", max_value=100.0)
+
+
+def test_find_config_unknown_name() -> None:
+    with pytest.raises(ConfigError, match="no such config file"):
+        find_config("definitely_not_a_config")
