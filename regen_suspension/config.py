@@ -40,9 +40,9 @@ def config_dir() -> Path:
     env = os.environ.get(_ENV_CONFIG_DIR)
     if env:
         return Path(env)
-    repo = Path(__file__).resolve().parent.parent / "config"
-    if repo.is_dir():
-        return repo
+    source_tree = Path(__file__).resolve().parent.parent
+    if (source_tree / "package.xml").exists():  # repository checkout / editable install
+        return source_tree / "config"
     try:
         from ament_index_python.packages import get_package_share_directory
 

@@ -132,7 +132,10 @@ def leaked_shm_segments(before: set[str]) -> set[str]:
     closed participant removes both. Whatever is new, unmapped and unopened was
     left behind by a process that died without closing it.
     """
-    new = shm_segments() - before
+    # sem.fastrtps_port<N>_mutex: a named mutex per port that Fast DDS creates on
+    # first use and shares across processes and runs; it is never owned by one
+    # participant, so it is not a leak.
+    new = {n for n in shm_segments() - before if not (n.startswith("sem.") and n.endswith("_mutex"))}
     if not new:
         return set()
     in_use = _mapped_shm_names()

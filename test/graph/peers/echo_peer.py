@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -65,17 +65,26 @@ class EchoPeer(Node):
 
 
 def main() -> int:
-    # rclpy's own handlers: SIGINT/SIGTERM shut the context down and spin raises
-    # ExternalShutdownException (TOOLCHAIN.md), which is the clean-exit path.
+    # rclpy's handlers shut the context down on SIGINT/SIGTERM and chain to
+    # Python's, so the signal can surface anywhere as KeyboardInterrupt or, inside
+    # spin, as ExternalShutdownException (TOOLCHAIN.md): both are the clean path.
     rclpy.init()
-    node = EchoPeer()
-    print("READY", flush=True)
+    node: EchoPeer | None = None
+    executor: SingleThreadedExecutor | None = None
     try:
-        rclpy.spin(node)
+        node = EchoPeer()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        print("READY", flush=True)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    node.destroy_node()
-    rclpy.try_shutdown()
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
     print("CLEAN EXIT", flush=True)
     return 0
 
