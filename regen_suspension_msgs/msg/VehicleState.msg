@@ -1,6 +1,6 @@
 # Full-car state published by /road_vehicle. Arrays are indexed by CornerId
-# (FL, FR, RL, RR). Heave and vertical positions + up, pitch + nose down,
-# roll + right side down (ISO 8855 signs), all relative to static equilibrium.
+# (FL, FR, RL, RR). Heave and vertical positions + up, pitch + nose up,
+# roll + left side up (as regen_suspension.physics.vehicle), all relative to static equilibrium.
 std_msgs/Header header
 uint64 step                 # lockstep step index k [-]
 float64 dt                  # [s]
