@@ -1,0 +1,102 @@
+# Electric machine, power stage, current controller and thermal network of one
+# motor-pump corner (thesis §4, §5.2, §6.1; MODEL.md §1 "Electric machine").
+# Loaded by regen_suspension.physics.machine.load_machine_params(calibration) and
+# regen_suspension.physics.thermal.load_thermal_params(calibration).
+# Values not in the thesis are marked "# assumed"; fitted values say what they fit.
+#
+# Layout: `common` holds every parameter; `calibrations.<name>` overrides any of
+# them (same nesting) for that calibration. The calibrations match
+# config/corners.yaml ("prototype": the measured bench prototype, "design": the
+# CFD/design model); the machine and power stage are the same hardware in both.
+
+common:
+  machine:                                # SPM, 12 slots, 10 magnets, N45SH (Table 4.1)
+    back_emf_constant_Vs_per_rad: 0.02112 # K_e, mechanical, amplitude-invariant dq (§6.1.1, Eq. 6.3)
+    phase_resistance_ohm: 0.020           # R (Table 6.3: wiring 2.3-3.2 mOhm is 0.12-0.16 of the winding)
+    inductance_H: 30.0e-6                 # L_d = L_q  # assumed
+    pole_pairs: 5                         # p (10 magnets)
+    rotor_inertia_kgm2: 4.0e-5            # J rotor + gerotor  # assumed (Eq. 3.15 geometry)
+    current_limit_A: 40.0                 # i_q,ref saturation (Algorithm 2)
+    winding_limit_C: 180.0                # Table 4.2
+    magnet_limit_C: 150.0                 # Table 4.2
+
+  kinematics:
+    # tau = v_p / Omega_g = 1.5 m/s / 12 krpm (Eq. 3.2-3.5). Same number as
+    # config/corners.yaml; the corner passes its own value to Drive() and the
+    # damping laws, this one is the default for machine-only use.
+    transmission_ratio_m_per_rad: 1.1937e-3
+
+  inverter:                               # MPPM, three IXYS FMM150-0075X2F MOSFET legs (§5.2.3)
+    dc_bus_voltage_V: 48.0                # battery array, |v_dq| <= V_dc/sqrt(3) with SVM
+    switching_frequency_Hz: 40000.0       # inner loop and PWM (§5.2.3)
+    outer_loop_frequency_Hz: 4000.0       # one tenth of the inner loop (§5.2.3)
+    # Loss model, fitted to the electrical efficiency of Table 6.2 (see `efficiency_fit`):
+    #   conduction  P_cond = 3/2 * R_cond * |i_dq|^2         (one switch per phase conducts)
+    #   switching   P_sw   = (3/pi) * f_sw * t_sw * V_dc * |i_dq|   (mean |i_phase| = 2/pi |i_dq|)
+    #   control     P_ctrl = constant
+    conduction_resistance_ohm: 0.0047     # R_ds,on 2.0 mOhm  # assumed; + phase wiring 2.7 mOhm (Table 6.3 mean)
+    switching_time_s: 1.162e-6            # t_sw = t_rise + t_fall, FITTED to the Table 6.2 mean eta_e (78.3 %)
+    control_supply_W: 3.0                 # DSP, gate drivers, sensors  # assumed
+    # The control side is fed from the 12 V car supply (§6.3.1), so on the bench and in the
+    # car the control supply is not drawn from the 48 V bus (Table 6.2 reaches eta_e = 100 %
+    # at zero current, which a bus-fed constant loss would forbid). Set true to charge it to P_dc.
+    control_supply_from_dc_bus: false
+    diode_forward_voltage_V: 0.8          # MOSFET body diodes and road-test rectifier diodes  # assumed
+    overcurrent_A: 60.0                   # trip threshold of transition c (Table 5.1)  # assumed
+    dc_overvoltage_V: 60.0                # DC bus trip  # assumed
+    # Road-test alternative power stage (§6.3.2): three-phase diode bridge into a resistor.
+    road_test_load_resistances_ohm: [0.055, 0.135, 0.465]
+
+  controller:                             # FOC of §5.2.1, Algorithms 1-2
+    # PI gains from pole placement on L di/dt = -(R + R_cond) i + v:
+    #   L s^2 + (R + R_cond + K_p) s + K_i = 0 with natural frequency f_n, damping zeta.
+    current_loop_natural_frequency_Hz: 800.0   # assumed
+    current_loop_damping_ratio: 0.8            # assumed
+    speed_filter_cutoff_Hz: 50.0               # 50 Hz low-pass on the Hall speed (§5.2.1)
+    hall_timeout_s: 0.2                        # capture timeout (§5.2.1)
+    hall_min_speed_rpm: 60.0                   # estimates below are reported as zero (§5.2.1)
+
+  # Data the inverter loss model was fitted to (Table 6.2, static bench, front right
+  # prototype). The map covers piston speed 0.3-0.8 m/s and force 400-1400 N; a point
+  # (v, F) is the rotor speed Omega = v/tau and the machine torque
+  # T_m = F*tau - T_loss(Omega), where T_loss is the prototype's speed-only torque loss
+  # taken linear in speed through the measured minimum force of 500 N at 0.5 m/s
+  # (§6.1.2, Eq. 6.10; assumed shape). Points with T_m <= 0 (zero current, eta_hm = 0)
+  # or i_q > 40 A are outside the electrical map. The eta_t-max point is taken at the
+  # highest force, 1400 N, where eta_hm = 1 - T_loss/(F tau) equals the table's 62.4 %
+  # (v = 0.526 m/s); its location is not given in the text  # assumed
+  efficiency_fit:
+    speed_range_mps: [0.3, 0.8]
+    force_range_N: [400.0, 1400.0]
+    grid_points: 26                     # per axis
+    minimum_force_at_half_mps_N: 500.0  # §6.1.2 (prototype)
+    optimum_speed_mps: 0.526            # assumed, see above
+    optimum_force_N: 1400.0
+    target_mean: 0.783                  # Table 6.2
+    target_optimum: 0.782               # Table 6.2
+    target_std: 0.075                   # Table 6.2
+    target_min: 0.501                   # Table 6.2
+
+  thermal:                              # lumped network, calibrated to Table 4.2
+    ambient_C: 50.0                     # = initial system temperature of Table 4.2  # assumed
+    initial_C: 50.0                     # Table 4.2
+    # Heat capacities from the masses of Table 4.1 geometry  # assumed
+    capacity_winding_J_per_K: 60.0      # ~0.15 kg copper + insulation  # assumed
+    capacity_magnet_J_per_K: 40.0       # magnets + rotor iron + shaft  # assumed
+    capacity_housing_J_per_K: 600.0     # casing, stator iron, oil, manifold  # assumed
+    # Conductances, CALIBRATED so the Table 4.2 worst case (quarter car, ISO C, 120 km/h,
+    # short-circuit damping) settles at winding 137.7 C and magnet 123.5 C with the
+    # losses of `regen-suspension study thermal` (see the thermal section of README).
+    conductance_winding_housing_W_per_K: 1.0
+    conductance_winding_magnet_W_per_K: 1.0
+    conductance_magnet_housing_W_per_K: 1.0
+    conductance_housing_ambient_W_per_K: 1.0
+    # Iron (stator, Bertotti-type) and magnet eddy losses vs electrical frequency f = p*Omega/2pi:
+    #   P_fe = k_h f + k_e f^2 (in the winding/stator node), P_pm = k_pm f^2 (magnet node)
+    iron_hysteresis_W_per_Hz: 5.0e-3    # assumed (≈ 5 W at 1 kHz)
+    iron_eddy_W_per_Hz2: 5.0e-6         # assumed (≈ 5 W at 1 kHz)
+    magnet_eddy_W_per_Hz2: 1.0e-6       # assumed (≈ 1 W at 1 kHz)
+
+calibrations:
+  prototype: {}
+  design: {}
