@@ -526,7 +526,7 @@ class LinearVehicle:
         return CornerExcitation(
             stroke_m=yp[..., :m],
             stroke_velocity_mps=yv[..., :m],
-            road_m=np.broadcast_to(r, yp[..., :m].shape),
+            road_m=r if r.shape == tyre.shape else np.broadcast_to(r, tyre.shape),
             z_body_m=yp[..., m : 2 * m],
             z_hub_m=z_hub,
             v_body_mps=yv[..., m : 2 * m],

@@ -1,0 +1,150 @@
+"""``regen-suspension simulate``: quarter car or full car on a road, time series CSV and metrics JSON."""
+
+from __future__ import annotations
+
+import argparse
+
+from regen_suspension.commands.args import existing_file, positive_float
+from regen_suspension.commands.road import road_class_arg
+
+__all__ = ["damper_arg", "register", "run"]
+
+
+def damper_arg(text: str) -> str:
+    """``linear:C`` with C > 0 [N·s/m] or ``map:FILE``; checked here so errors name --damper."""
+    from regen_suspension.studies.ride import parse_damper
+
+    try:
+        parse_damper(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="simulate the quarter car or full car on an ISO road or a profile file",
+        description="Simulate the quarter car (Eq. 2.29-2.32, Table 2.2) or the full car with a damper on "
+        "an ISO 8608 road (or a profile file) and write the time series (CSV) and the metrics (JSON). "
+        "CSV columns: t_s, z_road_m, z_body_m, z_hub_m [m], v_body_mps, v_hub_mps [m/s], a_body_mps2, "
+        "a_hub_mps2 [m/s^2], stroke_m, stroke_velocity_mps (positive in extension), damper_force_N "
+        "(positive resisting extension), damper_power_W, tyre_force_N; the full car suffixes them "
+        "_fl,_fr,_rl,_rr. JSON: damper_power_mean_W, damper_power_estimate_W (Eq. 2.43), "
+        "weighted_accel_rms_mps2 (ISO 2631), road_holding_rms, lift_off_fraction, stroke_rms_m, ... "
+        "(full car: per corner with the same suffixes).",
+    )
+    p.add_argument("--model", choices=("quarter", "full"), default="quarter", help="vehicle model (default quarter)")
+    p.add_argument("--corner", choices=("front", "rear"), default="front", help="quarter-car corner (default front)")
+    p.add_argument(
+        "--damper",
+        type=damper_arg,
+        default="linear:1500",
+        help="linear:C (C in N·s/m) or map:FILE (CSV velocity_mps,force_N); default linear:1500",
+    )
+    p.add_argument("--road", type=road_class_arg, default="C", help="ISO class A-H (default C)")
+    p.add_argument(
+        "--road-file",
+        type=existing_file,
+        default=None,
+        metavar="CSV",
+        help="drive on a profile CSV "
+        "(columns z_left_m [, z_right_m] and distance_m or t_s, e.g. from 'regen-suspension road')",
+    )
+    p.add_argument("--speed", type=positive_float, default=35.0, help="vehicle speed in km/h (default 35)")
+    p.add_argument("--duration", type=positive_float, default=300.0, help="simulated time in s (default 300)")
+    p.add_argument("--seed", type=int, default=1, help="road seed (default 1)")
+    p.add_argument("--dt", type=positive_float, default=None, help="vehicle step in s (default config, 0.002)")
+    p.add_argument("--method", choices=("thesis", "harmonic"), default=None, help="road generator")
+    p.add_argument("--out", default="run.csv", metavar="FILE", help="time-series CSV (default run.csv)")
+    p.add_argument("--json", default=None, metavar="FILE", help="metrics JSON (default: print only)")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import sys
+    import time
+
+    import numpy as np
+
+    from regen_suspension.errors import UserError
+    from regen_suspension.physics.road import VehicleRoad, iso_class
+    from regen_suspension.physics.vehicle import load_vehicle_config
+    from regen_suspension.progress import Progress
+    from regen_suspension.studies.ride import csv_table, parse_damper, profile_from_csv, run_ride, summarize
+
+    cfg = load_vehicle_config()
+    dt = cfg.dt_s if args.dt is None else args.dt
+    v = args.speed / 3.6
+    damper = parse_damper(args.damper)
+    G_r: float | None
+    if args.road_file:
+        try:
+            prof = profile_from_csv(args.road_file, v)
+        except ValueError as exc:
+            raise UserError(f"--road-file: {exc}") from None
+        # the front axle replays the file from its first row; the rear wheels see its first value until they reach it
+        road = VehicleRoad(prof, v, cfg.wheelbase_m, dt, start_distance_m=prof.start_m)
+        G_r = None
+        road_label = args.road_file
+        file_s = (prof.length_m - prof.ds_m) / v
+        if args.duration > file_s:
+            print(f"note: --duration {args.duration:g} s cut to the road file's {file_s:.1f} s", file=sys.stderr)
+            args.duration = file_s
+    else:
+        road = VehicleRoad.iso(
+            args.road,
+            v,
+            args.duration,
+            args.seed,
+            wheelbase_m=cfg.wheelbase_m,
+            track_m=cfg.track_m,
+            dt_s=dt,
+            method=args.method,
+        )
+        G_r = iso_class(args.road).G_r
+        road_label = args.road
+    t0 = time.perf_counter()
+    n_steps = max(round(args.duration / dt), 2)
+    with Progress(n_steps * dt, label="simulate", unit="s sim", enabled=not args.quiet) as bar:
+        res, vehicle = run_ride(
+            args.model, args.corner, damper, road, args.duration, dt, progress=lambda k, n: bar.update(k * dt)
+        )
+    wall = time.perf_counter() - t0
+    summary = {
+        "model": args.model,
+        "corner": args.corner if args.model == "quarter" else "all",
+        "damper": args.damper,
+        "road": road_label,
+        "G_r": G_r,
+        "speed_kmh": args.speed,
+        "duration_s": args.duration,
+        "dt_s": dt,
+        "seed": args.seed,
+        "steps": int(res.t_s.shape[0]),
+        "wall_time_s": wall,
+        **summarize(res, vehicle, G_r, v),
+    }
+    header, data = csv_table(res, vehicle)
+    try:
+        np.savetxt(args.out, data, delimiter=",", header=",".join(header), comments="", fmt="%.7g")
+    except OSError as exc:
+        raise UserError(f"--out: cannot write {args.out!r}: {exc.strerror}") from None
+    text = json.dumps(summary, indent=2, default=float)
+    if args.json:
+        try:
+            with open(args.json, "w") as f:
+                f.write(text + "\n")
+        except OSError as exc:
+            raise UserError(f"--json: cannot write {args.json!r}: {exc.strerror}") from None
+    key = "damper_power_mean_W" if args.model == "quarter" else "damper_power_total_W"
+    print(
+        f"wrote {args.out} ({data.shape[0]} rows){' and ' + args.json if args.json else ''}: "
+        f"{key} {summary[key]:.4g} W, wall {wall:.1f} s",
+        file=sys.stderr,
+    )
+    if not args.json:
+        print(text)
+    return 0
