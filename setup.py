@@ -10,6 +10,7 @@ PACKAGE = "regen_suspension"
 # The node table in regen_suspension/bringup.py names the same entry points.
 CONSOLE_SCRIPTS = [
     "regen-suspension = regen_suspension.cli:main",
+    "bag_logger = regen_suspension.nodes.bag_logger:main",
 ]
 
 setup(

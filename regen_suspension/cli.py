@@ -30,6 +30,7 @@ PROG = "regen-suspension"
 COMMAND_MODULES: tuple[str, ...] = (
     "regen_suspension.commands.doctor",
     "regen_suspension.commands.benchmark",
+    "regen_suspension.commands.bag",
     "regen_suspension.commands.road",
     "regen_suspension.commands.simulate",
     "regen_suspension.commands.study",

@@ -1,0 +1,283 @@
+"""Vectorised decoding of ROS 2 CDR messages (little-endian XCDR1, as rmw_fastrtps sends them).
+
+Decodes chosen fields of many messages of one type at once: the payloads of one
+chunk are gathered into a byte matrix per payload length and the type's fields
+are walked once, with one offset per message (a numpy array), so the cost is a
+few numpy operations per field rather than Python work per message. Fixed-layout
+types (numbers, fixed arrays, constant strings such as ``frame_id``) reduce to
+column slices of that matrix.
+
+Field paths are dotted (``header.stamp.sec``, ``linear_acceleration.z``);
+fixed arrays come back as ``(n, N)`` arrays, strings as object arrays, numeric
+sequences as object arrays of 1-D arrays. Sequences of messages are skipped
+(walked, not returned).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+
+from regen_suspension.bags.mcap_file import BagFormatError
+
+__all__ = ["PRIMITIVES", "decode_fields", "field_paths"]
+
+PRIMITIVES: dict[str, str] = {
+    "bool": "u1",
+    "byte": "u1",
+    "char": "u1",
+    "uint8": "u1",
+    "int8": "i1",
+    "uint16": "<u2",
+    "int16": "<i2",
+    "uint32": "<u4",
+    "int32": "<i4",
+    "float32": "<f4",
+    "uint64": "<u8",
+    "int64": "<i8",
+    "float64": "<f8",
+}
+
+Defs = Mapping[str, list[tuple[str, Any]]]
+
+
+def _nodetype(desc: Any) -> int:
+    return int(desc[0])  # rosbags Nodetype: BASE=1, NAME=2, ARRAY=3, SEQUENCE=4
+
+
+def field_paths(defs: Defs, typename: str, prefix: str = "") -> list[tuple[str, str]]:
+    """Every decodable leaf path of ``typename`` with its kind (primitive name, ``string``, ``array:T``, ``sequence:T``)."""
+    out: list[tuple[str, str]] = []
+    for name, desc in defs[typename]:
+        path = f"{prefix}{name}"
+        nt = _nodetype(desc)
+        if nt == 1:
+            out.append((path, desc[1][0]))
+        elif nt == 2:
+            out.extend(field_paths(defs, desc[1], path + "."))
+        else:
+            sub, _ = desc[1]
+            if _nodetype(sub) == 1:
+                out.append((path, ("array:" if nt == 3 else "sequence:") + sub[1][0]))
+    return out
+
+
+class _Walker:
+    """Walks one type over a matrix of payloads (rows: messages, columns: bytes after the 4-byte header)."""
+
+    def __init__(self, defs: Defs, m: np.ndarray, wanted: set[str] | None) -> None:
+        self.defs = defs
+        self.m = m  # (n, L) uint8
+        self.n = m.shape[0]
+        self.rows = np.arange(self.n)
+        self.wanted = wanted
+        self.out: dict[str, np.ndarray] = {}
+
+    def want(self, path: str) -> bool:
+        if self.wanted is None:
+            return True
+        return path in self.wanted
+
+    def want_prefix(self, path: str) -> bool:
+        if self.wanted is None:
+            return True
+        p = path + "."
+        return any(w == path or w.startswith(p) or w.startswith(path + "[") for w in self.wanted)
+
+    def read(self, pos: np.ndarray | int, size: int, count: int = 1) -> np.ndarray:
+        """(n, size*count) bytes at pos for every row."""
+        width = size * count
+        if isinstance(pos, int):
+            if pos + width > self.m.shape[1]:
+                raise BagFormatError("message shorter than its type (truncated or wrong type)")
+            return self.m[:, pos : pos + width]
+        if pos.size and int(pos.max()) + width > self.m.shape[1]:
+            raise BagFormatError("message shorter than its type (truncated or wrong type)")
+        return self.m[self.rows[:, None], pos[:, None] + np.arange(width)]
+
+    @staticmethod
+    def align(pos: np.ndarray | int, a: int) -> np.ndarray | int:
+        if a <= 1:
+            return pos
+        return (pos + (a - 1)) & ~(a - 1)
+
+    @staticmethod
+    def uniform(pos: np.ndarray | int) -> np.ndarray | int:
+        if isinstance(pos, np.ndarray) and pos.size and (pos == pos[0]).all():
+            return int(pos[0])
+        return pos
+
+    def walk(
+        self, typename: str, pos: np.ndarray | int, prefix: str, mask: np.ndarray | None = None
+    ) -> np.ndarray | int:
+        for name, desc in self.defs[typename]:
+            path = f"{prefix}{name}"
+            pos = self.field(desc, pos, path, mask)
+        return pos
+
+    def field(self, desc: Any, pos: np.ndarray | int, path: str, mask: np.ndarray | None) -> np.ndarray | int:
+        nt = _nodetype(desc)
+        if nt == 1:
+            kind = desc[1][0]
+            if kind in ("string", "wstring"):
+                return self.string(pos, path, mask, wide=kind == "wstring")
+            dt = np.dtype(PRIMITIVES[kind])
+            pos = self.align(pos, dt.itemsize)
+            if mask is None and self.want(path):
+                self.out[path] = self.read(pos, dt.itemsize).copy().view(dt).ravel()
+                if kind == "bool":
+                    self.out[path] = self.out[path].astype(bool)
+            return pos + dt.itemsize
+        if nt == 2:
+            if mask is None and not self.want_prefix(path) and self._fixed_size(desc[1]) is not None:
+                size, a = self._fixed_size(desc[1])  # type: ignore[misc]
+                return self.align(pos, a) + size
+            return self.walk(desc[1], pos, path + ".", mask)
+        sub, count = desc[1]
+        if nt == 3:  # fixed array
+            if _nodetype(sub) == 1 and sub[1][0] not in ("string", "wstring"):
+                dt = np.dtype(PRIMITIVES[sub[1][0]])
+                pos = self.align(pos, dt.itemsize)
+                if mask is None and self.want(path):
+                    v = self.read(pos, dt.itemsize, count).copy().view(dt).reshape(self.n, count)
+                    self.out[path] = v.astype(bool) if sub[1][0] == "bool" else v
+                return pos + dt.itemsize * count
+            for k in range(count):
+                pos = self.field(sub, pos, f"{path}[{k}]", mask)
+            return pos
+        # sequence: uint32 count, then the elements
+        pos = self.align(pos, 4)
+        cnt = self.read(pos, 4).copy().view("<u4").ravel().astype(np.int64)
+        pos = pos + 4
+        if _nodetype(sub) == 1 and sub[1][0] not in ("string", "wstring"):
+            dt = np.dtype(PRIMITIVES[sub[1][0]])
+            start = self.align(pos, dt.itemsize)
+            if mask is None and self.want(path):
+                vals = np.empty(self.n, dtype=object)
+                s = np.broadcast_to(np.asarray(start), (self.n,))
+                for i in range(self.n):
+                    b = self.m[i, s[i] : s[i] + cnt[i] * dt.itemsize]
+                    vals[i] = b.copy().view(dt)
+                self.out[path] = vals
+            newpos = np.where(cnt > 0, start + cnt * dt.itemsize, pos)
+            return self.uniform(newpos)
+        # sequence of strings or messages: walk element j for the rows that have one
+        posa = np.broadcast_to(np.asarray(pos, dtype=np.int64), (self.n,)).copy()
+        base = mask if mask is not None else np.ones(self.n, dtype=bool)
+        top = int(cnt[base].max()) if base.any() else 0
+        for j in range(top):
+            sel = base & (cnt > j)
+            sub_w = _Walker(self.defs, self.m[sel], set())
+            p = sub_w.field(sub, posa[sel], f"{path}[{j}]", None)
+            posa[sel] = p
+        return self.uniform(posa)
+
+    def string(self, pos: np.ndarray | int, path: str, mask: np.ndarray | None, wide: bool) -> np.ndarray | int:
+        pos = self.align(pos, 4)
+        n = self.read(pos, 4).copy().view("<u4").ravel().astype(np.int64)
+        unit = 4 if wide else 1
+        start = pos + 4
+        if mask is None and self.want(path):
+            s = np.broadcast_to(np.asarray(start), (self.n,))
+            vals = np.empty(self.n, dtype=object)
+            for i in range(self.n):
+                raw = bytes(self.m[i, s[i] : s[i] + n[i] * unit])
+                vals[i] = raw.decode("utf-32-le" if wide else "utf-8", "replace").rstrip("\x00")
+            self.out[path] = vals
+        return self.uniform(start + n * unit)
+
+    def _fixed_size(self, typename: str) -> tuple[int, int] | None:
+        """(size, alignment) of a type with no variable-length part, else None (first field aligned)."""
+        size = 0
+        first_align = 1
+        max_align = 1
+        for i, (_, desc) in enumerate(self.defs[typename]):
+            nt = _nodetype(desc)
+            if nt == 1:
+                if desc[1][0] in ("string", "wstring"):
+                    return None
+                a = np.dtype(PRIMITIVES[desc[1][0]]).itemsize
+                w = a
+            elif nt == 3 and _nodetype(desc[1][0]) == 1 and desc[1][0][1][0] not in ("string", "wstring"):
+                a = np.dtype(PRIMITIVES[desc[1][0][1][0]]).itemsize
+                w = a * desc[1][1]
+            else:
+                return None
+            if i == 0:
+                first_align = a
+            elif size % a:
+                return None  # inner padding: walk it instead
+            max_align = max(max_align, a)
+            size += w
+        if max_align > first_align:
+            return None  # padding would depend on where the struct starts
+        return size, first_align
+
+
+def decode_fields(
+    defs: Defs,
+    typename: str,
+    buf: np.ndarray,
+    starts: np.ndarray,
+    lengths: np.ndarray,
+    wanted: Iterable[str] | None = None,
+) -> dict[str, np.ndarray]:
+    """Decode fields of ``n`` messages of ``typename`` found at ``buf[starts[i]:starts[i]+lengths[i]]``.
+
+    Parameters
+    ----------
+    defs
+        Field definitions (:func:`regen_suspension.bags.msgdefs.parse_definition`).
+    buf
+        uint8 array holding the payloads (e.g. one decompressed chunk).
+    starts, lengths
+        Payload offsets and sizes, shape ``(n,)``; payloads include the 4-byte CDR header.
+    wanted
+        Paths to return (all leaves if None).
+
+    Returns
+    -------
+    dict
+        ``path -> array`` in the order of ``starts``.
+
+    Raises
+    ------
+    BagFormatError
+        Big-endian or non-CDR payloads, or payloads too short for the type.
+    """
+    want = None if wanted is None else set(wanted)
+    n = len(starts)
+    if n == 0:
+        return {}
+    if int(lengths.min()) < 4:
+        raise BagFormatError(f"{typename}: payload shorter than the CDR header")
+    kind = buf[starts + 1]
+    if (buf[starts] != 0).any() or not np.isin(kind, (1, 3)).all():
+        raise BagFormatError(f"{typename}: payload is not little-endian CDR (unsupported encapsulation)")
+    order = np.argsort(lengths, kind="stable")
+    sorted_len = lengths[order]
+    bounds = np.flatnonzero(np.diff(sorted_len)) + 1
+    groups = np.split(order, bounds)
+    parts: list[tuple[np.ndarray, dict[str, np.ndarray]]] = []
+    for g in groups:
+        length = int(lengths[g[0]])
+        m = buf[(starts[g] + 4)[:, None] + np.arange(length - 4)]
+        w = _Walker(defs, m, want)
+        w.walk(typename, 0, "")
+        parts.append((g, w.out))
+    if len(parts) == 1:
+        g, out = parts[0]
+        inv = np.empty(n, dtype=np.int64)
+        inv[g] = np.arange(n)
+        return {k: v[inv] for k, v in out.items()} if not np.array_equal(g, np.arange(n)) else out
+    result: dict[str, np.ndarray] = {}
+    keys = parts[0][1].keys()
+    for k in keys:
+        first = parts[0][1][k]
+        arr = np.empty((n, *first.shape[1:]), dtype=first.dtype)
+        for g, out in parts:
+            arr[g] = out[k]
+        result[k] = arr
+    return result

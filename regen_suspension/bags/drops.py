@@ -1,0 +1,56 @@
+"""Detect lost messages from publication sequence numbers (pure).
+
+DDS numbers every sample a writer sends (``publication_sequence_number`` in the
+rclpy message info, 1, 2, 3, ... per publisher). A gap in what a subscription
+receives is a message lost between the publisher and the recorder. The message
+info carries no publisher id, so with several publishers on a topic each
+number is attributed to the stream whose last number is the largest one below
+it (exact for one publisher, a close estimate for several).
+"""
+
+from __future__ import annotations
+
+import bisect
+
+__all__ = ["SequenceGapCounter"]
+
+
+class SequenceGapCounter:
+    """Count messages missing from one topic's received sequence numbers.
+
+    Parameters
+    ----------
+    max_streams
+        Upper bound on publisher streams tracked at once (oldest dropped beyond it).
+    """
+
+    def __init__(self, max_streams: int = 64) -> None:
+        self._heads: list[int] = []  # sorted last sequence number of each publisher stream
+        self.max_streams = max_streams
+        self.lost = 0
+        self.received = 0
+
+    def update(self, seq: int | None, publishers: int = 1) -> int:
+        """Account for one received message; returns how many were newly found missing.
+
+        ``publishers`` is the number of publishers currently matched: while fewer
+        streams than that are known, a number that does not continue a stream
+        starts a new one instead of counting as a gap.
+        """
+        self.received += 1
+        if seq is None or seq <= 0:
+            return 0
+        heads = self._heads
+        i = bisect.bisect_left(heads, seq) - 1  # largest head < seq
+        gap = seq - heads[i] - 1 if i >= 0 else 0
+        if i < 0 or (gap > 0 and len(heads) < publishers):
+            # a new publisher (numbers restart near 1) or one that matched late
+            bisect.insort(heads, seq)
+            if len(heads) > self.max_streams:
+                heads.pop(0)
+            return 0
+        del heads[i]
+        bisect.insort(heads, seq)
+        if gap > 0:
+            self.lost += gap
+        return max(gap, 0)

@@ -1,0 +1,169 @@
+"""Bag summaries and exports of chosen topics/fields to CSV or Parquet."""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from regen_suspension.bags.reader import Bag, BagError
+
+__all__ = ["bag_info", "export_topics", "format_info", "table_columns"]
+
+
+def bag_info(bag: Bag) -> dict[str, Any]:
+    """Summary of a bag as plain data (what ``bag info --json`` prints)."""
+    files = []
+    for f in bag.files:
+        files.append({"path": str(f.path), "bytes": os.path.getsize(f.path), "messages": f.message_count})
+    start, end = bag.start_ns, bag.end_ns
+    meta = bag.metadata_yaml() or {}
+    custom = meta.get("custom_data") or {}
+    return {
+        "path": str(bag.path),
+        "files": files,
+        "bytes": sum(f["bytes"] for f in files),
+        "storage": "mcap",
+        "start_ns": start,
+        "end_ns": end,
+        "duration_s": (end - start) * 1e-9 if end > start else 0.0,
+        "messages": bag.message_count,
+        "custom_data": custom,
+        "topics": [
+            {
+                "name": t.name,
+                "type": t.type,
+                "count": t.count,
+                "rate_hz": t.rate_hz,
+                "start_ns": t.start_ns,
+                "end_ns": t.end_ns,
+            }
+            for t in sorted(bag.topics.values(), key=lambda t: t.name)
+        ],
+    }
+
+
+def _human_bytes(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024 or unit == "GiB":
+            return f"{n:.1f} {unit}" if unit != "B" else f"{int(n)} B"
+        n /= 1024
+    return f"{n:.1f} GiB"
+
+
+def _stamp(ns: int) -> str:
+    return _dt.datetime.fromtimestamp(ns * 1e-9, tz=_dt.UTC).strftime("%Y-%m-%d %H:%M:%S.%f UTC") if ns else "-"
+
+
+def format_info(info: dict[str, Any]) -> str:
+    """``ros2 bag info``-like text."""
+    lines = [
+        f"Files:             {', '.join(Path(f['path']).name for f in info['files'])}",
+        f"Bag size:          {_human_bytes(info['bytes'])}",
+        "Storage id:        mcap",
+        f"Duration:          {info['duration_s']:.3f} s",
+        f"Start:             {_stamp(info['start_ns'])}",
+        f"End:               {_stamp(info['end_ns'])}",
+        f"Messages:          {info['messages']}",
+    ]
+    dropped = info.get("custom_data", {}).get("dropped_messages")
+    if dropped:
+        lines.append(f"Dropped:           {dropped}")
+    w_name = max([len(t["name"]) for t in info["topics"]] + [5])
+    w_type = max([len(t["type"]) for t in info["topics"]] + [4])
+    lines.append("Topic information:")
+    lines.append(f"  {'topic':<{w_name}}  {'type':<{w_type}}  {'count':>9}  {'rate [Hz]':>10}")
+    for t in info["topics"]:
+        rate = f"{t['rate_hz']:.1f}" if t["rate_hz"] == t["rate_hz"] else "-"
+        lines.append(f"  {t['name']:<{w_name}}  {t['type']:<{w_type}}  {t['count']:>9}  {rate:>10}")
+    return "\n".join(lines)
+
+
+def table_columns(bag: Bag, topic: str, fields: Sequence[str] | None) -> dict[str, np.ndarray]:
+    """Decode a topic into flat columns: ``log_time_ns``, ``t_s`` and one column per scalar.
+
+    Fixed arrays become ``name[0]``, ``name[1]``, ...; numeric sequences become
+    space-separated text (CSV) or lists (Parquet).
+    """
+    known = dict(bag.fields(topic))
+    if fields:
+        for f in fields:
+            base = f.split("[")[0]
+            if base not in known:
+                raise BagError(f"{topic} has no field {f!r}; fields: {', '.join(sorted(known))}")
+    paths = sorted({f.split("[")[0] for f in fields}) if fields else list(known)
+    data = bag.read_fields(topic, paths)
+    t0 = bag.start_ns
+    cols: dict[str, np.ndarray] = {"log_time_ns": data["log_time"], "t_s": (data["log_time"] - t0) * 1e-9}
+    order = list(fields) if fields else paths
+    for f in order:
+        base, _, idx = f.partition("[")
+        v = data[base]
+        if idx:
+            k = int(idx.rstrip("]"))
+            if v.ndim != 2 or k >= v.shape[1]:
+                raise BagError(f"{topic}: {f!r} is out of range")
+            cols[f] = v[:, k]
+        elif v.ndim == 2:
+            for k in range(v.shape[1]):
+                cols[f"{f}[{k}]"] = v[:, k]
+        else:
+            cols[f] = v
+    return cols
+
+
+def _safe_name(topic: str) -> str:
+    return topic.strip("/").replace("/", "__") or "root"
+
+
+def export_topics(
+    bag: Bag,
+    topics: Sequence[str],
+    out_dir: str | os.PathLike[str],
+    *,
+    fields: Sequence[str] | None = None,
+    fmt: str = "csv",
+) -> list[Path]:
+    """Write one CSV or Parquet file per topic into ``out_dir``; returns the paths."""
+    if fmt not in ("csv", "parquet"):
+        raise BagError(f"unknown export format {fmt!r} (csv or parquet)")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for topic in topics:
+        cols = table_columns(bag, topic, fields)
+        path = out / f"{_safe_name(topic)}.{fmt}"
+        if fmt == "parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            arrays = {}
+            for k, v in cols.items():
+                if v.dtype == object and len(v) and isinstance(v[0], np.ndarray):
+                    arrays[k] = pa.array([x.tolist() for x in v])
+                else:
+                    arrays[k] = pa.array(v.tolist() if v.dtype == object else v)
+            pq.write_table(pa.table(arrays), path, compression="zstd")
+        else:
+            names = list(cols)
+            n = len(cols["log_time_ns"])
+            text_cols = []
+            for k in names:
+                v = cols[k]
+                if v.dtype == object and n and isinstance(v[0], np.ndarray):
+                    text_cols.append([" ".join(repr(float(x)) for x in a) for a in v])
+                elif v.dtype.kind == "f":
+                    text_cols.append([repr(float(x)) for x in v])
+                else:
+                    text_cols.append(v.tolist())
+            with open(path, "w", newline="", encoding="utf-8") as fh:
+                w = csv.writer(fh)
+                w.writerow(names)
+                w.writerows(zip(*text_cols, strict=True))
+        written.append(path)
+    return written

@@ -1,0 +1,284 @@
+"""Open bags (a rosbag2 directory or a bare ``.mcap``) and read them fast.
+
+:class:`Bag` lists topics with types, counts, times and QoS from the MCAP
+summaries (no message is read for that), iterates raw messages in global time
+order with bounded memory (for replay), and decodes chosen fields of a topic
+into numpy arrays with :mod:`.cdr` (for analysis and export).
+
+Every problem with the input (missing path, not an MCAP, killed writer,
+corrupt chunk, unknown topic or field) raises :class:`BagError`, a
+:class:`~regen_suspension.errors.UserError`, with one readable line.
+"""
+
+from __future__ import annotations
+
+import heapq
+import os
+import struct
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from regen_suspension.bags.cdr import decode_fields, field_paths
+from regen_suspension.bags.mcap_file import OP_MESSAGE, BagFormatError, McapFile, iter_records
+from regen_suspension.bags.msgdefs import MessageDefinitionError, parse_definition
+
+__all__ = ["Bag", "BagError", "TopicInfo", "bag_files"]
+
+BagError = BagFormatError
+
+
+@dataclass
+class TopicInfo:
+    """One topic across the files of a bag."""
+
+    name: str
+    type: str
+    count: int = 0
+    start_ns: int = 0
+    end_ns: int = 0
+    qos: str = ""
+    definition: str = ""
+    channels: list[tuple[int, int]] = field(default_factory=list)  # (file index, channel id)
+
+    @property
+    def rate_hz(self) -> float:
+        """Mean message rate over the topic's own time span [Hz]."""
+        span = (self.end_ns - self.start_ns) * 1e-9
+        return (self.count - 1) / span if self.count > 1 and span > 0 else float("nan")
+
+
+def bag_files(path: str | os.PathLike[str]) -> tuple[Path | None, list[Path]]:
+    """``(bag directory or None, .mcap files in order)`` for a directory or a file.
+
+    Raises
+    ------
+    BagError
+        Missing path, a directory without ``.mcap`` files, or a non-MCAP file.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise BagError(f"no such bag: {p}")
+    if p.is_dir():
+        meta = p / "metadata.yaml"
+        files: list[Path] = []
+        if meta.is_file():
+            try:
+                info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+                files = [p / f for f in info.get("relative_file_paths", [])]
+            except (yaml.YAMLError, KeyError, TypeError) as exc:
+                raise BagError(f"{meta}: not a rosbag2 metadata file ({type(exc).__name__})") from None
+            if info.get("storage_identifier", "mcap") != "mcap":
+                raise BagError(f"{p}: storage {info.get('storage_identifier')!r} is not supported (only mcap)")
+            files = [f for f in files if f.exists()] or sorted(p.glob("*.mcap"))
+        else:
+            files = sorted(p.glob("*.mcap"), key=_split_index)
+        if not files:
+            raise BagError(f"{p}: no .mcap files in this directory")
+        return p, files
+    with open(p, "rb") as f:
+        head = f.read(8)
+    if head != b"\x89MCAP0\r\n":
+        raise BagError(f"{p}: not an MCAP file or bag directory")
+    return None, [p]
+
+
+def _split_index(p: Path) -> tuple[int, str]:
+    stem = p.stem
+    tail = stem.rsplit("_", 1)[-1]
+    return (int(tail) if tail.isdigit() else 0, stem)
+
+
+class Bag:
+    """A bag opened for reading (all its ``.mcap`` files)."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        self.directory, paths = bag_files(path)
+        self.files: list[McapFile] = []
+        try:
+            for p in paths:
+                self.files.append(McapFile(p))
+        except BagError:
+            self.close()
+            raise
+        self.topics: dict[str, TopicInfo] = {}
+        self._defs: dict[str, Any] = {}
+        for i, f in enumerate(self.files):
+            for cid, ch in f.channels.items():
+                schema = f.schemas.get(ch.schema_id)
+                typename = schema.name if schema else ""
+                t = self.topics.get(ch.topic)
+                if t is None:
+                    t = self.topics[ch.topic] = TopicInfo(
+                        ch.topic,
+                        typename,
+                        qos=ch.metadata.get("offered_qos_profiles", ""),
+                        definition=schema.data.decode("utf-8", "replace") if schema else "",
+                        start_ns=2**63,
+                    )
+                t.channels.append((i, cid))
+        self._times()
+
+    def _times(self) -> None:
+        for f in self.files:
+            for cid, ch in f.channels.items():
+                self.topics[ch.topic].count += f.channel_counts.get(cid, 0)
+        # per-topic first/last times from the message indexes of the first and last chunk holding it
+        for t in self.topics.values():
+            first, last = 2**63, 0
+            for i, cid in t.channels:
+                f = self.files[i]
+                chunks = [c for c in f.chunks if cid in c.index_offsets]
+                for c in chunks[:1] + chunks[-1:]:
+                    idx = f.message_index(c, {cid}).get(cid)
+                    if idx is not None and idx.size:
+                        first = min(first, int(idx[:, 0].min()))
+                        last = max(last, int(idx[:, 0].max()))
+            t.start_ns, t.end_ns = (first, last) if last else (0, 0)
+
+    @property
+    def start_ns(self) -> int:
+        """Earliest log time [ns]."""
+        s = [f.start_time for f in self.files if f.message_count]
+        return min(s) if s else 0
+
+    @property
+    def end_ns(self) -> int:
+        """Latest log time [ns]."""
+        e = [f.end_time for f in self.files if f.message_count]
+        return max(e) if e else 0
+
+    @property
+    def message_count(self) -> int:
+        """Messages in all files."""
+        return sum(f.message_count for f in self.files)
+
+    def close(self) -> None:
+        """Close every file."""
+        for f in self.files:
+            f.close()
+
+    def __enter__(self) -> Bag:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def metadata_yaml(self) -> dict[str, Any] | None:
+        """``rosbag2_bagfile_information`` of ``metadata.yaml`` (None for a bare .mcap)."""
+        if self.directory is None or not (self.directory / "metadata.yaml").is_file():
+            return None
+        data = yaml.safe_load((self.directory / "metadata.yaml").read_text(encoding="utf-8"))
+        info = data.get("rosbag2_bagfile_information") if isinstance(data, dict) else None
+        return info if isinstance(info, dict) else None
+
+    # -- definitions --------------------------------------------------------
+    def definitions(self, topic: str) -> Any:
+        """Parsed field definitions of a topic's type (from the embedded schema)."""
+        t = self.topic(topic)
+        if t.type not in self._defs:
+            if not t.definition:
+                raise BagError(f"{topic}: the bag holds no message definition for {t.type or 'this topic'}")
+            try:
+                self._defs[t.type] = parse_definition(t.type, t.definition)
+            except MessageDefinitionError as exc:
+                raise BagError(f"{topic}: {exc}") from None
+        return self._defs[t.type]
+
+    def topic(self, name: str) -> TopicInfo:
+        """Info of one topic; a clear error naming the topics there are if it is absent."""
+        if name not in self.topics:
+            have = ", ".join(sorted(self.topics)) or "none"
+            raise BagError(f"topic {name} is not in {self.path} (topics: {have})")
+        return self.topics[name]
+
+    def fields(self, topic: str) -> list[tuple[str, str]]:
+        """Decodable field paths of a topic with their kinds."""
+        t = self.topic(topic)
+        return field_paths(self.definitions(topic), _norm(t.type))
+
+    # -- reading --------------------------------------------------------------
+    def read_fields(self, topic: str, paths: Iterable[str] | None = None) -> dict[str, np.ndarray]:
+        """Decode fields of every message of ``topic``; ``"log_time"`` [ns] is always included.
+
+        Parameters
+        ----------
+        paths
+            Dotted field paths (all leaves if None).
+        """
+        t = self.topic(topic)
+        defs = self.definitions(topic)
+        typename = _norm(t.type)
+        wanted = None if paths is None else list(paths)
+        if wanted is not None:
+            known = {p for p, _ in field_paths(defs, typename)}
+            for p in wanted:
+                if p not in known:
+                    raise BagError(f"{topic} ({t.type}) has no field {p!r}; fields: {', '.join(sorted(known))}")
+        cols: dict[str, list[np.ndarray]] = {"log_time": []}
+        for fi, cid in t.channels:
+            f = self.files[fi]
+            try:
+                for raw, idx in f.channel_payloads({cid}):
+                    if cid not in idx:
+                        continue
+                    lt, st, ln = idx[cid]
+                    buf = np.frombuffer(raw, dtype=np.uint8)
+                    if int((st + ln).max()) > buf.size:
+                        raise BagError(f"{f.path}: message index points outside its chunk (corrupt file)")
+                    out = decode_fields(defs, typename, buf, st, ln, wanted)
+                    cols["log_time"].append(lt)
+                    for k, v in out.items():
+                        cols.setdefault(k, []).append(v)
+            except BagError as exc:
+                raise BagError(f"{topic}: {exc}") from None
+        if not cols["log_time"]:
+            res: dict[str, np.ndarray] = {"log_time": np.zeros(0, dtype=np.int64)}
+            for p in wanted or []:
+                res[p] = np.zeros(0)
+            return res
+        res = {k: np.concatenate(v) for k, v in cols.items()}
+        order = np.argsort(res["log_time"], kind="stable")
+        if not np.all(order[:-1] < order[1:]):
+            res = {k: v[order] for k, v in res.items()}
+        return res
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, int, bytes]]:
+        """Yield ``(topic, log_time_ns, publish_time_ns, cdr bytes)`` in log-time order (all files)."""
+        wanted = set(self.topics) if topics is None else set(topics)
+        for name in wanted:
+            self.topic(name)
+        heap: list[tuple[int, int, str, int, bytes]] = []
+        seq = 0
+        for f in self.files:
+            ids = {cid: ch.topic for cid, ch in f.channels.items() if ch.topic in wanted}
+            if not ids:
+                continue
+            chunks = f.chunks
+            for k, chunk in enumerate(chunks):
+                if chunk.index_offsets and not (set(ids) & set(chunk.index_offsets)):
+                    continue
+                raw = f.read_chunk(chunk)
+                for op, a, b in iter_records(raw):
+                    if op == OP_MESSAGE:
+                        cid, _, lt, pt = struct.unpack_from("<HIQQ", raw, a)
+                        if cid in ids:
+                            heapq.heappush(heap, (lt, seq, ids[cid], pt, raw[a + 22 : b]))
+                            seq += 1
+                horizon = chunks[k + 1].start if k + 1 < len(chunks) else 2**64
+                while heap and heap[0][0] < horizon:
+                    lt, _, topic, pt, data = heapq.heappop(heap)
+                    yield topic, lt, pt, data
+            while heap:
+                lt, _, topic, pt, data = heapq.heappop(heap)
+                yield topic, lt, pt, data
+
+
+def _norm(typename: str) -> str:
+    parts = typename.split("/")
+    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else typename

@@ -1,0 +1,85 @@
+"""``regen-suspension bag info|recover|export``: inspect, repair and export MCAP bags."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+__all__ = ["register", "run_export", "run_info", "run_recover"]
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "bag",
+        help="inspect (info), repair (recover) and export (CSV/Parquet) MCAP bags",
+        description="Work with rosbag2 MCAP bags (a bag directory with metadata.yaml, or a bare .mcap). "
+        "Record them with the bag_logger node or 'regen-suspension up --bag'.",
+    )
+    bsub = p.add_subparsers(dest="bag_command", metavar="SUBCOMMAND", parser_class=type(p))
+    info = bsub.add_parser("info", help="topics, types, counts, duration and rates of a bag")
+    info.add_argument("bag", help="bag directory or .mcap file")
+    info.add_argument("--json", action="store_true", help="print the summary as JSON")
+    info.set_defaults(func=run_info)
+
+    rec = bsub.add_parser(
+        "recover",
+        help="rewrite a bag whose writer was killed into a valid bag (keeps every complete chunk)",
+        description="Scan a bag left by a killed writer, keep every complete chunk, salvage what the "
+        "unfinished chunk still decodes, write a new valid bag and report what was lost.",
+    )
+    rec.add_argument("bag", help="bag directory or .mcap file")
+    rec.add_argument("-o", "--output", help="new bag directory (default: <bag>-recovered)")
+    rec.set_defaults(func=run_recover)
+
+    exp = bsub.add_parser(
+        "export",
+        help="export chosen topics/fields to CSV or Parquet (one file per topic)",
+        description="Decode topics of a bag and write one table per topic: log_time_ns, t_s (s since the "
+        "bag start) and one column per field; fixed arrays become name[0], name[1], ...",
+    )
+    exp.add_argument("bag", help="bag directory or .mcap file")
+    exp.add_argument("-t", "--topics", nargs="+", required=True, metavar="TOPIC", help="topics to export")
+    exp.add_argument(
+        "-f", "--fields", nargs="+", metavar="FIELD", help="dotted field paths, e.g. header.stamp.sec stroke[2]"
+    )
+    exp.add_argument("--format", choices=("csv", "parquet"), default="csv", help="output format (default csv)")
+    exp.add_argument("-o", "--out", default="export", help="output directory (default ./export)")
+    exp.set_defaults(func=run_export)
+
+    def usage(_: argparse.Namespace) -> int:
+        p.print_help()
+        return 2
+
+    p.set_defaults(func=usage)
+
+
+def run_info(args: argparse.Namespace) -> int:
+    from regen_suspension.bags.export import bag_info, format_info
+    from regen_suspension.bags.reader import Bag
+
+    with Bag(args.bag) as bag:
+        info = bag_info(bag)
+    if args.json:
+        print(json.dumps(info, indent=2, default=str))
+    else:
+        print(format_info(info))
+    return 0
+
+
+def run_recover(args: argparse.Namespace) -> int:
+    from regen_suspension.bags.recover import recover_bag
+
+    report = recover_bag(args.bag, args.output)
+    print(report.summary())
+    return 0
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from regen_suspension.bags.export import export_topics
+    from regen_suspension.bags.reader import Bag
+
+    with Bag(args.bag) as bag:
+        paths = export_topics(bag, args.topics, args.out, fields=args.fields, fmt=args.format)
+    for p in paths:
+        print(p)
+    return 0

@@ -1,0 +1,255 @@
+"""``/bag_logger``: record topics to a rosbag2-compatible MCAP bag (thin rclpy adapter).
+
+Subscribes raw (``raw=True``: the serialized CDR bytes as received, never
+deserialized), discovers new topics periodically, adapts its QoS to what the
+publishers offer (as ``ros2 bag record`` does) and hands the bytes to
+:class:`regen_suspension.bags.writer.BagWriter`. Lost messages are detected
+from DDS publication sequence numbers (:mod:`regen_suspension.bags.drops`),
+logged while recording and written into ``metadata.yaml`` (``custom_data``).
+SIGINT/SIGTERM finalise the bag. Runs on the EventsExecutor for throughput.
+
+Parameters (all read-only after start): ``output`` (bag directory), ``topics``
+(record only these; empty = all), ``exclude`` (never these), ``include_hidden``,
+``discovery_period_s``, ``max_bag_size_mb``, ``max_bag_duration_s``,
+``chunk_size_kb``, ``queue_depth``, ``status_period_s``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from regen_suspension.bags.drops import SequenceGapCounter
+from regen_suspension.bags.msgdefs import MessageDefinitionError, message_definition
+from regen_suspension.bags.writer import INFINITE_DURATION, BagWriter
+from regen_suspension.errors import UserError
+from regen_suspension.topics import NODE_BAG_LOGGER
+
+__all__ = ["BagLoggerNode", "main", "qos_to_dict"]
+
+_INF_NS = INFINITE_DURATION["sec"] * 1_000_000_000 + INFINITE_DURATION["nsec"]
+
+
+def _duration_dict(d: Any) -> dict[str, int]:
+    ns = int(getattr(d, "nanoseconds", 0))
+    if ns <= 0 or ns >= _INF_NS:
+        return dict(INFINITE_DURATION)
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def qos_to_dict(q: QoSProfile) -> dict[str, Any]:
+    """An rclpy QoS profile in the rosbag2 v9 ``offered_qos_profiles`` form."""
+
+    def name(policy: Any) -> str:
+        return str(getattr(policy, "name", policy)).lower()
+
+    return {
+        "history": name(q.history),
+        "depth": int(q.depth),
+        "reliability": name(q.reliability),
+        "durability": name(q.durability),
+        "deadline": _duration_dict(q.deadline),
+        "lifespan": _duration_dict(q.lifespan),
+        "liveliness": name(q.liveliness),
+        "liveliness_lease_duration": _duration_dict(q.liveliness_lease_duration),
+        "avoid_ros_namespace_conventions": bool(q.avoid_ros_namespace_conventions),
+    }
+
+
+def _import_type(typename: str) -> Any:
+    pkg, kind, name = typename.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+class _Sink:
+    """Subscription callback that receives (bytes, message info) and writes them.
+
+    The signature has two parameters so rclpy delivers the message info; the
+    EventsExecutor of rclpy 7.1 passes ``(msg, info)`` as one tuple, the other
+    executors as two arguments: both are accepted.
+    """
+
+    __signature__ = inspect.Signature(
+        [
+            inspect.Parameter("msg", inspect.Parameter.POSITIONAL_ONLY),
+            inspect.Parameter("info", inspect.Parameter.POSITIONAL_ONLY),
+        ]
+    )
+
+    def __init__(self, node: BagLoggerNode, topic: str) -> None:
+        self.node = node
+        self.topic = topic
+        self.gaps = SequenceGapCounter()
+        self.publishers: Callable[[], int] = lambda: 1
+        self.count = 0
+
+    def __call__(self, *args: Any) -> None:
+        data, info = args[0] if len(args) == 1 else args
+        t = info.get("received_timestamp") or time.time_ns()
+        writer = self.node.writer
+        if writer is None:
+            return
+        lost = self.gaps.update(info.get("publication_sequence_number"), self.publishers())
+        if lost:
+            writer.note_dropped(self.topic, lost)
+        writer.write(self.topic, t, data, info.get("source_timestamp") or 0)
+        self.count += 1
+
+
+class BagLoggerNode(Node):
+    """Records every (or every configured) topic to an MCAP bag directory."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_BAG_LOGGER, **kwargs)
+
+        def param(name: str, default: Any, text: str) -> Any:
+            return self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True)).value
+
+        stamp = time.strftime("%Y_%m_%d-%H_%M_%S")
+        self.output = str(param("output", f"rosbag2_{stamp}", "bag directory to create (must not exist)"))
+        self.only = set(param("topics", [""], "record only these topics (empty: all)")) - {""}
+        self.exclude = set(param("exclude", [""], "never record these topics")) - {""}
+        self.include_hidden = bool(param("include_hidden", False, "also record hidden topics (/_...)"))
+        period = float(param("discovery_period_s", 0.25, "topic discovery period [s]"))
+        max_mb = float(param("max_bag_size_mb", 0.0, "split into a new .mcap at this size [MB] (0: never)"))
+        max_s = float(param("max_bag_duration_s", 0.0, "split into a new .mcap after this long [s] (0: never)"))
+        chunk_kb = int(param("chunk_size_kb", 1024, "uncompressed MCAP chunk size [KiB]"))
+        self.depth = int(param("queue_depth", 1000, "subscription history depth [messages]"))
+        status = float(param("status_period_s", 5.0, "period of the drop check and status log [s] (0: off)"))
+
+        self.writer: BagWriter | None = BagWriter(
+            self.output,
+            max_bytes=int(max_mb * 1e6),
+            max_duration_s=max_s,
+            chunk_size=chunk_kb * 1024,
+            custom_data={"recorder": "regen_suspension bag_logger"},
+        )
+        self.sinks: dict[str, _Sink] = {}
+        self._skipped: set[str] = set()
+        self._reported_drops = 0
+        self._t0 = time.monotonic()
+        self.create_timer(period, self.discover)
+        if status > 0:
+            self.create_timer(status, self.status)
+        self.discover()
+        self.get_logger().info(f"recording to {self.output}")
+        print(f"bag_logger: recording to {self.output}", flush=True)
+
+    # -- discovery -------------------------------------------------------------
+    def _wanted(self, topic: str) -> bool:
+        if topic in self.exclude or topic in self.sinks or topic in self._skipped:
+            return False
+        if self.only:
+            return topic in self.only
+        return self.include_hidden or not any(part.startswith("_") for part in topic.split("/"))
+
+    def _qos_for(self, topic: str) -> tuple[QoSProfile, list[dict[str, Any]]]:
+        infos = self.get_publishers_info_by_topic(topic)
+        offered = [i.qos_profile for i in infos]
+        reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+        latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+        qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self.depth,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
+        return qos, [qos_to_dict(q) for q in offered]
+
+    def discover(self) -> None:
+        """Subscribe to topics that appeared since the last call."""
+        if self.writer is None:
+            return
+        for topic, types in self.get_topic_names_and_types():
+            if not self._wanted(topic):
+                continue
+            if len(types) != 1:
+                self.get_logger().warning(f"skipping {topic}: several types {types}")
+                self._skipped.add(topic)
+                continue
+            typename = types[0]
+            if not self.get_publishers_info_by_topic(topic):
+                continue  # only subscribers so far; come back when a publisher exists
+            try:
+                msg_type = _import_type(typename)
+                definition = message_definition(typename)
+            except (ImportError, AttributeError, ValueError, MessageDefinitionError) as exc:
+                self.get_logger().warning(f"skipping {topic} ({typename}): {exc}")
+                self._skipped.add(topic)
+                continue
+            qos, offered = self._qos_for(topic)
+            self.writer.add_topic(topic, typename, offered or None, definition=definition)
+            sink = _Sink(self, topic)
+            sub = self.create_subscription(msg_type, topic, sink, qos, raw=True)
+            sink.publishers = sub.get_publisher_count
+            self.sinks[topic] = sink
+            self.get_logger().debug(f"recording {topic} ({typename})")
+
+    def status(self) -> None:
+        """Log new drops (warning) and the running totals (debug)."""
+        if self.writer is None:
+            return
+        drops = self.writer.dropped
+        total = sum(drops.values())
+        if total > self._reported_drops:
+            self.get_logger().warning(f"{total - self._reported_drops} messages lost since the last check: {drops}")
+            self._reported_drops = total
+        self.writer.flush()
+        n = sum(s.count for s in self.sinks.values())
+        self.get_logger().debug(f"{n} messages on {len(self.sinks)} topics in {time.monotonic() - self._t0:.1f} s")
+
+    def finish(self) -> dict[str, Any]:
+        """Finalise the bag (idempotent); returns its metadata."""
+        writer, self.writer = self.writer, None
+        if writer is None:
+            return {}
+        info = writer.close()
+        drops = writer.dropped
+        summary = (
+            f"bag_logger: wrote {info['message_count']} messages on {len(writer.topics)} topics "
+            f"to {writer.directory} ({len(writer.files)} file(s)); "
+            + (f"LOST {sum(drops.values())} messages: {drops}" if drops else "no messages lost")
+        )
+        print(summary, flush=True)
+        return info
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``bag_logger``: record until SIGINT/SIGTERM."""
+    from rclpy.experimental import EventsExecutor
+
+    rclpy.init(args=args)
+    node: BagLoggerNode | None = None
+    try:
+        node = BagLoggerNode()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        try:
+            # EventsExecutor.spin() of rclpy 7.1 does not return on shutdown: poll instead.
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.2)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+    except UserError as exc:
+        print(f"bag_logger: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.finish()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
