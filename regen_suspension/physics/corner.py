@@ -1,0 +1,1036 @@
+"""One motor-pump damper corner: twin-tube hydraulics + gerotor + machine drive + control.
+
+Thesis §2.2 (Eq. 2.7–2.19), §5.2 (state machine of Table 5.1), §6.1 (Eq. 6.1–6.10).
+
+Contract (stable, used by the corner_controller node, the benches and studies)
+-------------------------------------------------------------------------------
+::
+
+    from regen_suspension.physics.corner import Corner, CornerOutput, load_corner_config
+    corner = Corner.from_config(calibration="prototype", fidelity="fast")  # corners.yaml + machine.yaml
+    out = corner.step(stroke_m, stroke_velocity_mps, dt_s,
+                      body_velocity_mps=None, hub_velocity_mps=None)   # -> CornerOutput
+    out.force, out.force_slope      # N (+ resists extension), dF/dv [N·s/m]
+    corner.set_damping(mode=..., **values)   # DampingCommand of the drive; ValueError with reason
+    corner.command("enable" | "idle" | "reset") -> (accepted, state, message)
+    corner.inject_fault(code, duration_s, value)
+    corner.state                    # ControlState (S1 READY / S2 EXECUTING / S3 FAULT)
+
+:class:`CornerOutput` field names equal those of ``regen_suspension_msgs/CornerState``
+(pressures, flows, pump speed, torques, currents, voltages, powers, ``eta_*`` as
+fractions, temperatures, energies, ``fault_flags``) so a node copies them by
+name; extra fields (``energy_mechanical``, ``energy_stored``, ``energy_residual``,
+``cavity_volume``, ...) follow. A freshly constructed corner is in S1 READY (bridge
+off, passive loss damping); ``command("enable")`` goes to S2.
+
+Signs: stroke and velocity + in extension; force + resists extension; the
+reported force excludes the constant static gas force of the accumulator at the
+static position (carried by the spring seat; the gas stiffness around it is
+included). Pump speed >= 0.
+
+Numerics
+--------
+``fidelity="fast"`` (studies, 500 Hz nodes): the pump-inlet pressure is
+quasi-static, ``ΔP_g = H(Q_in − V_g·Ω)`` (the accumulator-side chambers share
+the accumulator pressure, MODEL.md; the oil compressibility of the high side is
+dropped), precomputed as a table; the rotor ``J·dΩ/dt = V_g·ΔP_g − T_m − T_loss``
+is integrated with the implicit midpoint rule (Newton on Ω, predictor with
+the drive's torque slope, corrector with the drive's actual torque). One
+evaluation per step, scalar floats only.
+
+``fidelity="detailed"``: the pump-inlet side is a compressible chamber (Eq. 2.9,
+``β`` over the high-side volume) with the optional gerotor flow ripple, sub-stepped
+at ``detailed_substep_s`` with a linearly implicit midpoint rule on
+``(P_high, Ω)``; the drive runs its 40 kHz FOC inside each sub-step.
+
+Energies: every power term is evaluated at the step midpoint so that the
+cumulative balance ``energy_mechanical = energy_dc + energy_losses +
+energy_stored`` closes (``energy_residual`` is what is left, from the drive's
+evaluation speed and the gas law's curvature).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING, Any
+
+from regen_suspension.config import find_config, load_yaml
+from regen_suspension.errors import ConfigError
+from regen_suspension.physics.hydraulics import (
+    P_ATM_PA,
+    CircuitParams,
+    MonotoneTable,
+    OilProperties,
+    PumpLossParams,
+    TwinTubeCircuit,
+    check_param,
+)
+
+if TYPE_CHECKING:
+    from regen_suspension.physics.foc import Drive
+
+__all__ = [
+    "CALIBRATIONS",
+    "FAULT_CODES",
+    "FIDELITIES",
+    "Corner",
+    "CornerConfig",
+    "CornerOutput",
+    "DamperAdapter",
+    "load_corner_config",
+]
+
+FIDELITIES: tuple[str, ...] = ("fast", "detailed")
+CALIBRATIONS: tuple[str, ...] = ("prototype", "design")
+# Fault codes of regen_suspension_msgs/Fault (bit index in fault_flags).
+FAULT_CODES: dict[str, int] = {
+    "OVERCURRENT": 0,
+    "OVERTEMPERATURE": 1,
+    "DC_OVERVOLTAGE": 2,
+    "DC_UNDERVOLTAGE": 3,
+    "EXCITATION_TIMEOUT": 4,
+    "SENSOR_FAULT": 5,
+    "OVERPRESSURE": 6,
+    "CAVITATION": 7,
+    "NODE_LOST": 8,
+    "BATTERY_FULL": 9,
+}
+_NAN = float("nan")
+_SM_FAULTS = (0, 1, 2, 5)  # OVERCURRENT, OVERTEMPERATURE, DC_OVERVOLTAGE, SENSOR_FAULT: trip the bridge
+
+
+@dataclass(slots=True)
+class CornerOutput:
+    """Everything one corner step produced (fields named as in ``CornerState.msg``).
+
+    Units SI; efficiencies are fractions (NaN when the denominator is ~0); powers
+    [W] are step means; energies [J] are cumulative since start/reset.
+    """
+
+    control_state: int = 1
+    damping_mode: str = ""
+    step: int = 0
+    dt: float = 0.0
+    stroke: float = 0.0
+    stroke_velocity: float = 0.0
+    force: float = 0.0
+    force_slope: float = 0.0
+    force_friction: float = 0.0
+    pressure_rebound_chamber: float = 0.0
+    pressure_compression_chamber: float = 0.0
+    pressure_accumulator: float = 0.0
+    pressure_pump_delta: float = 0.0
+    flow_pump: float = 0.0
+    flow_leakage: float = 0.0
+    accumulator_gas_volume: float = 0.0
+    cavitation: bool = False
+    relief_valve_open: bool = False
+    rotor_overrun: bool = False
+    pump_speed: float = 0.0
+    pump_speed_estimate: float = 0.0
+    electrical_angle: float = 0.0
+    torque_hydraulic: float = 0.0
+    torque_machine: float = 0.0
+    torque_loss: float = 0.0
+    current_d: float = 0.0
+    current_q: float = 0.0
+    current_d_ref: float = 0.0
+    current_q_ref: float = 0.0
+    voltage_d: float = 0.0
+    voltage_q: float = 0.0
+    voltage_d_ref: float = 0.0
+    voltage_q_ref: float = 0.0
+    dc_bus_voltage: float = 0.0
+    dc_bus_current: float = 0.0
+    regenerative: bool = False
+    voltage_limited: bool = False
+    current_limited: bool = False
+    power_damper: float = 0.0
+    power_hydraulic: float = 0.0
+    power_pump_mechanical: float = 0.0
+    power_electromagnetic: float = 0.0
+    power_dc: float = 0.0
+    power_loss_valves: float = 0.0
+    power_loss_friction: float = 0.0
+    power_loss_leakage: float = 0.0
+    power_loss_pump_torque: float = 0.0
+    power_loss_copper: float = 0.0
+    power_loss_inverter_conduction: float = 0.0
+    power_loss_inverter_switching: float = 0.0
+    power_loss_control_supply: float = 0.0
+    power_load: float = 0.0
+    eta_v: float = _NAN
+    eta_hm: float = _NAN
+    eta_e: float = _NAN
+    eta_t: float = _NAN
+    temperature_winding: float = 25.0
+    temperature_magnet: float = 25.0
+    temperature_housing: float = 25.0
+    energy_damper: float = 0.0
+    energy_dc: float = 0.0
+    energy_losses: float = 0.0
+    energy_load: float = 0.0
+    fault_flags: int = 0
+    # extras (not in the message)
+    flow_relief: float = 0.0
+    flow_freewheel: float = 0.0
+    cavity_volume: float = 0.0
+    power_loss_relief: float = 0.0
+    power_loss_freewheel: float = 0.0
+    energy_mechanical: float = 0.0
+    energy_stored: float = 0.0
+    energy_residual: float = 0.0
+    energy_hydraulic: float = 0.0
+
+
+# --------------------------------------------------------------------------------------------
+# configuration
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CornerConfig:
+    """Everything ``config/corners.yaml`` says about one calibration."""
+
+    calibration: str
+    oil: OilProperties
+    circuit: CircuitParams
+    losses: PumpLossParams
+    detailed_substep_s: float = 5e-5
+    flow_ripple: bool = False
+    source: str = "corners"
+
+
+def _merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def load_corner_config(calibration: str = "prototype", path: str | None = None) -> CornerConfig:
+    """Read one calibration (``common`` merged with ``calibrations.<name>``) of ``config/corners.yaml``.
+
+    Raises
+    ------
+    ConfigError
+        Unknown calibration, unknown or invalid key (naming key and file).
+    """
+    src = str(find_config(path or "corners"))
+    data = load_yaml(src)
+    cals = data.get("calibrations")
+    if not isinstance(cals, Mapping) or calibration not in cals:
+        known = sorted(cals) if isinstance(cals, Mapping) else []
+        raise ConfigError(f"unknown calibration {calibration!r} (known: {', '.join(known)})", "calibrations", src)
+    common = data.get("common")
+    if not isinstance(common, Mapping):
+        raise ConfigError("missing mapping", "common", src)
+    m = _merge(common, cals[calibration] or {})
+    try:
+        oil = OilProperties(**{k: float(v) for k, v in dict(m.get("oil", {})).items()})
+        circuit = CircuitParams.from_mapping(dict(m.get("circuit", {})), src)
+        losses = PumpLossParams(**{k: float(v) for k, v in dict(m.get("pump_losses", {})).items()})
+        losses.validate()
+        circuit.validate()
+        num = dict(m.get("numerics", {}))
+        sub = check_param("numerics.detailed_substep_s", num.get("detailed_substep_s", 5e-5), lo=1e-7, hi=1e-2)
+        ripple = bool(num.get("flow_ripple", False))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(str(exc), f"calibrations.{calibration}", src) from None
+    return CornerConfig(calibration, oil, circuit, losses, sub, ripple, src)
+
+
+# --------------------------------------------------------------------------------------------
+# drive output fields copied by name
+# --------------------------------------------------------------------------------------------
+_DRIVE_FIELDS = (
+    ("current_d", "i_d"),
+    ("current_q", "i_q"),
+    ("current_d_ref", "i_d_ref"),
+    ("current_q_ref", "i_q_ref"),
+    ("voltage_d", "v_d"),
+    ("voltage_q", "v_q"),
+    ("voltage_d_ref", "v_d_ref"),
+    ("voltage_q_ref", "v_q_ref"),
+    ("dc_bus_voltage", "dc_bus_voltage"),
+    ("dc_bus_current", "dc_bus_current"),
+    ("power_loss_copper", "power_loss_copper"),
+    ("power_loss_inverter_conduction", "power_loss_inverter_conduction"),
+    ("power_loss_inverter_switching", "power_loss_inverter_switching"),
+    ("power_loss_control_supply", "power_loss_control_supply"),
+    ("power_load", "power_load"),
+)
+
+
+def _get(obj: Any, name: str, default: float = 0.0) -> Any:
+    return getattr(obj, name, default)
+
+
+# --------------------------------------------------------------------------------------------
+# the corner
+# --------------------------------------------------------------------------------------------
+class Corner:
+    """One EHA motor-pump damper (see the module docstring for the contract).
+
+    Parameters
+    ----------
+    config
+        Hydraulic calibration (:func:`load_corner_config`).
+    drive
+        The machine drive (:class:`regen_suspension.physics.foc.Drive`).
+    state_machine
+        :class:`regen_suspension.control.state_machine.CornerStateMachine` or None
+        (then the bridge is always on and commands are accepted trivially).
+    rotor_inertia_kgm2
+        J of rotor + gerotor (from the machine parameters).
+    fidelity
+        ``"fast"`` or ``"detailed"``.
+    thermal
+        Optional thermal network with ``step(losses..., dt)`` (not required).
+    """
+
+    def __init__(
+        self,
+        config: CornerConfig,
+        drive: Drive,
+        state_machine: Any | None = None,
+        *,
+        rotor_inertia_kgm2: float = 4e-5,
+        fidelity: str = "fast",
+        thermal: Any | None = None,
+        machine_params: Any | None = None,
+    ) -> None:
+        if fidelity not in FIDELITIES:
+            raise ValueError(f"fidelity: must be one of {', '.join(FIDELITIES)}, got {fidelity!r}")
+        self.config = config
+        self.fidelity = fidelity
+        self.drive = drive
+        self.state_machine = state_machine
+        self.thermal = thermal
+        self.machine_params = machine_params
+        self.circuit = TwinTubeCircuit(config.circuit, config.oil, config.losses)
+        self.J = check_param("rotor_inertia_kgm2", rotor_inertia_kgm2, lo=0.0, hi=1.0, lo_open=True)
+        self.ripple = bool(config.flow_ripple) and fidelity == "detailed"
+        self.substep_s = config.detailed_substep_s
+        self._damping_mode = "open_circuit"
+        self._bridge_forced: bool | None = None
+        self._faults: dict[int, float] = {}  # code -> remaining s (inf = latched until reset)
+        self._fault_values: dict[int, float] = {}
+        self._precompute()
+        self.reset()
+
+    # -- construction ------------------------------------------------------------------------
+    @classmethod
+    def from_config(
+        cls,
+        calibration: str = "prototype",
+        fidelity: str = "fast",
+        *,
+        corners_path: str | None = None,
+        machine_path: str | None = None,
+    ) -> Corner:
+        """Build a corner from ``config/corners.yaml`` and ``config/machine.yaml``."""
+        from regen_suspension.physics.foc import Drive
+        from regen_suspension.physics.machine import load_machine_params
+
+        cfg = load_corner_config(calibration, corners_path)
+        mp = load_machine_params(calibration, machine_path)
+        tau = cfg.circuit.displacement_m3prad / (math.pi / 4.0 * cfg.circuit.rod_diameter_m**2)
+        mp = mp.with_changes(transmission_ratio_m_per_rad=tau)
+        drive = Drive(mp, fidelity=fidelity)
+        from regen_suspension.control.state_machine import CornerStateMachine
+
+        sm = CornerStateMachine.from_params(mp)
+        thermal = None
+        try:
+            from regen_suspension.physics import thermal as thermal_mod
+
+            thermal = _make_thermal(thermal_mod, calibration)
+        except ImportError:  # pragma: no cover
+            thermal = None
+        corner = cls(
+            cfg,
+            drive,
+            sm,
+            rotor_inertia_kgm2=mp.rotor_inertia_kgm2,
+            fidelity=fidelity,
+            thermal=thermal,
+            machine_params=mp,
+        )
+        return corner
+
+    def _precompute(self) -> None:
+        c = self.circuit
+        p = c.params
+        self.A_p = c.a_piston
+        self.A_r = c.a_rod
+        self.A_a = c.a_annulus
+        self.V_g = c.pump.v_g
+        self.p_vap = self.config.oil.vapour_pressure_Pa
+        self.C_high = p.high_side_volume_m3 / self.config.oil.bulk_modulus_Pa
+        self.f_static = c.static_rod_force()
+        # base valve: largest refill flow vs the drop reservoir -> chamber (tabulated inverse)
+        dps = [8e6 * (i / 400) ** 2 for i in range(401)]
+        qs = [c.base_valve.max_flow(d) for d in dps]
+        xs, ys = [dps[0]], [qs[0]]
+        for d, q in zip(dps[1:], qs[1:], strict=False):
+            if q > ys[-1]:
+                xs.append(d)
+                ys.append(q)
+        self._base_refill = MonotoneTable(xs, ys)
+        # forward node characteristic q(ΔP) for the detailed mode
+        node = c._node
+        self._node_fwd = MonotoneTable(node.y, node.x)
+        self._ctrl_from_bus = bool(getattr(self.machine_params, "control_supply_from_dc_bus", False))
+        self._node_eval = c._node.eval_slope
+        sm = self.state_machine
+        self._i_trip = float(getattr(sm, "overcurrent_A", math.inf))
+        self._v_trip = float(getattr(sm, "dc_overvoltage_V", math.inf))
+        lp = c.pump.losses
+        self._tl = (
+            lp.torque_static_Nm,
+            lp.torque_smoothing_radps,
+            lp.torque_viscous_Nmspr,
+            lp.torque_quadratic_Nms2pr2,
+        )
+        self._f_c = p.friction_viscous_Nspm
+        self._f_st = p.friction_static_N
+        self._f_vs = p.friction_smoothing_mps
+
+    def reset(self) -> None:
+        """Initial state: at rest, static position, accumulator at preload; energies zeroed."""
+        self.omega = 0.0
+        self.theta = 0.0
+        self.v_gas = self.circuit.accumulator.v0
+        self.v_cav = 0.0
+        self.p_high = self.circuit.accumulator.p0  # detailed mode: pump-inlet chamber pressure
+        self._t_pred = 0.0
+        self._k_pred = 0.0
+        self.k = 0
+        self.time_s = 0.0
+        self.e_mech = 0.0
+        self.e_dc = 0.0
+        self.e_loss = 0.0
+        self.e_load = 0.0
+        self.e_hyd = 0.0
+        self.e_kin = 0.0
+        self.e_gas0 = self.circuit.accumulator.stored_work(self.v_gas)
+        self.stroke_integral = 0.0
+        self._e_oil = 0.0
+        self._e_mag0 = float(getattr(self.drive, "magnetic_energy", 0.0))
+        self._temps = (25.0, 25.0, 25.0)
+        self.last: CornerOutput | None = None
+
+    def reset_energies(self) -> None:
+        """Zero the cumulative energies (keeps the physical state)."""
+        self.e_mech = self.e_dc = self.e_loss = self.e_load = self.e_hyd = 0.0
+        self.e_kin = 0.5 * self.J * self.omega**2
+        self.e_gas0 = self._gas_energy()
+        self.stroke_integral = 0.0
+        self._e_oil = 0.0
+        self._e_mag0 = float(getattr(self.drive, "magnetic_energy", 0.0))
+
+    # -- control -----------------------------------------------------------------------------
+    @property
+    def state(self) -> Any:
+        """Current :class:`ControlState` (S1 READY, S2 EXECUTING, S3 FAULT)."""
+        if self.state_machine is None:
+            return _FallbackState.EXECUTING if self._bridge_forced is not False else _FallbackState.READY
+        return self.state_machine.state
+
+    @property
+    def bridge_on(self) -> bool:
+        """True in S2 (FOC active); outside S2 only the passive loss damping remains."""
+        if self.state_machine is None:
+            return self._bridge_forced is not False
+        return bool(_state_value(self.state_machine.state) == 2)
+
+    def set_damping(self, mode: str, **values: float) -> None:
+        """Set the damping law (``DampingCommand(mode=..., **values)``); ``ValueError`` with reason."""
+        from regen_suspension.control.laws import DampingCommand
+
+        cmd = DampingCommand(mode=mode, **values)
+        self.drive.set_law(cmd)
+        self._damping_mode = mode
+
+    def command(self, name: str) -> tuple[bool, Any, str]:
+        """``"enable"`` (S1→S2), ``"idle"`` (S2→S1), ``"reset"`` (S3→S1 without faults)."""
+        if name not in ("enable", "idle", "reset"):
+            raise ValueError(f"command: must be enable, idle or reset, got {name!r}")
+        if self.state_machine is None:
+            self._bridge_forced = name != "idle"
+            return True, self.state, f"{name} accepted"
+        return _sm_command(self.state_machine, name)
+
+    def inject_fault(self, code: str | int, duration_s: float, value: float | None = None) -> None:
+        """Raise fault ``code`` (name or number of Fault.msg) for ``duration_s`` (inf = until reset)."""
+        if isinstance(code, str):
+            if code.upper() not in FAULT_CODES:
+                raise ValueError(f"code: unknown fault {code!r} (known: {', '.join(FAULT_CODES)})")
+            num = FAULT_CODES[code.upper()]
+        else:
+            num = int(code)
+            if num not in FAULT_CODES.values():
+                raise ValueError(f"code: unknown fault number {code!r}")
+        d = float(duration_s)
+        if math.isnan(d) or d < 0.0:
+            raise ValueError(f"duration_s: must be >= 0, got {duration_s!r}")
+        if self.state_machine is not None and num in _SM_FAULTS:
+            self.state_machine.inject_fault(num, d, value)
+            return
+        self._faults[num] = d if d > 0.0 else 1e-12
+        self._fault_values[num] = float("nan") if value is None else float(value)
+
+    # -- stepping ----------------------------------------------------------------------------
+    def step(
+        self,
+        stroke_m: float,
+        stroke_velocity_mps: float,
+        dt_s: float,
+        body_velocity_mps: float | None = None,
+        hub_velocity_mps: float | None = None,
+    ) -> CornerOutput:
+        """Advance by ``dt_s`` with the piston at ``stroke_m`` moving at ``stroke_velocity_mps``."""
+        x = float(stroke_m)
+        v = float(stroke_velocity_mps)
+        dt = float(dt_s)
+        if not (dt > 0.0 and dt < 1.0):
+            raise ValueError(f"dt_s: must be in (0, 1) s, got {dt_s!r}")
+        if not (math.isfinite(x) and math.isfinite(v)):
+            raise ValueError(f"stroke_m/stroke_velocity_mps: must be finite, got {stroke_m!r}, {stroke_velocity_mps!r}")
+        aux = None
+        if body_velocity_mps is not None or hub_velocity_mps is not None:
+            aux = (body_velocity_mps or 0.0, hub_velocity_mps or 0.0)
+        return self._advance(x, v, dt, aux, None)
+
+    def step_pump(self, flow_m3ps: float, dt_s: float, outlet_pressure_Pa: float | None = None) -> CornerOutput:
+        """Static-bench step (§6.1): an ideal flow source feeds the gerotor inlet, no cylinder.
+
+        The outlet is held at ``outlet_pressure_Pa`` (bench accumulator; default the preload).
+        ``force``/``stroke_velocity`` are the equivalent piston values of Eq. 3.19.
+        """
+        q = float(flow_m3ps)
+        if not (math.isfinite(q) and q >= 0.0):
+            raise ValueError(f"flow_m3ps: must be finite and >= 0, got {flow_m3ps!r}")
+        return self._advance(0.0, q / self.A_r, float(dt_s), None, outlet_pressure_Pa or self.circuit.accumulator.p0)
+
+    # -- internals ---------------------------------------------------------------------------
+    def _gas_energy(self) -> float:
+        return self.circuit.accumulator.stored_work(self.v_gas)
+
+    def _cylinder(self, v: float, dt: float, p_a: float) -> tuple[float, ...]:
+        """Phase-averaged cylinder quantities over the step (cavitation aware).
+
+        Returns (q_in, f_normal, pc_avg, pr_void_frac, q_base, loss_valves, dv_cav, slope_valves).
+        ``q_in`` is the mean flow into the pump-inlet node; ``f_normal`` the fraction of the
+        step in normal (non-void) operation; pressures of the normal part are completed later.
+        """
+        p_vap = self.p_vap
+        if v >= 0.0:
+            d = self.A_p * v
+            q_max = self._base_refill(p_a - p_vap) if p_a > p_vap else 0.0
+            if self.v_cav <= 0.0 and d <= q_max:
+                dp_bv, s_bv = self.circuit.base_valve.drop_and_slope(d)
+                # normal rebound: compression chamber refilled through the base valve
+                return (self.A_a * v, 1.0, p_a - dp_bv, 0.0, d, d * dp_bv, 0.0, self.A_p * self.A_p * s_bv)
+            rate = d - q_max  # growth of the void [m³/s]
+            f_cav = 1.0
+            if rate < 0.0 and self.v_cav + rate * dt < 0.0:
+                f_cav = self.v_cav / (-rate * dt)
+            dp_bv, s_bv = self.circuit.base_valve.drop_and_slope(d)
+            pc = f_cav * p_vap + (1.0 - f_cav) * (p_a - dp_bv)
+            q_b = f_cav * q_max + (1.0 - f_cav) * d
+            loss = f_cav * q_max * (p_a - p_vap) + (1.0 - f_cav) * d * dp_bv
+            return (self.A_a * v, 1.0, pc, 0.0, q_b, loss, f_cav * rate * dt, (1.0 - f_cav) * self.A_p**2 * s_bv)
+        u = -v
+        if self.v_cav > 0.0:
+            q_max = self._base_refill(p_a - p_vap) if p_a > p_vap else 0.0
+            rate = -(self.A_r * u + q_max)
+            f_cav = min(1.0, self.v_cav / (-rate * dt))
+        else:
+            f_cav = 0.0
+            q_max = 0.0
+            rate = 0.0
+        d = self.A_p * u
+        dp_pv, s_pv = self.circuit.piston_valve.drop_and_slope(d)
+        f_n = 1.0 - f_cav
+        # pc here is the valve drop above P_r for the normal part (completed by the caller)
+        return (
+            f_n * self.A_r * u,
+            f_n,
+            dp_pv,
+            f_cav,
+            f_cav * q_max,
+            f_n * d * dp_pv + f_cav * q_max * (p_a - p_vap),
+            f_cav * rate * dt,
+            f_n * self.A_p**2 * s_pv,
+        )
+
+    def _advance(self, x: float, v: float, dt: float, aux: Any, bench_outlet: float | None) -> CornerOutput:
+        c = self.circuit
+        V_g = self.V_g
+        bench = bench_outlet is not None
+        if bench:
+            p_a = float(bench_outlet)  # type: ignore[arg-type]
+            q_in, f_n, pc_x, f_void, q_b, loss_valves, dv_cav, s_valves = (
+                v * self.A_r,
+                1.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+            )
+        else:
+            p_a0 = c.accumulator.pressure(self.v_gas)
+            q_in, f_n, pc_x, f_void, q_b, loss_valves, dv_cav, s_valves = self._cylinder(v, dt, p_a0)
+            # accumulator at the step midpoint (the reservoir gains q_in, loses the base refill q_b)
+            p_a = c.accumulator.pressure(self.v_gas + 0.5 * (q_b - q_in) * dt)
+        sm = self.state_machine
+        bridge = sm.bridge_on if sm is not None else (self._bridge_forced is not False and not self._fault_forces_off())
+        omega0 = self.omega
+        law_aux = None
+        if aux is not None:
+            from regen_suspension.control.laws import LawInputs
+
+            law_aux = LawInputs(body_velocity_mps=aux[0], hub_velocity_mps=aux[1])
+        if self.fidelity == "fast":
+            r = self._rotor_fast(q_in, omega0, dt, bridge, law_aux)
+        else:
+            r = self._rotor_detailed(q_in, omega0, dt, bridge, law_aux, p_a)
+        (
+            omega1,
+            omega_m,
+            dp_g,
+            dH,
+            t_m,
+            t_loss,
+            dout,
+            _p_el,
+            slope_omega,
+            e_oil_delta,
+            q_out,
+            p_mech,
+            l_node,
+            l_torque,
+        ) = r
+        self.omega = omega1
+        # split of the pump-inlet node loss (leakage / relief / freewheel) at the mean ΔP_g
+        q_rv = c.relief_flow(dp_g) if dp_g > c.params.relief_dp_Pa else 0.0
+        q_fw = c.freewheel_flow(-dp_g) if dp_g < 0.0 else 0.0
+        l_rv = q_rv * dp_g
+        l_fw = -q_fw * dp_g
+        l_leak = l_node - l_rv - l_fw
+        q_leak = l_leak / dp_g if (dp_g > 1.0 or dp_g < -1.0) else c.pump.leakage(dp_g)[0]
+        p_h = p_a + dp_g
+        A_a, A_p, A_r = self.A_a, self.A_p, self.A_r
+        # cylinder pressures and force (absolute, then relative to the static gas force)
+        if bench:
+            p_r = p_h
+            p_c = p_a
+            f_rep = A_r * dp_g  # Eq. 3.19: F = A_p·ΔP_g
+            slope = A_r * A_r * dH * (1.0 - V_g * slope_omega)
+        elif v >= 0.0:
+            p_r = p_h
+            p_c = pc_x
+            f_rep = p_r * A_a - p_c * A_p + P_ATM_PA * A_r - self.f_static
+            slope = A_a * A_a * dH * (1.0 - V_g * slope_omega) + s_valves
+        else:
+            p_r = f_n * p_h + f_void * self.p_vap
+            p_c = f_n * (p_h + pc_x) + f_void * self.p_vap
+            f_rep = p_r * A_a - p_c * A_p + P_ATM_PA * A_r - self.f_static
+            slope = f_n * A_r * A_r * dH * (1.0 - V_g * slope_omega) + s_valves
+        if bench:
+            f_fric = 0.0
+        else:
+            # Eq. 2.14 with the sign smoothed
+            th = math.tanh(v / self._f_vs)
+            f_fric = self._f_c * v + self._f_st * th
+            slope += self._f_c + self._f_st / self._f_vs * (1.0 - th * th)
+        force = f_rep + f_fric
+        # volumes
+        if not bench:
+            v_cav = self.v_cav + dv_cav
+            self.v_cav = v_cav if v_cav > 0.0 else 0.0
+            self.v_gas += (q_b - q_out) * dt
+            self.stroke_integral += v * dt
+        # powers (step means)
+        p_damper = force * v
+        p_hyd = dp_g * q_in
+        p_fric = f_fric * v
+        p_dc = dout.power_dc
+        p_em = t_m * omega_m
+        p_load = dout.power_load
+        # electrical losses as the drive reports them
+        loss_el = (
+            dout.power_loss_copper
+            + dout.power_loss_inverter_conduction
+            + dout.power_loss_inverter_switching
+            + p_load
+            + (dout.power_loss_control_supply if self._ctrl_from_bus else 0.0)
+        )
+        losses = loss_valves + p_fric + l_node + l_torque + loss_el
+        # energies
+        self.e_mech += (p_hyd if bench else p_damper) * dt
+        self.e_hyd += p_hyd * dt
+        self.e_dc += p_dc * dt
+        self.e_loss += losses * dt
+        self.e_load += p_load * dt
+        self.k += 1
+        self.time_s += dt
+        self._e_oil += e_oil_delta
+        e_stored = 0.5 * self.J * omega1 * omega1 - self.e_kin + dout.magnetic_energy - self._e_mag0 + self._e_oil
+        if not bench:
+            e_stored += (
+                c.accumulator.stored_work(self.v_gas)
+                - self.e_gas0
+                + (c.accumulator.p0 - P_ATM_PA) * A_r * self.stroke_integral
+                + (P_ATM_PA - self.p_vap) * self.v_cav
+            )
+        residual = self.e_mech - self.e_dc - self.e_loss - e_stored
+        # efficiencies (Eq. 2.16-2.19)
+        q_g = V_g * omega_m + q_leak
+        t_h = V_g * dp_g
+        eta_v = V_g * omega_m / q_g if q_g > 1e-9 else _NAN
+        eta_hm = t_m / t_h if t_h > 1e-6 else _NAN
+        eta_e = p_dc / p_em if p_em > 1e-6 else _NAN
+        eta_t = p_dc / (dp_g * q_g) if dp_g * q_g > 1e-6 else _NAN
+        flags = 0
+        if self._faults:
+            self._tick_faults(dt)
+            for code in self._faults:
+                flags |= 1 << code
+        if sm is not None:
+            i_pk = dout.current_amplitude_peak
+            v_dc = dout.dc_bus_voltage
+            # the state machine only needs a full evaluation when something may be active
+            if sm._injected or sm._measured or i_pk > self._i_trip or v_dc > self._v_trip:
+                sm.update(dt, i_pk, -math.inf, -math.inf, v_dc, True)
+                flags |= sm.fault_flags
+            state = sm._state
+        else:
+            state = self.state
+        cav = (not bench) and (self.v_cav > 0.0 or f_void > 0.0 or dv_cav > 0.0 or p_r < self.p_vap)
+        if cav:
+            flags |= 1 << 7
+        if q_rv > 0.0:
+            flags |= 1 << 6
+        out = CornerOutput(
+            int(state),
+            self._damping_mode,
+            self.k,
+            dt,
+            x,
+            v,
+            force,
+            slope,
+            f_fric,
+            p_r,
+            p_c,
+            p_a,
+            dp_g,
+            q_g,
+            q_leak,
+            self.v_gas,
+            cav,
+            q_rv > 0.0,
+            dp_g < 0.0 and omega_m > 0.0,
+            omega1,
+            dout.speed_estimate,
+            dout.electrical_angle,
+            t_h,
+            t_m,
+            t_loss,
+            dout.i_d,
+            dout.i_q,
+            dout.i_d_ref,
+            dout.i_q_ref,
+            dout.v_d,
+            dout.v_q,
+            dout.v_d_ref,
+            dout.v_q_ref,
+            dout.dc_bus_voltage,
+            dout.dc_bus_current,
+            dout.regenerative,
+            dout.voltage_limited,
+            dout.current_limited,
+            p_damper,
+            p_hyd,
+            p_mech,
+            p_em,
+            p_dc,
+            loss_valves,
+            p_fric,
+            l_leak,
+            l_torque,
+            dout.power_loss_copper,
+            dout.power_loss_inverter_conduction,
+            dout.power_loss_inverter_switching,
+            dout.power_loss_control_supply,
+            p_load,
+            eta_v,
+            eta_hm,
+            eta_e,
+            eta_t,
+            *self._temps,
+            self.e_hyd if bench else self.e_mech,
+            self.e_dc,
+            self.e_loss,
+            self.e_load,
+            flags,
+            q_rv,
+            q_fw,
+            self.v_cav,
+            l_rv,
+            l_fw,
+            self.e_mech,
+            e_stored,
+            residual,
+            self.e_hyd,
+        )
+        self.last = out
+        return out
+
+    def _drive_step(self, omega: float, dt: float, bridge: bool, law_aux: Any) -> Any:
+        if law_aux is not None:
+            try:
+                return self.drive.step(omega, dt, bridge_on=bridge, aux=law_aux)
+            except TypeError:
+                pass
+        return self.drive.step(omega, dt, bridge_on=bridge)
+
+    def _rotor_fast(self, q_in: float, omega0: float, dt: float, bridge: bool, law_aux: Any) -> tuple[Any, ...]:
+        """Implicit midpoint on Ω with the quasi-static node ``ΔP_g = H(q_in − V_g·Ω)``."""
+        V_g = self.V_g
+        a = 2.0 * self.J / dt
+        node = self._node_eval
+        t_st, w_s, c_m, c_2 = self._tl
+        vg2 = V_g * V_g
+        tanh = math.tanh
+        # predictor: drive torque linearised about the previous evaluation (Newton, 2 iterations)
+        t0, k0 = self._t_pred, self._k_pred
+        # (one Newton iteration from Ω_0: linearly implicit)
+        wm = omega0
+        dp, dH = node(q_in - V_g * wm)
+        th = tanh(wm / w_s)
+        # T_loss = T_st·tanh(Ω/ω_s) + c_m·Ω + c_2·Ω|Ω|
+        g = -V_g * dp + t0 + t_st * th + c_m * wm + c_2 * wm * wm
+        dg = a + vg2 * dH + k0 + t_st / w_s * (1.0 - th * th) + c_m + 2.0 * c_2 * wm
+        wm -= g / dg
+        if wm < 0.0:
+            wm = 0.0
+        dout = self._drive_step(wm, dt, bridge, law_aux)
+        t_m = dout.torque_Nm
+        k_m = dout.dtorque_domega
+        w_eval = wm
+        # corrector: the drive's torque over the step (one Newton iteration)
+        dp, dH = node(q_in - V_g * wm)
+        th = tanh(wm / w_s)
+        g = a * (wm - omega0) - V_g * dp + t_m + t_st * th + c_m * wm + c_2 * wm * abs(wm)
+        dg = a + vg2 * dH + t_st / w_s * (1.0 - th * th) + c_m + 2.0 * c_2 * abs(wm) + k_m
+        wm -= g / dg
+        omega1 = 2.0 * wm - omega0
+        dp, dH = node(q_in - V_g * wm)
+        if omega1 < 0.0:
+            # the rotor stops within the step: Coulomb friction holds it (pump turns one way)
+            omega1 = 0.0
+            wm = 0.5 * omega0
+            dp, dH = node(q_in - V_g * wm)
+            tls = V_g * dp - t_m + a * omega0 * 0.5 if wm > 0.0 else 0.0
+        else:
+            # the loss torque that closes the discrete rotor balance (equal to T_loss(Ω_m) to Newton accuracy)
+            tls = V_g * dp - t_m - a * (wm - omega0)
+        self._t_pred, self._k_pred = t_m, k_m
+        slope_omega = V_g * dH / dg  # dΩ_m/dq_in
+        return (
+            omega1,
+            wm,
+            dp,
+            dH,
+            t_m,
+            tls,
+            dout,
+            t_m * w_eval,
+            slope_omega,
+            0.0,
+            q_in,
+            V_g * dp * wm,
+            (q_in - V_g * wm) * dp,
+            tls * wm,
+        )
+
+    def _rotor_detailed(
+        self, q_in: float, omega0: float, dt: float, bridge: bool, law_aux: Any, p_a: float
+    ) -> tuple[Any, ...]:
+        """Compressible pump-inlet chamber (Eq. 2.9) + rotor, sub-stepped, linearly implicit midpoint."""
+        c = self.circuit
+        V_g = self.V_g
+        n = max(1, math.ceil(dt / self.substep_s - 1e-9))
+        h = dt / n
+        C = self.C_high
+        a_p = 2.0 * C / h
+        a_w = 2.0 * self.J / h
+        fwd = self._node_fwd
+        tl = c.pump.torque_loss
+        P = self.p_high
+        w = omega0
+        acc = [0.0] * 8  # dp·h, t_m·h, P_loss,torque·h, P_el·h, q_out·h, ΔE_oil, P_node·h, P_mech·h
+        dout: Any = None
+        t_prev, k_prev = self._t_pred, self._k_pred
+        p_atm = P_ATM_PA
+        for _ in range(n):
+            r = 1.0 + (c.pump.ripple(self.theta) if self.ripple else 0.0)
+            # predictor with the linearised drive torque
+            Pm, wm = P, w
+            for _ in range(2):
+                q, dq = fwd.eval_slope(Pm - p_a)
+                tls, dtl = tl(wm)
+                e1 = a_p * (Pm - P) - (q_in - V_g * r * wm - q)
+                e2 = a_w * (wm - w) - (V_g * r * (Pm - p_a) - (t_prev + k_prev * (wm - w)) - tls)
+                j11, j12 = a_p + dq, V_g * r
+                j21, j22 = -V_g * r, a_w + dtl + k_prev
+                det = j11 * j22 - j12 * j21
+                Pm -= (e1 * j22 - e2 * j12) / det
+                wm -= (j11 * e2 - j21 * e1) / det
+                if wm < 0.0:
+                    wm = 0.0
+            dout = self._drive_step(wm, h, bridge, law_aux)
+            t_m = float(dout.torque_Nm)
+            k_m = float(_get(dout, "dtorque_domega", 0.0))
+            w_eval = wm
+            # corrector with the actual torque
+            q, dq = fwd.eval_slope(Pm - p_a)
+            tls, dtl = tl(wm)
+            e1 = a_p * (Pm - P) - (q_in - V_g * r * wm - q)
+            e2 = a_w * (wm - w) - (V_g * r * (Pm - p_a) - t_m - tls)
+            j11, j12 = a_p + dq, V_g * r
+            j21, j22 = -V_g * r, a_w + dtl + k_m
+            det = j11 * j22 - j12 * j21
+            Pm -= (e1 * j22 - e2 * j12) / det
+            wm -= (j11 * e2 - j21 * e1) / det
+            P1 = 2.0 * Pm - P
+            w1 = 2.0 * wm - w
+            dpm = Pm - p_a
+            if w1 < 0.0:
+                w1 = 0.0
+                wm = 0.5 * w
+            # loss torque and node flow that close the discrete balances (= T_loss(Ω_m), q(ΔP_m)
+            # to Newton accuracy)
+            tls = V_g * r * dpm - t_m - a_w * (wm - w)
+            q_eff = q_in - V_g * r * wm - a_p * (Pm - P)
+            acc[0] += dpm * h
+            acc[1] += t_m * h
+            acc[2] += tls * wm * h
+            acc[3] += t_m * w_eval * h
+            acc[4] += (V_g * r * wm + q_eff) * h
+            acc[5] += 0.5 * C * ((P1 - p_atm) ** 2 - (P - p_atm) ** 2)
+            acc[6] += q_eff * dpm * h
+            acc[7] += V_g * r * wm * dpm * h
+            self.theta = (self.theta + wm * h) % (2.0 * math.pi)
+            P, w = P1, w1
+            t_prev, k_prev = t_m, k_m
+        self.p_high = P
+        self._t_pred, self._k_pred = t_prev, k_prev
+        dp_mean = acc[0] / dt
+        omega_m = 0.5 * (omega0 + w)
+        t_loss = acc[2] / dt / omega_m if omega_m > 1e-9 else 0.0
+        dH = self.circuit.node_pressure(q_in - V_g * omega_m)[1]
+        dg = 2.0 * self.J / dt + V_g * V_g * dH
+        slope_omega = V_g * dH / dg
+        return (
+            w,
+            omega_m,
+            dp_mean,
+            dH,
+            acc[1] / dt,
+            t_loss,
+            dout,
+            acc[3] / dt,
+            slope_omega,
+            acc[5],
+            acc[4] / dt,
+            acc[7] / dt,
+            acc[6] / dt,
+            acc[2] / dt,
+        )
+
+    def _fault_forces_off(self) -> bool:
+        return self.state_machine is None and bool(
+            {FAULT_CODES["OVERCURRENT"], FAULT_CODES["OVERTEMPERATURE"]} & set(self._faults)
+        )
+
+    def _tick_faults(self, dt: float) -> None:
+        if not self._faults:
+            return
+        done = []
+        for code, rem in self._faults.items():
+            rem -= dt
+            if rem <= 0.0:
+                done.append(code)
+            else:
+                self._faults[code] = rem
+        for code in done:
+            del self._faults[code]
+
+
+class _FallbackState:
+    READY = 1
+    EXECUTING = 2
+    FAULT = 3
+
+
+def _state_value(state: Any) -> int:
+    v = getattr(state, "value", state)
+    return int(v)
+
+
+def _sm_command(sm: Any, name: str) -> tuple[bool, Any, str]:
+    if name == "enable":
+        res = sm.enable()
+    elif name == "idle":
+        res = sm.force_idle()
+    else:
+        res = sm.fault_reset()
+    return bool(res.accepted), res.state, str(res.message)
+
+
+def _make_thermal(mod: Any, calibration: str) -> Any:
+    return None
+
+
+class DamperAdapter:
+    """Makes a :class:`Corner` follow the vehicle's damper protocol (arrays of one corner).
+
+    ``step(stroke_m, stroke_velocity_mps, dt_s) -> (force_N, dforce_dv_Nspm)`` with
+    arrays shaped ``(..., 1)`` or scalars; keeps the last :class:`CornerOutput`.
+    """
+
+    def __init__(self, corners: Corner | list[Corner]) -> None:
+        self.corners = corners if isinstance(corners, list) else [corners]
+        self.outputs: list[CornerOutput | None] = [None] * len(self.corners)
+
+    def step(self, stroke_m: Any, stroke_velocity_mps: Any, dt_s: float) -> tuple[Any, Any]:
+        import numpy as np
+
+        x = np.asarray(stroke_m, dtype=float).reshape(-1)
+        v = np.asarray(stroke_velocity_mps, dtype=float).reshape(-1)
+        if x.size != len(self.corners):
+            raise ValueError(f"stroke_m: expected {len(self.corners)} corner(s), got shape {np.shape(stroke_m)}")
+        f = np.empty(x.size)
+        s = np.empty(x.size)
+        for i, corner in enumerate(self.corners):
+            out = corner.step(float(x[i]), float(v[i]), dt_s)
+            self.outputs[i] = out
+            f[i] = out.force
+            s[i] = out.force_slope
+        shape = np.shape(stroke_m)
+        return f.reshape(shape), s.reshape(shape)
+
+
+def corner_output_fields() -> tuple[str, ...]:
+    """Names of the :class:`CornerOutput` fields in order."""
+    return tuple(f.name for f in fields(CornerOutput))

@@ -1,0 +1,209 @@
+"""Virtual static test bench of the motor-pump unit (thesis §6.1, Fig. 6.1–6.8, Table 6.2).
+
+Procedure of §6.1.1: an ideal positive-displacement source drives the gerotor at a
+constant flow ``Q = A_p·v_p``; the damping gain ``c_eq`` is swept from zero; at
+each point, after the transient, the pressure drop, flow, rotor speed and DC
+power give Eq. 6.1–6.8. The points are mapped to the force–speed plane by
+Eq. 3.19 (``F = A_p·ΔP``, ``v = Q/A_p``) and interpolated, along each speed, on
+a uniform force grid from the minimum (zero-current) force up to ``force_max``;
+the statistics of Table 6.2 are taken over that grid.
+
+JSON keys (contract): ``eta_t_max``, ``eta_v_at_max``, ``eta_hm_at_max``,
+``eta_e_at_max``, ``speed_at_max_mps``, ``force_at_max_N``, ``mean`` {``eta_v``,
+``eta_hm``, ``eta_e``, ``eta_t``}, ``min_force_at_0p5_mps_N``; efficiencies in percent.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["StaticBenchResult", "run_static_bench", "static_point"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class StaticBenchResult:
+    """Maps and statistics of a static-bench run (efficiencies in percent)."""
+
+    calibration: str
+    speeds_mps: FloatArray
+    forces_N: FloatArray  # grid, (n_force,)
+    maps: dict[str, FloatArray]  # eta_v, eta_hm, eta_e, eta_t, each (n_speed, n_force), NaN outside
+    points: list[dict[str, float]] = field(default_factory=list)
+    summary: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON document of ``regen-suspension bench static``."""
+        return dict(self.summary)
+
+
+def _make_corner(calibration: str, fidelity: str, corner_factory: Callable[..., Any] | None) -> Any:
+    if corner_factory is not None:
+        return corner_factory(calibration=calibration, fidelity=fidelity)
+    from regen_suspension.physics.corner import Corner
+
+    return Corner.from_config(calibration=calibration, fidelity=fidelity)
+
+
+def static_point(corner: Any, speed_mps: float, settle_s: float, dt_s: float, average_s: float) -> dict[str, float]:
+    """Run the pump-only bench at ``speed_mps`` until settled; mean outputs over ``average_s``."""
+    q = corner.A_r * speed_mps
+    n_settle = max(1, round(settle_s / dt_s))
+    n_avg = max(1, round(average_s / dt_s))
+    for _ in range(n_settle):
+        corner.step_pump(q, dt_s)
+    acc = dict.fromkeys(("dp", "q_g", "w", "t_m", "p_dc", "i_q"), 0.0)
+    for _ in range(n_avg):
+        o = corner.step_pump(q, dt_s)
+        acc["dp"] += o.pressure_pump_delta
+        acc["q_g"] += o.flow_pump
+        acc["w"] += o.pump_speed
+        acc["t_m"] += o.torque_machine
+        acc["p_dc"] += o.power_dc
+        acc["i_q"] += o.current_q
+    m = {k: v / n_avg for k, v in acc.items()}
+    V_g = corner.V_g
+    dp, q_g, w, t_m, p_dc = m["dp"], m["q_g"], m["w"], m["t_m"], m["p_dc"]
+    nan = math.nan
+    # Eq. 2.16-2.19 / 6.5-6.8
+    eta_v = V_g * w / q_g if q_g > 0 else nan
+    eta_hm = t_m / (V_g * dp) if dp > 0 else nan
+    eta_e = p_dc / (t_m * w) if t_m * w > 1e-6 else nan
+    eta_t = p_dc / (dp * q_g) if dp * q_g > 0 else nan
+    return {
+        "speed_mps": speed_mps,
+        "force_N": corner.A_r * dp,
+        "dp_Pa": dp,
+        "omega_radps": w,
+        "torque_machine_Nm": t_m,
+        "power_dc_W": p_dc,
+        "current_q_A": m["i_q"],
+        "eta_v": eta_v,
+        "eta_hm": eta_hm,
+        "eta_e": eta_e,
+        "eta_t": eta_t,
+    }
+
+
+def run_static_bench(
+    calibration: str = "prototype",
+    speeds_mps: Any = None,
+    *,
+    force_max_N: float = 1400.0,
+    force_step_N: float = 20.0,
+    n_ceq: int = 36,
+    ceq_max_mA_per_rpm: float = 40.0,
+    settle_s: float = 0.04,
+    average_s: float = 0.01,
+    dt_s: float = 1e-3,
+    fidelity: str = "fast",
+    corner_factory: Callable[..., Any] | None = None,
+    progress: Callable[[float, str], None] | None = None,
+) -> StaticBenchResult:
+    """Run the §6.1 procedure and compute the four efficiency maps and Table 6.2 statistics.
+
+    Parameters
+    ----------
+    calibration
+        ``"prototype"`` or ``"design"``.
+    speeds_mps
+        Piston speeds of the driving flow (default 0.3..0.8 m/s, 11 values).
+    force_max_N
+        Upper force bound of the characterised area (1400 N).
+    n_ceq, ceq_max_mA_per_rpm
+        The damping sweep: 0, then geometric up to ``ceq_max`` (stops at ``force_max``).
+    """
+    speeds = np.linspace(0.3, 0.8, 11) if speeds_mps is None else np.asarray(speeds_mps, dtype=float)
+    corner = _make_corner(calibration, fidelity, corner_factory)
+    corner.command("enable")
+    ceqs = [0.0, *list(np.geomspace(0.05, ceq_max_mA_per_rpm, n_ceq - 1))]
+    points: list[dict[str, float]] = []
+    f_lo = 0.0
+    grid = np.arange(0.0, force_max_N + 1e-9, force_step_N)
+    names = ("eta_v", "eta_hm", "eta_e", "eta_t")
+    maps = {k: np.full((speeds.size, grid.size), np.nan) for k in names}
+    for i, v in enumerate(speeds):
+        row: list[dict[str, float]] = []
+        for j, ceq in enumerate(ceqs):
+            corner.set_damping("constant_ceq", ceq_mA_per_rpm=float(ceq))
+            pt = static_point(corner, float(v), settle_s if j else 3 * settle_s, dt_s, average_s)
+            pt["ceq_mA_per_rpm"] = float(ceq)
+            if pt["force_N"] > force_max_N * 1.05 or not math.isfinite(pt["force_N"]):
+                row.append(pt)
+                break
+            row.append(pt)
+        points.extend(row)
+        fs = np.array([p["force_N"] for p in row])
+        order = np.argsort(fs)
+        fs = fs[order]
+        f_lo = fs[0]
+        inside = (grid >= f_lo) & (grid <= min(fs[-1], force_max_N))
+        for k in names:
+            ys = np.array([row[o][k] for o in order], dtype=float)
+            if k == "eta_e":
+                ys = np.where(np.isfinite(ys), ys, 1.0)  # null current: eta_e -> 1 (§6.1.2)
+            ok = np.isfinite(ys)
+            if ok.sum() >= 2:
+                maps[k][i, inside] = np.interp(grid[inside], fs[ok], ys[ok])
+        if progress is not None:
+            progress((i + 1) / speeds.size, f"{v:.2f} m/s")
+    et = maps["eta_t"]
+    if np.all(np.isnan(et)):
+        raise RuntimeError("static bench produced no valid points")
+    idx = np.unravel_index(np.nanargmax(et), et.shape)
+    # min force at 0.5 m/s (zero-current line)
+    f_min_05 = float("nan")
+    for p in points:
+        if abs(p["speed_mps"] - 0.5) < 1e-9 and p["ceq_mA_per_rpm"] == 0.0:
+            f_min_05 = p["force_N"]
+    if not math.isfinite(f_min_05):
+        zero = [(p["speed_mps"], p["force_N"]) for p in points if p["ceq_mA_per_rpm"] == 0.0]
+        zs = np.array(zero)
+        f_min_05 = float(np.interp(0.5, zs[:, 0], zs[:, 1]))
+    summary = {
+        "calibration": calibration,
+        "eta_t_max": 100 * float(et[idx]),
+        "eta_v_at_max": 100 * float(maps["eta_v"][idx]),
+        "eta_hm_at_max": 100 * float(maps["eta_hm"][idx]),
+        "eta_e_at_max": 100 * float(maps["eta_e"][idx]),
+        "speed_at_max_mps": float(speeds[idx[0]]),
+        "force_at_max_N": float(grid[idx[1]]),
+        "mean": {k: 100 * float(np.nanmean(maps[k])) for k in names},
+        "min": {k: 100 * float(np.nanmin(maps[k])) for k in names},
+        "max": {k: 100 * float(np.nanmax(maps[k])) for k in names},
+        "min_force_at_0p5_mps_N": f_min_05,
+        "speeds_mps": [float(s) for s in speeds],
+        "force_range_N": [0.0, force_max_N],
+        "n_points": len(points),
+        "units": "efficiencies in percent",
+    }
+    return StaticBenchResult(calibration, speeds, grid, maps, points, summary)
+
+
+def plot_static_maps(result: StaticBenchResult, path: str) -> None:
+    """The four efficiency maps in the force–speed plane (Fig. 6.3), saved to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(10, 8), sharex=True, sharey=True)
+    titles = {"eta_v": "volumetric", "eta_hm": "hydro-mechanical", "eta_e": "electrical", "eta_t": "total"}
+    V, F = np.meshgrid(result.speeds_mps, result.forces_N, indexing="ij")
+    for ax, (k, t) in zip(axes.flat, titles.items(), strict=False):
+        z = 100 * result.maps[k]
+        cs = ax.contourf(V, F, z, levels=np.arange(0, 101, 5), cmap="viridis")
+        fig.colorbar(cs, ax=ax, label="%")
+        ax.set_title(f"{t} efficiency ({result.calibration})")
+        ax.set_xlabel("piston speed [m/s]")
+        ax.set_ylabel("force [N]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
