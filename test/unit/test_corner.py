@@ -39,7 +39,7 @@ def test_output_fields_match_the_message() -> None:
             line = line.split("#", 1)[0].strip()
             if not line or "=" in line:
                 continue
-            typ, name = line.split()[:2]
+            _typ, name = line.split()[:2]
             names.append(name)
     have = set(CornerOutput.__dataclass_fields__)
     missing = [n for n in names if n not in have and n not in ("header", "corner")]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -58,7 +59,7 @@ def test_check_valve_area_law() -> None:
     # reverse: leakage area only
     assert v.flow(-1e5) == pytest.approx(Orifice(1e-7, OIL, 0.7).flow(-1e5), rel=1e-12)
     flows = [v.flow(d) for d in range(0, 200000, 1000)]
-    assert all(b >= a for a, b in zip(flows, flows[1:], strict=False))
+    assert all(b >= a for a, b in itertools.pairwise(flows))
 
 
 def test_valve_assembly_inverse() -> None:
@@ -100,7 +101,7 @@ def test_gerotor_losses() -> None:
     assert g.leakage(10e5)[0] == pytest.approx(1.5e-5)
     # the change near 19 bar: lower leakage just above, never decreasing
     qs = [g.leakage(p)[0] for p in range(0, 4000000, 10000)]
-    assert all(b >= a - 1e-18 for a, b in zip(qs, qs[1:], strict=False))
+    assert all(b >= a - 1e-18 for a, b in itertools.pairwise(qs))
     assert g.leakage(19.5e5)[1] == 0.0  # plateau after the jump
     t, dt = g.torque_loss(400.0)
     assert t == pytest.approx(0.05 * math.tanh(80) + 0.4 + 1e-7 * 400**2)
