@@ -34,14 +34,14 @@ common:
       cracking_dp_Pa: 1.0e4              # assumed
       full_open_dp_Pa: 5.0e4             # assumed
       discharge_coefficient: 0.7         # assumed
-      port_area_m2: 2.5e-5               # assumed (fitted to the §6.2.2 cavitation onset)
+      port_area_m2: 3.0e-5               # assumed (sized to the §6.2.2 cavitation onset)
     base_valve:
       leak_area_m2: 0.0                  # assumed
       open_area_m2: 6.0e-5               # assumed
       cracking_dp_Pa: 1.0e4              # assumed
       full_open_dp_Pa: 5.0e4             # assumed
       discharge_coefficient: 0.7         # assumed
-      port_area_m2: 2.5e-5               # assumed (fitted to the §6.2.2 cavitation onset)
+      port_area_m2: 3.0e-5               # assumed (sized to the §6.2.2 cavitation onset)
     friction_viscous_Nspm: 20.0          # c_p of Eq. 2.14  # assumed
     friction_static_N: 15.0              # F_st of Eq. 2.14 (seal + guide)  # assumed
     friction_smoothing_mps: 0.005        # sign(v) smoothed over 5 mm/s  # assumed

@@ -34,6 +34,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "regen_suspension.commands.road",
     "regen_suspension.commands.simulate",
     "regen_suspension.commands.study",
+    "regen_suspension.commands.bench",
 )
 
 

@@ -1,0 +1,179 @@
+"""Virtual dynamic test bench of the whole damper (thesis §6.2, Fig. 6.13–6.14).
+
+The bench imposes a triangular displacement of ±45 mm (a square-wave velocity,
+Fig. 6.13) at peak speeds 25–1000 mm/s for several damping settings. The
+velocity reversals are ramped at the bench actuator's acceleration limit
+(``accel_mps2``, assumed 30 m/s²; the reflected rotor inertia J/τ² ≈ 28 kg makes the reversal force ∝ acceleration). For each test the force–displacement loop
+is recorded; the total conversion efficiency of a cycle is the electrical
+(DC) work over the mechanical work (the loop area, ∮F dx) of the last cycle;
+a test cavitates if any step of that cycle reached vapour pressure.
+
+JSON keys (contract): ``eta_t_best`` [%], ``eta_t_by_test`` (list of
+{``speed_mmps``, ``ceq_mA_per_rpm``, ``eta_t``, ``work_mech_J``, ``work_dc_J``,
+``cavitation``}), ``cavitation_by_speed_mmps`` ({"<speed>": bool}).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = ["DynamicBenchResult", "run_dynamic_bench", "triangle_cycle"]
+
+DEFAULT_SPEEDS_MMPS: tuple[float, ...] = (25, 50, 100, 200, 300, 400, 500, 600, 800, 1000)
+DEFAULT_CEQ: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0, 12.0)
+
+
+@dataclass
+class DynamicBenchResult:
+    """Loops and per-test efficiencies of a dynamic-bench run."""
+
+    calibration: str
+    tests: list[dict[str, Any]] = field(default_factory=list)
+    loops: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    summary: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON document of ``regen-suspension bench dynamic``."""
+        return dict(self.summary)
+
+
+def triangle_cycle(
+    speed_mps: float, amplitude_m: float, accel_mps2: float, dt_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Midpoint stroke and velocity of one triangle cycle (start at -A moving up), shape (n,).
+
+    The velocity ramps linearly through each reversal at ``accel_mps2``; the
+    displacement is its exact integral, so each half covers 2·A.
+    """
+    t_r = speed_mps / accel_mps2  # ramp from 0 to v_pk
+    half = 2.0 * amplitude_m / speed_mps + t_r  # v_pk·(T_h − t_r) = 2A
+    period = 2.0 * half
+    n = max(8, round(period / dt_s))
+    h = period / n
+    t = (np.arange(n) + 0.5) * h
+    tau = np.mod(t, half)
+    mag = speed_mps * np.minimum(1.0, np.minimum(tau, half - tau) / t_r)
+    sign = np.where(t < half, 1.0, -1.0)
+    v = sign * mag
+    x = -amplitude_m + np.concatenate(([0.0], np.cumsum(v[:-1] * h))) + 0.5 * v * h
+    return x, v
+
+
+def run_dynamic_bench(
+    calibration: str = "prototype",
+    speeds_mmps: Sequence[float] = DEFAULT_SPEEDS_MMPS,
+    ceqs_mA_per_rpm: Sequence[float] = DEFAULT_CEQ,
+    *,
+    amplitude_m: float = 0.045,
+    accel_mps2: float = 30.0,
+    dt_s: float = 5e-4,
+    cycles: int = 2,
+    fidelity: str = "fast",
+    keep_loops: bool = True,
+    corner_factory: Callable[..., Any] | None = None,
+    progress: Callable[[float, str], None] | None = None,
+) -> DynamicBenchResult:
+    """Run the §6.2 triangle tests; the last of ``cycles`` cycles is evaluated."""
+    from regen_suspension.physics.corner import Corner
+
+    res = DynamicBenchResult(calibration)
+    total = len(speeds_mmps) * len(ceqs_mA_per_rpm)
+    done = 0
+    cav_by_speed: dict[str, bool] = {}
+    for s_mm in speeds_mmps:
+        v_pk = float(s_mm) / 1000.0
+        x, v = triangle_cycle(v_pk, amplitude_m, accel_mps2, min(dt_s, 2e-3))
+        h = (2.0 * (2.0 * amplitude_m / v_pk + v_pk / accel_mps2)) / x.size
+        cav_any = False
+        for ceq in ceqs_mA_per_rpm:
+            if corner_factory is not None:
+                corner = corner_factory(calibration=calibration, fidelity=fidelity)
+            else:
+                corner = Corner.from_config(calibration=calibration, fidelity=fidelity)
+            corner.command("enable")
+            corner.set_damping("constant_ceq", ceq_mA_per_rpm=float(ceq))
+            # settle at the bottom of the stroke, then run the cycles
+            for _ in range(50):
+                corner.step(float(x[0]), 0.0, h)
+            fs = np.empty(x.size)
+            cav = False
+            for c in range(cycles):
+                last = c == cycles - 1
+                if last:
+                    corner.reset_energies()
+                for k in range(x.size):
+                    o = corner.step(float(x[k]), float(v[k]), h)
+                    if last:
+                        fs[k] = o.force
+                        cav = cav or o.cavitation
+            w_mech = o.energy_mechanical
+            w_dc = o.energy_dc
+            eta = 100.0 * w_dc / w_mech if w_mech > 0 else math.nan
+            res.tests.append(
+                {
+                    "speed_mmps": float(s_mm),
+                    "ceq_mA_per_rpm": float(ceq),
+                    "eta_t": eta,
+                    "work_mech_J": w_mech,
+                    "work_dc_J": w_dc,
+                    "work_loop_J": float(np.sum(fs * v) * h),
+                    "peak_force_N": float(np.max(np.abs(fs))),
+                    "cavitation": bool(cav),
+                }
+            )
+            if keep_loops:
+                res.loops[(float(s_mm), float(ceq))] = (x.copy(), fs)
+            cav_any = cav_any or cav
+            done += 1
+            if progress is not None:
+                progress(done / total, f"{s_mm:g} mm/s c_eq {ceq:g}")
+        cav_by_speed[f"{float(s_mm):g}"] = cav_any
+    etas = [t["eta_t"] for t in res.tests if math.isfinite(t["eta_t"])]
+    best = max(res.tests, key=lambda t: t["eta_t"] if math.isfinite(t["eta_t"]) else -1.0)
+    res.summary = {
+        "calibration": calibration,
+        "eta_t_best": float(best["eta_t"]),
+        "eta_t_best_speed_mmps": best["speed_mmps"],
+        "eta_t_best_ceq_mA_per_rpm": best["ceq_mA_per_rpm"],
+        "eta_t_mean": float(np.mean(etas)) if etas else math.nan,
+        "cavitation_by_speed_mmps": cav_by_speed,
+        "eta_t_by_test": res.tests,
+        "amplitude_m": amplitude_m,
+        "accel_mps2": accel_mps2,
+        "units": "efficiencies in percent",
+    }
+    return res
+
+
+def plot_loops(result: DynamicBenchResult, path: str) -> None:
+    """Force–displacement loops (Fig. 6.14) and η_t per test, saved to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5))
+    ceqs = sorted({k[1] for k in result.loops})
+    mid = ceqs[len(ceqs) // 2] if ceqs else None
+    for (s, c), (x, f) in sorted(result.loops.items()):
+        if c == mid:
+            ax1.plot(1000 * x, f, label=f"{s:g} mm/s")
+    ax1.set_xlabel("displacement [mm]")
+    ax1.set_ylabel("force [N] (+ rebound)")
+    ax1.set_title(f"force-displacement, c_eq = {mid:g} mA/rpm ({result.calibration})")
+    ax1.legend(fontsize=7)
+    for c in ceqs:
+        pts = [(t["speed_mmps"], t["eta_t"]) for t in result.tests if t["ceq_mA_per_rpm"] == c]
+        ax2.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=f"c_eq {c:g}")
+    ax2.set_xlabel("peak speed [mm/s]")
+    ax2.set_ylabel("total efficiency per cycle [%]")
+    ax2.legend(fontsize=7)
+    ax2.grid(True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
