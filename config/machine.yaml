@@ -84,13 +84,17 @@ common:
     capacity_winding_J_per_K: 60.0      # ~0.15 kg copper + insulation  # assumed
     capacity_magnet_J_per_K: 40.0       # magnets + rotor iron + shaft  # assumed
     capacity_housing_J_per_K: 600.0     # casing, stator iron, oil, manifold  # assumed
-    # Conductances, CALIBRATED so the Table 4.2 worst case (quarter car, ISO C, 120 km/h,
-    # short-circuit damping) settles at winding 137.7 C and magnet 123.5 C with the
-    # losses of `regen-suspension study thermal` (see the thermal section of README).
-    conductance_winding_housing_W_per_K: 1.0
-    conductance_winding_magnet_W_per_K: 1.0
-    conductance_magnet_housing_W_per_K: 1.0
-    conductance_housing_ambient_W_per_K: 1.0
+    # Conductances CALIBRATED (regen_suspension.physics.thermal.calibrate_conductances) so the
+    # Table 4.2 worst case settles at winding 137.7 C and magnet 123.5 C. Data: front quarter
+    # car (Table 2.2), ISO C, 120 km/h, linear damper c_sc/tau^2 = 23.48 kN s/m -> stroke
+    # velocity 0.0897 m/s RMS, rotor 574 rpm mean / 717 rpm RMS; machine in short circuit
+    # (with L) -> copper 109.47 W + iron 0.26 W in the winding node, magnet 0.004 W
+    # (`regen-suspension study thermal`). Chosen: housing 110 C  # assumed,
+    # winding-magnet (oil-filled air gap) 0.5 W/K  # assumed.
+    conductance_winding_housing_W_per_K: 3.7048
+    conductance_winding_magnet_W_per_K: 0.5
+    conductance_magnet_housing_W_per_K: 0.5262
+    conductance_housing_ambient_W_per_K: 1.8288
     # Iron (stator, Bertotti-type) and magnet eddy losses vs electrical frequency f = p*Omega/2pi:
     #   P_fe = k_h f + k_e f^2 (in the winding/stator node), P_pm = k_pm f^2 (magnet node)
     iron_hysteresis_W_per_Hz: 5.0e-3    # assumed (≈ 5 W at 1 kHz)

@@ -18,6 +18,7 @@ __all__ = ["STUDY_MODULES", "register"]
 STUDY_MODULES: tuple[str, ...] = (
     "regen_suspension.commands.study_co2",
     "regen_suspension.commands.study_damper_power",
+    "regen_suspension.commands.study_thermal",
 )
 
 

@@ -389,6 +389,7 @@ class Drive:
         self.params = params
         self.fidelity = fidelity
         self._law = DampingCommand(mode="open_circuit")
+        self._k_lin = 0.0
         self._stage = "inverter"
         self._load_R = 0.0
         self.hall = HallEstimator(params)
@@ -406,6 +407,7 @@ class Drive:
         self._pp = p.pole_pairs
         self._V_dc = p.dc_bus_voltage_V
         self._V_lim = p.voltage_limit_V
+        self._I_max = p.current_limit_A
         self._K_p, self._K_i = p.current_loop_gains
         self._k_sw = 3.0 / math.pi * p.switching_frequency_Hz * p.switching_time_s * p.dc_bus_voltage_V
         self._P_ctrl = p.control_supply_W
@@ -425,6 +427,10 @@ class Drive:
         if not isinstance(cmd, DampingCommand):
             raise ValueError(f"law: expected a DampingCommand, got {type(cmd).__name__}")
         self._law = cmd
+        # laws linear in speed: i_q,ref = k Omega (cached gain, scalar fast path)
+        self._k_lin = -1.0
+        if cmd.mode in ("constant_ceq", "linear", "shunt", "open_circuit"):
+            _, self._k_lin, _, _, _ = reference_current(cmd, 1.0, self.params, None)
 
     @property
     def law(self) -> DampingCommand:
@@ -551,9 +557,17 @@ class Drive:
         foc = stage == "inverter" and bridge_on
         if foc:
             mode = self._law.mode
-            i_dr, i_qr, cl, dd, dq = reference_current(self._law, wf_avg, self.params, aux)
-            ir = complex(i_dr, i_qr)
-            dir_dw = complex(dd, dq) * dwf
+            k_lin = self._k_lin
+            if k_lin >= 0.0:
+                i_qr = k_lin * wf_avg
+                if i_qr > self._I_max:
+                    ir, cl, dir_dw = complex(0.0, self._I_max), True, 0j
+                else:
+                    ir, dir_dw = complex(0.0, i_qr), complex(0.0, k_lin * dwf)
+            else:
+                i_dr, i_qr, cl, dd, dq = reference_current(self._law, wf_avg, self.params, aux)
+                ir = complex(i_dr, i_qr)
+                dir_dw = complex(dd, dq) * dwf
             R_t = self._R + self._R_c
             Z = complex(R_t, w_e * L)
             u_ss = jE - Z * ir
@@ -584,8 +598,8 @@ class Drive:
                 e2h = cmath.exp(0.5 * l2 * h)
                 e1 = e1h * e1h
                 e2 = e2h * e2h
-                ph1 = _psi(l1 * h, e1)
-                ph2 = _psi(l2 * h, e2)
+                ph1 = (e1 - 1.0) / (l1 * h)  # |λ h| >> 0: both poles near the loop bandwidth
+                ph2 = (e2 - 1.0) / (l2 * h)
                 i1 = ir + al1 * e1 + al2 * e2
                 x1 = x_ss + be1 * e1 + be2 * e2
                 i_mid = ir + al1 * e1h + al2 * e2h
@@ -595,12 +609,14 @@ class Drive:
                 r1 = 2.0 * l1.real * h
                 r2 = 2.0 * l2.real * h
                 m12 = (l1 + l2.conjugate()) * h
+                a1r, a1i, a2r, a2i = al1.real, al1.imag, al2.real, al2.imag
                 mean_i2 = (
-                    abs(ir) ** 2
-                    + 2.0 * (ir.conjugate() * (al1 * ph1 + al2 * ph2)).real
-                    + abs(al1) ** 2 * _psi(r1, math.exp(r1)).real
-                    + abs(al2) ** 2 * _psi(r2, math.exp(r2)).real
-                    + 2.0 * (al1 * al2.conjugate() * _psi(m12, e1 * e2.conjugate())).real
+                    ir.real * ir.real
+                    + ir.imag * ir.imag
+                    + 2.0 * (ir.conjugate() * (i_avg - ir)).real
+                    + (a1r * a1r + a1i * a1i) * (math.exp(r1) - 1.0) / r1
+                    + (a2r * a2r + a2i * a2i) * (math.exp(r2) - 1.0) / r2
+                    + 2.0 * (al1 * al2.conjugate() * ((e1 * e2.conjugate() - 1.0) / m12)).real
                 )
                 u_avg = -(K_p * (ir - i_avg) + x_avg)
                 u_ref = u_avg
@@ -781,41 +797,42 @@ class Drive:
         en.load += p_load * h
         en.magnetic_change += e_l1 - e_l0
         theta = self._theta % _TWO_PI
+        # positional: about 1 µs cheaper than keywords on this hot path (order = field order)
         return DriveOutput(
-            torque_Nm=T,
-            dtorque_domega=1.5 * K_e * di_avg.imag,
-            i_d=i_avg.real,
-            i_q=i_avg.imag,
-            i_d_ref=ir.real,
-            i_q_ref=ir.imag,
-            v_d=u_avg.real,
-            v_q=u_avg.imag,
-            v_d_ref=u_ref.real,
-            v_q_ref=u_ref.imag,
-            electrical_angle=theta,
-            electrical_angle_estimate=theta if self.fidelity == "fast" else self.hall.angle,
-            speed_estimate=speed_est,
-            dc_bus_voltage=self._V_dc,
-            dc_bus_current=p_dc / self._V_dc,
-            charging=p_dc > 0.0,
-            power_electromagnetic=p_em,
-            power_terminal=p_term,
-            power_dc=p_dc,
-            power_loss_copper=p_cu,
-            power_loss_inverter_conduction=p_cond,
-            power_loss_inverter_switching=p_sw,
-            power_loss_control_supply=p_ctrl,
-            power_load=p_load,
-            power_magnetic=p_mag,
-            magnetic_energy=e_l1,
-            current_amplitude_peak=i_peak,
-            i_d_end=i1.real,
-            i_q_end=i1.imag,
-            regenerative=p_term >= -1e-9 * (abs(p_em) + 1.0),
-            voltage_limited=vl,
-            current_limited=cl,
-            diode_conducting=diode,
-            damping_mode=label,
+            T,
+            1.5 * K_e * di_avg.imag,
+            i_avg.real,
+            i_avg.imag,
+            ir.real,
+            ir.imag,
+            u_avg.real,
+            u_avg.imag,
+            u_ref.real,
+            u_ref.imag,
+            theta,
+            theta if self.fidelity == "fast" else self.hall.angle,
+            speed_est,
+            self._V_dc,
+            p_dc / self._V_dc,
+            p_dc > 0.0,
+            p_em,
+            p_term,
+            p_dc,
+            p_cu,
+            p_cond,
+            p_sw,
+            p_ctrl,
+            p_load,
+            p_mag,
+            e_l1,
+            i_peak,
+            i1.real,
+            i1.imag,
+            p_term >= -1e-9 * (abs(p_em) + 1.0),
+            vl,
+            cl,
+            diode,
+            label,
         )
 
     # -------------------------------------------------------- detailed mode

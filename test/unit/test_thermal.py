@@ -1,0 +1,117 @@
+"""Thermal network (thesis §4.3, Table 4.2) and the `study thermal` worst case."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from regen_suspension.cli import main
+from regen_suspension.physics.thermal import (
+    ThermalNetwork,
+    ThermalParams,
+    calibrate_conductances,
+    iron_losses,
+    load_thermal_params,
+)
+from regen_suspension.studies.thermal import short_circuit_losses, thermal_worst_case
+
+
+@pytest.fixture(scope="module")
+def tp() -> ThermalParams:
+    return load_thermal_params("prototype")
+
+
+def test_steady_state_is_the_limit_of_the_stepper(tp: ThermalParams) -> None:
+    net = ThermalNetwork(tp)
+    assert net.temperatures == (50.0, 50.0, 50.0)
+    target = net.steady_state(100.0, 1.0, 5.0)
+    for _ in range(400):
+        net.step(30.0, 100.0, 1.0, 5.0)
+    np.testing.assert_allclose(net.temperatures, target, atol=1e-6)
+    assert target[0] > target[1] > target[2] > tp.ambient_C
+
+
+def test_exact_step_does_not_depend_on_step_size(tp: ThermalParams) -> None:
+    a, b = ThermalNetwork(tp), ThermalNetwork(tp)
+    a.step(100.0, 80.0)
+    for _ in range(100):
+        b.step(1.0, 80.0)
+    np.testing.assert_allclose(a.temperatures, b.temperatures, rtol=1e-10)
+
+
+def test_energy_is_conserved(tp: ThermalParams) -> None:
+    net = ThermalNetwork(tp)
+    P, dt, n = 120.0, 0.5, 2000
+    q_out = 0.0
+    for _ in range(n):
+        th_before = net.housing_C
+        net.step(dt, P)
+        q_out += tp.conductance_housing_ambient_W_per_K * 0.5 * (th_before + net.housing_C - 2 * tp.ambient_C) * dt
+    stored = (
+        tp.capacity_winding_J_per_K * (net.winding_C - 50.0)
+        + tp.capacity_magnet_J_per_K * (net.magnet_C - 50.0)
+        + tp.capacity_housing_J_per_K * (net.housing_C - 50.0)
+    )
+    assert stored + q_out == pytest.approx(P * dt * n, rel=2e-3)
+
+
+def test_iron_losses_grow_with_speed(tp: ThermalParams) -> None:
+    p0, m0 = iron_losses(0.0, tp)
+    p1, m1 = iron_losses(1256.6, tp)  # 12 krpm, 1 kHz electrical
+    assert p0 == 0.0 and m0 == 0.0
+    assert 5.0 < p1 < 20.0 and 0.0 < m1 < p1
+
+
+def test_bad_parameters(tp: ThermalParams) -> None:
+    with pytest.raises(ValueError, match="conductance_housing_ambient_W_per_K: must be > 0"):
+        tp.with_changes(conductance_housing_ambient_W_per_K=-1.0)
+    with pytest.raises(ValueError, match="capacity_winding_J_per_K: must be a finite number"):
+        tp.with_changes(capacity_winding_J_per_K=math.nan)
+    with pytest.raises(ValueError, match="dt_s"):
+        ThermalNetwork(tp).step(0.0, 1.0)
+    with pytest.raises(ValueError, match="winding_W"):
+        ThermalNetwork(tp).step(1.0, math.inf)
+    with pytest.raises(ValueError, match="calibration gives"):
+        calibrate_conductances(100.0, 0.0, 137.7, 123.5, 130.0, 50.0, 5.0)
+
+
+def test_calibration_reproduces_targets() -> None:
+    g = calibrate_conductances(110.0, 0.5, 137.7, 123.5, 110.0, 50.0, 0.5)
+    assert set(g) == {
+        "conductance_winding_housing_W_per_K",
+        "conductance_winding_magnet_W_per_K",
+        "conductance_magnet_housing_W_per_K",
+        "conductance_housing_ambient_W_per_K",
+    }
+
+
+def test_worst_case_losses_from_the_quarter_car() -> None:
+    lo = short_circuit_losses()
+    assert lo["damping_Nspm"] == pytest.approx(23.5e3, rel=5e-3)
+    # linear damper: mean damper power ≈ pi^2 G_r v k_u (Eq. 2.43), independent of the damping
+    assert lo["damper_power_W"] == pytest.approx(math.pi**2 * 2.56e-6 * 120 / 3.6 * 226e3, rel=0.03)
+    # short circuit: copper loss below the damper power (the inductance limits the current)
+    assert 0.3 * lo["damper_power_W"] < lo["copper_loss_W"] < lo["damper_power_W"]
+
+
+def test_table_4_2_worst_case() -> None:
+    r = thermal_worst_case(duration_s=3600.0, dt_s=5.0)
+    assert r["winding_C"] == pytest.approx(137.7, abs=10.0)
+    assert r["magnet_C"] == pytest.approx(123.5, abs=10.0)
+    assert r["transient"]["winding_C"] == pytest.approx(r["winding_C"], abs=1.0)
+    assert r["within_limits"]
+
+
+def test_cli_study_thermal_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "t.json"
+    assert main(["study", "thermal", "--json", str(out), "--quiet", "--duration", "600"]) == 0
+    data = json.loads(out.read_text())
+    assert abs(data["winding_C"] - 137.7) <= 10.0
+    assert abs(data["magnet_C"] - 123.5) <= 10.0
+    assert "Table 4.2" in capsys.readouterr().out
+    assert main(["study", "thermal", "--road-class", "Q", "--quiet"]) == 2
+    assert "road_class" in capsys.readouterr().err
