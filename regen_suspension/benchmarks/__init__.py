@@ -8,4 +8,4 @@ target. Add a module to :data:`BENCHMARK_MODULES` and decorate functions with
 
 __all__ = ["BENCHMARK_MODULES"]
 
-BENCHMARK_MODULES: tuple[str, ...] = ("regen_suspension.benchmarks.interfaces",)
+BENCHMARK_MODULES: tuple[str, ...] = ("regen_suspension.benchmarks.interfaces", "regen_suspension.benchmarks.physics_corner")

@@ -44,7 +44,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
             q.add_argument("--ceq", default="1,2,4,8,12", help="comma-separated damping gains c_eq [mA/rpm]")
             q.add_argument("--accel", type=positive_float, default=30.0, help="reversal acceleration [m/s^2] (30)")
         q.set_defaults(func=func)
-    p.set_defaults(func=lambda a: (p.print_help(sys.stderr), 2)[1])
+    def group_help(_args: argparse.Namespace) -> int:
+        p.print_help(sys.stderr)
+        return 2
+
+    p.set_defaults(func=group_help)
 
 
 def _floats(text: str, flag: str) -> list[float]:

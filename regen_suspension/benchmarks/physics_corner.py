@@ -1,0 +1,103 @@
+"""Benchmarks of one corner: fast and detailed steppers against ``solve_ivp`` of the same corner.
+
+Each runs the same road-like excitation (a sum of sines of 1–12 Hz, ±20 mm) on
+the corner stepped at 500 Hz and, in the same run, the same corner's rotor ODE
+(quasi-static hydraulics, the drive's torque as a function of speed) integrated
+by ``scipy.integrate.solve_ivp`` (LSODA) over the same span. The targets are
+absolute real-time factors: fast ≥ 50×, detailed ≥ 1×.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from regen_suspension.benchmarks.harness import Check, Measurement, benchmark
+
+__all__ = ["corner_detailed_realtime", "corner_fast_realtime"]
+
+_DT = 0.002
+
+
+def _excitation(t: float) -> tuple[float, float]:
+    x = v = 0.0
+    for a, f in ((0.012, 1.1), (0.005, 3.7), (0.002, 11.3)):
+        w = 2 * math.pi * f
+        x += a * math.sin(w * t)
+        v += a * w * math.cos(w * t)
+    return x, v
+
+
+def _run_corner(fidelity: str, sim_s: float) -> float:
+    from regen_suspension.physics.corner import Corner
+
+    c = Corner.from_config("prototype", fidelity)
+    c.command("enable")
+    c.set_damping("constant_ceq", ceq_mA_per_rpm=2.0)
+    n = round(sim_s / _DT)
+    exc = [_excitation((k + 0.5) * _DT) for k in range(n)]
+    t0 = time.perf_counter()
+    for x, v in exc:
+        c.step(x, v, _DT)
+    return sim_s / (time.perf_counter() - t0)
+
+
+def _run_ivp(sim_s: float) -> float:
+    from scipy.integrate import solve_ivp
+
+    from regen_suspension.physics.corner import Corner
+
+    c = Corner.from_config("prototype", "fast")
+    c.command("enable")
+    c.set_damping("constant_ceq", ceq_mA_per_rpm=2.0)
+    V_g, J, A = c.V_g, c.J, c.A_r
+    node = c.circuit.node_pressure
+    tl = c.circuit.pump.torque_loss
+    drive = c.drive
+
+    def rhs(t: float, y: list[float]) -> list[float]:
+        _, v = _excitation(t)
+        w = max(y[0], 0.0)
+        dp = node(A * abs(v) - V_g * w)[0]
+        t_m = drive.step(w, 1e-4, True).torque_Nm
+        return [(V_g * dp - t_m - tl(w)[0]) / J]
+
+    t0 = time.perf_counter()
+    solve_ivp(rhs, (0.0, sim_s), [0.0], method="LSODA", max_step=_DT, rtol=1e-4, atol=1e-2)
+    return sim_s / (time.perf_counter() - t0)
+
+
+@benchmark(
+    "physics.corner_fast",
+    description="one corner, fast mode at 500 Hz: real-time factor vs solve_ivp of the same corner's rotor ODE",
+    target_ratio=None,
+)
+def corner_fast_realtime(quick: bool) -> Measurement:
+    sim = 2.0 if quick else 10.0
+    rt = _run_corner("fast", sim)
+    ref = _run_ivp(min(sim, 2.0))
+    return Measurement(
+        value=rt,
+        reference=ref,
+        unit="x real time",
+        reference_name="solve_ivp (LSODA)",
+        extra_checks=[Check("fast real-time factor", rt, ">=", 50.0)],
+    )
+
+
+@benchmark(
+    "physics.corner_detailed",
+    description="one corner, detailed mode (40 kHz FOC, compressible chamber): real-time factor vs solve_ivp",
+    target_ratio=None,
+)
+def corner_detailed_realtime(quick: bool) -> Measurement:
+    sim = 0.2 if quick else 1.0
+    rt = _run_corner("detailed", sim)
+    ref = _run_ivp(min(sim, 1.0))
+    return Measurement(
+        value=rt,
+        reference=ref,
+        unit="x real time",
+        reference_name="solve_ivp (LSODA)",
+        extra_checks=[Check("detailed real-time factor", rt, ">=", 1.0)],
+    )
