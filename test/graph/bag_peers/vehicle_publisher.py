@@ -64,6 +64,7 @@ def main() -> int:
         while time.monotonic() < end and any(p.get_subscription_count() == 0 for p, _ in pubs.values()):
             time.sleep(0.02)
         time.sleep(0.3)
+    print("PUBLISHING", flush=True)
     counts = dict.fromkeys(pubs, 0)
 
     def send(topic: str, k: int) -> None:
