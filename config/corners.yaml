@@ -49,14 +49,17 @@ common:
     pump_pulsation_index: 0.0436         # §3.4
 
   pump_losses:
-    # Fitted (see calibrations below and README "Physics II-b").
-    leak_coeff_low_m3psPa: 1.5e-11
-    leak_coeff_high_m3psPa: 1.0e-11
-    leak_jump_dp_Pa: 19.0e5              # §6.1.2, Fig. 6.6
-    leak_jump_drop_m3ps: 0.0
-    torque_static_Nm: 0.05
-    torque_viscous_Nmspr: 1.0e-3
-    torque_quadratic_Nms2pr2: 0.0
+    # FITTED (Nelder-Mead over the 6 values below, static bench of this repo with the
+    # machine.yaml Drive) to Table 6.2 (prototype, front right: eta_t max 41.7 with
+    # eta_v 85.5 / eta_hm 62.4 there; means eta_v 85.6, eta_hm 44, eta_t 28) and the
+    # minimum force of ~500 N at 0.5 m/s (§6.1.2). Result: 41.8; 86.8 / 63.8; 89.1, 46.3, 29.2; 461 N.
+    leak_coeff_low_m3psPa: 1.426e-11     # below the 19 bar change (Fig. 6.4)
+    leak_coeff_high_m3psPa: 1.588e-11    # above it
+    leak_jump_dp_Pa: 19.0e+5             # §6.1.2, Fig. 6.6
+    leak_jump_drop_m3ps: 4.971e-6        # leakage drop at the change (kept non-decreasing)
+    torque_static_Nm: 0.04919            # T_st of Eq. 2.6
+    torque_viscous_Nmspr: 1.223e-3       # c_m of Eq. 2.6
+    torque_quadratic_Nms2pr2: 1.014e-7   # quadratic drag term
     torque_smoothing_radps: 5.0          # sign(Omega) smoothed over 5 rad/s  # assumed
 
   numerics:
