@@ -8,4 +8,8 @@ target. Add a module to :data:`BENCHMARK_MODULES` and decorate functions with
 
 __all__ = ["BENCHMARK_MODULES"]
 
-BENCHMARK_MODULES: tuple[str, ...] = ("regen_suspension.benchmarks.interfaces", "regen_suspension.benchmarks.physics_corner")
+BENCHMARK_MODULES: tuple[str, ...] = (
+    "regen_suspension.benchmarks.interfaces",
+    "regen_suspension.benchmarks.physics_corner",
+    "regen_suspension.benchmarks.physics_drive",
+)
