@@ -17,7 +17,14 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import IO
 
-__all__ = ["DomainClaim", "claim_domain_id", "leaked_shm_segments", "ros_child_env", "shm_segments"]
+__all__ = [
+    "DomainClaim",
+    "claim_domain_id",
+    "leaked_shm_segments",
+    "ros_child_env",
+    "shm_segments",
+    "shm_segments_of_process_groups",
+]
 
 # Fast DDS maps the domain id to UDP ports; 0..101 is the portable range. 0 is
 # the default domain that an unconfigured ROS tool would join, so never use it.
@@ -101,12 +108,18 @@ def shm_segments() -> set[str]:
         return set()
 
 
-def _mapped_shm_names() -> set[str]:
-    """Names of /dev/shm files that some live process has mapped or open."""
+def _mapped_shm_names(pgids: set[int] | None = None) -> set[str]:
+    """Names of /dev/shm files mapped or open by live processes (optionally only these process groups)."""
     names: set[str] = set()
     for proc in Path("/proc").iterdir():
         if not proc.name.isdigit():
             continue
+        if pgids is not None:
+            try:
+                if os.getpgid(int(proc.name)) not in pgids:
+                    continue
+            except OSError:
+                continue
         try:
             with open(proc / "maps") as f:
                 for line in f:
@@ -125,17 +138,24 @@ def _mapped_shm_names() -> set[str]:
     return names
 
 
-def leaked_shm_segments(before: set[str]) -> set[str]:
-    """Fast DDS segments that appeared since ``before`` and no live process uses.
+def shm_segments_of_process_groups(pgids: set[int]) -> set[str]:
+    """Fast DDS segments that processes in these process groups have mapped or open now."""
+    return {n for n in _mapped_shm_names(pgids) if "fastrtps" in n or "fastdds" in n}
 
-    Fast DDS keeps a lock file (``*_el``) and a data file per segment; a cleanly
-    closed participant removes both. Whatever is new, unmapped and unopened was
-    left behind by a process that died without closing it.
+
+def leaked_shm_segments(candidates: set[str]) -> set[str]:
+    """Those of ``candidates`` that still exist although no live process uses them.
+
+    Pass the segments a set of processes used while alive
+    (:func:`shm_segments_of_process_groups`), then call this after they ended:
+    Fast DDS removes a participant's segments (data file and ``*_el`` lock) when
+    it is closed cleanly, so what remains unmapped was left by a process that
+    died without closing. Segments of unrelated processes are never blamed.
     """
     # sem.fastrtps_port<N>_mutex: a named mutex per port that Fast DDS creates on
     # first use and shares across processes and runs; it is never owned by one
     # participant, so it is not a leak.
-    new = {n for n in shm_segments() - before if not (n.startswith("sem.") and n.endswith("_mutex"))}
+    new = {n for n in candidates & shm_segments() if not (n.startswith("sem.") and n.endswith("_mutex"))}
     if not new:
         return set()
     in_use = _mapped_shm_names()

@@ -20,7 +20,12 @@ from pathlib import Path
 
 import pytest
 
-from regen_suspension.ros_env import claim_domain_id, leaked_shm_segments, ros_child_env, shm_segments
+from regen_suspension.ros_env import (
+    claim_domain_id,
+    leaked_shm_segments,
+    ros_child_env,
+    shm_segments_of_process_groups,
+)
 
 REPO = Path(__file__).resolve().parent.parent
 PYTHON = sys.executable
@@ -48,6 +53,7 @@ class Processes:
         self.env = env
         self.children: list[subprocess.Popen[str]] = []
         self.killed: list[str] = []
+        self.segments: set[str] = set()
 
     def start(
         self, args: Sequence[str], env: dict[str, str] | None = None, stdout: int | None = subprocess.PIPE
@@ -88,6 +94,8 @@ class Processes:
         raise AssertionError(f"no line with {text!r} from child; stdout={seen!r} stderr={err[-2000:]!r}")
 
     def stop_all(self) -> None:
+        """SIGINT every child's process group, SIGKILL what is left after 10 s."""
+        self.segments |= shm_segments_of_process_groups({p.pid for p in self.children if p.poll() is None})
         for p in self.children:
             if p.poll() is None:
                 try:
@@ -111,13 +119,12 @@ class Processes:
 @pytest.fixture()
 def procs(ros_env: dict[str, str]) -> Iterator[Processes]:
     """Tracked child processes; fails the test if any had to be killed or leaked shm."""
-    before = shm_segments()
     tracker = Processes(ros_env)
     try:
         yield tracker
     finally:
         tracker.stop_all()
     time.sleep(0.2)
-    leaked = leaked_shm_segments(before)
+    leaked = leaked_shm_segments(tracker.segments)
     assert not tracker.killed, f"children ignored SIGINT and were killed: {tracker.killed}"
     assert not leaked, f"Fast DDS shared-memory segments left behind: {sorted(leaked)}"

@@ -48,3 +48,24 @@ def test_sigint_shuts_down_cleanly(procs: Processes) -> None:
     assert peer.returncode == 0, stderr
     assert "CLEAN EXIT" in stdout
     assert "Traceback" not in stderr
+
+
+def test_leak_check_catches_a_killed_participant(procs: Processes) -> None:
+    """The /dev/shm check can fail: SIGKILL leaves segments, `fastdds shm clean` removes them."""
+    import subprocess
+    import sys
+    import time
+
+    from regen_suspension.ros_env import leaked_shm_segments, shm_segments_of_process_groups
+
+    peer = procs.python(PEERS / "echo_peer.py")
+    procs.wait_line(peer, "READY")
+    used = shm_segments_of_process_groups({peer.pid})
+    assert used, "a Fast DDS participant maps shared-memory segments"
+    peer.kill()
+    peer.wait()
+    time.sleep(0.2)
+    assert leaked_shm_segments(used), "segments of a SIGKILLed participant must be reported"
+    fastdds = Path(sys.executable).parent / "fastdds"
+    subprocess.run([str(fastdds), "shm", "clean"], capture_output=True, timeout=60, check=True)
+    assert not leaked_shm_segments(used)
