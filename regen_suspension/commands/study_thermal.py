@@ -23,6 +23,14 @@ def register(study_sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
     p.add_argument("--road-class", default="C", help="ISO 8608 class A-H (default C)")
     p.add_argument("--speed", type=positive_float, default=120.0, help="vehicle speed in km/h (default 120)")
     p.add_argument("--duration", type=positive_float, default=7200.0, help="transient length in s (default 7200)")
+    p.add_argument(
+        "--method",
+        choices=("spectral", "time"),
+        default="spectral",
+        help="speed statistics from the quarter car's transfer function (default) or a time-domain run",
+    )
+    p.add_argument("--road-duration", type=positive_float, default=120.0, help="time-domain run in s (default 120)")
+    p.add_argument("--seed", type=int, default=1, help="road seed of the time-domain run (default 1)")
     p.add_argument("--json", default=None, metavar="FILE", help="write the result as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=run)
@@ -44,6 +52,9 @@ def run(args: argparse.Namespace) -> int:
                 args.speed,
                 args.duration,
                 progress=lambda x: bar.update(x),
+                method=args.method,
+                road_duration_s=args.road_duration,
+                seed=args.seed,
             )
     except ValueError as exc:
         raise UserError(str(exc)) from None
@@ -51,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     lo = r["losses"]
     print(
         f"thermal worst case: {r['corner']} quarter car, ISO {r['road_class']}, {r['speed_kmh']:g} km/h, "
-        f"short-circuit damping {lo['damping_Nspm']:.0f} N·s/m"
+        f"short-circuit damping {lo['damping_Nspm']:.0f} N·s/m ({r['method']})"
     )
     print(
         f"  stroke velocity {lo['stroke_velocity_rms_mps']:.4f} m/s RMS, rotor {lo['speed_mean_rpm']:.0f} rpm mean "

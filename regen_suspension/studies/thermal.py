@@ -42,8 +42,18 @@ def short_circuit_losses(
     road_class: str = "C",
     speed_kmh: float = 120.0,
     n_frequencies: int = 40001,
+    method: str = "spectral",
+    duration_s: float = 120.0,
+    seed: int = 1,
+    dt_s: float = 0.002,
 ) -> dict[str, float]:
     """Mean machine losses of the worst case (see the module docstring).
+
+    ``method="spectral"`` (default) uses the quarter car's transfer function and the
+    road PSD (exact for the linear model); ``method="time"`` simulates the quarter car
+    on a generated road (:class:`~regen_suspension.physics.road.VehicleRoad`, ``seed``,
+    ``duration_s``, ``dt_s``, first 5 s left out) and averages over the samples — a
+    cross-check of the same statistics.
 
     Returns
     -------
@@ -67,17 +77,35 @@ def short_circuit_losses(
     lambda0 = float(getattr(load_road_config(), "lambda0_m", 100.0))
     f0 = v / lambda0
     c = mp.piston_short_circuit_damping_Nspm
-    f = np.logspace(-3, 3, n_frequencies)
-    H = qc.transfer_functions(f, c)["stroke"]
-    # one-sided road PSD of the thesis generator H_r(s) = 2 pi sqrt(G_r v)/(s + 2 pi f0)
-    S_r = G_r * v / (f * f + f0 * f0)
-    S_v = np.abs(H) ** 2 * (2.0 * np.pi * f) ** 2 * S_r
-    var = float(np.trapezoid(S_v, f))
-    sigma = math.sqrt(var)
-    # Gauss-Hermite (probabilists') over v ~ N(0, sigma^2); Omega = |v| / tau
-    x, wq = np.polynomial.hermite_e.hermegauss(120)
-    wq = wq / wq.sum()
-    omega = np.abs(x) * sigma / mp.transmission_ratio_m_per_rad
+    if method == "spectral":
+        f = np.logspace(-3, 3, n_frequencies)
+        H = qc.transfer_functions(f, c)["stroke"]
+        # one-sided road PSD of the thesis generator H_r(s) = 2 pi sqrt(G_r v)/(s + 2 pi f0)
+        S_r = G_r * v / (f * f + f0 * f0)
+        S_v = np.abs(H) ** 2 * (2.0 * np.pi * f) ** 2 * S_r
+        var = float(np.trapezoid(S_v, f))
+        sigma = math.sqrt(var)
+        # Gauss-Hermite (probabilists') over v ~ N(0, sigma^2); Omega = |v| / tau
+        x, wq = np.polynomial.hermite_e.hermegauss(120)
+        wq = wq / wq.sum()
+        omega = np.abs(x) * sigma / mp.transmission_ratio_m_per_rad
+    elif method == "time":
+        from regen_suspension.physics.road import VehicleRoad
+        from regen_suspension.physics.vehicle import LinearDamper, simulate
+
+        if not (duration_s > 10.0 and math.isfinite(duration_s)):
+            raise ValueError(f"duration_s: must be finite and > 10 s, got {duration_s!r}")
+        n = round(duration_s / dt_s)
+        col = 2 if corner == "rear" else 0
+        road = VehicleRoad.iso(road_class, v, duration_s, seed, dt_s=dt_s).heights(n)[:, col][:, None]
+        res = simulate(qc, LinearDamper(c), road, dt_s, record=("stroke_velocity_mps",))
+        vel = np.asarray(res["stroke_velocity_mps"], dtype=float)[round(5.0 / dt_s) :].ravel()
+        var = float(np.mean(vel * vel))
+        sigma = math.sqrt(var)
+        omega = np.abs(vel) / mp.transmission_ratio_m_per_rad
+        wq = np.full(omega.size, 1.0 / omega.size)
+    else:
+        raise ValueError(f"method: must be 'spectral' or 'time', got {method!r}")
     R = mp.phase_resistance_ohm
     X = mp.pole_pairs * omega * mp.inductance_H
     E = mp.back_emf_constant_Vs_per_rad * omega
@@ -106,6 +134,9 @@ def thermal_worst_case(
     duration_s: float = 7200.0,
     dt_s: float = 1.0,
     progress: Callable[[float], None] | None = None,
+    method: str = "spectral",
+    road_duration_s: float = 120.0,
+    seed: int = 1,
 ) -> dict[str, Any]:
     """Steady and transient temperatures of the Table 4.2 worst case.
 
@@ -115,7 +146,8 @@ def thermal_worst_case(
         ``winding_C``, ``magnet_C``, ``housing_C`` (steady state), the
         ``transient`` end temperatures after ``duration_s`` from the initial
         temperature, time to reach 95 % of the steady winding rise, the losses
-        of :func:`short_circuit_losses` and the Table 4.2 ``reference``.
+        of :func:`short_circuit_losses` (``method``, ``road_duration_s``, ``seed``
+        are passed to it) and the Table 4.2 ``reference``.
     """
     from regen_suspension.physics.thermal import ThermalNetwork, load_thermal_params
 
@@ -123,7 +155,9 @@ def thermal_worst_case(
         raise ValueError(f"duration_s: must be finite and > 0, got {duration_s!r}")
     if not (math.isfinite(dt_s) and 0.0 < dt_s <= duration_s):
         raise ValueError(f"dt_s: must be finite, > 0 and <= duration_s, got {dt_s!r}")
-    losses = short_circuit_losses(calibration, corner, road_class, speed_kmh)
+    losses = short_circuit_losses(
+        calibration, corner, road_class, speed_kmh, method=method, duration_s=road_duration_s, seed=seed
+    )
     tp = load_thermal_params(calibration)
     net = ThermalNetwork(tp)
     P_w = losses["copper_loss_W"] + losses["iron_loss_W"]
@@ -145,6 +179,7 @@ def thermal_worst_case(
         "corner": corner,
         "road_class": road_class,
         "speed_kmh": speed_kmh,
+        "method": method,
         "winding_C": T_w,
         "magnet_C": T_m,
         "housing_C": T_h,

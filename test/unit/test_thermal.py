@@ -98,6 +98,15 @@ def test_worst_case_losses_from_the_quarter_car() -> None:
     assert 0.3 * lo["damper_power_W"] < lo["copper_loss_W"] < lo["damper_power_W"]
 
 
+def test_time_domain_cross_check() -> None:
+    spectral = short_circuit_losses()
+    time = short_circuit_losses(method="time", duration_s=120.0)
+    assert time["copper_loss_W"] == pytest.approx(spectral["copper_loss_W"], rel=0.1)
+    assert time["speed_mean_rpm"] == pytest.approx(spectral["speed_mean_rpm"], rel=0.1)
+    with pytest.raises(ValueError, match="method"):
+        short_circuit_losses(method="monte-carlo")
+
+
 def test_table_4_2_worst_case() -> None:
     r = thermal_worst_case(duration_s=3600.0, dt_s=5.0)
     assert r["winding_C"] == pytest.approx(137.7, abs=10.0)
