@@ -210,6 +210,17 @@ class ThermalNetwork:
         self._rise = Ad @ self._rise + Bd @ np.array([winding_W, magnet_W, housing_W])
         return self.temperatures
 
+    def step_machine(
+        self, dt_s: float, copper_W: float, omega_radps: float, housing_W: float = 0.0
+    ) -> tuple[float, float, float]:
+        """Advance with the machine's losses: copper (e.g. ``DriveOutput.power_loss_copper``)
+        plus the iron loss at ``omega_radps`` in the winding node, the magnet loss in the magnet.
+
+        Returns (winding, magnet, housing) [°C].
+        """
+        p_fe, p_pm = iron_losses(omega_radps, self.params)
+        return self.step(dt_s, copper_W + float(p_fe), float(p_pm), housing_W)
+
     def steady_state(
         self, winding_W: float, magnet_W: float = 0.0, housing_W: float = 0.0
     ) -> tuple[float, float, float]:

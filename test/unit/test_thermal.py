@@ -59,6 +59,15 @@ def test_energy_is_conserved(tp: ThermalParams) -> None:
     assert stored + q_out == pytest.approx(P * dt * n, rel=2e-3)
 
 
+def test_step_machine_adds_iron_losses(tp: ThermalParams) -> None:
+    a, b = ThermalNetwork(tp), ThermalNetwork(tp)
+    a.step_machine(10.0, 50.0, 1000.0)
+    p_fe, p_pm = iron_losses(1000.0, tp)
+    b.step(10.0, 50.0 + p_fe, p_pm)
+    assert a.temperatures == pytest.approx(b.temperatures)
+    assert ThermalNetwork.from_config("design").params == load_thermal_params("design")
+
+
 def test_iron_losses_grow_with_speed(tp: ThermalParams) -> None:
     p0, m0 = iron_losses(0.0, tp)
     p1, m1 = iron_losses(1256.6, tp)  # 12 krpm, 1 kHz electrical
