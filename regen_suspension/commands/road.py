@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
             delimiter=",",
             header="t_s,distance_m,z_left_m,z_right_m",
             comments="",
-            fmt=["%.4f", "%.5f", "%.7e", "%.7e"],
+            fmt=["%.6f", "%.6f", "%.9e", "%.9e"],
         )
     except OSError as exc:
         raise UserError(f"--out: cannot write {args.out!r}: {exc.strerror}") from None

@@ -295,6 +295,8 @@ class _Discrete:
     gamma_R: dict[int, FloatArray]  # (m, n): x += R @ gamma_R
     gamma_air: dict[int, FloatArray]  # (n,)
     N: dict[int, FloatArray]  # (m, m): v̄ = v̄_free + R @ N
+    N_diag: dict[int, FloatArray]  # (m,): diagonal of N
+    N_diagonal: dict[int, bool]  # N has no off-diagonal terms
 
 
 # --------------------------------------------------------------------------- vehicle
@@ -451,7 +453,9 @@ class LinearVehicle:
             gA[code] = G1[:, 2 * m].copy()
             # v̄ = (stroke_{k+1} − stroke_k)/dt, stroke = G q
             N[code] = (gR[code][:, : self.n_dof] @ self.stroke_map.T) / key
-        d = _Discrete(key, P, R0, R1, gR, gA, N)
+        Nd = {c: np.diag(v).copy() for c, v in N.items()}
+        Nb = {c: bool(np.all(v == np.diag(np.diag(v)))) for c, v in N.items()}
+        d = _Discrete(key, P, R0, R1, gR, gA, N, Nd, Nb)
         self._discrete[key] = d
         return d
 
@@ -632,12 +636,13 @@ class LinearVehicle:
             vbar_free = (x_free @ self._S3[:, :m] - stroke0) / D.dt
             rhs = b + d * (vbar_free - v0)
             N = D.N[code]
-            if m == 1:
-                R = rhs / (1.0 - d * N[0, 0])
+            if D.N_diagonal[code]:
+                # decoupled corners (quarter car, independent corners): scalar solves
+                R = rhs / (1.0 - d * D.N_diag[code])
             else:
                 rhs, d = np.broadcast_arrays(rhs, d)
                 Mmat = np.eye(m) - N * d[..., None, :]
-                R = np.linalg.solve(np.swapaxes(Mmat, -1, -2), rhs[..., None])[..., 0]
+                R = np.asarray(np.linalg.solve(np.swapaxes(Mmat, -1, -2), rhs[..., None])[..., 0], dtype=float)
         else:
             R = b
         x1 = x_free + R @ D.gamma_R[code]
@@ -929,14 +934,16 @@ def simulate(
         vehicle = vehicle.with_reference_damping(ref)
     vehicle.discrete(dt_s)
     state = vehicle.initial_state(road[0]) if initial_state is None else initial_state
-    batch = np.broadcast_shapes(state.x.shape[:-1], road.shape[1:-1])
-    out = {nme: np.empty((n_steps, *batch, vehicle.n_corners)) for nme in names}
-    want = set(names)
+    out: dict[str, FloatArray] = {}
     for k in range(n_steps):
         r0 = road[k]
         exc = vehicle.corner_kinematics(state, r0)
         force, slope = damper.step(exc.stroke_m, exc.stroke_velocity_mps, dt_s)
-        if want:
+        if names:
+            if k == 0:
+                # the batch shape is that of everything involved, the damper's parameters included
+                shape = np.broadcast_shapes(exc.stroke_m.shape, np.shape(force), np.shape(slope), road.shape[1:])
+                out = {nme: np.empty((n_steps, *shape)) for nme in names}
             _record(out, k, exc, force, slope)
         state = vehicle.advance(state, r0, road[k + 1], force, slope, dt_s)
         if progress is not None and (k + 1) % progress_every == 0:

@@ -91,7 +91,8 @@ def profile_from_csv(path: str, speed_mps: float) -> TrackProfile:
     d, zl, zr = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (d, zl, zr))
     if d.shape[0] < 2 or not np.all(np.isfinite(d)) or np.any(np.diff(d) <= 0):
         raise ValueError(f"{path!r}: distance must increase and have at least 2 rows")
-    ds = float(np.median(np.diff(d)))
+    # mean spacing (rounded distances in a file would make the median drift along the grid)
+    ds = float((d[-1] - d[0]) / (d.shape[0] - 1))
     grid = np.arange(d[0], d[-1] + 0.5 * ds, ds)
     return TrackProfile(
         ds, np.interp(grid, d, zl), np.interp(grid, d, zr), start_m=float(d[0]), periodic=False, description=path
