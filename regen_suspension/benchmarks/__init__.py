@@ -10,6 +10,7 @@ __all__ = ["BENCHMARK_MODULES"]
 
 BENCHMARK_MODULES: tuple[str, ...] = (
     "regen_suspension.benchmarks.interfaces",
+    "regen_suspension.benchmarks.physics_vehicle",
     "regen_suspension.benchmarks.physics_corner",
     "regen_suspension.benchmarks.physics_drive",
 )
