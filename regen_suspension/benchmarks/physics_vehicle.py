@@ -84,7 +84,7 @@ def _compare(veh: Any, quick: bool) -> dict[str, float]:
 
     damper = LinearDamper(C_DAMP)
     T = 2.0 if quick else 6.0
-    n = int(round(T / DT))
+    n = round(T / DT)
     r = _road(veh.n_corners, n)
     x0 = veh.initial_state(r[0]).x
     simulate(veh, damper, r[:3], DT, record=())  # discretise once (parameters fixed)
