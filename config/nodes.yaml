@@ -1,0 +1,53 @@
+# ROS 2 parameters of the vehicle bring-up (ros__parameters form, loaded with
+# --params-file by `regen-suspension up`, the console scripts and launch/vehicle.launch.py).
+# Every parameter is declared with a descriptor (units, range) by its node; see
+# `regen-suspension param describe NODE NAME`. Values not from the thesis are marked "# assumed".
+/**:
+  ros__parameters:
+    use_sim_time: true                  # /road_vehicle publishes /clock (lockstep sim time)
+
+/**/corner_controller:
+  ros__parameters:
+    calibration: prototype              # prototype (measured losses, §6.1) or design (CFD model)
+    fidelity: fast                      # fast (averaged current loop) or detailed (40 kHz FOC)
+    damping.mode: constant_ceq          # Algorithm 2: i_q,ref = c_eq * Omega[rpm]
+    damping.ceq: 20.0                   # [mA/rpm]  # assumed (road test swept c_eq, §6.3)
+    damping.coefficient: 1500.0         # [N*s/m] linear law; floor of skyhook/groundhook  # assumed
+    damping.shunt_resistance: 0.14      # [ohm] near the Fig. 2.14 optimum
+    damping.skyhook_gain: 2000.0        # [N*s/m]  # assumed
+    damping.groundhook_gain: 2000.0     # [N*s/m]  # assumed
+    enable_on_start: true               # ENABLE (S1 -> S2) at start, as the road test did
+    dissipative_load: false             # set by the axle ECU when the battery is full (§2.1.2)
+    state_rate_hz: 100.0                # [Hz] CornerState
+    diagnostics_rate_hz: 1.0            # [Hz]
+
+/**/axle_ecu:
+  ros__parameters:
+    power_rate_hz: 50.0                 # [Hz] AxlePower
+    diagnostics_rate_hz: 1.0            # [Hz]
+    dissipative_on_full: true           # §2.1.2
+    state_timeout: 0.5                  # [s sim] channel reported lost without CornerState
+
+/road_vehicle:
+  ros__parameters:
+    vehicle_config: vehicle             # config/vehicle.yaml
+    road.class: C                       # ISO 8608 (Table 2.1)
+    road.seed: 1                        # assumed
+    speed_kmh: 50.0                     # [km/h]  # assumed (demo default)
+    dt: 0.002                           # [s] 500 Hz, as config/vehicle.yaml dt_s
+    duration: 60.0                      # [s sim]
+    pace: 0.0                           # real-time factor; 0 = as fast as possible
+    deadline: 0.5                       # [s wall] per step before fail-safe substitution  # assumed
+    startup_timeout: 30.0               # [s wall] to wait for the four corners
+    failsafe.calibration: prototype     # corner model (bridge off) for fail-safe loss damping
+    state_rate_hz: 100.0                # [Hz] /vehicle/state
+    battery_rate_hz: 10.0               # [Hz] /vehicle/battery
+    diagnostics_rate_hz: 1.0            # [Hz]
+    summary_path: ""                    # run summary JSON (set by `regen-suspension up`)
+    battery.capacity_ah: 10.0           # [A*h]  # assumed
+    battery.initial_soc: 0.6            # assumed
+    battery.full_soc: 0.98              # assumed
+    battery.resume_soc: 0.95            # assumed
+    battery.nominal_voltage: 48.0       # [V] 48 V bus (§2.1.2)
+    battery.internal_resistance: 0.05   # [ohm]  # assumed
+    battery.auxiliary_load: 0.0         # [W]  # assumed

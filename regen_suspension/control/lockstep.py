@@ -1,0 +1,271 @@
+"""Lockstep orchestration of the distributed vehicle (pure: no rclpy, no clocks of its own).
+
+The ``road_vehicle`` node is the time master (ARCHITECTURE.md, "Time and
+coupling"). Each step k it sends one excitation per corner and collects the
+``damper_force`` replies for step k with :class:`LockstepCoordinator`:
+
+* :meth:`~LockstepCoordinator.begin` opens step k at wall time ``now_s``;
+* :meth:`~LockstepCoordinator.offer` hands in a reply (any corner, any step, in
+  any order); replies for other steps never count for step k;
+* :meth:`~LockstepCoordinator.complete` is true when every *online* corner has
+  answered step k; :meth:`~LockstepCoordinator.expired` when the wall-clock
+  deadline has passed with online corners still missing;
+* :meth:`~LockstepCoordinator.finish` closes the step: missing corners get the
+  fail-safe (passive loss) damping from a damper following the vehicle's Damper
+  protocol, a corner that missed its deadline goes *lost* (a ``NODE_LOST`` event)
+  and is no longer waited for; a lost corner that answers again (any step)
+  *rejoins* — immediately if its reply is for the open step, else from the next
+  step (a ``REJOINED`` event).
+
+Determinism: the arrays handed to the vehicle are indexed by corner, never by
+arrival order, and a step is only closed early when every online corner has
+answered. Wall-clock time enters only through the deadline, i.e. only when a
+corner really is late; without that, the physics outputs are identical whatever
+the process scheduling.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "CornerReply",
+    "FailsafeDamper",
+    "LinkEvent",
+    "LinkState",
+    "LockstepCoordinator",
+    "ScalarDamper",
+    "StepOutcome",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+class FailsafeDamper(Protocol):
+    """Fail-safe stand-in for one corner: the vehicle's Damper protocol on scalars."""
+
+    def step(self, stroke_m: float, stroke_velocity_mps: float, dt_s: float) -> tuple[float, float]: ...
+
+
+class LinkState(Enum):
+    """Whether the coordinator waits for a corner."""
+
+    ONLINE = "online"
+    LOST = "lost"
+
+
+@dataclass(frozen=True)
+class CornerReply:
+    """One corner's answer for step ``step``.
+
+    Attributes
+    ----------
+    force
+        Damper force [N], + resists extension.
+    slope
+        dF/dv [N·s/m].
+    power_damper, power_dc
+        Mechanical power absorbed and electrical power to the bus [W].
+    control_state
+        ControlState value the step was computed in.
+    failsafe
+        The corner itself ran on passive loss damping (bridge off).
+    """
+
+    step: int
+    force: float
+    slope: float
+    power_damper: float = 0.0
+    power_dc: float = 0.0
+    control_state: int = 1
+    failsafe: bool = False
+
+
+@dataclass(frozen=True)
+class LinkEvent:
+    """A corner went lost (``lost=True``) or rejoined (``lost=False``) at ``step``."""
+
+    corner: int
+    step: int
+    lost: bool
+    waited_s: float = 0.0
+
+
+@dataclass
+class StepOutcome:
+    """What the vehicle integrates for step k (arrays indexed by corner)."""
+
+    step: int
+    force: FloatArray
+    slope: FloatArray
+    power_damper: FloatArray
+    power_dc: FloatArray
+    substituted: NDArray[np.bool_]  # replaced by the fail-safe damping this step
+    failsafe: NDArray[np.bool_]  # substituted, or the corner itself reported bridge off
+    control_state: NDArray[np.int64]
+    events: list[LinkEvent] = field(default_factory=list)
+
+
+class LockstepCoordinator:
+    """Collects the replies of one lockstep step and handles deadlines and rejoins.
+
+    Parameters
+    ----------
+    n_corners
+        Number of corners (4, order FL, FR, RL, RR).
+    deadline_s
+        Wall-clock time an online corner may take to answer a step [s].
+    initially_online
+        Corners waited for from the first step (default all).
+    """
+
+    def __init__(self, n_corners: int = 4, deadline_s: float = 0.5, initially_online: Sequence[bool] | None = None):
+        if not (deadline_s > 0 and math.isfinite(deadline_s)):
+            raise ValueError(f"deadline_s: must be finite and > 0, got {deadline_s!r}")
+        self.n = int(n_corners)
+        self.deadline_s = float(deadline_s)
+        online = [True] * self.n if initially_online is None else list(initially_online)
+        if len(online) != self.n:
+            raise ValueError(f"initially_online: expected {self.n} values, got {len(online)}")
+        self.links = [LinkState.ONLINE if o else LinkState.LOST for o in online]
+        self._rejoin_next = [False] * self.n
+        self.step = -1
+        self.started_s = 0.0
+        self._replies: list[CornerReply | None] = [None] * self.n
+        self._events: list[LinkEvent] = []
+        self._is_open = False
+        self._step_deadline_s = self.deadline_s
+        self.stale_replies = 0
+        self.duplicate_replies = 0
+
+    # -- state ---------------------------------------------------------------------------
+    @property
+    def open(self) -> bool:
+        """A step is open (begun and not finished)."""
+        return self._is_open
+
+    def online(self, corner: int) -> bool:
+        """True if the coordinator waits for ``corner``."""
+        return self.links[corner] is LinkState.ONLINE
+
+    def missing(self) -> list[int]:
+        """Online corners that have not answered the open step."""
+        return [i for i in range(self.n) if self.links[i] is LinkState.ONLINE and self._replies[i] is None]
+
+    # -- protocol ------------------------------------------------------------------------
+    def begin(self, step: int, now_s: float, deadline_s: float | None = None) -> None:
+        """Open ``step`` at wall time ``now_s`` [s]; corners flagged to rejoin go online.
+
+        ``deadline_s`` overrides the deadline for this step only (e.g. a longer first step).
+        """
+        if self._is_open:
+            raise RuntimeError(f"step {self.step} is still open")
+        if step <= self.step:
+            raise ValueError(f"step: must increase, got {step} after {self.step}")
+        self.step = int(step)
+        self.started_s = float(now_s)
+        self._step_deadline_s = self.deadline_s if deadline_s is None else float(deadline_s)
+        self._replies = [None] * self.n
+        for i in range(self.n):
+            if self._rejoin_next[i]:
+                self._rejoin_next[i] = False
+                if self.links[i] is LinkState.LOST:
+                    self.links[i] = LinkState.ONLINE
+                    self._events.append(LinkEvent(i, self.step, lost=False))
+        self._is_open = True
+
+    def offer(self, corner: int, reply: CornerReply) -> str:
+        """Hand in a reply; returns ``"accepted"``, ``"stale"``, ``"duplicate"`` or ``"ignored"``.
+
+        A reply for another step than the open one never counts; from a lost
+        corner it shows the corner is alive again, so it rejoins from the next step.
+        """
+        if not 0 <= corner < self.n:
+            return "ignored"
+        if not self._is_open or reply.step != self.step:
+            self.stale_replies += 1
+            if self.links[corner] is LinkState.LOST:
+                self._rejoin_next[corner] = True
+            return "stale"
+        if self._replies[corner] is not None:
+            self.duplicate_replies += 1
+            return "duplicate"
+        self._replies[corner] = reply
+        if self.links[corner] is LinkState.LOST:
+            self.links[corner] = LinkState.ONLINE
+            self._rejoin_next[corner] = False
+            self._events.append(LinkEvent(corner, self.step, lost=False))
+        return "accepted"
+
+    def complete(self) -> bool:
+        """Every online corner has answered the open step."""
+        return self._is_open and not self.missing()
+
+    def expired(self, now_s: float) -> bool:
+        """The deadline of the open step has passed with online corners still missing."""
+        return self._is_open and bool(self.missing()) and (now_s - self.started_s) >= self._step_deadline_s
+
+    def finish(
+        self,
+        stroke_m: Sequence[float],
+        stroke_velocity_mps: Sequence[float],
+        dt_s: float,
+        failsafe: Sequence[FailsafeDamper],
+        now_s: float | None = None,
+    ) -> StepOutcome:
+        """Close the open step; missing corners get ``failsafe[i].step(stroke, velocity, dt)``.
+
+        Online corners still missing go lost (one ``LinkEvent(lost=True)`` each).
+        """
+        if not self._is_open:
+            raise RuntimeError("no step is open")
+        n = self.n
+        force = np.zeros(n)
+        slope = np.zeros(n)
+        p_d = np.zeros(n)
+        p_dc = np.zeros(n)
+        sub = np.zeros(n, dtype=bool)
+        fs = np.zeros(n, dtype=bool)
+        cs = np.zeros(n, dtype=np.int64)
+        waited = 0.0 if now_s is None else max(0.0, now_s - self.started_s)
+        for i in range(n):
+            r = self._replies[i]
+            if r is None:
+                if self.links[i] is LinkState.ONLINE:
+                    self.links[i] = LinkState.LOST
+                    self._events.append(LinkEvent(i, self.step, lost=True, waited_s=waited))
+                f, s = failsafe[i].step(float(stroke_m[i]), float(stroke_velocity_mps[i]), dt_s)
+                force[i], slope[i] = float(f), float(s)
+                # P_d = F·v (Eq. 2.42); a lost corner returns nothing to the bus
+                p_d[i] = force[i] * float(stroke_velocity_mps[i])
+                sub[i] = fs[i] = True
+                cs[i] = 0
+            else:
+                force[i], slope[i] = r.force, r.slope
+                p_d[i], p_dc[i] = r.power_damper, r.power_dc
+                fs[i] = r.failsafe
+                cs[i] = r.control_state
+        events, self._events = self._events, []
+        self._is_open = False
+        return StepOutcome(self.step, force, slope, p_d, p_dc, sub, fs, cs, events)
+
+
+class ScalarDamper:
+    """Adapts an array damper (vehicle Damper protocol) or a Corner to :class:`FailsafeDamper`."""
+
+    def __init__(self, damper: Any) -> None:
+        self.damper = damper
+
+    def step(self, stroke_m: float, stroke_velocity_mps: float, dt_s: float) -> tuple[float, float]:
+        out = self.damper.step(stroke_m, stroke_velocity_mps, dt_s)
+        if hasattr(out, "force"):
+            return float(out.force), float(out.force_slope)
+        f, s = out
+        return float(np.asarray(f).reshape(-1)[0]), float(np.asarray(s).reshape(-1)[0])

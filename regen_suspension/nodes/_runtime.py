@@ -1,0 +1,196 @@
+"""Shared plumbing of the vehicle nodes: parameters with descriptors, spinning, clean shutdown.
+
+* :class:`ParamSpec` declares a parameter with a
+  :class:`~rcl_interfaces.msg.ParameterDescriptor` (units in the description,
+  integer/floating-point range, read-only flag).
+* :func:`spin_nodes` runs nodes on one ``EventsExecutor`` until SIGINT/SIGTERM.
+  rclpy's signal handler shuts the context down; ``spin_once`` then raises
+  ``ExternalShutdownException`` and a publisher may raise
+  ``RCLError: publisher's context is invalid`` (both handled). The
+  EventsExecutor's ``spin()`` of rclpy 7.1 does not return on shutdown, so it
+  is polled with ``spin_once``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from regen_suspension.errors import UserError
+
+__all__ = [
+    "ParamSpec",
+    "declare_all",
+    "is_shutdown_error",
+    "main_for",
+    "make_executor",
+    "reject",
+    "spin_nodes",
+    "stamp_to_s",
+]
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """A node parameter: name, default (its type is the parameter's type), unit, description, range.
+
+    ``choices`` lists allowed string values (checked by :meth:`check`).
+    """
+
+    name: str
+    default: Any
+    description: str
+    unit: str = ""
+    min_value: float | None = None
+    max_value: float | None = None
+    read_only: bool = False
+    choices: tuple[str, ...] = ()
+
+    def descriptor(self) -> ParameterDescriptor:
+        unit = f" [{self.unit}]" if self.unit else ""
+        text = f"{self.description}{unit}"
+        if self.choices:
+            text += f"; one of: {', '.join(self.choices)}"
+        d = ParameterDescriptor(description=text, read_only=self.read_only)
+        if self.min_value is not None and self.max_value is not None:
+            if isinstance(self.default, bool):
+                pass
+            elif isinstance(self.default, int):
+                d.integer_range = [IntegerRange(from_value=int(self.min_value), to_value=int(self.max_value), step=0)]
+            elif isinstance(self.default, float):
+                d.floating_point_range = [
+                    FloatingPointRange(from_value=float(self.min_value), to_value=float(self.max_value), step=0.0)
+                ]
+        d.additional_constraints = self.constraints()
+        return d
+
+    def constraints(self) -> str:
+        parts = []
+        if self.unit:
+            parts.append(f"unit: {self.unit}")
+        if self.min_value is not None:
+            parts.append(f"min: {self.min_value:g}")
+        if self.max_value is not None:
+            parts.append(f"max: {self.max_value:g}")
+        if self.choices:
+            parts.append(f"choices: {', '.join(self.choices)}")
+        return "; ".join(parts)
+
+    def check(self, value: Any) -> str | None:
+        """Reason ``value`` is not acceptable, or None (type, NaN, range, choices)."""
+        if isinstance(self.default, bool):
+            if not isinstance(value, bool):
+                return f"{self.name}: expected a bool, got {value!r}"
+            return None
+        if isinstance(self.default, float):
+            if isinstance(value, bool) or not isinstance(value, float):
+                return f"{self.name}: expected a double, got {type(value).__name__} {value!r}"
+            if not math.isfinite(value):
+                return f"{self.name}: must be finite, got {value!r}"
+        elif isinstance(self.default, int):
+            if isinstance(value, bool) or not isinstance(value, int):
+                return f"{self.name}: expected an integer, got {value!r}"
+        elif isinstance(self.default, str):
+            if not isinstance(value, str):
+                return f"{self.name}: expected a string, got {value!r}"
+            if self.choices and value not in self.choices:
+                return f"{self.name}: unknown value {value!r} (known: {', '.join(self.choices)})"
+            return None
+        if self.min_value is not None and value < self.min_value:
+            return f"{self.name}: must be >= {self.min_value:g} {self.unit}, got {value!r}".replace("  ", " ")
+        if self.max_value is not None and value > self.max_value:
+            return f"{self.name}: must be <= {self.max_value:g} {self.unit}, got {value!r}".replace("  ", " ")
+        return None
+
+
+def declare_all(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
+    """Declare every spec (values from the parameter files override defaults); check them.
+
+    Raises
+    ------
+    UserError
+        A value from a parameter file is invalid (the reason names the parameter).
+    """
+    values: dict[str, Any] = {}
+    for s in specs:
+        p = node.declare_parameter(s.name, s.default, s.descriptor())
+        v = p.value
+        if isinstance(s.default, float) and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)
+        reason = s.check(v)
+        if reason:
+            raise UserError(f"{node.get_fully_qualified_name()}: parameter {reason}")
+        values[s.name] = v
+    return values
+
+
+def reject(reason: str) -> SetParametersResult:
+    """A rejected set-parameters result with ``reason``."""
+    return SetParametersResult(successful=False, reason=reason)
+
+
+def stamp_to_s(stamp: Any) -> float:
+    """builtin_interfaces/Time to seconds."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def is_shutdown_error(exc: BaseException) -> bool:
+    """True for the errors rclpy raises while its context shuts down."""
+    text = str(exc)
+    return "context is invalid" in text or "context is not valid" in text or "rcl_shutdown already called" in text
+
+
+def make_executor() -> Any:
+    """The EventsExecutor (ARCHITECTURE.md: ~26k msg/s against ~4k for the default one)."""
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor()
+
+
+def spin_nodes(nodes: Sequence[Node], on_exit: Callable[[], None] | None = None) -> None:
+    """Spin ``nodes`` on one EventsExecutor until shutdown; then destroy them and shut rclpy down."""
+    executor = make_executor()
+    for n in nodes:
+        executor.add_node(n)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:
+        if not is_shutdown_error(exc):
+            raise
+    finally:
+        if on_exit is not None:
+            on_exit()
+        for n in nodes:
+            finish = getattr(n, "finish", None)
+            if callable(finish):
+                try:
+                    finish()
+                except Exception as exc:  # pragma: no cover - best effort at exit
+                    if not is_shutdown_error(exc):
+                        print(f"{n.get_name()}: error at shutdown: {exc}", file=sys.stderr)
+            n.destroy_node()
+        rclpy.try_shutdown()
+
+
+def main_for(factory: Callable[[], Node], prog: str, args: list[str] | None = None) -> int:
+    """``main()`` of a one-node console script: init, build, spin, exit status."""
+    rclpy.init(args=sys.argv if args is None else args)
+    try:
+        node = factory()
+    except UserError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    spin_nodes([node])
+    return 0

@@ -1,0 +1,293 @@
+"""``/<axle>/axle_ecu``: one axle ECU with two channels (front: FL+FR, rear: RL+RR; thesis §6.3).
+
+Thin adapter, no physics. It mirrors its corners' ``state`` (CornerState),
+sums axle power and energy and publishes ``<axle>/power`` (AxlePower, 50 Hz sim
+time by default; the power of a window is the corners' energy increment over
+it, so the energies add up exactly), reads ``/vehicle/battery`` and, when the
+battery is full, switches its corners to the dissipative load (§2.1.2) through
+their ``dissipative_load`` parameter (raising a ``BATTERY_FULL`` fault; cleared
+when the battery takes charge again). ``/diagnostics`` at 1 Hz with a
+hardware_id per ECU.
+
+Per-channel damping, as the road-test UI of Fig. 6.19: parameters
+``<corner>.damping.mode``, ``<corner>.damping.ceq`` (mA/rpm), ... for its two
+corners, validated here with the same rules as on the corner and forwarded to
+the corner's standard parameter service (AsyncParameterClient). A corner's own
+rejection is logged with its reason.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import BatteryState
+
+from regen_suspension import topics
+from regen_suspension.bringup import NODE_TABLE
+from regen_suspension.nodes._runtime import ParamSpec, declare_all, main_for, reject, stamp_to_s
+from regen_suspension.nodes.corner_controller import CORNER_PARAMETERS
+from regen_suspension.studies.cosim import damping_command_kwargs
+from regen_suspension_msgs.msg import AxlePower, ControlState, CornerId, CornerState, Fault
+
+__all__ = ["ECU_PARAMETERS", "AxleEcuNode", "main"]
+
+ECU_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec("power_rate_hz", 50.0, "AxlePower publication rate (sim time)", "Hz", 1.0, 1000.0, read_only=True),
+    ParamSpec("diagnostics_rate_hz", 1.0, "diagnostics rate (sim time)", "Hz", 0.1, 100.0, read_only=True),
+    ParamSpec("dissipative_on_full", True, "switch the corners to the dissipative load when the battery is full"),
+    ParamSpec("state_timeout", 0.5, "a channel without CornerState for this long is reported lost", "s", 0.01, 60.0),
+)
+_DAMPING_SPECS = tuple(s for s in CORNER_PARAMETERS if s.name.startswith("damping."))
+
+
+def _channel_specs(corner: str) -> tuple[ParamSpec, ...]:
+    return tuple(
+        ParamSpec(
+            f"{corner}.{s.name}",
+            s.default,
+            f"channel {corner.upper()}: {s.description} (forwarded to /{corner}/corner_controller)",
+            s.unit,
+            s.min_value,
+            s.max_value,
+            s.read_only,
+            s.choices,
+        )
+        for s in _DAMPING_SPECS
+    )
+
+
+class _Channel:
+    """What the ECU knows about one of its corners."""
+
+    def __init__(self, corner: str) -> None:
+        self.corner = corner
+        self.id = topics.CORNERS.index(corner)
+        self.state: CornerState | None = None
+        self.t_state = -math.inf
+        self.energy_dc = 0.0  # accumulated increments [J] (robust to a corner restart)
+        self.energy_damper = 0.0
+        self._last_dc: float | None = None
+        self._last_d: float | None = None
+        self.window_dc = 0.0
+        self.window_d = 0.0
+        self.lost = False
+
+    def update(self, msg: CornerState) -> None:
+        t = stamp_to_s(msg.header.stamp)
+        e_dc, e_d = msg.energy_dc, msg.energy_damper
+        if self._last_dc is None or e_d < self._last_d or t < self.t_state:
+            inc_dc, inc_d = (e_dc, e_d) if self._last_dc is not None else (0.0, 0.0)
+        else:
+            inc_dc, inc_d = e_dc - self._last_dc, e_d - self._last_d
+        self._last_dc, self._last_d = e_dc, e_d
+        self.energy_dc += inc_dc
+        self.energy_damper += inc_d
+        self.window_dc += inc_dc
+        self.window_d += inc_d
+        self.state = msg
+        self.t_state = t
+
+    def take_window(self) -> tuple[float, float]:
+        w = (self.window_dc, self.window_d)
+        self.window_dc = self.window_d = 0.0
+        return w
+
+
+class AxleEcuNode(Node):
+    """The ECU of one axle; the namespace (front, rear) says which."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(topics.NODE_AXLE_ECU, **kwargs)
+        ns = self.get_namespace().strip("/")
+        if ns not in topics.AXLES:
+            from regen_suspension.errors import UserError
+
+            raise UserError(f"axle_ecu needs an axle namespace ({', '.join(topics.AXLES)}), got {ns!r}")
+        self.axle = ns
+        left, right = topics.AXLE_CORNERS[ns]
+        self.channels = (_Channel(left), _Channel(right))
+        self._specs = {s.name: s for s in (*ECU_PARAMETERS, *_channel_specs(left), *_channel_specs(right))}
+        self.params = declare_all(self, self._specs.values())
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+        fqn = {n.namespace: n.fqn for n in NODE_TABLE}
+        self.param_clients = {c.corner: AsyncParameterClient(self, fqn[c.corner]) for c in self.channels}
+        self.dissipative = False
+        self.battery: BatteryState | None = None
+        self._t_power: float | None = None
+        self._fault_flags = [0, 0]
+        self.forwarded = 0
+
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        for ch in self.channels:
+            self.create_subscription(
+                CornerState, topics.corner_topic(ch.corner, topics.CORNER_STATE), lambda m, ch=ch: ch.update(m), 10
+            )
+        self.create_subscription(BatteryState, topics.VEHICLE_BATTERY, self._on_battery, 10)
+        self.pub_power = self.create_publisher(AxlePower, topics.AXLE_POWER, 10)
+        self.pub_fault = self.create_publisher(Fault, topics.FAULTS, reliable)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.create_timer(1.0 / self.params["power_rate_hz"], self._publish_power)
+        self.create_timer(1.0 / self.params["diagnostics_rate_hz"], self._publish_diagnostics)
+        self._power = AxlePower()
+        self._power.axle = AxlePower.FRONT if ns == "front" else AxlePower.REAR
+        self._power.left = CornerId(id=self.channels[0].id)
+        self._power.right = CornerId(id=self.channels[1].id)
+
+    # -- per-channel damping -----------------------------------------------------------------
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        proposed = dict(self.params)
+        for p in params:
+            spec = self._specs.get(p.name)
+            if spec is None:
+                continue
+            reason = spec.check(p.value)
+            if reason:
+                return reject(reason)
+            proposed[p.name] = p.value
+        from regen_suspension.control.laws import DampingCommand
+
+        for ch in self.channels:
+            if any(p.name.startswith(f"{ch.corner}.damping.") for p in params):
+                values = {k[len(ch.corner) + 1 :]: v for k, v in proposed.items() if k.startswith(f"{ch.corner}.")}
+                try:
+                    DampingCommand(**damping_command_kwargs(values))
+                except (TypeError, ValueError) as exc:
+                    return reject(f"{ch.corner}.damping: {exc}")
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params: list[Parameter]) -> None:
+        forward: dict[str, list[Parameter]] = {}
+        for p in params:
+            if p.name not in self._specs:
+                continue
+            self.params[p.name] = p.value
+            corner, _, local = p.name.partition(".")
+            if corner in self.param_clients and local.startswith("damping."):
+                forward.setdefault(corner, []).append(Parameter(local, value=p.value))
+        for corner, plist in forward.items():
+            self._forward(corner, plist)
+
+    def _forward(self, corner: str, plist: list[Parameter]) -> None:
+        client = self.param_clients[corner]
+        if not client.services_are_ready():
+            self.get_logger().warning(f"/{corner}/corner_controller parameter service not ready; not forwarded")
+            return
+        fut = client.set_parameters(plist)
+        self.forwarded += 1
+
+        def done(f: Any, corner: str = corner, plist: list[Parameter] = plist) -> None:
+            try:
+                results = f.result().results
+            except Exception as exc:  # pragma: no cover - service vanished
+                self.get_logger().warning(f"forwarding to {corner} failed: {exc}")
+                return
+            for p, r in zip(plist, results, strict=False):
+                if not r.successful:
+                    self.get_logger().warning(f"{corner} rejected {p.name}: {r.reason}")
+
+        fut.add_done_callback(done)
+
+    def set_dissipative(self, on: bool) -> None:
+        """Switch both corners to (or back from) the dissipative load."""
+        if on == self.dissipative:
+            return
+        self.dissipative = on
+        for ch in self.channels:
+            client = self.param_clients[ch.corner]
+            if client.services_are_ready():
+                client.set_parameters([Parameter("dissipative_load", value=on)])
+        f = Fault()
+        f.header.stamp = self.get_clock().now().to_msg()
+        f.source = self.get_fully_qualified_name()
+        f.corner = CornerId(id=CornerId.NONE)
+        f.code = Fault.BATTERY_FULL
+        f.severity = Fault.SEVERITY_WARNING if on else Fault.SEVERITY_INFO
+        f.active = on
+        f.value = float(self.battery.percentage) if self.battery is not None else 0.0
+        f.threshold = 1.0
+        f.message = (
+            f"{self.axle}: battery full, corners switched to the dissipative load"
+            if on
+            else f"{self.axle}: battery accepts charge again, corners back on the battery"
+        )
+        self.pub_fault.publish(f)
+        self.get_logger().info(f.message)
+
+    def _on_battery(self, msg: BatteryState) -> None:
+        self.battery = msg
+        full = msg.power_supply_status == BatteryState.POWER_SUPPLY_STATUS_FULL
+        if self.params["dissipative_on_full"]:
+            self.set_dissipative(full)
+
+    # -- outputs ---------------------------------------------------------------------------
+    def _publish_power(self) -> None:
+        now = self.get_clock().now()
+        t = now.nanoseconds * 1e-9
+        t_prev, self._t_power = self._t_power, t
+        (dl, ddl), (dr, ddr) = (ch.take_window() for ch in self.channels)
+        if t_prev is None or t <= t_prev:
+            return
+        dt = t - t_prev
+        m = self._power
+        m.header.stamp = now.to_msg()
+        m.header.frame_id = self.axle
+        left, right = self.channels
+        m.power_left, m.power_right = dl / dt, dr / dt
+        m.power_sum = m.power_left + m.power_right
+        m.energy_left, m.energy_right = left.energy_dc, right.energy_dc
+        m.energy_sum = left.energy_dc + right.energy_dc
+        m.power_damper_sum = (ddl + ddr) / dt
+        m.energy_damper_sum = left.energy_damper + right.energy_damper
+        m.eta_g = m.energy_sum / m.energy_damper_sum if m.energy_damper_sum > 0 else math.nan
+        for attr, ch in (("left", left), ("right", right)):
+            st = ch.state
+            setattr(m, f"state_{attr}", st.control_state if st is not None else ControlState(value=0))
+            setattr(m, f"fault_flags_{attr}", int(st.fault_flags) if st is not None else 0)
+        m.dissipative_load = self.dissipative
+        self.pub_power.publish(m)
+
+    def _publish_diagnostics(self) -> None:
+        t = self.get_clock().now().nanoseconds * 1e-9
+        st = DiagnosticStatus()
+        st.name = self.get_fully_qualified_name()
+        st.hardware_id = f"axle_ecu_{self.axle}"
+        lost = [ch.corner for ch in self.channels if t - ch.t_state > self.params["state_timeout"]]
+        faults = [ch.corner for ch in self.channels if ch.state is not None and ch.state.fault_flags]
+        if lost or faults:
+            st.level = DiagnosticStatus.ERROR
+            st.message = "; ".join(
+                [f"no state from {', '.join(lost)}"] * bool(lost) + [f"fault on {', '.join(faults)}"] * bool(faults)
+            )
+        else:
+            st.level, st.message = DiagnosticStatus.OK, "both channels running"
+        kv: dict[str, str] = {"dissipative_load": str(self.dissipative), "forwarded_changes": str(self.forwarded)}
+        for ch in self.channels:
+            s = ch.state
+            kv[f"{ch.corner}.control_state"] = str(s.control_state.value) if s is not None else "unknown"
+            kv[f"{ch.corner}.energy_dc_J"] = f"{ch.energy_dc:.3f}"
+            if s is not None:
+                kv[f"{ch.corner}.pump_speed_rpm"] = f"{s.pump_speed * 60.0 / (2.0 * math.pi):.0f}"
+                kv[f"{ch.corner}.current_q_ref_A"] = f"{s.current_q_ref:.2f}"
+        st.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``axle_ecu`` (run with ``--ros-args -r __ns:=/front``)."""
+    return main_for(AxleEcuNode, "axle_ecu", args)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,353 @@
+"""``/<corner>/corner_controller``: one motor-pump damper corner on the ROS graph (thin adapter).
+
+Wraps :class:`regen_suspension.physics.corner.Corner`. For each
+``excitation`` (step k from ``/road_vehicle``) it steps the corner and replies
+on ``damper_force`` with the force and its slope dF/dv (lockstep, one reply per
+excitation). It publishes ``state`` (CornerState, 100 Hz sim time by default),
+``/faults`` on change and ``/diagnostics`` (1 Hz), and serves ``command``
+(CornerCommand: ENABLE, FORCE_IDLE, FAULT_RESET, Table 5.1) and
+``inject_fault`` (InjectFault; NODE_STALL stops the replies for a while).
+
+Damping is set live through the standard parameter services (``damping.mode``,
+``damping.ceq`` mA/rpm, ``damping.coefficient`` N·s/m,
+``damping.shunt_resistance`` Ω, ``damping.skyhook_gain``,
+``damping.groundhook_gain`` N·s/m); a change is validated by the damping law
+(reason on rejection) and acts from the next step. Timers run on the node clock
+(``use_sim_time``).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from regen_suspension import topics
+from regen_suspension.nodes._runtime import ParamSpec, declare_all, main_for, reject, stamp_to_s
+from regen_suspension.studies.cosim import DAMPING_PARAMETERS, damping_command_kwargs
+from regen_suspension_msgs.msg import ControlState, CornerExcitation, CornerId, CornerState, DamperForce, Fault
+from regen_suspension_msgs.srv import CornerCommand, InjectFault
+
+__all__ = ["CORNER_PARAMETERS", "CornerControllerNode", "main"]
+
+_MODES = (
+    "constant_ceq",
+    "linear",
+    "shunt",
+    "skyhook",
+    "groundhook",
+    "open_circuit",
+    "short_circuit",
+)
+
+CORNER_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec("calibration", "prototype", "corner model calibration", read_only=True, choices=("prototype", "design")),
+    ParamSpec("fidelity", "fast", "corner model fidelity", read_only=True, choices=("fast", "detailed")),
+    ParamSpec("damping.mode", "constant_ceq", "active damping law", choices=_MODES),
+    ParamSpec("damping.ceq", 20.0, "damping gain c_eq of constant_ceq (thesis Algorithm 2)", "mA/rpm", 0.0, 500.0),
+    ParamSpec(
+        "damping.coefficient", 1500.0, "piston damping of linear; floor of skyhook/groundhook", "N·s/m", 0.0, 1e5
+    ),
+    ParamSpec("damping.shunt_resistance", 0.14, "emulated shunt resistance R_ext of shunt (Eq. 2.28)", "Ω", 1e-6, 1e3),
+    ParamSpec("damping.skyhook_gain", 2000.0, "skyhook gain c_sky", "N·s/m", 0.0, 1e5),
+    ParamSpec("damping.groundhook_gain", 2000.0, "groundhook gain c_gnd", "N·s/m", 0.0, 1e5),
+    ParamSpec("enable_on_start", True, "send ENABLE (S1 -> S2) at start", read_only=True),
+    ParamSpec("dissipative_load", False, "DC power goes to the dissipative load, not the battery (§2.1.2)"),
+    ParamSpec("state_rate_hz", 100.0, "CornerState publication rate (sim time)", "Hz", 1.0, 1000.0, read_only=True),
+    ParamSpec("diagnostics_rate_hz", 1.0, "diagnostics rate (sim time)", "Hz", 0.1, 100.0, read_only=True),
+)
+_SPECS = {s.name: s for s in CORNER_PARAMETERS}
+_DAMPING_NAMES = ("damping.mode", *DAMPING_PARAMETERS)
+_FAULT_NAMES = {
+    Fault.OVERCURRENT: "overcurrent",
+    Fault.OVERTEMPERATURE: "overtemperature",
+    Fault.DC_OVERVOLTAGE: "DC overvoltage",
+    Fault.DC_UNDERVOLTAGE: "DC undervoltage",
+    Fault.EXCITATION_TIMEOUT: "excitation timeout",
+    Fault.SENSOR_FAULT: "sensor fault",
+    Fault.OVERPRESSURE: "overpressure",
+    Fault.CAVITATION: "cavitation",
+    Fault.NODE_LOST: "node lost",
+    Fault.BATTERY_FULL: "battery full",
+}
+_INJECTABLE = (Fault.OVERCURRENT, Fault.OVERTEMPERATURE, Fault.SENSOR_FAULT, Fault.DC_OVERVOLTAGE)
+_COMMANDS = {CornerCommand.Request.ENABLE: "enable", CornerCommand.Request.FORCE_IDLE: "idle"}
+_COMMANDS[CornerCommand.Request.FAULT_RESET] = "reset"
+# CornerState fields copied by name from CornerOutput (everything but header, corner, control_state)
+_STATE_FIELDS = tuple(
+    f for f in CornerState.get_fields_and_field_types() if f not in ("header", "corner", "control_state")
+)
+
+
+def _reliable(depth: int) -> QoSProfile:
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class CornerControllerNode(Node):
+    """The corner node; the namespace (fl, fr, rl, rr) says which corner it is."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(topics.NODE_CORNER_CONTROLLER, **kwargs)
+        ns = self.get_namespace().strip("/")
+        if ns not in topics.CORNERS:
+            from regen_suspension.errors import UserError
+
+            raise UserError(f"corner_controller needs a corner namespace ({', '.join(topics.CORNERS)}), got {ns!r}")
+        self.corner_name = ns
+        self.corner_id = topics.CORNERS.index(ns)
+        self.params = declare_all(self, CORNER_PARAMETERS)
+        from regen_suspension.physics.corner import Corner
+
+        self.corner = Corner.from_config(calibration=self.params["calibration"], fidelity=self.params["fidelity"])
+        self.corner.set_damping(**damping_command_kwargs(self.params))
+        if self.params["enable_on_start"]:
+            self.corner.command("enable")
+        self._pending_damping: dict[str, Any] | None = None
+        self.dissipative = bool(self.params["dissipative_load"])
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+
+        self.out: Any = None
+        self.last_step = -1
+        self.sim_time_s = 0.0
+        self.stall_until_s = -1.0
+        self.replies = 0
+        self.energy_diverted_J = 0.0
+        self._fault_flags = 0
+        self._v_body = 0.0
+        self._v_hub = 0.0
+        self._prev_acc: tuple[float, float] | None = None
+        self._cid = CornerId(id=self.corner_id)
+
+        self.pub_force = self.create_publisher(DamperForce, topics.DAMPER_FORCE, _reliable(50))
+        self.pub_state = self.create_publisher(CornerState, topics.CORNER_STATE, 10)
+        self.pub_fault = self.create_publisher(Fault, topics.FAULTS, _reliable(100))
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.create_subscription(CornerExcitation, topics.EXCITATION, self._on_excitation, _reliable(50))
+        self.create_service(CornerCommand, topics.CORNER_COMMAND, self._on_command)
+        self.create_service(InjectFault, topics.CORNER_INJECT_FAULT, self._on_inject)
+        self.create_timer(1.0 / self.params["state_rate_hz"], self._publish_state)
+        self.create_timer(1.0 / self.params["diagnostics_rate_hz"], self._publish_diagnostics)
+        self._reply = DamperForce()
+        self._reply.corner = self._cid
+        self.get_logger().info(
+            f"corner {ns}: {self.params['calibration']}/{self.params['fidelity']}, "
+            f"damping {self.params['damping.mode']}, state {int(self.corner.state)}"
+        )
+
+    # -- parameters ------------------------------------------------------------------------
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        proposed = dict(self.params)
+        for p in params:
+            spec = _SPECS.get(p.name)
+            if spec is None:
+                continue
+            reason = spec.check(p.value)
+            if reason:
+                return reject(reason)
+            proposed[p.name] = p.value
+        if any(p.name in _DAMPING_NAMES for p in params):
+            from regen_suspension.control.laws import DampingCommand
+
+            try:
+                DampingCommand(**damping_command_kwargs(proposed))
+            except (TypeError, ValueError) as exc:
+                return reject(f"damping: {exc}")
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params: list[Parameter]) -> None:
+        changed_damping = False
+        for p in params:
+            if p.name in _SPECS:
+                self.params[p.name] = p.value
+                changed_damping |= p.name in _DAMPING_NAMES
+                if p.name == "dissipative_load":
+                    self.dissipative = bool(p.value)
+        if changed_damping:
+            # acts from the next step
+            self._pending_damping = {n: self.params[n] for n in _DAMPING_NAMES}
+
+    # -- lockstep --------------------------------------------------------------------------
+    def _on_excitation(self, msg: CornerExcitation) -> None:
+        t = stamp_to_s(msg.header.stamp)
+        self.sim_time_s = t
+        if self.stall_until_s >= 0.0:
+            if t < self.stall_until_s:
+                return
+            self.stall_until_s = -1.0
+            self._set_fault(Fault.EXCITATION_TIMEOUT, False, 0.0, 0.0, "stall over: answering again")
+        if self._pending_damping is not None:
+            self.corner.set_damping(**damping_command_kwargs(self._pending_damping))
+            self._pending_damping = None
+        dt = msg.dt
+        body_v = hub_v = None
+        if self.params["damping.mode"] in ("skyhook", "groundhook"):
+            # absolute velocities from the accelerometers, trapezoidal integration
+            acc = (msg.body_acceleration, msg.hub_acceleration)
+            if self._prev_acc is not None:
+                self._v_body += 0.5 * (self._prev_acc[0] + acc[0]) * dt
+                self._v_hub += 0.5 * (self._prev_acc[1] + acc[1]) * dt
+            self._prev_acc = acc
+            body_v, hub_v = self._v_body, self._v_hub
+        out = self.corner.step(msg.stroke, msg.stroke_velocity, dt, body_v, hub_v)
+        self.out = out
+        self.last_step = msg.step
+        power_dc = out.power_dc
+        if self.dissipative and power_dc > 0.0:
+            self.energy_diverted_J += power_dc * dt
+            power_dc = 0.0
+        r = self._reply
+        r.header.stamp = msg.header.stamp
+        r.header.frame_id = self.corner_name
+        r.step = msg.step
+        r.force = out.force
+        r.force_slope = out.force_slope
+        r.power_damper = out.power_damper
+        r.power_dc = power_dc
+        r.control_state = ControlState(value=int(out.control_state))
+        r.failsafe = int(out.control_state) != ControlState.EXECUTING
+        self.pub_force.publish(r)
+        self.replies += 1
+        if out.fault_flags != self._fault_flags:
+            self._publish_fault_changes(out.fault_flags)
+
+    # -- faults ----------------------------------------------------------------------------
+    def _threshold(self, code: int) -> float:
+        sm = getattr(self.corner, "state_machine", None)
+        try:
+            return float(sm.threshold(code)) if sm is not None else float("nan")
+        except Exception:
+            return float("nan")
+
+    def _value(self, code: int) -> float:
+        sm = getattr(self.corner, "state_machine", None)
+        try:
+            return float(sm.fault_value(code)) if sm is not None else float("nan")
+        except Exception:
+            return float("nan")
+
+    def _publish_fault_changes(self, flags: int) -> None:
+        changed = flags ^ self._fault_flags
+        self._fault_flags = flags
+        for code in range(32):
+            if changed & (1 << code):
+                active = bool(flags & (1 << code))
+                name = _FAULT_NAMES.get(code, f"fault {code}")
+                self._set_fault(code, active, self._value(code), self._threshold(code), name)
+
+    def _set_fault(self, code: int, active: bool, value: float, threshold: float, text: str) -> None:
+        f = Fault()
+        f.header.stamp = self.get_clock().now().to_msg()
+        f.source = self.get_fully_qualified_name()
+        f.corner = self._cid
+        f.code = code
+        f.severity = Fault.SEVERITY_ERROR if active else Fault.SEVERITY_INFO
+        f.active = active
+        f.value = value if math.isfinite(value) else 0.0
+        f.threshold = threshold if math.isfinite(threshold) else 0.0
+        f.message = f"{self.corner_name}: {text} {'raised' if active else 'cleared'}"
+        self.pub_fault.publish(f)
+
+    # -- services --------------------------------------------------------------------------
+    def _on_command(self, req: CornerCommand.Request, resp: CornerCommand.Response) -> CornerCommand.Response:
+        name = _COMMANDS.get(req.command)
+        if name is None:
+            resp.accepted = False
+            resp.state = ControlState(value=int(self.corner.state))
+            resp.message = f"unknown command {req.command} (ENABLE=1, FORCE_IDLE=2, FAULT_RESET=3)"
+            return resp
+        accepted, state, message = self.corner.command(name)
+        resp.accepted = bool(accepted)
+        resp.state = ControlState(value=int(state))
+        resp.message = str(message)
+        self.get_logger().info(f"command {name}: {'accepted' if accepted else 'rejected'}: {message}")
+        return resp
+
+    def _on_inject(self, req: InjectFault.Request, resp: InjectFault.Response) -> InjectFault.Response:
+        duration = float(req.duration)
+        if not (math.isfinite(duration) and duration >= 0.0):
+            resp.accepted, resp.message = False, f"duration: must be finite and >= 0 s, got {req.duration}"
+            return resp
+        if req.code == InjectFault.Request.NODE_STALL:
+            self.stall_until_s = self.sim_time_s + max(duration, 1e-9)
+            self._set_fault(Fault.EXCITATION_TIMEOUT, True, duration, 0.0, "node stall injected: not answering")
+            resp.accepted, resp.message = True, f"stalling for {duration:g} s of sim time"
+            return resp
+        if req.code not in _INJECTABLE:
+            known = "OVERCURRENT=0, OVERTEMPERATURE=1, DC_OVERVOLTAGE=2, SENSOR_FAULT=5, NODE_STALL=255"
+            resp.accepted, resp.message = False, f"code {req.code} cannot be injected (known: {known})"
+            return resp
+        try:
+            self.corner.inject_fault(int(req.code), duration, float(req.value) if req.value != 0.0 else None)
+        except ValueError as exc:
+            resp.accepted, resp.message = False, str(exc)
+            return resp
+        resp.accepted = True
+        resp.message = f"{_FAULT_NAMES[req.code]} injected for {duration:g} s"
+        return resp
+
+    # -- periodic publications ---------------------------------------------------------------
+    def _publish_state(self) -> None:
+        out = self.out
+        if out is None:
+            return
+        m = CornerState()
+        m.header.stamp = self.get_clock().now().to_msg()
+        m.header.frame_id = self.corner_name
+        m.corner = self._cid
+        m.control_state = ControlState(value=int(out.control_state))
+        for name in _STATE_FIELDS:
+            setattr(m, name, getattr(out, name))
+        m.damping_mode = str(self.params["damping.mode"])
+        if self.dissipative:
+            m.power_load = out.power_load + max(out.power_dc, 0.0)
+            m.power_dc = min(out.power_dc, 0.0)
+        m.energy_dc = out.energy_dc - self.energy_diverted_J
+        m.energy_load = out.energy_load + self.energy_diverted_J
+        m.fault_flags = int(out.fault_flags)
+        self.pub_state.publish(m)
+
+    def _publish_diagnostics(self) -> None:
+        st = DiagnosticStatus()
+        st.name = self.get_fully_qualified_name()
+        st.hardware_id = f"regen_damper_{self.corner_name}"
+        state = int(self.corner.state)
+        lost = self.stall_until_s >= 0.0
+        if state == ControlState.FAULT or lost:
+            st.level, st.message = DiagnosticStatus.ERROR, "fault present" if not lost else "stalled"
+        elif state == ControlState.READY:
+            st.level, st.message = DiagnosticStatus.WARN, "control ready (bridge off, passive damping)"
+        else:
+            st.level, st.message = DiagnosticStatus.OK, "control executing"
+        out = self.out
+        kv = {
+            "control_state": str(state),
+            "damping_mode": str(self.params["damping.mode"]),
+            "last_step": str(self.last_step),
+            "replies": str(self.replies),
+            "fault_flags": str(self._fault_flags),
+            "dissipative_load": str(self.dissipative),
+        }
+        if out is not None:
+            kv["temperature_winding_degC"] = f"{out.temperature_winding:.1f}"
+            kv["energy_dc_J"] = f"{out.energy_dc - self.energy_diverted_J:.3f}"
+        st.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``corner_controller`` (run with ``--ros-args -r __ns:=/fl``)."""
+    return main_for(CornerControllerNode, "corner_controller", args)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,480 @@
+"""``/road_vehicle``: road, full car and 48 V battery; the lockstep time master (thin adapter).
+
+Each step k (ARCHITECTURE.md, "Time and coupling") it publishes one
+``<corner>/excitation`` per corner from the full car's lockstep call (a), collects
+the four ``<corner>/damper_force`` replies for step k with
+:class:`regen_suspension.control.lockstep.LockstepCoordinator`, advances the car
+with their forces and slopes dF/dv (implicit coupling, call (c)) and publishes
+``/clock`` = t_{k+1}. A corner that misses its wall-clock deadline is replaced
+by fail-safe loss damping (a corner model with the bridge off) and a
+``NODE_LOST`` fault is raised on ``/faults``; it rejoins when it answers again.
+
+Pacing: ``pace`` = 0 runs as fast as the corners answer (default), ``pace`` > 0
+holds that real-time factor. ``/vehicle/state`` (100 Hz), ``/vehicle/battery``
+(10 Hz) and ``/diagnostics`` (1 Hz) are decimated by step count (this node owns
+time). At the end of ``duration`` (sim s) it stops stepping and writes the run
+summary (:func:`regen_suspension.studies.cosim.summarize`) to ``summary_path``;
+on shutdown before that it writes the partial summary.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import BatteryState
+
+from regen_suspension import topics
+from regen_suspension.control.lockstep import CornerReply, LockstepCoordinator, ScalarDamper
+from regen_suspension.nodes._runtime import ParamSpec, declare_all, main_for, reject
+from regen_suspension.physics.battery import Battery, BatteryParams
+from regen_suspension.studies.cosim import RunConfig, RunRecorder, build_road, build_vehicle, summarize
+from regen_suspension_msgs.msg import CornerExcitation, CornerId, DamperForce, Fault, VehicleState
+
+__all__ = ["ROAD_VEHICLE_PARAMETERS", "RoadVehicleNode", "main"]
+
+_B = BatteryParams()
+ROAD_VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec("vehicle_config", "vehicle", "vehicle YAML (name in config/ or path)", read_only=True),
+    ParamSpec(
+        "road.class", "C", "ISO 8608 road class", read_only=True, choices=("A", "B", "C", "D", "E", "F", "G", "H")
+    ),
+    ParamSpec("road.seed", 1, "road generator seed", "", 0, 2**31 - 1, read_only=True),
+    ParamSpec("speed_kmh", 50.0, "forward speed", "km/h", 1.0, 250.0, read_only=True),
+    ParamSpec("dt", 0.002, "vehicle step", "s", 1e-4, 0.02, read_only=True),
+    ParamSpec("duration", 60.0, "simulated time of the run", "s", 0.01, 36000.0, read_only=True),
+    ParamSpec("pace", 0.0, "real-time factor to hold; 0 = as fast as possible", "-", 0.0, 1000.0),
+    ParamSpec("deadline", 0.5, "wall-clock time a corner may take to answer one step", "s", 0.001, 60.0),
+    ParamSpec("startup_timeout", 30.0, "wall time to wait for the four corners before starting", "s", 0.0, 600.0),
+    ParamSpec("failsafe.calibration", "prototype", "corner model of the fail-safe loss damping", read_only=True),
+    ParamSpec("state_rate_hz", 100.0, "/vehicle/state rate (sim time)", "Hz", 1.0, 1000.0, read_only=True),
+    ParamSpec("battery_rate_hz", 10.0, "/vehicle/battery rate (sim time)", "Hz", 0.1, 1000.0, read_only=True),
+    ParamSpec("diagnostics_rate_hz", 1.0, "/diagnostics rate (sim time)", "Hz", 0.1, 100.0, read_only=True),
+    ParamSpec("summary_path", "", "write the run summary (JSON) here at the end; empty = do not", read_only=True),
+    ParamSpec("battery.capacity_ah", _B.capacity_Ah, "48 V battery capacity", "A·h", 0.01, 1e5, read_only=True),
+    ParamSpec("battery.initial_soc", _B.initial_soc, "state of charge at start", "-", 0.0, 1.0, read_only=True),
+    ParamSpec(
+        "battery.full_soc", _B.full_soc, "SOC at which the battery counts as full", "-", 0.0, 1.0, read_only=True
+    ),
+    ParamSpec("battery.resume_soc", _B.resume_soc, "SOC below which it accepts charge again", "-", 0.0, 1.0, True),
+    ParamSpec("battery.nominal_voltage", _B.nominal_voltage_V, "OCV at 50 % SOC", "V", 1.0, 1000.0, read_only=True),
+    ParamSpec("battery.internal_resistance", _B.internal_resistance_ohm, "series resistance", "Ω", 0.0, 10.0, True),
+    ParamSpec("battery.auxiliary_load", _B.auxiliary_load_W, "constant 48 V consumers", "W", 0.0, 1e6, read_only=True),
+)
+_SPECS = {s.name: s for s in ROAD_VEHICLE_PARAMETERS}
+
+
+def _reliable(depth: int) -> QoSProfile:
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _stamp(msg_stamp: Any, t_s: float) -> None:
+    ns = round(t_s * 1e9)
+    msg_stamp.sec, msg_stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+
+
+class _LinearFailsafe:
+    """Passive loss damping when no corner model is available: F = c·v."""
+
+    def __init__(self, c_Nspm: float) -> None:
+        self.c = c_Nspm
+
+    def step(self, stroke_m: float, stroke_velocity_mps: float, dt_s: float) -> tuple[float, float]:
+        return self.c * stroke_velocity_mps, self.c
+
+
+class RoadVehicleNode(Node):
+    """The time master: road profile, full car, battery, lockstep with the four corners."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(topics.NODE_ROAD_VEHICLE, **kwargs)
+        p = declare_all(self, ROAD_VEHICLE_PARAMETERS)
+        self.params = p
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.cfg = RunConfig(
+            road_class=p["road.class"],
+            speed_kmh=p["speed_kmh"],
+            duration_s=p["duration"],
+            seed=p["road.seed"],
+            dt_s=p["dt"],
+            vehicle_config=p["vehicle_config"],
+        )
+        self.dt = self.cfg.dt_s
+        self.n_steps = self.cfg.n_steps
+        self.vehicle = build_vehicle(self.cfg)
+        self.road = build_road(self.cfg, self.vehicle)
+        self.state = self.vehicle.initial_state(self.road[0])
+        self.battery = Battery(
+            BatteryParams(
+                nominal_voltage_V=p["battery.nominal_voltage"],
+                capacity_Ah=p["battery.capacity_ah"],
+                internal_resistance_ohm=p["battery.internal_resistance"],
+                initial_soc=p["battery.initial_soc"],
+                full_soc=p["battery.full_soc"],
+                resume_soc=min(p["battery.resume_soc"], p["battery.full_soc"]),
+                auxiliary_load_W=p["battery.auxiliary_load"],
+            )
+        )
+        self.failsafe = [self._failsafe_damper(p["failsafe.calibration"]) for _ in topics.CORNERS]
+        self.coord = LockstepCoordinator(4, p["deadline"])
+        self.recorder = RunRecorder(self.n_steps)
+        self.k = 0
+        self.exc: Any = None
+        self.started = False
+        self.finished = False
+        self.summary_written = False
+        self.node_lost_events = 0
+        self.wall_start = 0.0
+        self.wall_created = time.monotonic()
+        self.rtf = 0.0
+        self._rtf_mark = (0.0, 0)
+        self._publish_due = False
+        self._failsafe_now = np.zeros(4, dtype=bool)
+        self._every_state = max(1, round(1.0 / (p["state_rate_hz"] * self.dt)))
+        self._every_batt = max(1, round(1.0 / (p["battery_rate_hz"] * self.dt)))
+        self._every_diag = max(1, round(1.0 / (p["diagnostics_rate_hz"] * self.dt)))
+        # body accelerations -> heave/pitch/roll accelerations (least squares over the 4 corners)
+        self._body_pinv = np.linalg.pinv(self.vehicle.body_map[:, :3])
+
+        self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, _reliable(10))
+        self.pub_exc = [
+            self.create_publisher(CornerExcitation, topics.corner_topic(c, topics.EXCITATION), _reliable(50))
+            for c in topics.CORNERS
+        ]
+        for i, c in enumerate(topics.CORNERS):
+            self.create_subscription(
+                DamperForce,
+                topics.corner_topic(c, topics.DAMPER_FORCE),
+                lambda m, i=i: self._on_reply(i, m),
+                _reliable(50),
+            )
+        self.pub_state = self.create_publisher(VehicleState, topics.VEHICLE_STATE, 10)
+        self.pub_batt = self.create_publisher(BatteryState, topics.VEHICLE_BATTERY, 10)
+        self.pub_fault = self.create_publisher(Fault, topics.FAULTS, _reliable(100))
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self._exc_msgs = [CornerExcitation() for _ in topics.CORNERS]
+        for i, m in enumerate(self._exc_msgs):
+            m.corner = CornerId(id=i)
+            m.header.frame_id = topics.CORNERS[i]
+            m.dt = self.dt
+            m.vehicle_speed = self.cfg.speed_mps
+        self._clock_msg = ClockMsg()
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        pace = p["pace"]
+        period = min(0.005, self.dt / pace) if pace > 0 else 0.005
+        self.create_timer(period, self._on_tick, clock=self._steady)
+        self.get_logger().info(
+            f"road class {self.cfg.road_class}, {self.cfg.speed_kmh:g} km/h, {self.cfg.duration_s:g} s "
+            f"({self.n_steps} steps of {self.dt * 1e3:g} ms), seed {self.cfg.seed}, "
+            f"pace {'max' if pace <= 0 else f'{pace:g}x'}"
+        )
+
+    # -- set-up ----------------------------------------------------------------------------
+    def _failsafe_damper(self, calibration: str) -> Any:
+        try:
+            from regen_suspension.physics.corner import Corner
+
+            # a corner in S1 READY: bridge off, only its passive loss damping (§3 fail-safe)
+            return ScalarDamper(Corner.from_config(calibration=calibration, fidelity="fast"))
+        except Exception as exc:  # pragma: no cover - only without the corner model
+            self.get_logger().warning(f"fail-safe corner model unavailable ({exc}); using 500 N·s/m")
+            return _LinearFailsafe(500.0)
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for prm in params:
+            spec = _SPECS.get(prm.name)
+            if spec is not None:
+                reason = spec.check(prm.value)
+                if reason:
+                    return reject(reason)
+            if prm.name == "deadline":
+                self.coord.deadline_s = float(prm.value)
+            elif prm.name == "pace":
+                self.params["pace"] = float(prm.value)
+                self.wall_start = time.monotonic() - self.k * self.dt / max(float(prm.value), 1e-12)
+        return SetParametersResult(successful=True)
+
+    def _corners_present(self) -> list[bool]:
+        out = []
+        for i, c in enumerate(topics.CORNERS):
+            subs = self.pub_exc[i].get_subscription_count()
+            pubs = self.count_publishers(topics.corner_topic(c, topics.DAMPER_FORCE))
+            out.append(subs > 0 and pubs > 0)
+        return out
+
+    # -- the loop --------------------------------------------------------------------------
+    def _on_tick(self) -> None:
+        now = time.monotonic()
+        if self.finished:
+            return
+        if not self.started:
+            present = self._corners_present()
+            waited = now - self.wall_created
+            if all(present):
+                if not hasattr(self, "_all_present_at"):
+                    self._all_present_at = now
+                if now - self._all_present_at < 0.3:  # let the reverse direction match too
+                    return
+            elif waited < self.params["startup_timeout"]:
+                return
+            self.coord = LockstepCoordinator(4, self.params["deadline"], initially_online=present)
+            missing = [c for c, ok in zip(topics.CORNERS, present, strict=True) if not ok]
+            if missing:
+                self.get_logger().warning(f"starting without corners {missing}: fail-safe damping for them")
+            self.started = True
+            self.wall_start = now
+            self._rtf_mark = (now, 0)
+            self._publish_clock()
+            self._publish_step(now, first=True)
+            return
+        if self.coord.open and self.coord.expired(now):
+            self._advance(now)
+        elif self._publish_due and now >= self._due_at():
+            self._publish_step(now)
+
+    def _due_at(self) -> float:
+        pace = self.params["pace"]
+        return self.wall_start + self.k * self.dt / pace if pace > 0 else 0.0
+
+    def _publish_clock(self) -> None:
+        _stamp(self._clock_msg.clock, self.k * self.dt)
+        self.pub_clock.publish(self._clock_msg)
+
+    def _publish_step(self, now: float, first: bool = False) -> None:
+        self._publish_due = False
+        k = self.k
+        exc = self.vehicle.corner_kinematics(self.state, self.road[k])
+        self.exc = exc
+        t = k * self.dt
+        stroke, vel = exc.stroke_m, exc.stroke_velocity_mps
+        hub_a, body_a, road = exc.hub_accel_mps2, exc.body_accel_mps2, exc.road_m
+        deadline = max(self.params["deadline"], 5.0) if first else None
+        self.coord.begin(k, now, deadline)
+        for i, m in enumerate(self._exc_msgs):
+            _stamp(m.header.stamp, t)
+            m.step = k
+            m.stroke = float(stroke[i])
+            m.stroke_velocity = float(vel[i])
+            m.hub_acceleration = float(hub_a[i])
+            m.body_acceleration = float(body_a[i])
+            m.road_height = float(road[i])
+            self.pub_exc[i].publish(m)
+
+    def _on_reply(self, corner: int, msg: DamperForce) -> None:
+        if not self.started or self.finished:
+            return
+        reply = CornerReply(
+            step=msg.step,
+            force=msg.force,
+            slope=msg.force_slope,
+            power_damper=msg.power_damper,
+            power_dc=msg.power_dc,
+            control_state=msg.control_state.value,
+            failsafe=msg.failsafe,
+        )
+        self.coord.offer(corner, reply)
+        if self.coord.complete():
+            self._advance(time.monotonic())
+
+    def _advance(self, now: float) -> None:
+        exc = self.exc
+        k = self.k
+        out = self.coord.finish(exc.stroke_m, exc.stroke_velocity_mps, self.dt, self.failsafe, now)
+        for ev in out.events:
+            self._link_fault(ev.corner, ev.lost, ev.waited_s)
+        self._failsafe_now = out.substituted
+        self.recorder.record(exc, out.force, out.power_damper, out.power_dc, out.substituted)
+        self.battery.step(float(out.power_dc.sum()), self.dt)
+        self.state = self.vehicle.advance(self.state, self.road[k], self.road[k + 1], out.force, out.slope, self.dt)
+        self.k = k + 1
+        self._publish_clock()
+        if self.k % self._every_state == 0:
+            self._publish_vehicle_state(exc, out)
+        if self.k % self._every_batt == 0:
+            self._publish_battery()
+        if self.k % self._every_diag == 0:
+            self._update_rtf(now)
+            self._publish_diagnostics()
+        if self.k >= self.n_steps:
+            self._finish_run()
+            return
+        if self.params["pace"] > 0 and now < self._due_at():
+            self._publish_due = True
+        else:
+            self._publish_step(now)
+
+    def _update_rtf(self, now: float) -> None:
+        t0, k0 = self._rtf_mark
+        if now > t0:
+            self.rtf = (self.k - k0) * self.dt / (now - t0)
+        self._rtf_mark = (now, self.k)
+
+    def _finish_run(self) -> None:
+        self.finished = True
+        wall = time.monotonic() - self.wall_start
+        self.get_logger().info(
+            f"run complete: {self.k} steps, {self.k * self.dt:g} s sim in {wall:.2f} s wall "
+            f"(real-time factor {self.k * self.dt / max(wall, 1e-9):.2f})"
+        )
+        self.write_summary()
+
+    # -- outputs ---------------------------------------------------------------------------
+    def _link_fault(self, corner: int, lost: bool, waited_s: float) -> None:
+        name = topics.CORNERS[corner]
+        if lost:
+            self.node_lost_events += 1
+            self.get_logger().warning(f"corner {name} missed its deadline: fail-safe loss damping")
+        else:
+            self.get_logger().info(f"corner {name} answers again: rejoined")
+        f = Fault()
+        _stamp(f.header.stamp, self.k * self.dt)
+        f.source = self.get_fully_qualified_name()
+        f.corner = CornerId(id=corner)
+        f.code = Fault.NODE_LOST
+        f.severity = Fault.SEVERITY_ERROR if lost else Fault.SEVERITY_INFO
+        f.active = lost
+        f.value = waited_s
+        f.threshold = self.coord.deadline_s
+        f.message = (
+            f"{name}: no damper_force within {self.coord.deadline_s:g} s, fail-safe loss damping"
+            if lost
+            else f"{name}: answering again, rejoined the lockstep"
+        )
+        self.pub_fault.publish(f)
+
+    def _publish_vehicle_state(self, exc: Any, out: Any) -> None:
+        v = self.vehicle
+        x = self.state.x
+        nd = v.n_dof
+        m = VehicleState()
+        _stamp(m.header.stamp, self.k * self.dt)
+        m.step = self.k
+        m.dt = self.dt
+        m.speed = self.cfg.speed_mps
+        m.distance = self.cfg.speed_mps * self.k * self.dt
+        m.heave, m.pitch, m.roll = float(x[0]), float(x[1]), float(x[2])
+        m.heave_velocity, m.pitch_rate, m.roll_rate = float(x[nd]), float(x[nd + 1]), float(x[nd + 2])
+        acc = self._body_pinv @ exc.body_accel_mps2
+        m.heave_acceleration = float(acc[0])
+        m.body_position = exc.z_body_m.tolist()
+        m.body_acceleration = exc.body_accel_mps2.tolist()
+        m.hub_position = exc.z_hub_m.tolist()
+        m.hub_velocity = exc.v_hub_mps.tolist()
+        m.hub_acceleration = exc.hub_accel_mps2.tolist()
+        m.road_height = exc.road_m.tolist()
+        m.stroke = exc.stroke_m.tolist()
+        m.stroke_velocity = exc.stroke_velocity_mps.tolist()
+        m.damper_force = out.force.tolist()
+        m.spring_force = (v.k_s * exc.stroke_m).tolist()
+        m.tyre_force = (exc.tyre_force_N - v.k_u * v.delta0).tolist()
+        m.tyre_contact = [bool(t > 0.0) for t in exc.tyre_force_N]
+        m.corner_failsafe = [bool(s) for s in out.substituted]
+        m.real_time_factor = self.rtf
+        self.pub_state.publish(m)
+
+    def _publish_battery(self) -> None:
+        b = self.battery
+        m = BatteryState()
+        _stamp(m.header.stamp, self.k * self.dt)
+        m.header.frame_id = "battery_48v"
+        m.voltage = float(b.voltage_V)
+        m.current = float(b.current_A)
+        m.charge = float(b.soc * b.params.capacity_Ah)
+        m.capacity = float(b.params.capacity_Ah)
+        m.design_capacity = float(b.params.capacity_Ah)
+        m.percentage = float(b.soc)
+        m.temperature = math.nan
+        if b.full:
+            m.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_FULL
+        elif b.current_A > 0.0:
+            m.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_CHARGING
+        else:
+            m.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_DISCHARGING
+        m.power_supply_health = BatteryState.POWER_SUPPLY_HEALTH_GOOD
+        m.power_supply_technology = BatteryState.POWER_SUPPLY_TECHNOLOGY_LION
+        m.present = True
+        m.location = "luggage compartment"
+        m.serial_number = "48V-array"
+        self.pub_batt.publish(m)
+
+    def _publish_diagnostics(self) -> None:
+        st = DiagnosticStatus()
+        st.name = self.get_fully_qualified_name()
+        st.hardware_id = "vehicle"
+        lost = [c for i, c in enumerate(topics.CORNERS) if not self.coord.online(i)]
+        st.level = DiagnosticStatus.WARN if lost else DiagnosticStatus.OK
+        st.message = f"fail-safe damping on {', '.join(lost)}" if lost else "lockstep with four corners"
+        kv = {
+            "step": str(self.k),
+            "sim_time_s": f"{self.k * self.dt:.3f}",
+            "real_time_factor": f"{self.rtf:.3f}",
+            "lost_corners": ",".join(lost),
+            "battery_soc": f"{self.battery.soc:.5f}",
+            "stale_replies": str(self.coord.stale_replies),
+        }
+        st.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
+        arr = DiagnosticArray()
+        _stamp(arr.header.stamp, self.k * self.dt)
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    def summary(self) -> dict[str, Any]:
+        """The run summary so far (energies, powers, η_g, comfort, road holding)."""
+        s = summarize(self.recorder, self.vehicle, self.dt, self.state.x)
+        d = s.to_dict()
+        wall = time.monotonic() - self.wall_start if self.started else 0.0
+        d["extra"].update(
+            {
+                "complete": self.k >= self.n_steps,
+                "wall_time_s": wall,
+                "real_time_factor": (self.k * self.dt / wall) if wall > 0 else float("nan"),
+                "node_lost_events": self.node_lost_events,
+                "battery_soc": self.battery.soc,
+                "battery_energy_in_J": self.battery.energy_in_J,
+                "config": {
+                    "road_class": self.cfg.road_class,
+                    "speed_kmh": self.cfg.speed_kmh,
+                    "duration_s": self.cfg.duration_s,
+                    "seed": self.cfg.seed,
+                    "dt_s": self.dt,
+                    "pace": self.params["pace"],
+                },
+            }
+        )
+        return d
+
+    def write_summary(self) -> None:
+        """Write the summary JSON to ``summary_path`` (atomically) if one is set."""
+        path = self.params["summary_path"]
+        if not path or self.summary_written:
+            return
+        self.summary_written = True
+        tmp = Path(path).with_suffix(".tmp")
+        tmp.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(json.dumps(self.summary(), indent=1))
+        tmp.replace(path)
+
+    def finish(self) -> None:
+        """At shutdown: the partial summary if the run did not complete."""
+        self.write_summary()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``road_vehicle``."""
+    return main_for(RoadVehicleNode, "road_vehicle", args)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

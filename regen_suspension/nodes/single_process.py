@@ -1,0 +1,56 @@
+"""Every node of the vehicle in one process on one EventsExecutor (``regen-suspension up --single-process``).
+
+The nodes are the same classes the separate processes run, created from the
+node table of :mod:`regen_suspension.bringup` with their namespaces; parameter
+files given with ``--ros-args --params-file`` apply by node name as they do for
+separate processes. Messages still travel over DDS between the nodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+import rclpy
+from rclpy.node import Node
+
+from regen_suspension.bringup import vehicle_nodes
+from regen_suspension.errors import UserError
+from regen_suspension.nodes._runtime import spin_nodes
+
+__all__ = ["main"]
+
+_CLASSES = {
+    "corner_controller": "CornerControllerNode",
+    "axle_ecu": "AxleEcuNode",
+    "road_vehicle": "RoadVehicleNode",
+    "bag_logger": "BagLoggerNode",
+}
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run all vehicle nodes in this process until SIGINT/SIGTERM (``--bag`` adds the bag logger)."""
+    argv = sys.argv if args is None else args
+    rclpy.init(args=argv)
+    own = rclpy.utilities.remove_ros_args(argv)[1:]
+    parser = argparse.ArgumentParser(prog="single_process")
+    parser.add_argument("--bag", action="store_true")
+    opts = parser.parse_args(own)
+    nodes: list[Node] = []
+    try:
+        for spec in vehicle_nodes(bag=opts.bag):
+            cls = getattr(importlib.import_module(spec.module), _CLASSES[spec.name])
+            nodes.append(cls(namespace=spec.namespace) if spec.namespace else cls())
+    except UserError as exc:
+        print(f"single_process: error: {exc}", file=sys.stderr)
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
+        return 2
+    spin_nodes(nodes)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
