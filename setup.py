@@ -11,6 +11,9 @@ PACKAGE = "regen_suspension"
 CONSOLE_SCRIPTS = [
     "regen-suspension = regen_suspension.cli:main",
     "bag_logger = regen_suspension.nodes.bag_logger:main",
+    "corner_controller = regen_suspension.nodes.corner_controller:main",
+    "axle_ecu = regen_suspension.nodes.axle_ecu:main",
+    "road_vehicle = regen_suspension.nodes.road_vehicle:main",
 ]
 
 setup(
