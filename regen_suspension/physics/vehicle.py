@@ -930,7 +930,7 @@ def simulate(
         if nme not in CHANNELS:
             raise ValueError(f"record: unknown channel {nme!r} (expected some of {', '.join(CHANNELS)})")
     ref = getattr(damper, "reference_slope_Nspm", None) if use_damper_reference else None
-    if ref is not None:
+    if ref is not None and np.ndim(ref) <= 1 and np.size(ref) in (1, vehicle.n_corners):
         vehicle = vehicle.with_reference_damping(ref)
     vehicle.discrete(dt_s)
     state = vehicle.initial_state(road[0]) if initial_state is None else initial_state
