@@ -78,6 +78,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from regen_suspension.config import find_config, load_yaml, require_number
+from regen_suspension.physics._blas import single_threaded_blas
 
 __all__ = [
     "CHANNELS",
@@ -935,6 +936,24 @@ def simulate(
     vehicle.discrete(dt_s)
     state = vehicle.initial_state(road[0]) if initial_state is None else initial_state
     out: dict[str, FloatArray] = {}
+    with single_threaded_blas():
+        state = _loop(vehicle, damper, road, dt_s, state, names, out, progress, progress_every)
+    return SimulationResult(np.arange(n_steps) * dt_s, out, state, float(dt_s))
+
+
+def _loop(
+    vehicle: LinearVehicle,
+    damper: Damper,
+    road: FloatArray,
+    dt_s: float,
+    state: VehicleState,
+    names: tuple[str, ...],
+    out: dict[str, FloatArray],
+    progress: Callable[[int, int], None] | None,
+    progress_every: int,
+) -> VehicleState:
+    """The lockstep loop of :func:`simulate`; fills ``out`` and returns the final state."""
+    n_steps = road.shape[0] - 1
     for k in range(n_steps):
         r0 = road[k]
         exc = vehicle.corner_kinematics(state, r0)
@@ -943,14 +962,14 @@ def simulate(
             if k == 0:
                 # the batch shape is that of everything involved, the damper's parameters included
                 shape = np.broadcast_shapes(exc.stroke_m.shape, np.shape(force), np.shape(slope), road.shape[1:])
-                out = {nme: np.empty((n_steps, *shape)) for nme in names}
+                out.update({nme: np.empty((n_steps, *shape)) for nme in names})
             _record(out, k, exc, force, slope)
         state = vehicle.advance(state, r0, road[k + 1], force, slope, dt_s)
         if progress is not None and (k + 1) % progress_every == 0:
             progress(k + 1, n_steps)
     if progress is not None:
         progress(n_steps, n_steps)
-    return SimulationResult(np.arange(n_steps) * dt_s, out, state, float(dt_s))
+    return state
 
 
 def _record(out: dict[str, FloatArray], k: int, exc: CornerExcitation, force: Any, slope: Any) -> None:
