@@ -48,8 +48,12 @@ Each step k::
     state = vehicle.advance(state, road_k, road_k1, force, slope, dt)      # (c)
 
 ``road_k``/``road_k1`` are the road heights under each wheel at steps k and k+1
-``(..., n_corners)``. :func:`simulate` is exactly this loop, so a distributed run
-and a batch run do the same arithmetic.
+``(..., n_corners)`` (e.g. :meth:`regen_suspension.physics.road.VehicleRoad.heights_at_step`).
+Start from ``state = vehicle.initial_state(road_0)`` (static equilibrium on the road).
+:func:`simulate` is exactly this loop, so a distributed run and a batch run do the
+same arithmetic; :class:`VehicleStepper` wraps the same calls with the state held
+in the object (``excitation()``, ``step(force, slope, road_next)``). The default
+step is ``load_vehicle_config().dt_s`` (500 Hz).
 
 Numerics of :meth:`LinearVehicle.advance`. The spring–mass–tyre system plus a
 *reference damping* ``c_ref`` (per corner, ``reference_damping``) is linear and
