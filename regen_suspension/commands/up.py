@@ -1,0 +1,346 @@
+"""``regen-suspension up``: bring up the whole vehicle on ROS 2 (the ``ros2 launch`` of this repo).
+
+Four ``corner_controller`` processes, two ``axle_ecu``, the ``road_vehicle`` and
+(with ``--bag``) the ``bag_logger``, from the node table of
+:mod:`regen_suspension.bringup` and one parameter file; or all of them in one
+process (``--single-process``). Shows a live progress line, stops after
+``--duration`` sim seconds or on Ctrl-C with every process shut down, and prints
+the summary table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from regen_suspension.commands.args import non_negative_float, positive_float
+
+__all__ = ["add_up_arguments", "format_summary", "register", "run", "run_up"]
+
+ROAD_CLASSES = ("A", "B", "C", "D", "E", "F", "G", "H")
+
+
+def add_up_arguments(p: argparse.ArgumentParser, duration: float = 60.0) -> None:
+    """Options shared by ``up`` and ``demo``."""
+    p.add_argument(
+        "--config",
+        default=None,
+        metavar="FILE",
+        help="ros__parameters YAML of the nodes (default: config/nodes.yaml)",
+    )
+    p.add_argument("--road", default="C", type=str.upper, choices=ROAD_CLASSES, help="ISO 8608 road class (default C)")
+    p.add_argument("--speed", type=positive_float, default=50.0, metavar="KMH", help="speed [km/h] (default 50)")
+    p.add_argument(
+        "--duration", type=positive_float, default=duration, metavar="S", help=f"sim time [s] (default {duration:g})"
+    )
+    p.add_argument("--seed", type=int, default=1, help="road seed (default 1)")
+    p.add_argument(
+        "--pace",
+        type=non_negative_float,
+        default=0.0,
+        metavar="RTF",
+        help="real-time factor to hold; 0 = as fast as possible (default)",
+    )
+    p.add_argument(
+        "--bag",
+        nargs="?",
+        const="auto",
+        default=None,
+        metavar="DIR",
+        help="also record every topic with the bag_logger (to DIR, default bags/vehicle-<time>)",
+    )
+    p.add_argument("--single-process", action="store_true", help="all nodes in one process on one executor")
+    p.add_argument("--json", default=None, metavar="FILE", help="write the summary as JSON")
+    p.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        metavar="ID",
+        help="ROS_DOMAIN_ID to use (default: claim a free one, printed at start)",
+    )
+    p.add_argument("--log-dir", default=None, metavar="DIR", help="keep the node logs here (default: a temp dir)")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "up",
+        help="bring up the whole vehicle (4 corners, 2 ECUs, road_vehicle) as ROS 2 processes",
+        description="Bring up the vehicle on ROS 2: four corner_controller, two axle_ecu and the "
+        "road_vehicle (and the bag_logger with --bag) as separate processes in lockstep on sim time. "
+        "Stops after --duration sim seconds or on Ctrl-C and prints energy and mean power per corner "
+        "and axle, eta_g, comfort, road holding and faults. While it runs, 'regen-suspension param' and "
+        "'regen-suspension command' reach the nodes with the printed ROS_DOMAIN_ID.",
+    )
+    add_up_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    summary = run_up(args)
+    return 0 if summary.get("extra", {}).get("complete") else 1
+
+
+# --------------------------------------------------------------------------------------------
+def _overrides(args: argparse.Namespace, summary_path: Path, bag_dir: str | None) -> dict[str, Any]:
+    over: dict[str, Any] = {
+        "/road_vehicle": {
+            "ros__parameters": {
+                "road.class": args.road,
+                "speed_kmh": float(args.speed),
+                "duration": float(args.duration),
+                "road.seed": int(args.seed),
+                "pace": float(args.pace),
+                "summary_path": str(summary_path),
+            }
+        }
+    }
+    if bag_dir:
+        over["/bag_logger"] = {"ros__parameters": {"output": bag_dir}}
+    return over
+
+
+class _Monitor:
+    """A small rclpy node in the ``up`` process: progress, axle power and the fault log."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rclpy.signals import SignalHandlerOptions
+
+        from regen_suspension import topics
+        from regen_suspension_msgs.msg import AxlePower, Fault, VehicleState
+
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(args=[], context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("up_monitor", context=self.context)
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.sim_time = 0.0
+        self.rtf = float("nan")
+        self.power = {a: float("nan") for a in topics.AXLES}
+        self.faults: dict[str, int] = {}
+        self.fault_log: list[str] = []
+        self._fault_names = {
+            v: k for k, v in vars(Fault).items() if k.isupper() and not k.startswith("SEVERITY") and isinstance(v, int)
+        }
+        self.node.create_subscription(VehicleState, topics.VEHICLE_STATE, self._on_state, 10)
+        for a in topics.AXLES:
+            self.node.create_subscription(
+                AxlePower, f"/{a}/{topics.AXLE_POWER}", lambda m, a=a: self._on_power(a, m), 10
+            )
+        self.node.create_subscription(
+            Fault, topics.FAULTS, self._on_fault, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        )
+
+    def _on_state(self, m: Any) -> None:
+        self.sim_time = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+        self.rtf = m.real_time_factor
+
+    def _on_power(self, axle: str, m: Any) -> None:
+        self.power[axle] = m.power_sum
+
+    def _on_fault(self, m: Any) -> None:
+        name = self._fault_names.get(m.code, str(m.code))
+        if m.active:
+            self.faults[name] = self.faults.get(name, 0) + 1
+        t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+        self.fault_log.append(f"t={t:.3f} s {'RAISED' if m.active else 'cleared'} {name}: {m.message}")
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=max(0.0, min(0.1, end - time.monotonic())))
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, Any]:
+    """Bring up the vehicle, run it, shut it down; returns the summary dict (also printed)."""
+    from regen_suspension.bringup import DEFAULT_PARAMS_FILE, bag_logger_available, vehicle_nodes
+    from regen_suspension.config import find_config, load_yaml
+    from regen_suspension.errors import UserError
+    from regen_suspension.launcher import VehicleProcesses
+    from regen_suspension.progress import Progress
+    from regen_suspension.ros_env import claim_domain_id, ros_child_env
+
+    params_file = str(find_config(args.config or DEFAULT_PARAMS_FILE))
+    load_yaml(params_file)  # one-line error on a malformed file
+    if args.bag and not bag_logger_available():
+        raise UserError("--bag: the bag_logger node is not available in this installation")
+    claim = None
+    if args.domain_id is None:
+        claim = claim_domain_id(preferred=os.getpid() % 100 + 1)
+        domain_id = claim.domain_id
+    else:
+        if not 0 <= args.domain_id <= 232:
+            raise UserError(f"--domain-id: must be in 0..232, got {args.domain_id}")
+        domain_id = args.domain_id
+    run_dir = Path(args.log_dir) if args.log_dir else Path(tempfile.mkdtemp(prefix="regen-up-"))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    summary_path = run_dir / "summary.json"
+    summary_path.unlink(missing_ok=True)
+    bag_dir = None
+    if args.bag:
+        bag_dir = args.bag if args.bag != "auto" else f"bags/vehicle-{time.strftime('%Y%m%d-%H%M%S')}"
+    import yaml
+
+    over_path = run_dir / "overrides.yaml"
+    over_path.write_text(yaml.safe_dump(_overrides(args, summary_path, bag_dir)))
+    files = [params_file, str(over_path)]
+    env = ros_child_env(domain_id)
+    procs = VehicleProcesses(env, run_dir)
+    mode = "one process" if args.single_process else "separate processes"
+    print(
+        f"regen-suspension up: ROS_DOMAIN_ID={domain_id} ({mode}); road {args.road} at {args.speed:g} km/h "
+        f"for {args.duration:g} s sim, seed {args.seed}, pace {'max' if args.pace <= 0 else f'{args.pace:g}x'}; "
+        f"logs in {run_dir}",
+        file=sys.stderr,
+        flush=True,
+    )
+    stop = {"signal": None}
+
+    def on_signal(signum: int, frame: Any) -> None:
+        stop["signal"] = signum  # type: ignore[assignment]
+
+    old_int = signal.signal(signal.SIGINT, on_signal)
+    old_term = signal.signal(signal.SIGTERM, on_signal)
+    monitor: _Monitor | None = None
+    t0 = time.monotonic()
+    error: str | None = None
+    try:
+        if args.single_process:
+            procs.start_single(files, bag=bool(bag_dir))
+        else:
+            for spec in vehicle_nodes(bag=bool(bag_dir)):
+                procs.start_node(spec, files)
+        monitor = _Monitor(domain_id)
+        show = (not args.quiet) if progress is None else progress
+        with Progress(args.duration, label="vehicle", unit="s sim", enabled=show) as bar:
+            while stop["signal"] is None:
+                monitor.spin(0.25)
+                if summary_path.exists():
+                    break
+                dead = procs.dead()
+                if dead:
+                    error = "; ".join(
+                        f"{p.label} exited with status {p.popen.returncode}:\n{p.log_tail()}" for p in dead
+                    )
+                    break
+                pw = monitor.power
+                bar.update(
+                    monitor.sim_time,
+                    f"| sim {monitor.sim_time:.2f} s, RTF {monitor.rtf:.2f}, "
+                    f"front {pw['front']:.1f} W, rear {pw['rear']:.1f} W, faults {sum(monitor.faults.values())}",
+                )
+            bar.update(monitor.sim_time)
+    finally:
+        signal.signal(signal.SIGINT, old_int)
+        signal.signal(signal.SIGTERM, old_term)
+        wall = time.monotonic() - t0
+        rss = procs.resident_memory_bytes()
+        clean = procs.stop()
+        if monitor is not None:
+            monitor.close()
+        if claim is not None:
+            claim.release()
+    if stop["signal"] is not None:
+        print(f"regen-suspension up: stopped by {signal.Signals(stop['signal']).name}", file=sys.stderr)
+    if not clean:
+        print(
+            f"regen-suspension up: had to kill {', '.join(procs.killed) or 'a process group'}; ran fastdds shm clean",
+            file=sys.stderr,
+        )
+    if not summary_path.exists():
+        raise UserError(error or "the road_vehicle wrote no summary (see the logs in " + str(run_dir) + ")")
+    summary: dict[str, Any] = json.loads(summary_path.read_text())
+    extra = summary.setdefault("extra", {})
+    extra.update(
+        {
+            "domain_id": domain_id,
+            "single_process": bool(args.single_process),
+            "bringup_wall_time_s": wall,
+            "resident_memory_bytes": rss,
+            "clean_shutdown": clean,
+            "log_dir": str(run_dir),
+            "bag": bag_dir,
+            "fault_log": monitor.fault_log if monitor else [],
+        }
+    )
+    summary["faults"] = dict(monitor.faults) if monitor else {}
+    if error:
+        extra["error"] = error
+    print(format_summary(summary))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(summary, indent=1))
+        print(f"wrote {args.json}", file=sys.stderr)
+    if error:
+        print(f"regen-suspension up: error: {error}", file=sys.stderr)
+    return summary
+
+
+def _f(x: float, digits: int = 2) -> str:
+    return "nan" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """The summary as a readable table."""
+    from regen_suspension import topics
+
+    extra = s.get("extra", {})
+    cfg = extra.get("config", {})
+    lines = [
+        f"vehicle run: {s['sim_time_s']:.2f} s sim ({s['steps']} steps) on road {cfg.get('road_class')} at "
+        f"{cfg.get('speed_kmh')} km/h, seed {cfg.get('seed')}; real-time factor {_f(extra.get('real_time_factor', math.nan))}"
+        + ("" if extra.get("complete", False) else "  [INCOMPLETE]"),
+        "",
+        f"{'':8}{'E_dc [J]':>10}{'P_dc [W]':>10}{'P_d [W]':>10}{'eta_g':>8}{'comfort':>9}{'eta_rh':>8}{'fail-safe':>10}",
+    ]
+    for i, c in enumerate(topics.CORNERS):
+        lines.append(
+            f"{c.upper():8}{_f(s['energy_dc_J'][i], 1):>10}{_f(s['mean_power_dc_W'][i]):>10}"
+            f"{_f(s['mean_power_damper_W'][i]):>10}{_f(s['eta_g'][i], 3):>8}{_f(s['comfort_rms_mps2'][i], 3):>9}"
+            f"{_f(s['road_holding_rms'][i], 3):>8}{s['failsafe_steps'][i]:>10}"
+        )
+    for a in topics.AXLES:
+        i, j = (topics.CORNERS.index(c) for c in topics.AXLE_CORNERS[a])
+        pd = s["mean_power_damper_W"][i] + s["mean_power_damper_W"][j]
+        lines.append(
+            f"{a:8}{_f(s['axle_energy_dc_J'][a], 1):>10}{_f(s['axle_mean_power_dc_W'][a]):>10}{_f(pd):>10}"
+            f"{_f(s['axle_eta_g'][a], 3):>8}"
+        )
+    T = s["sim_time_s"]
+    total_pd = sum(s["mean_power_damper_W"])
+    lines.append(
+        f"{'vehicle':8}{_f(s['total_energy_dc_J'], 1):>10}{_f(s['total_energy_dc_J'] / T if T else math.nan):>10}"
+        f"{_f(total_pd):>10}{_f(s['total_eta_g'], 3):>8}{_f(s['comfort_mean_rms_mps2'], 3):>9}"
+    )
+    lines.append("")
+    lines.append(
+        "comfort: ISO 2631 weighted RMS body acceleration [m/s^2]; eta_rh: road-holding index RMS; "
+        "eta_g = E_dc / E_damper"
+    )
+    faults = s.get("faults") or {}
+    lines.append("faults: " + (", ".join(f"{k} x{v}" for k, v in sorted(faults.items())) if faults else "none"))
+    if "battery_soc" in extra:
+        lines.append(
+            f"battery: SOC {100 * extra['battery_soc']:.3f} %, {_f(extra.get('battery_energy_in_J', 0), 1)} J in"
+        )
+    if extra.get("resident_memory_bytes"):
+        lines.append(f"resident memory of the node processes: {extra['resident_memory_bytes'] / 2**20:.0f} MiB")
+    return "\n".join(lines)

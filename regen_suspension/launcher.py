@@ -1,0 +1,175 @@
+"""Start and stop the vehicle's node processes (no rclpy; used by ``regen-suspension up``).
+
+Every node runs in its own process group (``start_new_session``) so that a
+Ctrl-C in the terminal reaches only ``up``, which then stops the children in
+order: SIGINT (rclpy shuts down cleanly), then SIGTERM, then SIGKILL, and
+``fastdds shm clean`` if anything had to be killed (a killed Fast DDS
+participant leaves its shared-memory segments in /dev/shm).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+from regen_suspension.bringup import NodeSpec, ros_args
+
+__all__ = ["NodeProcess", "VehicleProcesses"]
+
+
+@dataclass
+class NodeProcess:
+    """One child process and its log file."""
+
+    label: str
+    args: list[str]
+    log_path: Path
+    popen: subprocess.Popen[bytes]
+    log: IO[bytes] | None = field(default=None, repr=False)
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def log_tail(self, n: int = 15) -> str:
+        try:
+            lines = self.log_path.read_text(errors="replace").splitlines()
+        except OSError:
+            return ""
+        return "\n".join(lines[-n:])
+
+
+class VehicleProcesses:
+    """The set of node processes of one bring-up.
+
+    Parameters
+    ----------
+    env
+        Environment of the children (``ros_env.ros_child_env``).
+    log_dir
+        One ``<label>.log`` per process (stdout and stderr).
+    python
+        Interpreter for the children (default: this one).
+    """
+
+    def __init__(self, env: dict[str, str], log_dir: Path, python: str | None = None) -> None:
+        self.env = env
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.python = python or sys.executable
+        self.procs: list[NodeProcess] = []
+        self.killed: list[str] = []
+
+    def start(self, label: str, args: list[str]) -> NodeProcess:
+        """Start ``args`` as a child in its own process group."""
+        log_path = self.log_dir / f"{label}.log"
+        log = open(log_path, "wb")
+        popen = subprocess.Popen(
+            args, env=self.env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True
+        )
+        p = NodeProcess(label, args, log_path, popen, log)
+        self.procs.append(p)
+        return p
+
+    def start_node(self, spec: NodeSpec, params_files: list[str]) -> NodeProcess:
+        """Start one node of the table as ``python -m <module> --ros-args ...``."""
+        return self.start(spec.label, [self.python, "-m", spec.module, *ros_args(spec, params_files)])
+
+    def start_single(self, params_files: list[str], bag: bool) -> NodeProcess:
+        """Start every node in one process on one executor."""
+        args = [self.python, "-m", "regen_suspension.nodes.single_process"]
+        if bag:
+            args.append("--bag")
+        args += ["--ros-args"]
+        for f in params_files:
+            args += ["--params-file", f]
+        return self.start("vehicle", args)
+
+    def dead(self) -> list[NodeProcess]:
+        """Children that have exited."""
+        return [p for p in self.procs if not p.alive()]
+
+    def find(self, label: str) -> NodeProcess | None:
+        for p in reversed(self.procs):
+            if p.label == label:
+                return p
+        return None
+
+    def resident_memory_bytes(self) -> int:
+        """Sum of the children's resident set sizes (VmRSS) [bytes]."""
+        total = 0
+        for p in self.procs:
+            if not p.alive():
+                continue
+            try:
+                for line in Path(f"/proc/{p.pid}/status").read_text().splitlines():
+                    if line.startswith("VmRSS:"):
+                        total += int(line.split()[1]) * 1024
+                        break
+            except OSError:
+                continue
+        return total
+
+    def _signal(self, procs: list[NodeProcess], sig: int) -> None:
+        for p in procs:
+            if p.alive():
+                try:
+                    os.killpg(p.pid, sig)
+                except ProcessLookupError:
+                    pass
+
+    def _wait(self, procs: list[NodeProcess], timeout_s: float) -> list[NodeProcess]:
+        end = time.monotonic() + timeout_s
+        for p in procs:
+            try:
+                p.popen.wait(timeout=max(0.0, end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        return [p for p in procs if p.alive()]
+
+    def stop(self, procs: list[NodeProcess] | None = None, sigint_s: float = 10.0, sigterm_s: float = 3.0) -> bool:
+        """Stop children: SIGINT, then SIGTERM, then SIGKILL; returns True if none had to be killed."""
+        targets = list(self.procs if procs is None else procs)
+        self._signal(targets, signal.SIGINT)
+        left = self._wait(targets, sigint_s)
+        if left:
+            self._signal(left, signal.SIGTERM)
+            left = self._wait(left, sigterm_s)
+        clean = not left
+        if left:
+            self.killed += [p.label for p in left]
+            self._signal(left, signal.SIGKILL)
+            self._wait(left, 5.0)
+        # a process group may hold grandchildren; make sure nothing of ours is left
+        for p in targets:
+            try:
+                os.killpg(p.pid, 0)
+            except (ProcessLookupError, PermissionError):
+                continue
+            self._signal([p], signal.SIGKILL)
+            clean = False
+        for p in targets:
+            if p.log is not None:
+                p.log.close()
+                p.log = None
+        if not clean:
+            self.shm_clean()
+        return clean
+
+    def shm_clean(self) -> None:
+        """``fastdds shm clean``: remove shared-memory segments of dead participants."""
+        fastdds = Path(self.python).parent / "fastdds"
+        cmd = [str(fastdds) if fastdds.exists() else "fastdds", "shm", "clean"]
+        try:
+            subprocess.run(cmd, env=self.env, capture_output=True, timeout=30, check=False)
+        except (OSError, subprocess.SubprocessError):
+            pass
