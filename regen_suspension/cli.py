@@ -29,8 +29,14 @@ PROG = "regen-suspension"
 # Order is the order in --help.
 COMMAND_MODULES: tuple[str, ...] = (
     "regen_suspension.commands.doctor",
+    "regen_suspension.commands.demo",
+    "regen_suspension.commands.up",
+    "regen_suspension.commands.run",
+    "regen_suspension.commands.param",
+    "regen_suspension.commands.command",
     "regen_suspension.commands.benchmark",
     "regen_suspension.commands.bag",
+    "regen_suspension.commands.analyze",
     "regen_suspension.commands.road",
     "regen_suspension.commands.simulate",
     "regen_suspension.commands.study",
