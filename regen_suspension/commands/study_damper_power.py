@@ -68,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
     if args.duration <= 10.0:
         raise UserError(f"--duration: must be > 10 s (5 s settling is left out), got {args.duration}")
     corners = ("front", "rear") if args.corner == "both" else (args.corner,)
-    with Progress(1.0, label="damper-power", unit="", enabled=not args.quiet) as bar:
+    total = round(args.duration / args.dt) * len(corners)
+    with Progress(total, label="damper-power", unit="steps", enabled=not args.quiet) as bar:
         rows = damper_power_study(
             args.damping,
             args.classes,
@@ -77,13 +78,15 @@ def run(args: argparse.Namespace) -> int:
             corners,
             args.seed,
             args.dt,
-            progress=lambda k, n: bar.update(k / n),
+            progress=lambda k, n: bar.update(k),
         )
-    print(f"{'corner':<7}{'c [N·s/m]':>10}{'class':>6}{'v [km/h]':>9}{'P_d [W]':>11}{'Eq.2.43 [W]':>12}{'ratio':>7}")
+    print(
+        f"{'corner':<7}{'c [N·s/m]':>10}{'class':>6}{'v [km/h]':>9}{'P_d [W]':>11}{'Eq.2.43 [W]':>12}{'ratio':>7}{'lift-off':>9}"
+    )
     for r in rows:
         print(
             f"{r['corner']:<7}{r['damping_Nspm']:>10g}{r['road_class']:>6}{r['speed_kmh']:>9g}"
-            f"{r['damper_power_mean_W']:>11.4g}{r['damper_power_estimate_W']:>12.4g}{r['ratio']:>7.3f}"
+            f"{r['damper_power_mean_W']:>11.4g}{r['damper_power_estimate_W']:>12.4g}{r['ratio']:>7.3f}{r['lift_off_fraction']:>9.2%}"
         )
     if args.json:
         try:
