@@ -22,7 +22,7 @@ import numpy as np
 
 from regen_suspension.bags.mcap_file import BagFormatError
 
-__all__ = ["PRIMITIVES", "decode_fields", "field_paths"]
+__all__ = ["PRIMITIVES", "BatchEncoder", "decode_fields", "field_paths"]
 
 PRIMITIVES: dict[str, str] = {
     "bool": "u1",
@@ -281,3 +281,62 @@ def decode_fields(
             arr[g] = out[k]
         result[k] = arr
     return result
+
+
+class _OffsetWalker(_Walker):
+    """Records where each primitive leaf sits in one template payload."""
+
+    def __init__(self, defs: Defs, m: np.ndarray) -> None:
+        super().__init__(defs, m, set())
+        self.offsets: dict[str, tuple[int, np.dtype[Any], int]] = {}
+
+    def field(self, desc: Any, pos: np.ndarray | int, path: str, mask: np.ndarray | None) -> np.ndarray | int:
+        nt = _nodetype(desc)
+        if isinstance(pos, int) and nt == 1 and desc[1][0] in PRIMITIVES:
+            dt = np.dtype(PRIMITIVES[desc[1][0]])
+            p = int(self.align(pos, dt.itemsize))
+            self.offsets[path] = (p, dt, 1)
+            return p + dt.itemsize
+        if isinstance(pos, int) and nt == 3 and _nodetype(desc[1][0]) == 1 and desc[1][0][1][0] in PRIMITIVES:
+            dt = np.dtype(PRIMITIVES[desc[1][0][1][0]])
+            p = int(self.align(pos, dt.itemsize))
+            self.offsets[path] = (p, dt, int(desc[1][1]))
+            return p + dt.itemsize * int(desc[1][1])
+        if nt == 2:
+            return self.walk(desc[1], pos, path + ".", mask)
+        return super().field(desc, pos, path, mask)
+
+
+class BatchEncoder:
+    """Encode many messages of one type that differ only in numeric fields (vectorised).
+
+    Parameters
+    ----------
+    defs, typename
+        Field definitions of the type.
+    template
+        One serialized message (CDR with its 4-byte header) giving every other field.
+
+    Notes
+    -----
+    Fields after a variable-length part keep their offsets because every message
+    shares the template's strings and sequences.
+    """
+
+    def __init__(self, defs: Defs, typename: str, template: bytes) -> None:
+        self.template = np.frombuffer(template, dtype=np.uint8)
+        w = _OffsetWalker(defs, self.template[None, 4:])
+        w.walk(typename, 0, "")
+        self.offsets = w.offsets
+
+    def encode(self, n: int, values: Mapping[str, np.ndarray | float]) -> np.ndarray:
+        """``(n, len(template))`` uint8 matrix of payloads with ``values[path]`` filled in."""
+        m = np.tile(self.template, (n, 1))
+        for path, v in values.items():
+            if path not in self.offsets:
+                raise KeyError(f"no numeric field {path!r}")
+            off, dt, count = self.offsets[path]
+            arr = np.broadcast_to(np.asarray(v, dtype=dt), (n, count) if count > 1 else (n,))
+            cols = m[:, 4 + off : 4 + off + dt.itemsize * count]
+            cols[...] = np.ascontiguousarray(arr).reshape(n, -1).view(np.uint8).reshape(n, -1)
+        return m

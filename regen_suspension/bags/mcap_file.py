@@ -242,6 +242,46 @@ class McapWriter:
         if len(chunk) >= self.chunk_size:
             self._flush_chunk()
 
+    def write_many(self, channel_id: int, log_times: np.ndarray, payloads: np.ndarray) -> None:
+        """Append ``n`` messages of one channel at once: ``payloads`` is an ``(n, L)`` uint8 matrix.
+
+        Vectorised (synthetic bags, conversions). Chunks stay near ``chunk_size``.
+        """
+        n, width = payloads.shape
+        rec_len = _MSG_OVERHEAD + width
+        per_chunk = max(1, self.chunk_size // rec_len)
+        head_t = np.dtype([("op", "u1"), ("len", "<u8"), ("cid", "<u2"), ("seq", "<u4"), ("lt", "<u8"), ("pt", "<u8")])
+        i = 0
+        while i < n:
+            room = max(1, (self.chunk_size - len(self._chunk)) // rec_len)
+            k = min(n - i, room if self._chunk else per_chunk)
+            lt = np.asarray(log_times[i : i + k], dtype=np.uint64)
+            head = np.zeros(k, dtype=head_t)
+            head["op"] = OP_MESSAGE
+            head["len"] = 22 + width
+            head["cid"] = channel_id
+            seq0 = self._seq[channel_id]
+            head["seq"] = (np.arange(seq0 + 1, seq0 + k + 1) & 0xFFFFFFFF).astype(np.uint32)
+            head["lt"] = lt
+            head["pt"] = lt
+            rec = np.empty((k, rec_len), dtype=np.uint8)
+            rec[:, :_MSG_OVERHEAD] = head.view(np.uint8).reshape(k, _MSG_OVERHEAD)
+            rec[:, _MSG_OVERHEAD:] = payloads[i : i + k]
+            offsets = len(self._chunk) + np.arange(k, dtype=np.uint64) * rec_len
+            idx = self._chunk_index.get(channel_id)
+            if idx is None:
+                idx = self._chunk_index[channel_id] = array("Q")
+            idx.frombytes(np.column_stack([lt, offsets]).astype("<u8").tobytes())
+            self._chunk += rec.tobytes()
+            self._seq[channel_id] = seq0 + k
+            self._counts[channel_id] += k
+            self.message_count += k
+            self._chunk_start = min(self._chunk_start, int(lt.min()))
+            self._chunk_end = max(self._chunk_end, int(lt.max()))
+            i += k
+            if len(self._chunk) >= self.chunk_size:
+                self._flush_chunk()
+
     @property
     def bytes_written(self) -> int:
         """Bytes in the file so far plus the open chunk (uncompressed)."""

@@ -211,42 +211,59 @@ class Bag:
         paths
             Dotted field paths (all leaves if None).
         """
-        t = self.topic(topic)
-        defs = self.definitions(topic)
-        typename = _norm(t.type)
-        wanted = None if paths is None else list(paths)
-        if wanted is not None:
-            known = {p for p, _ in field_paths(defs, typename)}
-            for p in wanted:
-                if p not in known:
-                    raise BagError(f"{topic} ({t.type}) has no field {p!r}; fields: {', '.join(sorted(known))}")
-        cols: dict[str, list[np.ndarray]] = {"log_time": []}
-        for fi, cid in t.channels:
-            f = self.files[fi]
-            try:
-                for raw, idx in f.channel_payloads({cid}):
-                    if cid not in idx:
-                        continue
-                    lt, st, ln = idx[cid]
-                    buf = np.frombuffer(raw, dtype=np.uint8)
-                    if int((st + ln).max()) > buf.size:
+        return self.read_topics({topic: None if paths is None else list(paths)})[topic]
+
+    def read_topics(self, spec: dict[str, list[str] | None]) -> dict[str, dict[str, np.ndarray]]:
+        """Decode fields of several topics in one pass (each chunk decompressed once).
+
+        ``spec`` maps topic to field paths (None: all leaves). Each result holds
+        ``"log_time"`` [ns] and the fields, sorted by log time.
+        """
+        plan: dict[str, tuple[Any, str, list[str] | None]] = {}
+        for topic, paths in spec.items():
+            t = self.topic(topic)
+            defs = self.definitions(topic)
+            typename = _norm(t.type)
+            if paths is not None:
+                known = {p for p, _ in field_paths(defs, typename)}
+                for p in paths:
+                    if p not in known:
+                        raise BagError(f"{topic} ({t.type}) has no field {p!r}; fields: {', '.join(sorted(known))}")
+            plan[topic] = (defs, typename, paths)
+        cols: dict[str, dict[str, list[np.ndarray]]] = {topic: {"log_time": []} for topic in spec}
+        for fi, f in enumerate(self.files):
+            by_cid = {cid: topic for topic in spec for i, cid in self.topics[topic].channels if i == fi}
+            if not by_cid:
+                continue
+            for raw, idx in f.channel_payloads(set(by_cid)):
+                buf = np.frombuffer(raw, dtype=np.uint8)
+                for cid, (lt, st, ln) in idx.items():
+                    topic = by_cid[cid]
+                    defs, typename, paths = plan[topic]
+                    if int((st + ln).max()) > buf.size or int(ln.min()) < 0:
                         raise BagError(f"{f.path}: message index points outside its chunk (corrupt file)")
-                    out = decode_fields(defs, typename, buf, st, ln, wanted)
-                    cols["log_time"].append(lt)
+                    try:
+                        out = decode_fields(defs, typename, buf, st, ln, paths)
+                    except BagError as exc:
+                        raise BagError(f"{topic}: {exc}") from None
+                    c = cols[topic]
+                    c["log_time"].append(lt)
                     for k, v in out.items():
-                        cols.setdefault(k, []).append(v)
-            except BagError as exc:
-                raise BagError(f"{topic}: {exc}") from None
-        if not cols["log_time"]:
-            res: dict[str, np.ndarray] = {"log_time": np.zeros(0, dtype=np.int64)}
-            for p in wanted or []:
-                res[p] = np.zeros(0)
-            return res
-        res = {k: np.concatenate(v) for k, v in cols.items()}
-        order = np.argsort(res["log_time"], kind="stable")
-        if not np.all(order[:-1] < order[1:]):
-            res = {k: v[order] for k, v in res.items()}
-        return res
+                        c.setdefault(k, []).append(v)
+        result: dict[str, dict[str, np.ndarray]] = {}
+        for topic, c in cols.items():
+            if not c["log_time"]:
+                empty: dict[str, np.ndarray] = {"log_time": np.zeros(0, dtype=np.int64)}
+                for p in plan[topic][2] or []:
+                    empty[p] = np.zeros(0)
+                result[topic] = empty
+                continue
+            res = {k: np.concatenate(v) for k, v in c.items()}
+            order = np.argsort(res["log_time"], kind="stable")
+            if not np.all(order[:-1] < order[1:]):
+                res = {k: v[order] for k, v in res.items()}
+            result[topic] = res
+        return result
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, int, bytes]]:
         """Yield ``(topic, log_time_ns, publish_time_ns, cdr bytes)`` in log-time order (all files)."""

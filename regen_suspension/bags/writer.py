@@ -263,6 +263,29 @@ class BagWriter:
         if log_time_ns > f.end:
             f.end = log_time_ns
 
+    def write_many(self, topic: str, log_times_ns: Any, payloads: Any) -> None:
+        """Append a block of messages of one topic: ``payloads`` is an ``(n, L)`` uint8 matrix."""
+        import numpy as np
+
+        rec = self.topics[topic]
+        lt = np.asarray(log_times_ns, dtype=np.int64)
+        if lt.size == 0:
+            return
+        f = self.files[-1]
+        if f.count and (
+            (self.max_bytes and self._writer is not None and self._writer.bytes_written >= self.max_bytes)
+            or (self.max_duration_ns and int(lt[0]) - f.start >= self.max_duration_ns)
+        ):
+            self.split()
+            f = self.files[-1]
+        cid = rec.channel_id if rec.channel_id is not None else self._channel(rec)
+        assert self._writer is not None
+        self._writer.write_many(cid, lt, payloads)
+        rec.count += int(lt.size)
+        f.count += int(lt.size)
+        f.start = min(f.start, int(lt.min()))
+        f.end = max(f.end, int(lt.max()))
+
     def note_dropped(self, topic: str, n: int) -> None:
         """Count ``n`` messages of ``topic`` known lost before they reached the writer."""
         if topic in self.topics and n > 0:

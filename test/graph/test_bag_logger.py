@@ -24,8 +24,8 @@ pytestmark = pytest.mark.graph
 
 def _logger(procs: Processes, out: Path, *params: str) -> subprocess.Popen[str]:
     args = [str(VENV_BIN / "bag_logger"), "--ros-args", "-p", f"output:={out}"]
-    for p in params:
-        args += ["-p", p]
+    for kv in params:
+        args += ["-p", kv]
     p = procs.start(args)
     procs.wait_line(p, "recording to")
     return p
@@ -34,7 +34,8 @@ def _logger(procs: Processes, out: Path, *params: str) -> subprocess.Popen[str]:
 def _published(pub: subprocess.Popen[str]) -> dict[str, int]:
     stdout, stderr = pub.communicate(timeout=60)
     assert pub.returncode == 0, stderr
-    return json.loads(stdout.strip().splitlines()[-1])["counts"]  # type: ignore[no-any-return]
+    counts: dict[str, int] = json.loads(stdout.strip().splitlines()[-1])["counts"]
+    return counts
 
 
 def test_every_vehicle_topic_recorded_and_decodes_everywhere(procs: Processes, tmp_path: Path) -> None:

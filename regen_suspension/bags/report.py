@@ -1,0 +1,233 @@
+"""Markdown report, PNG plots (matplotlib Agg) and JSON of a road-test analysis."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from regen_suspension.bags.analysis import AnalysisResult
+
+__all__ = ["write_report"]
+
+
+def _f(x: Any, fmt: str = ".3g") -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    if isinstance(x, float | int | np.floating):
+        return format(float(x), fmt)
+    return str(x)
+
+
+def _plots(res: AnalysisResult, out: Path) -> dict[str, str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files: dict[str, str] = {}
+    corners = list(res.corners)
+    # 1. powers per corner
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    x = np.arange(len(corners))
+    pg = [res.corners[c]["power_regen_mean_W"] for c in corners]
+    pd = [res.corners[c]["power_suspension_mean_W"] for c in corners]
+    ax.bar(x - 0.2, pd, 0.4, label="suspension P_d")
+    ax.bar(x + 0.2, pg, 0.4, label="regenerated P_g")
+    for i, c in enumerate(corners):
+        eta = res.corners[c]["eta_g"]
+        if math.isfinite(eta):
+            ax.text(
+                i, max(pd[i], pg[i]) * 1.02 if math.isfinite(pd[i]) else 0, f"η_g={eta:.2f}", ha="center", fontsize=8
+            )
+    ax.set_xticks(x, corners)
+    ax.set_ylabel("mean power [W]")
+    ax.legend(fontsize=8)
+    ax.set_title("Mean suspension and regenerated power per corner")
+    fig.tight_layout()
+    fig.savefig(out / "powers.png", dpi=110)
+    plt.close(fig)
+    files["powers"] = "powers.png"
+    # 2. 1-DOF model vs measurement
+    if res.model:
+        from scipy.signal import welch
+
+        fig, axes = plt.subplots(len(res.model), 2, figsize=(10, 2.6 * len(res.model)), squeeze=False)
+        for row, (c, m) in enumerate(res.model.items()):
+            t = m["t"]
+            fs = 1.0 / np.median(np.diff(t))
+            mid = t.size // 2
+            w = slice(mid, min(t.size, mid + int(10 * fs)))
+            axes[row, 0].plot(t[w], m["a_body_measured"][w], lw=0.8, label="measured")
+            axes[row, 0].plot(t[w], m["a_body_model"][w], lw=0.8, ls="--", label="1-DOF model")
+            axes[row, 0].set_ylabel(f"{c} z̈_s [m/s²]")
+            axes[row, 0].legend(fontsize=7)
+            for key, lab in (("a_body_measured", "measured"), ("a_body_model", "model")):
+                f, p = welch(m[key], fs=fs, nperseg=min(m[key].size, int(fs * 20)))
+                axes[row, 1].semilogy(f, p, lw=0.8, label=lab)
+            axes[row, 1].set_xlim(0, 20)
+            axes[row, 1].set_ylabel("PSD [(m/s²)²/Hz]")
+            axes[row, 1].legend(fontsize=7)
+        axes[-1, 0].set_xlabel("time [s]")
+        axes[-1, 1].set_xlabel("frequency [Hz]")
+        fig.suptitle("1-DOF body model driven by hub acceleration (20 Hz low-pass, bias removed)")
+        fig.tight_layout()
+        fig.savefig(out / "one_dof_model.png", dpi=110)
+        plt.close(fig)
+        files["one_dof_model"] = "one_dof_model.png"
+    # 3. operating points on the force–speed plane over the efficiency map
+    pts = [(c, s) for c, s in res.series.items() if "force" in s and "stroke_velocity" in s]
+    if pts:
+        fig, ax = plt.subplots(figsize=(7, 5))
+        all_v, all_f, all_e = [], [], []
+        for _c, s in pts:
+            v = np.interp(s["force"].t, s["stroke_velocity"].t, s["stroke_velocity"].v)
+            f = s["force"].v
+            e = np.interp(s["force"].t, s["eta_t"].t, s["eta_t"].v) if "eta_t" in s else np.full(f.shape, np.nan)
+            all_v.append(np.abs(v))
+            all_f.append(np.abs(f))
+            all_e.append(e)
+        v = np.concatenate(all_v)
+        f = np.concatenate(all_f)
+        e = np.concatenate(all_e)
+        if np.isfinite(e).any():
+            vb = np.linspace(0, np.nanpercentile(v, 99.5) + 1e-9, 30)
+            fb = np.linspace(0, np.nanpercentile(f, 99.5) + 1e-9, 30)
+            ok = np.isfinite(e)
+            s_sum, _, _ = np.histogram2d(v[ok], f[ok], [vb, fb], weights=e[ok])
+            cnt, _, _ = np.histogram2d(v[ok], f[ok], [vb, fb])
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mean = np.where(cnt > 3, s_sum / cnt, np.nan)
+            top = max(50.0, float(np.nanmax(100 * mean))) if np.isfinite(mean).any() else 50.0
+            cs = ax.pcolormesh(vb, fb, 100 * mean.T, cmap="viridis", shading="flat", alpha=0.85, vmin=0.0, vmax=top)
+            fig.colorbar(cs, ax=ax, label="η_t [%] (binned from the bag)")
+        step = max(1, v.size // 20000)
+        ax.scatter(v[::step], f[::step], s=1, c="k", alpha=0.25, label="operating points")
+        ax.set_xlabel("|piston speed| [m/s]")
+        ax.set_ylabel("|damper force| [N]")
+        ax.set_title("Operating points on the force–speed plane")
+        ax.legend(fontsize=8, loc="upper left")
+        fig.tight_layout()
+        fig.savefig(out / "operating_points.png", dpi=110)
+        plt.close(fig)
+        files["operating_points"] = "operating_points.png"
+    # 4. fault timeline
+    if res.faults:
+        fig, ax = plt.subplots(figsize=(8, 1.8 + 0.4 * len({(f["corner"], f["name"]) for f in res.faults})))
+        end = res.summary.get("duration_s", 0.0)
+        lanes: dict[tuple[str, str], list[float]] = {}
+        for f in res.faults:
+            lane = (str(f["corner"]), str(f["name"]))
+            lanes.setdefault(lane, []).append(f["t_s"] if f["active"] else -f["t_s"])
+        for i, (_lane, events) in enumerate(sorted(lanes.items())):
+            start = None
+            for ev in events:
+                if ev >= 0 and start is None:
+                    start = ev
+                elif ev < 0 and start is not None:
+                    ax.barh(i, -ev - start, left=start, color="tab:red")
+                    start = None
+            if start is not None:
+                ax.barh(i, end - start, left=start, color="tab:red")
+        ax.set_yticks(range(len(lanes)), [f"{c} {n}" for c, n in sorted(lanes)])
+        ax.set_xlim(0, max(end, 1e-3))
+        ax.set_xlabel("time [s]")
+        ax.set_title("Fault timeline (active intervals)")
+        fig.tight_layout()
+        fig.savefig(out / "faults.png", dpi=110)
+        plt.close(fig)
+        files["faults"] = "faults.png"
+    return files
+
+
+def write_report(
+    res: AnalysisResult, out_dir: str | os.PathLike[str], json_path: str | os.PathLike[str] | None = None
+) -> Path:
+    """Write ``report.md``, the PNGs and ``analysis.json`` (or ``json_path``); returns the report path."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = res.to_json()
+    jp = Path(json_path) if json_path else out / "analysis.json"
+    jp.parent.mkdir(parents=True, exist_ok=True)
+    jp.write_text(json.dumps(doc, indent=2) + "\n")
+    files = _plots(res, out)
+    s = res.summary
+    lines = [
+        "# Road-test analysis",
+        "",
+        f"Bag `{s['bag']}`, signals from {s['mapping']}; {s['duration_s']:.1f} s at "
+        f"{_f(s['speed_kmh'], '.1f')} km/h. Method: thesis §6.3 (1-DOF model of Eq. 6.14, road from Eq. 2.43).",
+        "",
+        "## Road identification",
+        "",
+        f"- identified road roughness **G_r = {_f(s['G_r'])} m/cycle**, ISO 8608 class **{s['road_class'] or '–'}**"
+        " (G_r = ΣP_d / (π²·v·Σk_u))",
+        f"- total mean suspension power {_f(s['power_suspension_total_W'])} W, regenerated {_f(s['power_regen_total_W'])} W, "
+        f"η_g = {_f(s['eta_g'])}",
+        f"- CO₂ saving estimate (Eq. 2.47): {_f(s.get('co2_saving_g_per_km'))} g/km",
+    ]
+    if "battery_power_mean_W" in s:
+        lines.append(
+            f"- battery: mean {_f(s['battery_voltage_mean_V'])} V, mean charging power {_f(s['battery_power_mean_W'])} W"
+        )
+    lines += [
+        "",
+        "## Corners",
+        "",
+        "| corner | P_g [W] | E_g [J] | P_d [W] | E_d [J] | η_g | G_r [m/cycle] | class | a_w rms [m/s²] | η_rh rms | c_est [N·s/m] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c, r in res.corners.items():
+        lines.append(
+            f"| {c} | {_f(r['power_regen_mean_W'])} | {_f(r['energy_regen_J'])} | {_f(r['power_suspension_mean_W'])} | "
+            f"{_f(r['energy_suspension_J'])} | {_f(r['eta_g'])} | {_f(r.get('G_r'))} | {r.get('road_class', '–')} | "
+            f"{_f(r.get('comfort_aw_rms_mps2'))} | {_f(r.get('road_holding_rms'))} | {_f(r.get('damping_estimate_Nspm'))} |"
+        )
+    lines += ["", "## Axles", "", "| axle | corners | P_g [W] | E_g [J] | P_d [W] | η_g |", "|---|---|---|---|---|---|"]
+    for a, r in res.axles.items():
+        lines.append(
+            f"| {a} | {', '.join(r['corners'])} | {_f(r['power_regen_mean_W'])} | {_f(r['energy_regen_J'])} | "
+            f"{_f(r['power_suspension_mean_W'])} | {_f(r['eta_g'])} |"
+        )
+    if "powers" in files:
+        lines += ["", "![powers](powers.png)"]
+    fits = {c: r["one_dof_model"] for c, r in res.corners.items() if "one_dof_model" in r}
+    if fits:
+        lines += [
+            "",
+            "## 1-DOF body model (Eq. 6.14) against the measured body acceleration",
+            "",
+            "Hub acceleration in, body acceleration out; both low-passed at 20 Hz with the bias removed; "
+            "damper linearised at the estimated c.",
+            "",
+            "| corner | R² | NRMSE | correlation | resonance measured [Hz] | model [Hz] | sqrt(k_s/m_s)/2π [Hz] | stroke R² |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for c, fit in fits.items():
+            lines.append(
+                f"| {c} | {_f(fit['r2'])} | {_f(fit['nrmse'])} | {_f(fit['correlation'])} | {_f(fit['resonance_measured_Hz'])} | "
+                f"{_f(fit['resonance_model_Hz'])} | {_f(fit['natural_frequency_Hz'])} | {_f(fit.get('stroke_r2'))} |"
+            )
+        lines += ["", "![1-DOF model](one_dof_model.png)"]
+    if "operating_points" in files:
+        lines += ["", "## Operating points", "", "![operating points](operating_points.png)"]
+    lines += ["", "## Faults", ""]
+    if res.faults:
+        lines += ["| t [s] | corner | fault | state | value | threshold | source |", "|---|---|---|---|---|---|---|"]
+        for f in res.faults:
+            lines.append(
+                f"| {f['t_s']:.2f} | {f['corner']} | {f['name']} | {'raised' if f['active'] else 'cleared'} | "
+                f"{_f(f['value'])} | {_f(f['threshold'])} | {f['source']} |"
+            )
+        lines += ["", "![faults](faults.png)"]
+    else:
+        lines.append("No faults recorded.")
+    if res.warnings:
+        lines += ["", "## Notes", ""] + [f"- {w}" for w in res.warnings]
+    report = out / "report.md"
+    report.write_text("\n".join(lines) + "\n")
+    return report

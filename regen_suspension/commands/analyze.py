@@ -1,0 +1,61 @@
+"""``regen-suspension analyze BAG``: the road-test analysis of thesis §6.3 with a report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+from regen_suspension.commands.args import non_negative_float
+
+__all__ = ["register", "run"]
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "analyze",
+        help="road-test analysis of a bag: powers, η_g, 1-DOF model fit, G_r/ISO class, comfort, CO₂, faults",
+        description="Analyse a recorded road run (thesis §6.3): per corner and axle mean regenerated and "
+        "suspension power, energy, η_g; the 1-DOF body model driven by hub acceleration against the measured "
+        "body acceleration; G_r and ISO class from the mean suspension power (Eq. 2.43); ISO 2631 comfort, "
+        "road holding, CO₂; operating points; fault timeline. Writes report.md, PNGs and analysis.json.",
+    )
+    p.add_argument("bag", help="bag directory or .mcap file")
+    p.add_argument("--out", default="analysis", help="report directory (default ./analysis)")
+    p.add_argument("--json", dest="json_path", metavar="FILE", help="JSON results file (default OUT/analysis.json)")
+    p.add_argument("--mapping", metavar="YAML", help="topic-mapping file pointing the analysis at other topics/fields")
+    p.add_argument("--vehicle", default="vehicle", help="vehicle config with the quarter-car values (default vehicle)")
+    p.add_argument("--skip", type=non_negative_float, default=0.0, metavar="S", help="leave out the first S seconds")
+    p.add_argument("--no-plots", action="store_true", help="JSON and Markdown only")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from regen_suspension.bags.analysis import analyze_bag, default_mapping, load_mapping
+    from regen_suspension.bags.reader import Bag
+    from regen_suspension.bags.report import write_report
+
+    t0 = time.perf_counter()
+    mapping = load_mapping(args.mapping) if args.mapping else default_mapping()
+    with Bag(args.bag) as bag:
+        res = analyze_bag(bag, mapping, vehicle_config=args.vehicle, skip_s=args.skip)
+    if args.no_plots:
+        import regen_suspension.bags.report as report_mod
+
+        report_mod._plots = lambda res, out: {}
+    report = write_report(res, args.out, args.json_path)
+    s = res.summary
+    g = s["G_r"]
+    print(
+        f"road class {s['road_class'] or '?'} (G_r = {g:.3g} m/cycle), "
+        if isinstance(g, float) and math.isfinite(g)
+        else "road class ? (no speed or suspension power), ",
+        end="",
+    )
+    print(f"P_g {s['power_regen_total_W']:.3g} W, P_d {s['power_suspension_total_W']:.3g} W, η_g {s['eta_g']:.3g}")
+    print(f"report: {report} ({time.perf_counter() - t0:.1f} s)")
+    if args.json_path:
+        print(f"json: {args.json_path}")
+    _ = json
+    return 0
