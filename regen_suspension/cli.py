@@ -37,6 +37,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "regen_suspension.commands.benchmark",
     "regen_suspension.commands.bag",
     "regen_suspension.commands.analyze",
+    "regen_suspension.commands.replay",
     "regen_suspension.commands.road",
     "regen_suspension.commands.simulate",
     "regen_suspension.commands.study",

@@ -1,0 +1,66 @@
+"""Replay timing (pure): when each recorded message is due again, at a rate, optionally looping.
+
+The rclpy side (publishers, /clock) is :mod:`regen_suspension.nodes.bag_player`;
+this module only turns a bag's log times into wall-clock offsets so the timing
+logic is testable without ROS.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+
+from regen_suspension.bags.reader import Bag
+
+__all__ = ["ReplayItem", "replay_schedule"]
+
+
+@dataclass(frozen=True)
+class ReplayItem:
+    """One message to publish ``due_s`` seconds after playback started."""
+
+    due_s: float
+    topic: str
+    log_time_ns: int
+    data: bytes
+    loop: int
+
+
+def replay_schedule(
+    bag: Bag,
+    topics: Iterable[str] | None = None,
+    *,
+    rate: float = 1.0,
+    loop: bool = False,
+    max_loops: int | None = None,
+    start_offset_s: float = 0.0,
+) -> Iterator[ReplayItem]:
+    """Yield the bag's messages in log-time order with their playback offsets.
+
+    Parameters
+    ----------
+    rate
+        Playback speed factor (2.0 plays twice as fast).
+    loop
+        Start again after the end (each pass shifted by the bag's duration plus one
+        mean message interval), until ``max_loops`` passes if given.
+    start_offset_s
+        Skip the first seconds of the bag.
+    """
+    if not rate > 0:
+        raise ValueError(f"rate: must be > 0, got {rate}")
+    chosen = list(topics) if topics is not None else None
+    t0 = bag.start_ns + int(start_offset_s * 1e9)
+    span = max(bag.end_ns - t0, 0) * 1e-9
+    n = bag.message_count
+    gap = span / n if n > 1 else 0.0
+    k = 0
+    while True:
+        base = k * (span + gap)
+        for topic, lt, _, data in bag.messages(chosen):
+            if lt < t0:
+                continue
+            yield ReplayItem((base + (lt - t0) * 1e-9) / rate, topic, lt, data, k)
+        k += 1
+        if not loop or (max_loops is not None and k >= max_loops):
+            return

@@ -1,0 +1,79 @@
+"""``regen-suspension replay BAG``: republish a bag with its recorded timing (and /clock)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from regen_suspension.commands.args import non_negative_float, positive_float
+
+__all__ = ["register", "run"]
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "replay",
+        help="republish a bag with the recorded timing (and /clock), e.g. to drive live corner controllers",
+        description="Republish the recorded messages of a bag at their recorded times (scaled by --rate). "
+        "With --clock, /clock carries the bag time and the recorded /clock is not replayed, so nodes on "
+        "use_sim_time follow the recording. Replay only the excitation topics to drive live corner "
+        "controllers running another damping law (hardware-in-the-loop style).",
+    )
+    p.add_argument("bag", help="bag directory or .mcap file")
+    p.add_argument("--rate", type=positive_float, default=1.0, help="playback speed factor (default 1.0)")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="replay only these topics (default all)")
+    p.add_argument("--loop", action="store_true", help="start again at the end (until Ctrl-C)")
+    p.add_argument(
+        "--clock",
+        nargs="?",
+        const=100.0,
+        type=positive_float,
+        metavar="HZ",
+        help="publish /clock with the bag time at HZ (default 100 Hz when given)",
+    )
+    p.add_argument(
+        "--delay", type=non_negative_float, default=0.5, metavar="S", help="wait S s for discovery first (default 0.5)"
+    )
+    p.add_argument(
+        "--wait-for-subscribers",
+        type=non_negative_float,
+        default=0.0,
+        metavar="S",
+        help="wait up to S s until every topic has a subscriber",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import rclpy
+
+    from regen_suspension.bags.reader import Bag
+
+    with Bag(args.bag) as bag:
+        for t in args.topics or []:
+            bag.topic(t)  # clear error for unknown topics before ROS starts
+        rclpy.init(args=[])
+        node = None
+        try:
+            from regen_suspension.nodes.bag_player import BagPlayerNode
+
+            node = BagPlayerNode(bag, args.topics, clock_hz=args.clock or 0.0)
+            if args.wait_for_subscribers:
+                node.wait_for_subscribers(args.wait_for_subscribers)
+            time.sleep(args.delay)
+            print(f"replaying {len(node.topics)} topics from {args.bag} at rate {args.rate:g}", flush=True)
+            t0 = time.perf_counter()
+            try:
+                n = node.play(rate=args.rate, loop=args.loop, ok=rclpy.ok)
+            except KeyboardInterrupt:
+                n = node.published
+            time.sleep(0.2)  # let reliable delivery of the last messages finish
+            print(f"replayed {n} messages in {time.perf_counter() - t0:.2f} s", flush=True)
+        except KeyboardInterrupt:
+            print("replay interrupted", file=sys.stderr)
+        finally:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+    return 0

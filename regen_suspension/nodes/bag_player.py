@@ -1,0 +1,114 @@
+"""``/bag_player``: republish a bag with its recorded timing (thin rclpy adapter).
+
+Publishes the recorded CDR bytes as they are (``publish(bytes)``), on publishers
+of the recorded types with the recorded QoS (reliability, durability, depth),
+at the due times of :func:`regen_suspension.bags.replay.replay_schedule`. With
+``clock_hz`` > 0 it also publishes ``/clock`` with the bag time (the recorded
+``/clock`` topic is then not replayed), so nodes on ``use_sim_time`` follow the
+recording: a recorded road run drives live corner controllers running another
+damping law, hardware-in-the-loop style.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from collections.abc import Iterable
+from typing import Any
+
+import yaml
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from regen_suspension.bags.reader import Bag, BagError
+from regen_suspension.bags.replay import replay_schedule
+from regen_suspension.topics import CLOCK
+
+__all__ = ["BagPlayerNode"]
+
+_SPIN_S = 0.0004  # busy-wait the last fraction of a millisecond for timing precision
+
+
+def _qos(text: str) -> QoSProfile:
+    try:
+        profiles = yaml.safe_load(text) or []
+    except yaml.YAMLError:
+        profiles = []
+    p = profiles[0] if profiles and isinstance(profiles[0], dict) else {}
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=max(int(p.get("depth", 10) or 10), 10),
+        reliability=ReliabilityPolicy.BEST_EFFORT
+        if p.get("reliability") == "best_effort"
+        else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL
+        if p.get("durability") == "transient_local"
+        else DurabilityPolicy.VOLATILE,
+    )
+
+
+class BagPlayerNode(Node):
+    """Publishes a bag's messages; :meth:`play` runs the playback loop."""
+
+    def __init__(self, bag: Bag, topics: Iterable[str] | None = None, *, clock_hz: float = 0.0) -> None:
+        super().__init__("bag_player")
+        self.bag = bag
+        chosen = sorted(topics) if topics else sorted(bag.topics)
+        if clock_hz > 0:
+            chosen = [t for t in chosen if t != CLOCK]
+        self.topics = chosen
+        self.clock_hz = clock_hz
+        self.pubs: dict[str, Any] = {}
+        for name in chosen:
+            info = bag.topic(name)
+            try:
+                pkg, kind, typ = info.type.split("/")
+                cls = getattr(importlib.import_module(f"{pkg}.{kind}"), typ)
+            except (ImportError, AttributeError, ValueError):
+                raise BagError(f"{name}: message type {info.type!r} is not installed here; cannot replay it") from None
+            self.pubs[name] = self.create_publisher(cls, name, _qos(info.qos))
+        self.clock_pub = self.create_publisher(Clock, CLOCK, 10) if clock_hz > 0 else None
+        self.published = 0
+
+    def wait_for_subscribers(self, timeout_s: float) -> bool:
+        """Wait until every publisher is matched (or the timeout passes)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if all(p.get_subscription_count() > 0 for p in self.pubs.values()):
+                return True
+            time.sleep(0.01)
+        return False
+
+    def _publish_clock(self, bag_ns: int) -> None:
+        assert self.clock_pub is not None
+        msg = Clock()
+        msg.clock.sec = bag_ns // 1_000_000_000
+        msg.clock.nanosec = bag_ns % 1_000_000_000
+        self.clock_pub.publish(msg)
+
+    def play(
+        self, *, rate: float = 1.0, loop: bool = False, max_loops: int | None = None, ok: Any = lambda: True
+    ) -> int:
+        """Publish until the end (or forever with ``loop``); returns messages published."""
+        start = time.perf_counter()
+        clock_period = 1.0 / self.clock_hz if self.clock_hz > 0 else float("inf")
+        next_clock = 0.0 if self.clock_pub is not None else float("inf")
+        t0_ns = self.bag.start_ns
+        for item in replay_schedule(self.bag, self.topics, rate=rate, loop=loop, max_loops=max_loops):
+            while True:
+                now = time.perf_counter() - start
+                if self.clock_pub is not None and next_clock <= min(now, item.due_s):
+                    self._publish_clock(t0_ns + int(next_clock * rate * 1e9))
+                    next_clock += clock_period
+                    continue
+                wait = min(item.due_s, next_clock) - now
+                if wait <= 0:
+                    break
+                if wait > _SPIN_S:
+                    time.sleep(wait - _SPIN_S)
+                if not ok():
+                    return self.published
+            self.pubs[item.topic].publish(item.data)
+            self.published += 1
+        return self.published

@@ -1,0 +1,106 @@
+"""regen-suspension replay over real DDS: recorded timing reproduced within 1 ms (median)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.serialization import serialize_message
+
+from regen_suspension.bags.writer import BagWriter
+from test.conftest import Processes
+
+PEERS = Path(__file__).parent / "bag_peers"
+CLI = str(Path(sys.executable).parent / "regen-suspension")
+pytestmark = pytest.mark.graph
+
+
+def _bag(path: Path) -> dict[str, np.ndarray]:
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+
+    rng = np.random.default_rng(7)
+    times = {
+        "/a": np.cumsum(rng.uniform(0.004, 0.016, 150)),  # irregular ~100 Hz
+        "/b": np.arange(40) / 37.0 + 0.003,
+        "/clock": np.arange(100) * 0.015,
+    }
+    w = BagWriter(path)
+    w.add_topic("/a", "std_msgs/msg/Float64")
+    w.add_topic("/b", "std_msgs/msg/Float64")
+    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+    ev = sorted((t, topic, i) for topic, ts in times.items() for i, t in enumerate(ts))
+    t0 = 1_000_000_000_000
+    for t, topic, i in ev:
+        msg = Clock() if topic == "/clock" else Float64(data=float(i))
+        w.write(topic, t0 + round(t * 1e9), serialize_message(msg))
+    w.close()
+    return {k: np.round(v * 1e9).astype(np.int64) for k, v in times.items()}
+
+
+def _offsets(recv: list[int], rec: np.ndarray, rate: float) -> np.ndarray:
+    r = np.asarray(recv, dtype=np.int64)
+    assert len(r) == len(rec), (len(r), len(rec))
+    return (r - r[0]) * 1e-9 - (rec - rec[0]) * 1e-9 / rate
+
+
+@pytest.mark.parametrize("rate", [1.0, 2.0])
+def test_replay_reproduces_recorded_timing(procs: Processes, tmp_path: Path, rate: float) -> None:
+    rec = _bag(tmp_path / "timing")
+    n = len(rec["/a"]) + len(rec["/b"])
+    listener = procs.python(PEERS / "replay_listener.py", str(n), "/a=std_msgs/msg/Float64", "/b=std_msgs/msg/Float64")
+    procs.wait_line(listener, "READY")
+    player = procs.start(
+        [
+            CLI,
+            "replay",
+            str(tmp_path / "timing"),
+            "--topics",
+            "/a",
+            "/b",
+            "--rate",
+            str(rate),
+            "--wait-for-subscribers",
+            "10",
+            "--delay",
+            "0.3",
+        ]
+    )
+    out, err = player.communicate(timeout=60)
+    assert player.returncode == 0, err
+    assert f"replayed {n} messages" in out, out
+    got = json.loads(listener.communicate(timeout=30)[0].strip().splitlines()[-1])
+    for topic in ("/a", "/b"):
+        d = _offsets(got[topic], rec[topic], rate)
+        assert np.median(np.abs(d - np.median(d))) < 1e-3, (topic, np.median(np.abs(d)))
+    # across topics too: the median offset of /b against /a
+    off = {t: np.median(np.asarray(got[t]) * 1e-9 - rec[t] * 1e-9 / rate) for t in ("/a", "/b")}
+    assert abs(off["/b"] - off["/a"]) < 1e-3
+
+
+def test_replay_clock_replaces_recorded_clock(procs: Processes, tmp_path: Path) -> None:
+    _bag(tmp_path / "clock")
+    listener = procs.python(PEERS / "replay_listener.py", "100000", "/clock=rosgraph_msgs/msg/Clock")
+    procs.wait_line(listener, "READY")
+    player = procs.start(
+        [CLI, "replay", str(tmp_path / "clock"), "--clock", "50", "--wait-for-subscribers", "10", "--delay", "0.3"]
+    )
+    out, err = player.communicate(timeout=60)
+    assert player.returncode == 0, err
+    assert "replayed 190 messages" in out, out  # /a + /b; the recorded /clock is not replayed
+    got = json.loads(listener.communicate(timeout=30)[0].strip().splitlines()[-1])
+    # 1.5 s of bag time at 50 Hz
+    assert 60 <= len(got["/clock"]) <= 90, len(got["/clock"])
+
+
+def test_replay_unknown_topic_is_one_line_error(tmp_path: Path) -> None:
+    import subprocess
+
+    _bag(tmp_path / "e")
+    r = subprocess.run(
+        [CLI, "replay", str(tmp_path / "e"), "--topics", "/nope"], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "/nope" in r.stderr, r.stderr
