@@ -18,7 +18,7 @@ common:
     displacement_m3prad: 5.72958e-7      # V_g = 3.6 cm3/rev (§3.4); tau = V_g/A_p = 1.1937e-3 m/rad
     oil_volume_m3: 340.0e-6              # §6.2.1 fill
     manifold_volume_m3: 115.0e-6         # §6.2.1 valve + manifold
-    high_side_volume_m3: 170.0e-6        # rebound chamber + manifold lumped at the pump inlet  # assumed
+    high_side_volume_m3: 60.0e-6         # assumed: rebound chamber at mid stroke (A_ann x 60 mm = 29 cm3) + pump-inlet passages (~1/4 of the manifold)
     accumulator_preload_Pa: 6.0e5        # gauge, at the static position (§6.2.1: 6-8 bar)
     accumulator_gas_volume_m3: 150.0e-6  # gas at the static position  # assumed
     polytropic_index: 1.4                # adiabatic nitrogen  # assumed
@@ -68,4 +68,30 @@ common:
 
 calibrations:
   prototype: {}
-  design: {}
+  design:
+    # The design (CFD) model of Fig. 6.8: lower hydro-mechanical losses and no gear
+    # pressure-balance change at 19 bar (that is the prototype's gear movement within the
+    # clearances, which the design tools do not reproduce, §6.1.2): one leakage branch.
+    # FITTED, 2 parameters (torque-loss scale with the prototype's shape, leakage slope) to
+    # three thesis numbers that pull against each other in this model (least squares in
+    # units of the tolerances; static bench of this repo, 11 speeds 0.3-0.8 m/s, map 0-1000 N
+    # as Fig. 6.8; shunt study of Fig. 2.14, 20 s, 11 R_ext 0.01-1 ohm):
+    #   target                                        fitted
+    #   eta_t max 48.7 % (Fig. 6.8, +-3)              50.1 % (0.7 m/s, 1000 N; eta_v 88.3,
+    #                                                 eta_hm 70.0, eta_e 81.1; means eta_v 89.6,
+    #                                                 eta_hm 56.5, eta_e 76.3, eta_t 36.9)
+    #   min force at 0.5 m/s, bridge off, ~200 N      235 N
+    #   P_g maximum at R_ext ~0.14 ohm (Fig. 2.14)    0.164 ohm (P_g 23.7 W, eta_g 0.47 there)
+    # Hitting 48.7 % with 200 N needs leakage 3.3e-11 (eta_v 82 % at the optimum), which
+    # puts the Fig. 2.14 optimum at 0.20 ohm; the prototype's leakage gives 0.155 ohm but
+    # eta_t max 55 %. Grid of the fit (torque scale, leakage) -> (eta_t max, F_min, R_opt):
+    #   (0.45, 1.8e-11) 52.5 %, 212 N, 0.166; (0.50, 1.8e-11) 50.4 %, 235 N, 0.162;
+    #   (0.50, 2.2e-11) 49.3 %, 234 N, 0.171; (0.55, 1.8e-11) 48.7 %, 258 N, 0.159;
+    #   (0.434, 3.3e-11) 48.7 %, 200 N, 0.200.
+    pump_losses:
+      leak_coeff_low_m3psPa: 1.9e-11
+      leak_coeff_high_m3psPa: 1.9e-11
+      leak_jump_drop_m3ps: 0.0
+      torque_static_Nm: 0.024595         # 0.5 x prototype
+      torque_viscous_Nmspr: 6.115e-4     # 0.5 x prototype
+      torque_quadratic_Nms2pr2: 5.07e-8  # 0.5 x prototype

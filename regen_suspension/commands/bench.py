@@ -33,7 +33,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         q.add_argument("--plot", metavar="PNG", help="write the plot here")
         q.add_argument("--quiet", action="store_true", help="no progress line")
         if name == "static":
-            q.add_argument("--force-max", type=positive_float, default=1400.0, help="force bound [N] (1400)")
+            q.add_argument(
+                "--force-max",
+                type=positive_float,
+                default=None,
+                help="force bound [N] (default 1400 for prototype as Table 6.2, 1000 for design as Fig. 6.8)",
+            )
             q.add_argument("--speeds", type=positive_int, default=11, help="number of speeds in 0.3-0.8 m/s (11)")
         else:
             q.add_argument(
@@ -44,6 +49,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
             q.add_argument("--ceq", default="1,2,4,8,12", help="comma-separated damping gains c_eq [mA/rpm]")
             q.add_argument("--accel", type=positive_float, default=30.0, help="reversal acceleration [m/s^2] (30)")
         q.set_defaults(func=func)
+
     def group_help(_args: argparse.Namespace) -> int:
         p.print_help(sys.stderr)
         return 2

@@ -456,6 +456,20 @@ class Corner:
         self.drive.set_law(cmd)
         self._damping_mode = mode
 
+    def set_power_stage(self, power_stage: str, load_resistance_ohm: float | None = None) -> None:
+        """Select the drive's power stage: ``"inverter"``, ``"shunt"`` (R_ext across each phase,
+        Eq. 2.2–2.3) or ``"diode_bridge"`` (road-test rectifier); ``ValueError`` with reason.
+
+        The passive stages ignore the damping law and the bridge state; the harvested
+        power is ``power_load`` (``3/2·R_ext·|i|²`` for the shunt, Eq. 2.41).
+        """
+        self.drive.set_power_stage(power_stage, load_resistance_ohm)
+        self._damping_mode = (
+            "shunt_stage"
+            if power_stage == "shunt"
+            else ("diode_bridge" if power_stage == "diode_bridge" else self.drive.law.mode)
+        )
+
     def command(self, name: str) -> tuple[bool, Any, str]:
         """``"enable"`` (S1→S2), ``"idle"`` (S2→S1), ``"reset"`` (S3→S1 without faults)."""
         if name not in ("enable", "idle", "reset"):

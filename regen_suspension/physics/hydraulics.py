@@ -470,6 +470,9 @@ class PumpLossParams:
     kept non-decreasing (a plateau until the new branch catches up), so the
     pump-inlet characteristic stays single-valued.
 
+    An optional quadratic term ``+ b·ΔP·|ΔP|`` (``leak_coeff_quadratic_m3psPa2``) is added
+    on every branch (the "suitable polynomials" of §6.1.2; 0 for the prototype).
+
     Torque loss: ``T_loss = T_st·tanh(Ω/ω_s) + c_m·Ω + c_2·Ω²``.
     """
 
@@ -481,6 +484,7 @@ class PumpLossParams:
     torque_viscous_Nmspr: float = 1e-3
     torque_quadratic_Nms2pr2: float = 0.0
     torque_smoothing_radps: float = 5.0
+    leak_coeff_quadratic_m3psPa2: float = 0.0
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the bad field."""
@@ -489,6 +493,7 @@ class PumpLossParams:
         check_param("pump_losses.torque_smoothing_radps", self.torque_smoothing_radps, lo=0.0, lo_open=True)
         check_param("pump_losses.leak_coeff_low_m3psPa", self.leak_coeff_low_m3psPa, lo=0.0, hi=1e-8, lo_open=True)
         check_param("pump_losses.leak_coeff_high_m3psPa", self.leak_coeff_high_m3psPa, lo=0.0, hi=1e-8)
+        check_param("pump_losses.leak_coeff_quadratic_m3psPa2", self.leak_coeff_quadratic_m3psPa2, lo=0.0, hi=1e-13)
 
 
 class GerotorPump:
@@ -524,18 +529,21 @@ class GerotorPump:
         self._dpj = lp.leak_jump_dp_Pa
         self._qj = self._a_lo * self._dpj
         self._qj_new = max(0.0, self._qj - lp.leak_jump_drop_m3ps)
+        self._b = lp.leak_coeff_quadratic_m3psPa2
 
     def leakage(self, dp_Pa: float) -> tuple[float, float]:
         """Internal leakage ``Q_leak(ΔP)`` [m³/s] (Eq. 6.9, ΔP only) and its slope."""
-        if dp_Pa < 0.0:
-            return self._a_lo * dp_Pa, self._a_lo
+        b = self._b
+        # quadratic term b·ΔP·|ΔP| of the polynomial fit (0 for the prototype)
+        qb = b * dp_Pa * abs(dp_Pa)
+        sb = 2.0 * b * abs(dp_Pa)
         if dp_Pa <= self._dpj:
-            return self._a_lo * dp_Pa, self._a_lo
+            return self._a_lo * dp_Pa + qb, self._a_lo + sb
         # above the jump pressure: new branch after the drop, never below the plateau
         q_new = self._qj_new + self._a_hi * (dp_Pa - self._dpj)
         if q_new >= self._qj:
-            return q_new, self._a_hi
-        return self._qj, 0.0
+            return q_new + qb, self._a_hi + sb
+        return self._qj + qb, sb
 
     def torque_loss(self, omega_radps: float) -> tuple[float, float]:
         """``T_loss(Ω) = T_st·tanh(Ω/ω_s) + c_m·Ω + c_2·Ω·|Ω|`` [N·m] and dT/dΩ."""

@@ -23,7 +23,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["StaticBenchResult", "run_static_bench", "static_point"]
+__all__ = ["DEFAULT_FORCE_MAX_N", "StaticBenchResult", "plot_static_maps", "run_static_bench", "static_point"]
+
+# Force bound of the characterised area per calibration: Table 6.2 (1400 N), Fig. 6.8 (1000 N).
+DEFAULT_FORCE_MAX_N: dict[str, float] = {"prototype": 1400.0, "design": 1000.0}
 
 FloatArray = NDArray[np.float64]
 
@@ -96,7 +99,7 @@ def run_static_bench(
     calibration: str = "prototype",
     speeds_mps: Any = None,
     *,
-    force_max_N: float = 1400.0,
+    force_max_N: float | None = None,
     force_step_N: float = 20.0,
     n_ceq: int = 36,
     ceq_max_mA_per_rpm: float = 40.0,
@@ -116,11 +119,20 @@ def run_static_bench(
     speeds_mps
         Piston speeds of the driving flow (default 0.3..0.8 m/s, 11 values).
     force_max_N
-        Upper force bound of the characterised area (1400 N).
+        Upper force bound of the characterised area (default 1400 N for the prototype as
+        Table 6.2, 1000 N for the design model as Fig. 6.8).
     n_ceq, ceq_max_mA_per_rpm
         The damping sweep: 0, then geometric up to ``ceq_max`` (stops at ``force_max``).
     """
     speeds = np.linspace(0.3, 0.8, 11) if speeds_mps is None else np.asarray(speeds_mps, dtype=float)
+    if force_max_N is None:
+        force_max_N = DEFAULT_FORCE_MAX_N.get(calibration, 1400.0)
+    if not (math.isfinite(force_max_N) and force_max_N > 0.0):
+        raise ValueError(f"force_max_N: must be > 0, got {force_max_N!r}")
+    if speeds.size < 1 or not np.all(np.isfinite(speeds) & (speeds > 0.0)):
+        raise ValueError(f"speeds_mps: need finite speeds > 0, got {speeds_mps!r}")
+    if n_ceq < 2:
+        raise ValueError(f"n_ceq: need at least 2 damping settings, got {n_ceq!r}")
     corner = _make_corner(calibration, fidelity, corner_factory)
     corner.command("enable")
     ceqs = [0.0, *list(np.geomspace(0.05, ceq_max_mA_per_rpm, n_ceq - 1))]
@@ -158,15 +170,9 @@ def run_static_bench(
     if np.all(np.isnan(et)):
         raise RuntimeError("static bench produced no valid points")
     idx = np.unravel_index(np.nanargmax(et), et.shape)
-    # min force at 0.5 m/s (zero-current line)
-    f_min_05 = float("nan")
-    for p in points:
-        if abs(p["speed_mps"] - 0.5) < 1e-9 and p["ceq_mA_per_rpm"] == 0.0:
-            f_min_05 = p["force_N"]
-    if not math.isfinite(f_min_05):
-        zero = [(p["speed_mps"], p["force_N"]) for p in points if p["ceq_mA_per_rpm"] == 0.0]
-        zs = np.array(zero)
-        f_min_05 = float(np.interp(0.5, zs[:, 0], zs[:, 1]))
+    # min force at 0.5 m/s with the bridge off (S1 READY: only the loss damping, §6.1.2)
+    idle = _make_corner(calibration, fidelity, corner_factory)
+    f_min_05 = static_point(idle, 0.5, 3 * settle_s, dt_s, average_s)["force_N"]
     summary = {
         "calibration": calibration,
         "eta_t_max": 100 * float(et[idx]),

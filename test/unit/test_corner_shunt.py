@@ -1,0 +1,110 @@
+"""Corner in a quarter car: Fig. 2.14 shunt optimum, fast vs detailed on a road, parameter errors."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from regen_suspension.physics.corner import Corner, DamperAdapter
+from regen_suspension.physics.road import VehicleRoad
+from regen_suspension.physics.vehicle import load_quarter_car, simulate
+from regen_suspension.studies.shunt import default_resistances, run_shunt_study
+
+
+def test_shunt_study_optimum() -> None:
+    # coarse: 11 resistances over 0.01-1 ohm, 10 s of class C at 35 km/h (the CLI runs 21 x 60 s)
+    r = run_shunt_study(default_resistances(11), calibration="design", duration_s=10.0)
+    d = r.to_json()
+    assert 0.10 <= d["rext_opt_ohm"] <= 0.20  # Fig. 2.14: 0.14 ohm
+    rows = d["rows"]
+    pg = [row["harvested_power_W"] for row in rows]
+    assert pg[0] < max(pg) and pg[-1] < max(pg)  # an interior maximum
+    for row in rows:
+        assert 0.0 < row["eta_g"] < 1.0
+        # Eq. 2.43: the damper power hardly depends on the damping (55.5 W for a long run)
+        assert 40.0 < row["damper_power_W"] < 70.0
+        assert math.isfinite(row["weighted_accel_rms_mps2"]) and 0.0 < row["road_holding_rms"] < 1.0
+    # stiffer damping (smaller R_ext) -> harsher ride
+    assert rows[0]["weighted_accel_rms_mps2"] > rows[-1]["weighted_accel_rms_mps2"]
+
+
+@pytest.fixture(scope="module")
+def road_stroke() -> tuple[np.ndarray, np.ndarray]:
+    """Stroke and stroke velocity of the front quarter car on ISO C at 35 km/h (5 s, 500 Hz)."""
+    veh = load_quarter_car("front")
+    dt, n = 0.002, 2500
+    road = VehicleRoad.iso("C", 35 / 3.6, n * dt, 2, dt_s=dt).heights(n)[:, :1]
+    c = Corner.from_config("prototype", "fast")
+    c.set_power_stage("shunt", 0.15)
+    res = simulate(veh, DamperAdapter(c), road, dt, record=("stroke_m", "stroke_velocity_mps"))
+    return res["stroke_m"][:, 0], res["stroke_velocity_mps"][:, 0]
+
+
+def _replay(fidelity: str, stage: str, x: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+    c = Corner.from_config("design", fidelity)
+    c.command("enable")
+    c.set_damping("constant_ceq", ceq_mA_per_rpm=4.0)
+    if stage == "shunt":
+        c.set_power_stage("shunt", 0.15)
+    f = np.empty(x.size)
+    for k in range(x.size):
+        o = c.step(float(x[k]), float(v[k]), 0.002)
+        f[k] = o.force
+    harvested = o.energy_load if stage == "shunt" else o.energy_dc
+    return float(np.sqrt(np.mean(f**2))), harvested
+
+
+@pytest.mark.parametrize("stage", ["shunt", "inverter"])
+def test_fast_and_detailed_agree_on_a_road(road_stroke: tuple[np.ndarray, np.ndarray], stage: str) -> None:
+    x, v = road_stroke
+    f_fast, e_fast = _replay("fast", stage, x, v)
+    f_det, e_det = _replay("detailed", stage, x, v)
+    assert abs(f_fast - f_det) / f_det < 0.03
+    if stage == "shunt":
+        assert abs(e_fast - e_det) / e_det < 0.03
+    else:
+        # DC energy of the inverter: the detailed FOC (Hall angle, 40 kHz loops) differs from
+        # the fast averaged loop by several % at these low currents (see the README)
+        assert abs(e_fast - e_det) / e_det < 0.10
+
+
+@pytest.mark.parametrize(
+    ("call", "name"),
+    [
+        (lambda c: c.step(0.0, 0.1, 0.0), "dt_s"),
+        (lambda c: c.step(float("nan"), 0.1, 0.002), "stroke_m"),
+        (lambda c: c.set_power_stage("shunt", -0.1), "load_resistance_ohm"),
+        (lambda c: c.set_power_stage("bogus", 0.1), "power_stage"),
+        (lambda c: c.step_pump(-1e-4, 0.002), "flow_m3ps"),
+        (lambda c: c.set_damping("constant_ceq", ceq_mA_per_rpm=float("nan")), "ceq_mA_per_rpm"),
+    ],
+)
+def test_corner_bad_parameters_name_themselves(call: object, name: str) -> None:
+    c = Corner.from_config("prototype", "fast")
+    with pytest.raises(ValueError, match=name):
+        call(c)  # type: ignore[operator]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"resistances_ohm": [0.1, -0.2]}, "resistances_ohm"),
+        ({"duration_s": 2.0}, "duration_s"),
+        ({"dt_s": 0.0}, "dt_s"),
+        ({"speed_kmh": -5.0}, "speed_kmh"),
+    ],
+)
+def test_shunt_study_bad_parameters(kwargs: dict, name: str) -> None:
+    with pytest.raises(ValueError, match=name):
+        run_shunt_study(**kwargs)
+
+
+def test_fidelity_and_quadratic_leak_validation() -> None:
+    from regen_suspension.physics.hydraulics import PumpLossParams
+
+    with pytest.raises(ValueError, match="fidelity"):
+        Corner.from_config("prototype", "exact")
+    with pytest.raises(ValueError, match="leak_coeff_quadratic_m3psPa2"):
+        PumpLossParams(leak_coeff_quadratic_m3psPa2=-1.0).validate()
