@@ -289,7 +289,15 @@ class Corner:
     fidelity
         ``"fast"`` or ``"detailed"``.
     thermal
-        Optional thermal network with ``step(losses..., dt)`` (not required).
+        Lumped machine network (:class:`regen_suspension.physics.thermal.ThermalNetwork`) or
+        None (temperatures then stay at 25 °C). Copper loss plus the iron loss at the rotor
+        speed heat the winding node, the magnet eddy loss the magnet node; the mean losses
+        are passed to the network every ``thermal_update_s`` (its time constants are
+        minutes, the stepper is exact for losses held over an update). The hydraulic losses
+        heat the oil and damper body, not this network. Winding/magnet temperatures above
+        the limits trip the state machine (OVERTEMPERATURE, transition c).
+    thermal_update_s
+        Interval of the thermal update [s] (0.1).
     """
 
     def __init__(
@@ -302,6 +310,7 @@ class Corner:
         fidelity: str = "fast",
         thermal: Any | None = None,
         machine_params: Any | None = None,
+        thermal_update_s: float = 0.1,
     ) -> None:
         if fidelity not in FIDELITIES:
             raise ValueError(f"fidelity: must be one of {', '.join(FIDELITIES)}, got {fidelity!r}")
@@ -310,6 +319,7 @@ class Corner:
         self.drive = drive
         self.state_machine = state_machine
         self.thermal = thermal
+        self.thermal_update_s = check_param("thermal_update_s", thermal_update_s, lo=0.0, hi=10.0, lo_open=True)
         self.machine_params = machine_params
         self.circuit = TwinTubeCircuit(config.circuit, config.oil, config.losses)
         self.J = check_param("rotor_inertia_kgm2", rotor_inertia_kgm2, lo=0.0, hi=1.0, lo_open=True)
@@ -348,7 +358,7 @@ class Corner:
         try:
             from regen_suspension.physics import thermal as thermal_mod
 
-            thermal = _make_thermal(thermal_mod, calibration)
+            thermal = _make_thermal(thermal_mod, calibration, machine_path)
         except ImportError:  # pragma: no cover
             thermal = None
         corner = cls(
@@ -389,6 +399,8 @@ class Corner:
         sm = self.state_machine
         self._i_trip = float(getattr(sm, "overcurrent_A", math.inf))
         self._v_trip = float(getattr(sm, "dc_overvoltage_V", math.inf))
+        self._tw_trip = float(getattr(sm, "winding_limit_C", math.inf))
+        self._tm_trip = float(getattr(sm, "magnet_limit_C", math.inf))
         lp = c.pump.losses
         self._tl = (
             lp.torque_static_Nm,
@@ -399,6 +411,16 @@ class Corner:
         self._f_c = p.friction_viscous_Nspm
         self._f_st = p.friction_static_N
         self._f_vs = p.friction_smoothing_mps
+        th = self.thermal
+        if th is not None:
+            tp = th.params
+            # iron losses in f = p·Ω/2π (thermal.iron_losses): P_fe = k_h f + k_e f², P_pm = k_pm f²
+            k_f = tp.pole_pairs / (2.0 * math.pi)
+            self._th_k = (
+                k_f * tp.iron_hysteresis_W_per_Hz,
+                k_f * k_f * tp.iron_eddy_W_per_Hz2,
+                k_f * k_f * tp.magnet_eddy_W_per_Hz2,
+            )
 
     def reset(self) -> None:
         """Initial state: at rest, static position, accumulator at preload; energies zeroed."""
@@ -421,7 +443,13 @@ class Corner:
         self.stroke_integral = 0.0
         self._e_oil = 0.0
         self._e_mag0 = float(getattr(self.drive, "magnetic_energy", 0.0))
-        self._temps = (25.0, 25.0, 25.0)
+        self._th_acc = [0.0, 0.0, 0.0]  # time, winding J, magnet J since the last thermal update
+        if self.thermal is not None:
+            # a fresh network at the configured initial temperature
+            self.thermal = type(self.thermal)(self.thermal.params)
+            self._temps = self.thermal.temperatures
+        else:
+            self._temps = (25.0, 25.0, 25.0)
         self.last: CornerOutput | None = None
 
     def reset_energies(self) -> None:
@@ -718,12 +746,29 @@ class Corner:
             self._tick_faults(dt)
             for code in self._faults:
                 flags |= 1 << code
+        if self.thermal is not None:
+            acc = self._th_acc
+            w = omega_m
+            acc[0] += dt
+            acc[1] += (dout.power_loss_copper + self._th_k[0] * w + self._th_k[1] * w * w) * dt
+            acc[2] += self._th_k[2] * w * w * dt
+            if acc[0] >= self.thermal_update_s:
+                self._temps = self.thermal.step(acc[0], acc[1] / acc[0], acc[2] / acc[0], 0.0)
+                acc[0] = acc[1] = acc[2] = 0.0
         if sm is not None:
             i_pk = dout.current_amplitude_peak
             v_dc = dout.dc_bus_voltage
+            t_w, t_mag = self._temps[0], self._temps[1]
             # the state machine only needs a full evaluation when something may be active
-            if sm._injected or sm._measured or i_pk > self._i_trip or v_dc > self._v_trip:
-                sm.update(dt, i_pk, -math.inf, -math.inf, v_dc, True)
+            if (
+                sm._injected
+                or sm._measured
+                or i_pk > self._i_trip
+                or v_dc > self._v_trip
+                or t_w > self._tw_trip
+                or t_mag > self._tm_trip
+            ):
+                sm.update(dt, i_pk, t_w, t_mag, v_dc, True)
                 flags |= sm.fault_flags
             state = sm._state
         else:
@@ -1012,8 +1057,9 @@ def _sm_command(sm: Any, name: str) -> tuple[bool, Any, str]:
     return bool(res.accepted), res.state, str(res.message)
 
 
-def _make_thermal(mod: Any, calibration: str) -> Any:
-    return None
+def _make_thermal(mod: Any, calibration: str, machine_path: str | None = None) -> Any:
+    """The machine's thermal network of ``calibration`` (``config/machine.yaml``)."""
+    return mod.ThermalNetwork(mod.load_thermal_params(calibration, machine_path))
 
 
 class DamperAdapter:

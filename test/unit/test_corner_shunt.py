@@ -108,3 +108,30 @@ def test_fidelity_and_quadratic_leak_validation() -> None:
         Corner.from_config("prototype", "exact")
     with pytest.raises(ValueError, match="leak_coeff_quadratic_m3psPa2"):
         PumpLossParams(leak_coeff_quadratic_m3psPa2=-1.0).validate()
+
+
+def test_temperatures_follow_the_losses_and_trip() -> None:
+    from regen_suspension.physics.thermal import ThermalNetwork, load_thermal_params
+
+    c = Corner.from_config("prototype", "fast")
+    c.command("enable")
+    c.set_damping("constant_ceq", ceq_mA_per_rpm=12.0)
+    t0 = c.step(0.0, 0.0, 0.002).temperature_winding
+    assert t0 == pytest.approx(load_thermal_params("prototype").initial_C)
+    for _ in range(2500):  # 5 s at 0.6 m/s: ~30 A, copper loss ~30 W
+        out = c.step(0.0, 0.6, 0.002)
+    assert out.temperature_winding > t0 + 0.5
+    assert out.temperature_winding > out.temperature_magnet >= out.temperature_housing > t0 - 1e-9
+    assert int(out.control_state) == 2
+    # a winding above its 180 °C limit trips the bridge (Table 5.1 transition c) and blocks the reset
+    hot = ThermalNetwork(load_thermal_params("prototype").with_changes(initial_C=185.0))
+    c2 = Corner(
+        c.config, c.drive, c.state_machine, rotor_inertia_kgm2=c.J, thermal=hot, machine_params=c.machine_params
+    )
+    c2.command("reset")
+    c2.command("enable")
+    for _ in range(60):
+        out = c2.step(0.0, 0.3, 0.002)
+    assert int(out.control_state) == 3 and out.fault_flags & (1 << 1)
+    ok, _, _ = c2.command("reset")
+    assert not ok
