@@ -444,6 +444,7 @@ class Corner:
         self._e_oil = 0.0
         self._e_mag0 = float(getattr(self.drive, "magnetic_energy", 0.0))
         self._th_acc = [0.0, 0.0, 0.0]  # time, winding J, magnet J since the last thermal update
+        self._temps: tuple[float, float, float]
         if self.thermal is not None:
             # a fresh network at the configured initial temperature
             self.thermal = type(self.thermal)(self.thermal.params)
