@@ -67,13 +67,20 @@ def field_paths(defs: Defs, typename: str, prefix: str = "") -> list[tuple[str, 
 class _Walker:
     """Walks one type over a matrix of payloads (rows: messages, columns: bytes after the 4-byte header)."""
 
-    def __init__(self, defs: Defs, m: np.ndarray, wanted: set[str] | None) -> None:
+    def __init__(self, defs: Defs, buf: np.ndarray, base: np.ndarray, width: int, wanted: set[str] | None) -> None:
         self.defs = defs
-        self.m = m  # (n, L) uint8
-        self.n = m.shape[0]
-        self.rows = np.arange(self.n)
+        self.buf = buf  # uint8 bytes holding the payloads
+        self.base = base  # (n,) offset of each payload's first byte after the 4-byte header
+        self.width = width  # bytes per payload after the header (same for all rows)
+        self.n = base.shape[0]
         self.wanted = wanted
         self.out: dict[str, np.ndarray] = {}
+        # replayable plan: ("check", pos, value) for length fields, ("out", path, pos, dtype, count)
+        self.trace: list[tuple[Any, ...]] | None = []
+
+    def row_bytes(self, i: int, start: int, stop: int) -> np.ndarray:
+        b = int(self.base[i])
+        return self.buf[b + start : b + stop]
 
     def want(self, path: str) -> bool:
         if self.wanted is None:
@@ -90,12 +97,29 @@ class _Walker:
         """(n, size*count) bytes at pos for every row."""
         width = size * count
         if isinstance(pos, int):
-            if pos + width > self.m.shape[1]:
+            if pos + width > self.width:
                 raise BagFormatError("message shorter than its type (truncated or wrong type)")
-            return self.m[:, pos : pos + width]
-        if pos.size and int(pos.max()) + width > self.m.shape[1]:
+            return self.buf[(self.base + pos)[:, None] + np.arange(width)]
+        if pos.size and int(pos.max()) + width > self.width:
             raise BagFormatError("message shorter than its type (truncated or wrong type)")
-        return self.m[self.rows[:, None], pos[:, None] + np.arange(width)]
+        self.trace = None  # positions depend on the data: no fixed plan
+        return self.buf[(self.base + pos)[:, None] + np.arange(width)]
+
+    def _count(self, pos: np.ndarray | int) -> np.ndarray:
+        """uint32 length/count field at pos, recorded in the plan when it is the same in every row."""
+        cnt = self.read(pos, 4).copy().view("<u4").ravel().astype(np.int64)
+        if self.trace is not None:
+            if isinstance(pos, int) and cnt.size and (cnt == cnt[0]).all():
+                self.trace.append(("check", pos, int(cnt[0])))
+            else:
+                self.trace = None
+        return cnt
+
+    def _emit(self, path: str, pos: np.ndarray | int, dt: np.dtype[Any], count: int, is_bool: bool) -> None:
+        if self.trace is not None and isinstance(pos, int):
+            self.trace.append(("out", path, pos, dt, count, is_bool))
+        else:
+            self.trace = None
 
     @staticmethod
     def align(pos: np.ndarray | int, a: int) -> np.ndarray | int:
@@ -129,6 +153,7 @@ class _Walker:
                 self.out[path] = self.read(pos, dt.itemsize).copy().view(dt).ravel()
                 if kind == "bool":
                     self.out[path] = self.out[path].astype(bool)
+                self._emit(path, pos, dt, 1, kind == "bool")
             return pos + dt.itemsize
         if nt == 2:
             if mask is None and not self.want_prefix(path) and self._fixed_size(desc[1]) is not None:
@@ -143,47 +168,51 @@ class _Walker:
                 if mask is None and self.want(path):
                     v = self.read(pos, dt.itemsize, count).copy().view(dt).reshape(self.n, count)
                     self.out[path] = v.astype(bool) if sub[1][0] == "bool" else v
+                    self._emit(path, pos, dt, count, sub[1][0] == "bool")
                 return pos + dt.itemsize * count
             for k in range(count):
                 pos = self.field(sub, pos, f"{path}[{k}]", mask)
             return pos
         # sequence: uint32 count, then the elements
         pos = self.align(pos, 4)
-        cnt = self.read(pos, 4).copy().view("<u4").ravel().astype(np.int64)
+        cnt = self._count(pos)
         pos = pos + 4
         if _nodetype(sub) == 1 and sub[1][0] not in ("string", "wstring"):
             dt = np.dtype(PRIMITIVES[sub[1][0]])
             start = self.align(pos, dt.itemsize)
             if mask is None and self.want(path):
+                self.trace = None
                 vals = np.empty(self.n, dtype=object)
                 s = np.broadcast_to(np.asarray(start), (self.n,))
                 for i in range(self.n):
-                    b = self.m[i, s[i] : s[i] + cnt[i] * dt.itemsize]
+                    b = self.row_bytes(i, int(s[i]), int(s[i] + cnt[i] * dt.itemsize))
                     vals[i] = b.copy().view(dt)
                 self.out[path] = vals
             newpos = np.where(cnt > 0, start + cnt * dt.itemsize, pos)
             return self.uniform(newpos)
         # sequence of strings or messages: walk element j for the rows that have one
+        self.trace = None
         posa = np.broadcast_to(np.asarray(pos, dtype=np.int64), (self.n,)).copy()
         base = mask if mask is not None else np.ones(self.n, dtype=bool)
         top = int(cnt[base].max()) if base.any() else 0
         for j in range(top):
             sel = base & (cnt > j)
-            sub_w = _Walker(self.defs, self.m[sel], set())
+            sub_w = _Walker(self.defs, self.buf, self.base[sel], self.width, set())
             p = sub_w.field(sub, posa[sel], f"{path}[{j}]", None)
             posa[sel] = p
         return self.uniform(posa)
 
     def string(self, pos: np.ndarray | int, path: str, mask: np.ndarray | None, wide: bool) -> np.ndarray | int:
         pos = self.align(pos, 4)
-        n = self.read(pos, 4).copy().view("<u4").ravel().astype(np.int64)
+        n = self._count(pos)
         unit = 4 if wide else 1
         start = pos + 4
         if mask is None and self.want(path):
+            self.trace = None
             s = np.broadcast_to(np.asarray(start), (self.n,))
             vals = np.empty(self.n, dtype=object)
             for i in range(self.n):
-                raw = bytes(self.m[i, s[i] : s[i] + n[i] * unit])
+                raw = bytes(self.row_bytes(i, int(s[i]), int(s[i] + n[i] * unit)))
                 vals[i] = raw.decode("utf-32-le" if wide else "utf-8", "replace").rstrip("\x00")
             self.out[path] = vals
         return self.uniform(start + n * unit)
@@ -214,6 +243,26 @@ class _Walker:
         if max_align > first_align:
             return None  # padding would depend on where the struct starts
         return size, first_align
+
+
+_PLANS: dict[tuple[Any, ...], tuple[Any, list[tuple[Any, ...]]]] = {}
+
+
+def _replay_plan(plan: list[tuple[Any, ...]], buf: np.ndarray, base: np.ndarray) -> dict[str, np.ndarray] | None:
+    """Outputs of a recorded fixed-layout plan, or None if a length field differs (walk instead)."""
+    out: dict[str, np.ndarray] = {}
+    for step in plan:
+        if step[0] == "check":
+            _, pos, value = step
+            got = buf[(base + pos)[:, None] + np.arange(4)].copy().view("<u4").ravel()
+            if (got != value).any():
+                return None
+        else:
+            _, path, pos, dt, count, is_bool = step
+            raw = buf[(base + pos)[:, None] + np.arange(dt.itemsize * count)].copy().view(dt)
+            v = raw.ravel() if count == 1 else raw.reshape(base.size, count)
+            out[path] = v.astype(bool) if is_bool else v
+    return out
 
 
 def decode_fields(
@@ -254,7 +303,7 @@ def decode_fields(
     if int(lengths.min()) < 4:
         raise BagFormatError(f"{typename}: payload shorter than the CDR header")
     kind = buf[starts + 1]
-    if (buf[starts] != 0).any() or not np.isin(kind, (1, 3)).all():
+    if (buf[starts] != 0).any() or ((kind != 1) & (kind != 3)).any():
         raise BagFormatError(f"{typename}: payload is not little-endian CDR (unsupported encapsulation)")
     order = np.argsort(lengths, kind="stable")
     sorted_len = lengths[order]
@@ -263,10 +312,19 @@ def decode_fields(
     parts: list[tuple[np.ndarray, dict[str, np.ndarray]]] = []
     for g in groups:
         length = int(lengths[g[0]])
-        m = buf[(starts[g] + 4)[:, None] + np.arange(length - 4)]
-        w = _Walker(defs, m, want)
-        w.walk(typename, 0, "")
-        parts.append((g, w.out))
+        base = np.asarray(starts[g] + 4, dtype=np.int64)
+        key = (id(defs), typename, length, None if want is None else frozenset(want))
+        cached = _PLANS.get(key)
+        out = _replay_plan(cached[1], buf, base) if cached is not None else None
+        if out is None:
+            w = _Walker(defs, buf, base, length - 4, want)
+            w.walk(typename, 0, "")
+            out = w.out
+            if w.trace is not None:
+                if len(_PLANS) > 512:
+                    _PLANS.clear()
+                _PLANS[key] = (defs, w.trace)  # defs kept alive so its id stays unique
+        parts.append((g, out))
     if len(parts) == 1:
         g, out = parts[0]
         inv = np.empty(n, dtype=np.int64)
@@ -286,8 +344,8 @@ def decode_fields(
 class _OffsetWalker(_Walker):
     """Records where each primitive leaf sits in one template payload."""
 
-    def __init__(self, defs: Defs, m: np.ndarray) -> None:
-        super().__init__(defs, m, set())
+    def __init__(self, defs: Defs, payload: np.ndarray) -> None:
+        super().__init__(defs, payload, np.array([0], dtype=np.int64), payload.size, set())
         self.offsets: dict[str, tuple[int, np.dtype[Any], int]] = {}
 
     def field(self, desc: Any, pos: np.ndarray | int, path: str, mask: np.ndarray | None) -> np.ndarray | int:
@@ -325,7 +383,7 @@ class BatchEncoder:
 
     def __init__(self, defs: Defs, typename: str, template: bytes) -> None:
         self.template = np.frombuffer(template, dtype=np.uint8)
-        w = _OffsetWalker(defs, self.template[None, 4:])
+        w = _OffsetWalker(defs, self.template[4:])
         w.walk(typename, 0, "")
         self.offsets = w.offsets
 

@@ -636,24 +636,38 @@ class McapFile:
         Vectorised: offsets come from the message indexes; no per-message Python work.
         Chunks without message indexes are scanned record by record instead.
         """
-        for chunk in self.chunks:
-            if chunk.index_offsets and not (channel_ids & set(chunk.index_offsets)):
-                continue
+        from concurrent.futures import ThreadPoolExecutor
+
+        chunks = [c for c in self.chunks if not c.index_offsets or (channel_ids & set(c.index_offsets))]
+
+        def load(chunk: ChunkInfo) -> tuple[bytes, dict[int, np.ndarray]]:
+            # file read, zstd and CRC release the GIL: the next chunk loads while this one decodes
             raw = self.read_chunk(chunk)
-            if chunk.index_offsets:
-                index = self.message_index(chunk, channel_ids)
-            else:
-                index = _scan_index(raw, channel_ids)
-            buf = np.frombuffer(raw, dtype=np.uint8)
-            out = {}
-            for cid, arr in index.items():
-                if arr.size == 0:
-                    continue
-                offs = arr[:, 1].astype(np.int64)
-                # record length is the u64 after the opcode; payload follows the 31-byte head
-                lens = _gather_u64(buf, offs + 1).astype(np.int64) - 22
-                out[cid] = (arr[:, 0].astype(np.int64), offs + _MSG_OVERHEAD, lens)
-            yield raw, out
+            index = self.message_index(chunk, channel_ids) if chunk.index_offsets else _scan_index(raw, channel_ids)
+            return raw, index
+
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            pending = pool.submit(load, chunks[0]) if chunks else None
+            for k in range(len(chunks)):
+                assert pending is not None
+                raw, index = pending.result()
+                pending = pool.submit(load, chunks[k + 1]) if k + 1 < len(chunks) else None
+                yield from self._payloads(raw, index)
+
+    @staticmethod
+    def _payloads(
+        raw: bytes, index: dict[int, np.ndarray]
+    ) -> Iterator[tuple[bytes, dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]]]:
+        buf = np.frombuffer(raw, dtype=np.uint8)
+        out = {}
+        for cid, arr in index.items():
+            if arr.size == 0:
+                continue
+            offs = arr[:, 1].astype(np.int64)
+            # record length is the u64 after the opcode; payload follows the 31-byte head
+            lens = _gather_u64(buf, offs + 1).astype(np.int64) - 22
+            out[cid] = (arr[:, 0].astype(np.int64), offs + _MSG_OVERHEAD, lens)
+        yield raw, out
 
     def iter_messages(self, channel_ids: set[int] | None = None) -> Iterator[tuple[int, int, int, bytes]]:
         """Yield ``(channel_id, log_time, publish_time, payload)`` in file order (per chunk, time-sorted)."""

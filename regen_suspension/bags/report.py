@@ -49,7 +49,7 @@ def _plots(res: AnalysisResult, out: Path) -> dict[str, str]:
     ax.legend(fontsize=8)
     ax.set_title("Mean suspension and regenerated power per corner")
     fig.tight_layout()
-    fig.savefig(out / "powers.png", dpi=110)
+    fig.savefig(out / "powers.png", dpi=90)
     plt.close(fig)
     files["powers"] = "powers.png"
     # 2. 1-DOF model vs measurement
@@ -76,7 +76,7 @@ def _plots(res: AnalysisResult, out: Path) -> dict[str, str]:
         axes[-1, 1].set_xlabel("frequency [Hz]")
         fig.suptitle("1-DOF body model driven by hub acceleration (20 Hz low-pass, bias removed)")
         fig.tight_layout()
-        fig.savefig(out / "one_dof_model.png", dpi=110)
+        fig.savefig(out / "one_dof_model.png", dpi=90)
         plt.close(fig)
         files["one_dof_model"] = "one_dof_model.png"
     # 3. operating points on the force–speed plane over the efficiency map
@@ -105,14 +105,14 @@ def _plots(res: AnalysisResult, out: Path) -> dict[str, str]:
             top = max(50.0, float(np.nanmax(100 * mean))) if np.isfinite(mean).any() else 50.0
             cs = ax.pcolormesh(vb, fb, 100 * mean.T, cmap="viridis", shading="flat", alpha=0.85, vmin=0.0, vmax=top)
             fig.colorbar(cs, ax=ax, label="η_t [%] (binned from the bag)")
-        step = max(1, v.size // 20000)
+        step = max(1, v.size // 8000)
         ax.scatter(v[::step], f[::step], s=1, c="k", alpha=0.25, label="operating points")
         ax.set_xlabel("|piston speed| [m/s]")
         ax.set_ylabel("|damper force| [N]")
         ax.set_title("Operating points on the force–speed plane")
         ax.legend(fontsize=8, loc="upper left")
         fig.tight_layout()
-        fig.savefig(out / "operating_points.png", dpi=110)
+        fig.savefig(out / "operating_points.png", dpi=90)
         plt.close(fig)
         files["operating_points"] = "operating_points.png"
     # 4. fault timeline
@@ -138,7 +138,7 @@ def _plots(res: AnalysisResult, out: Path) -> dict[str, str]:
         ax.set_xlabel("time [s]")
         ax.set_title("Fault timeline (active intervals)")
         fig.tight_layout()
-        fig.savefig(out / "faults.png", dpi=110)
+        fig.savefig(out / "faults.png", dpi=90)
         plt.close(fig)
         files["faults"] = "faults.png"
     return files

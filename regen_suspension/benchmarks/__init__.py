@@ -13,4 +13,5 @@ BENCHMARK_MODULES: tuple[str, ...] = (
     "regen_suspension.benchmarks.physics_vehicle",
     "regen_suspension.benchmarks.physics_corner",
     "regen_suspension.benchmarks.physics_drive",
+    "regen_suspension.benchmarks.bags",
 )

@@ -36,6 +36,7 @@ def main() -> int:
     ap.add_argument("--dt", type=float, default=0.002)
     ap.add_argument("--fast", action="store_true", help="as fast as possible (no wall-clock pacing)")
     ap.add_argument("--wait-subscribers", action="store_true")
+    ap.add_argument("--subscribers", type=int, default=1, help="with --wait-subscribers: how many per topic")
     a = ap.parse_args()
     rclpy.init()
     node = rclpy.create_node("vehicle_publisher")
@@ -61,7 +62,7 @@ def main() -> int:
     print("READY", flush=True)
     if a.wait_subscribers:
         end = time.monotonic() + 30
-        while time.monotonic() < end and any(p.get_subscription_count() == 0 for p, _ in pubs.values()):
+        while time.monotonic() < end and any(p.get_subscription_count() < a.subscribers for p, _ in pubs.values()):
             time.sleep(0.02)
         time.sleep(0.3)
     print("PUBLISHING", flush=True)
