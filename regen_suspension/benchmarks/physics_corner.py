@@ -4,7 +4,9 @@ Each runs the same road-like excitation (a sum of sines of 1–12 Hz, ±20 mm) o
 the corner stepped at 500 Hz and, in the same run, the same corner's rotor ODE
 (quasi-static hydraulics, the drive's torque as a function of speed) integrated
 by ``scipy.integrate.solve_ivp`` (LSODA) over the same span. The targets are
-absolute real-time factors: fast ≥ 50×, detailed ≥ 1×.
+absolute real-time factors: fast ≥ 50×, detailed ≥ 1×. The machine is shared (other
+test runs on the same 2 cores), so each side is timed ``_REPEATS`` times on a fresh
+corner and the fastest run counts (the least-disturbed one).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from regen_suspension.benchmarks.harness import Check, Measurement, benchmark
 __all__ = ["corner_detailed_realtime", "corner_fast_realtime"]
 
 _DT = 0.002
+_REPEATS = 3
 
 
 def _excitation(t: float) -> tuple[float, float]:
@@ -31,15 +34,18 @@ def _excitation(t: float) -> tuple[float, float]:
 def _run_corner(fidelity: str, sim_s: float) -> float:
     from regen_suspension.physics.corner import Corner
 
-    c = Corner.from_config("prototype", fidelity)
-    c.command("enable")
-    c.set_damping("constant_ceq", ceq_mA_per_rpm=2.0)
     n = round(sim_s / _DT)
     exc = [_excitation((k + 0.5) * _DT) for k in range(n)]
-    t0 = time.perf_counter()
-    for x, v in exc:
-        c.step(x, v, _DT)
-    return sim_s / (time.perf_counter() - t0)
+    best = math.inf
+    for _ in range(_REPEATS):
+        c = Corner.from_config("prototype", fidelity)
+        c.command("enable")
+        c.set_damping("constant_ceq", ceq_mA_per_rpm=2.0)
+        t0 = time.perf_counter()
+        for x, v in exc:
+            c.step(x, v, _DT)
+        best = min(best, time.perf_counter() - t0)
+    return sim_s / best
 
 
 def _run_ivp(sim_s: float) -> float:
@@ -62,9 +68,13 @@ def _run_ivp(sim_s: float) -> float:
         t_m = drive.step(w, 1e-4, True).torque_Nm
         return [(V_g * dp - t_m - tl(w)[0]) / J]
 
-    t0 = time.perf_counter()
-    solve_ivp(rhs, (0.0, sim_s), [0.0], method="LSODA", max_step=_DT, rtol=1e-4, atol=1e-2)
-    return sim_s / (time.perf_counter() - t0)
+    best = math.inf
+    for _ in range(_REPEATS):
+        drive.reset()
+        t0 = time.perf_counter()
+        solve_ivp(rhs, (0.0, sim_s), [0.0], method="LSODA", max_step=_DT, rtol=1e-4, atol=1e-2)
+        best = min(best, time.perf_counter() - t0)
+    return sim_s / best
 
 
 @benchmark(

@@ -856,12 +856,10 @@ class Corner:
         return out
 
     def _drive_step(self, omega: float, dt: float, bridge: bool, law_aux: Any) -> Any:
-        if law_aux is not None:
-            try:
-                return self.drive.step(omega, dt, bridge_on=bridge, aux=law_aux)
-            except TypeError:
-                pass
-        return self.drive.step(omega, dt, bridge_on=bridge)
+        # positional arguments: the cheapest call on the hot path
+        if law_aux is None:
+            return self.drive.step(omega, dt, bridge)
+        return self.drive.step(omega, dt, bridge, law_aux)
 
     def _rotor_fast(self, q_in: float, omega0: float, dt: float, bridge: bool, law_aux: Any) -> tuple[Any, ...]:
         """Implicit midpoint on Ω with the quasi-static node ``ΔP_g = H(q_in − V_g·Ω)``."""
