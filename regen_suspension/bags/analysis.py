@@ -96,6 +96,8 @@ class TopicMapping:
     """Signals of a run: per corner, per axle, speed, battery and faults."""
 
     corners: dict[str, dict[str, Signal]] = field(default_factory=dict)
+    # used instead of the corner signal of the same name when their topic is in the bag
+    preferred: dict[str, dict[str, Signal]] = field(default_factory=dict)
     corner_axle: dict[str, str] = field(default_factory=dict)
     axles: dict[str, dict[str, Signal]] = field(default_factory=dict)
     speed: Signal | float | None = None
@@ -103,6 +105,7 @@ class TopicMapping:
     faults_topic: str | None = None
     vehicle: dict[str, dict[str, float]] = field(default_factory=dict)
     source: str = "default (regen-suspension up topics)"
+    time: str = "header"  # "header": header.stamp (sim time) where a message has one; "log": receive time
 
 
 def default_mapping() -> TopicMapping:
@@ -125,6 +128,15 @@ def default_mapping() -> TopicMapping:
             "road_height": Signal(T.VEHICLE_STATE, f"road_height[{i}]"),
         }
         m.corner_axle[c] = "front" if i < 2 else "rear"
+        # the per-step excitation (every vehicle step, 500 Hz) beats the 100 Hz vehicle state for the
+        # 1-DOF model: point samples at 100 Hz alias the hub acceleration
+        ex = T.corner_topic(c, T.EXCITATION)
+        m.preferred[c] = {
+            "body_acceleration": Signal(ex, "body_acceleration"),
+            "hub_acceleration": Signal(ex, "hub_acceleration"),
+            "stroke": Signal(ex, "stroke"),
+            "stroke_velocity": Signal(ex, "stroke_velocity"),
+        }
     for a in T.AXLES:
         topic = f"/{a}/{T.AXLE_POWER}"
         m.axles[a] = {
@@ -160,11 +172,13 @@ def load_mapping(path: str | os.PathLike[str]) -> TopicMapping:
     """
     src = str(path)
     data = load_yaml(path)
-    known = {"corners", "axles", "speed", "battery", "faults", "vehicle"}
+    known = {"corners", "axles", "speed", "battery", "faults", "vehicle", "time"}
     for k in data:
         if k not in known:
             raise ConfigError(f"unknown key (expected {', '.join(sorted(known))})", str(k), src)
-    m = TopicMapping(source=src)
+    m = TopicMapping(source=src, time=str(data.get("time", "log")))
+    if m.time not in ("log", "header"):
+        raise ConfigError("time must be 'log' (receive time) or 'header' (header.stamp)", "time", src)
     corners = data.get("corners") or {}
     if not isinstance(corners, dict) or not corners:
         raise ConfigError("at least one corner is needed", "corners", src)
@@ -255,10 +269,17 @@ class AnalysisResult:
 
 def _load(
     bag: Bag, mapping: TopicMapping
-) -> tuple[dict[str, dict[str, Series]], dict[str, dict[str, Series]], dict[str, Series], list[str]]:
+) -> tuple[dict[str, dict[str, Series]], dict[str, dict[str, Series]], dict[str, Series], list[str], int]:
     warnings: list[str] = []
     wanted: dict[str, set[str]] = {}
     all_sigs: list[Signal] = []
+    if mapping.preferred:
+        corners_map = {c: dict(sigs) for c, sigs in mapping.corners.items()}
+        for c, prefs in mapping.preferred.items():
+            for name, sig in prefs.items():
+                if sig.topic in bag.topics and c in corners_map:
+                    corners_map[c][name] = sig
+        mapping = TopicMapping(**{**mapping.__dict__, "corners": corners_map, "preferred": {}})
     for sigs in [*mapping.corners.values(), *mapping.axles.values(), mapping.battery]:
         all_sigs.extend(sigs.values())
     if isinstance(mapping.speed, Signal):
@@ -270,8 +291,26 @@ def _load(
         if s.base not in known:
             raise BagError(f"mapping {mapping.source}: {s.topic} has no field {s.field!r}")
         wanted.setdefault(s.topic, set()).add(s.base)
+    stamped = set()
+    if mapping.time == "header":
+        for topic, fields in wanted.items():
+            known = dict(bag.fields(topic))
+            if "header.stamp.sec" in known and "header.stamp.nanosec" in known:
+                fields.update(("header.stamp.sec", "header.stamp.nanosec"))
+                stamped.add(topic)
     data = bag.read_topics({t: sorted(f) for t, f in wanted.items()})
-    t0 = bag.start_ns
+    for topic in stamped:
+        d = data[topic]
+        sec, nsec = d.pop("header.stamp.sec"), d.pop("header.stamp.nanosec")
+        d["time_ns"] = sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)
+        del sec, nsec
+    for topic, d in data.items():
+        if topic not in stamped:
+            d["time_ns"] = d["log_time"]
+    firsts = [int(d["time_ns"][0]) for d in data.values() if d["time_ns"].size]
+    t0 = min(firsts) if firsts else 0
+    if stamped and len(stamped) < len(data):
+        warnings.append("some topics have no header: their receive times were used alongside header stamps")
 
     def series(s: Signal) -> Series | None:
         if s.topic not in data:
@@ -284,7 +323,9 @@ def _load(
             v = v[:, s.index]
         if v.ndim != 1 or v.dtype == object:
             raise BagError(f"mapping {mapping.source}: {s.topic} {s.field!r} is not a numeric scalar")
-        return Series((d["log_time"] - t0) * 1e-9, v.astype(float) * s.scale + s.offset)
+        t = (d["time_ns"] - t0) * 1e-9
+        order = np.argsort(t, kind="stable")
+        return Series(t[order], (v.astype(float) * s.scale + s.offset)[order])
 
     corners: dict[str, dict[str, Series]] = {}
     for c, sigs in mapping.corners.items():
@@ -309,7 +350,7 @@ def _load(
     missing = sorted({s.topic for s in all_sigs if s.topic not in bag.topics})
     if missing:
         warnings.append(f"topics not in the bag (signals skipped): {', '.join(missing)}")
-    return corners, axles, other, warnings
+    return corners, axles, other, warnings, t0
 
 
 def _uniform(s: Series, fs: float | None = None) -> tuple[np.ndarray, np.ndarray, float]:
@@ -408,7 +449,7 @@ def analyze_bag(
         base = {"m_s_kg": p.m_s_kg, "m_u_kg": p.m_u_kg, "k_s_Npm": p.k_s_Npm, "k_u_Npm": p.k_u_Npm}
         base.update(mapping.vehicle.get(axle, {}))
         params[axle] = base
-    corners_s, axles_s, other, warnings = _load(bag, mapping)
+    corners_s, axles_s, other, warnings, t0_ns = _load(bag, mapping)
     if skip_s > 0:
 
         def cut(s: Series) -> Series:
@@ -430,7 +471,8 @@ def analyze_bag(
     else:
         speed = float("nan")
         warnings.append("no vehicle speed: G_r, class and CO₂ need it (add 'speed' to the mapping)")
-    duration = (bag.end_ns - bag.start_ns) * 1e-9 - skip_s
+    spans = [(x.t[0], x.t[-1]) for d in corners_s.values() for x in d.values() if x.t.size]
+    duration = (max(b for _, b in spans) - min(a for a, _ in spans)) if spans else 0.0
     corners: dict[str, dict[str, Any]] = {}
     model: dict[str, dict[str, np.ndarray]] = {}
     g = veh.gravity_mps2
@@ -572,7 +614,7 @@ def analyze_bag(
         p_b = bv.v * np.interp(bv.t, bc.t, bc.v)
         summary["battery_power_mean_W"] = float(np.mean(p_b))
         summary["battery_voltage_mean_V"] = float(np.mean(bv.v))
-    faults = _faults(bag, mapping, warnings)
+    faults = _faults(bag, mapping, warnings, t0_ns)
     series = {
         c: {k: v for k, v in s.items() if k in ("force", "stroke_velocity", "eta_t", "power_regen", "power_suspension")}
         for c, s in corners_s.items()
@@ -580,7 +622,7 @@ def analyze_bag(
     return AnalysisResult(summary, corners, axles, faults, series, model, warnings)
 
 
-def _faults(bag: Bag, mapping: TopicMapping, warnings: list[str]) -> list[dict[str, Any]]:
+def _faults(bag: Bag, mapping: TopicMapping, warnings: list[str], t0: int) -> list[dict[str, Any]]:
     topic = mapping.faults_topic
     if not topic or topic not in bag.topics:
         return []
@@ -589,14 +631,19 @@ def _faults(bag: Bag, mapping: TopicMapping, warnings: list[str]) -> list[dict[s
     if not all(f in fields for f in need):
         warnings.append(f"{topic} is not regen_suspension_msgs/Fault: fault timeline skipped")
         return []
-    d = bag.read_fields(topic, need)
-    t0 = bag.start_ns
+    header = mapping.time == "header" and "header.stamp.sec" in fields
+    d = bag.read_fields(topic, need + (["header.stamp.sec", "header.stamp.nanosec"] if header else []))
+    times = (
+        d["header.stamp.sec"].astype(np.int64) * 1_000_000_000 + d["header.stamp.nanosec"].astype(np.int64)
+        if header
+        else d["log_time"]
+    )
     names = {i: c for i, c in enumerate(T.CORNERS)}
     out = []
     for i in range(d["log_time"].size):
         out.append(
             {
-                "t_s": float((d["log_time"][i] - t0) * 1e-9),
+                "t_s": float((times[i] - t0) * 1e-9),
                 "source": str(d["source"][i]),
                 "corner": names.get(int(d["corner.id"][i]), "none"),
                 "code": int(d["code"][i]),

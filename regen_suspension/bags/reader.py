@@ -230,7 +230,11 @@ class Bag:
                     if p not in known:
                         raise BagError(f"{topic} ({t.type}) has no field {p!r}; fields: {', '.join(sorted(known))}")
             plan[topic] = (defs, typename, paths)
-        cols: dict[str, dict[str, list[np.ndarray]]] = {topic: {"log_time": []} for topic in spec}
+        # columns are preallocated from the message counts of the summary and filled chunk by chunk,
+        # so memory peaks at the size of the result (no list of pieces to concatenate)
+        cols: dict[str, dict[str, np.ndarray]] = {topic: {} for topic in spec}
+        fill: dict[str, int] = dict.fromkeys(spec, 0)
+        extra: dict[str, dict[str, list[np.ndarray]]] = {topic: {} for topic in spec}
         for fi, f in enumerate(self.files):
             by_cid = {cid: topic for topic in spec for i, cid in self.topics[topic].channels if i == fi}
             if not by_cid:
@@ -247,18 +251,34 @@ class Bag:
                     except BagError as exc:
                         raise BagError(f"{topic}: {exc}") from None
                     c = cols[topic]
-                    c["log_time"].append(lt)
+                    n = lt.size
+                    cap = self.topics[topic].count
+                    i0 = fill[topic]
+                    if i0 + n > cap:  # more messages than the summary said: keep the rest aside
+                        ex = extra[topic]
+                        ex.setdefault("log_time", []).append(lt)
+                        for k, v in out.items():
+                            ex.setdefault(k, []).append(v)
+                        continue
+                    if "log_time" not in c:
+                        c["log_time"] = np.empty(cap, dtype=np.int64)
+                    c["log_time"][i0 : i0 + n] = lt
                     for k, v in out.items():
-                        c.setdefault(k, []).append(v)
+                        if k not in c:
+                            c[k] = np.empty((cap, *v.shape[1:]), dtype=v.dtype)
+                        c[k][i0 : i0 + n] = v
+                    fill[topic] = i0 + n
         result: dict[str, dict[str, np.ndarray]] = {}
         for topic, c in cols.items():
-            if not c["log_time"]:
+            if fill[topic] == 0 and not extra[topic]:
                 empty: dict[str, np.ndarray] = {"log_time": np.zeros(0, dtype=np.int64)}
                 for p in plan[topic][2] or []:
                     empty[p] = np.zeros(0)
                 result[topic] = empty
                 continue
-            res = {k: np.concatenate(v) for k, v in c.items()}
+            res = {k: v[: fill[topic]] for k, v in c.items()}
+            for k, pieces in extra[topic].items():
+                res[k] = np.concatenate([res[k], *pieces]) if k in res else np.concatenate(pieces)
             order = np.argsort(res["log_time"], kind="stable")
             if not np.all(order[:-1] < order[1:]):
                 res = {k: v[order] for k, v in res.items()}
