@@ -1,0 +1,62 @@
+"""End to end: `regen-suspension up --bag` records a real bring-up; the bag decodes everywhere and analyses."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from regen_suspension import topics as T
+from regen_suspension.bags.reader import Bag
+from test.conftest import Processes
+
+CLI = str(Path(sys.executable).parent / "regen-suspension")
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+
+def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path) -> None:
+    from mcap_ros2.reader import read_ros2_messages
+    from rosbags.highlevel import AnyReader
+
+    bag = tmp_path / "run"
+    up = procs.start([CLI, "up", "--duration", "2", "--bag", str(bag), "--json", str(tmp_path / "up.json"), "--quiet"])
+    _, err = up.communicate(timeout=180)
+    assert up.returncode == 0, err[-2000:]
+    summary = json.loads((tmp_path / "up.json").read_text())
+    expected = (
+        {T.CLOCK, T.VEHICLE_STATE, T.VEHICLE_BATTERY, T.DIAGNOSTICS}
+        | {T.corner_topic(c, n) for c in T.CORNERS for n in (T.EXCITATION, T.DAMPER_FORCE, T.CORNER_STATE)}
+        | {f"/{a}/{T.AXLE_POWER}" for a in T.AXLES}
+    )
+    with AnyReader([bag]) as r:
+        got: dict[str, int] = {}
+        for c, _, raw in r.messages():
+            r.deserialize(raw, c.msgtype)
+            got[c.topic] = got.get(c.topic, 0) + 1
+    assert expected <= set(got), expected - set(got)
+    n2 = sum(1 for _ in read_ros2_messages(str(next(bag.glob("*.mcap")))))
+    assert n2 == sum(got.values())
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    dropped = yaml.safe_load((meta.get("custom_data") or {}).get("dropped_messages", "{}") or "{}")
+    steps = summary["steps"]
+    with Bag(bag) as b:
+        for c in T.CORNERS:
+            topic = T.corner_topic(c, T.EXCITATION)
+            s = np.unique(b.read_fields(topic, ["step"])["step"])
+            assert s[-1] == steps - 1  # recorded to the last step
+            gaps = int(s[-1] - s[0] + 1 - s.size)
+            assert gaps == dropped.get(topic, 0), (topic, gaps, dropped)  # every loss is reported
+            assert gaps <= 0.05 * steps
+    r = procs.start([CLI, "analyze", str(bag), "--out", str(tmp_path / "a"), "--json", str(tmp_path / "a.json")])
+    _, err = r.communicate(timeout=120)
+    assert r.returncode == 0, err
+    doc = json.loads((tmp_path / "a.json").read_text())
+    assert doc["road_class"] in "ABCDEFGH" and doc["G_r"] > 0
+    for i, c in enumerate(T.CORNERS):
+        pd = doc["corners"][c]["power_suspension_mean_W"]
+        assert pd == pytest.approx(summary["mean_power_damper_W"][i], rel=0.3)
+        assert "one_dof_model" in doc["corners"][c]
