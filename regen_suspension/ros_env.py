@@ -152,10 +152,12 @@ def leaked_shm_segments(candidates: set[str]) -> set[str]:
     it is closed cleanly, so what remains unmapped was left by a process that
     died without closing. Segments of unrelated processes are never blamed.
     """
-    # sem.fastrtps_port<N>_mutex: a named mutex per port that Fast DDS creates on
-    # first use and shares across processes and runs; it is never owned by one
-    # participant, so it is not a leak.
-    new = {n for n in candidates & shm_segments() if not (n.startswith("sem.") and n.endswith("_mutex"))}
+    # Port segments (fastrtps_port<N>, its _el lock and sem.fastrtps_port<N>_mutex)
+    # belong to a UDP-port number, not to a participant: every process that talks
+    # to that port opens them and Fast DDS reuses them across runs, so a port file
+    # left behind after a clean exit is not a leak. Participant segments
+    # (fastrtps_<hex>) are per process and must be gone.
+    new = {n for n in candidates & shm_segments() if "_port" not in n}
     if not new:
         return set()
     in_use = _mapped_shm_names()
