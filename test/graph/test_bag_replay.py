@@ -83,7 +83,13 @@ def test_replay_reproduces_recorded_timing(procs: Processes, tmp_path: Path, rat
 
 def test_replay_clock_replaces_recorded_clock(procs: Processes, tmp_path: Path) -> None:
     _bag(tmp_path / "clock")
-    listener = procs.python(PEERS / "replay_listener.py", "100000", "/clock=rosgraph_msgs/msg/Clock")
+    listener = procs.python(
+        PEERS / "replay_listener.py",
+        "100000",
+        "/clock=rosgraph_msgs/msg/Clock",
+        "/a=std_msgs/msg/Float64",
+        "/b=std_msgs/msg/Float64",
+    )
     procs.wait_line(listener, "READY")
     player = procs.start(
         [CLI, "replay", str(tmp_path / "clock"), "--clock", "50", "--wait-for-subscribers", "10", "--delay", "0.3"]
