@@ -1,9 +1,12 @@
-"""End to end: `regen-suspension up --bag` records a real bring-up; the bag decodes everywhere and analyses."""
+"""End to end: `regen-suspension up --bag` records a real bring-up; the bag decodes everywhere, analyses,
+and replays into a live corner controller running another damping law (hardware-in-the-loop style)."""
 
 from __future__ import annotations
 
 import json
+import signal
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -60,3 +63,36 @@ def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path) -
         pd = doc["corners"][c]["power_suspension_mean_W"]
         assert pd == pytest.approx(summary["mean_power_damper_W"][i], rel=0.3)
         assert "one_dof_model" in doc["corners"][c]
+    # hardware-in-the-loop style: the recorded road run drives a live corner controller with another law
+    ctl = procs.start(
+        [CLI, "run", "corner_controller", "--ros-args", "-r", "__ns:=/fl", "-p", "damping.mode:=short_circuit"]
+    )
+    hil = tmp_path / "hil"
+    logger = procs.start(
+        [
+            str(Path(sys.executable).parent / "bag_logger"),
+            "--ros-args",
+            "-p",
+            f"output:={hil}",
+            "-p",
+            "topics:=[/fl/damper_force]",
+        ]
+    )
+    procs.wait_line(logger, "recording to")
+    exc = T.corner_topic("fl", T.EXCITATION)
+    rp = procs.start([CLI, "replay", str(bag), "--topics", exc, "--wait-for-subscribers", "20", "--delay", "1.0"])
+    _, err = rp.communicate(timeout=120)
+    assert rp.returncode == 0, err
+    time.sleep(1.0)
+    logger.send_signal(signal.SIGINT)
+    logger.communicate(timeout=30)
+    ctl.send_signal(signal.SIGINT)
+    ctl.communicate(timeout=30)
+    with Bag(bag) as b, Bag(hil) as h:
+        sent = b.read_fields(exc, ["step"])["step"]
+        rec_force = b.read_fields(T.corner_topic("fl", T.DAMPER_FORCE), ["step", "force"])
+        live = h.read_fields(T.corner_topic("fl", T.DAMPER_FORCE), ["step", "force"])
+    assert live["step"].size >= 0.95 * sent.size  # one reply per replayed excitation
+    common, i_rec, i_live = np.intersect1d(rec_force["step"], live["step"], return_indices=True)
+    assert common.size > 100
+    assert not np.allclose(rec_force["force"][i_rec], live["force"][i_live])  # another damping law acted
