@@ -37,3 +37,28 @@ def test_due_times_follow_log_times_and_rate(tmp_path: Path) -> None:
         assert all(b.due_s > a.due_s for a, b in itertools.pairwise(looped))
         with pytest.raises(ValueError, match="rate"):
             next(replay_schedule(bag, rate=0.0))
+
+
+def test_bag_modules_do_not_import_rclpy() -> None:
+    import subprocess
+    import sys
+
+    mods = [
+        "cdr",
+        "drops",
+        "export",
+        "mcap_file",
+        "msgdefs",
+        "reader",
+        "recover",
+        "writer",
+        "analysis",
+        "report",
+        "replay",
+        "synthetic",
+    ]
+    code = "import importlib, sys\n" + "".join(f"importlib.import_module('regen_suspension.bags.{m}')\n" for m in mods)
+    code += "print('rclpy' in sys.modules)\n"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "False"  # the node files are the only rclpy adapters
