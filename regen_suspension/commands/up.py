@@ -28,26 +28,32 @@ __all__ = ["add_up_arguments", "format_summary", "register", "run", "run_up"]
 ROAD_CLASSES = ("A", "B", "C", "D", "E", "F", "G", "H")
 
 
-def add_up_arguments(p: argparse.ArgumentParser, duration: float = 60.0) -> None:
-    """Options shared by ``up`` and ``demo``."""
+def add_up_arguments(p: argparse.ArgumentParser) -> None:
+    """Options shared by ``up`` and ``demo``; road, speed, duration, seed, pace and deadline
+    override the ``/road_vehicle`` values of the parameter file."""
     p.add_argument(
         "--config",
         default=None,
         metavar="FILE",
         help="ros__parameters YAML of the nodes (default: config/nodes.yaml)",
     )
-    p.add_argument("--road", default="C", type=str.upper, choices=ROAD_CLASSES, help="ISO 8608 road class (default C)")
-    p.add_argument("--speed", type=positive_float, default=50.0, metavar="KMH", help="speed [km/h] (default 50)")
-    p.add_argument(
-        "--duration", type=positive_float, default=duration, metavar="S", help=f"sim time [s] (default {duration:g})"
-    )
-    p.add_argument("--seed", type=int, default=1, help="road seed (default 1)")
+    p.add_argument("--road", default=None, type=str.upper, choices=ROAD_CLASSES, help="ISO 8608 road class (config: C)")
+    p.add_argument("--speed", type=positive_float, default=None, metavar="KMH", help="speed [km/h] (config: 50)")
+    p.add_argument("--duration", type=positive_float, default=None, metavar="S", help="sim time [s] (config: 60)")
+    p.add_argument("--seed", type=int, default=None, help="road seed (config: 1)")
     p.add_argument(
         "--pace",
         type=non_negative_float,
-        default=0.0,
+        default=None,
         metavar="RTF",
-        help="real-time factor to hold; 0 = as fast as possible (default)",
+        help="real-time factor to hold; 0 = as fast as possible (config: 0)",
+    )
+    p.add_argument(
+        "--deadline",
+        type=positive_float,
+        default=None,
+        metavar="S",
+        help="wall time a corner may take per step before fail-safe substitution (config: 0.5)",
     )
     p.add_argument(
         "--bag",
@@ -90,19 +96,37 @@ def run(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------
+# CLI option -> /road_vehicle parameter
+_RV_OPTIONS = {
+    "road": "road.class",
+    "speed": "speed_kmh",
+    "duration": "duration",
+    "seed": "road.seed",
+    "pace": "pace",
+    "deadline": "deadline",
+}
+
+
+def _road_vehicle_values(args: argparse.Namespace, params: dict[str, Any]) -> dict[str, Any]:
+    """Effective /road_vehicle values: node defaults, then the parameter file, then the options."""
+    from regen_suspension.nodes.road_vehicle import ROAD_VEHICLE_PARAMETERS
+
+    values: dict[str, Any] = {s.name: s.default for s in ROAD_VEHICLE_PARAMETERS}
+    values.update((params.get("/road_vehicle") or {}).get("ros__parameters") or {})
+    for opt, name in _RV_OPTIONS.items():
+        v = getattr(args, opt, None)
+        if v is not None:
+            values[name] = v
+    return values
+
+
 def _overrides(args: argparse.Namespace, summary_path: Path, bag_dir: str | None) -> dict[str, Any]:
-    over: dict[str, Any] = {
-        "/road_vehicle": {
-            "ros__parameters": {
-                "road.class": args.road,
-                "speed_kmh": float(args.speed),
-                "duration": float(args.duration),
-                "road.seed": int(args.seed),
-                "pace": float(args.pace),
-                "summary_path": str(summary_path),
-            }
-        }
-    }
+    rv: dict[str, Any] = {"summary_path": str(summary_path)}
+    for opt, name in _RV_OPTIONS.items():
+        v = getattr(args, opt, None)
+        if v is not None:
+            rv[name] = float(v) if name in ("speed_kmh", "duration", "pace", "deadline") else v
+    over: dict[str, Any] = {"/road_vehicle": {"ros__parameters": rv}}
     if bag_dir:
         over["/bag_logger"] = {"ros__parameters": {"output": bag_dir}}
     return over
@@ -179,7 +203,7 @@ def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, 
     from regen_suspension.ros_env import claim_domain_id, ros_child_env
 
     params_file = str(find_config(args.config or DEFAULT_PARAMS_FILE))
-    load_yaml(params_file)  # one-line error on a malformed file
+    rv = _road_vehicle_values(args, load_yaml(params_file))
     if args.bag and not bag_logger_available():
         raise UserError("--bag: the bag_logger node is not available in this installation")
     claim = None
@@ -205,9 +229,11 @@ def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, 
     env = ros_child_env(domain_id)
     procs = VehicleProcesses(env, run_dir)
     mode = "one process" if args.single_process else "separate processes"
+    pace_text = "max" if rv["pace"] <= 0 else f"{rv['pace']:g}x"
     print(
-        f"regen-suspension up: ROS_DOMAIN_ID={domain_id} ({mode}); road {args.road} at {args.speed:g} km/h "
-        f"for {args.duration:g} s sim, seed {args.seed}, pace {'max' if args.pace <= 0 else f'{args.pace:g}x'}; "
+        f"regen-suspension up: ROS_DOMAIN_ID={domain_id} ({mode}); road {rv['road.class']} at "
+        f"{rv['speed_kmh']:g} km/h for {rv['duration']:g} s sim, seed {rv['road.seed']}, "
+        f"pace {pace_text}; "
         f"logs in {run_dir}",
         file=sys.stderr,
         flush=True,
@@ -230,16 +256,22 @@ def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, 
                 procs.start_node(spec, files)
         monitor = _Monitor(domain_id)
         show = (not args.quiet) if progress is None else progress
-        with Progress(args.duration, label="vehicle", unit="s sim", enabled=show) as bar:
+        reported: set[str] = set()
+        with Progress(float(rv["duration"]), label="vehicle", unit="s sim", enabled=show) as bar:
             while stop["signal"] is None:
                 monitor.spin(0.25)
                 if summary_path.exists():
                     break
-                dead = procs.dead()
-                if dead:
-                    error = "; ".join(
-                        f"{p.label} exited with status {p.popen.returncode}:\n{p.log_tail()}" for p in dead
-                    )
+                for p in procs.dead():
+                    if p.label in reported:
+                        continue
+                    reported.add(p.label)
+                    text = f"{p.label} exited with status {p.popen.returncode}"
+                    if p.label in ("road_vehicle", "vehicle"):
+                        error = f"{text}:\n{p.log_tail()}"
+                    else:  # the vehicle carries on with fail-safe damping for it
+                        print(f"\nregen-suspension up: warning: {text}", file=sys.stderr, flush=True)
+                if error:
                     break
                 pw = monitor.power
                 bar.update(

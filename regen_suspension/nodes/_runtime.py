@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import math
+import signal
 import sys
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -29,6 +30,7 @@ from regen_suspension.errors import UserError
 __all__ = [
     "ParamSpec",
     "declare_all",
+    "init_ros",
     "is_shutdown_error",
     "main_for",
     "make_executor",
@@ -155,14 +157,37 @@ def make_executor() -> Any:
     return EventsExecutor()
 
 
+_stop_requested: list[int] = []
+
+
+def _request_stop(signum: int, frame: Any) -> None:
+    _stop_requested.append(signum)
+
+
+def init_ros(args: list[str] | None) -> None:
+    """``rclpy.init`` with this package's SIGINT/SIGTERM handling.
+
+    rclpy's own handler shuts the context down at once (a callback running at that
+    moment then fails with ``publisher's context is invalid``); here the signal only
+    sets a flag that :func:`spin_nodes` checks between callbacks, so nodes finish
+    the callback in progress, run their ``finish()`` and are destroyed cleanly.
+    """
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    _stop_requested.clear()
+    signal.signal(signal.SIGINT, _request_stop)
+    signal.signal(signal.SIGTERM, _request_stop)
+
+
 def spin_nodes(nodes: Sequence[Node], on_exit: Callable[[], None] | None = None) -> None:
-    """Spin ``nodes`` on one EventsExecutor until shutdown; then destroy them and shut rclpy down."""
+    """Spin ``nodes`` on one EventsExecutor until SIGINT/SIGTERM; then finish, destroy, shut down."""
     executor = make_executor()
     for n in nodes:
         executor.add_node(n)
     try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.2)
+        while rclpy.ok() and not _stop_requested:
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:
@@ -179,13 +204,15 @@ def spin_nodes(nodes: Sequence[Node], on_exit: Callable[[], None] | None = None)
                 except Exception as exc:  # pragma: no cover - best effort at exit
                     if not is_shutdown_error(exc):
                         print(f"{n.get_name()}: error at shutdown: {exc}", file=sys.stderr)
+        for n in nodes:
+            executor.remove_node(n)
             n.destroy_node()
         rclpy.try_shutdown()
 
 
 def main_for(factory: Callable[[], Node], prog: str, args: list[str] | None = None) -> int:
     """``main()`` of a one-node console script: init, build, spin, exit status."""
-    rclpy.init(args=sys.argv if args is None else args)
+    init_ros(sys.argv if args is None else args)
     try:
         node = factory()
     except UserError as exc:

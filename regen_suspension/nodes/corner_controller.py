@@ -136,6 +136,9 @@ class CornerControllerNode(Node):
         self.create_timer(1.0 / self.params["diagnostics_rate_hz"], self._publish_diagnostics)
         self._reply = DamperForce()
         self._reply.corner = self._cid
+        self._state_msg = CornerState()  # reused: building a 70-field message costs more than filling it
+        self._state_msg.header.frame_id = ns
+        self._state_msg.corner = self._cid
         self.get_logger().info(
             f"corner {ns}: {self.params['calibration']}/{self.params['fidelity']}, "
             f"damping {self.params['damping.mode']}, state {int(self.corner.state)}"
@@ -210,7 +213,7 @@ class CornerControllerNode(Node):
         r.force_slope = out.force_slope
         r.power_damper = out.power_damper
         r.power_dc = power_dc
-        r.control_state = ControlState(value=int(out.control_state))
+        r.control_state.value = int(out.control_state)
         r.failsafe = int(out.control_state) != ControlState.EXECUTING
         self.pub_force.publish(r)
         self.replies += 1
@@ -297,11 +300,9 @@ class CornerControllerNode(Node):
         out = self.out
         if out is None:
             return
-        m = CornerState()
+        m = self._state_msg
         m.header.stamp = self.get_clock().now().to_msg()
-        m.header.frame_id = self.corner_name
-        m.corner = self._cid
-        m.control_state = ControlState(value=int(out.control_state))
+        m.control_state.value = int(out.control_state)
         for name in _STATE_FIELDS:
             setattr(m, name, getattr(out, name))
         m.damping_mode = str(self.params["damping.mode"])

@@ -233,6 +233,9 @@ class RoadVehicleNode(Node):
             missing = [c for c, ok in zip(topics.CORNERS, present, strict=True) if not ok]
             if missing:
                 self.get_logger().warning(f"starting without corners {missing}: fail-safe damping for them")
+                for i, ok in enumerate(present):
+                    if not ok:
+                        self._link_fault(i, True, now - self.wall_created)
             self.started = True
             self.wall_start = now
             self._rtf_mark = (now, 0)

@@ -17,7 +17,7 @@ from rclpy.node import Node
 
 from regen_suspension.bringup import vehicle_nodes
 from regen_suspension.errors import UserError
-from regen_suspension.nodes._runtime import spin_nodes
+from regen_suspension.nodes._runtime import init_ros, spin_nodes
 
 __all__ = ["main"]
 
@@ -32,7 +32,7 @@ _CLASSES = {
 def main(args: list[str] | None = None) -> int:
     """Run all vehicle nodes in this process until SIGINT/SIGTERM (``--bag`` adds the bag logger)."""
     argv = sys.argv if args is None else args
-    rclpy.init(args=argv)
+    init_ros(argv)
     own = rclpy.utilities.remove_ros_args(argv)[1:]
     parser = argparse.ArgumentParser(prog="single_process")
     parser.add_argument("--bag", action="store_true")

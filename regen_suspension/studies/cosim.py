@@ -33,6 +33,7 @@ __all__ = [
     "build_vehicle",
     "damping_command_kwargs",
     "run_batch",
+    "run_config_from_params",
     "summarize",
 ]
 
@@ -104,6 +105,39 @@ class RunConfig:
     def n_steps(self) -> int:
         """Number of vehicle steps in the run."""
         return round(self.duration_s / self.dt_s)
+
+
+def run_config_from_params(path: str = "nodes", road_vehicle: dict[str, Any] | None = None) -> RunConfig:
+    """The :class:`RunConfig` a bring-up with the ROS parameter file ``path`` runs.
+
+    Reads the ``/road_vehicle`` and ``/**/corner_controller`` sections (``ros__parameters``)
+    of ``config/nodes.yaml`` (or ``path``); ``road_vehicle`` overrides values as the
+    ``up`` options do.
+    """
+    from regen_suspension.config import find_config, load_yaml
+
+    data = load_yaml(find_config(path))
+
+    def section(name: str) -> dict[str, Any]:
+        return dict((data.get(name) or {}).get("ros__parameters") or {})
+
+    rv = section("/road_vehicle")
+    rv.update(road_vehicle or {})
+    cc = section("/**/corner_controller")
+    damping = {k: v for k, v in cc.items() if k.startswith("damping.")}
+    base = RunConfig()
+    return RunConfig(
+        road_class=str(rv.get("road.class", base.road_class)),
+        speed_kmh=float(rv.get("speed_kmh", base.speed_kmh)),
+        duration_s=float(rv.get("duration", base.duration_s)),
+        seed=int(rv.get("road.seed", base.seed)),
+        dt_s=float(rv.get("dt", base.dt_s)),
+        calibration=str(cc.get("calibration", base.calibration)),
+        fidelity=str(cc.get("fidelity", base.fidelity)),
+        damping=damping or dict(base.damping),
+        vehicle_config=str(rv.get("vehicle_config", base.vehicle_config)),
+        enable=bool(cc.get("enable_on_start", True)),
+    )
 
 
 def build_vehicle(cfg: RunConfig) -> Any:

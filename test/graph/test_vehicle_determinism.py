@@ -1,0 +1,65 @@
+"""A 10 s distributed run of the vehicle equals the batch library run of the same config.
+
+Runs ``regen-suspension up`` (eight processes over DDS, lockstep on sim time) and
+:func:`regen_suspension.studies.cosim.run_batch` (``physics.vehicle.simulate`` with
+four corners) and compares energies, comfort, road holding and the final
+vehicle state. In its own module so that no other bring-up competes for the CPU.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from regen_suspension.ros_env import ros_child_env
+from test.conftest import REPO
+
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+CLI = [sys.executable, "-m", "regen_suspension.cli"]
+
+
+def test_distributed_run_equals_the_batch_library(ros_domain: int, tmp_path: Path) -> None:
+    """10 s of the distributed vehicle = the batch library run of the same config (1e-6 relative)."""
+    from regen_suspension.studies.cosim import Summary, run_batch, run_config_from_params
+
+    env = ros_child_env(ros_domain)
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    out = tmp_path / "dist.json"
+    # a generous deadline: a scheduling hiccup must never trigger the fail-safe here
+    p = subprocess.run(
+        [
+            *CLI,
+            "up",
+            "--duration",
+            "10",
+            "--deadline",
+            "20",
+            "--quiet",
+            "--json",
+            str(out),
+            "--domain-id",
+            str(ros_domain),
+        ],
+        env=env,
+        cwd=str(REPO),
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert p.returncode == 0, p.stderr[-3000:]
+    dist = json.loads(out.read_text())
+    assert dist["extra"]["complete"] and dist["failsafe_steps"] == [0, 0, 0, 0]
+    batch = run_batch(run_config_from_params("nodes", {"duration": 10.0}))
+    d = Summary(**{k: v for k, v in dist.items() if k in Summary.__dataclass_fields__}).physics_vector()
+    b = batch.physics_vector()
+    assert d.shape == b.shape and len(d) > 20
+    scale = np.maximum(np.abs(b), 1e-9 * np.max(np.abs(b)))
+    assert np.max(np.abs(d - b) / scale) <= 1e-6, (d, b)
+    assert math.isfinite(dist["total_eta_g"])
