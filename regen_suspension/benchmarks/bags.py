@@ -239,12 +239,19 @@ def logger_memory(quick: bool) -> Measurement:
         higher_is_better=False,
         extra_checks=[
             Check("logger RSS growth after warm-up [MB]", growth_mb, "<=", 8.0),
-            Check("fraction of messages lost", r["lost"] / max(r["published"], 1), "<=", 1e-3),
+            # losses under CPU starvation hit any subscriber: compare with the bare one on the same stream
+            Check(
+                "logger loss minus raw-subscriber loss (fraction)",
+                (r["lost"] - max(0, r["published"] - r["counter_count"])) / max(r["published"], 1),
+                "<=",
+                1e-3,
+            ),
         ],
         details={
             "logger_rss_MB": [x / 1024 for x in rss],
             "recorded": r["recorded"],
             "lost": r["lost"],
+            "raw_subscriber_lost": max(0, r["published"] - r["counter_count"]),
             "seconds": steps / 500,
             "load_average": os.getloadavg(),
             "logger_summary": r["logger_summary"],
