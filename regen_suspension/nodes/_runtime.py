@@ -185,9 +185,14 @@ def spin_nodes(nodes: Sequence[Node], on_exit: Callable[[], None] | None = None)
     executor = make_executor()
     for n in nodes:
         executor.add_node(n)
+    spin_once = executor.spin_once
     try:
-        while rclpy.ok() and not _stop_requested:
-            executor.spin_once(timeout_sec=0.1)
+        while not _stop_requested and rclpy.ok():
+            # rclpy.ok() costs as much as a small callback: check it every 64 events
+            for _ in range(64):
+                spin_once(timeout_sec=0.1)
+                if _stop_requested:
+                    break
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:

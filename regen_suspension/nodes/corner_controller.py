@@ -29,7 +29,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from regen_suspension import topics
-from regen_suspension.nodes._runtime import ParamSpec, declare_all, main_for, reject, stamp_to_s
+from regen_suspension.nodes._cdr import decode_excitation, encode_damper_force
+from regen_suspension.nodes._runtime import ParamSpec, declare_all, main_for, reject
 from regen_suspension.studies.cosim import DAMPING_PARAMETERS, damping_command_kwargs
 from regen_suspension_msgs.msg import ControlState, CornerExcitation, CornerId, CornerState, DamperForce, Fault
 from regen_suspension_msgs.srv import CornerCommand, InjectFault
@@ -129,13 +130,12 @@ class CornerControllerNode(Node):
         self.pub_state = self.create_publisher(CornerState, topics.CORNER_STATE, 10)
         self.pub_fault = self.create_publisher(Fault, topics.FAULTS, _reliable(100))
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
-        self.create_subscription(CornerExcitation, topics.EXCITATION, self._on_excitation, _reliable(50))
+        # raw: the per-step lockstep messages are coded with struct (nodes/_cdr.py), no message objects
+        self.create_subscription(CornerExcitation, topics.EXCITATION, self._on_excitation, _reliable(50), raw=True)
         self.create_service(CornerCommand, topics.CORNER_COMMAND, self._on_command)
         self.create_service(InjectFault, topics.CORNER_INJECT_FAULT, self._on_inject)
         self.create_timer(1.0 / self.params["state_rate_hz"], self._publish_state)
         self.create_timer(1.0 / self.params["diagnostics_rate_hz"], self._publish_diagnostics)
-        self._reply = DamperForce()
-        self._reply.corner = self._cid
         self._state_msg = CornerState()  # reused: building a 70-field message costs more than filling it
         self._state_msg.header.frame_id = ns
         self._state_msg.corner = self._cid
@@ -177,8 +177,9 @@ class CornerControllerNode(Node):
             self._pending_damping = {n: self.params[n] for n in _DAMPING_NAMES}
 
     # -- lockstep --------------------------------------------------------------------------
-    def _on_excitation(self, msg: CornerExcitation) -> None:
-        t = stamp_to_s(msg.header.stamp)
+    def _on_excitation(self, raw: bytes) -> None:
+        sec, nsec, _fid, _cid, step, dt, stroke, velocity, hub_a, body_a, _road, _speed = decode_excitation(raw)
+        t = sec + 1e-9 * nsec
         self.sim_time_s = t
         if self.stall_until_s >= 0.0:
             if t < self.stall_until_s:
@@ -188,34 +189,37 @@ class CornerControllerNode(Node):
         if self._pending_damping is not None:
             self.corner.set_damping(**damping_command_kwargs(self._pending_damping))
             self._pending_damping = None
-        dt = msg.dt
         body_v = hub_v = None
         if self.params["damping.mode"] in ("skyhook", "groundhook"):
             # absolute velocities from the accelerometers, trapezoidal integration
-            acc = (msg.body_acceleration, msg.hub_acceleration)
             if self._prev_acc is not None:
-                self._v_body += 0.5 * (self._prev_acc[0] + acc[0]) * dt
-                self._v_hub += 0.5 * (self._prev_acc[1] + acc[1]) * dt
-            self._prev_acc = acc
+                self._v_body += 0.5 * (self._prev_acc[0] + body_a) * dt
+                self._v_hub += 0.5 * (self._prev_acc[1] + hub_a) * dt
+            self._prev_acc = (body_a, hub_a)
             body_v, hub_v = self._v_body, self._v_hub
-        out = self.corner.step(msg.stroke, msg.stroke_velocity, dt, body_v, hub_v)
+        out = self.corner.step(stroke, velocity, dt, body_v, hub_v)
         self.out = out
-        self.last_step = msg.step
+        self.last_step = step
         power_dc = out.power_dc
         if self.dissipative and power_dc > 0.0:
             self.energy_diverted_J += power_dc * dt
             power_dc = 0.0
-        r = self._reply
-        r.header.stamp = msg.header.stamp
-        r.header.frame_id = self.corner_name
-        r.step = msg.step
-        r.force = out.force
-        r.force_slope = out.force_slope
-        r.power_damper = out.power_damper
-        r.power_dc = power_dc
-        r.control_state.value = int(out.control_state)
-        r.failsafe = int(out.control_state) != ControlState.EXECUTING
-        self.pub_force.publish(r)
+        cs = int(out.control_state)
+        self.pub_force.publish(
+            encode_damper_force(
+                sec,
+                nsec,
+                self.corner_name,
+                self.corner_id,
+                step,
+                out.force,
+                out.force_slope,
+                out.power_damper,
+                power_dc,
+                cs,
+                cs != ControlState.EXECUTING,
+            )
+        )
         self.replies += 1
         if out.fault_flags != self._fault_flags:
             self._publish_fault_changes(out.fault_flags)

@@ -38,6 +38,7 @@ from sensor_msgs.msg import BatteryState
 
 from regen_suspension import topics
 from regen_suspension.control.lockstep import CornerReply, LockstepCoordinator, ScalarDamper
+from regen_suspension.nodes._cdr import decode_damper_force, encode_excitation
 from regen_suspension.nodes._runtime import ParamSpec, declare_all, main_for, reject
 from regen_suspension.physics.battery import Battery, BatteryParams
 from regen_suspension.studies.cosim import RunConfig, RunRecorder, build_road, build_vehicle, summarize
@@ -102,6 +103,8 @@ class RoadVehicleNode(Node):
         super().__init__(topics.NODE_ROAD_VEHICLE, **kwargs)
         p = declare_all(self, ROAD_VEHICLE_PARAMETERS)
         self.params = p
+        # the time master: its own clock is not driven by the /clock it publishes (stamps are k·dt)
+        self.set_parameters([Parameter("use_sim_time", value=False)])
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.cfg = RunConfig(
             road_class=p["road.class"],
@@ -154,22 +157,18 @@ class RoadVehicleNode(Node):
             for c in topics.CORNERS
         ]
         for i, c in enumerate(topics.CORNERS):
+            # raw: the per-step replies are decoded with struct (nodes/_cdr.py), no message objects
             self.create_subscription(
                 DamperForce,
                 topics.corner_topic(c, topics.DAMPER_FORCE),
                 lambda m, i=i: self._on_reply(i, m),
                 _reliable(50),
+                raw=True,
             )
         self.pub_state = self.create_publisher(VehicleState, topics.VEHICLE_STATE, 10)
         self.pub_batt = self.create_publisher(BatteryState, topics.VEHICLE_BATTERY, 10)
         self.pub_fault = self.create_publisher(Fault, topics.FAULTS, _reliable(100))
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
-        self._exc_msgs = [CornerExcitation() for _ in topics.CORNERS]
-        for i, m in enumerate(self._exc_msgs):
-            m.corner = CornerId(id=i)
-            m.header.frame_id = topics.CORNERS[i]
-            m.dt = self.dt
-            m.vehicle_speed = self.cfg.speed_mps
         self._clock_msg = ClockMsg()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         pace = p["pace"]
@@ -265,28 +264,20 @@ class RoadVehicleNode(Node):
         hub_a, body_a, road = exc.hub_accel_mps2, exc.body_accel_mps2, exc.road_m
         deadline = max(self.params["deadline"], 5.0) if first else None
         self.coord.begin(k, now, deadline)
-        for i, m in enumerate(self._exc_msgs):
-            _stamp(m.header.stamp, t)
-            m.step = k
-            m.stroke = float(stroke[i])
-            m.stroke_velocity = float(vel[i])
-            m.hub_acceleration = float(hub_a[i])
-            m.body_acceleration = float(body_a[i])
-            m.road_height = float(road[i])
-            self.pub_exc[i].publish(m)
+        ns = round(t * 1e9)
+        sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
+        dt, speed = self.dt, self.cfg.speed_mps
+        s, v, ha, ba, rd = stroke.tolist(), vel.tolist(), hub_a.tolist(), body_a.tolist(), road.tolist()
+        for i, name in enumerate(topics.CORNERS):
+            self.pub_exc[i].publish(
+                encode_excitation(sec, nsec, name, i, k, (dt, s[i], v[i], ha[i], ba[i], rd[i], speed))
+            )
 
-    def _on_reply(self, corner: int, msg: DamperForce) -> None:
+    def _on_reply(self, corner: int, raw: bytes) -> None:
         if not self.started or self.finished:
             return
-        reply = CornerReply(
-            step=msg.step,
-            force=msg.force,
-            slope=msg.force_slope,
-            power_damper=msg.power_damper,
-            power_dc=msg.power_dc,
-            control_state=msg.control_state.value,
-            failsafe=msg.failsafe,
-        )
+        _s, _ns, _fid, _cid, step, force, slope, p_d, p_dc, cs, failsafe = decode_damper_force(raw)
+        reply = CornerReply(step, force, slope, p_d, p_dc, cs, failsafe)
         self.coord.offer(corner, reply)
         if self.coord.complete():
             self._advance(time.monotonic())
@@ -302,7 +293,6 @@ class RoadVehicleNode(Node):
         self.battery.step(float(out.power_dc.sum()), self.dt)
         self.state = self.vehicle.advance(self.state, self.road[k], self.road[k + 1], out.force, out.slope, self.dt)
         self.k = k + 1
-        self._publish_clock()
         if self.k % self._every_state == 0:
             self._publish_vehicle_state(exc, out)
         if self.k % self._every_batt == 0:
@@ -311,12 +301,16 @@ class RoadVehicleNode(Node):
             self._update_rtf(now)
             self._publish_diagnostics()
         if self.k >= self.n_steps:
+            self._publish_clock()
             self._finish_run()
             return
         if self.params["pace"] > 0 and now < self._due_at():
+            self._publish_clock()
             self._publish_due = True
         else:
+            # the next excitations first, then /clock = t_{k+1}: the corners start their step at once
             self._publish_step(now)
+            self._publish_clock()
 
     def _update_rtf(self, now: float) -> None:
         t0, k0 = self._rtf_mark

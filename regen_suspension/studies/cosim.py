@@ -353,6 +353,9 @@ def run_batch(cfg: RunConfig) -> Summary:
             k[0] += 1
             return f, s
 
+    import time
+
+    t0 = time.perf_counter()
     result = simulate(
         vehicle,
         _Recording(),
@@ -361,10 +364,14 @@ def run_batch(cfg: RunConfig) -> Summary:
         record=("a_body_mps2", "z_hub_m", "z_road_m", "damper_force_N", "stroke_velocity_mps"),
         use_damper_reference=False,
     )
+    wall = time.perf_counter() - t0
     rec.data["a_body"][:] = result["a_body_mps2"]
     rec.data["z_hub"][:] = result["z_hub_m"]
     rec.data["z_road"][:] = result["z_road_m"]
     rec.data["force"][:] = result["damper_force_N"]
     rec.data["stroke_velocity"][:] = result["stroke_velocity_mps"]
     rec.k = cfg.n_steps
-    return summarize(rec, vehicle, cfg.dt_s, result.final_state.x)
+    summary = summarize(rec, vehicle, cfg.dt_s, result.final_state.x)
+    summary.extra["wall_time_s"] = wall
+    summary.extra["real_time_factor"] = cfg.duration_s / wall if wall > 0 else float("nan")
+    return summary

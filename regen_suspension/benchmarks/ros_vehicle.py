@@ -1,0 +1,97 @@
+"""Benchmarks of the vehicle on ROS 2: real-time factor of the bring-up, next to the batch library.
+
+Each runs ``regen-suspension up`` in this process (the nodes in child
+processes, as a user does) on the default case for a short sim time and reads
+the real-time factor of the lockstep loop (sim time over wall time while
+stepping, start-up excluded) from the run summary, then times the batch library
+(:func:`regen_suspension.studies.cosim.run_batch`, the same config: road,
+vehicle, four corners) in the same call as the reference.
+
+Targets on the 2-core machines: distributed (eight processes) >= 1.5x real time,
+``--single-process`` >= 4x, total resident memory of the bring-up < 1 GB.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import tempfile
+from contextlib import redirect_stdout
+from typing import Any
+
+from regen_suspension.benchmarks.harness import Check, Measurement, benchmark
+
+__all__ = ["vehicle_distributed", "vehicle_single_process"]
+
+
+def _up(duration_s: float, single_process: bool) -> dict[str, Any]:
+    from regen_suspension.commands.up import run_up
+
+    with tempfile.TemporaryDirectory(prefix="regen-bench-up-") as d:
+        args = argparse.Namespace(
+            config=None,
+            road=None,
+            speed=None,
+            duration=duration_s,
+            seed=None,
+            pace=0.0,
+            deadline=None,
+            bag=None,
+            single_process=single_process,
+            json=None,
+            domain_id=None,
+            log_dir=d,
+            quiet=True,
+        )
+        with redirect_stdout(io.StringIO()):
+            return run_up(args, progress=False)
+
+
+def _batch_rtf(duration_s: float) -> float:
+    from regen_suspension.studies.cosim import run_batch, run_config_from_params
+
+    s = run_batch(run_config_from_params("nodes", {"duration": duration_s}))
+    return float(s.extra["real_time_factor"])
+
+
+def _measure(quick: bool, single_process: bool, target: float) -> Measurement:
+    duration = 6.0 if quick else 20.0
+    summary = _up(duration, single_process)
+    extra = summary["extra"]
+    rtf = float(extra["real_time_factor"])
+    rss_mib = float(extra.get("resident_memory_bytes", 0)) / 2**20
+    ref = _batch_rtf(duration)
+    checks = [Check("real-time factor", rtf, ">=", target)]
+    if not single_process:
+        checks.append(Check("resident memory of the 7 node processes [MiB]", rss_mib, "<=", 1024.0))
+    return Measurement(
+        value=rtf,
+        reference=ref,
+        unit="x real time",
+        reference_name="batch library (physics.vehicle.simulate + 4 corners, one process)",
+        extra_checks=checks,
+        details={
+            "sim_time_s": summary["sim_time_s"],
+            "steps": summary["steps"],
+            "wall_time_s": extra.get("wall_time_s"),
+            "resident_memory_MiB": rss_mib,
+            "failsafe_steps": summary["failsafe_steps"],
+            "clean_shutdown": extra.get("clean_shutdown"),
+        },
+    )
+
+
+@benchmark(
+    "ros.vehicle_distributed",
+    description="real-time factor of the 8-process bring-up (4 corners, 2 ECUs, road_vehicle, up) vs batch library",
+)
+def vehicle_distributed(quick: bool) -> Measurement:
+    return _measure(quick, single_process=False, target=1.5)
+
+
+@benchmark(
+    "ros.vehicle_single_process",
+    description="real-time factor of up --single-process (all nodes on one EventsExecutor) vs batch library",
+)
+def vehicle_single_process(quick: bool) -> Measurement:
+    return _measure(quick, single_process=True, target=4.0)

@@ -1,0 +1,44 @@
+"""The hand-written lockstep CDR codec equals rclpy's serialization both ways."""
+
+from __future__ import annotations
+
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+
+from regen_suspension.nodes._cdr import (
+    decode_damper_force,
+    decode_excitation,
+    encode_damper_force,
+    encode_excitation,
+)
+from regen_suspension_msgs.msg import CornerExcitation, DamperForce
+
+
+@pytest.mark.parametrize("frame_id", ["fl", "rr", "", "a_longer_frame"])
+def test_excitation_matches_rclpy(frame_id: str) -> None:
+    m = CornerExcitation()
+    m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id = 12, 345_678_901, frame_id
+    m.corner.id = 3
+    m.step = 2**40 + 5
+    m.dt, m.stroke, m.stroke_velocity = 0.002, -0.0123, 0.456
+    m.hub_acceleration, m.body_acceleration, m.road_height, m.vehicle_speed = 9.1, -1.2, 0.003, 13.9
+    ref = serialize_message(m)
+    vals = (m.dt, m.stroke, m.stroke_velocity, m.hub_acceleration, m.body_acceleration, m.road_height, m.vehicle_speed)
+    mine = encode_excitation(12, 345_678_901, frame_id, 3, m.step, vals)
+    assert deserialize_message(mine, CornerExcitation) == m
+    assert decode_excitation(ref) == (12, 345_678_901, frame_id, 3, m.step, *vals)
+
+
+@pytest.mark.parametrize("frame_id", ["fl", "", "xyz"])
+def test_damper_force_matches_rclpy(frame_id: str) -> None:
+    m = DamperForce()
+    m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id = 7, 9, frame_id
+    m.corner.id = 1
+    m.step = 123456
+    m.force, m.force_slope, m.power_damper, m.power_dc = 812.5, 3100.0, 45.25, -3.5
+    m.control_state.value = 3
+    m.failsafe = True
+    ref = serialize_message(m)
+    mine = encode_damper_force(7, 9, frame_id, 1, 123456, 812.5, 3100.0, 45.25, -3.5, 3, True)
+    assert deserialize_message(mine, DamperForce) == m
+    assert decode_damper_force(ref) == (7, 9, frame_id, 1, 123456, 812.5, 3100.0, 45.25, -3.5, 3, True)
