@@ -14,4 +14,5 @@ BENCHMARK_MODULES: tuple[str, ...] = (
     "regen_suspension.benchmarks.physics_corner",
     "regen_suspension.benchmarks.physics_drive",
     "regen_suspension.benchmarks.bags",
+    "regen_suspension.benchmarks.ros_vehicle",
 )
