@@ -74,10 +74,14 @@ def test_replay_reproduces_recorded_timing(procs: Processes, tmp_path: Path, rat
     assert f"replayed {n} messages" in out, out
     got = json.loads(listener.communicate(timeout=30)[0].strip().splitlines()[-1])
     for topic in ("/a", "/b"):
+        # publication times (DDS source timestamps): what the player controls, within 1 ms (median)
+        d = _offsets(got[topic + "#source"], rec[topic], rate)
+        assert np.median(np.abs(d - np.median(d))) < 1e-3, (topic, np.median(np.abs(d - np.median(d))))
+        # reception times add transport and the listener's scheduling on a shared machine
         d = _offsets(got[topic], rec[topic], rate)
-        assert np.median(np.abs(d - np.median(d))) < 1e-3, (topic, np.median(np.abs(d)))
+        assert np.median(np.abs(d - np.median(d))) < 3e-3, (topic, np.median(np.abs(d - np.median(d))))
     # across topics too: the median offset of /b against /a
-    off = {t: np.median(np.asarray(got[t]) * 1e-9 - rec[t] * 1e-9 / rate) for t in ("/a", "/b")}
+    off = {t: np.median(np.asarray(got[t + "#source"]) * 1e-9 - rec[t] * 1e-9 / rate) for t in ("/a", "/b")}
     assert abs(off["/b"] - off["/a"]) < 1e-3
 
 
