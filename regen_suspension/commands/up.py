@@ -137,10 +137,10 @@ class _Monitor:
 
     def __init__(self, domain_id: int) -> None:
         import rclpy
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rclpy.signals import SignalHandlerOptions
 
         from regen_suspension import topics
+        from regen_suspension.nodes._runtime import fault_qos
         from regen_suspension_msgs.msg import AxlePower, Fault, VehicleState
 
         self.rclpy = rclpy
@@ -164,9 +164,7 @@ class _Monitor:
             self.node.create_subscription(
                 AxlePower, f"/{a}/{topics.AXLE_POWER}", lambda m, a=a: self._on_power(a, m), 10
             )
-        self.node.create_subscription(
-            Fault, topics.FAULTS, self._on_fault, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        )
+        self.node.create_subscription(Fault, topics.FAULTS, self._on_fault, fault_qos())
 
     def _on_state(self, m: Any) -> None:
         self.sim_time = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec

@@ -30,6 +30,7 @@ from regen_suspension.errors import UserError
 __all__ = [
     "ParamSpec",
     "declare_all",
+    "fault_qos",
     "init_ros",
     "is_shutdown_error",
     "main_for",
@@ -132,6 +133,14 @@ def declare_all(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
             raise UserError(f"{node.get_fully_qualified_name()}: parameter {reason}")
         values[s.name] = v
     return values
+
+
+def fault_qos() -> Any:
+    """QoS of ``/faults``: reliable and transient-local (depth 100), so that a late subscriber
+    (the ``up`` monitor, a test probe, a bag) still gets the faults raised before it joined."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def reject(reason: str) -> SetParametersResult:

@@ -27,12 +27,11 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import BatteryState
 
 from regen_suspension import topics
 from regen_suspension.bringup import NODE_TABLE
-from regen_suspension.nodes._runtime import ParamSpec, declare_all, main_for, reject, stamp_to_s
+from regen_suspension.nodes._runtime import ParamSpec, declare_all, fault_qos, main_for, reject, stamp_to_s
 from regen_suspension.nodes.corner_controller import CORNER_PARAMETERS
 from regen_suspension.studies.cosim import damping_command_kwargs
 from regen_suspension_msgs.msg import AxlePower, ControlState, CornerId, CornerState, Fault
@@ -126,14 +125,13 @@ class AxleEcuNode(Node):
         self._fault_flags = [0, 0]
         self.forwarded = 0
 
-        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         for ch in self.channels:
             self.create_subscription(
                 CornerState, topics.corner_topic(ch.corner, topics.CORNER_STATE), lambda m, ch=ch: ch.update(m), 10
             )
         self.create_subscription(BatteryState, topics.VEHICLE_BATTERY, self._on_battery, 10)
         self.pub_power = self.create_publisher(AxlePower, topics.AXLE_POWER, 10)
-        self.pub_fault = self.create_publisher(Fault, topics.FAULTS, reliable)
+        self.pub_fault = self.create_publisher(Fault, topics.FAULTS, fault_qos())
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self.create_timer(1.0 / self.params["power_rate_hz"], self._publish_power)
         self.create_timer(1.0 / self.params["diagnostics_rate_hz"], self._publish_diagnostics)

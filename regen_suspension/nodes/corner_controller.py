@@ -30,7 +30,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from regen_suspension import topics
 from regen_suspension.nodes._cdr import decode_excitation, encode_damper_force
-from regen_suspension.nodes._runtime import ParamSpec, declare_all, main_for, reject
+from regen_suspension.nodes._runtime import ParamSpec, declare_all, fault_qos, main_for, reject
 from regen_suspension.studies.cosim import DAMPING_PARAMETERS, damping_command_kwargs
 from regen_suspension_msgs.msg import ControlState, CornerExcitation, CornerId, CornerState, DamperForce, Fault
 from regen_suspension_msgs.srv import CornerCommand, InjectFault
@@ -128,7 +128,7 @@ class CornerControllerNode(Node):
 
         self.pub_force = self.create_publisher(DamperForce, topics.DAMPER_FORCE, _reliable(50))
         self.pub_state = self.create_publisher(CornerState, topics.CORNER_STATE, 10)
-        self.pub_fault = self.create_publisher(Fault, topics.FAULTS, _reliable(100))
+        self.pub_fault = self.create_publisher(Fault, topics.FAULTS, fault_qos())
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         # raw: the per-step lockstep messages are coded with struct (nodes/_cdr.py), no message objects
         self.create_subscription(CornerExcitation, topics.EXCITATION, self._on_excitation, _reliable(50), raw=True)

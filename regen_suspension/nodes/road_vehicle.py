@@ -39,7 +39,7 @@ from sensor_msgs.msg import BatteryState
 from regen_suspension import topics
 from regen_suspension.control.lockstep import CornerReply, LockstepCoordinator, ScalarDamper
 from regen_suspension.nodes._cdr import decode_damper_force, encode_excitation
-from regen_suspension.nodes._runtime import ParamSpec, declare_all, main_for, reject
+from regen_suspension.nodes._runtime import ParamSpec, declare_all, fault_qos, main_for, reject
 from regen_suspension.physics.battery import Battery, BatteryParams
 from regen_suspension.studies.cosim import RunConfig, RunRecorder, build_road, build_vehicle, summarize
 from regen_suspension_msgs.msg import CornerExcitation, CornerId, DamperForce, Fault, VehicleState
@@ -167,7 +167,7 @@ class RoadVehicleNode(Node):
             )
         self.pub_state = self.create_publisher(VehicleState, topics.VEHICLE_STATE, 10)
         self.pub_batt = self.create_publisher(BatteryState, topics.VEHICLE_BATTERY, 10)
-        self.pub_fault = self.create_publisher(Fault, topics.FAULTS, _reliable(100))
+        self.pub_fault = self.create_publisher(Fault, topics.FAULTS, fault_qos())
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self._clock_msg = ClockMsg()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)

@@ -63,3 +63,46 @@ def test_distributed_run_equals_the_batch_library(ros_domain: int, tmp_path: Pat
     scale = np.maximum(np.abs(b), 1e-9 * np.max(np.abs(b)))
     assert np.max(np.abs(d - b) / scale) <= 1e-6, (d, b)
     assert math.isfinite(dist["total_eta_g"])
+
+
+def test_full_battery_switches_the_corners_to_the_dissipative_load(ros_domain: int, tmp_path: Path) -> None:
+    """§2.1.2: with the battery full, both ECUs divert their corners' power to the dissipative load."""
+    import yaml
+
+    from regen_suspension.config import load_yaml
+
+    params = load_yaml(REPO / "config" / "nodes.yaml")
+    params["/road_vehicle"]["ros__parameters"]["battery.initial_soc"] = 0.995
+    cfg = tmp_path / "full_battery.yaml"
+    cfg.write_text(yaml.safe_dump(params))
+    env = ros_child_env(ros_domain)
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    out = tmp_path / "full.json"
+    p = subprocess.run(
+        [
+            *CLI,
+            "up",
+            "--config",
+            str(cfg),
+            "--duration",
+            "3",
+            "--quiet",
+            "--json",
+            str(out),
+            "--domain-id",
+            str(ros_domain),
+        ],
+        env=env,
+        cwd=str(REPO),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert p.returncode == 0, p.stderr[-3000:]
+    s = json.loads(out.read_text())
+    log = s["extra"]["fault_log"]
+    raised = [ln for ln in log if "RAISED BATTERY_FULL" in ln]
+    assert any("front" in ln for ln in raised) and any("rear" in ln for ln in raised), log
+    # after the switch (first battery message, 10 Hz) no corner charges the battery any more
+    assert s["total_energy_dc_J"] < 1.0, s["total_energy_dc_J"]
+    assert s["extra"]["battery_soc"] == pytest.approx(0.995, abs=1e-4)

@@ -26,6 +26,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from regen_suspension import topics
+from regen_suspension.nodes._runtime import fault_qos
 from regen_suspension_msgs.msg import (
     AxlePower,
     CornerExcitation,
@@ -54,7 +55,7 @@ class Probe(Node):
         self.faults: list[dict[str, Any]] = []
         self.vstate: VehicleState | None = None
         self.create_subscription(VehicleState, topics.VEHICLE_STATE, self._on_vs, 10)
-        self.create_subscription(Fault, topics.FAULTS, self._on_fault, RELIABLE)
+        self.create_subscription(Fault, topics.FAULTS, self._on_fault, fault_qos())
 
     def _on_vs(self, m: VehicleState) -> None:
         self.vstate = m
