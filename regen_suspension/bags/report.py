@@ -12,7 +12,7 @@ import numpy as np
 
 from regen_suspension.bags.analysis import AnalysisResult
 
-__all__ = ["write_report"]
+__all__ = ["efficiency_map", "write_report"]
 
 
 def _f(x: Any, fmt: str = ".3g") -> str:
@@ -23,7 +23,21 @@ def _f(x: Any, fmt: str = ".3g") -> str:
     return str(x)
 
 
-def _plots(res: AnalysisResult, out: Path) -> dict[str, str]:
+def efficiency_map(calibration: str) -> dict[str, Any]:
+    """Modelled η_t map of one corner on the force–speed plane (static bench of §6.1, coarse grid).
+
+    Returns ``{"speeds_mps", "forces_N", "eta_t_percent" (n_speed, n_force), "calibration"}``.
+    """
+    from regen_suspension.studies.bench_static import run_static_bench
+
+    r = run_static_bench(calibration, speeds_mps=np.linspace(0.1, 0.8, 8), n_ceq=12, force_step_N=50.0)
+    eta = np.asarray(r.maps["eta_t"], dtype=float)
+    if np.nanmax(eta) <= 1.0:
+        eta = 100.0 * eta
+    return {"speeds_mps": r.speeds_mps, "forces_N": r.forces_N, "eta_t_percent": eta, "calibration": calibration}
+
+
+def _plots(res: AnalysisResult, out: Path, emap: dict[str, Any] | None = None) -> dict[str, str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -94,7 +108,11 @@ def _plots(res: AnalysisResult, out: Path) -> dict[str, str]:
         v = np.concatenate(all_v)
         f = np.concatenate(all_f)
         e = np.concatenate(all_e)
-        if np.isfinite(e).any():
+        if emap is not None:
+            z = np.ma.masked_invalid(emap["eta_t_percent"].T)
+            cs = ax.contourf(emap["speeds_mps"], emap["forces_N"], z, levels=np.arange(0, 55, 5), cmap="viridis")
+            fig.colorbar(cs, ax=ax, label=f"η_t [%] (model, {emap['calibration']} static bench §6.1)")
+        elif np.isfinite(e).any():
             vb = np.linspace(0, np.nanpercentile(v, 99.5) + 1e-9, 30)
             fb = np.linspace(0, np.nanpercentile(f, 99.5) + 1e-9, 30)
             ok = np.isfinite(e)
@@ -103,8 +121,8 @@ def _plots(res: AnalysisResult, out: Path) -> dict[str, str]:
             with np.errstate(invalid="ignore", divide="ignore"):
                 mean = np.where(cnt > 3, s_sum / cnt, np.nan)
             top = max(50.0, float(np.nanmax(100 * mean))) if np.isfinite(mean).any() else 50.0
-            cs = ax.pcolormesh(vb, fb, 100 * mean.T, cmap="viridis", shading="flat", alpha=0.85, vmin=0.0, vmax=top)
-            fig.colorbar(cs, ax=ax, label="η_t [%] (binned from the bag)")
+            mesh = ax.pcolormesh(vb, fb, 100 * mean.T, cmap="viridis", shading="flat", alpha=0.85, vmin=0.0, vmax=top)
+            fig.colorbar(mesh, ax=ax, label="η_t [%] (binned from the bag)")
         step = max(1, v.size // 8000)
         ax.scatter(v[::step], f[::step], s=1, c="k", alpha=0.25, label="operating points")
         ax.set_xlabel("|piston speed| [m/s]")
@@ -145,16 +163,25 @@ def _plots(res: AnalysisResult, out: Path) -> dict[str, str]:
 
 
 def write_report(
-    res: AnalysisResult, out_dir: str | os.PathLike[str], json_path: str | os.PathLike[str] | None = None
+    res: AnalysisResult,
+    out_dir: str | os.PathLike[str],
+    json_path: str | os.PathLike[str] | None = None,
+    *,
+    plots: bool = True,
+    emap: dict[str, Any] | None = None,
 ) -> Path:
-    """Write ``report.md``, the PNGs and ``analysis.json`` (or ``json_path``); returns the report path."""
+    """Write ``report.md``, the PNGs and ``analysis.json`` (or ``json_path``); returns the report path.
+
+    ``emap`` (:func:`efficiency_map`) is drawn under the operating points; without it the
+    η_t of the bag itself is binned on the force–speed plane.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     doc = res.to_json()
     jp = Path(json_path) if json_path else out / "analysis.json"
     jp.parent.mkdir(parents=True, exist_ok=True)
     jp.write_text(json.dumps(doc, indent=2) + "\n")
-    files = _plots(res, out)
+    files = _plots(res, out, emap) if plots else {}
     s = res.summary
     lines = [
         "# Road-test analysis",

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 
@@ -28,23 +27,29 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--vehicle", default="vehicle", help="vehicle config with the quarter-car values (default vehicle)")
     p.add_argument("--skip", type=non_negative_float, default=0.0, metavar="S", help="leave out the first S seconds")
     p.add_argument("--no-plots", action="store_true", help="JSON and Markdown only")
+    p.add_argument(
+        "--efficiency-map",
+        choices=("prototype", "design", "bag"),
+        default="prototype",
+        help="background of the operating-point plot: the modelled η_t map of a calibration (static bench, "
+        "~2 s) or the η_t recorded in the bag (default prototype)",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from regen_suspension.bags.analysis import analyze_bag, default_mapping, load_mapping
     from regen_suspension.bags.reader import Bag
-    from regen_suspension.bags.report import write_report
+    from regen_suspension.bags.report import efficiency_map, write_report
 
     t0 = time.perf_counter()
     mapping = load_mapping(args.mapping) if args.mapping else default_mapping()
     with Bag(args.bag) as bag:
         res = analyze_bag(bag, mapping, vehicle_config=args.vehicle, skip_s=args.skip)
-    if args.no_plots:
-        import regen_suspension.bags.report as report_mod
-
-        report_mod._plots = lambda res, out: {}
-    report = write_report(res, args.out, args.json_path)
+    emap = None
+    if not args.no_plots and args.efficiency_map != "bag" and any("force" in s for s in res.series.values()):
+        emap = efficiency_map(args.efficiency_map)
+    report = write_report(res, args.out, args.json_path, plots=not args.no_plots, emap=emap)
     s = res.summary
     g = s["G_r"]
     print(
@@ -57,5 +62,4 @@ def run(args: argparse.Namespace) -> int:
     print(f"report: {report} ({time.perf_counter() - t0:.1f} s)")
     if args.json_path:
         print(f"json: {args.json_path}")
-    _ = json
     return 0
