@@ -44,9 +44,16 @@ Fidelities
     machine + continuous PI loop is a 2-state complex-linear system
     (``i = i_d + j i_q`` and the integrator), solved in closed form (matrix
     exponential by its two eigenvalues, with exact step averages of i and |i|^2).
-    The speed estimate is the exact 50 Hz low-pass of the rotor speed. Steady
-    voltage saturation switches to the voltage-limited plant; transient
-    saturation within a step is not resolved.
+    The speed estimate that sets the reference is the same Hall estimator as in
+    the detailed mode, run by events over the step's PWM samples
+    (:meth:`HallEstimator.advance`): edge-period capture, the 1/elapsed decay
+    when an edge is late, timeout, minimum speed and the 50 Hz low-pass. Its
+    lag (above all after the rectified pump stops, when current keeps flowing
+    on a stale estimate at no shaft power) costs several % of the battery-side
+    energy at road currents, so the true speed must not be used. The angle is
+    the true one (the Hall-angle ripple adds ≈ 0.5 % to mean |i| in the
+    detailed mode; not modelled). Steady voltage saturation switches to the
+    voltage-limited plant; transient saturation within a step is not resolved.
 
 Power stages (``power_stage``): ``"inverter"`` (the MPPM, default),
 ``"diode_bridge"`` (road-test rectifier into ``load_resistance_ohm``) and
@@ -154,6 +161,10 @@ class HallEstimator:
         self.timeout_samples = round(params.hall_timeout_s * params.switching_frequency_Hz)
         self.min_speed = params.hall_min_speed_rpm / RPM_PER_RADPS
         self.alpha = 1.0 - math.exp(-2.0 * math.pi * params.speed_filter_cutoff_Hz * self.sample_period_s)
+        # for advance(): ln(1 - α), the hold count E/(Ω T) and the decay count below the minimum speed
+        self._ln_beta = math.log1p(-self.alpha)
+        self._e_per_t = self.edge_angle_mech / self.sample_period_s
+        self._c_min = self._e_per_t / self.min_speed if self.min_speed > 0.0 else math.inf
         self.reset()
 
     def reset(self, theta_e: float = 0.0, speed_filtered: float = 0.0) -> None:
@@ -165,6 +176,11 @@ class HallEstimator:
         self.speed_raw = 0.0
         self.speed = speed_filtered
         self.angle_cumulative = (self._k + 0.5) * _SECTOR
+
+    def rebase(self, turns: int) -> None:
+        """Follow the true angle being rewound by ``turns`` electrical turns (no spurious edges)."""
+        self._k -= 6 * turns
+        self.angle_cumulative -= turns * _TWO_PI
 
     @property
     def angle(self) -> float:
@@ -202,6 +218,127 @@ class HallEstimator:
         self.speed_raw = w
         self.speed += self.alpha * (w - self.speed)
 
+    def advance(self, theta0: float, dtheta: float, n: int) -> float:
+        """``n`` samples at θ_e = θ0 + m·dθ (m = 0 … n−1) by events, as ``n`` calls of :meth:`sample`.
+
+        The fast mode's estimator: instead of looping over the samples it jumps from Hall
+        edge to Hall edge (edge sample index from the linear angle), and runs the 50 Hz
+        filter in closed form over each stretch of constant raw speed,
+        s_L = w + (s_0 − w)·β^L and Σ s_j = L·w + (s_0 − w)·β(1 − β^L)/α with β = 1 − α.
+        The 1/elapsed decay after a late edge is taken in chunks of ≤ 1/4 of the count at
+        its midpoint value (< 0.5 % of the decaying estimate). Edge times, captured periods,
+        timeout and minimum speed are those of :meth:`sample`.
+
+        Parameters
+        ----------
+        theta0
+            True cumulative electrical angle at the first sample [rad].
+        dtheta
+            Electrical angle advance per sample, >= 0 [rad].
+        n
+            Number of samples, >= 1.
+
+        Returns
+        -------
+        float
+            Mean of the filtered speed over the ``n`` samples [rad/s]; ``self.speed`` is the last.
+        """
+        S = _SECTOR
+        k = self._k
+        s = self.speed
+        total = 0.0
+        alpha = self.alpha
+        m = 0
+        while m < n:
+            # first sample at or past the next sector boundary
+            if dtheta > 0.0:
+                me = math.ceil(((k + 1) * S - theta0) / dtheta)
+                if me < m:
+                    me = m
+                if me < n and math.floor((theta0 + me * dtheta) / S) <= k:
+                    me += 1
+            else:
+                me = n
+            last = me if me < n else n
+            if last > m:
+                s, tot = self._no_edge(s, last - m)
+                total += tot
+            if me >= n:
+                break
+            kk = math.floor((theta0 + me * dtheta) / S)
+            count = self._count + 1
+            if self._edges_seen > 0:
+                # Eq. 5.22: Omega = theta f_sw / count
+                self._period_speed = (kk - k) * self._e_per_t / count
+            self._edges_seen += 1
+            self._k = k = kk
+            self._count = 0
+            self.angle_cumulative = k * S
+            w = self._period_speed
+            if w < self.min_speed:
+                w = 0.0
+            self.speed_raw = w
+            s += alpha * (w - s)
+            total += s
+            m = me + 1
+        self.speed = s
+        return total / n
+
+    def _no_edge(self, s: float, L: int) -> tuple[float, float]:
+        """``L`` samples without an edge from filter state ``s`` → (end state, Σ of the states)."""
+        c0 = self._count
+        c1 = c0 + L
+        self._count = c1
+        P = self._period_speed
+        w_min = self.min_speed
+        if not (self._edges_seen > 1 and P > 0.0):
+            w = P if P >= w_min else 0.0
+            self.speed_raw = w
+            return self._hold(s, w, L)
+        total = 0.0
+        t_out = self.timeout_samples
+        # hold while count·T·P <= E (and not timed out)
+        c_h = min(math.floor(self._e_per_t / P), t_out)
+        if c0 < c_h:
+            nh = (c1 if c1 < c_h else c_h) - c0
+            w = P if P >= w_min else 0.0
+            s, tot = self._hold(s, w, nh)
+            total += tot
+            a = self.angle_cumulative + self.pole_pairs * P * self.sample_period_s * nh
+            lim = (self._k + 1) * _SECTOR
+            self.angle_cumulative = a if a < lim else lim
+            self.speed_raw = w
+            c0 += nh
+        if c0 < c1:
+            # past the expected edge the angle waits at the next edge
+            self.angle_cumulative = (self._k + 1) * _SECTOR
+        # decay E/(count T) while above the minimum speed and before the timeout
+        c_d = min(c1, t_out, math.floor(self._c_min) if self._c_min < 1e18 else c1)
+        while c0 < c_d:
+            width = c0 >> 3
+            if width < 4:
+                width = 4
+            if c0 + width > c_d:
+                width = c_d - c0
+            w = self._e_per_t / (c0 + 0.5 * (width + 1))
+            s, tot = self._hold(s, w, width)
+            total += tot
+            self.speed_raw = w
+            c0 += width
+        if c0 < c1:
+            if c1 > t_out:
+                self._period_speed = 0.0
+            s, tot = self._hold(s, 0.0, c1 - c0)
+            total += tot
+            self.speed_raw = 0.0
+        return s, total
+
+    def _hold(self, s: float, w: float, L: int) -> tuple[float, float]:
+        """Filter over ``L`` samples of constant raw speed ``w`` → (end state, Σ of the states)."""
+        bL = math.exp(L * self._ln_beta)
+        d = s - w
+        return w + d * bL, L * w + d * (1.0 - bL) * (1.0 - self.alpha) / self.alpha
+
 
 # --------------------------------------------------------------------- outputs
 @dataclass(slots=True)
@@ -227,7 +364,7 @@ class DriveOutput:
     v_q_ref: float  # [V]
     electrical_angle: float  # true θ_e at the end of the step, wrapped to [0, 2π) [rad]
     electrical_angle_estimate: float  # Hall estimate at the end (= true angle in fast mode) [rad]
-    speed_estimate: float  # Hall speed after the 50 Hz low-pass, end of step [rad/s]
+    speed_estimate: float  # Hall speed after the 50 Hz low-pass, end of step (both modes) [rad/s]
     dc_bus_voltage: float  # [V]
     dc_bus_current: float  # + into the battery (charging) [A]
     charging: bool  # P_dc > 0
@@ -542,7 +679,19 @@ class Drive:
         w_e = self._pp * w
         E = K_e * w
         jE = 1j * E
-        wf_avg, wf_end, dwf = self._filter(w, h)
+        # the Hall estimator by events over the step's PWM samples (as the detailed mode samples it)
+        n_s = round(h * self._f_s)
+        if n_s < 1:
+            n_s = 1
+        hall = self.hall
+        wf_avg = hall.advance(self._theta, self._pp * w * h / n_s, n_s)
+        wf_end = hall.speed
+        if h != self._dt_cache:
+            self._dt_cache = h
+            self._ef = math.exp(-h / self._tau_f)
+            self._phif = (1.0 - self._ef) * self._tau_f / h
+        # slope of the step-mean estimate: the 50 Hz filter's share of a speed change within the step
+        dwf = (1.0 - self._phif) if w >= self._w_min else 0.0
         i0 = self._i
         vl = False
         cl = False
@@ -768,7 +917,9 @@ class Drive:
         self._wf = speed_est
         self._theta += self._pp * w * h
         if self._theta > 1e6:
-            self._theta %= _TWO_PI
+            turns = math.floor(self._theta / _TWO_PI)
+            self._theta -= turns * _TWO_PI
+            self.hall.rebase(turns)
         T = 1.5 * K_e * i_avg.imag
         p_em = T * w
         p_cu = 1.5 * self._R * mean_i2

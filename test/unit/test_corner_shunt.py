@@ -61,13 +61,11 @@ def test_fast_and_detailed_agree_on_a_road(road_stroke: tuple[np.ndarray, np.nda
     x, v = road_stroke
     f_fast, e_fast = _replay("fast", stage, x, v)
     f_det, e_det = _replay("detailed", stage, x, v)
+    # issue 4: force RMS and harvested energy (load for the shunt, battery side for the
+    # inverter with constant c_eq) within 3 %; the fast mode runs the same Hall speed
+    # estimator as the detailed one, by events (about 1 % apart here)
     assert abs(f_fast - f_det) / f_det < 0.03
-    if stage == "shunt":
-        assert abs(e_fast - e_det) / e_det < 0.03
-    else:
-        # DC energy of the inverter: the detailed FOC (Hall angle, 40 kHz loops) differs from
-        # the fast averaged loop by several % at these low currents (see the README)
-        assert abs(e_fast - e_det) / e_det < 0.10
+    assert abs(e_fast - e_det) / e_det < 0.03
 
 
 @pytest.mark.parametrize(

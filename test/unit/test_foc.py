@@ -100,7 +100,8 @@ def test_ceq_gives_212_Nspm_per_mA_per_rpm(params: MachineParams) -> None:
     w = 400.0
     out = run(d, w, 0.1)
     assert piston_damping(out, w, params) == pytest.approx(212.3, rel=2e-3)
-    assert out.i_q_ref == pytest.approx(1e-3 * w * RPM)
+    # the reference follows the Hall speed estimate: edge periods quantised to 25 µs samples
+    assert out.i_q_ref == pytest.approx(1e-3 * w * RPM, rel=3e-3)
     # linear law in N·s/m gives that damping at the piston
     d.set_law(DampingCommand(mode="linear", coefficient_Nspm=3000.0))
     out = run(d, 200.0, 0.1)  # 27 A, below the 40 A limit
@@ -329,11 +330,43 @@ def test_hall_timeout_and_minimum_speed(params: MachineParams) -> None:
     assert hall.speed_raw == 0.0 and hall.speed * RPM < 1.0
 
 
-def test_fast_speed_estimate_is_the_50hz_lowpass(params: MachineParams) -> None:
+def test_fast_speed_estimate_is_the_hall_estimator(params: MachineParams) -> None:
+    # the fast mode runs the Hall estimator by events: same estimate as the detailed mode's
+    # sample-by-sample estimator on the same angle, including edge lag, stops and decay
+    out = {}
+    for fid in ("fast", "detailed"):
+        d = Drive(params, fidelity=fid)
+        est = []
+        for k in range(300):
+            w = max(0.0, 300.0 * math.sin(2 * math.pi * 2.0 * k * DT))  # stops every other half period
+            est.append(d.step(w, DT).speed_estimate)
+        out[fid] = np.array(est)
+    np.testing.assert_allclose(out["fast"], out["detailed"], atol=0.2)
     d = Drive(params)
-    out = d.step(300.0, 0.002)
-    assert out.speed_estimate == pytest.approx(300.0 * (1 - math.exp(-0.002 * 2 * math.pi * 50)))
-    out = run(d, 300.0, 0.1)
-    assert out.speed_estimate == pytest.approx(300.0, rel=1e-6)
-    out = run(d, 3.0, 0.2)  # below 60 rpm
-    assert out.speed_estimate < 1e-6
+    assert d.step(300.0, DT).speed_estimate < 300.0 * (1 - math.exp(-DT * 2 * math.pi * 50))  # edges lag
+    out1 = run(d, 300.0, 0.1)
+    assert out1.speed_estimate == pytest.approx(300.0, rel=3e-3)  # 25 µs quantisation of the edge period
+    out1 = run(d, 3.0, 0.3)  # below 60 rpm
+    assert out1.speed_estimate < 1e-6
+
+
+def test_hall_advance_equals_sampling(params: MachineParams) -> None:
+    rng = np.random.default_rng(3)
+    a, b = HallEstimator(params), HallEstimator(params)
+    speeds = np.clip(np.cumsum(rng.normal(0.0, 8.0, 1500)) + 60.0, 0.0, None)
+    speeds[300:450] = 0.0  # stop: decay, minimum speed, timeout
+    speeds[900:1000] = 4.0  # below 60 rpm
+    theta, n, err = 0.0, 80, 0.0
+    for w in speeds:
+        dth = params.pole_pairs * w * DT / n
+        mean = a.advance(theta, dth, n)
+        acc = 0.0
+        for m in range(n):
+            b.sample(theta + m * dth)
+            acc += b.speed
+        theta += n * dth
+        err = max(err, abs(a.speed - b.speed), abs(mean - acc / n))
+        assert (a._k, a._count, a._edges_seen) == (b._k, b._count, b._edges_seen)
+        assert a._period_speed == pytest.approx(b._period_speed, rel=1e-12)
+        assert a.angle_cumulative == pytest.approx(b.angle_cumulative, abs=1e-9)
+    assert err < 0.2  # rad/s: only the 1/elapsed decay is taken in chunks
