@@ -65,6 +65,7 @@ common:
   numerics:
     detailed_substep_s: 1.0e-4           # hydraulic sub-step of the detailed mode  # assumed
     flow_ripple: false                   # gerotor ripple (pulsation index) in the detailed mode
+    resistance_update_step_K: 0.5        # winding R(T) re-evaluated when T moves this much (0.2 % of R)  # assumed
 
 calibrations:
   prototype: {}

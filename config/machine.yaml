@@ -12,7 +12,10 @@
 common:
   machine:                                # SPM, 12 slots, 10 magnets, N45SH (Table 4.1)
     back_emf_constant_Vs_per_rad: 0.02112 # K_e, mechanical, amplitude-invariant dq (§6.1.1, Eq. 6.3)
-    phase_resistance_ohm: 0.020           # R (Table 6.3: wiring 2.3-3.2 mOhm is 0.12-0.16 of the winding)
+    phase_resistance_ohm: 0.020           # R (Table 6.3: wiring 2.3-3.2 mOhm is 0.12-0.16 of the winding), at the reference temperature
+    # R(T) = R (1 + alpha (T_winding - T_ref)) when the corner's thermal network runs
+    resistance_reference_temperature_C: 20.0      # assumed (R above taken as the 20 C value)
+    resistance_temperature_coefficient_per_K: 0.00393  # copper  # assumed (not in the thesis)
     inductance_H: 30.0e-6                 # L_d = L_q  # assumed
     pole_pairs: 5                         # p (10 magnets)
     rotor_inertia_kgm2: 4.0e-5            # J rotor + gerotor  # assumed (Eq. 3.15 geometry)

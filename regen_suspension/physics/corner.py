@@ -199,6 +199,7 @@ class CornerConfig:
     detailed_substep_s: float = 5e-5
     flow_ripple: bool = False
     source: str = "corners"
+    resistance_update_step_K: float = 0.5
 
 
 def _merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
@@ -238,9 +239,12 @@ def load_corner_config(calibration: str = "prototype", path: str | None = None) 
         num = dict(m.get("numerics", {}))
         sub = check_param("numerics.detailed_substep_s", num.get("detailed_substep_s", 5e-5), lo=1e-7, hi=1e-2)
         ripple = bool(num.get("flow_ripple", False))
+        r_step = check_param(
+            "numerics.resistance_update_step_K", num.get("resistance_update_step_K", 0.5), lo=0.0, hi=50.0, lo_open=True
+        )
     except (TypeError, ValueError) as exc:
         raise ConfigError(str(exc), f"calibrations.{calibration}", src) from None
-    return CornerConfig(calibration, oil, circuit, losses, sub, ripple, src)
+    return CornerConfig(calibration, oil, circuit, losses, sub, ripple, src, r_step)
 
 
 # --------------------------------------------------------------------------------------------
@@ -295,7 +299,10 @@ class Corner:
         are passed to the network every ``thermal_update_s`` (its time constants are
         minutes, the stepper is exact for losses held over an update). The hydraulic losses
         heat the oil and damper body, not this network. Winding/magnet temperatures above
-        the limits trip the state machine (OVERTEMPERATURE, transition c).
+        the limits trip the state machine (OVERTEMPERATURE, transition c). The winding
+        resistance follows the winding temperature (copper, ``MachineParams.phase_resistance_at``),
+        re-evaluated only when it has moved by more than ``resistance_update_step_K``
+        (corners.yaml numerics); without a network it stays at the reference value.
     thermal_update_s
         Interval of the thermal update [s] (0.1).
     """
@@ -329,6 +336,8 @@ class Corner:
         self._bridge_forced: bool | None = None
         self._faults: dict[int, float] = {}  # code -> remaining s (inf = latched until reset)
         self._fault_values: dict[int, float] = {}
+        self._r_step_K = float(config.resistance_update_step_K)
+        self._r_temp_C = math.nan
         self._precompute()
         self.reset()
 
@@ -446,12 +455,20 @@ class Corner:
         self._th_acc = [0.0, 0.0, 0.0]  # time, winding J, magnet J since the last thermal update
         self._temps: tuple[float, float, float]
         if self.thermal is not None:
-            # a fresh network at the configured initial temperature
+            # a fresh network at the configured initial temperature; the winding resistance follows it
             self.thermal = type(self.thermal)(self.thermal.params)
             self._temps = self.thermal.temperatures
+            self._set_winding_temperature(self._temps[0])
         else:
             self._temps = (25.0, 25.0, 25.0)
         self.last: CornerOutput | None = None
+
+    def _set_winding_temperature(self, temperature_C: float) -> None:
+        """Winding resistance R(T) of the drive (copper), re-evaluated only on a change > the step."""
+        self._r_temp_C = float(temperature_C)
+        setter = getattr(self.drive, "set_winding_temperature", None)
+        if setter is not None:
+            setter(temperature_C)
 
     def reset_energies(self) -> None:
         """Zero the cumulative energies (keeps the physical state)."""
@@ -756,6 +773,9 @@ class Corner:
             if acc[0] >= self.thermal_update_s:
                 self._temps = self.thermal.step(acc[0], acc[1] / acc[0], acc[2] / acc[0], 0.0)
                 acc[0] = acc[1] = acc[2] = 0.0
+                t_w = self._temps[0]
+                if abs(t_w - self._r_temp_C) > self._r_step_K:
+                    self._set_winding_temperature(t_w)
         if sm is not None:
             i_pk = dout.current_amplitude_peak
             v_dc = dout.dc_bus_voltage

@@ -539,6 +539,7 @@ class Drive:
         p = self.params
         self._K_e = p.back_emf_constant_Vs_per_rad
         self._R = p.phase_resistance_ohm
+        self._winding_C = p.resistance_reference_temperature_C
         self._R_c = p.conduction_resistance_ohm
         self._L = p.inductance_H
         self._pp = p.pole_pairs
@@ -558,6 +559,26 @@ class Drive:
         self._dt_cache = -1.0
         self._ef = 0.0
         self._phif = 0.0
+
+    def set_winding_temperature(self, temperature_C: float) -> None:
+        """Winding resistance at ``temperature_C`` (:meth:`MachineParams.phase_resistance_at`).
+
+        The current-loop gains stay those designed on the nominal resistance (firmware
+        constants). Call it only when the temperature has changed noticeably (the corner
+        does so in steps of ``resistance_update_step_K``), never per step.
+        """
+        self._R = self.params.phase_resistance_at(temperature_C)
+        self._winding_C = float(temperature_C)
+
+    @property
+    def winding_temperature(self) -> float:
+        """Winding temperature the resistance is evaluated at [°C] (the reference until set)."""
+        return self._winding_C
+
+    @property
+    def phase_resistance(self) -> float:
+        """Winding resistance in use [ohm]."""
+        return self._R
 
     def set_law(self, cmd: DampingCommand) -> None:
         """Activate a damping law (validated by :class:`DampingCommand`); takes effect at the next step."""

@@ -121,6 +121,8 @@ class MachineParams:
     speed_filter_cutoff_Hz: float
     hall_timeout_s: float
     hall_min_speed_rpm: float
+    resistance_reference_temperature_C: float
+    resistance_temperature_coefficient_per_K: float
 
     def __post_init__(self) -> None:
         positive = (
@@ -146,6 +148,7 @@ class MachineParams:
             "control_supply_W",
             "diode_forward_voltage_V",
             "hall_min_speed_rpm",
+            "resistance_temperature_coefficient_per_K",
         )
         for f in fields(self):
             value = getattr(self, f.name)
@@ -179,6 +182,22 @@ class MachineParams:
     def torque_constant_Nm_per_A(self) -> float:
         """K_t = 3/2 K_e (Eq. 6.3, 4.17) [N·m/A]."""
         return 1.5 * self.back_emf_constant_Vs_per_rad
+
+    def phase_resistance_at(self, temperature_C: float) -> float:
+        """Winding resistance at winding temperature T, R (1 + alpha (T - T_ref)) (copper) [ohm].
+
+        Raises
+        ------
+        ValueError
+            ``temperature_C`` not finite or not above -273.15 °C.
+        """
+        t = float(temperature_C)
+        if not (math.isfinite(t) and t > -273.15):
+            raise ValueError(f"temperature_C: must be finite and above -273.15, got {temperature_C!r}")
+        # R(T) = R_ref (1 + alpha (T - T_ref))
+        return self.phase_resistance_ohm * (
+            1.0 + self.resistance_temperature_coefficient_per_K * (t - self.resistance_reference_temperature_C)
+        )
 
     @property
     def voltage_limit_V(self) -> float:
@@ -225,6 +244,8 @@ _YAML_KEYS: dict[str, str] = {
     "machine.rotor_inertia_kgm2": "rotor_inertia_kgm2",
     "machine.current_limit_A": "current_limit_A",
     "machine.winding_limit_C": "winding_limit_C",
+    "machine.resistance_reference_temperature_C": "resistance_reference_temperature_C",
+    "machine.resistance_temperature_coefficient_per_K": "resistance_temperature_coefficient_per_K",
     "machine.magnet_limit_C": "magnet_limit_C",
     "kinematics.transmission_ratio_m_per_rad": "transmission_ratio_m_per_rad",
     "inverter.dc_bus_voltage_V": "dc_bus_voltage_V",

@@ -133,3 +133,47 @@ def test_temperatures_follow_the_losses_and_trip() -> None:
     assert int(out.control_state) == 3 and out.fault_flags & (1 << 1)
     ok, _, _ = c2.command("reset")
     assert not ok
+
+
+def test_winding_resistance_follows_the_winding_temperature() -> None:
+    from regen_suspension.physics.thermal import ThermalNetwork, load_thermal_params
+
+    c = Corner.from_config("prototype", "fast")
+    mp = c.machine_params
+    assert mp is not None
+    alpha, t_ref = mp.resistance_temperature_coefficient_per_K, mp.resistance_reference_temperature_C
+    assert alpha == pytest.approx(0.00393) and t_ref == pytest.approx(20.0)
+    t0 = load_thermal_params("prototype").initial_C
+    # copper: R(T) = R_20 (1 + alpha (T - 20)), set from the network's initial temperature
+    assert c.drive.phase_resistance == pytest.approx(mp.phase_resistance_ohm * (1 + alpha * (t0 - 20.0)))
+    calls = []
+    setter = c.drive.set_winding_temperature
+
+    def spy(t: float) -> None:
+        calls.append(t)
+        setter(t)
+
+    c.drive.set_winding_temperature = spy  # type: ignore[method-assign,assignment]
+    c.command("enable")
+    c.set_damping("constant_ceq", ceq_mA_per_rpm=12.0)
+    n = 2500
+    for _ in range(n):  # 5 s at 0.6 m/s: ~30 A, the winding warms by a few K
+        out = c.step(0.0, 0.6, 0.002)
+    t_w = out.temperature_winding
+    assert t_w > t0 + 1.0
+    # re-evaluated only in steps of resistance_update_step_K, never per step
+    step_K = c.config.resistance_update_step_K
+    assert 1 <= len(calls) <= (t_w - t0) / step_K + 1 and len(calls) < n / 100
+    assert abs(c.drive.winding_temperature - t_w) <= step_K
+    r_now = mp.phase_resistance_at(c.drive.winding_temperature)
+    assert c.drive.phase_resistance == pytest.approx(r_now)
+    # the copper loss uses it: 3/2 R(T) |i|^2
+    assert out.power_loss_copper == pytest.approx(1.5 * r_now * (out.current_d**2 + out.current_q**2), rel=0.02)
+    # a hot winding has the resistance of its temperature
+    hot = ThermalNetwork(load_thermal_params("prototype").with_changes(initial_C=120.0))
+    c2 = Corner(c.config, c.drive, None, rotor_inertia_kgm2=c.J, thermal=hot, machine_params=mp)
+    assert c2.drive.phase_resistance == pytest.approx(mp.phase_resistance_ohm * (1 + alpha * 100.0))
+    # no network: the reference value
+    c3 = Corner.from_config("prototype", "fast")
+    c4 = Corner(c3.config, c3.drive.__class__(mp), None, rotor_inertia_kgm2=c3.J, machine_params=mp)
+    assert c4.drive.phase_resistance == pytest.approx(mp.phase_resistance_ohm)

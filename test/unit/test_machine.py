@@ -98,3 +98,13 @@ def test_electrical_efficiency_matches_table_6_2(params: MachineParams) -> None:
     assert s["optimum"] == pytest.approx(s["target_optimum"], abs=0.03)
     assert s["std"] == pytest.approx(s["target_std"], abs=0.015)
     assert s["min"] == pytest.approx(s["target_min"], abs=0.06)
+
+
+def test_phase_resistance_rises_with_temperature(params: MachineParams) -> None:
+    R = params.phase_resistance_ohm
+    assert params.phase_resistance_at(params.resistance_reference_temperature_C) == pytest.approx(R)
+    assert params.phase_resistance_at(120.0) == pytest.approx(R * (1 + 0.00393 * 100.0))
+    with pytest.raises(ValueError, match="temperature_C"):
+        params.phase_resistance_at(float("nan"))
+    with pytest.raises(ValueError, match="resistance_temperature_coefficient_per_K"):
+        params.with_changes(resistance_temperature_coefficient_per_K=-1e-3)
