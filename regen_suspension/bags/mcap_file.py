@@ -18,6 +18,7 @@ Record layouts follow the MCAP specification (https://mcap.dev/spec).
 
 from __future__ import annotations
 
+import mmap
 import os
 import struct
 import sys
@@ -426,7 +427,9 @@ def parse_channel(content: bytes | memoryview) -> ChannelInfo:
     return ChannelInfo(cid, sid, topic, enc, meta)
 
 
-def iter_records(buf: bytes | memoryview, pos: int = 0, end: int | None = None) -> Iterator[tuple[int, int, int]]:
+def iter_records(
+    buf: bytes | memoryview | mmap.mmap, pos: int = 0, end: int | None = None
+) -> Iterator[tuple[int, int, int]]:
     """Yield ``(opcode, content_start, content_end)`` for the records in ``buf[pos:end]``.
 
     Stops at the first incomplete record (a truncated file) without raising.

@@ -10,11 +10,12 @@ directory (``metadata.yaml`` + ``.mcap``) readable by any rosbag2/MCAP tool.
 
 from __future__ import annotations
 
+import mmap
 import os
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import yaml
 import zstandard
@@ -99,67 +100,132 @@ def _partial_zstd(content: memoryview) -> bytes:
         return b""
 
 
-def scan_mcap(
-    path: Path,
-) -> tuple[dict[int, SchemaInfo], dict[int, ChannelInfo], list[tuple[int, int, int, bytes]], dict[str, int]]:
-    """Read every complete record of a possibly truncated MCAP.
+class _Sink(Protocol):
+    def schema(self, s: SchemaInfo) -> None: ...
+    def channel(self, ch: ChannelInfo) -> None: ...
+    def messages(self, msgs: list[tuple[int, int, int, bytes]]) -> None: ...
 
-    Returns ``(schemas, channels, messages, stats)`` with messages as
-    ``(channel_id, log_time, publish_time, data)`` in file order.
+
+class _Collect:
+    """A sink that keeps everything (tests, small files)."""
+
+    def __init__(self) -> None:
+        self.schemas: dict[int, SchemaInfo] = {}
+        self.channels: dict[int, ChannelInfo] = {}
+        self.msgs: list[tuple[int, int, int, bytes]] = []
+
+    def schema(self, s: SchemaInfo) -> None:
+        self.schemas[s.id] = s
+
+    def channel(self, ch: ChannelInfo) -> None:
+        self.channels[ch.id] = ch
+
+    def messages(self, msgs: list[tuple[int, int, int, bytes]]) -> None:
+        self.msgs.extend(msgs)
+
+
+def scan_mcap(path: Path, sink: _Sink | None = None) -> tuple[_Collect | None, dict[str, int]]:
+    """Stream every complete record of a possibly truncated MCAP into ``sink``.
+
+    Schemas and channels are passed as they appear (always before their
+    messages); messages chunk by chunk as ``(channel_id, log_time, publish_time,
+    data)``, time-sorted within the chunk. The file is memory-mapped, so memory
+    stays at one chunk whatever the file size. Without a sink everything is
+    collected and returned.
     """
-    data = path.read_bytes()
-    if data[:8] != MAGIC:
-        raise BagFormatError(f"{path}: not an MCAP file (bad magic)")
-    schemas: dict[int, SchemaInfo] = {}
-    channels: dict[int, ChannelInfo] = {}
-    messages: list[tuple[int, int, int, bytes]] = []
+    collect = _Collect() if sink is None else None
+    out: _Sink = collect if collect is not None else sink  # type: ignore[assignment]
     stats = {"complete_chunks": 0, "partial_chunks": 0, "salvaged": 0, "corrupt_chunks": 0, "bytes_lost": 0}
-    view = memoryview(data)
+    with open(path, "rb") as f:
+        if f.read(8) != MAGIC:
+            raise BagFormatError(f"{path}: not an MCAP file (bad magic)")
+        mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+    try:
 
-    def inner(buf: bytes, partial: bool) -> int:
-        n = 0
-        for op, a, b in iter_records(buf):
-            c = memoryview(buf)[a:b]
-            if op == OP_SCHEMA:
-                s = parse_schema(c)
-                schemas[s.id] = s
-            elif op == OP_CHANNEL:
-                ch = parse_channel(c)
-                channels[ch.id] = ch
-            elif op == OP_MESSAGE:
-                cid, _, lt, pt = struct.unpack_from("<HIQQ", buf, a)
-                messages.append((cid, lt, pt, bytes(buf[a + 22 : b])))
-                n += 1
-        return n
+        def inner(buf: bytes | memoryview) -> int:
+            msgs = []
+            for op, a, b in iter_records(buf):
+                if op == OP_SCHEMA:
+                    out.schema(parse_schema(buf[a:b]))
+                elif op == OP_CHANNEL:
+                    out.channel(parse_channel(buf[a:b]))
+                elif op == OP_MESSAGE:
+                    cid, _, lt, pt = struct.unpack_from("<HIQQ", buf, a)
+                    msgs.append((cid, lt, pt, bytes(buf[a + 22 : b])))
+            msgs.sort(key=lambda m: m[1])
+            out.messages(msgs)
+            return len(msgs)
 
-    pos = 8
-    end_of_data = len(data)
-    for op, a, b in iter_records(view, 8):
-        pos = b
-        if op == OP_CHUNK:
-            try:
-                _, _, raw = decompress_chunk(view[a:b])
-            except (BagFormatError, struct.error):
-                stats["corrupt_chunks"] += 1
+        pos = 8
+        size = len(mm)
+        end_of_data = size
+        for op, a, b in iter_records(mm, 8):
+            pos = b
+            if op == OP_CHUNK:
+                try:
+                    _, _, raw = decompress_chunk(memoryview(mm)[a:b])
+                except (BagFormatError, struct.error):
+                    stats["corrupt_chunks"] += 1
+                    continue
+                inner(raw)
+                stats["complete_chunks"] += 1
+            elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
+                inner(mm[a - 9 : b])
+            elif op in (OP_DATA_END, OP_FOOTER):
+                end_of_data = pos
+                break
+        if pos < end_of_data:
+            # an unfinished record at the end: salvage what a chunk's stream still decodes
+            tail = mm[pos:]
+            stats["bytes_lost"] = len(tail)
+            if len(tail) > 9 + 40 and tail[0] == OP_CHUNK:
+                got = inner(_partial_zstd(memoryview(tail)[9:]))
+                if got:
+                    stats["partial_chunks"] += 1
+                    stats["salvaged"] = got
+    finally:
+        mm.close()
+    return collect, stats
+
+
+class _WriterSink:
+    """Writes what the scan finds straight into the new bag."""
+
+    def __init__(self, writer: BagWriter, old_meta: dict[str, Any], report: RecoveryReport) -> None:
+        self.writer = writer
+        self.old_meta = old_meta
+        self.report = report
+        self.schemas: dict[int, SchemaInfo] = {}
+        self.channels: dict[int, ChannelInfo] = {}
+
+    def schema(self, s: SchemaInfo) -> None:
+        self.schemas[s.id] = s
+
+    def channel(self, ch: ChannelInfo) -> None:
+        self.channels[ch.id] = ch
+        schema = self.schemas.get(ch.schema_id)
+        if schema is None or ch.topic in self.writer.topics:
+            return
+        meta = self.old_meta.get(ch.topic, {})
+        try:
+            qos = yaml.safe_load(ch.metadata.get("offered_qos_profiles", "") or "[]") or None
+        except yaml.YAMLError:
+            qos = None
+        self.writer.add_topic(
+            ch.topic,
+            schema.name,
+            qos if isinstance(qos, list) else None,
+            definition=(schema.data.decode("utf-8", "replace"), str(meta.get("type_description_hash", ""))),
+        )
+
+    def messages(self, msgs: list[tuple[int, int, int, bytes]]) -> None:
+        for cid, lt, pt, data in msgs:
+            ch = self.channels.get(cid)
+            if ch is None or ch.topic not in self.writer.topics:
                 continue
-            inner(raw, False)
-            stats["complete_chunks"] += 1
-        elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
-            inner(bytes(view[a - 9 : b]), False)
-        elif op in (OP_DATA_END, OP_FOOTER):
-            end_of_data = pos
-            break
-    if pos < end_of_data:
-        # an unfinished record at the end: salvage what a chunk's stream still decodes
-        tail = view[pos:]
-        stats["bytes_lost"] = len(tail)
-        if len(tail) > 9 + 40 and tail[0] == OP_CHUNK:
-            raw = _partial_zstd(tail[9:])
-            got = inner(raw, True)
-            if got:
-                stats["partial_chunks"] += 1
-                stats["salvaged"] = got
-    return schemas, channels, messages, stats
+            self.writer.write(ch.topic, lt, data, pt)
+            self.report.messages_kept += 1
+            self.report.per_topic[ch.topic] = self.report.per_topic.get(ch.topic, 0) + 1
 
 
 def recover_bag(path: str | os.PathLike[str], output: str | os.PathLike[str] | None = None) -> RecoveryReport:
@@ -187,7 +253,8 @@ def recover_bag(path: str | os.PathLike[str], output: str | os.PathLike[str] | N
     writer = BagWriter(out, custom_data={"recovered_from": str(p)})
     try:
         for f in files:
-            schemas, channels, messages, stats = scan_mcap(f)
+            sink = _WriterSink(writer, old_meta, report)
+            _, stats = scan_mcap(f, sink)
             report.files += 1
             report.complete_chunks += stats["complete_chunks"]
             report.partial_chunks += stats["partial_chunks"]
@@ -196,28 +263,6 @@ def recover_bag(path: str | os.PathLike[str], output: str | os.PathLike[str] | N
             report.bytes_lost += stats["bytes_lost"]
             if not stats["bytes_lost"] and not stats["corrupt_chunks"]:
                 report.was_complete.append(f.name)
-            for ch in channels.values():
-                schema = schemas.get(ch.schema_id)
-                if schema is None:
-                    continue
-                meta = old_meta.get(ch.topic, {})
-                try:
-                    qos = yaml.safe_load(ch.metadata.get("offered_qos_profiles", "") or "[]") or None
-                except yaml.YAMLError:
-                    qos = None
-                writer.add_topic(
-                    ch.topic,
-                    schema.name,
-                    qos if isinstance(qos, list) else None,
-                    definition=(schema.data.decode("utf-8", "replace"), str(meta.get("type_description_hash", ""))),
-                )
-            for cid, lt, pt, data in sorted(messages, key=lambda m: m[1]):
-                found = channels.get(cid)
-                if found is None or found.topic not in writer.topics:
-                    continue
-                writer.write(found.topic, lt, data, pt)
-                report.messages_kept += 1
-                report.per_topic[found.topic] = report.per_topic.get(found.topic, 0) + 1
     finally:
         writer.close()
     return report
