@@ -246,6 +246,25 @@ class HallEstimator:
         S = _SECTOR
         k = self._k
         s = self.speed
+        P = self._period_speed
+        c1 = self._count + n
+        if (
+            (dtheta <= 0.0 or theta0 + (n - 1) * dtheta < (k + 1) * S)
+            and self._edges_seen > 1
+            and P >= self.min_speed
+            and c1 * P <= self._e_per_t
+            and c1 <= self.timeout_samples
+        ):
+            # the common step: no edge, the captured speed held throughout (inlined _no_edge/_hold)
+            self._count = c1
+            bL = math.exp(n * self._ln_beta)
+            d = s - P
+            self.speed = P + d * bL
+            self.speed_raw = P
+            a = self.angle_cumulative + self.pole_pairs * P * self.sample_period_s * n
+            lim = (k + 1) * S
+            self.angle_cumulative = a if a < lim else lim
+            return P + d * (1.0 - bL) * (1.0 - self.alpha) / (self.alpha * n)
         total = 0.0
         alpha = self.alpha
         m = 0
