@@ -39,6 +39,7 @@
     pace: 0.0                           # real-time factor; 0 = as fast as possible
     deadline: 0.5                       # [s wall] per step before fail-safe substitution  # assumed
     startup_timeout: 30.0               # [s wall] to wait for the four corners
+    startup_subscribers: 1              # per excitation topic before step 0 (`up --bag` sets 2)
     failsafe.calibration: prototype     # corner model (bridge off) for fail-safe loss damping
     state_rate_hz: 100.0                # [Hz] /vehicle/state
     battery_rate_hz: 10.0               # [Hz] /vehicle/battery
@@ -51,3 +52,8 @@
     battery.nominal_voltage: 48.0       # [V] 48 V bus (§2.1.2)
     battery.internal_resistance: 0.05   # [ohm]  # assumed
     battery.auxiliary_load: 0.0         # [W]  # assumed
+
+/bag_logger:
+  ros__parameters:
+    use_sim_time: false                 # records on wall time (as `ros2 bag record`); its discovery
+                                        # timer must run before sim time starts

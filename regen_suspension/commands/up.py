@@ -129,6 +129,8 @@ def _overrides(args: argparse.Namespace, summary_path: Path, bag_dir: str | None
     over: dict[str, Any] = {"/road_vehicle": {"ros__parameters": rv}}
     if bag_dir:
         over["/bag_logger"] = {"ros__parameters": {"output": bag_dir}}
+        # the first step waits until the logger subscribes too, so the bag starts at step 0
+        rv["startup_subscribers"] = 2
     return over
 
 

@@ -59,6 +59,15 @@ ROAD_VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("pace", 0.0, "real-time factor to hold; 0 = as fast as possible", "-", 0.0, 1000.0),
     ParamSpec("deadline", 0.5, "wall-clock time a corner may take to answer one step", "s", 0.001, 60.0),
     ParamSpec("startup_timeout", 30.0, "wall time to wait for the four corners before starting", "s", 0.0, 600.0),
+    ParamSpec(
+        "startup_subscribers",
+        1,
+        "subscribers each excitation topic needs before the first step (2 with the bag logger)",
+        "",
+        1,
+        100,
+        read_only=True,
+    ),
     ParamSpec("failsafe.calibration", "prototype", "corner model of the fail-safe loss damping", read_only=True),
     ParamSpec("state_rate_hz", 100.0, "/vehicle/state rate (sim time)", "Hz", 1.0, 1000.0, read_only=True),
     ParamSpec("battery_rate_hz", 10.0, "/vehicle/battery rate (sim time)", "Hz", 0.1, 1000.0, read_only=True),
@@ -210,7 +219,7 @@ class RoadVehicleNode(Node):
         for i, c in enumerate(topics.CORNERS):
             subs = self.pub_exc[i].get_subscription_count()
             pubs = self.count_publishers(topics.corner_topic(c, topics.DAMPER_FORCE))
-            out.append(subs > 0 and pubs > 0)
+            out.append(subs >= self.params["startup_subscribers"] and pubs > 0)
         return out
 
     # -- the loop --------------------------------------------------------------------------
