@@ -1,5 +1,8 @@
 """Hand-written CDR codec of the two per-step lockstep messages (``CornerExcitation``, ``DamperForce``).
 
+``CornerStateCodec`` does the same for the 100 Hz ``CornerState`` (70 fields),
+whose layout is derived from the generated message's field list.
+
 The lockstep sends 4 excitations and 4 replies every vehicle step; building a
 Python message object on receipt (``__init__`` of the message, its Header and
 Time, field by field) costs several times more than the step's physics.
@@ -17,6 +20,7 @@ import struct
 from functools import lru_cache
 
 __all__ = [
+    "CornerStateCodec",
     "ExcitationFields",
     "ReplyFields",
     "decode_damper_force",
@@ -90,3 +94,82 @@ def decode_damper_force(buf: bytes) -> ReplyFields:
     (n,) = struct.unpack_from("<I", buf, 12)
     sec, nsec, _n, fid, corner, step, f, s, pd, pdc, cs, fs = _reply_struct(n).unpack_from(buf, 4)
     return (sec, nsec, fid[:-1].decode(), corner, step, f, s, pd, pdc, cs, fs)
+
+
+_PRIMITIVES = {"double": ("d", 8), "boolean": ("?", 1), "uint64": ("Q", 8), "uint32": ("I", 4), "uint8": ("B", 1)}
+
+
+class CornerStateCodec:
+    """CDR of ``CornerState``: header, corner, control_state, damping_mode, then primitive fields.
+
+    ``encode(sec, nanosec, frame_id, corner, control_state, damping_mode, values)`` with
+    ``values`` in :attr:`names` order; ``decode(buf)`` returns ``(sec, nanosec, frame_id,
+    corner, control_state, damping_mode, values)``.
+    """
+
+    def __init__(self) -> None:
+        from regen_suspension_msgs.msg import CornerState
+
+        fields = list(CornerState.get_fields_and_field_types().items())
+        head = [n for n, _ in fields[:4]]
+        if head != ["header", "corner", "control_state", "damping_mode"]:
+            raise RuntimeError(f"CornerState layout changed: {head}")
+        self.names = tuple(n for n, _ in fields[4:])
+        self.kinds = tuple(_PRIMITIVES[t] for _, t in fields[4:])
+        self._cache: dict[tuple[int, int], struct.Struct] = {}
+
+    def _struct(self, n_frame: int, n_mode: int) -> struct.Struct:
+        key = (n_frame, n_mode)
+        st = self._cache.get(key)
+        if st is not None:
+            return st
+        parts = ["<"]
+        off = 0
+
+        def add(code: str, size: int) -> None:
+            nonlocal off
+            pad = (-off) % size
+            if pad:
+                parts.append(f"{pad}x")
+            parts.append(code)
+            off += pad + size
+
+        add("i", 4)
+        add("I", 4)
+        add("I", 4)
+        parts.append(f"{n_frame}s")
+        off += n_frame
+        add("B", 1)  # corner.id
+        add("B", 1)  # control_state.value
+        add("I", 4)
+        parts.append(f"{n_mode}s")
+        off += n_mode
+        for code, size in self.kinds:
+            add(code, size)
+        st = struct.Struct("".join(parts))
+        self._cache[key] = st
+        return st
+
+    def encode(
+        self,
+        sec: int,
+        nanosec: int,
+        frame_id: str,
+        corner: int,
+        control_state: int,
+        damping_mode: str,
+        values: list[float | int | bool],
+    ) -> bytes:
+        fid = frame_id.encode() + b"\0"
+        mode = damping_mode.encode() + b"\0"
+        st = self._struct(len(fid), len(mode))
+        return _ENCAPSULATION + st.pack(sec, nanosec, len(fid), fid, corner, control_state, len(mode), mode, *values)
+
+    def decode(self, buf: bytes) -> tuple[int, int, str, int, int, str, tuple[float | int | bool, ...]]:
+        (n_frame,) = struct.unpack_from("<I", buf, 12)
+        o = 12 + n_frame + 2  # payload offset of the damping_mode length, before alignment
+        o += (-o) % 4
+        (n_mode,) = struct.unpack_from("<I", buf, 4 + o)
+        vals = self._struct(n_frame, n_mode).unpack_from(buf, 4)
+        sec, nsec, _n, fid, corner, cs, _m, mode = vals[:8]
+        return sec, nsec, fid[:-1].decode(), corner, cs, mode[:-1].decode(), vals[8:]

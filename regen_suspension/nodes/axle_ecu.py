@@ -31,7 +31,8 @@ from sensor_msgs.msg import BatteryState
 
 from regen_suspension import topics
 from regen_suspension.bringup import NODE_TABLE
-from regen_suspension.nodes._runtime import ParamSpec, declare_all, fault_qos, main_for, reject, stamp_to_s
+from regen_suspension.nodes._cdr import CornerStateCodec
+from regen_suspension.nodes._runtime import ParamSpec, declare_all, fault_qos, main_for, reject
 from regen_suspension.nodes.corner_controller import CORNER_PARAMETERS
 from regen_suspension.studies.cosim import damping_command_kwargs
 from regen_suspension_msgs.msg import AxlePower, ControlState, CornerId, CornerState, Fault
@@ -63,13 +64,29 @@ def _channel_specs(corner: str) -> tuple[ParamSpec, ...]:
     )
 
 
+class _Mirror:
+    """The fields of a corner's CornerState the ECU uses."""
+
+    __slots__ = ("control_state", "current_q_ref", "fault_flags", "pump_speed")
+
+    def __init__(self, control_state: int, fault_flags: int, pump_speed: float, current_q_ref: float) -> None:
+        self.control_state = control_state
+        self.fault_flags = fault_flags
+        self.pump_speed = pump_speed
+        self.current_q_ref = current_q_ref
+
+
+_CODEC = CornerStateCodec()
+_IX = {n: i for i, n in enumerate(_CODEC.names)}
+
+
 class _Channel:
     """What the ECU knows about one of its corners."""
 
     def __init__(self, corner: str) -> None:
         self.corner = corner
         self.id = topics.CORNERS.index(corner)
-        self.state: CornerState | None = None
+        self.state: _Mirror | None = None
         self.t_state = -math.inf
         self.energy_dc = 0.0  # accumulated increments [J] (robust to a corner restart)
         self.energy_damper = 0.0
@@ -79,19 +96,26 @@ class _Channel:
         self.window_d = 0.0
         self.lost = False
 
-    def update(self, msg: CornerState) -> None:
-        t = stamp_to_s(msg.header.stamp)
-        e_dc, e_d = msg.energy_dc, msg.energy_damper
-        if self._last_dc is None or e_d < self._last_d or t < self.t_state:
-            inc_dc, inc_d = (e_dc, e_d) if self._last_dc is not None else (0.0, 0.0)
+    def update(self, raw: bytes) -> None:
+        # raw CDR decoded with struct (nodes/_cdr.py): no 70-field message object per sample
+        sec, nsec, _fid, _cid, cs, _mode, v = _CODEC.decode(raw)
+        t = sec + 1e-9 * nsec
+        e_dc, e_d = float(v[_IX["energy_dc"]]), float(v[_IX["energy_damper"]])
+        last_dc, last_d = self._last_dc, self._last_d
+        if last_dc is None or last_d is None:
+            inc_dc, inc_d = 0.0, 0.0
+        elif e_d < last_d or t < self.t_state:  # the corner restarted: its energies start again
+            inc_dc, inc_d = e_dc, e_d
         else:
-            inc_dc, inc_d = e_dc - self._last_dc, e_d - self._last_d
+            inc_dc, inc_d = e_dc - last_dc, e_d - last_d
         self._last_dc, self._last_d = e_dc, e_d
         self.energy_dc += inc_dc
         self.energy_damper += inc_d
         self.window_dc += inc_dc
         self.window_d += inc_d
-        self.state = msg
+        self.state = _Mirror(
+            cs, int(v[_IX["fault_flags"]]), float(v[_IX["pump_speed"]]), float(v[_IX["current_q_ref"]])
+        )
         self.t_state = t
 
     def take_window(self) -> tuple[float, float]:
@@ -127,7 +151,11 @@ class AxleEcuNode(Node):
 
         for ch in self.channels:
             self.create_subscription(
-                CornerState, topics.corner_topic(ch.corner, topics.CORNER_STATE), lambda m, ch=ch: ch.update(m), 10
+                CornerState,
+                topics.corner_topic(ch.corner, topics.CORNER_STATE),
+                lambda m, ch=ch: ch.update(m),
+                10,
+                raw=True,
             )
         self.create_subscription(BatteryState, topics.VEHICLE_BATTERY, self._on_battery, 10)
         self.pub_power = self.create_publisher(AxlePower, topics.AXLE_POWER, 10)
@@ -248,7 +276,7 @@ class AxleEcuNode(Node):
         m.eta_g = m.energy_sum / m.energy_damper_sum if m.energy_damper_sum > 0 else math.nan
         for attr, ch in (("left", left), ("right", right)):
             st = ch.state
-            setattr(m, f"state_{attr}", st.control_state if st is not None else ControlState(value=0))
+            setattr(m, f"state_{attr}", ControlState(value=st.control_state if st is not None else 0))
             setattr(m, f"fault_flags_{attr}", int(st.fault_flags) if st is not None else 0)
         m.dissipative_load = self.dissipative
         self.pub_power.publish(m)
@@ -270,7 +298,7 @@ class AxleEcuNode(Node):
         kv: dict[str, str] = {"dissipative_load": str(self.dissipative), "forwarded_changes": str(self.forwarded)}
         for ch in self.channels:
             s = ch.state
-            kv[f"{ch.corner}.control_state"] = str(s.control_state.value) if s is not None else "unknown"
+            kv[f"{ch.corner}.control_state"] = str(s.control_state) if s is not None else "unknown"
             kv[f"{ch.corner}.energy_dc_J"] = f"{ch.energy_dc:.3f}"
             if s is not None:
                 kv[f"{ch.corner}.pump_speed_rpm"] = f"{s.pump_speed * 60.0 / (2.0 * math.pi):.0f}"

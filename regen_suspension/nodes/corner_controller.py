@@ -19,6 +19,7 @@ Damping is set live through the standard parameter services (``damping.mode``,
 from __future__ import annotations
 
 import math
+import operator
 import sys
 from typing import Any
 
@@ -29,7 +30,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from regen_suspension import topics
-from regen_suspension.nodes._cdr import decode_excitation, encode_damper_force
+from regen_suspension.nodes._cdr import CornerStateCodec, decode_excitation, encode_damper_force
 from regen_suspension.nodes._runtime import ParamSpec, declare_all, fault_qos, main_for, reject
 from regen_suspension.studies.cosim import DAMPING_PARAMETERS, damping_command_kwargs
 from regen_suspension_msgs.msg import ControlState, CornerExcitation, CornerId, CornerState, DamperForce, Fault
@@ -80,10 +81,6 @@ _FAULT_NAMES = {
 _INJECTABLE = (Fault.OVERCURRENT, Fault.OVERTEMPERATURE, Fault.SENSOR_FAULT, Fault.DC_OVERVOLTAGE)
 _COMMANDS = {CornerCommand.Request.ENABLE: "enable", CornerCommand.Request.FORCE_IDLE: "idle"}
 _COMMANDS[CornerCommand.Request.FAULT_RESET] = "reset"
-# CornerState fields copied by name from CornerOutput (everything but header, corner, control_state)
-_STATE_FIELDS = tuple(
-    f for f in CornerState.get_fields_and_field_types() if f not in ("header", "corner", "control_state")
-)
 
 
 def _reliable(depth: int) -> QoSProfile:
@@ -136,9 +133,9 @@ class CornerControllerNode(Node):
         self.create_service(InjectFault, topics.CORNER_INJECT_FAULT, self._on_inject)
         self.create_timer(1.0 / self.params["state_rate_hz"], self._publish_state)
         self.create_timer(1.0 / self.params["diagnostics_rate_hz"], self._publish_diagnostics)
-        self._state_msg = CornerState()  # reused: building a 70-field message costs more than filling it
-        self._state_msg.header.frame_id = ns
-        self._state_msg.corner = self._cid
+        self._state_codec = CornerStateCodec()
+        self._state_values = operator.attrgetter(*self._state_codec.names)
+        self._state_index = {n: i for i, n in enumerate(self._state_codec.names)}
         self.get_logger().info(
             f"corner {ns}: {self.params['calibration']}/{self.params['fidelity']}, "
             f"damping {self.params['damping.mode']}, state {int(self.corner.state)}"
@@ -304,19 +301,28 @@ class CornerControllerNode(Node):
         out = self.out
         if out is None:
             return
-        m = self._state_msg
-        m.header.stamp = self.get_clock().now().to_msg()
-        m.control_state.value = int(out.control_state)
-        for name in _STATE_FIELDS:
-            setattr(m, name, getattr(out, name))
-        m.damping_mode = str(self.params["damping.mode"])
+        values = list(self._state_values(out))
+        ix = self._state_index
         if self.dissipative:
-            m.power_load = out.power_load + max(out.power_dc, 0.0)
-            m.power_dc = min(out.power_dc, 0.0)
-        m.energy_dc = out.energy_dc - self.energy_diverted_J
-        m.energy_load = out.energy_load + self.energy_diverted_J
-        m.fault_flags = int(out.fault_flags)
-        self.pub_state.publish(m)
+            values[ix["power_load"]] = out.power_load + max(out.power_dc, 0.0)
+            values[ix["power_dc"]] = min(out.power_dc, 0.0)
+        values[ix["energy_dc"]] = out.energy_dc - self.energy_diverted_J
+        values[ix["energy_load"]] = out.energy_load + self.energy_diverted_J
+        values[ix["fault_flags"]] = int(out.fault_flags)
+        values[ix["step"]] = int(out.step)
+        ns = self.get_clock().now().nanoseconds
+        # raw CDR (nodes/_cdr.py): filling and serializing the 70-field message object costs ~60 µs
+        self.pub_state.publish(
+            self._state_codec.encode(
+                ns // 1_000_000_000,
+                ns % 1_000_000_000,
+                self.corner_name,
+                self.corner_id,
+                int(out.control_state),
+                str(self.params["damping.mode"]),
+                values,
+            )
+        )
 
     def _publish_diagnostics(self) -> None:
         st = DiagnosticStatus()

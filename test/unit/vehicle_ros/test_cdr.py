@@ -42,3 +42,24 @@ def test_damper_force_matches_rclpy(frame_id: str) -> None:
     mine = encode_damper_force(7, 9, frame_id, 1, 123456, 812.5, 3100.0, 45.25, -3.5, 3, True)
     assert deserialize_message(mine, DamperForce) == m
     assert decode_damper_force(ref) == (7, 9, frame_id, 1, 123456, 812.5, 3100.0, 45.25, -3.5, 3, True)
+
+
+@pytest.mark.parametrize(("frame_id", "mode"), [("fl", "constant_ceq"), ("", "linear"), ("abc", "")])
+def test_corner_state_codec_matches_rclpy(frame_id: str, mode: str) -> None:
+    from regen_suspension.nodes._cdr import CornerStateCodec
+    from regen_suspension_msgs.msg import CornerState
+
+    codec = CornerStateCodec()
+    m = CornerState()
+    m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id = 4, 200, frame_id
+    m.corner.id, m.control_state.value, m.damping_mode = 2, 3, mode
+    values: list[float | int | bool] = []
+    for i, (name, (code, _size)) in enumerate(zip(codec.names, codec.kinds, strict=True)):
+        v: float | int | bool = (i % 2 == 0) if code == "?" else (i * 7 if code in "QIB" else i * 0.5 - 3.25)
+        setattr(m, name, v)
+        values.append(v)
+    mine = codec.encode(4, 200, frame_id, 2, 3, mode, values)
+    assert deserialize_message(mine, CornerState) == m
+    sec, nsec, fid, corner, cs, got_mode, got = codec.decode(serialize_message(m))
+    assert (sec, nsec, fid, corner, cs, got_mode) == (4, 200, frame_id, 2, 3, mode)
+    assert list(got) == values
