@@ -106,3 +106,36 @@ def test_full_battery_switches_the_corners_to_the_dissipative_load(ros_domain: i
     # after the switch (first battery message, 10 Hz) no corner charges the battery any more
     assert s["total_energy_dc_J"] < 1.0, s["total_energy_dc_J"]
     assert s["extra"]["battery_soc"] == pytest.approx(0.995, abs=1e-4)
+
+
+def _up(ros_domain: int, tmp_path: Path, *extra: str) -> dict[str, object]:
+    env = ros_child_env(ros_domain)
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    out = tmp_path / "run.json"
+    p = subprocess.run(
+        [*CLI, "up", "--quiet", "--json", str(out), "--domain-id", str(ros_domain), *extra],
+        env=env,
+        cwd=str(REPO),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert p.returncode == 0, p.stderr[-3000:]
+    return dict(json.loads(out.read_text()))
+
+
+def test_single_process_run_equals_the_batch_library_too(ros_domain: int, tmp_path: Path) -> None:
+    """Same physics whatever the process layout: all nodes on one executor = batch."""
+    from regen_suspension.studies.cosim import Summary, run_batch, run_config_from_params
+
+    s = _up(ros_domain, tmp_path, "--single-process", "--duration", "3", "--deadline", "20")
+    assert s["extra"]["single_process"] and s["extra"]["clean_shutdown"]  # type: ignore[index]
+    d = Summary(**{k: v for k, v in s.items() if k in Summary.__dataclass_fields__}).physics_vector()  # type: ignore[arg-type]
+    b = run_batch(run_config_from_params("nodes", {"duration": 3.0})).physics_vector()
+    np.testing.assert_allclose(d, b, rtol=1e-6, atol=1e-12)
+
+
+def test_pace_holds_the_requested_real_time_factor(ros_domain: int, tmp_path: Path) -> None:
+    s = _up(ros_domain, tmp_path, "--pace", "1", "--duration", "3")
+    rtf = s["extra"]["real_time_factor"]  # type: ignore[index]
+    assert 0.85 <= rtf <= 1.05, rtf  # below what the machine can do, so the pace holds it

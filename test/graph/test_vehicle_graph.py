@@ -312,3 +312,19 @@ def test_killed_corner_is_replaced_by_failsafe_and_rejoins_when_restarted(vehicl
     assert r["failsafe_after"] is False
     # the up process noticed and carried on
     assert vehicle.up.poll() is None
+
+
+def test_cli_param_and_command_reach_the_running_vehicle(vehicle: Vehicle) -> None:
+    def cli(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([*CLI, *args], env=vehicle.env, cwd=str(REPO), capture_output=True, text=True, timeout=60)
+
+    r = cli("param", "describe", "fl", "damping.ceq")
+    assert r.returncode == 0 and "mA/rpm" in r.stdout and "0 .. 500" in r.stdout, r.stderr
+    r = cli("param", "set", "fl", "damping.ceq", "-1")
+    assert r.returncode == 1 and "out of range" in r.stderr.lower(), r.stderr
+    r = cli("param", "get", "fl", "damping.ceq")
+    assert r.returncode == 0 and "20.0" in r.stdout, r.stdout
+    r = cli("command", "fl", "reset")
+    assert r.returncode == 1 and "rejected" in r.stdout and "not in FAULT" in r.stdout, r.stdout
+    r = cli("param", "list", "road_vehicle")
+    assert r.returncode == 0 and "pace" in r.stdout.split()
