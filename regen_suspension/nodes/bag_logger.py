@@ -148,7 +148,8 @@ class _Sink:
         self.node = node
         self.topic = topic
         self.gaps = SequenceGapCounter()
-        self.publishers: Callable[[], int] = lambda: 1
+        self.publisher_count: Callable[[], int] = lambda: 1
+        self.publishers = 1  # refreshed by the discovery timer
         self.count = 0
 
     def __call__(self, *args: Any) -> None:
@@ -157,7 +158,7 @@ class _Sink:
         writer = self.node.writer
         if writer is None:
             return
-        lost = self.gaps.update(info.get("publication_sequence_number"), self.publishers())
+        lost = self.gaps.update(info.get("publication_sequence_number"), self.publishers)
         if lost:
             writer.note_dropped(self.topic, lost)
         writer.write(self.topic, t, data, info.get("source_timestamp") or 0)
@@ -225,9 +226,11 @@ class BagLoggerNode(Node):
         return qos, [qos_to_dict(q) for q in offered]
 
     def discover(self) -> None:
-        """Subscribe to topics that appeared since the last call."""
+        """Subscribe to topics that appeared since the last call; refresh publisher counts."""
         if self.writer is None:
             return
+        for sink in self.sinks.values():
+            sink.publishers = max(1, sink.publisher_count())
         for topic, types in self.get_topic_names_and_types():
             if not self._wanted(topic):
                 continue
@@ -249,7 +252,8 @@ class BagLoggerNode(Node):
             self.writer.add_topic(topic, typename, offered or None, definition=definition)
             sink = _Sink(self, topic)
             sub = self.create_subscription(msg_type, topic, sink, qos, raw=True)
-            sink.publishers = sub.get_publisher_count
+            sink.publisher_count = sub.get_publisher_count
+            sink.publishers = max(1, sub.get_publisher_count())
             self.sinks[topic] = sink
             self.get_logger().debug(f"recording {topic} ({typename})")
 
