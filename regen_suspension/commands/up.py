@@ -267,7 +267,8 @@ def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, 
                         continue
                     reported.add(p.label)
                     text = f"{p.label} exited with status {p.popen.returncode}"
-                    if p.label in ("road_vehicle", "vehicle"):
+                    if p.label in ("road_vehicle", "vehicle") or monitor.sim_time == 0.0:
+                        # the time master, or anything before the first step (a bad parameter file)
                         error = f"{text}:\n{p.log_tail()}"
                     else:  # the vehicle carries on with fail-safe damping for it
                         print(f"\nregen-suspension up: warning: {text}", file=sys.stderr, flush=True)
@@ -300,6 +301,8 @@ def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, 
     if not summary_path.exists():
         raise UserError(error or "the road_vehicle wrote no summary (see the logs in " + str(run_dir) + ")")
     summary: dict[str, Any] = json.loads(summary_path.read_text())
+    if error and not summary.get("steps"):
+        raise UserError(error)
     extra = summary.setdefault("extra", {})
     extra.update(
         {

@@ -122,9 +122,14 @@ def declare_all(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
     UserError
         A value from a parameter file is invalid (the reason names the parameter).
     """
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
     values: dict[str, Any] = {}
     for s in specs:
-        p = node.declare_parameter(s.name, s.default, s.descriptor())
+        try:
+            p = node.declare_parameter(s.name, s.default, s.descriptor())
+        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+            raise UserError(f"{node.get_fully_qualified_name()}: parameter {s.name}: {exc}") from None
         v = p.value
         if isinstance(s.default, float) and isinstance(v, int) and not isinstance(v, bool):
             v = float(v)
