@@ -78,6 +78,7 @@ _FAULT_NAMES = {
     Fault.NODE_LOST: "node lost",
     Fault.BATTERY_FULL: "battery full",
 }
+_VELOCITY_LEAK_S = 2.0  # assumed: integrator time constant of the skyhook/groundhook velocity estimate
 _INJECTABLE = (Fault.OVERCURRENT, Fault.OVERTEMPERATURE, Fault.SENSOR_FAULT, Fault.DC_OVERVOLTAGE)
 _COMMANDS = {CornerCommand.Request.ENABLE: "enable", CornerCommand.Request.FORCE_IDLE: "idle"}
 _COMMANDS[CornerCommand.Request.FAULT_RESET] = "reset"
@@ -188,10 +189,12 @@ class CornerControllerNode(Node):
             self._pending_damping = None
         body_v = hub_v = None
         if self.params["damping.mode"] in ("skyhook", "groundhook"):
-            # absolute velocities from the accelerometers, trapezoidal integration
+            # absolute velocities from the accelerometers: trapezoidal integration, leaky with a
+            # 2 s time constant (0.08 Hz high-pass, below the 1 Hz body mode) so it cannot drift
             if self._prev_acc is not None:
-                self._v_body += 0.5 * (self._prev_acc[0] + body_a) * dt
-                self._v_hub += 0.5 * (self._prev_acc[1] + hub_a) * dt
+                leak = math.exp(-dt / _VELOCITY_LEAK_S)
+                self._v_body = (self._v_body + 0.5 * (self._prev_acc[0] + body_a) * dt) * leak
+                self._v_hub = (self._v_hub + 0.5 * (self._prev_acc[1] + hub_a) * dt) * leak
             self._prev_acc = (body_a, hub_a)
             body_v, hub_v = self._v_body, self._v_hub
         out = self.corner.step(stroke, velocity, dt, body_v, hub_v)
