@@ -9,16 +9,17 @@ from regen_suspension.ros_env import claim_domain_id, ros_child_env
 
 
 def test_claims_are_exclusive_across_processes() -> None:
-    with claim_domain_id(preferred=57) as a:
+    # Other test runs on this machine may hold ids: work with whatever id we get.
+    with claim_domain_id() as a:
+        wanted = a.domain_id
         # Another process asking for the same id must get a different one.
-        code = "from regen_suspension.ros_env import claim_domain_id as c; print(c(preferred=57).domain_id)"
+        code = f"from regen_suspension.ros_env import claim_domain_id as c; print(c(preferred={wanted}).domain_id)"
         other = int(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
-        assert a.domain_id == 57
-        assert other != 57
-        with claim_domain_id(preferred=57) as b:
-            assert b.domain_id != a.domain_id
-    with claim_domain_id(preferred=57) as again:
-        assert again.domain_id == 57, "released ids can be claimed again"
+        assert other != wanted
+        with claim_domain_id(preferred=wanted) as b:
+            assert b.domain_id != wanted
+    with claim_domain_id(preferred=wanted) as again:
+        assert again.domain_id == wanted, "released ids can be claimed again"
 
 
 def test_child_env_is_isolated() -> None:
