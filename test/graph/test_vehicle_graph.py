@@ -125,6 +125,10 @@ def vehicle(ros_domain: int, tmp_path_factory: pytest.TempPathFactory) -> Iterat
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
     v = Vehicle(env, tmp_path_factory.mktemp("vehicle"), ros_domain)
     try:
+        from regen_suspension.bringup import vehicle_nodes
+
+        r = v.probe("ready", timeout=150, nodes=[n.fqn for n in vehicle_nodes()])
+        assert r["ok"] and r["sim_time"] > 0, r
         yield v
     finally:
         pgids = {v.up.pid, *(p.pid for p in v.extra)}
@@ -166,12 +170,12 @@ def vehicle(ros_domain: int, tmp_path_factory: pytest.TempPathFactory) -> Iterat
 
 
 def test_every_topic_at_its_rate(vehicle: Vehicle) -> None:
-    r = vehicle.probe("rates", timeout=60, sim_s=2.5)
-    rates = r["rates"]
     expected = {"/clock": 500.0, "/vehicle/state": 100.0, "/vehicle/battery": 10.0}
     for c in ("fl", "fr", "rl", "rr"):
         expected |= {f"/{c}/excitation": 500.0, f"/{c}/damper_force": 500.0, f"/{c}/state": 100.0}
     expected |= {"/front/power": 50.0, "/rear/power": 50.0}
+    r = vehicle.probe("rates", timeout=150, sim_s=2.5, topics=sorted(expected))
+    rates = r["rates"]
     for topic, hz in expected.items():
         assert topic in rates, f"{topic} never seen"
         # period from the median stamp interval (robust to the probe dropping a message)
@@ -237,8 +241,8 @@ def test_ecu_forwards_channel_damping_to_its_corner(vehicle: Vehicle) -> None:
 
 
 def test_every_command_transition_of_table_5_1(vehicle: Vehicle) -> None:
-    # the plant is paused (NODE_STALL) meanwhile: see the xfail test below for why
-    r = vehicle.probe("commands", corner="rr", stall_s=2.0)
+    # on the running plant (the corner keeps stepping between the commands)
+    r = vehicle.probe("commands", corner="rr")
     seq = [(s["command"], s["accepted"], s["state"]) for s in r["sequence"]]
     assert seq == [
         (1, False, 2),  # enable while EXECUTING: rejected
@@ -251,18 +255,6 @@ def test_every_command_transition_of_table_5_1(vehicle: Vehicle) -> None:
     ], r["sequence"]
     assert all(s["message"] for s in r["sequence"])
     assert r["final_state"] == 2
-
-
-@pytest.mark.xfail(
-    reason="physics.foc Drive, bridge off (diode decay branch): the averaged current of the first step "
-    "after FORCE_IDLE overshoots (~ -270 A, i_avg/mean_i2 not clipped at the diode turn-off) and trips "
-    "OVERCURRENT, so READY falls into FAULT",
-    strict=False,
-)
-def test_force_idle_stays_ready_while_the_plant_runs(vehicle: Vehicle) -> None:
-    r = vehicle.probe("commands", corner="fr")
-    seq = [(s["command"], s["accepted"], s["state"]) for s in r["sequence"]]
-    assert seq[2:6] == [(2, True, 1), (2, False, 1), (3, False, 1), (1, True, 2)], r["sequence"]
 
 
 def test_injected_overcurrent_faults_then_resets_to_ready(vehicle: Vehicle) -> None:

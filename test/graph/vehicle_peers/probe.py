@@ -170,6 +170,11 @@ def scenario_rates(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
             hw.add(f"{s.name}={s.hardware_id}")
 
     p.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diag, RELIABLE)
+    # the bring-up may still be starting (slow imports on a loaded machine): measure once every
+    # expected topic has been heard from
+    expected = set(args.get("topics", []))
+    p.spin_until(lambda: expected <= set(stamps), 90.0)
+    stamps.clear()
     p.wait_sim(args.get("sim_s", 3.0), timeout=90.0)
     rates = {}
     for name, ts in stamps.items():
@@ -185,6 +190,18 @@ def scenario_rates(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
         }
     soc = None
     return {"rates": rates, "hardware_ids": sorted(hw), "soc": soc}
+
+
+def scenario_ready(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
+    """Wait until every node of the bring-up is on the graph and sim time runs."""
+    want = set(args["nodes"])
+
+    def names() -> set[str]:
+        return {f"{ns.rstrip('/')}/{n}" for n, ns in p.get_node_names_and_namespaces()}
+
+    ok = p.spin_until(lambda: want <= names(), args.get("timeout", 120.0))
+    p.wait_sim(0.2, timeout=args.get("timeout", 120.0))
+    return {"ok": ok, "missing": sorted(want - names()), "sim_time": p.sim_time}
 
 
 def scenario_damping(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
@@ -275,9 +292,7 @@ def scenario_ecu_forward(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
 
 def scenario_commands(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
     corner = args.get("corner", "rr")
-    cli = p.params(f"/{corner}/corner_controller")
-    mode = p.get_param(cli, "damping.mode")
-    p.set_param(cli, "damping.mode", "open_circuit")
+    p.params(f"/{corner}/corner_controller")  # waits until the corner is up
     p.wait_sim(0.05)
     stall = args.get("stall_s", 0.0)
     if stall:
@@ -293,16 +308,12 @@ def scenario_commands(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
     if stall:
         p.wait_sim(stall + 0.2)
     st = p.corner_state(corner)
-    p.set_param(cli, "damping.mode", mode)
     return {"sequence": seq, "final_state": st.control_state.value if st else None}
 
 
 def scenario_fault(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
     corner = args.get("corner", "rr")
     cid = topics.CORNERS.index(corner)
-    cli = p.params(f"/{corner}/corner_controller")
-    mode = p.get_param(cli, "damping.mode")
-    p.set_param(cli, "damping.mode", "open_circuit")
     p.wait_sim(0.05)
     out: dict[str, Any] = {}
     out["inject"] = p.inject(corner, Fault.OVERCURRENT, args.get("duration", 0.5), 60.0)
@@ -323,7 +334,6 @@ def scenario_fault(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
     out["final_state"] = st.control_state.value if st else None
     out["bad_code"] = p.inject(corner, 77, 0.1)
     out["faults"] = [f for f in p.faults if f["corner"] == cid]
-    p.set_param(cli, "damping.mode", mode)
     return out
 
 
