@@ -13,7 +13,9 @@ Per-channel damping, as the road-test UI of Fig. 6.19: parameters
 ``<corner>.damping.mode``, ``<corner>.damping.ceq`` (mA/rpm), ... for its two
 corners, validated here with the same rules as on the corner and forwarded to
 the corner's standard parameter service (AsyncParameterClient). A corner's own
-rejection is logged with its reason.
+rejection is logged with its reason. Commands are forwarded the same way:
+setting ``<corner>.command`` to ``enable``, ``idle`` or ``reset`` calls the
+corner's ``command`` service (the UI's ON / OFF / FaultReset cells).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from regen_suspension.nodes._runtime import ParamSpec, declare_all, fault_qos, m
 from regen_suspension.nodes.corner_controller import CORNER_PARAMETERS
 from regen_suspension.studies.cosim import damping_command_kwargs
 from regen_suspension_msgs.msg import AxlePower, ControlState, CornerId, CornerState, Fault
+from regen_suspension_msgs.srv import CornerCommand
 
 __all__ = ["ECU_PARAMETERS", "AxleEcuNode", "main"]
 
@@ -49,7 +52,7 @@ _DAMPING_SPECS = tuple(s for s in CORNER_PARAMETERS if s.name.startswith("dampin
 
 
 def _channel_specs(corner: str) -> tuple[ParamSpec, ...]:
-    return tuple(
+    damping = tuple(
         ParamSpec(
             f"{corner}.{s.name}",
             s.default,
@@ -61,6 +64,16 @@ def _channel_specs(corner: str) -> tuple[ParamSpec, ...]:
             s.choices,
         )
         for s in _DAMPING_SPECS
+    )
+    return (
+        *damping,
+        ParamSpec(
+            f"{corner}.command",
+            "none",
+            f"channel {corner.upper()}: send a CornerCommand to /{corner}/command, as the road-test UI's "
+            f"{corner.upper()}.ON / .OFF / .FaultReset cells (Fig. 6.19); holds the last command sent",
+            choices=("none", "enable", "idle", "reset"),
+        ),
     )
 
 
@@ -143,6 +156,10 @@ class AxleEcuNode(Node):
         self.add_post_set_parameters_callback(self._after_set_parameters)
         fqn = {n.namespace: n.fqn for n in NODE_TABLE}
         self.param_clients = {c.corner: AsyncParameterClient(self, fqn[c.corner]) for c in self.channels}
+        self.command_clients = {
+            c.corner: self.create_client(CornerCommand, topics.corner_topic(c.corner, topics.CORNER_COMMAND))
+            for c in self.channels
+        }
         self.dissipative = False
         self.battery: BatteryState | None = None
         self._t_power: float | None = None
@@ -199,8 +216,33 @@ class AxleEcuNode(Node):
             corner, _, local = p.name.partition(".")
             if corner in self.param_clients and local.startswith("damping."):
                 forward.setdefault(corner, []).append(Parameter(local, value=p.value))
+            elif corner in self.command_clients and local == "command" and p.value != "none":
+                self._send_command(corner, str(p.value))
         for corner, plist in forward.items():
             self._forward(corner, plist)
+
+    def _send_command(self, corner: str, name: str) -> None:
+        """Forward ENABLE / FORCE_IDLE / FAULT_RESET to a corner (asynchronously; the answer is logged)."""
+        client = self.command_clients[corner]
+        if not client.service_is_ready():
+            self.get_logger().warning(f"/{corner}/command not ready; {name} not sent")
+            return
+        code = {"enable": CornerCommand.Request.ENABLE, "idle": CornerCommand.Request.FORCE_IDLE}.get(
+            name, CornerCommand.Request.FAULT_RESET
+        )
+        fut = client.call_async(CornerCommand.Request(command=code))
+        self.forwarded += 1
+
+        def done(f: Any) -> None:
+            try:
+                r = f.result()
+            except Exception as exc:  # pragma: no cover - service vanished
+                self.get_logger().warning(f"{name} to {corner} failed: {exc}")
+                return
+            verdict = "accepted" if r.accepted else "rejected"
+            self.get_logger().info(f"{corner} {name}: {verdict}: {r.message}")
+
+        fut.add_done_callback(done)
 
     def _forward(self, corner: str, plist: list[Parameter]) -> None:
         client = self.param_clients[corner]

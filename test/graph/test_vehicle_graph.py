@@ -257,6 +257,13 @@ def test_every_command_transition_of_table_5_1(vehicle: Vehicle) -> None:
     assert r["final_state"] == 2
 
 
+def test_ecu_forwards_commands_like_the_road_test_ui(vehicle: Vehicle) -> None:
+    r = vehicle.probe("ecu_command", corner="rl", axle="rear")
+    assert r["states"]["idle"] == {"ok": True, "reason": "", "state": 1}, r
+    assert r["states"]["enable"] == {"ok": True, "reason": "", "state": 2}, r
+    assert r["bad"][0] is False and "explode" in r["bad"][1]
+
+
 def test_injected_overcurrent_faults_then_resets_to_ready(vehicle: Vehicle) -> None:
     r = vehicle.probe("fault", corner="rr", duration=0.5)
     assert r["inject"]["accepted"], r["inject"]

@@ -290,6 +290,26 @@ def scenario_ecu_forward(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
     return {"ok": ok, "reason": reason, "before": before, "after": got, "restored": restored}
 
 
+def scenario_ecu_command(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
+    """Send idle then enable to a corner through its ECU's ``<corner>.command`` parameter."""
+    corner, axle = args["corner"], args["axle"]
+    ecu = p.params(f"/{axle}/axle_ecu")
+    states = {}
+    for name in ("idle", "enable"):
+        ok, reason = p.set_param(ecu, f"{corner}.command", name)
+        want = 1 if name == "idle" else 2
+        got = None
+        end = time.monotonic() + 15.0
+        while time.monotonic() < end:
+            st = p.corner_state(corner, timeout=2.0)
+            got = st.control_state.value if st else None
+            if got == want:
+                break
+        states[name] = {"ok": ok, "reason": reason, "state": got}
+    bad = p.set_param(ecu, f"{corner}.command", "explode")
+    return {"states": states, "bad": list(bad)}
+
+
 def scenario_commands(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
     corner = args.get("corner", "rr")
     p.params(f"/{corner}/corner_controller")  # waits until the corner is up
