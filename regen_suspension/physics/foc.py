@@ -507,6 +507,58 @@ def _psi(mu_h: complex, exp_mu_h: complex) -> complex:
     return (exp_mu_h - 1.0) / mu_h
 
 
+def _expm1c(z: complex) -> complex:
+    """e^z - 1 for complex z, without cancellation for small |z|."""
+    if abs(z) < 1e-3:
+        return z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z / 120.0))))
+    return cmath.exp(z) - 1.0
+
+
+def _diode_turn_off(i0: complex, E: float, V_0: float, Z: complex, L: float) -> tuple[float, complex]:
+    """When the diode bridge brings the current to zero → (t* [s], unit voltage direction), (inf, 0) if never.
+
+    With the bridge voltage ``V_0 u`` held, L di/dt = jE - Z i - V_0 u gives
+    i(t) = i0 (e^{μ(t*-t)} - 1)/(e^{μt*} - 1) (μ = Z/L), zero at t*, iff
+    V_0 u = jE + L i0 κ(t*), κ(t) = μ/(e^{μt} - 1); t* is the first root of
+    |jE + L i0 κ(t)| = V_0 (it exists below the onset speed, E < V_0). Newton on
+    1/|w| (near-linear in t) from the root of the first-order κ ≈ 1/t - μ/2.
+    Used only on the turn-off steps, never on the bridge-on path.
+    """
+    mu = Z / L
+    Li0 = L * i0
+    A2 = Li0.real * Li0.real + Li0.imag * Li0.imag
+    if A2 == 0.0 or not V_0 > 0.0:
+        return math.inf, 0j
+    # first order: |L i0 s + c| = V_0, s = 1/t, c = jE - Z i0/2
+    c = 1j * E - 0.5 * Z * i0
+    b = (Li0 * c.conjugate()).real
+    cc = c.real * c.real + c.imag * c.imag - V_0 * V_0
+    disc = b * b - A2 * cc
+    s = (-b + math.sqrt(disc)) / A2 if disc >= 0.0 else 0.0
+    t = 1.0 / s if s > 0.0 else math.sqrt(A2) / V_0
+    inv_V = 1.0 / V_0
+    for _ in range(40):
+        kappa = mu / _expm1c(mu * t)
+        w = 1j * E + Li0 * kappa
+        aw = abs(w)
+        # d/dt 1/|w| = -Re(conj(w) w')/|w|^3, w' = L i0 κ' = -L i0 κ (κ + μ)
+        slope = (w.conjugate() * Li0 * kappa * (kappa + mu)).real / (aw * aw * aw)
+        if not slope > 0.0:
+            return math.inf, 0j
+        dt = (inv_V - 1.0 / aw) / slope
+        t_new = t + dt
+        if not t_new > 0.0:
+            t_new = 0.5 * t
+        elif t_new > 4.0 * t:
+            t_new = 4.0 * t
+        if abs(t_new - t) <= 1e-13 * t:
+            t = t_new
+            w = 1j * E + Li0 * mu / _expm1c(mu * t)
+            return t, w / abs(w)
+        t = t_new
+    return math.inf, 0j
+
+
 # ------------------------------------------------------------------------ Drive
 class Drive:
     """The corner's machine + power stage + FOC, stepped at constant speed per step.
@@ -825,7 +877,9 @@ class Drive:
                 self._x = -u - K_p * (ir - i1)
                 di_avg = (1.0 - m_avg) * (1j * K_e / Z)
             p_cu_cond_i2 = mean_i2
-            mean_abs = (abs(i0) + 4.0 * abs(i_mid) + abs(i1)) / 6.0
+            a0, am, a1 = abs(i0), abs(i_mid), abs(i1)
+            mean_abs = (a0 + 4.0 * am + a1) / 6.0
+            i_pk = max(a0, am, a1)
             p_cond = 1.5 * self._R_c * mean_i2
             p_sw = self._k_sw * mean_abs
             p_ctrl = self._P_ctrl
@@ -841,6 +895,7 @@ class Drive:
                 p_load = 1.5 * self._load_R * mean_i2
                 p_cond = 0.0
                 di_avg = (1.0 - m_avg) * (1j * K_e / Z)
+                i_pk = max(abs(i0), abs(i_mid), abs(i1))
                 label = "shunt_stage"
             else:
                 if stage == "diode_bridge":
@@ -849,12 +904,9 @@ class Drive:
                 else:
                     R_eq, V_0 = 0.0, self._V0_bus
                     label = "bridge_off"
-                i1, i_avg, i_mid, mean_i2, di_avg, diode = self._diode(i0, w_e, E, R_eq, V_0, h)
-                mean_abs = (abs(i0) + 4.0 * abs(i_mid) + abs(i1)) / 6.0
+                i1, i_avg, mean_i2, di_avg, diode, u_avg, mean_abs, i_pk = self._diode(i0, w_e, E, R_eq, V_0, h)
                 I_o = 3.0 / math.pi * mean_abs
                 p_cond = 2.0 * self._V_f * I_o
-                if i_avg != 0j:
-                    u_avg = (R_eq * abs(i_avg) + V_0) * i_avg / abs(i_avg)
                 if stage == "diode_bridge":
                     p_load = 1.5 * R_eq * mean_i2
                 if stage == "inverter":
@@ -880,7 +932,7 @@ class Drive:
             diode,
             label,
             wf_end,
-            max(abs(i0), abs(i_mid), abs(i1)),
+            i_pk,
             foc,
         )
 
@@ -898,14 +950,23 @@ class Drive:
 
     def _diode(
         self, i0: complex, w_e: float, E: float, R_eq: float, V_0: float, h: float
-    ) -> tuple[complex, complex, complex, float, complex, bool]:
-        """Averaged diode bridge v = R_eq i + V_0 i/|i|, voltage direction held over h."""
+    ) -> tuple[complex, complex, float, complex, bool, complex, float, float]:
+        """Averaged diode bridge v = R_eq i + V_0 i/|i| over h.
+
+        Returns (i_end, i_avg, mean|i|^2, d i_avg/dOmega, conducting, mean terminal
+        voltage, mean|i|, max|i|). Above the onset speed (E > V_0) the conducting
+        steady state is reached with the voltage direction held over h. Below it the
+        current freewheels to zero and the diodes then block: the decay is stepped at
+        the PWM period with the direction re-held each period and the exact turn-off
+        in the last (:meth:`_diode_period`, as the detailed mode), so the averages
+        stop at the zero crossing. Only turn-off steps take that loop.
+        """
         L = self._L
         R_t = self._R + R_eq
         X = w_e * L
         Z = complex(R_t, X)
-        jE = 1j * E
         if E > V_0:
+            jE = 1j * E
             # steady |i|: (R_t |i| + V_0)^2 + (X |i|)^2 = E^2
             a = R_t * R_t + X * X
             b = R_t * V_0
@@ -916,15 +977,101 @@ class Drive:
             i1, i_avg, i_mid, mean_i2, m_avg = self._linear1(i0, i_ss, -Z / L, h)
             # slope of the steady current magnitude, |i| grows with E
             dm = E * self._K_e / (a * m + b) if m > 0.0 else 0.0
-            return i1, i_avg, i_mid, mean_i2, (1.0 - m_avg) * dm * u_dir, True
+            u_avg = (R_eq * abs(i_avg) + V_0) * i_avg / abs(i_avg) if i_avg != 0j else 0j
+            a0, am, a1 = abs(i0), abs(i_mid), abs(i1)
+            return (
+                i1,
+                i_avg,
+                mean_i2,
+                (1.0 - m_avg) * dm * u_dir,
+                True,
+                u_avg,
+                (a0 + 4.0 * am + a1) / 6.0,
+                max(a0, am, a1),
+            )
         if i0 == 0j:
-            return 0j, 0j, 0j, 0.0, 0j, False
-        u_dir = i0 / abs(i0)
-        i_ss = (jE - V_0 * u_dir) / Z
-        i1, i_avg, i_mid, mean_i2, _ = self._linear1(i0, i_ss, -Z / L, h)
-        if (i1 * u_dir.conjugate()).real <= 0.0:
-            i1 = 0j  # the diodes block once the current reaches zero
-        return i1, i_avg, i_mid, mean_i2, 0j, True
+            return 0j, 0j, 0.0, 0j, False, 0j, 0.0, 0.0
+        n = max(1, round(h * self._f_s))
+        hp = h / n
+        lam = -Z / L
+        eps_h = cmath.exp(0.5 * lam * hp)
+        eps = eps_h * eps_h
+        phi = _psi(lam * hp, eps)
+        r = 2.0 * lam.real * hp
+        psi2 = _psi(r, math.exp(r)).real
+        i = i0
+        i_peak = abs(i0)
+        sum_i = 0j
+        sum_i2 = 0.0
+        sum_abs = 0.0
+        sum_u = 0j
+        for _ in range(n):
+            i, i_av, m2, a_abs, u_m, _pt = self._diode_period(i, E, R_eq, V_0, Z, lam, eps, phi, psi2, hp)
+            sum_i += i_av
+            sum_i2 += m2
+            sum_abs += a_abs
+            sum_u += u_m
+            a = abs(i)
+            if a > i_peak:
+                i_peak = a
+            if i == 0j:
+                break  # blocked for the rest of the step (E <= V_0)
+        inv_n = 1.0 / n
+        return i, sum_i * inv_n, sum_i2 * inv_n, 0j, True, sum_u * inv_n, sum_abs * inv_n, i_peak
+
+    def _diode_period(
+        self,
+        i: complex,
+        E: float,
+        R_eq: float,
+        V_0: float,
+        Z: complex,
+        lam: complex,
+        eps: complex,
+        phi: complex,
+        psi2: float,
+        h: float,
+    ) -> tuple[complex, complex, float, float, complex, float]:
+        """One PWM period h of the (body-)diode bridge, voltage V_0 i/|i| held (i = 0: along the back-EMF).
+
+        ``eps``, ``phi``, ``psi2`` are e^{λh}, (e^{λh} - 1)/(λh) and the |.|^2 one at
+        2 Re λ, λ = -Z/L. When the current would cross zero within the period, the
+        diodes conduct only until the exact turn-off time (:func:`_diode_turn_off`,
+        below the onset) and block after it: the averages cover that part only.
+
+        Returns
+        -------
+        tuple
+            (i_end, mean i, mean |i|^2, mean |i|, mean terminal voltage, terminal power 3/2 mean v·i [W]).
+        """
+        jE = 1j * E
+        if V_0 > 0.0:
+            u_dir = 1j if i == 0j else i / abs(i)
+        else:
+            u_dir = 0j
+        u_off = V_0 * u_dir
+        i_ss = (jE - u_off) / Z
+        d = i - i_ss
+        i_new = i_ss + d * eps
+        i_av = i_ss + d * phi
+        m2 = abs(i_ss) ** 2 + 2.0 * (i_ss.conjugate() * d * phi).real + abs(d) ** 2 * psi2
+        a_abs = 0.5 * (abs(i) + abs(i_new))
+        f = 1.0
+        if V_0 > 0.0 and (i_new * u_dir.conjugate()).real <= 0.0:
+            # the diodes block once the current reaches zero
+            t_c, u_c = _diode_turn_off(i, E, V_0, Z, self._L) if E <= V_0 else (math.inf, 0j)
+            if t_c <= h:
+                f = t_c / h
+                u_off = V_0 * u_c
+                i_ss = (jE - u_off) / Z
+                _i1, i_av, _im, m2, _ = self._linear1(i, i_ss, lam, t_c)
+                i_av *= f
+                m2 *= f
+                a_abs = 0.5 * f * abs(i)
+            i_new = 0j
+        # terminal power 3/2 Re(v conj(i)), v = R_eq i + V_0 u held while conducting
+        p_t = 1.5 * R_eq * m2 + 1.5 * (u_off * i_av.conjugate()).real
+        return i_new, i_av, m2, a_abs, R_eq * i_av + f * u_off, p_t
 
     def _finish(
         self,
@@ -1198,33 +1345,18 @@ class Drive:
                 if i == 0j and E <= V_0:
                     continue
                 if V_0 > 0.0:
-                    if i == 0j:
-                        # conduction starts along the back-EMF
-                        u_dir = 1j
-                    else:
-                        u_dir = i / abs(i)
                     diode = True
-                else:
-                    u_dir = 0j
-                u_off = V_0 * u_dir
-                i_ss = (jE - u_off) / Zd
-                d = i - i_ss
-                i_new = i_ss + d * eps
-                i_av = i_ss + d * phi
-                m2 = abs(i_ss) ** 2 + 2.0 * (i_ss.conjugate() * d * phi).real + abs(d) ** 2 * psi2
-                if V_0 > 0.0 and (i_new * u_dir.conjugate()).real <= 0.0:
-                    i_new = 0j
+                i, i_av, m2, a_abs, u_m, p_t = self._diode_period(i, E, R_eq, V_0, Zd, lam_d, eps, phi, psi2, h)
                 sum_i += i_av
                 sum_i2 += m2
-                a_abs = 0.5 * (abs(i) + abs(i_new))
                 sum_abs += a_abs
-                sum_u += R_eq * i_av + u_off
-                sum_pt += 1.5 * R_eq * m2 + 1.5 * (u_off * i_av.conjugate()).real
+                sum_u += u_m
+                sum_pt += p_t
                 p_cond_sum += 2.0 * self._V_f * 3.0 / math.pi * a_abs
                 p_load_sum += 1.5 * R_eq * m2
-                if abs(i_new) > i_peak:
-                    i_peak = abs(i_new)
-                i = i_new
+                a = abs(i)
+                if a > i_peak:
+                    i_peak = a
             u_avg = sum_u / n
             mean_i2 = sum_i2 / n
             p_cond = p_cond_sum / n if V_0 > 0.0 else 0.0
