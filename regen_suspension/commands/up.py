@@ -282,8 +282,7 @@ def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, 
                 )
             bar.update(monitor.sim_time)
     finally:
-        signal.signal(signal.SIGINT, old_int)
-        signal.signal(signal.SIGTERM, old_term)
+        # a second Ctrl-C while stopping must not leave children behind: keep our handler
         wall = time.monotonic() - t0
         rss = procs.resident_memory_bytes()
         clean = procs.stop()
@@ -291,6 +290,8 @@ def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, 
             monitor.close()
         if claim is not None:
             claim.release()
+        signal.signal(signal.SIGINT, old_int)
+        signal.signal(signal.SIGTERM, old_term)
     if stop["signal"] is not None:
         print(f"regen-suspension up: stopped by {signal.Signals(stop['signal']).name}", file=sys.stderr)
     if not clean:
