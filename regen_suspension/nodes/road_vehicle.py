@@ -295,13 +295,20 @@ class RoadVehicleNode(Node):
         exc = self.exc
         k = self.k
         out = self.coord.finish(exc.stroke_m, exc.stroke_velocity_mps, self.dt, self.failsafe, now)
+        self.state = self.vehicle.advance(self.state, self.road[k], self.road[k + 1], out.force, out.slope, self.dt)
+        self.k = k + 1
+        done = self.k >= self.n_steps
+        paced = self.params["pace"] > 0 and now < self._due_at()
+        if not done and not paced:
+            # the next excitations first, then /clock = t_{k+1}: the corners start their step at
+            # once and the bookkeeping below runs while they compute
+            self._publish_step(now)
+            self._publish_clock()
         for ev in out.events:
             self._link_fault(ev.corner, ev.lost, ev.waited_s)
         self._failsafe_now = out.substituted
         self.recorder.record(exc, out.force, out.power_damper, out.power_dc, out.substituted)
         self.battery.step(float(out.power_dc.sum()), self.dt)
-        self.state = self.vehicle.advance(self.state, self.road[k], self.road[k + 1], out.force, out.slope, self.dt)
-        self.k = k + 1
         if self.k % self._every_state == 0:
             self._publish_vehicle_state(exc, out)
         if self.k % self._every_batt == 0:
@@ -309,17 +316,12 @@ class RoadVehicleNode(Node):
         if self.k % self._every_diag == 0:
             self._update_rtf(now)
             self._publish_diagnostics()
-        if self.k >= self.n_steps:
+        if done:
             self._publish_clock()
             self._finish_run()
-            return
-        if self.params["pace"] > 0 and now < self._due_at():
+        elif paced:
             self._publish_clock()
             self._publish_due = True
-        else:
-            # the next excitations first, then /clock = t_{k+1}: the corners start their step at once
-            self._publish_step(now)
-            self._publish_clock()
 
     def _update_rtf(self, now: float) -> None:
         t0, k0 = self._rtf_mark
