@@ -234,7 +234,7 @@ def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, 
         f"regen-suspension up: ROS_DOMAIN_ID={domain_id} ({mode}); road {rv['road.class']} at "
         f"{rv['speed_kmh']:g} km/h for {rv['duration']:g} s sim, seed {rv['road.seed']}, "
         f"pace {pace_text}; "
-        f"logs in {run_dir}",
+        f"logs in {run_dir}" + ("" if args.log_dir else " (removed after a clean run)"),
         file=sys.stderr,
         flush=True,
     )
@@ -327,6 +327,11 @@ def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, 
         print(f"wrote {args.json}", file=sys.stderr)
     if error:
         print(f"regen-suspension up: error: {error}", file=sys.stderr)
+    elif not args.log_dir and clean and extra.get("complete"):
+        import shutil
+
+        shutil.rmtree(run_dir, ignore_errors=True)  # the temporary logs of a clean run
+        extra["log_dir"] = None
     return summary
 
 
