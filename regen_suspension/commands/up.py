@@ -320,6 +320,11 @@ def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, 
     summary["faults"] = dict(monitor.faults) if monitor else {}
     if error:
         extra["error"] = error
+    if not error and not args.log_dir and clean and extra.get("complete"):
+        import shutil
+
+        shutil.rmtree(run_dir, ignore_errors=True)  # the temporary logs of a clean run
+        extra["log_dir"] = None
     print(format_summary(summary))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -327,11 +332,6 @@ def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, 
         print(f"wrote {args.json}", file=sys.stderr)
     if error:
         print(f"regen-suspension up: error: {error}", file=sys.stderr)
-    elif not args.log_dir and clean and extra.get("complete"):
-        import shutil
-
-        shutil.rmtree(run_dir, ignore_errors=True)  # the temporary logs of a clean run
-        extra["log_dir"] = None
     return summary
 
 
