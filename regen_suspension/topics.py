@@ -29,7 +29,8 @@ __all__ = [
     "corner_topic",
 ]
 
-# Namespaces, in CornerId order (FL=0, FR=1, RL=2, RR=3).
+# Namespaces, in CornerId order (FL=0, FR=1, RL=2, RR=3), the order of
+# physics.vehicle.CORNER_NAMES (test_architecture checks both).
 CORNERS: tuple[str, ...] = ("fl", "fr", "rl", "rr")
 AXLES: tuple[str, ...] = ("front", "rear")
 AXLE_CORNERS: dict[str, tuple[str, str]] = {"front": ("fl", "fr"), "rear": ("rl", "rr")}

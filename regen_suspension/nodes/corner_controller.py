@@ -30,6 +30,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from regen_suspension import topics
+from regen_suspension.control.laws import DAMPING_MODES
 from regen_suspension.nodes._cdr import CornerStateCodec, decode_excitation, encode_damper_force
 from regen_suspension.nodes._runtime import ParamSpec, declare_all, fault_qos, main_for, reject
 from regen_suspension.studies.cosim import DAMPING_PARAMETERS, damping_command_kwargs
@@ -38,20 +39,11 @@ from regen_suspension_msgs.srv import CornerCommand, InjectFault
 
 __all__ = ["CORNER_PARAMETERS", "CornerControllerNode", "main"]
 
-_MODES = (
-    "constant_ceq",
-    "linear",
-    "shunt",
-    "skyhook",
-    "groundhook",
-    "open_circuit",
-    "short_circuit",
-)
 
 CORNER_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("calibration", "prototype", "corner model calibration", read_only=True, choices=("prototype", "design")),
     ParamSpec("fidelity", "fast", "corner model fidelity", read_only=True, choices=("fast", "detailed")),
-    ParamSpec("damping.mode", "constant_ceq", "active damping law", choices=_MODES),
+    ParamSpec("damping.mode", "constant_ceq", "active damping law", choices=DAMPING_MODES),
     ParamSpec("damping.ceq", 20.0, "damping gain c_eq of constant_ceq (thesis Algorithm 2)", "mA/rpm", 0.0, 500.0),
     ParamSpec(
         "damping.coefficient", 1500.0, "piston damping of linear; floor of skyhook/groundhook", "N·s/m", 0.0, 1e5

@@ -38,7 +38,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-CORNERS: tuple[str, ...] = ("fl", "fr", "rl", "rr")
 
 # ROS parameter name (on each corner) -> DampingCommand field, with its unit.
 DAMPING_PARAMETERS: dict[str, tuple[str, str]] = {

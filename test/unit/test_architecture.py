@@ -52,3 +52,16 @@ def test_every_module_declares_all() -> None:
 
 def test_py_typed_present() -> None:
     assert (PKG / "py.typed").exists()
+
+
+def test_corner_order_is_the_same_everywhere() -> None:
+    """Graph names, the vehicle model and the CornerId constants share one corner order."""
+    from regen_suspension import topics
+    from regen_suspension.physics.vehicle import CORNER_NAMES
+
+    assert topics.CORNERS == CORNER_NAMES
+    try:
+        from regen_suspension_msgs.msg import CornerId
+    except ImportError:  # pragma: no cover - interfaces not built
+        return
+    assert [getattr(CornerId, c.upper()) for c in topics.CORNERS] == [0, 1, 2, 3]
