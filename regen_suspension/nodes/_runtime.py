@@ -16,11 +16,12 @@ from __future__ import annotations
 import math
 import signal
 import sys
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -30,6 +31,7 @@ from regen_suspension.errors import UserError
 __all__ = [
     "ParamSpec",
     "declare_all",
+    "diagnostic_array",
     "fault_qos",
     "init_ros",
     "is_shutdown_error",
@@ -138,6 +140,18 @@ def declare_all(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
             raise UserError(f"{node.get_fully_qualified_name()}: parameter {reason}")
         values[s.name] = v
     return values
+
+
+def diagnostic_array(node: Node, hardware_id: str, level: bytes, message: str, values: Mapping[str, str]) -> Any:
+    """A ``DiagnosticArray`` with this node's one status (name = fully qualified node name).
+
+    The caller stamps ``header.stamp`` (node clock or sim time) and publishes it.
+    """
+    st = DiagnosticStatus(name=node.get_fully_qualified_name(), hardware_id=hardware_id, level=level, message=message)
+    st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+    arr = DiagnosticArray()
+    arr.status = [st]
+    return arr
 
 
 def fault_qos() -> Any:

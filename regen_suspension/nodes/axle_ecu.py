@@ -24,7 +24,7 @@ import math
 import sys
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -34,7 +34,7 @@ from sensor_msgs.msg import BatteryState
 from regen_suspension import topics
 from regen_suspension.bringup import NODE_TABLE
 from regen_suspension.nodes._cdr import CornerStateCodec
-from regen_suspension.nodes._runtime import ParamSpec, declare_all, fault_qos, main_for, reject
+from regen_suspension.nodes._runtime import ParamSpec, declare_all, diagnostic_array, fault_qos, main_for, reject
 from regen_suspension.nodes.corner_controller import CORNER_PARAMETERS
 from regen_suspension.studies.cosim import damping_command_kwargs
 from regen_suspension_msgs.msg import AxlePower, ControlState, CornerId, CornerState, Fault
@@ -325,18 +325,15 @@ class AxleEcuNode(Node):
 
     def _publish_diagnostics(self) -> None:
         t = self.get_clock().now().nanoseconds * 1e-9
-        st = DiagnosticStatus()
-        st.name = self.get_fully_qualified_name()
-        st.hardware_id = f"axle_ecu_{self.axle}"
         lost = [ch.corner for ch in self.channels if t - ch.t_state > self.params["state_timeout"]]
         faults = [ch.corner for ch in self.channels if ch.state is not None and ch.state.fault_flags]
         if lost or faults:
-            st.level = DiagnosticStatus.ERROR
-            st.message = "; ".join(
+            level = DiagnosticStatus.ERROR
+            message = "; ".join(
                 [f"no state from {', '.join(lost)}"] * bool(lost) + [f"fault on {', '.join(faults)}"] * bool(faults)
             )
         else:
-            st.level, st.message = DiagnosticStatus.OK, "both channels running"
+            level, message = DiagnosticStatus.OK, "both channels running"
         kv: dict[str, str] = {"dissipative_load": str(self.dissipative), "forwarded_changes": str(self.forwarded)}
         for ch in self.channels:
             s = ch.state
@@ -345,10 +342,8 @@ class AxleEcuNode(Node):
             if s is not None:
                 kv[f"{ch.corner}.pump_speed_rpm"] = f"{s.pump_speed * 60.0 / (2.0 * math.pi):.0f}"
                 kv[f"{ch.corner}.current_q_ref_A"] = f"{s.current_q_ref:.2f}"
-        st.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
-        arr = DiagnosticArray()
+        arr = diagnostic_array(self, f"axle_ecu_{self.axle}", level, message, kv)
         arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [st]
         self.pub_diag.publish(arr)
 
 

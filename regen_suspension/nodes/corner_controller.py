@@ -23,7 +23,7 @@ import operator
 import sys
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -32,7 +32,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from regen_suspension import topics
 from regen_suspension.control.laws import DAMPING_MODES
 from regen_suspension.nodes._cdr import CornerStateCodec, decode_excitation, encode_damper_force
-from regen_suspension.nodes._runtime import ParamSpec, declare_all, fault_qos, main_for, reject
+from regen_suspension.nodes._runtime import ParamSpec, declare_all, diagnostic_array, fault_qos, main_for, reject
 from regen_suspension.studies.cosim import DAMPING_PARAMETERS, damping_command_kwargs
 from regen_suspension_msgs.msg import ControlState, CornerExcitation, CornerId, CornerState, DamperForce, Fault
 from regen_suspension_msgs.srv import CornerCommand, InjectFault
@@ -320,17 +320,14 @@ class CornerControllerNode(Node):
         )
 
     def _publish_diagnostics(self) -> None:
-        st = DiagnosticStatus()
-        st.name = self.get_fully_qualified_name()
-        st.hardware_id = f"regen_damper_{self.corner_name}"
         state = int(self.corner.state)
         lost = self.stall_until_s >= 0.0
         if state == ControlState.FAULT or lost:
-            st.level, st.message = DiagnosticStatus.ERROR, "fault present" if not lost else "stalled"
+            level, message = DiagnosticStatus.ERROR, "fault present" if not lost else "stalled"
         elif state == ControlState.READY:
-            st.level, st.message = DiagnosticStatus.WARN, "control ready (bridge off, passive damping)"
+            level, message = DiagnosticStatus.WARN, "control ready (bridge off, passive damping)"
         else:
-            st.level, st.message = DiagnosticStatus.OK, "control executing"
+            level, message = DiagnosticStatus.OK, "control executing"
         out = self.out
         kv = {
             "control_state": str(state),
@@ -343,10 +340,8 @@ class CornerControllerNode(Node):
         if out is not None:
             kv["temperature_winding_degC"] = f"{out.temperature_winding:.1f}"
             kv["energy_dc_J"] = f"{out.energy_dc - self.energy_diverted_J:.3f}"
-        st.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
-        arr = DiagnosticArray()
+        arr = diagnostic_array(self, f"regen_damper_{self.corner_name}", level, message, kv)
         arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [st]
         self.pub_diag.publish(arr)
 
 

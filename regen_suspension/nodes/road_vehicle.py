@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -39,7 +39,7 @@ from sensor_msgs.msg import BatteryState
 from regen_suspension import topics
 from regen_suspension.control.lockstep import CornerReply, LockstepCoordinator, ScalarDamper
 from regen_suspension.nodes._cdr import decode_damper_force, encode_excitation
-from regen_suspension.nodes._runtime import ParamSpec, declare_all, fault_qos, main_for, reject
+from regen_suspension.nodes._runtime import ParamSpec, declare_all, diagnostic_array, fault_qos, main_for, reject
 from regen_suspension.physics.battery import Battery, BatteryParams
 from regen_suspension.studies.cosim import RunConfig, RunRecorder, build_road, build_vehicle, summarize
 from regen_suspension_msgs.msg import CornerExcitation, CornerId, DamperForce, Fault, VehicleState
@@ -418,12 +418,9 @@ class RoadVehicleNode(Node):
         self.pub_batt.publish(m)
 
     def _publish_diagnostics(self) -> None:
-        st = DiagnosticStatus()
-        st.name = self.get_fully_qualified_name()
-        st.hardware_id = "vehicle"
         lost = [c for i, c in enumerate(topics.CORNERS) if not self.coord.online(i)]
-        st.level = DiagnosticStatus.WARN if lost else DiagnosticStatus.OK
-        st.message = f"fail-safe damping on {', '.join(lost)}" if lost else "lockstep with four corners"
+        level = DiagnosticStatus.WARN if lost else DiagnosticStatus.OK
+        message = f"fail-safe damping on {', '.join(lost)}" if lost else "lockstep with four corners"
         kv = {
             "step": str(self.k),
             "sim_time_s": f"{self.k * self.dt:.3f}",
@@ -432,10 +429,8 @@ class RoadVehicleNode(Node):
             "battery_soc": f"{self.battery.soc:.5f}",
             "stale_replies": str(self.coord.stale_replies),
         }
-        st.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
-        arr = DiagnosticArray()
+        arr = diagnostic_array(self, "vehicle", level, message, kv)
         _stamp(arr.header.stamp, self.k * self.dt)
-        arr.status = [st]
         self.pub_diag.publish(arr)
 
     def summary(self) -> dict[str, Any]:
