@@ -29,6 +29,7 @@ from rclpy.node import Node
 from regen_suspension.errors import UserError
 
 __all__ = [
+    "PUBLISH_DEPTH",
     "ParamSpec",
     "declare_all",
     "diagnostic_array",
@@ -38,6 +39,7 @@ __all__ = [
     "main_for",
     "make_executor",
     "reject",
+    "reliable_qos",
     "spin_nodes",
     "stamp_to_s",
 ]
@@ -152,6 +154,19 @@ def diagnostic_array(node: Node, hardware_id: str, level: bytes, message: str, v
     arr = DiagnosticArray()
     arr.status = [st]
     return arr
+
+
+# History of every publisher (RELIABLE, KEEP_LAST). A subscriber that falls behind,
+# such as the bag logger on a loaded machine, loses whatever overflows this queue:
+# 200 samples are 0.4 s of the 500 Hz lockstep topics and 2 s of the 100 Hz states.
+PUBLISH_DEPTH = 200
+
+
+def reliable_qos(depth: int = PUBLISH_DEPTH) -> Any:
+    """Reliable, volatile QoS with a history of ``depth`` samples (default :data:`PUBLISH_DEPTH`)."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def fault_qos() -> Any:

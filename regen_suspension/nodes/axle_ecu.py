@@ -34,7 +34,15 @@ from sensor_msgs.msg import BatteryState
 from regen_suspension import topics
 from regen_suspension.bringup import NODE_TABLE
 from regen_suspension.nodes._cdr import CornerStateCodec
-from regen_suspension.nodes._runtime import ParamSpec, declare_all, diagnostic_array, fault_qos, main_for, reject
+from regen_suspension.nodes._runtime import (
+    ParamSpec,
+    declare_all,
+    diagnostic_array,
+    fault_qos,
+    main_for,
+    reject,
+    reliable_qos,
+)
 from regen_suspension.nodes.corner_controller import CORNER_PARAMETERS
 from regen_suspension.studies.cosim import damping_command_kwargs
 from regen_suspension_msgs.msg import AxlePower, ControlState, CornerId, CornerState, Fault
@@ -175,9 +183,9 @@ class AxleEcuNode(Node):
                 raw=True,
             )
         self.create_subscription(BatteryState, topics.VEHICLE_BATTERY, self._on_battery, 10)
-        self.pub_power = self.create_publisher(AxlePower, topics.AXLE_POWER, 10)
+        self.pub_power = self.create_publisher(AxlePower, topics.AXLE_POWER, reliable_qos())
         self.pub_fault = self.create_publisher(Fault, topics.FAULTS, fault_qos())
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, reliable_qos())
         self.create_timer(1.0 / self.params["power_rate_hz"], self._publish_power)
         self.create_timer(1.0 / self.params["diagnostics_rate_hz"], self._publish_diagnostics)
         self._power = AxlePower()

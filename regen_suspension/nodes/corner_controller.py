@@ -27,12 +27,19 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from regen_suspension import topics
 from regen_suspension.control.laws import DAMPING_MODES
 from regen_suspension.nodes._cdr import CornerStateCodec, decode_excitation, encode_damper_force
-from regen_suspension.nodes._runtime import ParamSpec, declare_all, diagnostic_array, fault_qos, main_for, reject
+from regen_suspension.nodes._runtime import (
+    ParamSpec,
+    declare_all,
+    diagnostic_array,
+    fault_qos,
+    main_for,
+    reject,
+    reliable_qos,
+)
 from regen_suspension.studies.cosim import DAMPING_PARAMETERS, damping_command_kwargs
 from regen_suspension_msgs.msg import ControlState, CornerExcitation, CornerId, CornerState, DamperForce, Fault
 from regen_suspension_msgs.srv import CornerCommand, InjectFault
@@ -76,10 +83,6 @@ _COMMANDS = {CornerCommand.Request.ENABLE: "enable", CornerCommand.Request.FORCE
 _COMMANDS[CornerCommand.Request.FAULT_RESET] = "reset"
 
 
-def _reliable(depth: int) -> QoSProfile:
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
-
-
 class CornerControllerNode(Node):
     """The corner node; the namespace (fl, fr, rl, rr) says which corner it is."""
 
@@ -116,12 +119,12 @@ class CornerControllerNode(Node):
         self._prev_acc: tuple[float, float] | None = None
         self._cid = CornerId(id=self.corner_id)
 
-        self.pub_force = self.create_publisher(DamperForce, topics.DAMPER_FORCE, _reliable(50))
-        self.pub_state = self.create_publisher(CornerState, topics.CORNER_STATE, 10)
+        self.pub_force = self.create_publisher(DamperForce, topics.DAMPER_FORCE, reliable_qos())
+        self.pub_state = self.create_publisher(CornerState, topics.CORNER_STATE, reliable_qos())
         self.pub_fault = self.create_publisher(Fault, topics.FAULTS, fault_qos())
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, reliable_qos())
         # raw: the per-step lockstep messages are coded with struct (nodes/_cdr.py), no message objects
-        self.create_subscription(CornerExcitation, topics.EXCITATION, self._on_excitation, _reliable(50), raw=True)
+        self.create_subscription(CornerExcitation, topics.EXCITATION, self._on_excitation, reliable_qos(), raw=True)
         self.create_service(CornerCommand, topics.CORNER_COMMAND, self._on_command)
         self.create_service(InjectFault, topics.CORNER_INJECT_FAULT, self._on_inject)
         self.create_timer(1.0 / self.params["state_rate_hz"], self._publish_state)

@@ -32,14 +32,21 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import BatteryState
 
 from regen_suspension import topics
 from regen_suspension.control.lockstep import CornerReply, LockstepCoordinator, ScalarDamper
 from regen_suspension.nodes._cdr import decode_damper_force, encode_excitation
-from regen_suspension.nodes._runtime import ParamSpec, declare_all, diagnostic_array, fault_qos, main_for, reject
+from regen_suspension.nodes._runtime import (
+    ParamSpec,
+    declare_all,
+    diagnostic_array,
+    fault_qos,
+    main_for,
+    reject,
+    reliable_qos,
+)
 from regen_suspension.physics.battery import Battery, BatteryParams
 from regen_suspension.studies.cosim import RunConfig, RunRecorder, build_road, build_vehicle, summarize
 from regen_suspension_msgs.msg import CornerExcitation, CornerId, DamperForce, Fault, VehicleState
@@ -84,10 +91,6 @@ ROAD_VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("battery.auxiliary_load", _B.auxiliary_load_W, "constant 48 V consumers", "W", 0.0, 1e6, read_only=True),
 )
 _SPECS = {s.name: s for s in ROAD_VEHICLE_PARAMETERS}
-
-
-def _reliable(depth: int) -> QoSProfile:
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def _stamp(msg_stamp: Any, t_s: float) -> None:
@@ -160,9 +163,9 @@ class RoadVehicleNode(Node):
         # body accelerations -> heave/pitch/roll accelerations (least squares over the 4 corners)
         self._body_pinv = np.linalg.pinv(self.vehicle.body_map[:, :3])
 
-        self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, _reliable(10))
+        self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, reliable_qos())
         self.pub_exc = [
-            self.create_publisher(CornerExcitation, topics.corner_topic(c, topics.EXCITATION), _reliable(50))
+            self.create_publisher(CornerExcitation, topics.corner_topic(c, topics.EXCITATION), reliable_qos())
             for c in topics.CORNERS
         ]
         for i, c in enumerate(topics.CORNERS):
@@ -171,13 +174,13 @@ class RoadVehicleNode(Node):
                 DamperForce,
                 topics.corner_topic(c, topics.DAMPER_FORCE),
                 lambda m, i=i: self._on_reply(i, m),
-                _reliable(50),
+                reliable_qos(),
                 raw=True,
             )
-        self.pub_state = self.create_publisher(VehicleState, topics.VEHICLE_STATE, 10)
-        self.pub_batt = self.create_publisher(BatteryState, topics.VEHICLE_BATTERY, 10)
+        self.pub_state = self.create_publisher(VehicleState, topics.VEHICLE_STATE, reliable_qos())
+        self.pub_batt = self.create_publisher(BatteryState, topics.VEHICLE_BATTERY, reliable_qos())
         self.pub_fault = self.create_publisher(Fault, topics.FAULTS, fault_qos())
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, reliable_qos())
         self._clock_msg = ClockMsg()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         pace = p["pace"]
