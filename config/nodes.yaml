@@ -40,6 +40,7 @@
     deadline: 0.5                       # [s wall] per step before fail-safe substitution  # assumed
     startup_timeout: 30.0               # [s wall] to wait for the four corners
     startup_subscribers: 1              # per excitation topic before step 0 (`up --bag` sets 2)
+    startup_battery_subscribers: 0      # on /vehicle/battery before step 0 (`up` sets 2: the ECUs)
     failsafe.calibration: prototype     # corner model (bridge off) for fail-safe loss damping
     state_rate_hz: 100.0                # [Hz] /vehicle/state
     battery_rate_hz: 10.0               # [Hz] /vehicle/battery

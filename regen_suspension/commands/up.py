@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from regen_suspension import topics
 from regen_suspension.commands.args import non_negative_float, positive_float
 
 __all__ = ["add_up_arguments", "format_summary", "register", "run", "run_up"]
@@ -126,6 +127,8 @@ def _overrides(args: argparse.Namespace, summary_path: Path, bag_dir: str | None
         v = getattr(args, opt, None)
         if v is not None:
             rv[name] = float(v) if name in ("speed_kmh", "duration", "pace", "deadline") else v
+    # the first step also waits for both axle ECUs to subscribe to the battery
+    rv["startup_battery_subscribers"] = len(topics.AXLES)
     over: dict[str, Any] = {"/road_vehicle": {"ros__parameters": rv}}
     if bag_dir:
         over["/bag_logger"] = {"ros__parameters": {"output": bag_dir}}

@@ -75,6 +75,15 @@ ROAD_VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
         100,
         read_only=True,
     ),
+    ParamSpec(
+        "startup_battery_subscribers",
+        0,
+        "subscribers /vehicle/battery needs before the first step (the two axle ECUs in a bring-up)",
+        "",
+        0,
+        100,
+        read_only=True,
+    ),
     ParamSpec("failsafe.calibration", "prototype", "corner model of the fail-safe loss damping", read_only=True),
     ParamSpec("state_rate_hz", 100.0, "/vehicle/state rate (sim time)", "Hz", 1.0, 1000.0, read_only=True),
     ParamSpec("battery_rate_hz", 10.0, "/vehicle/battery rate (sim time)", "Hz", 0.1, 1000.0, read_only=True),
@@ -233,7 +242,10 @@ class RoadVehicleNode(Node):
         if not self.started:
             present = self._corners_present()
             waited = now - self.wall_created
-            if all(present):
+            # The ECUs must hear the battery from step 0 on (a full battery switches
+            # their corners to the dissipative load at the first battery message).
+            ecus_ready = self.pub_batt.get_subscription_count() >= self.params["startup_battery_subscribers"]
+            if all(present) and ecus_ready:
                 if not hasattr(self, "_all_present_at"):
                     self._all_present_at = now
                 if now - self._all_present_at < 0.3:  # let the reverse direction match too

@@ -85,7 +85,7 @@ def test_full_battery_switches_the_corners_to_the_dissipative_load(ros_domain: i
             "--config",
             str(cfg),
             "--duration",
-            "3",
+            "8",  # long enough that a slow DDS match of a /faults writer still lands in the log
             "--quiet",
             "--json",
             str(out),
@@ -105,7 +105,8 @@ def test_full_battery_switches_the_corners_to_the_dissipative_load(ros_domain: i
     assert any("front" in ln for ln in raised) and any("rear" in ln for ln in raised), log
     # after the switch (first battery message, 10 Hz) no corner charges the battery any more
     assert s["total_energy_dc_J"] < 1.0, s["total_energy_dc_J"]
-    assert s["extra"]["battery_soc"] == pytest.approx(0.995, abs=1e-4)
+    # no charge accepted: SOC can only fall (the inverters still draw their losses from the bus)
+    assert 0.99 < s["extra"]["battery_soc"] <= 0.995 + 1e-9
 
 
 def _up(ros_domain: int, tmp_path: Path, *extra: str) -> dict[str, object]:

@@ -174,7 +174,8 @@ def test_every_topic_at_its_rate(vehicle: Vehicle) -> None:
     for c in ("fl", "fr", "rl", "rr"):
         expected |= {f"/{c}/excitation": 500.0, f"/{c}/damper_force": 500.0, f"/{c}/state": 100.0}
     expected |= {"/front/power": 50.0, "/rear/power": 50.0}
-    r = vehicle.probe("rates", timeout=150, sim_s=2.5, topics=sorted(expected))
+    # 5 s of sim time: /diagnostics is 1 Hz, and a late DDS match must not hide a node's status
+    r = vehicle.probe("rates", timeout=150, sim_s=5.0, topics=sorted(expected))
     rates = r["rates"]
     for topic, hz in expected.items():
         assert topic in rates, f"{topic} never seen"
