@@ -14,6 +14,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -25,28 +26,13 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 CLI = [sys.executable, "-m", "regen_suspension.cli"]
 
 
-def test_distributed_run_equals_the_batch_library(ros_domain: int, tmp_path: Path) -> None:
-    """10 s of the distributed vehicle = the batch library run of the same config (1e-6 relative)."""
-    from regen_suspension.studies.cosim import Summary, run_batch, run_config_from_params
-
+def _up(ros_domain: int, tmp_path: Path, *extra: str) -> dict[str, Any]:
+    """Run ``regen-suspension up`` in the test's DDS domain; return its JSON summary."""
     env = ros_child_env(ros_domain)
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
-    out = tmp_path / "dist.json"
-    # a generous deadline: a scheduling hiccup must never trigger the fail-safe here
+    out = tmp_path / "run.json"
     p = subprocess.run(
-        [
-            *CLI,
-            "up",
-            "--duration",
-            "10",
-            "--deadline",
-            "20",
-            "--quiet",
-            "--json",
-            str(out),
-            "--domain-id",
-            str(ros_domain),
-        ],
+        [*CLI, "up", "--quiet", "--json", str(out), "--domain-id", str(ros_domain), *extra],
         env=env,
         cwd=str(REPO),
         capture_output=True,
@@ -54,7 +40,15 @@ def test_distributed_run_equals_the_batch_library(ros_domain: int, tmp_path: Pat
         timeout=180,
     )
     assert p.returncode == 0, p.stderr[-3000:]
-    dist = json.loads(out.read_text())
+    return dict(json.loads(out.read_text()))
+
+
+def test_distributed_run_equals_the_batch_library(ros_domain: int, tmp_path: Path) -> None:
+    """10 s of the distributed vehicle = the batch library run of the same config (1e-6 relative)."""
+    from regen_suspension.studies.cosim import Summary, run_batch, run_config_from_params
+
+    # a generous deadline: a scheduling hiccup must never trigger the fail-safe here
+    dist = _up(ros_domain, tmp_path, "--duration", "10", "--deadline", "20")
     assert dist["extra"]["complete"] and dist["failsafe_steps"] == [0, 0, 0, 0]
     batch = run_batch(run_config_from_params("nodes", {"duration": 10.0}))
     d = Summary(**{k: v for k, v in dist.items() if k in Summary.__dataclass_fields__}).physics_vector()
@@ -75,31 +69,8 @@ def test_full_battery_switches_the_corners_to_the_dissipative_load(ros_domain: i
     params["/road_vehicle"]["ros__parameters"]["battery.initial_soc"] = 0.995
     cfg = tmp_path / "full_battery.yaml"
     cfg.write_text(yaml.safe_dump(params))
-    env = ros_child_env(ros_domain)
-    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
-    out = tmp_path / "full.json"
-    p = subprocess.run(
-        [
-            *CLI,
-            "up",
-            "--config",
-            str(cfg),
-            "--duration",
-            "8",  # long enough that a slow DDS match of a /faults writer still lands in the log
-            "--quiet",
-            "--json",
-            str(out),
-            "--domain-id",
-            str(ros_domain),
-        ],
-        env=env,
-        cwd=str(REPO),
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert p.returncode == 0, p.stderr[-3000:]
-    s = json.loads(out.read_text())
+    # 8 s: long enough that a slow DDS match of a /faults writer still lands in the log
+    s = _up(ros_domain, tmp_path, "--config", str(cfg), "--duration", "8")
     log = s["extra"]["fault_log"]
     raised = [ln for ln in log if "RAISED BATTERY_FULL" in ln]
     assert any("front" in ln for ln in raised) and any("rear" in ln for ln in raised), log
@@ -109,34 +80,18 @@ def test_full_battery_switches_the_corners_to_the_dissipative_load(ros_domain: i
     assert 0.99 < s["extra"]["battery_soc"] <= 0.995 + 1e-9
 
 
-def _up(ros_domain: int, tmp_path: Path, *extra: str) -> dict[str, object]:
-    env = ros_child_env(ros_domain)
-    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
-    out = tmp_path / "run.json"
-    p = subprocess.run(
-        [*CLI, "up", "--quiet", "--json", str(out), "--domain-id", str(ros_domain), *extra],
-        env=env,
-        cwd=str(REPO),
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert p.returncode == 0, p.stderr[-3000:]
-    return dict(json.loads(out.read_text()))
-
-
 def test_single_process_run_equals_the_batch_library_too(ros_domain: int, tmp_path: Path) -> None:
     """Same physics whatever the process layout: all nodes on one executor = batch."""
     from regen_suspension.studies.cosim import Summary, run_batch, run_config_from_params
 
     s = _up(ros_domain, tmp_path, "--single-process", "--duration", "3", "--deadline", "20")
-    assert s["extra"]["single_process"] and s["extra"]["clean_shutdown"]  # type: ignore[index]
-    d = Summary(**{k: v for k, v in s.items() if k in Summary.__dataclass_fields__}).physics_vector()  # type: ignore[arg-type]
+    assert s["extra"]["single_process"] and s["extra"]["clean_shutdown"]
+    d = Summary(**{k: v for k, v in s.items() if k in Summary.__dataclass_fields__}).physics_vector()
     b = run_batch(run_config_from_params("nodes", {"duration": 3.0})).physics_vector()
     np.testing.assert_allclose(d, b, rtol=1e-6, atol=1e-12)
 
 
 def test_pace_holds_the_requested_real_time_factor(ros_domain: int, tmp_path: Path) -> None:
     s = _up(ros_domain, tmp_path, "--pace", "1", "--duration", "3")
-    rtf = s["extra"]["real_time_factor"]  # type: ignore[index]
+    rtf = s["extra"]["real_time_factor"]
     assert 0.85 <= rtf <= 1.05, rtf  # below what the machine can do, so the pace holds it
