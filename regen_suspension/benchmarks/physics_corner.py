@@ -32,7 +32,7 @@ def _excitation(t: float) -> tuple[float, float]:
 
 
 def _run_corner(fidelity: str, sim_s: float) -> float:
-    from regen_suspension.physics.corner import Corner
+    from regen_suspension.plant.corner import Corner
 
     n = round(sim_s / _DT)
     exc = [_excitation((k + 0.5) * _DT) for k in range(n)]
@@ -51,7 +51,7 @@ def _run_corner(fidelity: str, sim_s: float) -> float:
 def _run_ivp(sim_s: float) -> float:
     from scipy.integrate import solve_ivp
 
-    from regen_suspension.physics.corner import Corner
+    from regen_suspension.plant.corner import Corner
 
     c = Corner.from_config("prototype", "fast")
     c.command("enable")

@@ -70,8 +70,8 @@ def _solve_ivp_rate(seconds: float) -> float:
 
 def _drive_rate(fidelity: str, seconds: float) -> float:
     from regen_suspension.control.laws import DampingCommand
-    from regen_suspension.physics.foc import Drive
     from regen_suspension.physics.machine import load_machine_params
+    from regen_suspension.plant.drive import Drive
 
     d = Drive(load_machine_params("prototype"), fidelity=fidelity)
     d.set_law(DampingCommand(mode="constant_ceq", ceq_mA_per_rpm=4.0))

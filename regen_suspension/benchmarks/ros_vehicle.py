@@ -4,7 +4,7 @@ Each runs ``regen-suspension up`` in this process (the nodes in child
 processes, as a user does) on the default case for a short sim time and reads
 the real-time factor of the lockstep loop (sim time over wall time while
 stepping, start-up excluded) from the run summary, then times the batch library
-(:func:`regen_suspension.studies.cosim.run_batch`, the same config: road,
+(:func:`regen_suspension.plant.run.run_batch`, the same config: road,
 vehicle, four corners) in the same call as the reference.
 
 Targets on the 2-core machines: distributed (eight processes) >= 1.5x real time,
@@ -48,7 +48,7 @@ def _up(duration_s: float, single_process: bool) -> dict[str, Any]:
 
 
 def _batch_rtf(duration_s: float) -> float:
-    from regen_suspension.studies.cosim import run_batch, run_config_from_params
+    from regen_suspension.plant.run import run_batch, run_config_from_params
 
     s = run_batch(run_config_from_params("nodes", {"duration": duration_s}))
     return float(s.extra["real_time_factor"])

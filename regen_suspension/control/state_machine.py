@@ -14,7 +14,7 @@ Condition c is extended from Table 5.1's overcurrent/overtemperature to DC
 overvoltage and sensor faults (both trip the bridge in the same way); d needs
 every fault clear. Any other request is rejected with a reason and leaves the
 state unchanged. The corner owns one machine per corner and passes
-``bridge_on = machine.bridge_on`` to :meth:`regen_suspension.physics.foc.Drive.step`.
+``bridge_on = machine.bridge_on`` to :meth:`regen_suspension.plant.drive.Drive.step`.
 
 Faults are evaluated by :meth:`CornerStateMachine.update` from measured values
 (phase current amplitude, winding/magnet temperature, DC-bus voltage, Hall

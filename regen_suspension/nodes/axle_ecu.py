@@ -44,7 +44,7 @@ from regen_suspension.nodes._runtime import (
     reliable_qos,
 )
 from regen_suspension.nodes.corner_controller import CORNER_PARAMETERS
-from regen_suspension.studies.cosim import damping_command_kwargs
+from regen_suspension.plant.run import damping_command_kwargs
 from regen_suspension_msgs.msg import AxlePower, ControlState, CornerId, CornerState, Fault
 from regen_suspension_msgs.srv import CornerCommand
 

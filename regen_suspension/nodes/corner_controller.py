@@ -1,6 +1,6 @@
 """``/<corner>/corner_controller``: one motor-pump damper corner on the ROS graph (thin adapter).
 
-Wraps :class:`regen_suspension.physics.corner.Corner`. For each
+Wraps :class:`regen_suspension.plant.corner.Corner`. For each
 ``excitation`` (step k from ``/road_vehicle``) it steps the corner and replies
 on ``damper_force`` with the force and its slope dF/dv (lockstep, one reply per
 excitation). It publishes ``state`` (CornerState, 100 Hz sim time by default),
@@ -40,7 +40,7 @@ from regen_suspension.nodes._runtime import (
     reject,
     reliable_qos,
 )
-from regen_suspension.studies.cosim import DAMPING_PARAMETERS, damping_command_kwargs
+from regen_suspension.plant.run import DAMPING_PARAMETERS, damping_command_kwargs
 from regen_suspension_msgs.msg import ControlState, CornerExcitation, CornerId, CornerState, DamperForce, Fault
 from regen_suspension_msgs.srv import CornerCommand, InjectFault
 
@@ -96,7 +96,7 @@ class CornerControllerNode(Node):
         self.corner_name = ns
         self.corner_id = topics.CORNERS.index(ns)
         self.params = declare_all(self, CORNER_PARAMETERS)
-        from regen_suspension.physics.corner import Corner
+        from regen_suspension.plant.corner import Corner
 
         self.corner = Corner.from_config(calibration=self.params["calibration"], fidelity=self.params["fidelity"])
         self.corner.set_damping(**damping_command_kwargs(self.params))

@@ -3,7 +3,7 @@
 Each step k (ARCHITECTURE.md, "Time and coupling") it publishes one
 ``<corner>/excitation`` per corner from the full car's lockstep call (a), collects
 the four ``<corner>/damper_force`` replies for step k with
-:class:`regen_suspension.control.lockstep.LockstepCoordinator`, advances the car
+:class:`regen_suspension.plant.lockstep.LockstepCoordinator`, advances the car
 with their forces and slopes dF/dv (implicit coupling, call (c)) and publishes
 ``/clock`` = t_{k+1}. A corner that misses its wall-clock deadline is replaced
 by fail-safe loss damping (a corner model with the bridge off) and a
@@ -13,7 +13,7 @@ Pacing: ``pace`` = 0 runs as fast as the corners answer (default), ``pace`` > 0
 holds that real-time factor. ``/vehicle/state`` (100 Hz), ``/vehicle/battery``
 (10 Hz) and ``/diagnostics`` (1 Hz) are decimated by step count (this node owns
 time). At the end of ``duration`` (sim s) it stops stepping and writes the run
-summary (:func:`regen_suspension.studies.cosim.summarize`) to ``summary_path``;
+summary (:func:`regen_suspension.plant.run.summarize`) to ``summary_path``;
 on shutdown before that it writes the partial summary.
 """
 
@@ -36,7 +36,6 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import BatteryState
 
 from regen_suspension import topics
-from regen_suspension.control.lockstep import CornerReply, LockstepCoordinator, ScalarDamper
 from regen_suspension.nodes._cdr import decode_damper_force, encode_excitation
 from regen_suspension.nodes._runtime import (
     ParamSpec,
@@ -48,7 +47,8 @@ from regen_suspension.nodes._runtime import (
     reliable_qos,
 )
 from regen_suspension.physics.battery import Battery, BatteryParams
-from regen_suspension.studies.cosim import RunConfig, RunRecorder, build_road, build_vehicle, summarize
+from regen_suspension.plant.lockstep import CornerReply, LockstepCoordinator, ScalarDamper
+from regen_suspension.plant.run import RunConfig, RunRecorder, build_road, build_vehicle, summarize
 from regen_suspension_msgs.msg import CornerExcitation, CornerId, DamperForce, Fault, VehicleState
 
 __all__ = ["ROAD_VEHICLE_PARAMETERS", "RoadVehicleNode", "main"]
@@ -204,7 +204,7 @@ class RoadVehicleNode(Node):
     # -- set-up ----------------------------------------------------------------------------
     def _failsafe_damper(self, calibration: str) -> Any:
         try:
-            from regen_suspension.physics.corner import Corner
+            from regen_suspension.plant.corner import Corner
 
             # a corner in S1 READY: bridge off, only its passive loss damping (§3 fail-safe)
             return ScalarDamper(Corner.from_config(calibration=calibration, fidelity="fast"))

@@ -1,11 +1,11 @@
 """PMSM dq model, averaged power stages and their losses (thesis §2.2, §4, §5.1, §6.1).
 
-Contract used by the corner (``regen_suspension.physics.corner``)
+Contract used by the corner (``regen_suspension.plant.corner``)
 ------------------------------------------------------------------
 ``MachineParams`` holds every machine, power-stage and current-controller
 parameter; ``load_machine_params(calibration)`` reads it from
 ``config/machine.yaml`` (calibrations ``"prototype"`` and ``"design"``). The
-time stepper that uses it is :class:`regen_suspension.physics.foc.Drive`.
+time stepper that uses it is :class:`regen_suspension.plant.drive.Drive`.
 
 Conventions
 -----------

@@ -79,7 +79,7 @@ def run_dynamic_bench(
     progress: Callable[[float, str], None] | None = None,
 ) -> DynamicBenchResult:
     """Run the §6.2 triangle tests; the last of ``cycles`` cycles is evaluated."""
-    from regen_suspension.physics.corner import Corner
+    from regen_suspension.plant.corner import Corner
 
     res = DynamicBenchResult(calibration)
     total = len(speeds_mmps) * len(ceqs_mA_per_rpm)

@@ -50,7 +50,7 @@ class StaticBenchResult:
 def _make_corner(calibration: str, fidelity: str, corner_factory: Callable[..., Any] | None) -> Any:
     if corner_factory is not None:
         return corner_factory(calibration=calibration, fidelity=fidelity)
-    from regen_suspension.physics.corner import Corner
+    from regen_suspension.plant.corner import Corner
 
     return Corner.from_config(calibration=calibration, fidelity=fidelity)
 

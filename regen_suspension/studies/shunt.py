@@ -12,7 +12,7 @@ shunt ``R_ext`` (power stage ``"shunt"`` of the Drive, Eq. 2.2–2.3). For every
 
 All ``R_ext`` variants run together as one batch of quarter cars on the same road
 (common random numbers, so the curves are smooth in ``R_ext`` even for short runs);
-the corners are stepped one by one through :class:`~regen_suspension.physics.corner.DamperAdapter`.
+the corners are stepped one by one through :class:`~regen_suspension.plant.corner.DamperAdapter`.
 ``rext_opt_ohm`` is the harvested-power maximum, refined by a parabola in
 ``log R_ext`` through the best sample and its neighbours.
 
@@ -136,9 +136,9 @@ def run_shunt_study(
         Bad duration, step or resistance (naming the parameter).
     """
     from regen_suspension.physics import metrics
-    from regen_suspension.physics.corner import Corner, DamperAdapter
     from regen_suspension.physics.road import VehicleRoad
     from regen_suspension.physics.vehicle import load_quarter_car, simulate
+    from regen_suspension.plant.corner import Corner, DamperAdapter
 
     rs = default_resistances() if resistances_ohm is None else [float(r) for r in resistances_ohm]
     if len(rs) < 1 or any(not (r > 0.0 and math.isfinite(r)) for r in rs):

@@ -1,7 +1,7 @@
 """A 10 s distributed run of the vehicle equals the batch library run of the same config.
 
 Runs ``regen-suspension up`` (eight processes over DDS, lockstep on sim time) and
-:func:`regen_suspension.studies.cosim.run_batch` (``physics.vehicle.simulate`` with
+:func:`regen_suspension.plant.run.run_batch` (``physics.vehicle.simulate`` with
 four corners) and compares energies, comfort, road holding and the final
 vehicle state. In its own module so that no other bring-up competes for the CPU.
 """
@@ -45,7 +45,7 @@ def _up(ros_domain: int, tmp_path: Path, *extra: str) -> dict[str, Any]:
 
 def test_distributed_run_equals_the_batch_library(ros_domain: int, tmp_path: Path) -> None:
     """10 s of the distributed vehicle = the batch library run of the same config (1e-6 relative)."""
-    from regen_suspension.studies.cosim import Summary, run_batch, run_config_from_params
+    from regen_suspension.plant.run import Summary, run_batch, run_config_from_params
 
     # a generous deadline: a scheduling hiccup must never trigger the fail-safe here
     dist = _up(ros_domain, tmp_path, "--duration", "10", "--deadline", "20")
@@ -82,7 +82,7 @@ def test_full_battery_switches_the_corners_to_the_dissipative_load(ros_domain: i
 
 def test_single_process_run_equals_the_batch_library_too(ros_domain: int, tmp_path: Path) -> None:
     """Same physics whatever the process layout: all nodes on one executor = batch."""
-    from regen_suspension.studies.cosim import Summary, run_batch, run_config_from_params
+    from regen_suspension.plant.run import Summary, run_batch, run_config_from_params
 
     s = _up(ros_domain, tmp_path, "--single-process", "--duration", "3", "--deadline", "20")
     assert s["extra"]["single_process"] and s["extra"]["clean_shutdown"]

@@ -189,7 +189,7 @@ def test_every_topic_at_its_rate(vehicle: Vehicle) -> None:
 
 
 def test_damping_set_through_parameters_changes_the_force_as_the_physics_predicts(vehicle: Vehicle) -> None:
-    from regen_suspension.physics.corner import Corner
+    from regen_suspension.plant.corner import Corner
 
     coefficients = [1000.0, 4000.0]
     r = vehicle.probe("damping", coefficients=coefficients, segment_s=0.6)

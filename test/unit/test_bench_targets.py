@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from regen_suspension.physics.corner import load_corner_config
+from regen_suspension.plant.corner import load_corner_config
 from regen_suspension.studies.bench_dynamic import run_dynamic_bench
 from regen_suspension.studies.bench_static import run_static_bench
 

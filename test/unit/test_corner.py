@@ -7,7 +7,7 @@ import math
 import pytest
 
 from regen_suspension.errors import ConfigError
-from regen_suspension.physics.corner import Corner, CornerOutput, DamperAdapter, load_corner_config
+from regen_suspension.plant.corner import Corner, CornerOutput, DamperAdapter, load_corner_config
 
 
 def _corner(fidelity: str = "fast", ceq: float = 1.0, calibration: str = "prototype") -> Corner:

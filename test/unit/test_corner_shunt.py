@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from regen_suspension.physics.corner import Corner, DamperAdapter
 from regen_suspension.physics.road import VehicleRoad
 from regen_suspension.physics.vehicle import load_quarter_car, simulate
+from regen_suspension.plant.corner import Corner, DamperAdapter
 from regen_suspension.studies.shunt import default_resistances, run_shunt_study
 
 

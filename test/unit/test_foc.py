@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from regen_suspension.control.laws import DampingCommand, LawInputs
-from regen_suspension.physics.foc import (
+from regen_suspension.physics.machine import MachineParams, diode_bridge_onset_speed, load_machine_params
+from regen_suspension.plant.drive import (
     Drive,
     DriveOutput,
     HallEstimator,
@@ -21,7 +22,6 @@ from regen_suspension.physics.foc import (
     park,
     svm_duty_cycles,
 )
-from regen_suspension.physics.machine import MachineParams, diode_bridge_onset_speed, load_machine_params
 
 RPM = 60.0 / (2.0 * math.pi)
 DT = 0.002

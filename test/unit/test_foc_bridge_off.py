@@ -14,9 +14,9 @@ import pytest
 
 from regen_suspension.control.laws import DampingCommand
 from regen_suspension.control.state_machine import ControlState, CornerStateMachine
-from regen_suspension.physics.corner import Corner, CornerOutput
-from regen_suspension.physics.foc import Drive, DriveEnergy, DriveOutput
 from regen_suspension.physics.machine import MachineParams, diode_bridge_onset_speed, load_machine_params
+from regen_suspension.plant.corner import Corner, CornerOutput
+from regen_suspension.plant.drive import Drive, DriveEnergy, DriveOutput
 
 RPM = 60.0 / (2.0 * math.pi)
 I_Q_ON = 36.0  # [A] the current when the bridge turns off

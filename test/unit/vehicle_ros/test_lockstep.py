@@ -7,7 +7,7 @@ import random
 import numpy as np
 import pytest
 
-from regen_suspension.control.lockstep import CornerReply, LockstepCoordinator, ScalarDamper
+from regen_suspension.plant.lockstep import CornerReply, LockstepCoordinator, ScalarDamper
 
 
 class Linear:

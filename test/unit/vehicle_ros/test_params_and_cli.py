@@ -43,7 +43,7 @@ def test_mode_choices_and_bool_type() -> None:
 
 
 def test_run_config_from_the_parameter_file_matches_the_nodes() -> None:
-    from regen_suspension.studies.cosim import damping_command_kwargs, run_config_from_params
+    from regen_suspension.plant.run import damping_command_kwargs, run_config_from_params
 
     cfg = run_config_from_params("nodes", {"duration": 10.0, "road.seed": 7})
     assert (cfg.road_class, cfg.speed_kmh, cfg.duration_s, cfg.seed, cfg.dt_s) == ("C", 50.0, 10.0, 7, 0.002)
@@ -56,7 +56,7 @@ def test_summarize_and_format_summary() -> None:
     import numpy as np
 
     from regen_suspension.commands.up import format_summary
-    from regen_suspension.studies.cosim import RunConfig, RunRecorder, build_vehicle, summarize
+    from regen_suspension.plant.run import RunConfig, RunRecorder, build_vehicle, summarize
 
     vehicle = build_vehicle(RunConfig())
     rec = RunRecorder(100)

@@ -1,10 +1,10 @@
 """Field-oriented control of the corner machine and its time stepper, :class:`Drive` (thesis §5.1-5.2).
 
-Contract used by the corner (``regen_suspension.physics.corner``)
+Contract used by the corner (``regen_suspension.plant.corner``)
 ------------------------------------------------------------------
 ::
 
-    from regen_suspension.physics.foc import Drive, DriveOutput
+    from regen_suspension.plant.drive import Drive, DriveOutput
     from regen_suspension.physics.machine import MachineParams, load_machine_params
     from regen_suspension.control.laws import DampingCommand, LawInputs
     from regen_suspension.control.state_machine import CornerStateMachine, ControlState

@@ -3,8 +3,8 @@
 The distributed vehicle (four ``corner_controller`` nodes answering the
 ``road_vehicle`` over DDS) and the in-process batch run
 (:func:`regen_suspension.physics.vehicle.simulate` with four
-:class:`~regen_suspension.physics.corner.Corner` objects behind a
-:class:`~regen_suspension.physics.corner.DamperAdapter`) are built here from one
+:class:`~regen_suspension.plant.corner.Corner` objects behind a
+:class:`~regen_suspension.plant.corner.DamperAdapter`) are built here from one
 :class:`RunConfig`, so both do the same arithmetic: same road samples, same
 vehicle (reference damping from ``config/vehicle.yaml``), same corner set-up
 (calibration, fidelity, damping law, enabled), same per-step recording and the
@@ -164,7 +164,7 @@ def build_road(cfg: RunConfig, vehicle: Any) -> FloatArray:
 
 def build_corners(cfg: RunConfig, n: int = 4) -> list[Any]:
     """``n`` corners set up as the ``corner_controller`` nodes set theirs up at start."""
-    from regen_suspension.physics.corner import Corner
+    from regen_suspension.plant.corner import Corner
 
     out = []
     for _ in range(n):
@@ -329,8 +329,8 @@ def run_batch(cfg: RunConfig) -> Summary:
 
     Built on the vehicle's lockstep calls, exactly as the ``road_vehicle`` node steps.
     """
-    from regen_suspension.physics.corner import DamperAdapter
     from regen_suspension.physics.vehicle import simulate
+    from regen_suspension.plant.corner import DamperAdapter
 
     vehicle = build_vehicle(cfg)
     road = build_road(cfg, vehicle)

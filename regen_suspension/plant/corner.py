@@ -6,7 +6,7 @@ Contract (stable, used by the corner_controller node, the benches and studies)
 -------------------------------------------------------------------------------
 ::
 
-    from regen_suspension.physics.corner import Corner, CornerOutput, load_corner_config
+    from regen_suspension.plant.corner import Corner, CornerOutput, load_corner_config
     corner = Corner.from_config(calibration="prototype", fidelity="fast")  # corners.yaml + machine.yaml
     out = corner.step(stroke_m, stroke_velocity_mps, dt_s,
                       body_velocity_mps=None, hub_velocity_mps=None)   # -> CornerOutput
@@ -69,7 +69,7 @@ from regen_suspension.physics.hydraulics import (
 )
 
 if TYPE_CHECKING:
-    from regen_suspension.physics.foc import Drive
+    from regen_suspension.plant.drive import Drive
 
 __all__ = [
     "CALIBRATIONS",
@@ -284,7 +284,7 @@ class Corner:
     config
         Hydraulic calibration (:func:`load_corner_config`).
     drive
-        The machine drive (:class:`regen_suspension.physics.foc.Drive`).
+        The machine drive (:class:`regen_suspension.plant.drive.Drive`).
     state_machine
         :class:`regen_suspension.control.state_machine.CornerStateMachine` or None
         (then the bridge is always on and commands are accepted trivially).
@@ -352,8 +352,8 @@ class Corner:
         machine_path: str | None = None,
     ) -> Corner:
         """Build a corner from ``config/corners.yaml`` and ``config/machine.yaml``."""
-        from regen_suspension.physics.foc import Drive
         from regen_suspension.physics.machine import load_machine_params
+        from regen_suspension.plant.drive import Drive
 
         cfg = load_corner_config(calibration, corners_path)
         mp = load_machine_params(calibration, machine_path)
