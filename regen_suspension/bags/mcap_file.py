@@ -4,7 +4,9 @@ The writer produces what ``ros2 bag record -s mcap`` produces: profile ``ros2``,
 ``ros2msg`` schemas, ``cdr`` channels with ``offered_qos_profiles`` metadata,
 zstd-compressed chunks each followed by its message-index records, and a full
 summary (schemas, channels, statistics, chunk indexes, metadata index, summary
-offsets). Each finished chunk is flushed to the OS at once, so a writer killed
+offsets). Schema and channel records are written in the data section outside
+chunks (the MCAP spec allows it), the moment they are registered: a damaged
+chunk never takes the definitions of its topics with it. Each finished chunk is flushed to the OS at once, so a writer killed
 with SIGKILL loses at most the chunk it was filling (:mod:`.recover` rewrites
 the rest into a valid file).
 
@@ -187,23 +189,30 @@ class McapWriter:
 
     # -- registration ------------------------------------------------------
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
-        """Register a schema; returns its id. The record goes into the current chunk."""
+        """Register a schema; returns its id.
+
+        The record is written at once in the data section, outside any chunk (before
+        the chunk holding the first message that uses it), and again in the summary.
+        """
         sid = self._next_schema
         self._next_schema += 1
         rec = _record(OP_SCHEMA, struct.pack("<H", sid) + _str(name) + _str(encoding) + _bytes(data))
         self._schema_records.append(rec)
-        self._chunk += rec
+        self._f.write(rec)
         return sid
 
     def add_channel(self, topic: str, schema_id: int, message_encoding: str, metadata: Mapping[str, str]) -> int:
-        """Register a channel; returns its id. The record goes into the current chunk."""
+        """Register a channel (``schema_id`` 0: no schema); returns its id.
+
+        Written at once outside chunks, like :meth:`add_schema`.
+        """
         cid = self._next_channel
         self._next_channel += 1
         rec = _record(
             OP_CHANNEL, struct.pack("<HH", cid, schema_id) + _str(topic) + _str(message_encoding) + _map_str(metadata)
         )
         self._channel_records.append(rec)
-        self._chunk += rec
+        self._f.write(rec)
         self._counts[cid] = 0
         self._seq[cid] = 0
         return cid
@@ -292,10 +301,6 @@ class McapWriter:
         if not self._chunk:
             return
         raw = bytes(self._chunk)
-        if not self._chunk_index:  # only schema/channel records: keep them outside chunks
-            self._f.write(raw)
-            self._chunk.clear()
-            return
         data = self._zstd.compress(raw) if self._zstd is not None else raw
         start, end = self._chunk_start, self._chunk_end
         offset = self._f.tell()

@@ -5,6 +5,11 @@ into a new file by size or duration on request, keeps per-topic counts and drop
 counts, and writes ``metadata.yaml`` (rosbag2 version 9) at every split and at
 close. Each ``.mcap`` is complete on its own: embedded schemas, channel QoS
 metadata and a ``rosbag2`` metadata record, like ``ros2 bag record -s mcap``.
+
+Every declared topic gets its schema and channel records in every ``.mcap`` at
+once (outside chunks), also a topic that never receives a message: tools such as
+``rosbags-convert`` expect a channel for each topic ``metadata.yaml`` lists, and
+a damaged chunk cannot take a topic's definition with it.
 """
 
 from __future__ import annotations
@@ -68,6 +73,8 @@ class TopicRecord:
     count: int = 0
     dropped: int = 0
     channel_id: int | None = None  # in the current file
+    schema_encoding: str = "ros2msg"  # "" with no schema
+    message_encoding: str = "cdr"
 
 
 @dataclass
@@ -100,7 +107,7 @@ def bag_metadata(
                 "topic_metadata": {
                     "name": t.name,
                     "type": t.type,
-                    "serialization_format": "cdr",
+                    "serialization_format": t.message_encoding,
                     "offered_qos_profiles": t.qos,
                     "type_description_hash": t.type_hash,
                 },
@@ -186,6 +193,7 @@ class BagWriter:
         self._schema_ids = {}
         for t in self.topics.values():
             t.channel_id = None
+            self._channel(t)
         self._write_metadata()
 
     def _close_current(self) -> None:
@@ -215,29 +223,51 @@ class BagWriter:
         qos: Sequence[Mapping[str, Any]] | None = None,
         *,
         definition: tuple[str, str] | None = None,
+        schema_encoding: str = "ros2msg",
+        message_encoding: str = "cdr",
     ) -> TopicRecord:
-        """Declare a topic (before or at its first message).
+        """Declare a topic; its schema and channel records are written at once.
 
-        ``definition`` is ``(ros2msg text, RIHS01 hash)``; by default it is looked
+        ``definition`` is ``(schema text, RIHS01 hash)``; by default it is looked
         up from the installed ``.msg`` files (:func:`.msgdefs.message_definition`).
+        ``schema_encoding`` and ``message_encoding`` default to rosbag2's
+        ``ros2msg``/``cdr``; :mod:`.recover` passes a foreign bag's own encodings
+        (``schema_encoding=""``: a channel without schema).
         """
         if name in self.topics:
             return self.topics[name]
-        text, type_hash = definition if definition is not None else message_definition(msgtype)
-        rec = TopicRecord(name, msgtype, [dict(q) for q in (qos or [default_qos()])], type_hash)
-        self._defs[msgtype] = (text, type_hash)
+        if definition is not None:
+            text, type_hash = definition
+        elif schema_encoding:
+            text, type_hash = message_definition(msgtype)
+        else:
+            text, type_hash = "", ""
+        rec = TopicRecord(
+            name,
+            msgtype,
+            [dict(q) for q in (qos or [default_qos()])],
+            type_hash,
+            schema_encoding=schema_encoding,
+            message_encoding=message_encoding,
+        )
+        self._defs[f"{schema_encoding}:{msgtype}"] = (text, type_hash)
         self.topics[name] = rec
+        if self._writer is not None:
+            self._channel(rec)
         return rec
 
     def _channel(self, rec: TopicRecord) -> int:
         w = self._writer
         assert w is not None
-        if rec.type not in self._schema_ids:
-            text, _ = self._defs[rec.type]
-            self._schema_ids[rec.type] = w.add_schema(rec.type, "ros2msg", text.encode())
-        rec.channel_id = w.add_channel(
-            rec.name, self._schema_ids[rec.type], "cdr", {"offered_qos_profiles": dump_qos(rec.qos)}
-        )
+        key = f"{rec.schema_encoding}:{rec.type}"
+        if not rec.schema_encoding:
+            sid = 0
+        elif key in self._schema_ids:
+            sid = self._schema_ids[key]
+        else:
+            text, _ = self._defs[key]
+            sid = self._schema_ids[key] = w.add_schema(rec.type, rec.schema_encoding, text.encode())
+        rec.channel_id = w.add_channel(rec.name, sid, rec.message_encoding, {"offered_qos_profiles": dump_qos(rec.qos)})
         return rec.channel_id
 
     # -- messages --------------------------------------------------------------
