@@ -77,9 +77,17 @@ def _fail(message: str, code: int = 2) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``regen-suspension`` console script; returns the exit status."""
-    parser = build_parser()
     args_list = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(args_list)
+    debug = "--debug" in args_list[: args_list.index("--") if "--" in args_list else len(args_list)]
+    try:
+        parser = build_parser()
+        # type= functions may load config files: their ConfigError (not a ValueError, so argparse
+        # does not swallow it) is reported like any user error, naming the file and key
+        args = parser.parse_args(args_list)
+    except UserError as exc:
+        if debug:
+            traceback.print_exc()
+        return _fail(str(exc))
     if getattr(args, "func", None) is None:
         parser.print_help(sys.stderr)
         return 2

@@ -39,6 +39,8 @@ def config_dir() -> Path:
     """
     env = os.environ.get(_ENV_CONFIG_DIR)
     if env:
+        if not Path(env).is_dir():
+            raise ConfigError(f"{_ENV_CONFIG_DIR}={env}: no such directory (unset it to use the shipped config)")
         return Path(env)
     source_tree = Path(__file__).resolve().parent.parent
     if (source_tree / "package.xml").exists():  # repository checkout / editable install

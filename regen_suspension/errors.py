@@ -13,8 +13,13 @@ class UserError(Exception):
     """A problem with the user's input (argument, file, parameter), with a readable message."""
 
 
-class ConfigError(UserError, ValueError):
+class ConfigError(UserError):
     """A configuration value is missing or invalid.
+
+    Deliberately not a :class:`ValueError`: argparse turns a ``ValueError`` raised
+    inside a ``type=`` function into "invalid <type> value", which would hide the
+    file and key this error names. The CLI prints it as one line (traceback with
+    ``--debug``), also when it is raised while the arguments are parsed.
 
     Parameters
     ----------

@@ -54,3 +54,66 @@ def test_require_number_ranges() -> None:
 def test_find_config_unknown_name() -> None:
     with pytest.raises(ConfigError, match="no such config file"):
         find_config("definitely_not_a_config")
+
+
+def test_config_error_is_not_a_value_error() -> None:
+    """argparse swallows ValueError inside type= functions: a ConfigError must never be one."""
+    from regen_suspension.errors import UserError
+
+    assert issubclass(ConfigError, UserError) and not issubclass(ConfigError, ValueError)
+
+
+_ROAD_CASES = {
+    "syntax": ("C: 2.56e-4", "C: [1", "invalid YAML at line"),
+    "nan": ("C: 2.56e-4", "C: .nan", "must be finite"),
+    "negative": ("C: 2.56e-4", "C: -1", "must be > 0"),
+    "method": ("method: thesis", "method: bogus", "defaults.method"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(_ROAD_CASES))
+@pytest.mark.parametrize("argv", [["road", "--class", "C"], ["road"]])
+def test_road_yaml_errors_name_file_and_key(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], case: str, argv: list[str]
+) -> None:
+    import shutil
+
+    from regen_suspension.cli import main
+    from regen_suspension.config import config_dir
+    from regen_suspension.physics import road
+
+    cfg = tmp_path / "cfg"
+    shutil.copytree(config_dir(), cfg)
+    old, new, expect = _ROAD_CASES[case]
+    text = (cfg / "road.yaml").read_text()
+    assert old in text
+    (cfg / "road.yaml").write_text(text.replace(old, new, 1))
+    monkeypatch.setenv("REGEN_SUSPENSION_CONFIG_DIR", str(cfg))
+    road.load_road_config.cache_clear()
+    try:
+        out = tmp_path / "r.csv"
+        code = main([*argv, "--duration", "1", "--out", str(out)])
+        err = capsys.readouterr().err
+        assert code == 2, err
+        assert err.count("\n") == 1 and "road.yaml" in err and expect in err, err
+        assert "invalid road_class_arg value" not in err and "Traceback" not in err
+        assert not out.exists()
+        code = main(["--debug", *argv, "--duration", "1", "--out", str(out)])
+        err = capsys.readouterr().err
+        assert code == 2 and "Traceback" in err and expect in err, err
+    finally:
+        road.load_road_config.cache_clear()
+
+
+def test_missing_config_dir_is_named(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    from regen_suspension.cli import main
+    from regen_suspension.physics import road
+
+    monkeypatch.setenv("REGEN_SUSPENSION_CONFIG_DIR", "/nonexistent/cfg")
+    road.load_road_config.cache_clear()
+    try:
+        code = main(["road", "--duration", "1", "--out", "/nonexistent/x.csv"])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and "REGEN_SUSPENSION_CONFIG_DIR=/nonexistent/cfg" in err, err
+    finally:
+        road.load_road_config.cache_clear()
