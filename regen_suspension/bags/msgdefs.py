@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import os
+import re
 import sys
 import threading
 from pathlib import Path
@@ -20,7 +21,15 @@ from typing import Any
 
 from regen_suspension.errors import UserError
 
-__all__ = ["MessageDefinitionError", "message_definition", "msg_search_dirs", "parse_definition"]
+__all__ = [
+    "MessageDefinitionError",
+    "UnsafeTypeError",
+    "import_message_type",
+    "installed_interface",
+    "message_definition",
+    "msg_search_dirs",
+    "parse_definition",
+]
 
 _SEPARATOR = "=" * 80
 
@@ -46,6 +55,56 @@ def msg_search_dirs() -> list[Path]:
 
 
 _LOCK = threading.Lock()
+
+_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+
+
+class UnsafeTypeError(MessageDefinitionError):
+    """A type name (from a bag or the graph) that is not an installed ROS interface: never imported."""
+
+
+def installed_interface(typename: str) -> tuple[str, str, str]:
+    """``(package, "msg", Type)`` if ``typename`` names a message of an installed ROS interface package.
+
+    Checked against the ament resource index (``rosidl_interfaces`` lists every
+    ``msg/<Type>.msg``/``.idl`` an interface package installs) **before** anything
+    is imported: a bag saying ``this/msg/Foo`` or ``os/msg/system`` is refused
+    without running any module.
+
+    Raises
+    ------
+    UnsafeTypeError
+        Malformed name, or no installed interface package declares that message.
+    """
+    parts = str(typename).split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3 or parts[1] != "msg" or not all(_NAME.fullmatch(p) for p in (parts[0], parts[2])):
+        raise UnsafeTypeError(f"{typename!r} is not a ROS message type name (expected pkg/msg/Type)")
+    pkg, kind, name = parts
+    for share in msg_search_dirs():
+        entry = share / "ament_index" / "resource_index" / "rosidl_interfaces" / pkg
+        try:
+            listed = entry.read_text(encoding="utf-8").split()
+        except (OSError, UnicodeDecodeError):
+            continue
+        if f"msg/{name}.msg" in listed or f"msg/{name}.idl" in listed:
+            return pkg, kind, name
+    raise UnsafeTypeError(f"{typename!r} is not a message of an installed ROS interface package (ament index)")
+
+
+def import_message_type(typename: str) -> Any:
+    """The rclpy message class of ``typename``, imported only after :func:`installed_interface` allowed it."""
+    import importlib
+
+    pkg, kind, name = installed_interface(typename)
+    try:
+        cls = getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+    except (ImportError, AttributeError) as exc:
+        raise MessageDefinitionError(f"{typename}: the Python module is not installed ({exc})") from None
+    if not (isinstance(cls, type) and hasattr(cls, "_TYPE_SUPPORT")):
+        raise UnsafeTypeError(f"{typename!r} is not a generated ROS message class")
+    return cls
 
 
 @functools.lru_cache(maxsize=1)

@@ -7,10 +7,11 @@ logic is testable without ROS.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
-from regen_suspension.bags.reader import Bag
+from regen_suspension.bags.reader import Bag, BagError
 
 __all__ = ["ReplayItem", "replay_schedule"]
 
@@ -47,8 +48,8 @@ def replay_schedule(
     start_offset_s
         Skip the first seconds of the bag.
     """
-    if not rate > 0:
-        raise ValueError(f"rate: must be > 0, got {rate}")
+    if not (rate > 0 and math.isfinite(rate)):
+        raise ValueError(f"rate: must be > 0 and finite, got {rate}")
     chosen = list(topics) if topics is not None else None
     t0 = bag.start_ns + int(start_offset_s * 1e9)
     span = max(bag.end_ns - t0, 0) * 1e-9
@@ -57,10 +58,14 @@ def replay_schedule(
     k = 0
     while True:
         base = k * (span + gap)
+        sent = 0
         for topic, lt, _, data in bag.messages(chosen):
             if lt < t0:
                 continue
+            sent += 1
             yield ReplayItem((base + (lt - t0) * 1e-9) / rate, topic, lt, data, k)
         k += 1
         if not loop or (max_loops is not None and k >= max_loops):
             return
+        if sent == 0:  # looping over nothing would spin forever
+            raise BagError("--loop: no messages to replay (empty bag, topics or offset)")

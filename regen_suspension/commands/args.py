@@ -6,7 +6,14 @@ import argparse
 import math
 from collections.abc import Callable
 
-__all__ = ["existing_file", "finite_float", "non_negative_float", "positive_float", "positive_int"]
+__all__ = [
+    "bounded_float",
+    "existing_file",
+    "finite_float",
+    "non_negative_float",
+    "positive_float",
+    "positive_int",
+]
 
 
 def finite_float(text: str) -> float:
@@ -33,6 +40,12 @@ def _bounded(check: Callable[[float], bool], what: str) -> Callable[[str], float
 
 positive_float = _bounded(lambda v: v > 0.0, "> 0")
 non_negative_float = _bounded(lambda v: v >= 0.0, ">= 0")
+
+
+def bounded_float(lo: float, hi: float, *, lo_inclusive: bool = True) -> Callable[[str], float]:
+    """A finite float in ``[lo, hi]`` (``(lo, hi]`` without ``lo_inclusive``): huge or tiny values are refused."""
+    op = ">=" if lo_inclusive else ">"
+    return _bounded(lambda v: (v >= lo if lo_inclusive else v > lo) and v <= hi, f"{op} {lo:g} and <= {hi:g}")
 
 
 def positive_int(text: str) -> int:

@@ -6,7 +6,11 @@ import argparse
 import sys
 import time
 
-from regen_suspension.commands.args import non_negative_float, positive_float
+from regen_suspension.commands.args import bounded_float
+
+_RATE = bounded_float(1e-6, 1e6)
+_SECONDS = bounded_float(0.0, 86400.0)
+_HZ = bounded_float(0.0, 10000.0, lo_inclusive=False)
 
 __all__ = ["register", "run"]
 
@@ -21,23 +25,23 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "controllers running another damping law (hardware-in-the-loop style).",
     )
     p.add_argument("bag", help="bag directory or .mcap file")
-    p.add_argument("--rate", type=positive_float, default=1.0, help="playback speed factor (default 1.0)")
+    p.add_argument("--rate", type=_RATE, default=1.0, help="playback speed factor, 1e-6..1e6 (default 1.0)")
     p.add_argument("--topics", nargs="+", metavar="TOPIC", help="replay only these topics (default all)")
     p.add_argument("--loop", action="store_true", help="start again at the end (until Ctrl-C)")
     p.add_argument(
         "--clock",
         nargs="?",
         const=100.0,
-        type=positive_float,
+        type=_HZ,
         metavar="HZ",
         help="publish /clock with the bag time at HZ (default 100 Hz when given)",
     )
     p.add_argument(
-        "--delay", type=non_negative_float, default=0.5, metavar="S", help="wait S s for discovery first (default 0.5)"
+        "--delay", type=_SECONDS, default=0.5, metavar="S", help="wait S s for discovery first (default 0.5)"
     )
     p.add_argument(
         "--wait-for-subscribers",
-        type=non_negative_float,
+        type=_SECONDS,
         default=0.0,
         metavar="S",
         help="wait up to S s until every topic has a subscriber",
@@ -48,11 +52,19 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def run(args: argparse.Namespace) -> int:
     import rclpy
 
-    from regen_suspension.bags.reader import Bag
+    from regen_suspension.bags.msgdefs import MessageDefinitionError, installed_interface
+    from regen_suspension.bags.reader import Bag, BagError
 
     with Bag(args.bag) as bag:
         for t in args.topics or []:
             bag.topic(t)  # clear error for unknown topics before ROS starts
+        for t in args.topics or sorted(bag.topics):
+            if args.clock and t == "/clock":
+                continue
+            try:  # bags are data: a type name is checked against the ament index, nothing is imported
+                installed_interface(bag.topic(t).type)
+            except MessageDefinitionError as exc:
+                raise BagError(f"{args.bag}: topic {t}: cannot replay it: {exc}") from None
         rclpy.init(args=[])
         node = None
         try:
@@ -61,7 +73,9 @@ def run(args: argparse.Namespace) -> int:
             node = BagPlayerNode(bag, args.topics, clock_hz=args.clock or 0.0)
             if args.wait_for_subscribers:
                 node.wait_for_subscribers(args.wait_for_subscribers)
-            time.sleep(args.delay)
+            end = time.monotonic() + args.delay
+            while rclpy.ok() and time.monotonic() < end:  # a signal during discovery stops at once
+                time.sleep(min(0.05, max(0.0, end - time.monotonic())))
             print(f"replaying {len(node.topics)} topics from {args.bag} at rate {args.rate:g}", flush=True)
             t0 = time.perf_counter()
             try:

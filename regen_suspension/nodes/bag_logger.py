@@ -22,7 +22,6 @@ Parameters (all read-only after start): ``output`` (bag directory), ``topics``
 
 from __future__ import annotations
 
-import importlib
 import inspect
 import sys
 import time
@@ -36,7 +35,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from regen_suspension.bags.drops import SequenceGapCounter
-from regen_suspension.bags.msgdefs import MessageDefinitionError, message_definition
+from regen_suspension.bags.msgdefs import MessageDefinitionError, import_message_type, message_definition
 from regen_suspension.bags.writer import INFINITE_DURATION, BagWriter
 from regen_suspension.errors import UserError
 from regen_suspension.topics import NODE_BAG_LOGGER
@@ -125,8 +124,8 @@ def qos_to_dict(q: QoSProfile) -> dict[str, Any]:
 
 
 def _import_type(typename: str) -> Any:
-    pkg, kind, name = typename.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+    """The message class of a type seen on the graph, checked against the ament index before importing."""
+    return import_message_type(typename)
 
 
 class _Sink:

@@ -11,16 +11,17 @@ damping law, hardware-in-the-loop style.
 
 from __future__ import annotations
 
-import importlib
 import time
 from collections.abc import Iterable
 from typing import Any
 
 import yaml
+from rclpy import ok as rclpy_ok
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from regen_suspension.bags.msgdefs import MessageDefinitionError, import_message_type
 from regen_suspension.bags.reader import Bag, BagError
 from regen_suspension.bags.replay import replay_schedule
 from regen_suspension.topics import CLOCK
@@ -28,6 +29,8 @@ from regen_suspension.topics import CLOCK
 __all__ = ["BagPlayerNode"]
 
 _SPIN_S = 0.0004  # busy-wait the last fraction of a millisecond for timing precision
+_SLICE_S = 0.1  # longest sleep between checks of ok() (signals stop playback within this)
+_CLOCK_MAX_NS = (2**31 - 1) * 1_000_000_000  # builtin_interfaces/Time.sec is an int32
 
 
 def _qos(text: str) -> QoSProfile:
@@ -63,18 +66,23 @@ class BagPlayerNode(Node):
         for name in chosen:
             info = bag.topic(name)
             try:
-                pkg, kind, typ = info.type.split("/")
-                cls = getattr(importlib.import_module(f"{pkg}.{kind}"), typ)
-            except (ImportError, AttributeError, ValueError):
-                raise BagError(f"{name}: message type {info.type!r} is not installed here; cannot replay it") from None
+                # checked against the installed interface packages before anything is imported
+                cls = import_message_type(info.type)
+            except MessageDefinitionError as exc:
+                raise BagError(f"{name}: cannot replay it: {exc}") from None
             self.pubs[name] = self.create_publisher(cls, name, _qos(info.qos))
+        if clock_hz > 0 and bag.end_ns > _CLOCK_MAX_NS:
+            raise BagError(
+                f"--clock: the bag's log times reach {bag.end_ns} ns (after 2038), beyond what /clock "
+                "(int32 seconds) can carry; replay without --clock"
+            )
         self.clock_pub = self.create_publisher(Clock, CLOCK, 10) if clock_hz > 0 else None
         self.published = 0
 
     def wait_for_subscribers(self, timeout_s: float) -> bool:
         """Wait until every publisher is matched (or the timeout passes)."""
         end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
+        while time.monotonic() < end and rclpy_ok():
             if all(p.get_subscription_count() > 0 for p in self.pubs.values()):
                 return True
             time.sleep(0.01)
@@ -83,6 +91,7 @@ class BagPlayerNode(Node):
     def _publish_clock(self, bag_ns: int) -> None:
         assert self.clock_pub is not None
         msg = Clock()
+        bag_ns = min(max(bag_ns, 0), _CLOCK_MAX_NS)
         msg.clock.sec = bag_ns // 1_000_000_000
         msg.clock.nanosec = bag_ns % 1_000_000_000
         self.clock_pub.publish(msg)
@@ -90,7 +99,12 @@ class BagPlayerNode(Node):
     def play(
         self, *, rate: float = 1.0, loop: bool = False, max_loops: int | None = None, ok: Any = lambda: True
     ) -> int:
-        """Publish until the end (or forever with ``loop``); returns messages published."""
+        """Publish until the end (or forever with ``loop``) or until ``ok()`` turns false.
+
+        ``ok`` is checked before every message and at least every 0.1 s while waiting,
+        so SIGINT/SIGTERM (which shut the rclpy context down) stop playback at once,
+        also in a long gap between messages. Returns messages published.
+        """
         start = time.perf_counter()
         clock_period = 1.0 / self.clock_hz if self.clock_hz > 0 else float("inf")
         next_clock = 0.0 if self.clock_pub is not None else float("inf")
@@ -106,9 +120,11 @@ class BagPlayerNode(Node):
                 if wait <= 0:
                     break
                 if wait > _SPIN_S:
-                    time.sleep(wait - _SPIN_S)
+                    time.sleep(min(wait - _SPIN_S, _SLICE_S))
                 if not ok():
                     return self.published
+            if not ok():
+                return self.published
             self.pubs[item.topic].publish(item.data)
             self.published += 1
         return self.published
