@@ -155,11 +155,25 @@ def _signal(spec: Any, key: str, src: str) -> Signal:
     if not isinstance(spec, dict) or "topic" not in spec or "field" not in spec:
         raise ConfigError("expected a mapping with 'topic' and 'field' (optional 'scale', 'offset')", key, src)
     try:
-        return Signal(
+        sig = Signal(
             str(spec["topic"]), str(spec["field"]), float(spec.get("scale", 1.0)), float(spec.get("offset", 0.0))
         )
     except (TypeError, ValueError):
         raise ConfigError("scale and offset must be numbers", key, src) from None
+    if not (math.isfinite(sig.scale) and math.isfinite(sig.offset)):
+        raise ConfigError("scale and offset must be finite", key, src)
+    return sig
+
+
+_VEHICLE_KEYS = ("m_s_kg", "m_u_kg", "k_s_Npm", "k_u_Npm")
+
+
+def _positive(v: Any, key: str, src: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ConfigError(f"expected a number, got {v!r}", key, src)
+    if not (math.isfinite(v) and v > 0):
+        raise ConfigError(f"must be finite and > 0, got {v!r}", key, src)
+    return float(v)
 
 
 def load_mapping(path: str | os.PathLike[str]) -> TopicMapping:
@@ -196,22 +210,37 @@ def load_mapping(path: str | os.PathLike[str]) -> TopicMapping:
             if name not in CORNER_SIGNALS:
                 raise ConfigError(f"unknown signal (expected {', '.join(CORNER_SIGNALS)})", f"corners.{c}.{name}", src)
             m.corners[str(c)][name] = _signal(spec, f"corners.{c}.{name}", src)
-    for a, sigs in (data.get("axles") or {}).items():
+    axles = data.get("axles") or {}
+    if not isinstance(axles, dict):
+        raise ConfigError("expected a mapping of axles", "axles", src)
+    for a, sigs in axles.items():
+        if not isinstance(sigs, dict | None):
+            raise ConfigError("expected a mapping of signals", f"axles.{a}", src)
         m.axles[str(a)] = {n: _signal(s, f"axles.{a}.{n}", src) for n, s in (sigs or {}).items()}
     sp = data.get("speed")
     if isinstance(sp, int | float) and not isinstance(sp, bool):
-        if not sp > 0:
-            raise ConfigError("speed must be > 0 m/s", "speed", src)
+        if not (math.isfinite(sp) and sp > 0):
+            raise ConfigError("speed must be finite and > 0 m/s", "speed", src)
         m.speed = float(sp)
     elif sp is not None:
         m.speed = _signal(sp, "speed", src)
-    m.battery = {n: _signal(s, f"battery.{n}", src) for n, s in (data.get("battery") or {}).items()}
+    battery = data.get("battery") or {}
+    if not isinstance(battery, dict):
+        raise ConfigError("expected a mapping of signals", "battery", src)
+    m.battery = {n: _signal(s, f"battery.{n}", src) for n, s in battery.items()}
     f = data.get("faults")
     m.faults_topic = str(f["topic"]) if isinstance(f, dict) and "topic" in f else (str(f) if f else None)
-    for axle, vals in (data.get("vehicle") or {}).items():
+    vehicle = data.get("vehicle") or {}
+    if not isinstance(vehicle, dict):
+        raise ConfigError("expected front/rear mappings of quarter-car values", "vehicle", src)
+    for axle, vals in vehicle.items():
         if axle not in ("front", "rear") or not isinstance(vals, dict):
             raise ConfigError("expected front/rear mappings of quarter-car values", f"vehicle.{axle}", src)
-        m.vehicle[axle] = {str(k): float(v) for k, v in vals.items()}
+        for k in vals:
+            if k not in _VEHICLE_KEYS:
+                raise ConfigError(f"unknown key (expected {', '.join(_VEHICLE_KEYS)})", f"vehicle.{axle}.{k}", src)
+        # the same check as a --vehicle file: masses and stiffnesses are positive and finite
+        m.vehicle[axle] = {str(k): _positive(v, f"vehicle.{axle}.{k}", src) for k, v in vals.items()}
     return m
 
 

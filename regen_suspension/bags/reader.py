@@ -69,12 +69,15 @@ def bag_files(path: str | os.PathLike[str]) -> tuple[Path | None, list[Path]]:
         if meta.is_file():
             try:
                 info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
-                files = [p / f for f in info.get("relative_file_paths", [])]
-            except (yaml.YAMLError, KeyError, TypeError) as exc:
+                listed = info.get("relative_file_paths", []) or []
+                if not isinstance(listed, list) or not all(isinstance(f, str) for f in listed):
+                    raise TypeError("relative_file_paths is not a list of paths")
+            except (yaml.YAMLError, KeyError, TypeError, AttributeError, UnicodeDecodeError, OSError) as exc:
                 raise BagError(f"{meta}: not a rosbag2 metadata file ({type(exc).__name__})") from None
             if info.get("storage_identifier", "mcap") != "mcap":
                 raise BagError(f"{p}: storage {info.get('storage_identifier')!r} is not supported (only mcap)")
-            files = [f for f in files if f.exists()] or sorted(p.glob("*.mcap"))
+            files = _listed_files(p, meta, listed)
+            files = [f for f in files if f.exists()] or sorted(p.glob("*.mcap"), key=_split_index)
         else:
             files = sorted(p.glob("*.mcap"), key=_split_index)
         if not files:
@@ -85,6 +88,27 @@ def bag_files(path: str | os.PathLike[str]) -> tuple[Path | None, list[Path]]:
     if head != b"\x89MCAP0\r\n":
         raise BagError(f"{p}: not an MCAP file or bag directory")
     return None, [p]
+
+
+def _listed_files(directory: Path, meta: Path, listed: list[str]) -> list[Path]:
+    """The files ``metadata.yaml`` lists, each once, all inside the bag directory.
+
+    A path escaping the directory (``../other.mcap``, an absolute path, a symlink
+    pointing out) is refused: a bag names its own files, never others.
+    """
+    root = directory.resolve()
+    out: list[Path] = []
+    seen: set[Path] = set()
+    for name in listed:
+        f = directory / name
+        real = f.resolve()
+        if Path(name).is_absolute() or not real.is_relative_to(root) or real == root:
+            raise BagError(f"{meta}: relative_file_paths entry {name!r} is outside the bag directory; refused")
+        if real in seen:
+            continue  # listed twice: read once (counts, exports and replay are not doubled)
+        seen.add(real)
+        out.append(f)
+    return out
 
 
 def _split_index(p: Path) -> tuple[int, str]:
