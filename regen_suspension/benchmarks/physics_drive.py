@@ -3,8 +3,8 @@
 The reference integrates the same continuous model — dq machine (Eq. 5.19) with
 the PI current loop and the 50 Hz speed filter, 5 states — with
 ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-6) over the same 500 Hz macro steps
-at the same varying speed. The candidate is ``Drive(fidelity="fast")``; the
-detailed 40 kHz loop is timed too and checked against real time.
+at the same varying speed. The candidate is the fast drive (``make_drive(params, "fast")``);
+the detailed 40 kHz loop is timed too and checked against real time.
 """
 
 from __future__ import annotations
@@ -20,11 +20,13 @@ _DT = 0.002  # corner macro step, 500 Hz
 
 
 def _profile(k: int) -> float:
+    """Rotor speed of macro step ``k``: 450 ± 300 rad/s at 4 Hz [rad/s]."""
     t = (k + 0.5) * _DT
     return 450.0 + 300.0 * math.sin(2.0 * math.pi * 4.0 * t)
 
 
 def _solve_ivp_rate(seconds: float) -> float:
+    """Macro steps per second of the solve_ivp reference over about ``seconds`` [1/s]."""
     import numpy as np
     from scipy.integrate import solve_ivp
 
@@ -69,11 +71,12 @@ def _solve_ivp_rate(seconds: float) -> float:
 
 
 def _drive_rate(fidelity: str, seconds: float) -> float:
+    """Macro steps per second of the drive of ``fidelity`` over about ``seconds`` [1/s]."""
     from regen_suspension.control.laws import DampingCommand
     from regen_suspension.physics.machine import load_machine_params
-    from regen_suspension.plant.drive import Drive
+    from regen_suspension.plant.drive import make_drive
 
-    d = Drive(load_machine_params("prototype"), fidelity=fidelity)
+    d = make_drive(load_machine_params("prototype"), fidelity)
     d.set_law(DampingCommand(mode="constant_ceq", ceq_mA_per_rpm=4.0))
     state = {"k": 0}
     n = 500 if fidelity == "fast" else 10

@@ -1,15 +1,14 @@
-"""Field-oriented control of the corner machine and its time stepper, :class:`Drive` (thesis §5.1-5.2).
+"""The corner's machine drive: SPM machine + power stage + field-oriented control (thesis §5.1-5.2).
 
 Contract used by the corner (``regen_suspension.plant.corner``)
 ------------------------------------------------------------------
 ::
 
-    from regen_suspension.plant.drive import Drive, DriveOutput
-    from regen_suspension.physics.machine import MachineParams, load_machine_params
+    from regen_suspension.plant.drive import DriveOutput, make_drive
+    from regen_suspension.physics.machine import load_machine_params
     from regen_suspension.control.laws import DampingCommand, LawInputs
-    from regen_suspension.control.state_machine import CornerStateMachine, ControlState
 
-    drive = Drive(load_machine_params("prototype"), fidelity="fast")      # or "detailed"
+    drive = make_drive(load_machine_params("prototype"), "fast")      # or "detailed"
     drive.set_law(DampingCommand(mode="constant_ceq", ceq_mA_per_rpm=1.0))
     out = drive.step(omega_radps, dt_s, bridge_on=sm.bridge_on, aux=LawInputs(body_v, hub_v))
 
@@ -31,31 +30,34 @@ Energy: ``drive.energy`` (:class:`DriveEnergy`) accumulates every term and
 
 Fidelities
 ----------
-``"detailed"``
-    Algorithm 1 at 40 kHz: phase currents → Clarke → Park (estimated angle) →
-    PI on i_d, i_q with anti-windup (the integrator is held so the output stays
-    on the |v| <= V_dc/sqrt(3) limit) → inverse Park → inverse Clarke → SVM
-    (min-max zero-sequence injection, duty cycles) → averaged bridge. The outer
-    loop (Algorithm 2) runs at 4 kHz on the Hall speed estimate after its 50 Hz
-    low-pass (:class:`HallEstimator`, §5.2.1). The machine is integrated exactly
-    over each 25 µs PWM period with the voltage held.
-``"fast"``
+As scipy's ``OdeSolver``: the base class :class:`Drive` validates the inputs of
+:meth:`Drive.step` once and calls the subclass's ``_step_impl``; :func:`make_drive`
+(or :meth:`Drive.create`) picks the class by name (:data:`DRIVES`).
+
+:class:`DetailedDrive` (``"detailed"``)
+    Algorithm 1 at 40 kHz (:class:`~regen_suspension.control.foc.FocCurrentController`):
+    phase currents → Clarke → Park (estimated angle) → PI on i_d, i_q with
+    anti-windup → inverse Park → inverse Clarke → SVM duty cycles → averaged
+    bridge. The outer loop (Algorithm 2) runs at 4 kHz on the Hall speed estimate
+    after its 50 Hz low-pass (:class:`~regen_suspension.control.hall.HallEstimator`,
+    §5.2.1). The machine is integrated exactly over each 25 µs PWM period with the
+    voltage held.
+:class:`FastDrive` (``"fast"``)
     An exact averaged current loop: with Omega constant over the step the
     machine + continuous PI loop is a 2-state complex-linear system
     (``i = i_d + j i_q`` and the integrator), solved in closed form (matrix
     exponential by its two eigenvalues, with exact step averages of i and |i|^2).
     The speed estimate that sets the reference is the same Hall estimator as in
     the detailed mode, run by events over the step's PWM samples
-    (:meth:`HallEstimator.advance`): edge-period capture, the 1/elapsed decay
-    when an edge is late, timeout, minimum speed and the 50 Hz low-pass. Its
-    lag (above all after the rectified pump stops, when current keeps flowing
-    on a stale estimate at no shaft power) costs several % of the battery-side
-    energy at road currents, so the true speed must not be used. The angle is
-    the true one (the Hall-angle ripple adds ≈ 0.5 % to mean |i| in the
-    detailed mode; not modelled). Steady voltage saturation switches to the
-    voltage-limited plant; transient saturation within a step is not resolved.
+    (:meth:`~regen_suspension.control.hall.HallEstimator.advance`). Its lag (above
+    all after the rectified pump stops, when current keeps flowing on a stale
+    estimate at no shaft power) costs several % of the battery-side energy at road
+    currents, so the true speed must not be used. The angle is the true one (the
+    Hall-angle ripple adds ≈ 0.5 % to mean |i| in the detailed mode; not
+    modelled). Steady voltage saturation switches to the voltage-limited plant;
+    transient saturation within a step is not resolved.
 
-Power stages (``power_stage``): ``"inverter"`` (the MPPM, default),
+Power stages (:class:`PowerStage`): ``"inverter"`` (the MPPM, default),
 ``"diode_bridge"`` (road-test rectifier into ``load_resistance_ohm``) and
 ``"shunt"`` (resistor ``load_resistance_ohm`` across each phase, Eq. 2.2-2.3).
 The passive stages ignore the law and ``bridge_on``.
@@ -66,297 +68,57 @@ from __future__ import annotations
 import cmath
 import math
 from dataclasses import dataclass, fields
-from typing import Any
+from enum import StrEnum
+from typing import Any, ClassVar, NamedTuple
 
-import numpy as np
-import numpy.typing as npt
-
+from regen_suspension.control.foc import FocCurrentController
+from regen_suspension.control.hall import HallEstimator
 from regen_suspension.control.laws import DampingCommand, LawInputs, reference_current
 from regen_suspension.physics.machine import POWER_STAGES, RPM_PER_RADPS, MachineParams, diode_bridge_equivalent
 
 __all__ = [
+    "DRIVES",
     "FIDELITIES",
+    "DetailedDrive",
     "Drive",
     "DriveEnergy",
     "DriveOutput",
-    "HallEstimator",
-    "clarke",
-    "inverse_clarke",
-    "inverse_park",
-    "park",
-    "svm_duty_cycles",
+    "FastDrive",
+    "PowerStage",
+    "make_drive",
 ]
 
-FIDELITIES: tuple[str, ...] = ("fast", "detailed")
 _SQRT3 = math.sqrt(3.0)
-_SECTOR = math.pi / 3.0
 _TWO_PI = 2.0 * math.pi
 
-FloatLike = float | npt.NDArray[np.float64]
 
+class PowerStage(StrEnum):
+    """The power stage between the machine terminals and the DC bus (values: :data:`~regen_suspension.physics.machine.POWER_STAGES`)."""
 
-# ------------------------------------------------------------------ transforms
-def clarke(i_a: FloatLike, i_b: FloatLike) -> tuple[Any, Any]:
-    """Amplitude-invariant Clarke transform from two phase currents (i_a + i_b + i_c = 0) → (α, β)."""
-    return i_a, (i_a + 2.0 * i_b) / _SQRT3
+    INVERTER = "inverter"  # the MPPM's MOSFET bridge (FOC when on, body diodes when off)
+    DIODE_BRIDGE = "diode_bridge"  # road-test rectifier into a load resistor
+    SHUNT = "shunt"  # a resistor across each phase
 
+    @classmethod
+    def parse(cls, name: str | PowerStage) -> PowerStage:
+        """The stage named ``name``.
 
-def inverse_clarke(x_alpha: FloatLike, x_beta: FloatLike) -> tuple[Any, Any, Any]:
-    """Amplitude-invariant inverse Clarke (α, β) → (a, b, c)."""
-    a = x_alpha
-    b = -0.5 * x_alpha + 0.5 * _SQRT3 * x_beta
-    return a, b, -a - b
-
-
-def park(x_alpha: FloatLike, x_beta: FloatLike, theta_e: FloatLike) -> tuple[Any, Any]:
-    """Park transform (α, β) → (d, q) at electrical angle θ_e [rad]."""
-    c, s = np.cos(theta_e), np.sin(theta_e)
-    return c * x_alpha + s * x_beta, -s * x_alpha + c * x_beta
-
-
-def inverse_park(x_d: FloatLike, x_q: FloatLike, theta_e: FloatLike) -> tuple[Any, Any]:
-    """Inverse Park (d, q) → (α, β) at electrical angle θ_e [rad]."""
-    c, s = np.cos(theta_e), np.sin(theta_e)
-    return c * x_d - s * x_q, s * x_d + c * x_q
-
-
-def svm_duty_cycles(v_a: FloatLike, v_b: FloatLike, v_c: FloatLike, dc_bus_voltage_V: float) -> tuple[Any, Any, Any]:
-    """Space-vector modulation by min-max zero-sequence injection → leg duty cycles in [0, 1].
-
-    Linear for |v_dq| <= V_dc/sqrt(3); beyond it the duties clip (overmodulation).
-    """
-    v0 = -0.5 * (np.maximum(np.maximum(v_a, v_b), v_c) + np.minimum(np.minimum(v_a, v_b), v_c))
-    inv = 1.0 / dc_bus_voltage_V
-    return (
-        np.clip(0.5 + (v_a + v0) * inv, 0.0, 1.0),
-        np.clip(0.5 + (v_b + v0) * inv, 0.0, 1.0),
-        np.clip(0.5 + (v_c + v0) * inv, 0.0, 1.0),
-    )
-
-
-# ----------------------------------------------------------------- Hall sensor
-class HallEstimator:
-    """Rotor angle and speed from three Hall latches (§5.2.1, Eq. 5.22-5.23).
-
-    The latches give the electrical 60° sector; they are sampled at the PWM rate
-    f_sw. Speed is captured between consecutive edges of any sensor (12°
-    mechanical with p = 5): ``Omega = (60°/p) f_sw / count``. The angle is the
-    edge angle, interpolated with the last captured speed and never beyond the
-    next edge, corrected at every edge. Without an edge for longer than the last
-    period the speed estimate decays as (60°/p)/elapsed; estimates below the
-    minimum speed (60 rpm) or after the 200 ms timeout are zero. The speed is
-    then low-pass filtered at 50 Hz (first order, discretised exactly).
-
-    Parameters
-    ----------
-    params
-        Uses ``pole_pairs``, ``switching_frequency_Hz``, ``hall_timeout_s``,
-        ``hall_min_speed_rpm``, ``speed_filter_cutoff_Hz``.
-    """
-
-    def __init__(self, params: MachineParams) -> None:
-        self.pole_pairs = params.pole_pairs
-        self.sample_period_s = 1.0 / params.switching_frequency_Hz
-        self.edge_angle_mech = _SECTOR / params.pole_pairs
-        self.timeout_samples = round(params.hall_timeout_s * params.switching_frequency_Hz)
-        self.min_speed = params.hall_min_speed_rpm / RPM_PER_RADPS
-        self.alpha = 1.0 - math.exp(-2.0 * math.pi * params.speed_filter_cutoff_Hz * self.sample_period_s)
-        # for advance(): ln(1 - α), the hold count E/(Ω T) and the decay count below the minimum speed
-        self._ln_beta = math.log1p(-self.alpha)
-        self._e_per_t = self.edge_angle_mech / self.sample_period_s
-        self._c_min = self._e_per_t / self.min_speed if self.min_speed > 0.0 else math.inf
-        self.reset()
-
-    def reset(self, theta_e: float = 0.0, speed_filtered: float = 0.0) -> None:
-        """Forget all edges; the angle starts mid-sector of ``theta_e``."""
-        self._k = math.floor(theta_e / _SECTOR)
-        self._count = 0
-        self._edges_seen = 0
-        self._period_speed = 0.0
-        self.speed_raw = 0.0
-        self.speed = speed_filtered
-        self.angle_cumulative = (self._k + 0.5) * _SECTOR
-
-    def rebase(self, turns: int) -> None:
-        """Follow the true angle being rewound by ``turns`` electrical turns (no spurious edges)."""
-        self._k -= 6 * turns
-        self.angle_cumulative -= turns * _TWO_PI
-
-    @property
-    def angle(self) -> float:
-        """Estimated electrical angle wrapped to [0, 2π) [rad]."""
-        return self.angle_cumulative % _TWO_PI
-
-    def sample(self, theta_e: float) -> None:
-        """One sample at f_sw given the true cumulative electrical angle θ_e [rad]."""
-        k = math.floor(theta_e / _SECTOR)
-        self._count += 1
-        if k != self._k:
-            edges = k - self._k
-            if self._edges_seen > 0:
-                # Eq. 5.22: Omega = theta f_sw / count
-                self._period_speed = edges * self.edge_angle_mech / (self._count * self.sample_period_s)
-            self._edges_seen += 1
-            self._k = k
-            self._count = 0
-            self.angle_cumulative = k * _SECTOR
-            w = self._period_speed
-        else:
-            w = self._period_speed
-            if self._edges_seen > 1 and w > 0.0:
-                elapsed = self._count * self.sample_period_s
-                if self._count > self.timeout_samples:
-                    w = self._period_speed = 0.0
-                elif elapsed * w > self.edge_angle_mech:
-                    w = self.edge_angle_mech / elapsed
-            # interpolate, never past the next edge
-            a = self.angle_cumulative + self.pole_pairs * w * self.sample_period_s
-            lim = (k + 1) * _SECTOR
-            self.angle_cumulative = a if a < lim else lim
-        if w < self.min_speed:
-            w = 0.0
-        self.speed_raw = w
-        self.speed += self.alpha * (w - self.speed)
-
-    def advance(self, theta0: float, dtheta: float, n: int) -> float:
-        """``n`` samples at θ_e = θ0 + m·dθ (m = 0 … n−1) by events, as ``n`` calls of :meth:`sample`.
-
-        The fast mode's estimator: instead of looping over the samples it jumps from Hall
-        edge to Hall edge (edge sample index from the linear angle), and runs the 50 Hz
-        filter in closed form over each stretch of constant raw speed,
-        s_L = w + (s_0 − w)·β^L and Σ s_j = L·w + (s_0 − w)·β(1 − β^L)/α with β = 1 − α.
-        The 1/elapsed decay after a late edge is taken in chunks of ≤ 1/4 of the count at
-        its midpoint value (< 0.5 % of the decaying estimate). Edge times, captured periods,
-        timeout and minimum speed are those of :meth:`sample`.
-
-        Parameters
-        ----------
-        theta0
-            True cumulative electrical angle at the first sample [rad].
-        dtheta
-            Electrical angle advance per sample, >= 0 [rad].
-        n
-            Number of samples, >= 1.
-
-        Returns
-        -------
-        float
-            Mean of the filtered speed over the ``n`` samples [rad/s]; ``self.speed`` is the last.
+        Raises
+        ------
+        ValueError
+            Unknown name (message names ``power_stage`` and the known stages).
         """
-        S = _SECTOR
-        k = self._k
-        s = self.speed
-        P = self._period_speed
-        c1 = self._count + n
-        if (
-            (dtheta <= 0.0 or theta0 + (n - 1) * dtheta < (k + 1) * S)
-            and self._edges_seen > 1
-            and P >= self.min_speed
-            and c1 * P <= self._e_per_t
-            and c1 <= self.timeout_samples
-        ):
-            # the common step: no edge, the captured speed held throughout (inlined _no_edge/_hold)
-            self._count = c1
-            bL = math.exp(n * self._ln_beta)
-            d = s - P
-            self.speed = P + d * bL
-            self.speed_raw = P
-            a = self.angle_cumulative + self.pole_pairs * P * self.sample_period_s * n
-            lim = (k + 1) * S
-            self.angle_cumulative = a if a < lim else lim
-            return P + d * (1.0 - bL) * (1.0 - self.alpha) / (self.alpha * n)
-        total = 0.0
-        alpha = self.alpha
-        m = 0
-        while m < n:
-            # first sample at or past the next sector boundary
-            if dtheta > 0.0:
-                me = math.ceil(((k + 1) * S - theta0) / dtheta)
-                if me < m:
-                    me = m
-                if me < n and math.floor((theta0 + me * dtheta) / S) <= k:
-                    me += 1
-            else:
-                me = n
-            last = me if me < n else n
-            if last > m:
-                s, tot = self._no_edge(s, last - m)
-                total += tot
-            if me >= n:
-                break
-            kk = math.floor((theta0 + me * dtheta) / S)
-            count = self._count + 1
-            if self._edges_seen > 0:
-                # Eq. 5.22: Omega = theta f_sw / count
-                self._period_speed = (kk - k) * self._e_per_t / count
-            self._edges_seen += 1
-            self._k = k = kk
-            self._count = 0
-            self.angle_cumulative = k * S
-            w = self._period_speed
-            if w < self.min_speed:
-                w = 0.0
-            self.speed_raw = w
-            s += alpha * (w - s)
-            total += s
-            m = me + 1
-        self.speed = s
-        return total / n
+        if isinstance(name, PowerStage):
+            return name
+        try:
+            return cls(name)
+        except ValueError:
+            raise ValueError(f"power_stage: must be one of {', '.join(POWER_STAGES)}, got {name!r}") from None
 
-    def _no_edge(self, s: float, L: int) -> tuple[float, float]:
-        """``L`` samples without an edge from filter state ``s`` → (end state, Σ of the states)."""
-        c0 = self._count
-        c1 = c0 + L
-        self._count = c1
-        P = self._period_speed
-        w_min = self.min_speed
-        if not (self._edges_seen > 1 and P > 0.0):
-            w = P if P >= w_min else 0.0
-            self.speed_raw = w
-            return self._hold(s, w, L)
-        total = 0.0
-        t_out = self.timeout_samples
-        # hold while count·T·P <= E (and not timed out)
-        c_h = min(math.floor(self._e_per_t / P), t_out)
-        if c0 < c_h:
-            nh = (c1 if c1 < c_h else c_h) - c0
-            w = P if P >= w_min else 0.0
-            s, tot = self._hold(s, w, nh)
-            total += tot
-            a = self.angle_cumulative + self.pole_pairs * P * self.sample_period_s * nh
-            lim = (self._k + 1) * _SECTOR
-            self.angle_cumulative = a if a < lim else lim
-            self.speed_raw = w
-            c0 += nh
-        if c0 < c1:
-            # past the expected edge the angle waits at the next edge
-            self.angle_cumulative = (self._k + 1) * _SECTOR
-        # decay E/(count T) while above the minimum speed and before the timeout
-        c_d = min(c1, t_out, math.floor(self._c_min) if self._c_min < 1e18 else c1)
-        while c0 < c_d:
-            width = c0 >> 3
-            if width < 4:
-                width = 4
-            if c0 + width > c_d:
-                width = c_d - c0
-            w = self._e_per_t / (c0 + 0.5 * (width + 1))
-            s, tot = self._hold(s, w, width)
-            total += tot
-            self.speed_raw = w
-            c0 += width
-        if c0 < c1:
-            if c1 > t_out:
-                self._period_speed = 0.0
-            s, tot = self._hold(s, 0.0, c1 - c0)
-            total += tot
-            self.speed_raw = 0.0
-        return s, total
 
-    def _hold(self, s: float, w: float, L: int) -> tuple[float, float]:
-        """Filter over ``L`` samples of constant raw speed ``w`` → (end state, Σ of the states)."""
-        bL = math.exp(L * self._ln_beta)
-        d = s - w
-        return w + d * bL, L * w + d * (1.0 - bL) * (1.0 - self.alpha) / self.alpha
+_INVERTER = PowerStage.INVERTER
+_DIODE_BRIDGE = PowerStage.DIODE_BRIDGE
+_SHUNT = PowerStage.SHUNT
 
 
 # --------------------------------------------------------------------- outputs
@@ -559,51 +321,110 @@ def _diode_turn_off(i0: complex, E: float, V_0: float, Z: complex, L: float) -> 
     return math.inf, 0j
 
 
+# ------------------------------------------------------------ solver results
+class _Linear(NamedTuple):
+    """Exact response of L di/dt = -Z (i - i_ss) over a step h (:meth:`Drive._linear1`)."""
+
+    i_end: complex  # i(h) [A]
+    i_avg: complex  # mean i [A]
+    i_mid: complex  # i(h/2) [A]
+    mean_i2: float  # mean |i|^2 [A^2]
+    mean_exp: complex  # mean of e^{λt} over the step [-]
+
+
+class _DiodeStep(NamedTuple):
+    """The averaged diode bridge over one macro step (:meth:`Drive._diode`)."""
+
+    i_end: complex  # [A]
+    i_avg: complex  # [A]
+    mean_i2: float  # [A^2]
+    di_avg_domega: complex  # d i_avg / dOmega [A·s/rad]
+    conducting: bool  # the diodes conducted
+    v_avg: complex  # mean terminal voltage [V]
+    mean_abs: float  # mean |i| [A]
+    i_peak: float  # max |i| [A]
+
+
+# The diode bridge over one PWM period (:meth:`Drive._diode_period`), a plain tuple on purpose:
+# it is built once per PWM period, and a NamedTuple costs 0.3 µs there (+20 % on a bridge-off
+# detailed step). Fields, pinned in test/unit/test_drive_output.py: (i_end [A], mean i [A],
+# mean |i|^2 [A^2], mean |i| [A], mean terminal voltage [V], terminal power 3/2 mean v·i [W]).
+_DiodePeriod = tuple[complex, complex, float, float, complex, float]
+
+
 # ------------------------------------------------------------------------ Drive
 class Drive:
-    """The corner's machine + power stage + FOC, stepped at constant speed per step.
+    """Base class of the drives: machine + power stage + FOC, stepped at constant speed per step.
+
+    :func:`make_drive` (or :meth:`create`, or ``Drive(params, fidelity=...)``) builds
+    the subclass of a fidelity, :class:`FastDrive` or :class:`DetailedDrive`. The
+    public :meth:`step` validates its inputs once and calls ``_step_impl``;
+    settings (:meth:`set_law`, :meth:`set_power_stage`, :meth:`set_winding_temperature`)
+    precompute what the step needs.
 
     Parameters
     ----------
     params
         Machine/inverter/controller parameters.
-    fidelity
-        ``"fast"`` (exact averaged current loop) or ``"detailed"`` (40 kHz loops).
     power_stage
-        ``"inverter"`` (default), ``"diode_bridge"`` or ``"shunt"``.
+        ``"inverter"`` (default), ``"diode_bridge"`` or ``"shunt"`` (or a :class:`PowerStage`).
     load_resistance_ohm
-        Resistor of the passive stages (required for them).
+        Resistor of the passive stages (required for them) [ohm].
     transmission_ratio_m_per_rad
-        The corner's tau; overrides ``params.transmission_ratio_m_per_rad``.
+        The corner's tau; overrides ``params.transmission_ratio_m_per_rad`` [m/rad].
+    fidelity
+        Only with ``Drive(...)``: the subclass to build (``"fast"`` by default); on a
+        subclass it must be that class's fidelity.
 
     Raises
     ------
     ValueError
-        Unknown fidelity or stage, missing or invalid resistance.
+        Unknown fidelity, unknown stage, missing or invalid resistance.
     """
+
+    #: Name of the fidelity (key in :data:`DRIVES`).
+    fidelity: ClassVar[str] = ""
+    #: True: ``electrical_angle_estimate`` is the Hall angle, else the true angle.
+    _reports_hall_angle: ClassVar[bool] = False
+
+    def __new__(cls, params: MachineParams, *args: Any, fidelity: str | None = None, **kwargs: Any) -> Drive:
+        """``Drive(params, fidelity=...)`` builds the subclass of ``fidelity`` (default ``"fast"``)."""
+        if cls is Drive:
+            cls = _drive_class("fast" if fidelity is None else fidelity)
+        return super().__new__(cls)
 
     def __init__(
         self,
         params: MachineParams,
-        fidelity: str = "fast",
-        power_stage: str = "inverter",
+        power_stage: str | PowerStage = "inverter",
         load_resistance_ohm: float | None = None,
         transmission_ratio_m_per_rad: float | None = None,
+        *,
+        fidelity: str | None = None,
     ) -> None:
-        if fidelity not in FIDELITIES:
-            raise ValueError(f"fidelity: must be one of {', '.join(FIDELITIES)}, got {fidelity!r}")
+        if fidelity is not None and fidelity != self.fidelity:
+            raise ValueError(f"fidelity: {type(self).__name__} is {self.fidelity!r}, got {fidelity!r}")
         if transmission_ratio_m_per_rad is not None:
             params = params.with_changes(transmission_ratio_m_per_rad=transmission_ratio_m_per_rad)
         self.params = params
-        self.fidelity = fidelity
-        self._law = DampingCommand(mode="open_circuit")
-        self._k_lin = 0.0
-        self._stage = "inverter"
-        self._load_R = 0.0
         self.hall = HallEstimator(params)
         self._precompute()
+        self.current_controller = FocCurrentController(self._K_p, self._K_i, self._V_lim, self._V_dc)
+        self._stage = _INVERTER
+        self.set_law(DampingCommand(mode="open_circuit"))
         self.set_power_stage(power_stage, load_resistance_ohm)
         self.reset()
+
+    @classmethod
+    def create(cls, params: MachineParams, fidelity: str = "fast", **kwargs: Any) -> Drive:
+        """The drive of ``fidelity`` (:data:`FIDELITIES`); ``kwargs`` as for :class:`Drive`.
+
+        Raises
+        ------
+        ValueError
+            Unknown ``fidelity`` (message names it and the known ones), or a bad keyword value.
+        """
+        return _drive_class(fidelity)(params, **kwargs)
 
     # -------------------------------------------------------------- settings
     def _precompute(self) -> None:
@@ -618,6 +439,7 @@ class Drive:
         self._V_lim = p.voltage_limit_V
         self._I_max = p.current_limit_A
         self._K_p, self._K_i = p.current_loop_gains
+        # P_sw = 3/pi f_sw t_sw V_dc mean|i|
         self._k_sw = 3.0 / math.pi * p.switching_frequency_Hz * p.switching_time_s * p.dc_bus_voltage_V
         self._P_ctrl = p.control_supply_W
         self._ctrl_bus = p.control_supply_from_dc_bus
@@ -628,11 +450,10 @@ class Drive:
         self._n_outer = max(1, round(p.switching_frequency_Hz / p.outer_loop_frequency_Hz))
         _, self._V0_bus = diode_bridge_equivalent(p, load_voltage_V=p.dc_bus_voltage_V)
         self._dt_cache = -1.0
-        self._ef = 0.0
         self._phif = 0.0
 
     def set_winding_temperature(self, temperature_C: float) -> None:
-        """Winding resistance at ``temperature_C`` (:meth:`MachineParams.phase_resistance_at`).
+        """Winding resistance at ``temperature_C`` [°C] (:meth:`MachineParams.phase_resistance_at`).
 
         The current-loop gains stay those designed on the nominal resistance (firmware
         constants). Call it only when the temperature has changed noticeably (the corner
@@ -652,51 +473,88 @@ class Drive:
         return self._R
 
     def set_law(self, cmd: DampingCommand) -> None:
-        """Activate a damping law (validated by :class:`DampingCommand`); takes effect at the next step."""
+        """Activate a damping law (validated by :class:`DampingCommand`); takes effect at the next step.
+
+        Raises
+        ------
+        ValueError
+            ``cmd`` is not a :class:`DampingCommand`.
+        """
         if not isinstance(cmd, DampingCommand):
             raise ValueError(f"law: expected a DampingCommand, got {type(cmd).__name__}")
         self._law = cmd
-        # laws linear in speed: i_q,ref = k Omega (cached gain, scalar fast path)
+        # laws linear in speed: i_q,ref = k Omega (cached gain, scalar fast path); -1: use reference_current
         self._k_lin = -1.0
         if cmd.mode in ("constant_ceq", "linear", "shunt", "open_circuit"):
             _, self._k_lin, _, _, _ = reference_current(cmd, 1.0, self.params, None)
+        self._update_needs_aux()
 
     @property
     def law(self) -> DampingCommand:
         """The active damping law."""
         return self._law
 
-    def set_power_stage(self, power_stage: str, load_resistance_ohm: float | None = None) -> None:
-        """Select the power stage (see the module docstring)."""
-        if power_stage not in POWER_STAGES:
-            raise ValueError(f"power_stage: must be one of {', '.join(POWER_STAGES)}, got {power_stage!r}")
-        if power_stage == "inverter":
-            self._load_R = 0.0
+    def set_power_stage(self, power_stage: str | PowerStage, load_resistance_ohm: float | None = None) -> None:
+        """Select the power stage (see the module docstring).
+
+        Parameters
+        ----------
+        power_stage
+            ``"inverter"``, ``"diode_bridge"`` or ``"shunt"`` (or a :class:`PowerStage`).
+        load_resistance_ohm
+            Resistor of the passive stages, finite and > 0 [ohm]; ignored for the inverter.
+
+        Raises
+        ------
+        ValueError
+            Unknown stage (naming ``power_stage``), missing or invalid resistance
+            (naming ``load_resistance_ohm``).
+        """
+        stage = PowerStage.parse(power_stage)
+        if stage is _INVERTER:
+            load_R = 0.0
         else:
             if load_resistance_ohm is None or not (math.isfinite(load_resistance_ohm) and load_resistance_ohm > 0.0):
                 raise ValueError(
-                    f"load_resistance_ohm: power stage {power_stage!r} needs a finite resistance > 0, "
+                    f"load_resistance_ohm: power stage {stage.value!r} needs a finite resistance > 0, "
                     f"got {load_resistance_ohm!r}"
                 )
-            self._load_R = float(load_resistance_ohm)
-        self._stage = power_stage
+            load_R = float(load_resistance_ohm)
+        self._stage = stage
+        self._load_R = load_R
+        self._inverter = stage is _INVERTER
+        self._ctrl_from_bus = self._ctrl_bus and self._inverter
+        # the passive circuit v = R_eq i + V_0 i/|i| (and the label) with the switches off
+        if stage is _SHUNT:
+            self._R_eq, self._V_0, self._passive_label = load_R, 0.0, "shunt_stage"
+        elif stage is _DIODE_BRIDGE:
+            self._R_eq, self._V_0 = diode_bridge_equivalent(self.params, load_resistance_ohm=load_R)
+            self._passive_label = "diode_bridge"
+        else:
+            self._R_eq, self._V_0, self._passive_label = 0.0, self._V0_bus, "bridge_off"
+        self._update_needs_aux()
+
+    def _update_needs_aux(self) -> None:
+        self._needs_aux = self._law.needs_velocities and self._stage is _INVERTER
 
     @property
-    def power_stage(self) -> str:
-        """Active power stage."""
+    def power_stage(self) -> PowerStage:
+        """Active power stage (``drive.power_stage.value`` is its name)."""
         return self._stage
+
+    @property
+    def load_resistance(self) -> float:
+        """Resistor of the passive stage, 0 for the inverter [ohm]."""
+        return self._load_R
 
     def reset(self) -> None:
         """Zero currents, integrator, filters, angle and energies."""
         self._i = 0j
-        self._x = 0j
-        self._x_valid = False
-        self._wf = 0.0
         self._theta = 0.0
         self._outer_count = 0
         self._ir = 0j
         self._ir_lim = False
-        self._dir = 0j
+        self.current_controller.reset()
         self.hall.reset(0.0)
         self.energy = DriveEnergy()
 
@@ -725,11 +583,16 @@ class Drive:
         omega_radps
             Mechanical rotor speed, constant over the step [rad/s] (negative → 0).
         dt_s
-            Step length [s] (the detailed mode uses ``round(dt f_sw)`` PWM periods).
+            Step length [s] (the detailed drive uses ``round(dt f_sw)`` PWM periods).
         bridge_on
             True in EXECUTING; False turns the switches off (body diodes only).
         aux
             Body/hub velocities for skyhook/groundhook.
+
+        Returns
+        -------
+        DriveOutput
+            Step averages and end-of-step values.
 
         Raises
         ------
@@ -744,217 +607,37 @@ class Drive:
         h = float(dt_s)
         if not (h > 0.0 and math.isfinite(h)):
             raise ValueError(f"dt_s: must be finite and > 0, got {dt_s!r}")
-        if self._law.needs_velocities and aux is None and bridge_on and self._stage == "inverter":
+        if self._needs_aux and aux is None and bridge_on:
             raise ValueError(
                 f"aux: damping law {self._law.mode!r} needs LawInputs(body_velocity_mps, hub_velocity_mps)"
             )
-        if self.fidelity == "fast":
-            return self._step_fast(w, h, bridge_on, aux)
-        return self._step_detailed(w, h, bridge_on, aux)
+        return self._step_impl(w, h, bridge_on, aux)
 
-    # ------------------------------------------------------------ fast mode
-    def _filter(self, w: float, h: float) -> tuple[float, float, float]:
-        """Exact 50 Hz low-pass of the (min-speed-gated) speed over the step → (avg, end, d avg/dw)."""
+    def _step_impl(self, w: float, h: float, bridge_on: bool, aux: LawInputs | None) -> DriveOutput:
+        """One step of validated inputs: speed ``w`` >= 0 [rad/s], length ``h`` > 0 [s]."""
+        raise NotImplementedError
+
+    def _update_filter(self, h: float) -> None:
+        """Step mean of the 50 Hz speed filter's step response, phi_f = (1 - e^{-h/tau}) tau/h (per new h)."""
         if h != self._dt_cache:
             self._dt_cache = h
-            self._ef = math.exp(-h / self._tau_f)
-            self._phif = (1.0 - self._ef) * self._tau_f / h
-        w_raw = w if w >= self._w_min else 0.0
-        wf0 = self._wf
-        avg = w_raw + (wf0 - w_raw) * self._phif
-        end = w_raw + (wf0 - w_raw) * self._ef
-        return avg, end, (1.0 - self._phif) if w_raw > 0.0 else 0.0
+            self._phif = (1.0 - math.exp(-h / self._tau_f)) * self._tau_f / h
 
-    def _step_fast(self, w: float, h: float, bridge_on: bool, aux: LawInputs | None) -> DriveOutput:
-        L = self._L
-        K_e = self._K_e
-        w_e = self._pp * w
-        E = K_e * w
-        jE = 1j * E
-        # the Hall estimator by events over the step's PWM samples (as the detailed mode samples it)
-        n_s = round(h * self._f_s)
-        if n_s < 1:
-            n_s = 1
-        hall = self.hall
-        wf_avg = hall.advance(self._theta, self._pp * w * h / n_s, n_s)
-        wf_end = hall.speed
-        if h != self._dt_cache:
-            self._dt_cache = h
-            self._ef = math.exp(-h / self._tau_f)
-            self._phif = (1.0 - self._ef) * self._tau_f / h
-        # slope of the step-mean estimate: the 50 Hz filter's share of a speed change within the step
-        dwf = (1.0 - self._phif) if w >= self._w_min else 0.0
-        i0 = self._i
-        vl = False
-        cl = False
-        ir = 0j
-        u_avg = 0j
-        u_ref = 0j
-        p_sw = 0.0
-        p_ctrl = 0.0
-        p_load = 0.0
-        diode = False
-        stage = self._stage
-        foc = stage == "inverter" and bridge_on
-        if foc:
-            mode = self._law.mode
-            k_lin = self._k_lin
-            if k_lin >= 0.0:
-                i_qr = k_lin * wf_avg
-                if i_qr > self._I_max:
-                    ir, cl, dir_dw = complex(0.0, self._I_max), True, 0j
-                else:
-                    ir, dir_dw = complex(0.0, i_qr), complex(0.0, k_lin * dwf)
-            else:
-                i_dr, i_qr, cl, dd, dq = reference_current(self._law, wf_avg, self.params, aux)
-                ir = complex(i_dr, i_qr)
-                dir_dw = complex(dd, dq) * dwf
-            R_t = self._R + self._R_c
-            Z = complex(R_t, w_e * L)
-            u_ss = jE - Z * ir
-            K_p, K_i = self._K_p, self._K_i
-            x_ss = -u_ss
-            if not self._x_valid:
-                # bumpless start: the integrator holds the present current
-                self._x = -(jE - Z * i0) - K_p * (ir - i0)
-                self._x_valid = True
-            x0 = self._x
-            if abs(u_ss) <= self._V_lim:
-                a11 = -(Z + K_p) / L
-                a12 = 1.0 / L
-                a21 = -K_i
-                disc = cmath.sqrt(a11 * a11 - 4.0 * K_i / L)
-                l1 = 0.5 * (a11 + disc)
-                l2 = 0.5 * (a11 - disc)
-                dl = l1 - l2
-                d0 = i0 - ir
-                d1 = x0 - x_ss
-                g0 = a11 * d0 + a12 * d1
-                g1 = a21 * d0
-                al1 = (g0 - l2 * d0) / dl
-                al2 = -(g0 - l1 * d0) / dl
-                be1 = (g1 - l2 * d1) / dl
-                be2 = -(g1 - l1 * d1) / dl
-                e1h = cmath.exp(0.5 * l1 * h)
-                e2h = cmath.exp(0.5 * l2 * h)
-                e1 = e1h * e1h
-                e2 = e2h * e2h
-                ph1 = (e1 - 1.0) / (l1 * h)  # |λ h| >> 0: both poles near the loop bandwidth
-                ph2 = (e2 - 1.0) / (l2 * h)
-                i1 = ir + al1 * e1 + al2 * e2
-                x1 = x_ss + be1 * e1 + be2 * e2
-                i_mid = ir + al1 * e1h + al2 * e2h
-                i_avg = ir + al1 * ph1 + al2 * ph2
-                x_avg = x_ss + be1 * ph1 + be2 * ph2
-                # exact mean of |i|^2 over the step
-                r1 = 2.0 * l1.real * h
-                r2 = 2.0 * l2.real * h
-                m12 = (l1 + l2.conjugate()) * h
-                a1r, a1i, a2r, a2i = al1.real, al1.imag, al2.real, al2.imag
-                mean_i2 = (
-                    ir.real * ir.real
-                    + ir.imag * ir.imag
-                    + 2.0 * (ir.conjugate() * (i_avg - ir)).real
-                    + (a1r * a1r + a1i * a1i) * (math.exp(r1) - 1.0) / r1
-                    + (a2r * a2r + a2i * a2i) * (math.exp(r2) - 1.0) / r2
-                    + 2.0 * (al1 * al2.conjugate() * ((e1 * e2.conjugate() - 1.0) / m12)).real
-                )
-                u_avg = -(K_p * (ir - i_avg) + x_avg)
-                u_ref = u_avg
-                self._x = x1
-                # slope: d avg_i / dOmega = (1 - M_avg) d s_ss / dOmega (A held)
-                dd0 = dir_dw
-                dd1 = Z * dir_dw + 1j * self._pp * L * ir - 1j * K_e
-                gg0 = a11 * dd0 + a12 * dd1
-                di_avg = dir_dw - ((gg0 - l2 * dd0) / dl * ph1 - (gg0 - l1 * dd0) / dl * ph2)
-            else:
-                vl = True
-                u = u_ss * (self._V_lim / abs(u_ss))
-                i_ss = (jE - u) / Z
-                i1, i_avg, i_mid, mean_i2, m_avg = self._linear1(i0, i_ss, -Z / L, h)
-                u_avg = u
-                u_ref = u_ss
-                self._x = -u - K_p * (ir - i1)
-                di_avg = (1.0 - m_avg) * (1j * K_e / Z)
-            p_cu_cond_i2 = mean_i2
-            a0, am, a1 = abs(i0), abs(i_mid), abs(i1)
-            mean_abs = (a0 + 4.0 * am + a1) / 6.0
-            i_pk = max(a0, am, a1)
-            p_cond = 1.5 * self._R_c * mean_i2
-            p_sw = self._k_sw * mean_abs
-            p_ctrl = self._P_ctrl
-            label = mode
-        else:
-            self._x_valid = False
-            if stage == "shunt":
-                # Eq. 2.2-2.3: v = R_ext i
-                Z = complex(self._R + self._load_R, w_e * L)
-                i_ss = jE / Z
-                i1, i_avg, i_mid, mean_i2, m_avg = self._linear1(i0, i_ss, -Z / L, h)
-                u_avg = self._load_R * i_avg
-                p_load = 1.5 * self._load_R * mean_i2
-                p_cond = 0.0
-                di_avg = (1.0 - m_avg) * (1j * K_e / Z)
-                i_pk = max(abs(i0), abs(i_mid), abs(i1))
-                label = "shunt_stage"
-            else:
-                if stage == "diode_bridge":
-                    R_eq, V_0 = diode_bridge_equivalent(self.params, load_resistance_ohm=self._load_R)
-                    label = "diode_bridge"
-                else:
-                    R_eq, V_0 = 0.0, self._V0_bus
-                    label = "bridge_off"
-                i1, i_avg, mean_i2, di_avg, diode, u_avg, mean_abs, i_pk = self._diode(i0, w_e, E, R_eq, V_0, h)
-                I_o = 3.0 / math.pi * mean_abs
-                p_cond = 2.0 * self._V_f * I_o
-                if stage == "diode_bridge":
-                    p_load = 1.5 * R_eq * mean_i2
-                if stage == "inverter":
-                    p_ctrl = self._P_ctrl
-            p_cu_cond_i2 = mean_i2
-        return self._finish(
-            w,
-            h,
-            i0,
-            i1,
-            i_avg,
-            p_cu_cond_i2,
-            u_avg,
-            u_ref,
-            ir,
-            di_avg,
-            p_cond,
-            p_sw,
-            p_ctrl,
-            p_load,
-            vl,
-            cl,
-            diode,
-            label,
-            wf_end,
-            i_pk,
-            foc,
-        )
-
-    def _linear1(
-        self, i0: complex, i_ss: complex, lam: complex, h: float
-    ) -> tuple[complex, complex, complex, float, complex]:
-        """L di/dt = -Z (i - i_ss) exactly over h → (i_end, i_avg, i_mid, mean|i|^2, mean of e^{λt})."""
+    @staticmethod
+    def _linear1(i0: complex, i_ss: complex, lam: complex, h: float) -> _Linear:
+        """L di/dt = -Z (i - i_ss) exactly over h [s] from i0 [A], λ = -Z/L [1/s]."""
         d = i0 - i_ss
         eh = cmath.exp(0.5 * lam * h)
         e = eh * eh
         ph = _psi(lam * h, e)
         r = 2.0 * lam.real * h
         mean_i2 = abs(i_ss) ** 2 + 2.0 * (i_ss.conjugate() * d * ph).real + abs(d) ** 2 * _psi(r, math.exp(r)).real
-        return i_ss + d * e, i_ss + d * ph, i_ss + d * eh, mean_i2, ph
+        return _Linear(i_ss + d * e, i_ss + d * ph, i_ss + d * eh, mean_i2, ph)
 
-    def _diode(
-        self, i0: complex, w_e: float, E: float, R_eq: float, V_0: float, h: float
-    ) -> tuple[complex, complex, float, complex, bool, complex, float, float]:
-        """Averaged diode bridge v = R_eq i + V_0 i/|i| over h.
+    def _diode(self, i0: complex, w_e: float, E: float, R_eq: float, V_0: float, h: float) -> _DiodeStep:
+        """Averaged diode bridge v = R_eq i + V_0 i/|i| [ohm, V] over h [s] at electrical speed w_e [rad/s].
 
-        Returns (i_end, i_avg, mean|i|^2, d i_avg/dOmega, conducting, mean terminal
-        voltage, mean|i|, max|i|). Above the onset speed (E > V_0) the conducting
+        Above the onset speed (E > V_0) the conducting
         steady state is reached with the voltage direction held over h. Below it the
         current freewheels to zero and the diodes then block: the decay is stepped at
         the PWM period with the direction re-held each period and the exact turn-off
@@ -979,7 +662,7 @@ class Drive:
             dm = E * self._K_e / (a * m + b) if m > 0.0 else 0.0
             u_avg = (R_eq * abs(i_avg) + V_0) * i_avg / abs(i_avg) if i_avg != 0j else 0j
             a0, am, a1 = abs(i0), abs(i_mid), abs(i1)
-            return (
+            return _DiodeStep(
                 i1,
                 i_avg,
                 mean_i2,
@@ -990,7 +673,7 @@ class Drive:
                 max(a0, am, a1),
             )
         if i0 == 0j:
-            return 0j, 0j, 0.0, 0j, False, 0j, 0.0, 0.0
+            return _DiodeStep(0j, 0j, 0.0, 0j, False, 0j, 0.0, 0.0)
         n = max(1, round(h * self._f_s))
         hp = h / n
         lam = -Z / L
@@ -1017,7 +700,7 @@ class Drive:
             if i == 0j:
                 break  # blocked for the rest of the step (E <= V_0)
         inv_n = 1.0 / n
-        return i, sum_i * inv_n, sum_i2 * inv_n, 0j, True, sum_u * inv_n, sum_abs * inv_n, i_peak
+        return _DiodeStep(i, sum_i * inv_n, sum_i2 * inv_n, 0j, True, sum_u * inv_n, sum_abs * inv_n, i_peak)
 
     def _diode_period(
         self,
@@ -1031,7 +714,7 @@ class Drive:
         phi: complex,
         psi2: float,
         h: float,
-    ) -> tuple[complex, complex, float, float, complex, float]:
+    ) -> _DiodePeriod:
         """One PWM period h of the (body-)diode bridge, voltage V_0 i/|i| held (i = 0: along the back-EMF).
 
         ``eps``, ``phi``, ``psi2`` are e^{λh}, (e^{λh} - 1)/(λh) and the |.|^2 one at
@@ -1042,7 +725,8 @@ class Drive:
         Returns
         -------
         tuple
-            (i_end, mean i, mean |i|^2, mean |i|, mean terminal voltage, terminal power 3/2 mean v·i [W]).
+            (i_end [A], mean i [A], mean |i|^2 [A^2], mean |i| [A], mean terminal voltage [V],
+            terminal power 3/2 mean v·i [W]), see ``_DiodePeriod``.
         """
         jE = 1j * E
         if V_0 > 0.0:
@@ -1095,18 +779,18 @@ class Drive:
         label: str,
         speed_est: float,
         i_peak: float,
-        foc: bool,
         p_term_direct: float | None = None,
     ) -> DriveOutput:
+        """Advance the angle, book the powers and energies, build the output (both fidelities)."""
         L = self._L
         K_e = self._K_e
         self._i = i1
-        self._wf = speed_est
         self._theta += self._pp * w * h
         if self._theta > 1e6:
             turns = math.floor(self._theta / _TWO_PI)
             self._theta -= turns * _TWO_PI
             self.hall.rebase(turns)
+        # T_m = 3/2 K_e i_q
         T = 1.5 * K_e * i_avg.imag
         p_em = T * w
         p_cu = 1.5 * self._R * mean_i2
@@ -1115,10 +799,11 @@ class Drive:
         p_mag = (e_l1 - e_l0) / h
         # fast mode: terminal power by the balance of the exact solution; detailed: from v·i
         p_term = p_em - p_cu - p_mag if p_term_direct is None else p_term_direct
-        if self._stage == "shunt":
+        stage = self._stage
+        if stage is _SHUNT:
             p_load = p_term  # = 3/2 R_ext mean|i|^2
             p_dc = 0.0
-        elif self._stage == "diode_bridge":
+        elif stage is _DIODE_BRIDGE:
             p_load = p_term - p_cond
             p_dc = 0.0
         else:
@@ -1130,12 +815,13 @@ class Drive:
         en.inverter_conduction += p_cond * h
         en.inverter_switching += p_sw * h
         en.control_supply += p_ctrl * h
-        if self._ctrl_bus and self._stage == "inverter":
+        if self._ctrl_from_bus:
             en.control_supply_from_bus += p_ctrl * h
         en.load += p_load * h
         en.magnetic_change += e_l1 - e_l0
         theta = self._theta % _TWO_PI
-        # positional: about 1 µs cheaper than keywords on this hot path (order = field order)
+        # positional: about 1 µs cheaper than keywords on this hot path (order = field order,
+        # pinned field by field in test/unit/test_drive_output.py)
         return DriveOutput(
             T,
             1.5 * K_e * di_avg.imag,
@@ -1148,7 +834,7 @@ class Drive:
             u_ref.real,
             u_ref.imag,
             theta,
-            theta if self.fidelity == "fast" else self.hall.angle,
+            self.hall.angle if self._reports_hall_angle else theta,
             speed_est,
             self._V_dc,
             p_dc / self._V_dc,
@@ -1173,8 +859,187 @@ class Drive:
             label,
         )
 
-    # -------------------------------------------------------- detailed mode
-    def _step_detailed(self, w: float, h_macro: float, bridge_on: bool, aux: LawInputs | None) -> DriveOutput:
+
+class FastDrive(Drive):
+    """The exact averaged current loop (``"fast"``, see the module docstring); parameters as :class:`Drive`."""
+
+    fidelity: ClassVar[str] = "fast"
+    _reports_hall_angle: ClassVar[bool] = False
+
+    def _step_impl(self, w: float, h: float, bridge_on: bool, aux: LawInputs | None) -> DriveOutput:
+        L = self._L
+        K_e = self._K_e
+        w_e = self._pp * w
+        E = K_e * w
+        jE = 1j * E
+        # the Hall estimator by events over the step's PWM samples (as the detailed mode samples it)
+        n_s = round(h * self._f_s)
+        if n_s < 1:
+            n_s = 1
+        hall = self.hall
+        wf_avg = hall.advance(self._theta, self._pp * w * h / n_s, n_s)
+        wf_end = hall.speed
+        self._update_filter(h)
+        # slope of the step-mean estimate: the 50 Hz filter's share of a speed change within the step
+        dwf = (1.0 - self._phif) if w >= self._w_min else 0.0
+        i0 = self._i
+        vl = False
+        cl = False
+        ir = 0j
+        u_avg = 0j
+        u_ref = 0j
+        p_sw = 0.0
+        p_ctrl = 0.0
+        p_load = 0.0
+        diode = False
+        if self._inverter and bridge_on:
+            ctrl = self.current_controller
+            mode = self._law.mode
+            k_lin = self._k_lin
+            if k_lin >= 0.0:
+                i_qr = k_lin * wf_avg
+                if i_qr > self._I_max:
+                    ir, cl, dir_dw = complex(0.0, self._I_max), True, 0j
+                else:
+                    ir, dir_dw = complex(0.0, i_qr), complex(0.0, k_lin * dwf)
+            else:
+                i_dr, i_qr, cl, dd, dq = reference_current(self._law, wf_avg, self.params, aux)
+                ir = complex(i_dr, i_qr)
+                dir_dw = complex(dd, dq) * dwf
+            R_t = self._R + self._R_c
+            Z = complex(R_t, w_e * L)
+            u_ss = jE - Z * ir
+            K_p, K_i = self._K_p, self._K_i
+            x_ss = -u_ss
+            if not ctrl.active:
+                # bumpless start: the integrator holds the present current
+                ctrl.hold(jE - Z * i0, ir - i0)
+            x0 = ctrl.integrator
+            if abs(u_ss) <= self._V_lim:
+                a11 = -(Z + K_p) / L
+                a12 = 1.0 / L
+                a21 = -K_i
+                disc = cmath.sqrt(a11 * a11 - 4.0 * K_i / L)
+                l1 = 0.5 * (a11 + disc)
+                l2 = 0.5 * (a11 - disc)
+                dl = l1 - l2
+                d0 = i0 - ir
+                d1 = x0 - x_ss
+                g0 = a11 * d0 + a12 * d1
+                g1 = a21 * d0
+                al1 = (g0 - l2 * d0) / dl
+                al2 = -(g0 - l1 * d0) / dl
+                be1 = (g1 - l2 * d1) / dl
+                be2 = -(g1 - l1 * d1) / dl
+                e1h = cmath.exp(0.5 * l1 * h)
+                e2h = cmath.exp(0.5 * l2 * h)
+                e1 = e1h * e1h
+                e2 = e2h * e2h
+                ph1 = (e1 - 1.0) / (l1 * h)  # |λ h| >> 0: both poles near the loop bandwidth
+                ph2 = (e2 - 1.0) / (l2 * h)
+                i1 = ir + al1 * e1 + al2 * e2
+                x1 = x_ss + be1 * e1 + be2 * e2
+                i_mid = ir + al1 * e1h + al2 * e2h
+                i_avg = ir + al1 * ph1 + al2 * ph2
+                x_avg = x_ss + be1 * ph1 + be2 * ph2
+                # exact mean of |i|^2 over the step
+                r1 = 2.0 * l1.real * h
+                r2 = 2.0 * l2.real * h
+                m12 = (l1 + l2.conjugate()) * h
+                a1r, a1i, a2r, a2i = al1.real, al1.imag, al2.real, al2.imag
+                mean_i2 = (
+                    ir.real * ir.real
+                    + ir.imag * ir.imag
+                    + 2.0 * (ir.conjugate() * (i_avg - ir)).real
+                    + (a1r * a1r + a1i * a1i) * (math.exp(r1) - 1.0) / r1
+                    + (a2r * a2r + a2i * a2i) * (math.exp(r2) - 1.0) / r2
+                    + 2.0 * (al1 * al2.conjugate() * ((e1 * e2.conjugate() - 1.0) / m12)).real
+                )
+                u_avg = -(K_p * (ir - i_avg) + x_avg)
+                u_ref = u_avg
+                ctrl.integrator = x1
+                # slope: d avg_i / dOmega = (1 - M_avg) d s_ss / dOmega (A held)
+                dd0 = dir_dw
+                dd1 = Z * dir_dw + 1j * self._pp * L * ir - 1j * K_e
+                gg0 = a11 * dd0 + a12 * dd1
+                di_avg = dir_dw - ((gg0 - l2 * dd0) / dl * ph1 - (gg0 - l1 * dd0) / dl * ph2)
+            else:
+                vl = True
+                u = u_ss * (self._V_lim / abs(u_ss))
+                i_ss = (jE - u) / Z
+                i1, i_avg, i_mid, mean_i2, m_avg = self._linear1(i0, i_ss, -Z / L, h)
+                u_avg = u
+                u_ref = u_ss
+                # anti-windup: the integrator held on the limit
+                ctrl.hold(u, ir - i1)
+                di_avg = (1.0 - m_avg) * (1j * K_e / Z)
+            p_cu_cond_i2 = mean_i2
+            a0, am, a1 = abs(i0), abs(i_mid), abs(i1)
+            mean_abs = (a0 + 4.0 * am + a1) / 6.0
+            i_pk = max(a0, am, a1)
+            p_cond = 1.5 * self._R_c * mean_i2
+            p_sw = self._k_sw * mean_abs
+            p_ctrl = self._P_ctrl
+            label = mode
+        else:
+            ctrl = self.current_controller
+            ctrl.active = False
+            stage = self._stage
+            if stage is _SHUNT:
+                # Eq. 2.2-2.3: v = R_ext i
+                Z = complex(self._R + self._load_R, w_e * L)
+                i_ss = jE / Z
+                i1, i_avg, i_mid, mean_i2, m_avg = self._linear1(i0, i_ss, -Z / L, h)
+                u_avg = self._load_R * i_avg
+                p_load = 1.5 * self._load_R * mean_i2
+                p_cond = 0.0
+                di_avg = (1.0 - m_avg) * (1j * K_e / Z)
+                i_pk = max(abs(i0), abs(i_mid), abs(i1))
+                label = "shunt_stage"
+            else:
+                R_eq, V_0, label = self._R_eq, self._V_0, self._passive_label
+                i1, i_avg, mean_i2, di_avg, diode, u_avg, mean_abs, i_pk = self._diode(i0, w_e, E, R_eq, V_0, h)
+                I_o = 3.0 / math.pi * mean_abs
+                p_cond = 2.0 * self._V_f * I_o
+                if stage is _DIODE_BRIDGE:
+                    p_load = 1.5 * R_eq * mean_i2
+                else:
+                    p_ctrl = self._P_ctrl
+            p_cu_cond_i2 = mean_i2
+        return self._finish(
+            w,
+            h,
+            i0,
+            i1,
+            i_avg,
+            p_cu_cond_i2,
+            u_avg,
+            u_ref,
+            ir,
+            di_avg,
+            p_cond,
+            p_sw,
+            p_ctrl,
+            p_load,
+            vl,
+            cl,
+            diode,
+            label,
+            wf_end,
+            i_pk,
+        )
+
+
+class DetailedDrive(Drive):
+    """The 40 kHz PWM/SVM current loop with the 4 kHz outer loop on the Hall estimate (``"detailed"``).
+
+    Parameters as :class:`Drive`; see the module docstring.
+    """
+
+    fidelity: ClassVar[str] = "detailed"
+    _reports_hall_angle: ClassVar[bool] = True
+
+    def _step_impl(self, w: float, h_macro: float, bridge_on: bool, aux: LawInputs | None) -> DriveOutput:
         n = max(1, round(h_macro * self._f_s))
         h = h_macro / n
         L = self._L
@@ -1184,7 +1049,7 @@ class Drive:
         E = K_e * w
         jE = 1j * E
         stage = self._stage
-        foc = stage == "inverter" and bridge_on
+        foc = self._inverter and bridge_on
         hall = self.hall
         theta = self._theta
         i = self._i
@@ -1204,7 +1069,7 @@ class Drive:
         dtheta = w_e * h
         if foc:
             R_t = self._R + self._R_c
-        elif stage == "shunt":
+        elif stage is _SHUNT:
             R_t = self._R + self._load_R
         else:
             R_t = self._R
@@ -1220,71 +1085,51 @@ class Drive:
         params = self.params
         label = law.mode
         if foc:
-            K_p, K_i = self._K_p, self._K_i
-            V_lim = self._V_lim
             V_dc = self._V_dc
-            inv_V = 1.0 / V_dc
-            if not self._x_valid:
+            ctrl = self.current_controller
+            ctrl.set_sample_period(h)
+            ctrl.voltage_limited = False
+            outer_count = self._outer_count
+            if not ctrl.active:
+                # bumpless start: the integrator holds the present current (in the estimated frame)
                 E_est = K_e * hall.speed
                 rot = cmath.exp(-1j * hall.angle_cumulative) * cmath.exp(1j * theta)
                 i_c = i * rot
-                self._outer_count = 0
-                self._x = -(1j * E_est - Z * i_c)
-                self._x_valid = True
-            x = self._x
+                outer_count = 0
+                ctrl.hold(1j * E_est - Z * i_c, 0j)
+            period = ctrl.period
+            sample = hall.sample
+            n_outer = self._n_outer
+            ir_lim = self._ir_lim
             rot_true = cmath.exp(1j * (theta + 0.5 * dtheta))
             step_rot = cmath.exp(1j * dtheta)
             c3 = 0.5 * _SQRT3
             for _ in range(n):
-                hall.sample(theta)
-                if self._outer_count == 0:
-                    i_dr, i_qr, lim, _dd, _dq = reference_current(law, hall.speed, params, aux)
+                sample(theta)
+                if outer_count == 0:
+                    # outer loop (Algorithm 2) at f_sw / n_outer on the filtered Hall speed
+                    i_dr, i_qr, ir_lim, _dd, _dq = reference_current(law, hall.speed, params, aux)
                     ir = complex(i_dr, i_qr)
-                    self._ir_lim = lim
-                self._outer_count = (self._outer_count + 1) % self._n_outer
-                cl = cl or self._ir_lim
+                outer_count += 1
+                if outer_count == n_outer:
+                    outer_count = 0
+                cl = cl or ir_lim
                 # phase currents from the machine state: inverse Park (θ) + inverse Clarke
                 ct, st = math.cos(theta), math.sin(theta)
                 i_al = ct * i.real - st * i.imag
                 i_be = st * i.real + ct * i.imag
-                i_a = i_al
-                i_b = -0.5 * i_al + c3 * i_be
-                # Clarke + Park with the estimated angle
+                # Algorithm 1 on the Hall angle; output at the mid-period estimated angle
                 th_hat = hall.angle_cumulative
-                ch, sh = math.cos(th_hat), math.sin(th_hat)
-                m_al = i_a
-                m_be = (i_a + 2.0 * i_b) / _SQRT3
-                e = ir - complex(ch * m_al + sh * m_be, -sh * m_al + ch * m_be)
-                # PI with anti-windup (integrator held on the voltage limit)
-                u_c = -(K_p * e + x)
+                d_a, d_b, d_c, u_c = period(
+                    i_al, -0.5 * i_al + c3 * i_be, th_hat, th_hat + 0.5 * pp * hall.speed_raw * h, ir
+                )
                 sum_uref += u_c
-                mag = abs(u_c)
-                if mag > V_lim:
-                    u_c *= V_lim / mag
-                    x = -u_c - K_p * e
-                    vl = True
-                else:
-                    x += K_i * h * e
-                # inverse Park at the mid-period estimated angle, inverse Clarke
-                th_c = th_hat + 0.5 * pp * hall.speed_raw * h
-                cc, sc = math.cos(th_c), math.sin(th_c)
-                v_al = cc * u_c.real - sc * u_c.imag
-                v_be = sc * u_c.real + cc * u_c.imag
-                v_a = v_al
-                v_b = -0.5 * v_al + c3 * v_be
-                v_c = -v_a - v_b
-                # SVM: min-max injection → duties → averaged leg voltages
-                v0 = -0.5 * (max(v_a, v_b, v_c) + min(v_a, v_b, v_c))
-                d_a = min(1.0, max(0.0, 0.5 + (v_a + v0) * inv_V))
-                d_b = min(1.0, max(0.0, 0.5 + (v_b + v0) * inv_V))
-                d_c = min(1.0, max(0.0, 0.5 + (v_c + v0) * inv_V))
+                # averaged bridge: leg voltages about the neutral
                 dm = (d_a + d_b + d_c) / 3.0
                 pa = (d_a - dm) * V_dc
                 pb = (d_b - dm) * V_dc
                 # Clarke + Park (true mid-period angle) → machine dq voltage
-                p_al = pa
-                p_be = (pa + 2.0 * pb) / _SQRT3
-                u = complex(p_al, p_be) * rot_true.conjugate()
+                u = complex(pa, (pa + 2.0 * pb) / _SQRT3) * rot_true.conjugate()
                 # exact machine response over the PWM period
                 i_ss = (jE - u) / Z
                 d = i - i_ss
@@ -1303,7 +1148,9 @@ class Drive:
                 i = i_new
                 theta += dtheta
                 rot_true *= step_rot
-            self._x = x
+            vl = ctrl.voltage_limited
+            self._outer_count = outer_count
+            self._ir_lim = ir_lim
             self._ir = ir
             u_avg = sum_u / n
             u_ref = sum_uref / n
@@ -1313,24 +1160,16 @@ class Drive:
             p_ctrl = self._P_ctrl
             # slope: the law's quasi-static slope through the 50 Hz filter
             _a, _b, _c, dd, dq = reference_current(law, hall.speed, params, aux)
-            self._filter(w, h_macro)
+            self._update_filter(h_macro)
             di_avg = complex(dd, dq) * (1.0 - self._phif) if w >= self._w_min else 0j
         else:
-            self._x_valid = False
+            self.current_controller.active = False
             self._outer_count = 0
             ir = 0j
             u_ref = 0j
             p_sw = 0.0
-            p_ctrl = self._P_ctrl if stage == "inverter" else 0.0
-            if stage == "shunt":
-                R_eq, V_0 = self._load_R, 0.0
-                label = "shunt_stage"
-            elif stage == "diode_bridge":
-                R_eq, V_0 = diode_bridge_equivalent(params, load_resistance_ohm=self._load_R)
-                label = "diode_bridge"
-            else:
-                R_eq, V_0 = 0.0, self._V0_bus
-                label = "bridge_off"
+            p_ctrl = self._P_ctrl if self._inverter else 0.0
+            R_eq, V_0, label = self._R_eq, self._V_0, self._passive_label
             Zd = complex(self._R + R_eq, w_e * L)
             lam_d = -Zd / L
             eps_h = cmath.exp(0.5 * lam_d * h)
@@ -1339,6 +1178,8 @@ class Drive:
             r = 2.0 * lam_d.real * h
             psi2 = _psi(r, math.exp(r)).real
             p_cond_sum = 0.0
+            # diode conduction 2 V_f I_o, I_o = 3/pi mean|i|
+            k_cond = 2.0 * self._V_f * 3.0 / math.pi
             for _ in range(n):
                 hall.sample(theta)
                 theta += dtheta
@@ -1352,7 +1193,7 @@ class Drive:
                 sum_abs += a_abs
                 sum_u += u_m
                 sum_pt += p_t
-                p_cond_sum += 2.0 * self._V_f * 3.0 / math.pi * a_abs
+                p_cond_sum += k_cond * a_abs
                 p_load_sum += 1.5 * R_eq * m2
                 a = abs(i)
                 if a > i_peak:
@@ -1360,15 +1201,10 @@ class Drive:
             u_avg = sum_u / n
             mean_i2 = sum_i2 / n
             p_cond = p_cond_sum / n if V_0 > 0.0 else 0.0
-            di_avg = 0j
-            if stage == "shunt":
-                di_avg = 1j * K_e / Zd
-            elif E > V_0:
-                di_avg = 1j * K_e / Zd
+            di_avg = 1j * K_e / Zd if (stage is _SHUNT or E > V_0) else 0j
         i_avg = sum_i / n
         # _finish advances θ itself; keep the sub-step sum consistent
         self._theta = theta - w_e * h_macro
-        self._wf = hall.speed
         return self._finish(
             w,
             h_macro,
@@ -1390,6 +1226,39 @@ class Drive:
             label,
             hall.speed,
             i_peak,
-            foc,
             sum_pt / n,
         )
+
+
+# ------------------------------------------------------------------ registry
+#: The drive class of each fidelity.
+DRIVES: dict[str, type[Drive]] = {"fast": FastDrive, "detailed": DetailedDrive}
+FIDELITIES: tuple[str, ...] = tuple(DRIVES)
+
+
+def _drive_class(fidelity: str) -> type[Drive]:
+    """The class of ``fidelity``; ValueError naming ``fidelity`` for an unknown one."""
+    try:
+        return DRIVES[fidelity]
+    except (KeyError, TypeError):
+        raise ValueError(f"fidelity: must be one of {', '.join(FIDELITIES)}, got {fidelity!r}") from None
+
+
+def make_drive(params: MachineParams, fidelity: str = "fast", **kwargs: Any) -> Drive:
+    """The drive of ``fidelity`` (``"fast"`` or ``"detailed"``), as :meth:`Drive.create`.
+
+    Parameters
+    ----------
+    params
+        Machine/inverter/controller parameters.
+    fidelity
+        Key of :data:`DRIVES`.
+    **kwargs
+        ``power_stage``, ``load_resistance_ohm``, ``transmission_ratio_m_per_rad`` (:class:`Drive`).
+
+    Raises
+    ------
+    ValueError
+        Unknown ``fidelity`` (naming it), bad power stage or resistance.
+    """
+    return Drive.create(params, fidelity, **kwargs)

@@ -10,18 +10,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+from regen_suspension.control.foc import clarke, inverse_clarke, inverse_park, park, svm_duty_cycles
+from regen_suspension.control.hall import HallEstimator
 from regen_suspension.control.laws import DampingCommand, LawInputs
 from regen_suspension.physics.machine import MachineParams, diode_bridge_onset_speed, load_machine_params
-from regen_suspension.plant.drive import (
-    Drive,
-    DriveOutput,
-    HallEstimator,
-    clarke,
-    inverse_clarke,
-    inverse_park,
-    park,
-    svm_duty_cycles,
-)
+from regen_suspension.plant.drive import Drive, DriveOutput, make_drive
 
 RPM = 60.0 / (2.0 * math.pi)
 DT = 0.002
@@ -72,12 +65,12 @@ def test_loss_free_short_circuit_gives_eq_4_8(params: MachineParams) -> None:
     p = params.with_changes(conduction_resistance_ohm=0.0, switching_time_s=0.0)
     w = 10.0  # p Omega L << R
     for fid in ("fast", "detailed"):
-        d = Drive(p, fidelity=fid)
+        d = make_drive(p, fidelity=fid)
         d.set_law(DampingCommand(mode="short_circuit"))
         out = run(d, w, 0.1)
         assert piston_damping(out, w, p) == pytest.approx(23.5e3, rel=0.01)
     # pure shunt stage with R_ext -> 0 is the physical short circuit
-    d = Drive(p, power_stage="shunt", load_resistance_ohm=1e-9)
+    d = make_drive(p, power_stage="shunt", load_resistance_ohm=1e-9)
     out = run(d, 3.0, 0.05)
     assert piston_damping(out, 3.0, p) == pytest.approx(p.piston_short_circuit_damping_Nspm, rel=2e-3)
 
@@ -87,7 +80,7 @@ def test_shunt_stage_damping_eq_2_28(params: MachineParams, R_ext: float) -> Non
     w = 10.0
     expect = 1.5 * params.back_emf_constant_Vs_per_rad**2 / ((0.020 + R_ext) * params.transmission_ratio_m_per_rad**2)
     for fid in ("fast", "detailed"):
-        d = Drive(params, fidelity=fid, power_stage="shunt", load_resistance_ohm=R_ext)
+        d = make_drive(params, fidelity=fid, power_stage="shunt", load_resistance_ohm=R_ext)
         out = run(d, w, 0.02)
         assert piston_damping(out, w, params) == pytest.approx(expect, rel=1e-3)
         assert out.power_load == pytest.approx(out.power_electromagnetic - out.power_loss_copper, rel=1e-6)
@@ -95,7 +88,7 @@ def test_shunt_stage_damping_eq_2_28(params: MachineParams, R_ext: float) -> Non
 
 
 def test_ceq_gives_212_Nspm_per_mA_per_rpm(params: MachineParams) -> None:
-    d = Drive(params)
+    d = make_drive(params)
     d.set_law(DampingCommand(mode="constant_ceq", ceq_mA_per_rpm=1.0))
     w = 400.0
     out = run(d, w, 0.1)
@@ -109,7 +102,7 @@ def test_ceq_gives_212_Nspm_per_mA_per_rpm(params: MachineParams) -> None:
 
 
 def test_regenerative_region_reported(params: MachineParams) -> None:
-    d = Drive(params)
+    d = make_drive(params)
     d.set_law(DampingCommand(mode="constant_ceq", ceq_mA_per_rpm=5.0))
     out = run(d, 400.0, 0.1)
     assert out.regenerative and out.power_dc > 0 and out.charging and out.dc_bus_current > 0
@@ -121,7 +114,7 @@ def test_regenerative_region_reported(params: MachineParams) -> None:
 
 # ------------------------------------------------------------------- the FOC
 def test_detailed_foc_tracks_the_reference(params: MachineParams) -> None:
-    d = Drive(params, fidelity="detailed")
+    d = make_drive(params, fidelity="detailed")
     d.set_law(DampingCommand(mode="constant_ceq", ceq_mA_per_rpm=5.0))
     w = 400.0
     out = run(d, w, 0.06)
@@ -138,7 +131,7 @@ def test_detailed_foc_tracks_the_reference(params: MachineParams) -> None:
 @pytest.mark.parametrize("fidelity", ["fast", "detailed"])
 def test_anti_windup_under_voltage_saturation(params: MachineParams, fidelity: str) -> None:
     p = params.with_changes(dc_bus_voltage_V=24.0)  # V_lim = 13.9 V < K_e Omega at 800 rad/s
-    d = Drive(p, fidelity=fidelity)
+    d = make_drive(p, fidelity=fidelity)
     d.set_law(DampingCommand(mode="open_circuit"))
     out = run(d, 800.0, 0.05)
     assert out.voltage_limited
@@ -158,7 +151,7 @@ def test_fast_and_detailed_agree_on_a_varying_speed(params: MachineParams) -> No
 
     res = {}
     for fid in ("fast", "detailed"):
-        d = Drive(params, fidelity=fid)
+        d = make_drive(params, fidelity=fid)
         d.set_law(DampingCommand(mode="constant_ceq", ceq_mA_per_rpm=4.0))
         T, I = [], []
         for k in range(200):
@@ -175,7 +168,7 @@ def test_fast_and_detailed_agree_on_a_varying_speed(params: MachineParams) -> No
 
 def test_step_size_convergence(params: MachineParams) -> None:
     def energy(dt: float, fid: str = "fast") -> float:
-        d = Drive(params, fidelity=fid)
+        d = make_drive(params, fidelity=fid)
         d.set_law(DampingCommand(mode="constant_ceq", ceq_mA_per_rpm=3.0))
         n = round(0.2 / dt)
         for k in range(n):
@@ -191,7 +184,7 @@ def test_step_size_convergence(params: MachineParams) -> None:
 
 @pytest.mark.parametrize("fidelity", ["fast", "detailed"])
 def test_energy_balance(params: MachineParams, fidelity: str) -> None:
-    d = Drive(params, fidelity=fidelity)
+    d = make_drive(params, fidelity=fidelity)
     d.set_law(DampingCommand(mode="constant_ceq", ceq_mA_per_rpm=6.0))
     acc = {"em": 0.0, "dc": 0.0, "loss": 0.0, "mag": 0.0}
     for k in range(100):
@@ -213,7 +206,7 @@ def test_energy_balance(params: MachineParams, fidelity: str) -> None:
 # ------------------------------------------------------------- bridge off etc.
 @pytest.mark.parametrize("fidelity", ["fast", "detailed"])
 def test_bridge_off_body_diodes(params: MachineParams, fidelity: str) -> None:
-    d = Drive(params, fidelity=fidelity)
+    d = make_drive(params, fidelity=fidelity)
     d.set_law(DampingCommand(mode="constant_ceq", ceq_mA_per_rpm=5.0))
     run(d, 419.0, 0.02)
     out = run(d, 419.0, 0.03, bridge_on=False)  # 0.5 m/s
@@ -229,7 +222,7 @@ def test_road_test_diode_bridge(params: MachineParams, R_L: float) -> None:
     w = 500.0
     res = []
     for fid in ("fast", "detailed"):
-        d = Drive(params, fidelity=fid, power_stage="diode_bridge", load_resistance_ohm=R_L)
+        d = make_drive(params, fidelity=fid, power_stage="diode_bridge", load_resistance_ohm=R_L)
         out = run(d, w, 0.03)
         res.append(out.torque_Nm)
         assert out.damping_mode == "diode_bridge" and out.diode_conducting
@@ -243,7 +236,7 @@ def test_road_test_diode_bridge(params: MachineParams, R_L: float) -> None:
 
 
 def test_skyhook_needs_velocities(params: MachineParams) -> None:
-    d = Drive(params)
+    d = make_drive(params)
     d.set_law(DampingCommand(mode="skyhook", skyhook_gain_Nspm=2000.0))
     with pytest.raises(ValueError, match="aux"):
         d.step(100.0, DT)
@@ -253,12 +246,12 @@ def test_skyhook_needs_velocities(params: MachineParams) -> None:
 
 def test_bad_inputs(params: MachineParams) -> None:
     with pytest.raises(ValueError, match="fidelity"):
-        Drive(params, fidelity="exact")
+        make_drive(params, fidelity="exact")
     with pytest.raises(ValueError, match="power_stage"):
-        Drive(params, power_stage="relay")
+        make_drive(params, power_stage="relay")
     with pytest.raises(ValueError, match="load_resistance_ohm"):
-        Drive(params, power_stage="shunt")
-    d = Drive(params)
+        make_drive(params, power_stage="shunt")
+    d = make_drive(params)
     with pytest.raises(ValueError, match="omega_radps"):
         d.step(math.nan, DT)
     with pytest.raises(ValueError, match="dt_s"):
@@ -271,7 +264,7 @@ def test_bad_inputs(params: MachineParams) -> None:
 def test_output_fields_match_corner_state_msg(params: MachineParams) -> None:
     msg = Path(__file__).resolve().parents[2] / "regen_suspension_msgs" / "msg" / "CornerState.msg"
     names = set(re.findall(r"^\s*\w+(?:\[\])?\s+(\w+)", msg.read_text(), flags=re.M))
-    out = Drive(params).step(100.0, DT)
+    out = make_drive(params).step(100.0, DT)
     shared = [
         "dc_bus_voltage", "dc_bus_current", "power_electromagnetic", "power_dc", "power_loss_copper",
         "power_loss_inverter_conduction", "power_loss_inverter_switching", "power_loss_control_supply",
@@ -287,7 +280,7 @@ def test_output_fields_match_corner_state_msg(params: MachineParams) -> None:
 
 
 def test_dtorque_domega_matches_the_steady_slope(params: MachineParams) -> None:
-    d = Drive(params)
+    d = make_drive(params)
     d.set_law(DampingCommand(mode="constant_ceq", ceq_mA_per_rpm=5.0))
     out = run(d, 400.0, 0.2, dt=0.05)  # long steps: quasi-static
     assert out.dtorque_domega == pytest.approx(params.torque_constant_Nm_per_A * 5e-3 * RPM, rel=0.1)
@@ -335,14 +328,14 @@ def test_fast_speed_estimate_is_the_hall_estimator(params: MachineParams) -> Non
     # sample-by-sample estimator on the same angle, including edge lag, stops and decay
     out = {}
     for fid in ("fast", "detailed"):
-        d = Drive(params, fidelity=fid)
+        d = make_drive(params, fidelity=fid)
         est = []
         for k in range(300):
             w = max(0.0, 300.0 * math.sin(2 * math.pi * 2.0 * k * DT))  # stops every other half period
             est.append(d.step(w, DT).speed_estimate)
         out[fid] = np.array(est)
     np.testing.assert_allclose(out["fast"], out["detailed"], atol=0.2)
-    d = Drive(params)
+    d = make_drive(params)
     assert d.step(300.0, DT).speed_estimate < 300.0 * (1 - math.exp(-DT * 2 * math.pi * 50))  # edges lag
     out1 = run(d, 300.0, 0.1)
     assert out1.speed_estimate == pytest.approx(300.0, rel=3e-3)  # 25 µs quantisation of the edge period

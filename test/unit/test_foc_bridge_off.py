@@ -16,7 +16,7 @@ from regen_suspension.control.laws import DampingCommand
 from regen_suspension.control.state_machine import ControlState, CornerStateMachine
 from regen_suspension.physics.machine import MachineParams, diode_bridge_onset_speed, load_machine_params
 from regen_suspension.plant.corner import Corner, CornerOutput
-from regen_suspension.plant.drive import Drive, DriveEnergy, DriveOutput
+from regen_suspension.plant.drive import DriveEnergy, DriveOutput, make_drive
 
 RPM = 60.0 / (2.0 * math.pi)
 I_Q_ON = 36.0  # [A] the current when the bridge turns off
@@ -49,7 +49,7 @@ def _snapshot(e: DriveEnergy) -> dict[str, float]:
 def test_turn_off_current_decays_to_zero_and_stays(params: MachineParams, fidelity: str, dt: float, rpm: float) -> None:
     w = rpm / RPM
     assert w < 0.6 * diode_bridge_onset_speed(params)
-    d = Drive(params, fidelity=fidelity)
+    d = make_drive(params, fidelity=fidelity)
     d.set_law(DampingCommand(mode="constant_ceq", ceq_mA_per_rpm=I_Q_ON / rpm * 1e3))
     sm = CornerStateMachine.from_params(params)
     assert sm.enable().accepted
@@ -96,7 +96,7 @@ def test_turn_off_fast_and_detailed_agree(params: MachineParams, rpm: float) -> 
     w = rpm / RPM
     res = {}
     for fidelity in ("fast", "detailed"):
-        d = Drive(params, fidelity=fidelity)
+        d = make_drive(params, fidelity=fidelity)
         d.set_law(DampingCommand(mode="constant_ceq", ceq_mA_per_rpm=I_Q_ON / rpm * 1e3))
         for _ in range(30):
             d.step(w, 0.002)
@@ -115,7 +115,7 @@ def test_turn_off_fast_and_detailed_agree(params: MachineParams, rpm: float) -> 
 def test_above_the_onset_the_body_diodes_keep_conducting(params: MachineParams) -> None:
     w = 1.2 * diode_bridge_onset_speed(params)
     for fidelity in ("fast", "detailed"):
-        d = Drive(params, fidelity=fidelity)
+        d = make_drive(params, fidelity=fidelity)
         d.set_law(DampingCommand(mode="constant_ceq", ceq_mA_per_rpm=2.0))
         for _ in range(20):
             d.step(w, 0.002)
