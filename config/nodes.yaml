@@ -17,7 +17,8 @@
     damping.skyhook_gain: 2000.0        # [N*s/m]  # assumed
     damping.groundhook_gain: 2000.0     # [N*s/m]  # assumed
     enable_on_start: true               # ENABLE (S1 -> S2) at start, as the road test did
-    dissipative_load: false             # set by the axle ECU when the battery is full (§2.1.2)
+    dissipative_load: false             # load relay, set by the axle ECU when the battery is full (§2.1.2)
+    fault_schedule: ""                  # e.g. "rr:overcurrent@2.0+0.5" (`up --inject`)
     state_rate_hz: 100.0                # [Hz] CornerState
     diagnostics_rate_hz: 1.0            # [Hz]
 
@@ -25,7 +26,6 @@
   ros__parameters:
     power_rate_hz: 50.0                 # [Hz] AxlePower
     diagnostics_rate_hz: 1.0            # [Hz]
-    dissipative_on_full: true           # §2.1.2
     state_timeout: 0.5                  # [s sim] channel reported lost without CornerState
 
 /road_vehicle:
@@ -42,6 +42,7 @@
     startup_subscribers: 1              # per excitation topic before step 0 (`up --bag` sets 2)
     startup_battery_subscribers: 0      # on /vehicle/battery before step 0 (`up` sets 2: the ECUs)
     failsafe.calibration: prototype     # corner model (bridge off) for fail-safe loss damping
+    dissipative_on_full: true           # §2.1.2: full battery -> DC power to the dissipative load
     state_rate_hz: 100.0                # [Hz] /vehicle/state
     battery_rate_hz: 10.0               # [Hz] /vehicle/battery
     diagnostics_rate_hz: 1.0            # [Hz]

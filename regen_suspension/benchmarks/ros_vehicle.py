@@ -13,7 +13,6 @@ Targets on the 2-core machines: distributed (eight processes) >= 1.5x real time,
 
 from __future__ import annotations
 
-import argparse
 import io
 import tempfile
 from contextlib import redirect_stdout
@@ -25,26 +24,12 @@ __all__ = ["vehicle_distributed", "vehicle_single_process"]
 
 
 def _up(duration_s: float, single_process: bool) -> dict[str, Any]:
-    from regen_suspension.commands.up import run_up
+    from regen_suspension.commands.up import UpOptions, run_up
 
     with tempfile.TemporaryDirectory(prefix="regen-bench-up-") as d:
-        args = argparse.Namespace(
-            config=None,
-            road=None,
-            speed=None,
-            duration=duration_s,
-            seed=None,
-            pace=0.0,
-            deadline=None,
-            bag=None,
-            single_process=single_process,
-            json=None,
-            domain_id=None,
-            log_dir=d,
-            quiet=True,
-        )
+        opts = UpOptions(duration=duration_s, pace=0.0, single_process=single_process, log_dir=d, quiet=True)
         with redirect_stdout(io.StringIO()):
-            return run_up(args, progress=False)
+            return run_up(opts, progress=False)
 
 
 def _batch_rtf(duration_s: float) -> float:

@@ -3,9 +3,11 @@
 Four ``corner_controller`` processes, two ``axle_ecu``, the ``road_vehicle`` and
 (with ``--bag``) the ``bag_logger``, from the node table of
 :mod:`regen_suspension.bringup` and one parameter file; or all of them in one
-process (``--single-process``). Shows a live progress line, stops after
-``--duration`` sim seconds or on Ctrl-C with every process shut down, and prints
-the summary table.
+process (``--single-process``); or the same run through the plant without ROS
+(``--batch``, :func:`regen_suspension.plant.run.run_batch`). Shows a live progress
+line, stops after ``--duration`` sim seconds or on Ctrl-C with every process shut
+down, and prints the summary table. :func:`run_up` with :class:`UpOptions` is the
+library entry point.
 """
 
 from __future__ import annotations
@@ -18,15 +20,64 @@ import signal
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 from regen_suspension import topics
 from regen_suspension.commands.args import non_negative_float, positive_float
 
-__all__ = ["add_up_arguments", "format_summary", "register", "run", "run_up"]
+__all__ = ["UpOptions", "add_up_arguments", "format_summary", "register", "run", "run_up"]
 
 ROAD_CLASSES = ("A", "B", "C", "D", "E", "F", "G", "H")
+
+
+@dataclass
+class UpOptions:
+    """What ``up`` runs (``None`` = the parameter file's value). The CLI options, by name."""
+
+    config: str | None = None
+    road: str | None = None
+    speed: float | None = None
+    duration: float | None = None
+    seed: int | None = None
+    pace: float | None = None
+    deadline: float | None = None
+    law: str | None = None
+    calibration: str | None = None
+    inject: list[str] | None = None
+    bag: str | None = None
+    single_process: bool = False
+    batch: bool = False
+    json: str | None = None
+    domain_id: int | None = None
+    log_dir: str | None = None
+    quiet: bool = False
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> UpOptions:
+        """The options of a parsed ``up``/``demo`` command line."""
+        return cls(**{f.name: getattr(args, f.name) for f in fields(cls) if hasattr(args, f.name)})
+
+
+def _law_arg(text: str) -> str:
+    from regen_suspension.plant.corner_unit import parse_law
+
+    try:
+        parse_law(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def _inject_arg(text: str) -> str:
+    from regen_suspension.plant.corner_unit import parse_fault_schedule
+
+    try:
+        parse_fault_schedule(text, topics.CORNERS)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 def add_up_arguments(p: argparse.ArgumentParser) -> None:
@@ -57,6 +108,29 @@ def add_up_arguments(p: argparse.ArgumentParser) -> None:
         help="wall time a corner may take per step before fail-safe substitution (config: 0.5)",
     )
     p.add_argument(
+        "--law",
+        type=_law_arg,
+        default=None,
+        metavar="MODE[:VALUE]",
+        help="damping law of every corner, e.g. constant_ceq:5 [mA/rpm], linear:2500 [N*s/m], shunt:0.14 [ohm], "
+        "skyhook:2000 / groundhook:2000 [N*s/m], open_circuit, short_circuit (config: constant_ceq:20)",
+    )
+    p.add_argument(
+        "--calibration",
+        choices=("prototype", "design"),
+        default=None,
+        help="corner model calibration (config: prototype)",
+    )
+    p.add_argument(
+        "--inject",
+        type=_inject_arg,
+        action="append",
+        default=None,
+        metavar="CORNER:FAULT@T_S[+D_S]",
+        help="inject a fault at sim time T_S for D_S seconds (default 0.5), e.g. rr:overcurrent@2+0.5; "
+        "faults: overcurrent, overtemperature, dc_overvoltage, sensor_fault; repeatable",
+    )
+    p.add_argument(
         "--bag",
         nargs="?",
         const="auto",
@@ -65,6 +139,12 @@ def add_up_arguments(p: argparse.ArgumentParser) -> None:
         help="also record every topic with the bag_logger (to DIR, default bags/vehicle-<time>)",
     )
     p.add_argument("--single-process", action="store_true", help="all nodes in one process on one executor")
+    p.add_argument(
+        "--batch",
+        action="store_true",
+        help="the same run through the plant in this process, without ROS (same summary and --json; "
+        "--domain-id, --log-dir and --deadline have no effect, --bag, --single-process and --pace are refused)",
+    )
     p.add_argument("--json", default=None, metavar="FILE", help="write the summary as JSON")
     p.add_argument(
         "--domain-id",
@@ -92,7 +172,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    summary = run_up(args)
+    summary = run_up(UpOptions.from_args(args))
     return 0 if summary.get("extra", {}).get("complete") else 1
 
 
@@ -108,7 +188,21 @@ _RV_OPTIONS = {
 }
 
 
-def _road_vehicle_values(args: argparse.Namespace, params: dict[str, Any]) -> dict[str, Any]:
+def _corner_values(args: UpOptions) -> dict[str, Any]:
+    """``/**/corner_controller`` overrides of ``--law``, ``--calibration`` and ``--inject``."""
+    from regen_suspension.plant.corner_unit import parse_law
+
+    values: dict[str, Any] = {}
+    if args.law:
+        values.update(parse_law(args.law))
+    if args.calibration:
+        values["calibration"] = args.calibration
+    if args.inject:
+        values["fault_schedule"] = ",".join(args.inject)
+    return values
+
+
+def _road_vehicle_values(args: UpOptions, params: dict[str, Any]) -> dict[str, Any]:
     """Effective /road_vehicle values: node defaults, then the parameter file, then the options."""
     from regen_suspension.nodes.road_vehicle import ROAD_VEHICLE_PARAMETERS
 
@@ -121,7 +215,7 @@ def _road_vehicle_values(args: argparse.Namespace, params: dict[str, Any]) -> di
     return values
 
 
-def _overrides(args: argparse.Namespace, summary_path: Path, bag_dir: str | None) -> dict[str, Any]:
+def _overrides(args: UpOptions, summary_path: Path, bag_dir: str | None) -> dict[str, Any]:
     rv: dict[str, Any] = {"summary_path": str(summary_path)}
     for opt, name in _RV_OPTIONS.items():
         v = getattr(args, opt, None)
@@ -130,6 +224,9 @@ def _overrides(args: argparse.Namespace, summary_path: Path, bag_dir: str | None
     # the first step also waits for both axle ECUs to subscribe to the battery
     rv["startup_battery_subscribers"] = len(topics.AXLES)
     over: dict[str, Any] = {"/road_vehicle": {"ros__parameters": rv}}
+    corner = _corner_values(args)
+    if corner:
+        over[f"/**/{topics.NODE_CORNER_CONTROLLER}"] = {"ros__parameters": corner}
     if bag_dir:
         over["/bag_logger"] = {"ros__parameters": {"output": bag_dir}}
         # the first step waits until the logger subscribes too, so the bag starts at step 0
@@ -196,7 +293,83 @@ class _Monitor:
         self.rclpy.try_shutdown(context=self.context)
 
 
-def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, Any]:
+def _check_json_path(path: str | None) -> None:
+    """Fail before the run, not after it, if ``--json`` cannot be written."""
+    from regen_suspension.errors import UserError
+
+    if not path:
+        return
+    parent = Path(path).resolve().parent
+    if Path(path).is_dir():
+        raise UserError(f"--json: {path} is a directory")
+    if not parent.is_dir():
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"--json: cannot create {parent}: {exc.strerror}") from None
+    if not os.access(parent, os.W_OK):
+        raise UserError(f"--json: {parent} is not writable")
+
+
+def _write_json(path: str, summary: dict[str, Any]) -> None:
+    """The summary JSON, written to a temporary name and renamed."""
+    target = Path(path)
+    tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(summary, indent=1))
+    tmp.replace(target)
+    print(f"wrote {path}", file=sys.stderr)
+
+
+def _run_batch(args: UpOptions, params_file: str, params: dict[str, Any], progress: bool | None) -> dict[str, Any]:
+    """``up --batch``: the same run through the plant in this process, no ROS."""
+    from regen_suspension.errors import UserError
+    from regen_suspension.plant.run import run_batch, run_config_from_data
+    from regen_suspension.progress import Progress
+
+    # --domain-id, --log-dir and --deadline have nothing to act on without ROS (accepted, so that one
+    # command line runs all three modes); these would change what the run produces:
+    for flag, used in (("--bag", args.bag), ("--single-process", args.single_process), ("--pace", args.pace)):
+        if used:
+            raise UserError(f"{flag}: not available with --batch (no ROS graph to record, no wall-clock pacing)")
+    rv = _road_vehicle_values(args, params)
+    try:
+        cfg = run_config_from_data(params, rv, _corner_values(args))
+    except ValueError as exc:
+        raise UserError(f"{params_file}: {exc}") from None
+    print(
+        f"regen-suspension up --batch: road {cfg.road_class} at {cfg.speed_kmh:g} km/h for {cfg.duration_s:g} s sim, "
+        f"seed {cfg.seed}; {cfg.calibration}/{cfg.fidelity}, damping {cfg.damping['damping.mode']} (no ROS)",
+        file=sys.stderr,
+        flush=True,
+    )
+    show = (not args.quiet) if progress is None else progress
+    with Progress(cfg.duration_s, label="vehicle", unit="s sim", enabled=show) as bar:
+        s = run_batch(cfg, progress=bar.update)
+        bar.update(s.sim_time_s)
+    summary = s.to_dict()
+    summary["extra"].update(
+        {
+            "complete": s.steps >= cfg.n_steps,
+            "batch": True,
+            "single_process": False,
+            "node_lost_events": 0,
+            "config": {
+                "road_class": cfg.road_class,
+                "speed_kmh": cfg.speed_kmh,
+                "duration_s": cfg.duration_s,
+                "seed": cfg.seed,
+                "dt_s": cfg.dt_s,
+                "pace": 0.0,
+            },
+        }
+    )
+    print(format_summary(summary))
+    if args.json:
+        _write_json(args.json, summary)
+    return summary
+
+
+def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     """Bring up the vehicle, run it, shut it down; returns the summary dict (also printed)."""
     from regen_suspension.bringup import DEFAULT_PARAMS_FILE, bag_logger_available, vehicle_nodes
     from regen_suspension.config import find_config, load_yaml
@@ -206,7 +379,11 @@ def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, 
     from regen_suspension.ros_env import claim_domain_id, ros_child_env
 
     params_file = str(find_config(args.config or DEFAULT_PARAMS_FILE))
-    rv = _road_vehicle_values(args, load_yaml(params_file))
+    params = load_yaml(params_file)
+    _check_json_path(args.json)
+    if args.batch:
+        return _run_batch(args, params_file, params, progress)
+    rv = _road_vehicle_values(args, params)
     if args.bag and not bag_logger_available():
         raise UserError("--bag: the bag_logger node is not available in this installation")
     claim = None
@@ -330,9 +507,7 @@ def run_up(args: argparse.Namespace, progress: bool | None = None) -> dict[str, 
         extra["log_dir"] = None
     print(format_summary(summary))
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(summary, indent=1))
-        print(f"wrote {args.json}", file=sys.stderr)
+        _write_json(args.json, summary)
     if error:
         print(f"regen-suspension up: error: {error}", file=sys.stderr)
     return summary
@@ -381,9 +556,12 @@ def format_summary(s: dict[str, Any]) -> str:
     )
     faults = s.get("faults") or {}
     lines.append("faults: " + (", ".join(f"{k} x{v}" for k, v in sorted(faults.items())) if faults else "none"))
-    if "battery_soc" in extra:
+    soc = s.get("battery_soc", math.nan)
+    if soc is not None and math.isfinite(soc):
+        load = sum(s.get("energy_load_J") or [0.0])
         lines.append(
-            f"battery: SOC {100 * extra['battery_soc']:.3f} %, {_f(extra.get('battery_energy_in_J', 0), 1)} J in"
+            f"battery: SOC {100 * soc:.3f} %, {_f(s.get('battery_energy_in_J', 0.0), 1)} J in"
+            + (f"; {load:.1f} J to the dissipative load (battery full)" if load > 0 else "")
         )
     if extra.get("resident_memory_bytes"):
         lines.append(f"resident memory of the node processes: {extra['resident_memory_bytes'] / 2**20:.0f} MiB")

@@ -4,7 +4,8 @@ Thin adapter, no physics. It mirrors its corners' ``state`` (CornerState),
 sums axle power and energy and publishes ``<axle>/power`` (AxlePower, 50 Hz sim
 time by default; the power of a window is the corners' energy increment over
 it, so the energies add up exactly), reads ``/vehicle/battery`` and, when the
-battery is full, switches its corners to the dissipative load (§2.1.2) through
+battery reports FULL (the vehicle plant then routes the DC power to the
+dissipative load, §2.1.2), switches its corners' load relays through
 their ``dissipative_load`` parameter (raising a ``BATTERY_FULL`` fault; cleared
 when the battery takes charge again). ``/diagnostics`` at 1 Hz with a
 hardware_id per ECU.
@@ -43,8 +44,9 @@ from regen_suspension.nodes._runtime import (
     reject,
     reliable_qos,
 )
-from regen_suspension.nodes.corner_controller import CORNER_PARAMETERS
-from regen_suspension.plant.run import damping_command_kwargs
+from regen_suspension.nodes._tables import CORNER_PARAMETERS
+from regen_suspension.plant.axle import ChannelEnergy
+from regen_suspension.plant.corner_unit import check_damping
 from regen_suspension_msgs.msg import AxlePower, ControlState, CornerId, CornerState, Fault
 from regen_suspension_msgs.srv import CornerCommand
 
@@ -53,7 +55,6 @@ __all__ = ["ECU_PARAMETERS", "AxleEcuNode", "main"]
 ECU_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("power_rate_hz", 50.0, "AxlePower publication rate (sim time)", "Hz", 1.0, 1000.0, read_only=True),
     ParamSpec("diagnostics_rate_hz", 1.0, "diagnostics rate (sim time)", "Hz", 0.1, 100.0, read_only=True),
-    ParamSpec("dissipative_on_full", True, "switch the corners to the dissipative load when the battery is full"),
     ParamSpec("state_timeout", 0.5, "a channel without CornerState for this long is reported lost", "s", 0.01, 60.0),
 )
 _DAMPING_SPECS = tuple(s for s in CORNER_PARAMETERS if s.name.startswith("damping."))
@@ -102,47 +103,23 @@ _IX = {n: i for i, n in enumerate(_CODEC.names)}
 
 
 class _Channel:
-    """What the ECU knows about one of its corners."""
+    """What the ECU knows about one of its corners (energies booked by :class:`ChannelEnergy`)."""
 
     def __init__(self, corner: str) -> None:
         self.corner = corner
         self.id = topics.CORNERS.index(corner)
         self.state: _Mirror | None = None
         self.t_state = -math.inf
-        self.energy_dc = 0.0  # accumulated increments [J] (robust to a corner restart)
-        self.energy_damper = 0.0
-        self._last_dc: float | None = None
-        self._last_d: float | None = None
-        self.window_dc = 0.0
-        self.window_d = 0.0
-        self.lost = False
+        self.book = ChannelEnergy()
 
     def update(self, raw: bytes) -> None:
         # raw CDR decoded with struct (nodes/_cdr.py): no 70-field message object per sample
         sec, nsec, _fid, _cid, cs, _mode, v = _CODEC.decode(raw)
-        t = sec + 1e-9 * nsec
-        e_dc, e_d = float(v[_IX["energy_dc"]]), float(v[_IX["energy_damper"]])
-        last_dc, last_d = self._last_dc, self._last_d
-        if last_dc is None or last_d is None:
-            inc_dc, inc_d = 0.0, 0.0
-        elif e_d < last_d or t < self.t_state:  # the corner restarted: its energies start again
-            inc_dc, inc_d = e_dc, e_d
-        else:
-            inc_dc, inc_d = e_dc - last_dc, e_d - last_d
-        self._last_dc, self._last_d = e_dc, e_d
-        self.energy_dc += inc_dc
-        self.energy_damper += inc_d
-        self.window_dc += inc_dc
-        self.window_d += inc_d
+        self.book.update(int(v[_IX["step"]]), float(v[_IX["energy_dc"]]), float(v[_IX["energy_damper"]]))
         self.state = _Mirror(
             cs, int(v[_IX["fault_flags"]]), float(v[_IX["pump_speed"]]), float(v[_IX["current_q_ref"]])
         )
-        self.t_state = t
-
-    def take_window(self) -> tuple[float, float]:
-        w = (self.window_dc, self.window_d)
-        self.window_dc = self.window_d = 0.0
-        return w
+        self.t_state = sec + 1e-9 * nsec
 
 
 class AxleEcuNode(Node):
@@ -204,15 +181,12 @@ class AxleEcuNode(Node):
             if reason:
                 return reject(reason)
             proposed[p.name] = p.value
-        from regen_suspension.control.laws import DampingCommand
-
         for ch in self.channels:
             if any(p.name.startswith(f"{ch.corner}.damping.") for p in params):
                 values = {k[len(ch.corner) + 1 :]: v for k, v in proposed.items() if k.startswith(f"{ch.corner}.")}
-                try:
-                    DampingCommand(**damping_command_kwargs(values))
-                except (TypeError, ValueError) as exc:
-                    return reject(f"{ch.corner}.damping: {exc}")
+                reason = check_damping(values)
+                if reason:
+                    return reject(f"{ch.corner}.{reason}")
         return SetParametersResult(successful=True)
 
     def _after_set_parameters(self, params: list[Parameter]) -> None:
@@ -300,16 +274,15 @@ class AxleEcuNode(Node):
 
     def _on_battery(self, msg: BatteryState) -> None:
         self.battery = msg
-        full = msg.power_supply_status == BatteryState.POWER_SUPPLY_STATUS_FULL
-        if self.params["dissipative_on_full"]:
-            self.set_dissipative(full)
+        # FULL: the vehicle plant routes the DC power to the dissipative load; switch the relays
+        self.set_dissipative(msg.power_supply_status == BatteryState.POWER_SUPPLY_STATUS_FULL)
 
     # -- outputs ---------------------------------------------------------------------------
     def _publish_power(self) -> None:
         now = self.get_clock().now()
         t = now.nanoseconds * 1e-9
         t_prev, self._t_power = self._t_power, t
-        (dl, ddl), (dr, ddr) = (ch.take_window() for ch in self.channels)
+        (dl, ddl), (dr, ddr) = (ch.book.take_window() for ch in self.channels)
         if t_prev is None or t <= t_prev:
             return
         dt = t - t_prev
@@ -319,10 +292,10 @@ class AxleEcuNode(Node):
         left, right = self.channels
         m.power_left, m.power_right = dl / dt, dr / dt
         m.power_sum = m.power_left + m.power_right
-        m.energy_left, m.energy_right = left.energy_dc, right.energy_dc
-        m.energy_sum = left.energy_dc + right.energy_dc
+        m.energy_left, m.energy_right = left.book.energy_dc_J, right.book.energy_dc_J
+        m.energy_sum = m.energy_left + m.energy_right
         m.power_damper_sum = (ddl + ddr) / dt
-        m.energy_damper_sum = left.energy_damper + right.energy_damper
+        m.energy_damper_sum = left.book.energy_damper_J + right.book.energy_damper_J
         m.eta_g = m.energy_sum / m.energy_damper_sum if m.energy_damper_sum > 0 else math.nan
         for attr, ch in (("left", left), ("right", right)):
             st = ch.state
@@ -346,7 +319,8 @@ class AxleEcuNode(Node):
         for ch in self.channels:
             s = ch.state
             kv[f"{ch.corner}.control_state"] = str(s.control_state) if s is not None else "unknown"
-            kv[f"{ch.corner}.energy_dc_J"] = f"{ch.energy_dc:.3f}"
+            kv[f"{ch.corner}.energy_dc_J"] = f"{ch.book.energy_dc_J:.3f}"
+            kv[f"{ch.corner}.restarts"] = str(ch.book.restarts)
             if s is not None:
                 kv[f"{ch.corner}.pump_speed_rpm"] = f"{s.pump_speed * 60.0 / (2.0 * math.pi):.0f}"
                 kv[f"{ch.corner}.current_q_ref_A"] = f"{s.current_q_ref:.2f}"

@@ -1,7 +1,9 @@
 """``/<corner>/corner_controller``: one motor-pump damper corner on the ROS graph (thin adapter).
 
-Wraps :class:`regen_suspension.plant.corner.Corner`. For each
-``excitation`` (step k from ``/road_vehicle``) it steps the corner and replies
+Moves messages in and out of :class:`regen_suspension.plant.corner_unit.CornerUnit`
+(the corner model with its velocity observer, fault schedule and load relay:
+the same object the batch run steps). For each
+``excitation`` (step k from ``/road_vehicle``) it steps the unit and replies
 on ``damper_force`` with the force and its slope dF/dv (lockstep, one reply per
 excitation). It publishes ``state`` (CornerState, 100 Hz sim time by default),
 ``/faults`` on change and ``/diagnostics`` (1 Hz), and serves ``command``
@@ -29,10 +31,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from regen_suspension import topics
-from regen_suspension.control.laws import DAMPING_MODES
 from regen_suspension.nodes._cdr import CornerStateCodec, decode_excitation, encode_damper_force
 from regen_suspension.nodes._runtime import (
-    ParamSpec,
     declare_all,
     diagnostic_array,
     fault_qos,
@@ -40,29 +40,20 @@ from regen_suspension.nodes._runtime import (
     reject,
     reliable_qos,
 )
-from regen_suspension.plant.run import DAMPING_PARAMETERS, damping_command_kwargs
+from regen_suspension.nodes._tables import CORNER_PARAMETERS
+from regen_suspension.plant.corner_unit import (
+    DAMPING_PARAMETERS,
+    INJECTABLE_FAULTS,
+    CornerUnit,
+    check_damping,
+    parse_fault_schedule,
+)
 from regen_suspension_msgs.msg import ControlState, CornerExcitation, CornerId, CornerState, DamperForce, Fault
 from regen_suspension_msgs.srv import CornerCommand, InjectFault
 
 __all__ = ["CORNER_PARAMETERS", "CornerControllerNode", "main"]
 
 
-CORNER_PARAMETERS: tuple[ParamSpec, ...] = (
-    ParamSpec("calibration", "prototype", "corner model calibration", read_only=True, choices=("prototype", "design")),
-    ParamSpec("fidelity", "fast", "corner model fidelity", read_only=True, choices=("fast", "detailed")),
-    ParamSpec("damping.mode", "constant_ceq", "active damping law", choices=DAMPING_MODES),
-    ParamSpec("damping.ceq", 20.0, "damping gain c_eq of constant_ceq (thesis Algorithm 2)", "mA/rpm", 0.0, 500.0),
-    ParamSpec(
-        "damping.coefficient", 1500.0, "piston damping of linear; floor of skyhook/groundhook", "N·s/m", 0.0, 1e5
-    ),
-    ParamSpec("damping.shunt_resistance", 0.14, "emulated shunt resistance R_ext of shunt (Eq. 2.28)", "Ω", 1e-6, 1e3),
-    ParamSpec("damping.skyhook_gain", 2000.0, "skyhook gain c_sky", "N·s/m", 0.0, 1e5),
-    ParamSpec("damping.groundhook_gain", 2000.0, "groundhook gain c_gnd", "N·s/m", 0.0, 1e5),
-    ParamSpec("enable_on_start", True, "send ENABLE (S1 -> S2) at start", read_only=True),
-    ParamSpec("dissipative_load", False, "DC power goes to the dissipative load, not the battery (§2.1.2)"),
-    ParamSpec("state_rate_hz", 100.0, "CornerState publication rate (sim time)", "Hz", 1.0, 1000.0, read_only=True),
-    ParamSpec("diagnostics_rate_hz", 1.0, "diagnostics rate (sim time)", "Hz", 0.1, 100.0, read_only=True),
-)
 _SPECS = {s.name: s for s in CORNER_PARAMETERS}
 _DAMPING_NAMES = ("damping.mode", *DAMPING_PARAMETERS)
 _FAULT_NAMES = {
@@ -77,8 +68,7 @@ _FAULT_NAMES = {
     Fault.NODE_LOST: "node lost",
     Fault.BATTERY_FULL: "battery full",
 }
-_VELOCITY_LEAK_S = 2.0  # assumed: integrator time constant of the skyhook/groundhook velocity estimate
-_INJECTABLE = (Fault.OVERCURRENT, Fault.OVERTEMPERATURE, Fault.SENSOR_FAULT, Fault.DC_OVERVOLTAGE)
+_INJECTABLE = tuple(getattr(Fault, name) for name in INJECTABLE_FAULTS)
 _COMMANDS = {CornerCommand.Request.ENABLE: "enable", CornerCommand.Request.FORCE_IDLE: "idle"}
 _COMMANDS[CornerCommand.Request.FAULT_RESET] = "reset"
 
@@ -96,27 +86,28 @@ class CornerControllerNode(Node):
         self.corner_name = ns
         self.corner_id = topics.CORNERS.index(ns)
         self.params = declare_all(self, CORNER_PARAMETERS)
-        from regen_suspension.plant.corner import Corner
+        from regen_suspension.errors import UserError
 
-        self.corner = Corner.from_config(calibration=self.params["calibration"], fidelity=self.params["fidelity"])
-        self.corner.set_damping(**damping_command_kwargs(self.params))
-        if self.params["enable_on_start"]:
-            self.corner.command("enable")
-        self._pending_damping: dict[str, Any] | None = None
-        self.dissipative = bool(self.params["dissipative_load"])
+        try:
+            schedule = parse_fault_schedule(self.params["fault_schedule"], topics.CORNERS)
+        except ValueError as exc:
+            raise UserError(f"fault_schedule: {exc}") from None
+        self.unit = CornerUnit.from_settings(
+            self.params["calibration"],
+            self.params["fidelity"],
+            {n: self.params[n] for n in _DAMPING_NAMES},
+            bool(self.params["enable_on_start"]),
+            schedule,
+            ns,
+        )
+        self.corner = self.unit.corner
+        self.unit.dissipative = bool(self.params["dissipative_load"])
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
-        self.out: Any = None
-        self.last_step = -1
         self.sim_time_s = 0.0
         self.stall_until_s = -1.0
-        self.replies = 0
-        self.energy_diverted_J = 0.0
         self._fault_flags = 0
-        self._v_body = 0.0
-        self._v_hub = 0.0
-        self._prev_acc: tuple[float, float] | None = None
         self._cid = CornerId(id=self.corner_id)
 
         self.pub_force = self.create_publisher(DamperForce, topics.DAMPER_FORCE, reliable_qos())
@@ -149,25 +140,22 @@ class CornerControllerNode(Node):
                 return reject(reason)
             proposed[p.name] = p.value
         if any(p.name in _DAMPING_NAMES for p in params):
-            from regen_suspension.control.laws import DampingCommand
-
-            try:
-                DampingCommand(**damping_command_kwargs(proposed))
-            except (TypeError, ValueError) as exc:
-                return reject(f"damping: {exc}")
+            reason = check_damping(proposed)
+            if reason:
+                return reject(reason)
         return SetParametersResult(successful=True)
 
     def _after_set_parameters(self, params: list[Parameter]) -> None:
-        changed_damping = False
+        changed: dict[str, Any] = {}
         for p in params:
             if p.name in _SPECS:
                 self.params[p.name] = p.value
-                changed_damping |= p.name in _DAMPING_NAMES
+                if p.name in _DAMPING_NAMES:
+                    changed[p.name] = p.value
                 if p.name == "dissipative_load":
-                    self.dissipative = bool(p.value)
-        if changed_damping:
-            # acts from the next step
-            self._pending_damping = {n: self.params[n] for n in _DAMPING_NAMES}
+                    self.unit.dissipative = bool(p.value)
+        if changed:
+            self.unit.request_damping(changed)  # acts from the next step
 
     # -- lockstep --------------------------------------------------------------------------
     def _on_excitation(self, raw: bytes) -> None:
@@ -179,27 +167,7 @@ class CornerControllerNode(Node):
                 return
             self.stall_until_s = -1.0
             self._set_fault(Fault.EXCITATION_TIMEOUT, False, 0.0, 0.0, "stall over: answering again")
-        if self._pending_damping is not None:
-            self.corner.set_damping(**damping_command_kwargs(self._pending_damping))
-            self._pending_damping = None
-        body_v = hub_v = None
-        if self.params["damping.mode"] in ("skyhook", "groundhook"):
-            # absolute velocities from the accelerometers: trapezoidal integration, leaky with a
-            # 2 s time constant (0.08 Hz high-pass, below the 1 Hz body mode) so it cannot drift
-            if self._prev_acc is not None:
-                leak = math.exp(-dt / _VELOCITY_LEAK_S)
-                self._v_body = (self._v_body + 0.5 * (self._prev_acc[0] + body_a) * dt) * leak
-                self._v_hub = (self._v_hub + 0.5 * (self._prev_acc[1] + hub_a) * dt) * leak
-            self._prev_acc = (body_a, hub_a)
-            body_v, hub_v = self._v_body, self._v_hub
-        out = self.corner.step(stroke, velocity, dt, body_v, hub_v)
-        self.out = out
-        self.last_step = step
-        power_dc = out.power_dc
-        if self.dissipative and power_dc > 0.0:
-            self.energy_diverted_J += power_dc * dt
-            power_dc = 0.0
-        cs = int(out.control_state)
+        r = self.unit.step(step, dt, stroke, velocity, hub_a, body_a)
         self.pub_force.publish(
             encode_damper_force(
                 sec,
@@ -207,33 +175,19 @@ class CornerControllerNode(Node):
                 self.corner_name,
                 self.corner_id,
                 step,
-                out.force,
-                out.force_slope,
-                out.power_damper,
-                power_dc,
-                cs,
-                cs != ControlState.EXECUTING,
+                r.force_N,
+                r.slope_Nspm,
+                r.power_damper_W,
+                r.power_dc_W,
+                r.control_state,
+                r.failsafe,
             )
         )
-        self.replies += 1
-        if out.fault_flags != self._fault_flags:
-            self._publish_fault_changes(out.fault_flags)
+        flags = self.unit.out.fault_flags if self.unit.out is not None else 0
+        if flags != self._fault_flags:
+            self._publish_fault_changes(flags)
 
     # -- faults ----------------------------------------------------------------------------
-    def _threshold(self, code: int) -> float:
-        sm = getattr(self.corner, "state_machine", None)
-        try:
-            return float(sm.threshold(code)) if sm is not None else float("nan")
-        except Exception:
-            return float("nan")
-
-    def _value(self, code: int) -> float:
-        sm = getattr(self.corner, "state_machine", None)
-        try:
-            return float(sm.fault_value(code)) if sm is not None else float("nan")
-        except Exception:
-            return float("nan")
-
     def _publish_fault_changes(self, flags: int) -> None:
         changed = flags ^ self._fault_flags
         self._fault_flags = flags
@@ -241,7 +195,7 @@ class CornerControllerNode(Node):
             if changed & (1 << code):
                 active = bool(flags & (1 << code))
                 name = _FAULT_NAMES.get(code, f"fault {code}")
-                self._set_fault(code, active, self._value(code), self._threshold(code), name)
+                self._set_fault(code, active, *self.unit.fault_detail(code), name)
 
     def _set_fault(self, code: int, active: bool, value: float, threshold: float, text: str) -> None:
         f = Fault()
@@ -296,16 +250,11 @@ class CornerControllerNode(Node):
 
     # -- periodic publications ---------------------------------------------------------------
     def _publish_state(self) -> None:
-        out = self.out
+        out = self.unit.reported()
         if out is None:
             return
         values = list(self._state_values(out))
         ix = self._state_index
-        if self.dissipative:
-            values[ix["power_load"]] = out.power_load + max(out.power_dc, 0.0)
-            values[ix["power_dc"]] = min(out.power_dc, 0.0)
-        values[ix["energy_dc"]] = out.energy_dc - self.energy_diverted_J
-        values[ix["energy_load"]] = out.energy_load + self.energy_diverted_J
         values[ix["fault_flags"]] = int(out.fault_flags)
         values[ix["step"]] = int(out.step)
         ns = self.get_clock().now().nanoseconds
@@ -317,7 +266,7 @@ class CornerControllerNode(Node):
                 self.corner_name,
                 self.corner_id,
                 int(out.control_state),
-                str(self.params["damping.mode"]),
+                self.unit.mode,
                 values,
             )
         )
@@ -331,18 +280,18 @@ class CornerControllerNode(Node):
             level, message = DiagnosticStatus.WARN, "control ready (bridge off, passive damping)"
         else:
             level, message = DiagnosticStatus.OK, "control executing"
-        out = self.out
+        out = self.unit.reported()
         kv = {
             "control_state": str(state),
-            "damping_mode": str(self.params["damping.mode"]),
-            "last_step": str(self.last_step),
-            "replies": str(self.replies),
+            "damping_mode": self.unit.mode,
+            "last_step": str(self.unit.last_step),
+            "replies": str(self.unit.replies),
             "fault_flags": str(self._fault_flags),
-            "dissipative_load": str(self.dissipative),
+            "dissipative_load": str(self.unit.dissipative),
         }
         if out is not None:
             kv["temperature_winding_degC"] = f"{out.temperature_winding:.1f}"
-            kv["energy_dc_J"] = f"{out.energy_dc - self.energy_diverted_J:.3f}"
+            kv["energy_dc_J"] = f"{out.energy_dc:.3f}"
         arr = diagnostic_array(self, f"regen_damper_{self.corner_name}", level, message, kv)
         arr.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(arr)

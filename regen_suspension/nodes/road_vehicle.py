@@ -1,6 +1,8 @@
 """``/road_vehicle``: road, full car and 48 V battery; the lockstep time master (thin adapter).
 
-Each step k (ARCHITECTURE.md, "Time and coupling") it publishes one
+The vehicle side lives in :class:`regen_suspension.plant.run.VehiclePlant` (the
+object the batch run steps too); this node moves its excitations and the
+corners' replies over DDS. Each step k (ARCHITECTURE.md, "Time and coupling") it publishes one
 ``<corner>/excitation`` per corner from the full car's lockstep call (a), collects
 the four ``<corner>/damper_force`` replies for step k with
 :class:`regen_suspension.plant.lockstep.LockstepCoordinator`, advances the car
@@ -46,9 +48,10 @@ from regen_suspension.nodes._runtime import (
     reject,
     reliable_qos,
 )
-from regen_suspension.physics.battery import Battery, BatteryParams
-from regen_suspension.plant.lockstep import CornerReply, LockstepCoordinator, ScalarDamper
-from regen_suspension.plant.run import RunConfig, RunRecorder, build_road, build_vehicle, summarize
+from regen_suspension.physics.battery import BatteryParams
+from regen_suspension.plant.corner import CALIBRATIONS
+from regen_suspension.plant.lockstep import CornerReply, LockstepCoordinator
+from regen_suspension.plant.run import ROAD_CLASSES, VehiclePlant, run_config_from_values
 from regen_suspension_msgs.msg import CornerExcitation, CornerId, DamperForce, Fault, VehicleState
 
 __all__ = ["ROAD_VEHICLE_PARAMETERS", "RoadVehicleNode", "main"]
@@ -56,9 +59,7 @@ __all__ = ["ROAD_VEHICLE_PARAMETERS", "RoadVehicleNode", "main"]
 _B = BatteryParams()
 ROAD_VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("vehicle_config", "vehicle", "vehicle YAML (name in config/ or path)", read_only=True),
-    ParamSpec(
-        "road.class", "C", "ISO 8608 road class", read_only=True, choices=("A", "B", "C", "D", "E", "F", "G", "H")
-    ),
+    ParamSpec("road.class", "C", "ISO 8608 road class", read_only=True, choices=ROAD_CLASSES),
     ParamSpec("road.seed", 1, "road generator seed", "", 0, 2**31 - 1, read_only=True),
     ParamSpec("speed_kmh", 50.0, "forward speed", "km/h", 1.0, 250.0, read_only=True),
     ParamSpec("dt", 0.002, "vehicle step", "s", 1e-4, 0.02, read_only=True),
@@ -84,7 +85,19 @@ ROAD_VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
         100,
         read_only=True,
     ),
-    ParamSpec("failsafe.calibration", "prototype", "corner model of the fail-safe loss damping", read_only=True),
+    ParamSpec(
+        "failsafe.calibration",
+        "prototype",
+        "corner model of the fail-safe loss damping",
+        read_only=True,
+        choices=CALIBRATIONS,
+    ),
+    ParamSpec(
+        "dissipative_on_full",
+        True,
+        "a full battery sends the corners' DC power to the dissipative load (§2.1.2; the ECUs switch the relays)",
+        read_only=True,
+    ),
     ParamSpec("state_rate_hz", 100.0, "/vehicle/state rate (sim time)", "Hz", 1.0, 1000.0, read_only=True),
     ParamSpec("battery_rate_hz", 10.0, "/vehicle/battery rate (sim time)", "Hz", 0.1, 1000.0, read_only=True),
     ParamSpec("diagnostics_rate_hz", 1.0, "/diagnostics rate (sim time)", "Hz", 0.1, 100.0, read_only=True),
@@ -107,16 +120,6 @@ def _stamp(msg_stamp: Any, t_s: float) -> None:
     msg_stamp.sec, msg_stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
 
 
-class _LinearFailsafe:
-    """Passive loss damping when no corner model is available: F = c·v."""
-
-    def __init__(self, c_Nspm: float) -> None:
-        self.c = c_Nspm
-
-    def step(self, stroke_m: float, stroke_velocity_mps: float, dt_s: float) -> tuple[float, float]:
-        return self.c * stroke_velocity_mps, self.c
-
-
 class RoadVehicleNode(Node):
     """The time master: road profile, full car, battery, lockstep with the four corners."""
 
@@ -127,35 +130,18 @@ class RoadVehicleNode(Node):
         # the time master: its own clock is not driven by the /clock it publishes (stamps are k·dt)
         self.set_parameters([Parameter("use_sim_time", value=False)])
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.cfg = RunConfig(
-            road_class=p["road.class"],
-            speed_kmh=p["speed_kmh"],
-            duration_s=p["duration"],
-            seed=p["road.seed"],
-            dt_s=p["dt"],
-            vehicle_config=p["vehicle_config"],
-        )
+        from regen_suspension.errors import UserError
+
+        try:
+            self.cfg = run_config_from_values(p, {})
+            self.plant = VehiclePlant(self.cfg)
+        except ValueError as exc:
+            raise UserError(f"road_vehicle: {exc}") from None
         self.dt = self.cfg.dt_s
         self.n_steps = self.cfg.n_steps
-        self.vehicle = build_vehicle(self.cfg)
-        self.road = build_road(self.cfg, self.vehicle)
-        self.state = self.vehicle.initial_state(self.road[0])
-        self.battery = Battery(
-            BatteryParams(
-                nominal_voltage_V=p["battery.nominal_voltage"],
-                capacity_Ah=p["battery.capacity_ah"],
-                internal_resistance_ohm=p["battery.internal_resistance"],
-                initial_soc=p["battery.initial_soc"],
-                full_soc=p["battery.full_soc"],
-                resume_soc=min(p["battery.resume_soc"], p["battery.full_soc"]),
-                auxiliary_load_W=p["battery.auxiliary_load"],
-            )
-        )
-        self.failsafe = [self._failsafe_damper(p["failsafe.calibration"]) for _ in topics.CORNERS]
+        self.vehicle = self.plant.vehicle
+        self.battery = self.plant.battery
         self.coord = LockstepCoordinator(4, p["deadline"])
-        self.recorder = RunRecorder(self.n_steps)
-        self.k = 0
-        self.exc: Any = None
         self.started = False
         self.finished = False
         self.summary_written = False
@@ -201,17 +187,7 @@ class RoadVehicleNode(Node):
             f"pace {'max' if pace <= 0 else f'{pace:g}x'}"
         )
 
-    # -- set-up ----------------------------------------------------------------------------
-    def _failsafe_damper(self, calibration: str) -> Any:
-        try:
-            from regen_suspension.plant.corner import Corner
-
-            # a corner in S1 READY: bridge off, only its passive loss damping (§3 fail-safe)
-            return ScalarDamper(Corner.from_config(calibration=calibration, fidelity="fast"))
-        except Exception as exc:  # pragma: no cover - only without the corner model
-            self.get_logger().warning(f"fail-safe corner model unavailable ({exc}); using 500 N·s/m")
-            return _LinearFailsafe(500.0)
-
+    # -- parameters ----------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for prm in params:
             spec = _SPECS.get(prm.name)
@@ -223,7 +199,7 @@ class RoadVehicleNode(Node):
                 self.coord.deadline_s = float(prm.value)
             elif prm.name == "pace":
                 self.params["pace"] = float(prm.value)
-                self.wall_start = time.monotonic() - self.k * self.dt / max(float(prm.value), 1e-12)
+                self.wall_start = time.monotonic() - self.plant.k * self.dt / max(float(prm.value), 1e-12)
         return SetParametersResult(successful=True)
 
     def _corners_present(self) -> list[bool]:
@@ -272,26 +248,22 @@ class RoadVehicleNode(Node):
 
     def _due_at(self) -> float:
         pace = self.params["pace"]
-        return self.wall_start + self.k * self.dt / pace if pace > 0 else 0.0
+        return self.wall_start + self.plant.k * self.dt / pace if pace > 0 else 0.0
 
     def _publish_clock(self) -> None:
-        _stamp(self._clock_msg.clock, self.k * self.dt)
+        _stamp(self._clock_msg.clock, self.plant.time_s)
         self.pub_clock.publish(self._clock_msg)
 
     def _publish_step(self, now: float, first: bool = False) -> None:
         self._publish_due = False
-        k = self.k
-        exc = self.vehicle.corner_kinematics(self.state, self.road[k])
-        self.exc = exc
-        t = k * self.dt
-        stroke, vel = exc.stroke_m, exc.stroke_velocity_mps
-        hub_a, body_a, road = exc.hub_accel_mps2, exc.body_accel_mps2, exc.road_m
+        e = self.plant.excitation()
+        k = e.step
         deadline = max(self.params["deadline"], 5.0) if first else None
         self.coord.begin(k, now, deadline)
-        ns = round(t * 1e9)
+        ns = round(e.t_s * 1e9)
         sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
-        dt, speed = self.dt, self.cfg.speed_mps
-        s, v, ha, ba, rd = stroke.tolist(), vel.tolist(), hub_a.tolist(), body_a.tolist(), road.tolist()
+        dt, speed = e.dt_s, e.speed_mps
+        s, v, ha, ba, rd = e.stroke_m, e.stroke_velocity_mps, e.hub_accel_mps2, e.body_accel_mps2, e.road_m
         for i, name in enumerate(topics.CORNERS):
             self.pub_exc[i].publish(
                 encode_excitation(sec, nsec, name, i, k, (dt, s[i], v[i], ha[i], ba[i], rd[i], speed))
@@ -307,12 +279,10 @@ class RoadVehicleNode(Node):
             self._advance(time.monotonic())
 
     def _advance(self, now: float) -> None:
-        exc = self.exc
-        k = self.k
-        out = self.coord.finish(exc.stroke_m, exc.stroke_velocity_mps, self.dt, self.failsafe, now)
-        self.state = self.vehicle.advance(self.state, self.road[k], self.road[k + 1], out.force, out.slope, self.dt)
-        self.k = k + 1
-        done = self.k >= self.n_steps
+        exc = self.plant.exc
+        out = self.plant.close_step(self.coord, now)
+        self.plant.advance(out)
+        done = self.plant.done
         paced = self.params["pace"] > 0 and now < self._due_at()
         if not done and not paced:
             # the next excitations first, then /clock = t_{k+1}: the corners start their step at
@@ -322,13 +292,12 @@ class RoadVehicleNode(Node):
         for ev in out.events:
             self._link_fault(ev.corner, ev.lost, ev.waited_s)
         self._failsafe_now = out.substituted
-        self.recorder.record(exc, out.force, out.power_damper, out.power_dc, out.substituted)
-        self.battery.step(float(out.power_dc.sum()), self.dt)
-        if self.k % self._every_state == 0:
+        k = self.plant.k
+        if k % self._every_state == 0:
             self._publish_vehicle_state(exc, out)
-        if self.k % self._every_batt == 0:
+        if k % self._every_batt == 0:
             self._publish_battery()
-        if self.k % self._every_diag == 0:
+        if k % self._every_diag == 0:
             self._update_rtf(now)
             self._publish_diagnostics()
         if done:
@@ -341,15 +310,16 @@ class RoadVehicleNode(Node):
     def _update_rtf(self, now: float) -> None:
         t0, k0 = self._rtf_mark
         if now > t0:
-            self.rtf = (self.k - k0) * self.dt / (now - t0)
-        self._rtf_mark = (now, self.k)
+            self.rtf = (self.plant.k - k0) * self.dt / (now - t0)
+        self._rtf_mark = (now, self.plant.k)
 
     def _finish_run(self) -> None:
         self.finished = True
         wall = time.monotonic() - self.wall_start
+        k = self.plant.k
         self.get_logger().info(
-            f"run complete: {self.k} steps, {self.k * self.dt:g} s sim in {wall:.2f} s wall "
-            f"(real-time factor {self.k * self.dt / max(wall, 1e-9):.2f})"
+            f"run complete: {k} steps, {k * self.dt:g} s sim in {wall:.2f} s wall "
+            f"(real-time factor {k * self.dt / max(wall, 1e-9):.2f})"
         )
         self.write_summary()
 
@@ -362,7 +332,7 @@ class RoadVehicleNode(Node):
         else:
             self.get_logger().info(f"corner {name} answers again: rejoined")
         f = Fault()
-        _stamp(f.header.stamp, self.k * self.dt)
+        _stamp(f.header.stamp, self.plant.time_s)
         f.source = self.get_fully_qualified_name()
         f.corner = CornerId(id=corner)
         f.code = Fault.NODE_LOST
@@ -379,14 +349,15 @@ class RoadVehicleNode(Node):
 
     def _publish_vehicle_state(self, exc: Any, out: Any) -> None:
         v = self.vehicle
-        x = self.state.x
+        x = self.plant.state.x
         nd = v.n_dof
+        k = self.plant.k
         m = VehicleState()
-        _stamp(m.header.stamp, self.k * self.dt)
-        m.step = self.k
+        _stamp(m.header.stamp, k * self.dt)
+        m.step = k
         m.dt = self.dt
         m.speed = self.cfg.speed_mps
-        m.distance = self.cfg.speed_mps * self.k * self.dt
+        m.distance = self.cfg.speed_mps * k * self.dt
         m.heave, m.pitch, m.roll = float(x[0]), float(x[1]), float(x[2])
         m.heave_velocity, m.pitch_rate, m.roll_rate = float(x[nd]), float(x[nd + 1]), float(x[nd + 2])
         acc = self._body_pinv @ exc.body_accel_mps2
@@ -410,7 +381,7 @@ class RoadVehicleNode(Node):
     def _publish_battery(self) -> None:
         b = self.battery
         m = BatteryState()
-        _stamp(m.header.stamp, self.k * self.dt)
+        _stamp(m.header.stamp, self.plant.time_s)
         m.header.frame_id = "battery_48v"
         m.voltage = float(b.voltage_V)
         m.current = float(b.current_A)
@@ -420,7 +391,12 @@ class RoadVehicleNode(Node):
         m.percentage = float(b.soc)
         m.temperature = math.nan
         if b.full:
-            m.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_FULL
+            # FULL: the plant routes the DC power to the dissipative load (the ECUs switch the relays)
+            m.power_supply_status = (
+                BatteryState.POWER_SUPPLY_STATUS_FULL
+                if self.cfg.dissipative_on_full
+                else BatteryState.POWER_SUPPLY_STATUS_NOT_CHARGING
+            )
         elif b.current_A > 0.0:
             m.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_CHARGING
         else:
@@ -437,30 +413,27 @@ class RoadVehicleNode(Node):
         level = DiagnosticStatus.WARN if lost else DiagnosticStatus.OK
         message = f"fail-safe damping on {', '.join(lost)}" if lost else "lockstep with four corners"
         kv = {
-            "step": str(self.k),
-            "sim_time_s": f"{self.k * self.dt:.3f}",
+            "step": str(self.plant.k),
+            "sim_time_s": f"{self.plant.time_s:.3f}",
             "real_time_factor": f"{self.rtf:.3f}",
             "lost_corners": ",".join(lost),
             "battery_soc": f"{self.battery.soc:.5f}",
             "stale_replies": str(self.coord.stale_replies),
         }
         arr = diagnostic_array(self, "vehicle", level, message, kv)
-        _stamp(arr.header.stamp, self.k * self.dt)
+        _stamp(arr.header.stamp, self.plant.time_s)
         self.pub_diag.publish(arr)
 
     def summary(self) -> dict[str, Any]:
         """The run summary so far (energies, powers, η_g, comfort, road holding)."""
-        s = summarize(self.recorder, self.vehicle, self.dt, self.state.x)
-        d = s.to_dict()
+        d = self.plant.summary().to_dict()
         wall = time.monotonic() - self.wall_start if self.started else 0.0
         d["extra"].update(
             {
-                "complete": self.k >= self.n_steps,
+                "complete": self.plant.done,
                 "wall_time_s": wall,
-                "real_time_factor": (self.k * self.dt / wall) if wall > 0 else float("nan"),
+                "real_time_factor": (self.plant.time_s / wall) if wall > 0 else float("nan"),
                 "node_lost_events": self.node_lost_events,
-                "battery_soc": self.battery.soc,
-                "battery_energy_in_J": self.battery.energy_in_J,
                 "config": {
                     "road_class": self.cfg.road_class,
                     "speed_kmh": self.cfg.speed_kmh,

@@ -1,66 +1,86 @@
-"""Co-simulation set-up shared by the ``road_vehicle`` node and the batch library run.
+"""The one run loop of the car: road, full car, four corners, battery, recording, summary.
 
-The distributed vehicle (four ``corner_controller`` nodes answering the
-``road_vehicle`` over DDS) and the in-process batch run
-(:func:`regen_suspension.physics.vehicle.simulate` with four
-:class:`~regen_suspension.plant.corner.Corner` objects behind a
-:class:`~regen_suspension.plant.corner.DamperAdapter`) are built here from one
-:class:`RunConfig`, so both do the same arithmetic: same road samples, same
-vehicle (reference damping from ``config/vehicle.yaml``), same corner set-up
-(calibration, fidelity, damping law, enabled), same per-step recording and the
-same :func:`summarize`. A distributed run therefore equals the batch run of the
-same config and seed to rounding.
+Every way of running the vehicle goes through this module:
 
-No rclpy here (``studies/`` is pure).
+* the ROS graph: the ``road_vehicle`` node holds a :class:`VehiclePlant` and moves
+  its excitations and the corners' replies over DDS (each ``corner_controller``
+  holds a :class:`~regen_suspension.plant.corner_unit.CornerUnit`);
+* ``up --single-process``: the same nodes in one process;
+* ``up --batch`` and :func:`run_batch`: the same :class:`VehiclePlant` and the
+  same corner units stepped in one loop, without ROS.
+
+Per step k the plant gives the excitation of the four corners (lockstep call
+(a)), the corners answer with force and slope dF/dv, the
+:class:`~regen_suspension.plant.lockstep.LockstepCoordinator` closes the step
+(replies indexed by corner, a missing corner replaced by fail-safe loss damping)
+and :meth:`VehiclePlant.advance` integrates the car implicitly through dF/dv,
+routes the DC power (battery, or the dissipative load when the battery is full,
+§2.1.2), steps the battery and records what :func:`summarize` needs. The
+arithmetic is the same whatever carries the messages, so a distributed run equals
+the batch run of the same config to rounding (tested to 1e-6 for every damping
+law, a full battery and an injected fault).
+
+No rclpy here.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
-from typing import Any
+import time
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from regen_suspension.physics.battery import Battery, BatteryParams
+from regen_suspension.plant.corner import CALIBRATIONS, FAULT_CODES, FIDELITIES
+from regen_suspension.plant.corner_unit import (
+    DAMPING_DEFAULTS,
+    CornerUnit,
+    ScheduledFault,
+    check_damping,
+    parse_fault_schedule,
+)
+from regen_suspension.plant.lockstep import CornerReply, LockstepCoordinator, ScalarDamper, StepOutcome
+
 __all__ = [
-    "DAMPING_PARAMETERS",
+    "CORNERS",
+    "ROAD_CLASSES",
+    "ExcitationValues",
     "RunConfig",
     "RunRecorder",
     "Summary",
-    "build_corners",
+    "VehiclePlant",
     "build_road",
+    "build_units",
     "build_vehicle",
-    "damping_command_kwargs",
     "run_batch",
+    "run_config_from_data",
     "run_config_from_params",
+    "run_config_from_values",
     "summarize",
 ]
 
 FloatArray = NDArray[np.float64]
-
-# ROS parameter name (on each corner) -> DampingCommand field, with its unit.
-DAMPING_PARAMETERS: dict[str, tuple[str, str]] = {
-    "damping.ceq": ("ceq_mA_per_rpm", "mA/rpm"),
-    "damping.coefficient": ("coefficient_Nspm", "N·s/m"),
-    "damping.shunt_resistance": ("resistance_ohm", "Ω"),
-    "damping.skyhook_gain": ("skyhook_gain_Nspm", "N·s/m"),
-    "damping.groundhook_gain": ("groundhook_gain_Nspm", "N·s/m"),
-}
+CORNERS: tuple[str, ...] = ("fl", "fr", "rl", "rr")
+AXLES: dict[str, tuple[int, int]] = {"front": (0, 1), "rear": (2, 3)}
+ROAD_CLASSES: tuple[str, ...] = ("A", "B", "C", "D", "E", "F", "G", "H")
+_BATCH_DEADLINE_S = 1e9  # in one process every corner answers at once; the deadline never acts
 
 
-def damping_command_kwargs(values: dict[str, Any]) -> dict[str, Any]:
-    """Translate ``{"damping.mode": ..., "damping.ceq": ...}`` into ``DampingCommand`` keywords."""
-    kw: dict[str, Any] = {"mode": values["damping.mode"]}
-    for pname, (field_name, _unit) in DAMPING_PARAMETERS.items():
-        if pname in values:
-            kw[field_name] = values[pname]
-    return kw
+def _check_range(name: str, value: Any, lo: float, hi: float, integer: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or (integer and not isinstance(value, int)):
+        kind = "an integer" if integer else "a number"
+        raise ValueError(f"{name}: must be {kind}, got {value!r}")
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise ValueError(f"{name}: must be in [{lo:g}, {hi:g}], got {value!r}")
 
 
 @dataclass(frozen=True)
 class RunConfig:
-    """One vehicle run: road, speed, duration, step and corner set-up.
+    """One vehicle run: road, speed, duration, step, corners, battery and fault schedule.
 
     Attributes
     ----------
@@ -82,6 +102,17 @@ class RunConfig:
         Name or path of the vehicle YAML.
     enable
         Corners are enabled (S2 EXECUTING) from the first step.
+    battery
+        48 V battery (assumed values, ``/road_vehicle`` ``battery.*``).
+    failsafe_calibration
+        Corner model of the fail-safe loss damping of a lost corner.
+    dissipative_on_full
+        A full battery sends the corners' DC power to the dissipative load (§2.1.2).
+    faults
+        Faults injected at given sim times.
+    corner_damping
+        Per-corner damping overrides (``{"fl": {"damping.mode": "skyhook", ...}}``), as
+        ``/fl/corner_controller`` sections of a parameter file give them.
     """
 
     road_class: str = "C"
@@ -91,9 +122,37 @@ class RunConfig:
     dt_s: float = 0.002
     calibration: str = "prototype"
     fidelity: str = "fast"
-    damping: dict[str, Any] = field(default_factory=lambda: {"damping.mode": "constant_ceq", "damping.ceq": 20.0})
+    damping: dict[str, Any] = field(default_factory=lambda: dict(DAMPING_DEFAULTS))
     vehicle_config: str = "vehicle"
     enable: bool = True
+    battery: BatteryParams = field(default_factory=BatteryParams)
+    failsafe_calibration: str = "prototype"
+    dissipative_on_full: bool = True
+    faults: tuple[ScheduledFault, ...] = ()
+    corner_damping: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.road_class not in ROAD_CLASSES:
+            raise ValueError(f"road_class: must be one of {', '.join(ROAD_CLASSES)}, got {self.road_class!r}")
+        _check_range("speed_kmh", self.speed_kmh, 1.0, 250.0)
+        _check_range("duration_s", self.duration_s, 0.01, 36000.0)
+        _check_range("seed", self.seed, 0, 2**31 - 1, integer=True)
+        _check_range("dt_s", self.dt_s, 1e-4, 0.02)
+        for name in ("calibration", "failsafe_calibration"):
+            if getattr(self, name) not in CALIBRATIONS:
+                raise ValueError(f"{name}: must be one of {', '.join(CALIBRATIONS)}, got {getattr(self, name)!r}")
+        if self.fidelity not in FIDELITIES:
+            raise ValueError(f"fidelity: must be one of {', '.join(FIDELITIES)}, got {self.fidelity!r}")
+        for corner in ("", *self.corner_damping):
+            if corner and corner not in CORNERS:
+                raise ValueError(f"corner_damping: unknown corner {corner!r} (known: {', '.join(CORNERS)})")
+            reason = check_damping(self.damping_of(corner))
+            if reason:
+                raise ValueError(f"{corner}: {reason}" if corner else reason)
+
+    def damping_of(self, corner: str) -> dict[str, Any]:
+        """The damping parameters of one corner (defaults, the common values, its overrides)."""
+        return {**DAMPING_DEFAULTS, **self.damping, **self.corner_damping.get(corner, {})}
 
     @property
     def speed_mps(self) -> float:
@@ -106,16 +165,92 @@ class RunConfig:
         return round(self.duration_s / self.dt_s)
 
 
-def run_config_from_params(path: str = "nodes", road_vehicle: dict[str, Any] | None = None) -> RunConfig:
-    """The :class:`RunConfig` a bring-up with the ROS parameter file ``path`` runs.
+# /road_vehicle parameter -> BatteryParams field
+_BATTERY_PARAMETERS = {
+    "battery.capacity_ah": "capacity_Ah",
+    "battery.initial_soc": "initial_soc",
+    "battery.full_soc": "full_soc",
+    "battery.resume_soc": "resume_soc",
+    "battery.nominal_voltage": "nominal_voltage_V",
+    "battery.internal_resistance": "internal_resistance_ohm",
+    "battery.auxiliary_load": "auxiliary_load_W",
+}
 
-    Reads the ``/road_vehicle`` and ``/**/corner_controller`` sections (``ros__parameters``)
-    of ``config/nodes.yaml`` (or ``path``); ``road_vehicle`` overrides values as the
-    ``up`` options do.
+
+def battery_params(values: Mapping[str, Any]) -> BatteryParams:
+    """``BatteryParams`` from ``/road_vehicle`` ``battery.*`` values (defaults for the rest)."""
+    base = BatteryParams()
+    kw = {f: float(values.get(p, getattr(base, f))) for p, f in _BATTERY_PARAMETERS.items()}
+    kw["resume_soc"] = min(kw["resume_soc"], kw["full_soc"])
+    return BatteryParams(**kw)
+
+
+def run_config_from_values(
+    road_vehicle: Mapping[str, Any],
+    corner: Mapping[str, Any],
+    per_corner: Mapping[str, Mapping[str, Any]] | None = None,
+) -> RunConfig:
+    """The :class:`RunConfig` of the ``ros__parameters`` values of ``/road_vehicle`` and the corners.
+
+    ``corner`` are the values every corner gets (``/**/corner_controller``),
+    ``per_corner`` those of single corners (``/fl/corner_controller``: damping only).
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter (``/road_vehicle`` ``speed_kmh``, ...) and the reason.
     """
-    from regen_suspension.config import find_config, load_yaml
+    base = RunConfig()
+    rv, cc = dict(road_vehicle), dict(corner)
+    damping = {**DAMPING_DEFAULTS, **{k: v for k, v in cc.items() if k.startswith("damping.")}}
+    try:
+        schedule = parse_fault_schedule(str(cc.get("fault_schedule", "") or ""), CORNERS)
+    except ValueError as exc:
+        raise ValueError(f"corner_controller fault_schedule: {exc}") from None
 
-    data = load_yaml(find_config(path))
+    def num(section: dict[str, Any], key: str, default: Any, kind: type = float) -> Any:
+        v = section.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise ValueError(f"{key}: must be a number, got {v!r}")
+        return kind(v)
+
+    try:
+        batt = battery_params(rv)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"battery: {exc}") from None
+    return RunConfig(
+        road_class=str(rv.get("road.class", base.road_class)),
+        speed_kmh=num(rv, "speed_kmh", base.speed_kmh),
+        duration_s=num(rv, "duration", base.duration_s),
+        seed=num(rv, "road.seed", base.seed, int),
+        dt_s=num(rv, "dt", base.dt_s),
+        calibration=str(cc.get("calibration", base.calibration)),
+        fidelity=str(cc.get("fidelity", base.fidelity)),
+        damping=damping,
+        vehicle_config=str(rv.get("vehicle_config", base.vehicle_config)),
+        enable=bool(cc.get("enable_on_start", True)),
+        battery=batt,
+        failsafe_calibration=str(rv.get("failsafe.calibration", base.failsafe_calibration)),
+        dissipative_on_full=bool(rv.get("dissipative_on_full", base.dissipative_on_full)),
+        faults=schedule,
+        corner_damping={
+            c: {k: v for k, v in dict(vals).items() if k.startswith("damping.")}
+            for c, vals in (per_corner or {}).items()
+            if any(k.startswith("damping.") for k in vals)
+        },
+    )
+
+
+def run_config_from_data(
+    data: Mapping[str, Any],
+    road_vehicle: Mapping[str, Any] | None = None,
+    corner: Mapping[str, Any] | None = None,
+) -> RunConfig:
+    """The :class:`RunConfig` of a loaded ROS parameter file (``{node: {"ros__parameters": ...}}``).
+
+    Reads ``/road_vehicle``, ``/**/corner_controller`` and ``/<corner>/corner_controller``;
+    ``road_vehicle`` and ``corner`` override values as the ``up`` options do.
+    """
 
     def section(name: str) -> dict[str, Any]:
         return dict((data.get(name) or {}).get("ros__parameters") or {})
@@ -123,20 +258,29 @@ def run_config_from_params(path: str = "nodes", road_vehicle: dict[str, Any] | N
     rv = section("/road_vehicle")
     rv.update(road_vehicle or {})
     cc = section("/**/corner_controller")
-    damping = {k: v for k, v in cc.items() if k.startswith("damping.")}
-    base = RunConfig()
-    return RunConfig(
-        road_class=str(rv.get("road.class", base.road_class)),
-        speed_kmh=float(rv.get("speed_kmh", base.speed_kmh)),
-        duration_s=float(rv.get("duration", base.duration_s)),
-        seed=int(rv.get("road.seed", base.seed)),
-        dt_s=float(rv.get("dt", base.dt_s)),
-        calibration=str(cc.get("calibration", base.calibration)),
-        fidelity=str(cc.get("fidelity", base.fidelity)),
-        damping=damping or dict(base.damping),
-        vehicle_config=str(rv.get("vehicle_config", base.vehicle_config)),
-        enable=bool(cc.get("enable_on_start", True)),
-    )
+    cc.update(corner or {})
+    per = {c: section(f"/{c}/corner_controller") for c in CORNERS}
+    # overrides come last, as a second parameter file does on the ROS graph
+    for v in per.values():
+        if v:
+            v.update(corner or {})
+    return run_config_from_values(rv, cc, {c: v for c, v in per.items() if v})
+
+
+def run_config_from_params(
+    path: str = "nodes",
+    road_vehicle: Mapping[str, Any] | None = None,
+    corner: Mapping[str, Any] | None = None,
+) -> RunConfig:
+    """The :class:`RunConfig` a bring-up with the ROS parameter file ``path`` runs.
+
+    Reads the ``/road_vehicle`` and ``/**/corner_controller``
+    sections (``ros__parameters``) of ``config/nodes.yaml`` (or ``path``);
+    ``road_vehicle`` and ``corner`` override values as the ``up`` options do.
+    """
+    from regen_suspension.config import find_config, load_yaml
+
+    return run_config_from_data(load_yaml(find_config(path)), road_vehicle, corner)
 
 
 def build_vehicle(cfg: RunConfig) -> Any:
@@ -162,18 +306,12 @@ def build_road(cfg: RunConfig, vehicle: Any) -> FloatArray:
     return np.asarray(road.heights(cfg.n_steps), dtype=float)
 
 
-def build_corners(cfg: RunConfig, n: int = 4) -> list[Any]:
-    """``n`` corners set up as the ``corner_controller`` nodes set theirs up at start."""
-    from regen_suspension.plant.corner import Corner
-
-    out = []
-    for _ in range(n):
-        c = Corner.from_config(calibration=cfg.calibration, fidelity=cfg.fidelity)
-        c.set_damping(**damping_command_kwargs(dict(cfg.damping)))
-        if cfg.enable:
-            c.command("enable")
-        out.append(c)
-    return out
+def build_units(cfg: RunConfig) -> list[CornerUnit]:
+    """The four corner units as the ``corner_controller`` nodes set theirs up at start."""
+    return [
+        CornerUnit.from_settings(cfg.calibration, cfg.fidelity, cfg.damping_of(name), cfg.enable, cfg.faults, name)
+        for name in CORNERS
+    ]
 
 
 class RunRecorder:
@@ -185,7 +323,7 @@ class RunRecorder:
         Capacity (steps).
     """
 
-    CHANNELS = ("a_body", "z_hub", "z_road", "force", "stroke_velocity", "power_damper", "power_dc")
+    CHANNELS = ("a_body", "z_hub", "z_road", "force", "stroke_velocity", "power_damper", "power_dc", "power_load")
 
     def __init__(self, n_steps: int) -> None:
         self.k = 0
@@ -199,6 +337,7 @@ class RunRecorder:
         power_damper: FloatArray,
         power_dc: FloatArray,
         failsafe: NDArray[np.bool_] | None = None,
+        power_load: FloatArray | None = None,
     ) -> None:
         """Record step k from the vehicle excitation and the corners' replies (arrays of 4)."""
         k = self.k
@@ -212,6 +351,8 @@ class RunRecorder:
         d["stroke_velocity"][k] = exc.stroke_velocity_mps
         d["power_damper"][k] = power_damper
         d["power_dc"][k] = power_dc
+        if power_load is not None:
+            d["power_load"][k] = power_load
         if failsafe is not None:
             self.failsafe_steps += failsafe
         self.k = k + 1
@@ -221,6 +362,134 @@ class RunRecorder:
         return {c: v[: self.k] for c, v in self.data.items()}
 
 
+class ExcitationValues(NamedTuple):
+    """Step k's excitation of the four corners as plain floats (what the excitation messages carry)."""
+
+    step: int
+    t_s: float
+    dt_s: float
+    stroke_m: list[float]
+    stroke_velocity_mps: list[float]
+    hub_accel_mps2: list[float]
+    body_accel_mps2: list[float]
+    road_m: list[float]
+    speed_mps: float
+
+
+class _FailsafeCorner:
+    """Fail-safe loss damping of a lost corner: a corner model in S1 READY (bridge off).
+
+    Built at once (``eager``, the ROS time master: no delay when a corner is lost)
+    or on first use (the batch run, where no corner is ever lost).
+    """
+
+    def __init__(self, calibration: str, eager: bool) -> None:
+        self.calibration = calibration
+        self._damper: ScalarDamper | None = self._build() if eager else None
+
+    def _build(self) -> ScalarDamper:
+        from regen_suspension.plant.corner import Corner
+
+        return ScalarDamper(Corner.from_config(calibration=self.calibration, fidelity="fast"))
+
+    def step(self, stroke_m: float, stroke_velocity_mps: float, dt_s: float) -> tuple[float, float]:
+        if self._damper is None:
+            self._damper = self._build()
+        return self._damper.step(stroke_m, stroke_velocity_mps, dt_s)
+
+
+class VehiclePlant:
+    """Road, full car, 48 V battery and the fail-safe dampers: the vehicle side of the lockstep.
+
+    Parameters
+    ----------
+    cfg
+        The run.
+
+    Raises
+    ------
+    ValueError
+        A bad vehicle/road configuration or ``failsafe.calibration`` (naming it).
+    """
+
+    def __init__(self, cfg: RunConfig, eager_failsafe: bool = True) -> None:
+        self.cfg = cfg
+        self.dt = cfg.dt_s
+        self.n_steps = cfg.n_steps
+        self.vehicle = build_vehicle(cfg)
+        self.road = build_road(cfg, self.vehicle)
+        self.state = self.vehicle.initial_state(self.road[0])
+        self.battery = Battery(cfg.battery)
+        # a lost corner gets a corner model in S1 READY: bridge off, its passive loss damping (§3)
+        self.failsafe = [_FailsafeCorner(cfg.failsafe_calibration, eager_failsafe) for _ in CORNERS]
+        self.recorder = RunRecorder(self.n_steps)
+        self.k = 0
+        self.exc: Any = None
+        self.to_load = False
+        self.battery_full_events = 0
+        self.last: StepOutcome | None = None
+
+    @property
+    def done(self) -> bool:
+        """Every step of the run has been integrated."""
+        return self.k >= self.n_steps
+
+    @property
+    def time_s(self) -> float:
+        """Sim time of the current step [s]."""
+        return self.k * self.dt
+
+    def excitation(self) -> ExcitationValues:
+        """Lockstep call (a): the corners' excitation at the current step k."""
+        exc = self.vehicle.corner_kinematics(self.state, self.road[self.k])
+        self.exc = exc
+        return ExcitationValues(
+            self.k,
+            self.k * self.dt,
+            self.dt,
+            exc.stroke_m.tolist(),
+            exc.stroke_velocity_mps.tolist(),
+            exc.hub_accel_mps2.tolist(),
+            exc.body_accel_mps2.tolist(),
+            exc.road_m.tolist(),
+            self.cfg.speed_mps,
+        )
+
+    def close_step(self, coord: LockstepCoordinator, now_s: float | None = None) -> StepOutcome:
+        """Close the coordinator's open step; missing corners get the fail-safe damping."""
+        exc = self.exc
+        return coord.finish(exc.stroke_m, exc.stroke_velocity_mps, self.dt, self.failsafe, now_s)
+
+    def advance(self, out: StepOutcome) -> None:
+        """Lockstep call (c): integrate step k with the corners' forces and slopes, route and book the power."""
+        k = self.k
+        exc = self.exc
+        self.state = self.vehicle.advance(self.state, self.road[k], self.road[k + 1], out.force, out.slope, self.dt)
+        # §2.1.2: a full battery takes no charge, the generated DC power goes to the dissipative load
+        to_load = self.cfg.dissipative_on_full and self.battery.full
+        if to_load and not self.to_load:
+            self.battery_full_events += 1
+        self.to_load = to_load
+        p_dc = out.power_dc
+        if to_load:
+            p_load = np.maximum(p_dc, 0.0)
+            p_bus = p_dc - p_load
+        else:
+            p_load = None
+            p_bus = p_dc
+        self.recorder.record(exc, out.force, out.power_damper, p_dc, out.substituted, p_load)
+        self.battery.step(float(p_bus.sum()), self.dt)
+        self.last = out
+        self.k = k + 1
+
+    def summary(self) -> Summary:
+        """The run summary so far."""
+        s = summarize(self.recorder, self.vehicle, self.dt, self.state.x)
+        s.battery_soc = float(self.battery.soc)
+        s.battery_energy_in_J = float(self.battery.energy_in_J)
+        return s
+
+
 @dataclass
 class Summary:
     """Result of a run: energies, mean powers, η_g, comfort and road holding.
@@ -228,6 +497,8 @@ class Summary:
     Per-corner lists are in order FL, FR, RL, RR; axles are front, rear.
     Energies [J], powers [W], comfort [m/s²] (ISO 2631 weighted RMS of the body
     acceleration above each corner and their mean), road holding η_rh RMS [-].
+    ``energy_dc_J`` is the DC energy each corner delivered (harvested), of which
+    ``energy_load_J`` went to the dissipative load because the battery was full.
     """
 
     sim_time_s: float
@@ -246,6 +517,9 @@ class Summary:
     comfort_mean_rms_mps2: float
     road_holding_rms: list[float]
     failsafe_steps: list[int]
+    energy_load_J: list[float] = field(default_factory=lambda: [0.0] * 4)
+    battery_soc: float = float("nan")
+    battery_energy_in_J: float = float("nan")
     faults: dict[str, int] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -253,14 +527,23 @@ class Summary:
         """JSON-friendly dict (NaN kept as float NaN)."""
         return asdict(self)
 
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Summary:
+        """Back from :meth:`to_dict` (or an ``up --json`` file); unknown keys are ignored."""
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names})
+
     def physics_vector(self) -> FloatArray:
         """The physics outputs compared between distributed and batch runs."""
         return np.array(
             [
                 *self.energy_dc_J,
                 *self.energy_damper_J,
+                *self.energy_load_J,
                 *self.comfort_rms_mps2,
                 *self.road_holding_rms,
+                self.battery_soc,
+                self.battery_energy_in_J,
                 *self.extra.get("final_state", []),
             ],
             dtype=float,
@@ -280,13 +563,13 @@ def summarize(rec: RunRecorder, vehicle: Any, dt_s: float, final_state: FloatArr
     T = k * dt_s
     e_dc = (d["power_dc"].sum(axis=0) * dt_s).tolist() if k else [0.0] * 4
     e_d = (d["power_damper"].sum(axis=0) * dt_s).tolist() if k else [0.0] * 4
+    e_load = (d["power_load"].sum(axis=0) * dt_s).tolist() if k else [0.0] * 4
     p_dc = [e / T if T > 0 else float("nan") for e in e_dc]
     p_d = [e / T if T > 0 else float("nan") for e in e_d]
     eta = [_ratio(a, b) for a, b in zip(e_dc, e_d, strict=True)]
-    axles = {"front": (0, 1), "rear": (2, 3)}
-    ax_e = {a: e_dc[i] + e_dc[j] for a, (i, j) in axles.items()}
-    ax_p = {a: ax_e[a] / T if T > 0 else float("nan") for a in axles}
-    ax_eta = {a: _ratio(ax_e[a], e_d[i] + e_d[j]) for a, (i, j) in axles.items()}
+    ax_e = {a: e_dc[i] + e_dc[j] for a, (i, j) in AXLES.items()}
+    ax_p = {a: ax_e[a] / T if T > 0 else float("nan") for a in AXLES}
+    ax_eta = {a: _ratio(ax_e[a], e_d[i] + e_d[j]) for a, (i, j) in AXLES.items()}
     if k >= 8:
         comfort = weighted_rms(d["a_body"], 1.0 / dt_s, axis=0).tolist()
         eta_rh = road_holding(
@@ -320,57 +603,51 @@ def summarize(rec: RunRecorder, vehicle: Any, dt_s: float, final_state: FloatArr
         comfort_mean_rms_mps2=float(np.mean(comfort)),
         road_holding_rms=rh,
         failsafe_steps=rec.failsafe_steps.tolist(),
+        energy_load_J=e_load,
         extra=extra,
     )
 
 
-def run_batch(cfg: RunConfig) -> Summary:
-    """The batch library run of ``cfg``: ``simulate`` with four corners, then :func:`summarize`.
+_FAULT_NAMES = {code: name for name, code in FAULT_CODES.items()}
 
-    Built on the vehicle's lockstep calls, exactly as the ``road_vehicle`` node steps.
+
+def run_batch(cfg: RunConfig, progress: Any = None) -> Summary:
+    """The batch run of ``cfg``: the plant and four corner units in one loop, no ROS.
+
+    The same :class:`VehiclePlant`, :class:`~regen_suspension.plant.corner_unit.CornerUnit`
+    and :class:`~regen_suspension.plant.lockstep.LockstepCoordinator` the nodes use.
+    ``progress``, if given, is called as ``progress(sim_time_s)`` about every 0.5 s of sim time.
     """
-    from regen_suspension.physics.vehicle import simulate
-    from regen_suspension.plant.corner import DamperAdapter
-
-    vehicle = build_vehicle(cfg)
-    road = build_road(cfg, vehicle)
-    corners = build_corners(cfg)
-    adapter = DamperAdapter(corners)
-    rec = RunRecorder(cfg.n_steps)
-    pdc, pd = rec.data["power_dc"], rec.data["power_damper"]
-    k = [0]
-
-    class _Recording:
-        """Damper wrapper that records the corners' powers per step as the node path does."""
-
-        def step(self, stroke: Any, velocity: Any, dt: float) -> tuple[Any, Any]:
-            f, s = adapter.step(stroke, velocity, dt)
-            for i, out in enumerate(adapter.outputs):
-                assert out is not None
-                pdc[k[0], i] = out.power_dc
-                pd[k[0], i] = out.power_damper
-            k[0] += 1
-            return f, s
-
-    import time
-
+    plant = VehiclePlant(cfg, eager_failsafe=False)
+    units = build_units(cfg)
+    coord = LockstepCoordinator(len(units), _BATCH_DEADLINE_S)
+    faults: dict[str, int] = {}
+    flags = [0] * len(units)
+    every = max(1, round(0.5 / cfg.dt_s))
     t0 = time.perf_counter()
-    result = simulate(
-        vehicle,
-        _Recording(),
-        road,
-        cfg.dt_s,
-        record=("a_body_mps2", "z_hub_m", "z_road_m", "damper_force_N", "stroke_velocity_mps"),
-        use_damper_reference=False,
-    )
+    while not plant.done:
+        e = plant.excitation()
+        k, dt = e.step, e.dt_s
+        coord.begin(k, 0.0)
+        for i, unit in enumerate(units):
+            r = unit.step(k, dt, e.stroke_m[i], e.stroke_velocity_mps[i], e.hub_accel_mps2[i], e.body_accel_mps2[i])
+            coord.offer(i, CornerReply(k, *r))
+            f = unit.out.fault_flags if unit.out is not None else 0
+            if f != flags[i]:
+                for code in range(32):
+                    if f & ~flags[i] & (1 << code):
+                        name = _FAULT_NAMES.get(code, str(code))
+                        faults[name] = faults.get(name, 0) + 1
+                flags[i] = f
+        plant.advance(plant.close_step(coord))
+        if progress is not None and plant.k % every == 0:
+            progress(plant.time_s)
     wall = time.perf_counter() - t0
-    rec.data["a_body"][:] = result["a_body_mps2"]
-    rec.data["z_hub"][:] = result["z_hub_m"]
-    rec.data["z_road"][:] = result["z_road_m"]
-    rec.data["force"][:] = result["damper_force_N"]
-    rec.data["stroke_velocity"][:] = result["stroke_velocity_mps"]
-    rec.k = cfg.n_steps
-    summary = summarize(rec, vehicle, cfg.dt_s, result.final_state.x)
+    summary = plant.summary()
+    if plant.battery_full_events:
+        # each axle ECU raises BATTERY_FULL when it switches its corners to the load
+        faults["BATTERY_FULL"] = plant.battery_full_events * len(AXLES)
+    summary.faults = faults
     summary.extra["wall_time_s"] = wall
     summary.extra["real_time_factor"] = cfg.duration_s / wall if wall > 0 else float("nan")
     return summary

@@ -74,10 +74,12 @@ def test_full_battery_switches_the_corners_to_the_dissipative_load(ros_domain: i
     log = s["extra"]["fault_log"]
     raised = [ln for ln in log if "RAISED BATTERY_FULL" in ln]
     assert any("front" in ln for ln in raised) and any("rear" in ln for ln in raised), log
-    # after the switch (first battery message, 10 Hz) no corner charges the battery any more
-    assert s["total_energy_dc_J"] < 1.0, s["total_energy_dc_J"]
+    # the plant routes every corner's generated DC power to the load from step 0 (battery full)
+    assert sum(s["energy_load_J"]) > 1.0, s["energy_load_J"]
+    for e_dc, e_load in zip(s["energy_dc_J"], s["energy_load_J"], strict=True):
+        assert e_load >= e_dc - 1e-9  # only what the inverters drew stays on the bus
     # no charge accepted: SOC can only fall (the inverters still draw their losses from the bus)
-    assert 0.99 < s["extra"]["battery_soc"] <= 0.995 + 1e-9
+    assert 0.99 < s["battery_soc"] <= 0.995 + 1e-9
 
 
 def test_single_process_run_equals_the_batch_library_too(ros_domain: int, tmp_path: Path) -> None:
@@ -89,6 +91,73 @@ def test_single_process_run_equals_the_batch_library_too(ros_domain: int, tmp_pa
     d = Summary(**{k: v for k, v in s.items() if k in Summary.__dataclass_fields__}).physics_vector()
     b = run_batch(run_config_from_params("nodes", {"duration": 3.0})).physics_vector()
     np.testing.assert_allclose(d, b, rtol=1e-6, atol=1e-12)
+
+
+# Every damping law, a fault injected at a sim time and a full battery: three runs cover them.
+_CASES: dict[str, dict[str, Any]] = {
+    "laws_a": {
+        "fl": {"damping.mode": "constant_ceq", "damping.ceq": 5.0},
+        "fr": {"damping.mode": "linear", "damping.coefficient": 2500.0},
+        "rl": {"damping.mode": "shunt", "damping.shunt_resistance": 0.14},
+        "rr": {"damping.mode": "skyhook", "damping.skyhook_gain": 2000.0},
+    },
+    "laws_b_fault": {
+        "fl": {"damping.mode": "groundhook", "damping.groundhook_gain": 2000.0},
+        "fr": {"damping.mode": "open_circuit"},
+        "rl": {"damping.mode": "short_circuit"},
+        "inject": ["rr:overcurrent@1.0+0.3"],
+    },
+    "full_battery": {"battery.initial_soc": 0.995},
+}
+
+
+def _case_file(tmp_path: Path, name: str) -> tuple[Path, list[str]]:
+    """A parameter file with the case's per-corner laws / battery, and the extra ``up`` options."""
+    import yaml
+
+    from regen_suspension.config import load_yaml
+
+    case = _CASES[name]
+    params = load_yaml(REPO / "config" / "nodes.yaml")
+    for corner in ("fl", "fr", "rl", "rr"):
+        if corner in case:
+            params[f"/{corner}/corner_controller"] = {"ros__parameters": dict(case[corner])}
+    if "battery.initial_soc" in case:
+        params["/road_vehicle"]["ros__parameters"]["battery.initial_soc"] = case["battery.initial_soc"]
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(params, sort_keys=False))
+    extra: list[str] = []
+    for item in case.get("inject", []):
+        extra += ["--inject", item]
+    return path, extra
+
+
+@pytest.mark.parametrize("case", sorted(_CASES))
+def test_up_single_process_and_batch_agree_for_every_law_fault_and_full_battery(
+    case: str, ros_domain: int, tmp_path: Path
+) -> None:
+    """``up``, ``up --single-process`` and ``up --batch``: every physics figure of the summary to 1e-6."""
+    from regen_suspension.plant.run import Summary
+
+    cfg, extra = _case_file(tmp_path, case)
+    common = ["--config", str(cfg), "--duration", "3", *extra]
+    dist = _up(ros_domain, tmp_path, *common, "--deadline", "20")
+    single = _up(ros_domain, tmp_path, *common, "--deadline", "20", "--single-process")
+    batch = _up(ros_domain, tmp_path, *common, "--batch")
+    assert batch["extra"]["batch"] and batch["extra"]["complete"]
+    b = Summary.from_dict(batch).physics_vector()
+    assert np.isfinite(b).all() and len(b) > 30
+    for name, run in (("distributed", dist), ("single-process", single)):
+        assert run["extra"]["complete"] and run["failsafe_steps"] == [0, 0, 0, 0], name
+        d = Summary.from_dict(run).physics_vector()
+        scale = np.maximum(np.abs(b), 1e-9 * np.max(np.abs(b)))
+        assert np.max(np.abs(d - b) / scale) <= 1e-6, (name, d, b)
+    if case == "laws_b_fault":
+        # the injected overcurrent trips rr into FAULT at 1.0 s in every mode
+        assert batch["faults"].get("OVERCURRENT", 0) >= 1
+        assert dist["faults"].get("OVERCURRENT", 0) >= 1
+    if case == "full_battery":
+        assert sum(batch["energy_load_J"]) > 1.0 and batch["battery_soc"] <= 0.995 + 1e-12
 
 
 def test_pace_holds_the_requested_real_time_factor(ros_domain: int, tmp_path: Path) -> None:

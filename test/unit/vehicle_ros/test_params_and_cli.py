@@ -43,7 +43,8 @@ def test_mode_choices_and_bool_type() -> None:
 
 
 def test_run_config_from_the_parameter_file_matches_the_nodes() -> None:
-    from regen_suspension.plant.run import damping_command_kwargs, run_config_from_params
+    from regen_suspension.plant.corner_unit import damping_command_kwargs
+    from regen_suspension.plant.run import run_config_from_params
 
     cfg = run_config_from_params("nodes", {"duration": 10.0, "road.seed": 7})
     assert (cfg.road_class, cfg.speed_kmh, cfg.duration_s, cfg.seed, cfg.dt_s) == ("C", 50.0, 10.0, 7, 0.002)
