@@ -34,6 +34,15 @@ class HallEstimator:
     params
         Uses ``pole_pairs``, ``switching_frequency_Hz``, ``hall_timeout_s``,
         ``hall_min_speed_rpm``, ``speed_filter_cutoff_Hz``.
+
+    Attributes
+    ----------
+    speed_raw
+        Edge-period speed estimate before the filter [rad/s] (mechanical).
+    speed
+        Filtered speed estimate [rad/s] (mechanical).
+    angle_cumulative
+        Estimated cumulative electrical angle [rad].
     """
 
     def __init__(self, params: MachineParams) -> None:
@@ -50,7 +59,15 @@ class HallEstimator:
         self.reset()
 
     def reset(self, theta_e: float = 0.0, speed_filtered: float = 0.0) -> None:
-        """Forget all edges; the angle starts mid-sector of ``theta_e``."""
+        """Forget all edges; the angle starts mid-sector of ``theta_e``.
+
+        Parameters
+        ----------
+        theta_e
+            True cumulative electrical angle [rad].
+        speed_filtered
+            Initial state of the 50 Hz speed filter [rad/s].
+        """
         self._k = math.floor(theta_e / _SECTOR)
         self._count = 0
         self._edges_seen = 0
@@ -60,7 +77,7 @@ class HallEstimator:
         self.angle_cumulative = (self._k + 0.5) * _SECTOR
 
     def rebase(self, turns: int) -> None:
-        """Follow the true angle being rewound by ``turns`` electrical turns (no spurious edges)."""
+        """Follow the true angle being rewound by ``turns`` whole electrical turns (no spurious edges)."""
         self._k -= 6 * turns
         self.angle_cumulative -= turns * _TWO_PI
 
@@ -70,7 +87,10 @@ class HallEstimator:
         return self.angle_cumulative % _TWO_PI
 
     def sample(self, theta_e: float) -> None:
-        """One sample at f_sw given the true cumulative electrical angle θ_e [rad]."""
+        """One sample at f_sw given the true cumulative electrical angle ``theta_e`` [rad].
+
+        Updates ``speed_raw``, ``speed`` (filtered) [rad/s] and ``angle_cumulative`` [rad].
+        """
         k = math.floor(theta_e / _SECTOR)
         self._count += 1
         if k != self._k:

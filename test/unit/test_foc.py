@@ -10,7 +10,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from regen_suspension.control.foc import clarke, inverse_clarke, inverse_park, park, svm_duty_cycles
+from regen_suspension.control.foc import (
+    FocCurrentController,
+    clarke,
+    inverse_clarke,
+    inverse_park,
+    park,
+    svm_duty_cycles,
+)
 from regen_suspension.control.hall import HallEstimator
 from regen_suspension.control.laws import DampingCommand, LawInputs
 from regen_suspension.physics.machine import MachineParams, diode_bridge_onset_speed, load_machine_params
@@ -58,6 +65,40 @@ def test_transforms_round_trip() -> None:
     assert np.all((dc >= 0) & (dc <= 1))
     assert np.all((da >= 0) & (da <= 1))
     np.testing.assert_allclose((da - db) * 48.0, va - vb, atol=1e-9)
+
+
+def test_current_controller_period_is_the_transform_chain() -> None:
+    # one PWM period = Clarke → Park(θ̂) → PI → inverse Park(θ_out) → inverse Clarke → SVM
+    K_p, K_i, V_lim, V_dc, h = 2.0, 900.0, 27.7, 48.0, 2.5e-5
+    limited = 0
+    ctrl = FocCurrentController(K_p, K_i, V_lim, V_dc)
+    ctrl.set_sample_period(h)
+    rng = np.random.default_rng(5)
+    for i_a, i_b, th, th_out, i_dr, i_qr in rng.normal(size=(50, 6)) * [10, 10, 3, 3, 10, 10]:
+        x0 = ctrl.integrator
+        d_a, d_b, d_c, v_ref = ctrl.period(i_a, i_b, th, th_out, complex(i_dr, i_qr))
+        i_d, i_q = park(*clarke(i_a, i_b), th)
+        e = complex(i_dr - i_d, i_qr - i_q)
+        assert v_ref == pytest.approx(-(K_p * e + x0), rel=1e-12)
+        v = v_ref if abs(v_ref) <= V_lim else v_ref * V_lim / abs(v_ref)
+        duties = svm_duty_cycles(*inverse_clarke(*inverse_park(v.real, v.imag, th_out)), V_dc)
+        np.testing.assert_allclose([d_a, d_b, d_c], duties, rtol=1e-12, atol=1e-12)
+        if abs(v_ref) > V_lim:
+            # anti-windup: the integrator is held so that the output stays on the limit
+            assert ctrl.voltage_limited
+            limited += 1
+            assert abs(-(K_p * e + ctrl.integrator)) == pytest.approx(V_lim, rel=1e-12)
+        else:
+            assert ctrl.integrator == pytest.approx(x0 + K_i * h * e, rel=1e-12)
+    assert 5 < limited < 45  # both branches
+    ctrl.hold(3.0 + 4.0j, 1.0 - 1.0j)
+    assert ctrl.active and -(K_p * (1.0 - 1.0j) + ctrl.integrator) == pytest.approx(3.0 + 4.0j)
+    ctrl.reset()
+    assert ctrl.integrator == 0j and not ctrl.active and not ctrl.voltage_limited
+    with pytest.raises(ValueError, match="voltage_limit_V"):
+        FocCurrentController(K_p, K_i, 0.0, V_dc)
+    with pytest.raises(ValueError, match="integral_gain"):
+        FocCurrentController(K_p, math.nan, V_lim, V_dc)
 
 
 # ------------------------------------------------------------ damping limits
