@@ -171,7 +171,11 @@ class BagWriter:
         self.directory = Path(directory)
         if self.directory.exists() and (not self.directory.is_dir() or any(self.directory.iterdir())):
             raise UserError(f"bag directory {self.directory} exists already; not overwriting")
-        self.directory.mkdir(parents=True, exist_ok=True)
+        created = not self.directory.exists()
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"cannot create bag directory {self.directory}: {exc.strerror or exc}") from None
         self.max_bytes = int(max_bytes)
         self.max_duration_ns = int(max_duration_s * 1e9)
         self.chunk_size = chunk_size
@@ -183,7 +187,16 @@ class BagWriter:
         self._schema_ids: dict[str, int] = {}
         self._defs: dict[str, tuple[str, str]] = {}
         self._closed = False
-        self._open_next()
+        try:
+            self._open_next()
+        except OSError as exc:
+            if self._writer is not None:
+                self._writer.abort()
+            if created:
+                import shutil
+
+                shutil.rmtree(self.directory, ignore_errors=True)
+            raise UserError(f"cannot write bag directory {self.directory}: {exc.strerror or exc}") from None
 
     # -- files ---------------------------------------------------------------
     def _open_next(self) -> None:
@@ -350,6 +363,16 @@ class BagWriter:
         info = bag_metadata(list(self.topics.values()), self.files, custom_data=self.custom_data)
         write_metadata_yaml(self.directory, info)
         return info
+
+    def abort(self) -> None:
+        """Close the current file without summary (after a write error); ``bag recover`` repairs it."""
+        if self._writer is not None:
+            try:
+                self._writer.abort()
+            except OSError:
+                pass
+            self._writer = None
+        self._closed = True
 
     def __enter__(self) -> BagWriter:
         return self

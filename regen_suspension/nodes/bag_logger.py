@@ -23,6 +23,7 @@ Parameters (all read-only after start): ``output`` (bag directory), ``topics``
 from __future__ import annotations
 
 import inspect
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -160,8 +161,39 @@ class _Sink:
         lost = self.gaps.update(info.get("publication_sequence_number"), self.publishers)
         if lost:
             writer.note_dropped(self.topic, lost)
-        writer.write(self.topic, t, data, info.get("source_timestamp") or 0)
+        try:
+            writer.write(self.topic, t, data, info.get("source_timestamp") or 0)
+        except OSError as exc:
+            self.node.fail(exc)
+            return
         self.count += 1
+
+
+_MIN_PERIOD_S = 0.01  # shorter timer periods only burn CPU (a 0 period would be a busy loop)
+
+
+def _check_param(name: str, value: Any, default: Any) -> Any:
+    """The parameter's value if it has the default's type (an integer is taken for a double)."""
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, str):
+        ok = isinstance(value, str)
+    else:
+        ok = isinstance(value, list | tuple) and all(isinstance(v, str) for v in value)
+    if not ok:
+        kind = {bool: "a bool", float: "a number", int: "an integer", str: "a string"}.get(type(default), "strings")
+        raise UserError(f"parameter {name}: expected {kind}, got {value!r}")
+    return value
+
+
+def _check_range(name: str, value: float, lo: float, hi: float, *, zero_ok: bool = False) -> None:
+    if not (math.isfinite(value) and lo <= value <= hi):
+        extra = " (or 0: off)" if zero_ok else ""
+        raise UserError(f"parameter {name}: must be in [{lo:g}, {hi:g}]{extra}, got {value!r}")
 
 
 class BagLoggerNode(Node):
@@ -171,10 +203,14 @@ class BagLoggerNode(Node):
         super().__init__(NODE_BAG_LOGGER, **kwargs)
 
         def param(name: str, default: Any, text: str) -> Any:
-            return self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True)).value
+            d = ParameterDescriptor(description=text, read_only=True, dynamic_typing=True)
+            value = self.declare_parameter(name, default, d).value
+            return _check_param(name, value, default)
 
         stamp = time.strftime("%Y_%m_%d-%H_%M_%S")
         self.output = str(param("output", f"rosbag2_{stamp}", "bag directory to create (must not exist)"))
+        if not self.output.strip():
+            raise UserError("parameter output: must be a directory path, got ''")
         self.only = set(param("topics", [""], "record only these topics (empty: all)")) - {""}
         self.exclude = set(param("exclude", [""], "never record these topics")) - {""}
         self.include_hidden = bool(param("include_hidden", False, "also record hidden topics (/_...)"))
@@ -184,6 +220,13 @@ class BagLoggerNode(Node):
         chunk_kb = int(param("chunk_size_kb", 1024, "uncompressed MCAP chunk size [KiB]"))
         self.depth = int(param("queue_depth", 1000, "subscription history depth [messages]"))
         status = float(param("status_period_s", 5.0, "period of the drop check and status log [s] (0: off)"))
+        _check_range("discovery_period_s", period, _MIN_PERIOD_S, 3600.0)
+        _check_range("max_bag_size_mb", max_mb, 0.0, 1e9)
+        _check_range("max_bag_duration_s", max_s, 0.0, 1e9)
+        _check_range("chunk_size_kb", chunk_kb, 1, 256 * 1024)
+        _check_range("queue_depth", self.depth, 1, 1_000_000)
+        if status != 0.0:
+            _check_range("status_period_s", status, _MIN_PERIOD_S, 86400.0, zero_ok=True)
 
         self.writer: BagWriter | None = BagWriter(
             self.output,
@@ -192,6 +235,7 @@ class BagLoggerNode(Node):
             chunk_size=chunk_kb * 1024,
             custom_data={"recorder": "regen_suspension bag_logger"},
         )
+        self.error: str | None = None
         self.sinks: dict[str, _Sink] = {}
         self._skipped: set[str] = set()
         self._reported_drops = 0
@@ -265,16 +309,38 @@ class BagLoggerNode(Node):
         if total > self._reported_drops:
             self.get_logger().warning(f"{total - self._reported_drops} messages lost since the last check: {drops}")
             self._reported_drops = total
-        self.writer.flush()
+        try:
+            self.writer.flush()
+        except OSError as exc:
+            self.fail(exc)
+            return
         n = sum(s.count for s in self.sinks.values())
         self.get_logger().debug(f"{n} messages on {len(self.sinks)} topics in {time.monotonic() - self._t0:.1f} s")
+
+    def fail(self, exc: OSError) -> None:
+        """Writing failed (disk full, medium gone): stop recording, say so in one line, shut down."""
+        if self.error is None:
+            self.error = f"writing {self.output} failed: {exc.strerror or exc}; recording stopped"
+            self.get_logger().error(self.error)
+        writer, self.writer = self.writer, None
+        if writer is not None:
+            try:
+                writer.close()
+            except OSError:
+                writer.abort()
+        rclpy.try_shutdown(context=self.context)
 
     def finish(self) -> dict[str, Any]:
         """Finalise the bag (idempotent); returns its metadata."""
         writer, self.writer = self.writer, None
         if writer is None:
             return {}
-        info = writer.close()
+        try:
+            info = writer.close()
+        except OSError as exc:
+            self.error = self.error or f"writing {self.output} failed: {exc.strerror or exc}"
+            writer.abort()
+            return {}
         drops = writer.dropped
         summary = (
             f"bag_logger: wrote {info['message_count']} messages on {len(writer.topics)} topics "
@@ -310,6 +376,9 @@ def main(args: list[str] | None = None) -> int:
             node.finish()
             node.destroy_node()
         rclpy.try_shutdown()
+    if node is not None and node.error:
+        print(f"bag_logger: error: {node.error}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -1,0 +1,154 @@
+"""``bag_logger`` parameters: every bad value is refused with a reason naming it, before anything is created."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from test.robustness.conftest import isolated_env
+
+
+@pytest.fixture(scope="module")
+def ros() -> Iterator[None]:
+    import os
+
+    import rclpy
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rclpy.init(args=[])
+    yield
+    rclpy.try_shutdown()
+
+
+BAD: list[tuple[str, Any]] = [
+    ("discovery_period_s", 0.0),
+    ("discovery_period_s", -1.0),
+    ("discovery_period_s", math.nan),
+    ("discovery_period_s", math.inf),
+    ("discovery_period_s", 1e-9),
+    ("discovery_period_s", "fast"),
+    ("chunk_size_kb", -1),
+    ("chunk_size_kb", 0),
+    ("chunk_size_kb", 2.5),
+    ("max_bag_size_mb", -1.0),
+    ("max_bag_size_mb", math.nan),
+    ("max_bag_duration_s", -5.0),
+    ("max_bag_duration_s", math.inf),
+    ("status_period_s", -1.0),
+    ("status_period_s", 1e-6),
+    ("queue_depth", -1),
+    ("queue_depth", 0),
+    ("include_hidden", "yes"),
+    ("topics", "not-a-list"),
+]
+
+
+@pytest.mark.parametrize(("name", "value"), BAD, ids=[f"{n}={v!r}" for n, v in BAD])
+def test_bad_parameter_is_refused_before_the_bag_exists(ros: None, tmp_path: Path, name: str, value: Any) -> None:
+    from rclpy.parameter import Parameter
+
+    from regen_suspension.errors import UserError
+    from regen_suspension.nodes.bag_logger import BagLoggerNode
+
+    out = tmp_path / "bag"
+    overrides = [Parameter("output", value=str(out)), Parameter(name, value=value)]
+    with pytest.raises(UserError, match=f"parameter {name}:") as info:
+        BagLoggerNode(parameter_overrides=overrides)
+    assert "\n" not in str(info.value)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("where", ["proc", "file_parent", "non_empty", "empty_name"])
+def test_unusable_output_is_refused_and_nothing_is_left(ros: None, tmp_path: Path, where: str) -> None:
+    from rclpy.parameter import Parameter
+
+    from regen_suspension.errors import UserError
+    from regen_suspension.nodes.bag_logger import BagLoggerNode
+
+    (tmp_path / "f").write_text("x")
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "x").write_text("x")
+    out = {"proc": "/proc/nope/bag", "file_parent": str(tmp_path / "f" / "bag"), "non_empty": str(tmp_path / "full")}
+    with pytest.raises(UserError, match="output|bag directory"):
+        BagLoggerNode(parameter_overrides=[Parameter("output", value=out.get(where, " "))])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f", "full"]
+
+
+def test_good_parameters_are_accepted(ros: None, tmp_path: Path) -> None:
+    from rclpy.parameter import Parameter
+
+    from regen_suspension.nodes.bag_logger import BagLoggerNode
+
+    node = BagLoggerNode(
+        parameter_overrides=[
+            Parameter("output", value=str(tmp_path / "bag")),
+            Parameter("discovery_period_s", value=1),  # an integer for a double is fine
+            Parameter("status_period_s", value=0.0),  # 0: off
+            Parameter("queue_depth", value=1),
+        ]
+    )
+    try:
+        assert node.depth == 1
+    finally:
+        node.finish()
+        node.destroy_node()
+    assert (tmp_path / "bag" / "metadata.yaml").is_file()
+
+
+def test_logger_process_exits_2_with_one_line(tmp_path: Path) -> None:
+    """The console script: exit 2, one line naming the parameter, quickly (no busy loop), no directory."""
+    out = tmp_path / "bag"
+    t0 = time.monotonic()
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "regen_suspension.nodes.bag_logger",
+            "--ros-args",
+            "-p",
+            "discovery_period_s:=0.0",
+            "-p",
+            f"output:={out}",
+        ],
+        env=isolated_env(tmp_path),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "discovery_period_s" in lines[0] and "Traceback" not in r.stderr, r.stderr
+    assert not out.exists()
+    assert time.monotonic() - t0 < 30
+
+
+def test_disk_full_while_recording_stops_with_one_error(
+    ros: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+
+    from rclpy.parameter import Parameter
+
+    from regen_suspension.bags.writer import BagWriter
+    from regen_suspension.nodes.bag_logger import BagLoggerNode, _Sink
+
+    node = BagLoggerNode(parameter_overrides=[Parameter("output", value=str(tmp_path / "bag"))])
+    assert node.writer is not None
+    node.writer.add_topic("/a", "std_msgs/msg/String")
+
+    def full(self: BagWriter, *a: object, **k: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(BagWriter, "write", full)
+    sink = _Sink(node, "/a")
+    sink(b"\x00\x01\x00\x00\x01\x00\x00\x00\x00", {"received_timestamp": 1})
+    assert node.writer is None and node.error is not None and "No space left" in node.error
+    node.finish()
+    node.destroy_node()
