@@ -76,7 +76,7 @@ def test_unusable_output_is_refused_and_nothing_is_left(ros: None, tmp_path: Pat
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "x").write_text("x")
     out = {"proc": "/proc/nope/bag", "file_parent": str(tmp_path / "f" / "bag"), "non_empty": str(tmp_path / "full")}
-    with pytest.raises(UserError, match="output|bag directory"):
+    with pytest.raises(UserError, match=r"output|bag directory"):
         BagLoggerNode(parameter_overrides=[Parameter("output", value=out.get(where, " "))])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f", "full"]
 
