@@ -42,6 +42,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "regen_suspension.commands.simulate",
     "regen_suspension.commands.study",
     "regen_suspension.commands.bench",
+    "regen_suspension.commands.validate",
 )
 
 
