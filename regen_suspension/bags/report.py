@@ -12,7 +12,7 @@ import numpy as np
 
 from regen_suspension.bags.analysis import AnalysisResult
 
-__all__ = ["efficiency_map", "write_report"]
+__all__ = ["write_report"]
 
 
 def _f(x: Any, fmt: str = ".3g") -> str:
@@ -21,20 +21,6 @@ def _f(x: Any, fmt: str = ".3g") -> str:
     if isinstance(x, float | int | np.floating):
         return format(float(x), fmt)
     return str(x)
-
-
-def efficiency_map(calibration: str) -> dict[str, Any]:
-    """Modelled η_t map of one corner on the force–speed plane (static bench of §6.1, coarse grid).
-
-    Returns ``{"speeds_mps", "forces_N", "eta_t_percent" (n_speed, n_force), "calibration"}``.
-    """
-    from regen_suspension.studies.bench_static import run_static_bench
-
-    r = run_static_bench(calibration, speeds_mps=np.linspace(0.1, 0.8, 8), n_ceq=12, force_step_N=50.0)
-    eta = np.asarray(r.maps["eta_t"], dtype=float)
-    if np.nanmax(eta) <= 1.0:
-        eta = 100.0 * eta
-    return {"speeds_mps": r.speeds_mps, "forces_N": r.forces_N, "eta_t_percent": eta, "calibration": calibration}
 
 
 def _plots(res: AnalysisResult, out: Path, emap: dict[str, Any] | None = None) -> dict[str, str]:
@@ -172,7 +158,7 @@ def write_report(
 ) -> Path:
     """Write ``report.md``, the PNGs and ``analysis.json`` (or ``json_path``); returns the report path.
 
-    ``emap`` (:func:`efficiency_map`) is drawn under the operating points; without it the
+    ``emap`` (:func:`regen_suspension.studies.bench_static.efficiency_map`) is drawn under the operating points; without it the
     η_t of the bag itself is binned on the force–speed plane.
     """
     out = Path(out_dir)

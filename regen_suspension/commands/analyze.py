@@ -40,7 +40,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def run(args: argparse.Namespace) -> int:
     from regen_suspension.bags.analysis import analyze_bag, default_mapping, load_mapping
     from regen_suspension.bags.reader import Bag
-    from regen_suspension.bags.report import efficiency_map, write_report
+    from regen_suspension.bags.report import write_report
+    from regen_suspension.studies.bench_static import efficiency_map
 
     t0 = time.perf_counter()
     mapping = load_mapping(args.mapping) if args.mapping else default_mapping()

@@ -23,7 +23,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["DEFAULT_FORCE_MAX_N", "StaticBenchResult", "plot_static_maps", "run_static_bench", "static_point"]
+__all__ = [
+    "DEFAULT_FORCE_MAX_N",
+    "StaticBenchResult",
+    "efficiency_map",
+    "plot_static_maps",
+    "run_static_bench",
+    "static_point",
+]
 
 # Force bound of the characterised area per calibration: Table 6.2 (1400 N), Fig. 6.8 (1000 N).
 DEFAULT_FORCE_MAX_N: dict[str, float] = {"prototype": 1400.0, "design": 1000.0}
@@ -213,3 +220,15 @@ def plot_static_maps(result: StaticBenchResult, path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def efficiency_map(calibration: str) -> dict[str, Any]:
+    """Modelled η_t map of one corner on the force–speed plane (static bench of §6.1, coarse grid).
+
+    Returns ``{"speeds_mps", "forces_N", "eta_t_percent" (n_speed, n_force), "calibration"}``.
+    """
+    r = run_static_bench(calibration, speeds_mps=np.linspace(0.1, 0.8, 8), n_ceq=12, force_step_N=50.0)
+    eta = np.asarray(r.maps["eta_t"], dtype=float)
+    if np.nanmax(eta) <= 1.0:
+        eta = 100.0 * eta
+    return {"speeds_mps": r.speeds_mps, "forces_N": r.forces_N, "eta_t_percent": eta, "calibration": calibration}
