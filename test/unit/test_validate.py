@@ -101,6 +101,7 @@ def test_validate_quick_writes_the_table_and_json(tmp_path: Path, capsys: pytest
     ],
 )
 def test_bad_options_are_one_line_exit_2(argv: list[str], needle: str, capsys: pytest.CaptureFixture[str]) -> None:
+    code: int | str | None
     try:
         code = main(argv)
     except SystemExit as exc:  # argparse errors exit from the parser
