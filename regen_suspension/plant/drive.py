@@ -618,10 +618,12 @@ class Drive:
         raise NotImplementedError
 
     def _update_filter(self, h: float) -> None:
-        """Step mean of the 50 Hz speed filter's step response, phi_f = (1 - e^{-h/tau}) tau/h (per new h)."""
-        if h != self._dt_cache:
-            self._dt_cache = h
-            self._phif = (1.0 - math.exp(-h / self._tau_f)) * self._tau_f / h
+        """Step mean of the 50 Hz speed filter's step response for a new step ``h`` [s].
+
+        phi_f = (1 - e^{-h/tau}) tau/h; the callers test ``h != self._dt_cache`` first (hot path).
+        """
+        self._dt_cache = h
+        self._phif = (1.0 - math.exp(-h / self._tau_f)) * self._tau_f / h
 
     @staticmethod
     def _linear1(i0: complex, i_ss: complex, lam: complex, h: float) -> _Linear:
@@ -879,7 +881,8 @@ class FastDrive(Drive):
         hall = self.hall
         wf_avg = hall.advance(self._theta, self._pp * w * h / n_s, n_s)
         wf_end = hall.speed
-        self._update_filter(h)
+        if h != self._dt_cache:
+            self._update_filter(h)
         # slope of the step-mean estimate: the 50 Hz filter's share of a speed change within the step
         dwf = (1.0 - self._phif) if w >= self._w_min else 0.0
         i0 = self._i
@@ -1160,7 +1163,8 @@ class DetailedDrive(Drive):
             p_ctrl = self._P_ctrl
             # slope: the law's quasi-static slope through the 50 Hz filter
             _a, _b, _c, dd, dq = reference_current(law, hall.speed, params, aux)
-            self._update_filter(h_macro)
+            if h_macro != self._dt_cache:
+                self._update_filter(h_macro)
             di_avg = complex(dd, dq) * (1.0 - self._phif) if w >= self._w_min else 0j
         else:
             self.current_controller.active = False
