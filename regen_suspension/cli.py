@@ -79,6 +79,11 @@ def _fail(message: str, code: int = 2) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``regen-suspension`` console script; returns the exit status."""
     args_list = list(sys.argv[1:] if argv is None else argv)
+    # the CLI's own participants (up's monitor, param, command, replay, topic, run) stay on this machine
+    # unless the user opened discovery on purpose (ros_env.local_discovery_default)
+    from regen_suspension.ros_env import local_discovery_default
+
+    local_discovery_default()
     debug = "--debug" in args_list[: args_list.index("--") if "--" in args_list else len(args_list)]
     try:
         parser = build_parser()

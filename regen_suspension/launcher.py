@@ -5,10 +5,17 @@ Ctrl-C in the terminal reaches only ``up``, which then stops the children in
 order: SIGINT (rclpy shuts down cleanly), then SIGTERM, then SIGKILL, and
 ``fastdds shm clean`` if anything had to be killed (a killed Fast DDS
 participant leaves its shared-memory segments in /dev/shm).
+
+No orphans, even if ``up`` itself is SIGKILLed: each child asks the kernel for
+SIGTERM when its parent dies (``prctl(PR_SET_PDEATHSIG)``, set between fork and
+exec) and exits at once if the parent is already gone by then. rclpy turns that
+SIGTERM into a clean shutdown (the bag logger still finalises its bag).
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import os
 import signal
 import subprocess
@@ -20,7 +27,32 @@ from typing import IO
 
 from regen_suspension.bringup import NodeSpec, ros_args
 
-__all__ = ["NodeProcess", "VehicleProcesses"]
+__all__ = ["NodeProcess", "VehicleProcesses", "die_with_parent"]
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _load_prctl() -> object | None:
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        return libc.prctl
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        return None
+
+
+_PRCTL = _load_prctl()  # looked up before any fork: the child only calls it
+
+
+def die_with_parent(parent_pid: int, sig: int = signal.SIGTERM) -> None:
+    """``preexec_fn``: have the kernel send ``sig`` to this child when ``parent_pid`` dies.
+
+    Runs in the child between fork and exec; if the parent died before the
+    request took effect, the child leaves at once.
+    """
+    if _PRCTL is not None:
+        _PRCTL(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0)  # type: ignore[operator]
+    if os.getppid() != parent_pid:
+        os._exit(1)
 
 
 @dataclass
@@ -73,8 +105,15 @@ class VehicleProcesses:
         """Start ``args`` as a child in its own process group."""
         log_path = self.log_dir / f"{label}.log"
         log = open(log_path, "wb")
+        parent = os.getpid()
         popen = subprocess.Popen(
-            args, env=self.env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True
+            args,
+            env=self.env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+            preexec_fn=lambda: die_with_parent(parent),
         )
         p = NodeProcess(label, args, log_path, popen, log)
         self.procs.append(p)

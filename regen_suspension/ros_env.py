@@ -6,6 +6,13 @@ any node exists.
 An isolated run uses ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (``OFF`` breaks
 cross-process discovery, TOOLCHAIN.md) and a ROS_DOMAIN_ID claimed with an
 exclusive file lock, so parallel runs on one machine never see each other.
+
+**Local by default.** Every process the project starts and the CLI's own
+participants use ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the user set
+the variable (:func:`local_discovery_default`): no discovery multicast leaves the
+machine. To open the graph to other machines on purpose, set it yourself, e.g.
+``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` (or ``SYSTEM_DEFAULT``), optionally with
+``ROS_STATIC_PEERS=<host>;<host>``.
 """
 
 from __future__ import annotations
@@ -18,9 +25,11 @@ from pathlib import Path
 from typing import IO
 
 __all__ = [
+    "DISCOVERY_RANGE",
     "DomainClaim",
     "claim_domain_id",
     "leaked_shm_segments",
+    "local_discovery_default",
     "ros_child_env",
     "shm_segments",
     "shm_segments_of_process_groups",
@@ -85,16 +94,31 @@ def claim_domain_id(preferred: int | None = None) -> DomainClaim:
     raise RuntimeError(f"no free ROS_DOMAIN_ID in {_FIRST_DOMAIN}..{_LAST_DOMAIN}")
 
 
+DISCOVERY_RANGE = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+
+
+def local_discovery_default(environ: dict[str, str] | os._Environ[str] | None = None) -> str:
+    """Set ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` in ``environ`` (default: this process) unless set.
+
+    Call before the first ``rclpy.init`` of the process. Returns the value in effect.
+    """
+    env = os.environ if environ is None else environ
+    if not env.get(DISCOVERY_RANGE):
+        env[DISCOVERY_RANGE] = "LOCALHOST"
+    return env[DISCOVERY_RANGE]
+
+
 def ros_child_env(domain_id: int | None, base: Mapping[str, str] | None = None) -> dict[str, str]:
     """Environment for a child process that runs nodes with this venv's Python.
 
-    Sets the domain and localhost-only discovery. The ROS wheel bootstrap
-    variables are kept: the child uses the same interpreter and libraries.
+    Sets the domain and localhost-only discovery (unless the user set
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE``). The ROS wheel bootstrap variables are
+    kept: the child uses the same interpreter and libraries.
     """
     env = dict(os.environ if base is None else base)
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    local_discovery_default(env)
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"
     return env

@@ -217,6 +217,9 @@ def init_ros(args: list[str] | None) -> None:
     """
     from rclpy.signals import SignalHandlerOptions
 
+    from regen_suspension.ros_env import local_discovery_default
+
+    local_discovery_default()  # local unless the user set ROS_AUTOMATIC_DISCOVERY_RANGE
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     _stop_requested.clear()
     signal.signal(signal.SIGINT, _request_stop)
