@@ -37,6 +37,14 @@ hub); force is positive when it RESISTS extension (a linear damper gives
 ``F = c·v``), ``dforce_dv`` is the local slope ``∂F/∂v`` [N·s/m]. See
 :class:`Damper` and :class:`LinearDamper`.
 
+A damper whose ``accepts_stroke_acceleration`` attribute is true (e.g.
+:class:`regen_suspension.plant.corner.DamperAdapter`) is called by :func:`simulate`
+as ``step(stroke_m, stroke_velocity_mps, dt_s, stroke_acceleration_mps2=a)`` with
+``a = body_accel_mps2 − hub_accel_mps2`` of the excitation (stroke = z_body − z_hub,
+so + in extension); it can then integrate the step with the velocity varying
+linearly and reply with its step linearisation evaluated at ``v_k`` (second-order
+coupling, see :mod:`regen_suspension.plant.corner`).
+
 Lockstep coupling API (used by the road_vehicle node and by :func:`simulate`)
 -----------------------------------------------------------------------------
 Each step k::
@@ -958,10 +966,17 @@ def _loop(
 ) -> VehicleState:
     """The lockstep loop of :func:`simulate`; fills ``out`` and returns the final state."""
     n_steps = road.shape[0] - 1
+    with_acc = bool(getattr(damper, "accepts_stroke_acceleration", False))
     for k in range(n_steps):
         r0 = road[k]
         exc = vehicle.corner_kinematics(state, r0)
-        force, slope = damper.step(exc.stroke_m, exc.stroke_velocity_mps, dt_s)
+        if with_acc:
+            # stroke = z_body − z_hub, so the stroke acceleration is body minus hub acceleration
+            acc = exc.body_accel_mps2 - exc.hub_accel_mps2
+            step_acc: Any = damper.step
+            force, slope = step_acc(exc.stroke_m, exc.stroke_velocity_mps, dt_s, stroke_acceleration_mps2=acc)
+        else:
+            force, slope = damper.step(exc.stroke_m, exc.stroke_velocity_mps, dt_s)
         if names:
             if k == 0:
                 # the batch shape is that of everything involved, the damper's parameters included

@@ -9,7 +9,8 @@ Contract (stable, used by the corner_controller node, the benches and studies)
     from regen_suspension.plant.corner import Corner, CornerOutput, load_corner_config
     corner = Corner.from_config(calibration="prototype", fidelity="fast")  # corners.yaml + machine.yaml
     out = corner.step(stroke_m, stroke_velocity_mps, dt_s,
-                      body_velocity_mps=None, hub_velocity_mps=None)   # -> CornerOutput
+                      body_velocity_mps=None, hub_velocity_mps=None,
+                      stroke_acceleration_mps2=0.0)                    # -> CornerOutput
     out.force, out.force_slope      # N (+ resists extension), dF/dv [N·s/m]
     corner.set_damping(mode=..., **values)   # DampingCommand of the drive; ValueError with reason
     corner.command("enable" | "idle" | "reset") -> (accepted, state, message)
@@ -42,6 +43,19 @@ evaluation per step, scalar floats only.
 ``β`` over the high-side volume) with the optional gerotor flow ripple, sub-stepped
 at ``detailed_substep_s`` with a linearly implicit midpoint rule on
 ``(P_high, Ω)``; the drive runs its 40 kHz FOC inside each sub-step.
+
+Coupling to the vehicle (second order in the step)
+--------------------------------------------------
+The excitation of step k gives ``x_k, v_k`` and the stroke acceleration ``a_k``
+(body minus hub acceleration, + extension). The corner integrates the step with
+the velocity varying linearly, ``v(t) = v_k + a_k·(t − t_k)``: its midpoint rule
+sees the step-mean velocity ``v̄ = v_k + a_k·dt/2`` (``stroke_velocity_mean``)
+and produces the step-mean force ``F̄`` (``force_mean``) and slope ``s``. The
+reply keeps the vehicle's contract ``F ≈ F_k + s·(v − v_k)``: ``force`` is the
+step's linearisation evaluated at the excitation's velocity,
+``F_k = F̄ − s·(v̄ − v_k)``, so the vehicle applies ``F̄ + s·(v̄_actual − v̄)``.
+``a_k = 0`` gives the first-order coupling (velocity held over the step).
+``power_damper`` is ``F̄·v̄``, the corner's own mechanical input.
 
 Energies: every power term is evaluated at the step midpoint so that the
 cumulative balance ``energy_mechanical = energy_dc + energy_losses +
@@ -183,6 +197,8 @@ class CornerOutput:
     energy_stored: float = 0.0
     energy_residual: float = 0.0
     energy_hydraulic: float = 0.0
+    force_mean: float = 0.0
+    stroke_velocity_mean: float = 0.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -359,7 +375,7 @@ class Corner:
         mp = load_machine_params(calibration, machine_path)
         tau = cfg.circuit.displacement_m3prad / (math.pi / 4.0 * cfg.circuit.rod_diameter_m**2)
         mp = mp.with_changes(transmission_ratio_m_per_rad=tau)
-        drive = Drive(mp, fidelity=fidelity)
+        drive = Drive.create(mp, fidelity)
         from regen_suspension.control.state_machine import CornerStateMachine
 
         sm = CornerStateMachine.from_params(mp)
@@ -552,19 +568,46 @@ class Corner:
         dt_s: float,
         body_velocity_mps: float | None = None,
         hub_velocity_mps: float | None = None,
+        stroke_acceleration_mps2: float = 0.0,
     ) -> CornerOutput:
-        """Advance by ``dt_s`` with the piston at ``stroke_m`` moving at ``stroke_velocity_mps``."""
+        """Advance by ``dt_s`` from the excitation at the start of the step.
+
+        Parameters
+        ----------
+        stroke_m, stroke_velocity_mps
+            Stroke [m] and stroke velocity [m/s] at the start of the step (+ extension).
+        dt_s
+            Step [s].
+        body_velocity_mps, hub_velocity_mps
+            Absolute velocities for the semi-active laws [m/s] (None: not used).
+        stroke_acceleration_mps2
+            Stroke acceleration at the start of the step [m/s²] (+ extension, i.e.
+            body minus hub acceleration); 0 gives the first-order coupling.
+
+        Returns
+        -------
+        CornerOutput
+            ``force``/``force_slope`` is the reply to the vehicle: the step's force
+            linearised about the excitation's velocity (see the module docstring,
+            "Coupling"); ``force_mean``/``stroke_velocity_mean`` are the step means.
+        """
         x = float(stroke_m)
         v = float(stroke_velocity_mps)
+        a = float(stroke_acceleration_mps2)
         dt = float(dt_s)
         if not (dt > 0.0 and dt < 1.0):
             raise ValueError(f"dt_s: must be in (0, 1) s, got {dt_s!r}")
-        if not (math.isfinite(x) and math.isfinite(v)):
-            raise ValueError(f"stroke_m/stroke_velocity_mps: must be finite, got {stroke_m!r}, {stroke_velocity_mps!r}")
+        if not (math.isfinite(x) and math.isfinite(v) and math.isfinite(a)):
+            raise ValueError(
+                "stroke_m/stroke_velocity_mps/stroke_acceleration_mps2: must be finite, got "
+                f"{stroke_m!r}, {stroke_velocity_mps!r}, {stroke_acceleration_mps2!r}"
+            )
         aux = None
         if body_velocity_mps is not None or hub_velocity_mps is not None:
             aux = (body_velocity_mps or 0.0, hub_velocity_mps or 0.0)
-        return self._advance(x, v, dt, aux, None)
+        # v(t) = v_k + a_k·(t − t_k): the midpoint rule sees the step-mean velocity v̄ = v_k + a_k·dt/2
+        vbar = v + 0.5 * a * dt
+        return self._advance(x, vbar, dt, aux, None, v)
 
     def step_pump(self, flow_m3ps: float, dt_s: float, outlet_pressure_Pa: float | None = None) -> CornerOutput:
         """Static-bench step (§6.1): an ideal flow source feeds the gerotor inlet, no cylinder.
@@ -575,7 +618,8 @@ class Corner:
         q = float(flow_m3ps)
         if not (math.isfinite(q) and q >= 0.0):
             raise ValueError(f"flow_m3ps: must be finite and >= 0, got {flow_m3ps!r}")
-        return self._advance(0.0, q / self.A_r, float(dt_s), None, outlet_pressure_Pa or self.circuit.accumulator.p0)
+        v = q / self.A_r
+        return self._advance(0.0, v, float(dt_s), None, outlet_pressure_Pa or self.circuit.accumulator.p0, v)
 
     # -- internals ---------------------------------------------------------------------------
     def _gas_energy(self) -> float:
@@ -629,7 +673,10 @@ class Corner:
             f_n * self.A_p**2 * s_pv,
         )
 
-    def _advance(self, x: float, v: float, dt: float, aux: Any, bench_outlet: float | None) -> CornerOutput:
+    def _advance(
+        self, x: float, v: float, dt: float, aux: Any, bench_outlet: float | None, v_exc: float
+    ) -> CornerOutput:
+        """One step with the step-mean stroke velocity ``v``; ``v_exc`` is the excitation's velocity."""
         c = self.circuit
         V_g = self.V_g
         bench = bench_outlet is not None
@@ -805,8 +852,9 @@ class Corner:
             self.k,
             dt,
             x,
-            v,
-            force,
+            v_exc,
+            # the reply: the step's force linearised about the excitation's velocity, F̄ + s·(v_k − v̄)
+            force + slope * (v_exc - v),
             slope,
             f_fric,
             p_r,
@@ -871,6 +919,8 @@ class Corner:
             e_stored,
             residual,
             self.e_hyd,
+            force,
+            v,
         )
         self.last = out
         return out
@@ -1084,25 +1134,37 @@ def _make_thermal(mod: Any, calibration: str, machine_path: str | None = None) -
 class DamperAdapter:
     """Makes a :class:`Corner` follow the vehicle's damper protocol (arrays of one corner).
 
-    ``step(stroke_m, stroke_velocity_mps, dt_s) -> (force_N, dforce_dv_Nspm)`` with
-    arrays shaped ``(..., 1)`` or scalars; keeps the last :class:`CornerOutput`.
+    ``step(stroke_m, stroke_velocity_mps, dt_s, stroke_acceleration_mps2=None) ->
+    (force_N, dforce_dv_Nspm)`` with arrays shaped ``(..., n_corners)`` or scalars;
+    keeps the last :class:`CornerOutput` of each corner.
     """
 
     def __init__(self, corners: Corner | list[Corner]) -> None:
         self.corners = corners if isinstance(corners, list) else [corners]
         self.outputs: list[CornerOutput | None] = [None] * len(self.corners)
 
-    def step(self, stroke_m: Any, stroke_velocity_mps: Any, dt_s: float) -> tuple[Any, Any]:
+    #: :func:`regen_suspension.physics.vehicle.simulate` passes ``stroke_acceleration_mps2``.
+    accepts_stroke_acceleration = True
+
+    def step(
+        self, stroke_m: Any, stroke_velocity_mps: Any, dt_s: float, stroke_acceleration_mps2: Any = None
+    ) -> tuple[Any, Any]:
+        """Step every corner; ``stroke_acceleration_mps2`` (same shape, + extension) or None (0)."""
         import numpy as np
 
         x = np.asarray(stroke_m, dtype=float).reshape(-1)
         v = np.asarray(stroke_velocity_mps, dtype=float).reshape(-1)
         if x.size != len(self.corners):
             raise ValueError(f"stroke_m: expected {len(self.corners)} corner(s), got shape {np.shape(stroke_m)}")
+        acc = (
+            np.zeros(x.size)
+            if stroke_acceleration_mps2 is None
+            else np.broadcast_to(np.asarray(stroke_acceleration_mps2, dtype=float).reshape(-1), x.shape)
+        )
         f = np.empty(x.size)
         s = np.empty(x.size)
         for i, corner in enumerate(self.corners):
-            out = corner.step(float(x[i]), float(v[i]), dt_s)
+            out = corner.step(float(x[i]), float(v[i]), dt_s, stroke_acceleration_mps2=float(acc[i]))
             self.outputs[i] = out
             f[i] = out.force
             s[i] = out.force_slope
