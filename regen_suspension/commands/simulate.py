@@ -11,11 +11,24 @@ __all__ = ["damper_arg", "register", "run"]
 
 
 def damper_arg(text: str) -> str:
-    """``linear:C`` with C > 0 [N·s/m] or ``map:FILE``; checked here so errors name --damper."""
-    from regen_suspension.studies.ride import parse_damper
+    """``linear:C`` with C > 0 [N·s/m], ``map:FILE`` or ``corner:CAL``; checked here so errors name --damper."""
+    from regen_suspension.studies.ride import parse_corner_damper, parse_damper
 
     try:
-        parse_damper(text)
+        if text.partition(":")[0] == "corner":
+            parse_corner_damper(text, None, "fast")
+        else:
+            parse_damper(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def _law_arg(text: str) -> str:
+    from regen_suspension.plant.corner_unit import parse_law
+
+    try:
+        parse_law(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
@@ -32,7 +45,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "(positive resisting extension), damper_power_W, tyre_force_N; the full car suffixes them "
         "_fl,_fr,_rl,_rr. JSON: damper_power_mean_W, damper_power_estimate_W (Eq. 2.43), "
         "weighted_accel_rms_mps2 (ISO 2631), road_holding_rms, lift_off_fraction, stroke_rms_m, ... "
-        "(full car: per corner with the same suffixes).",
+        "(full car: per corner with the same suffixes). With the EHA corner (--damper corner:prototype) "
+        "the JSON also has harvested_power_mean_W (DC side), eta_g and the per-corner powers.",
     )
     p.add_argument("--model", choices=("quarter", "full"), default="quarter", help="vehicle model (default quarter)")
     p.add_argument("--corner", choices=("front", "rear"), default="front", help="quarter-car corner (default front)")
@@ -40,7 +54,23 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--damper",
         type=damper_arg,
         default="linear:1500",
-        help="linear:C (C in N·s/m) or map:FILE (CSV velocity_mps,force_N); default linear:1500",
+        help="linear:C (C in N·s/m), map:FILE (CSV velocity_mps,force_N) or corner:prototype / corner:design "
+        "(the EHA corner: hydraulics, machine, FOC, state machine, thermal; see --law, --fidelity); "
+        "default linear:1500",
+    )
+    p.add_argument(
+        "--law",
+        type=_law_arg,
+        default=None,
+        metavar="MODE[:VALUE]",
+        help="damping law of the EHA corner: constant_ceq:C [mA/rpm], linear:C [N*s/m], shunt:R [ohm], "
+        "skyhook:C / groundhook:C [N*s/m], open_circuit, short_circuit (default constant_ceq:20)",
+    )
+    p.add_argument(
+        "--fidelity",
+        choices=("fast", "detailed"),
+        default="fast",
+        help="EHA corner model: fast (averaged current loop) or detailed (40 kHz FOC); default fast",
     )
     p.add_argument("--road", type=road_class_arg, default="C", help="ISO class A-H (default C)")
     p.add_argument(
@@ -73,12 +103,25 @@ def run(args: argparse.Namespace) -> int:
     from regen_suspension.physics.road import VehicleRoad, iso_class
     from regen_suspension.physics.vehicle import load_vehicle_config
     from regen_suspension.progress import Progress
-    from regen_suspension.studies.ride import csv_table, parse_damper, profile_from_csv, run_ride, summarize
+    from regen_suspension.studies.ride import (
+        corner_summary,
+        csv_table,
+        parse_corner_damper,
+        parse_damper,
+        profile_from_csv,
+        run_ride,
+        run_ride_corner,
+        summarize,
+    )
 
     cfg = load_vehicle_config()
     dt = cfg.dt_s if args.dt is None else args.dt
     v = args.speed / 3.6
-    damper = parse_damper(args.damper)
+    try:
+        eha = parse_corner_damper(args.damper, args.law, args.fidelity)
+    except ValueError as exc:
+        raise UserError(f"--damper/--law: {exc}") from None
+    damper = None if eha is not None else parse_damper(args.damper)
     G_r: float | None
     if args.road_file:
         try:
@@ -108,10 +151,18 @@ def run(args: argparse.Namespace) -> int:
         road_label = args.road
     t0 = time.perf_counter()
     n_steps = max(round(args.duration / dt), 2)
+    extra: dict[str, object] = {}
     with Progress(n_steps * dt, label="simulate", unit="s sim", enabled=not args.quiet) as bar:
-        res, vehicle = run_ride(
-            args.model, args.corner, damper, road, args.duration, dt, progress=lambda k, n: bar.update(k * dt)
-        )
+        if eha is not None:
+            res, vehicle, plant_summary = run_ride_corner(
+                args.model, args.corner, eha, road, args.duration, dt, progress=lambda k, n: bar.update(k * dt)
+            )
+            extra = {"law": eha.law, "fidelity": eha.fidelity, **corner_summary(plant_summary, vehicle)}
+        else:
+            assert damper is not None
+            res, vehicle = run_ride(
+                args.model, args.corner, damper, road, args.duration, dt, progress=lambda k, n: bar.update(k * dt)
+            )
     wall = time.perf_counter() - t0
     summary = {
         "model": args.model,
@@ -126,6 +177,7 @@ def run(args: argparse.Namespace) -> int:
         "steps": int(res.t_s.shape[0]),
         "wall_time_s": wall,
         **summarize(res, vehicle, G_r, v),
+        **extra,
     }
     header, data = csv_table(res, vehicle)
     try:

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, NamedTuple
 
@@ -60,6 +60,7 @@ __all__ = [
     "run_config_from_data",
     "run_config_from_params",
     "run_config_from_values",
+    "run_plant",
     "summarize",
 ]
 
@@ -321,14 +322,16 @@ class RunRecorder:
     ----------
     n_steps
         Capacity (steps).
+    n_corners
+        Corners (4 for the full car, 1 for the quarter car).
     """
 
     CHANNELS = ("a_body", "z_hub", "z_road", "force", "stroke_velocity", "power_damper", "power_dc", "power_load")
 
-    def __init__(self, n_steps: int) -> None:
+    def __init__(self, n_steps: int, n_corners: int = 4) -> None:
         self.k = 0
-        self.data: dict[str, FloatArray] = {c: np.zeros((n_steps, 4)) for c in self.CHANNELS}
-        self.failsafe_steps = np.zeros(4, dtype=np.int64)
+        self.data: dict[str, FloatArray] = {c: np.zeros((n_steps, n_corners)) for c in self.CHANNELS}
+        self.failsafe_steps = np.zeros(n_corners, dtype=np.int64)
 
     def record(
         self,
@@ -405,6 +408,11 @@ class VehiclePlant:
     ----------
     cfg
         The run.
+    eager_failsafe
+        Build the fail-safe corner models at once (the ROS time master) or on first use.
+    vehicle, road
+        Another vehicle (e.g. a quarter car) and its road heights ``(n_steps + 1, n_corners)``
+        instead of the full car of ``cfg.vehicle_config`` on its ISO road (``simulate``).
 
     Raises
     ------
@@ -412,17 +420,20 @@ class VehiclePlant:
         A bad vehicle/road configuration or ``failsafe.calibration`` (naming it).
     """
 
-    def __init__(self, cfg: RunConfig, eager_failsafe: bool = True) -> None:
+    def __init__(
+        self, cfg: RunConfig, eager_failsafe: bool = True, vehicle: Any = None, road: FloatArray | None = None
+    ) -> None:
         self.cfg = cfg
         self.dt = cfg.dt_s
-        self.n_steps = cfg.n_steps
-        self.vehicle = build_vehicle(cfg)
-        self.road = build_road(cfg, self.vehicle)
+        self.vehicle = build_vehicle(cfg) if vehicle is None else vehicle
+        self.road = build_road(cfg, self.vehicle) if road is None else np.asarray(road, dtype=float)
+        self.n_corners = int(self.vehicle.n_corners)
+        self.n_steps = min(cfg.n_steps, self.road.shape[0] - 1)
         self.state = self.vehicle.initial_state(self.road[0])
         self.battery = Battery(cfg.battery)
         # a lost corner gets a corner model in S1 READY: bridge off, its passive loss damping (§3)
-        self.failsafe = [_FailsafeCorner(cfg.failsafe_calibration, eager_failsafe) for _ in CORNERS]
-        self.recorder = RunRecorder(self.n_steps)
+        self.failsafe = [_FailsafeCorner(cfg.failsafe_calibration, eager_failsafe) for _ in range(self.n_corners)]
+        self.recorder = RunRecorder(self.n_steps, self.n_corners)
         self.k = 0
         self.exc: Any = None
         self.to_load = False
@@ -554,35 +565,39 @@ def _ratio(a: float, b: float) -> float:
     return a / b if b != 0 and math.isfinite(b) else float("nan")
 
 
+def _corner_masses(vehicle: Any) -> tuple[Any, Any]:
+    """Sprung and unsprung mass per corner [kg] of a full or quarter car."""
+    if hasattr(vehicle, "corner_sprung_mass_kg"):
+        return vehicle.corner_sprung_mass_kg, vehicle.corner_unsprung_mass_kg
+    return np.array([vehicle.params.m_s_kg]), np.array([vehicle.params.m_u_kg])
+
+
 def summarize(rec: RunRecorder, vehicle: Any, dt_s: float, final_state: FloatArray | None = None) -> Summary:
     """Summary of a recorded run (the same function for distributed and batch runs)."""
     from regen_suspension.physics.metrics import road_holding, road_holding_rms, weighted_rms
 
     d = rec.view()
     k = rec.k
+    n = d["force"].shape[1]
     T = k * dt_s
-    e_dc = (d["power_dc"].sum(axis=0) * dt_s).tolist() if k else [0.0] * 4
-    e_d = (d["power_damper"].sum(axis=0) * dt_s).tolist() if k else [0.0] * 4
-    e_load = (d["power_load"].sum(axis=0) * dt_s).tolist() if k else [0.0] * 4
+    e_dc = (d["power_dc"].sum(axis=0) * dt_s).tolist() if k else [0.0] * n
+    e_d = (d["power_damper"].sum(axis=0) * dt_s).tolist() if k else [0.0] * n
+    e_load = (d["power_load"].sum(axis=0) * dt_s).tolist() if k else [0.0] * n
     p_dc = [e / T if T > 0 else float("nan") for e in e_dc]
     p_d = [e / T if T > 0 else float("nan") for e in e_d]
     eta = [_ratio(a, b) for a, b in zip(e_dc, e_d, strict=True)]
-    ax_e = {a: e_dc[i] + e_dc[j] for a, (i, j) in AXLES.items()}
-    ax_p = {a: ax_e[a] / T if T > 0 else float("nan") for a in AXLES}
-    ax_eta = {a: _ratio(ax_e[a], e_d[i] + e_d[j]) for a, (i, j) in AXLES.items()}
+    axles = AXLES if n == len(CORNERS) else {}
+    ax_e = {a: e_dc[i] + e_dc[j] for a, (i, j) in axles.items()}
+    ax_p = {a: ax_e[a] / T if T > 0 else float("nan") for a in axles}
+    ax_eta = {a: _ratio(ax_e[a], e_d[i] + e_d[j]) for a, (i, j) in axles.items()}
     if k >= 8:
         comfort = weighted_rms(d["a_body"], 1.0 / dt_s, axis=0).tolist()
-        eta_rh = road_holding(
-            d["z_hub"],
-            d["z_road"],
-            vehicle.k_u,
-            vehicle.corner_sprung_mass_kg,
-            vehicle.corner_unsprung_mass_kg,
-        )
+        m_s, m_u = _corner_masses(vehicle)
+        eta_rh = road_holding(d["z_hub"], d["z_road"], vehicle.k_u, m_s, m_u)
         rh = road_holding_rms(eta_rh, axis=0).tolist()
     else:
-        comfort = [float("nan")] * 4
-        rh = [float("nan")] * 4
+        comfort = [float("nan")] * n
+        rh = [float("nan")] * n
     extra: dict[str, Any] = {}
     if final_state is not None:
         extra["final_state"] = np.asarray(final_state, dtype=float).reshape(-1).tolist()
@@ -611,19 +626,24 @@ def summarize(rec: RunRecorder, vehicle: Any, dt_s: float, final_state: FloatArr
 _FAULT_NAMES = {code: name for name, code in FAULT_CODES.items()}
 
 
-def run_batch(cfg: RunConfig, progress: Any = None) -> Summary:
-    """The batch run of ``cfg``: the plant and four corner units in one loop, no ROS.
+def run_plant(
+    plant: VehiclePlant,
+    units: list[CornerUnit],
+    progress: Callable[[float], None] | None = None,
+    on_step: Callable[[Any, StepOutcome], None] | None = None,
+) -> Summary:
+    """The run loop: step ``plant`` and its corner ``units`` to the end, then summarise.
 
-    The same :class:`VehiclePlant`, :class:`~regen_suspension.plant.corner_unit.CornerUnit`
-    and :class:`~regen_suspension.plant.lockstep.LockstepCoordinator` the nodes use.
-    ``progress``, if given, is called as ``progress(sim_time_s)`` about every 0.5 s of sim time.
+    Per step: the plant's excitation, every unit's reply offered to a
+    :class:`~regen_suspension.plant.lockstep.LockstepCoordinator` (as over DDS),
+    the step closed and integrated. ``on_step(excitation, outcome)`` (if given) sees
+    each step before it is integrated; ``progress(sim_time_s)`` is called about every
+    0.5 s of sim time.
     """
-    plant = VehiclePlant(cfg, eager_failsafe=False)
-    units = build_units(cfg)
     coord = LockstepCoordinator(len(units), _BATCH_DEADLINE_S)
     faults: dict[str, int] = {}
     flags = [0] * len(units)
-    every = max(1, round(0.5 / cfg.dt_s))
+    every = max(1, round(0.5 / plant.dt))
     t0 = time.perf_counter()
     while not plant.done:
         e = plant.excitation()
@@ -639,7 +659,10 @@ def run_batch(cfg: RunConfig, progress: Any = None) -> Summary:
                         name = _FAULT_NAMES.get(code, str(code))
                         faults[name] = faults.get(name, 0) + 1
                 flags[i] = f
-        plant.advance(plant.close_step(coord))
+        out = plant.close_step(coord)
+        if on_step is not None:
+            on_step(plant.exc, out)
+        plant.advance(out)
         if progress is not None and plant.k % every == 0:
             progress(plant.time_s)
     wall = time.perf_counter() - t0
@@ -649,5 +672,15 @@ def run_batch(cfg: RunConfig, progress: Any = None) -> Summary:
         faults["BATTERY_FULL"] = plant.battery_full_events * len(AXLES)
     summary.faults = faults
     summary.extra["wall_time_s"] = wall
-    summary.extra["real_time_factor"] = cfg.duration_s / wall if wall > 0 else float("nan")
+    summary.extra["real_time_factor"] = plant.time_s / wall if wall > 0 else float("nan")
     return summary
+
+
+def run_batch(cfg: RunConfig, progress: Callable[[float], None] | None = None) -> Summary:
+    """The batch run of ``cfg``: the plant and four corner units in one loop, no ROS.
+
+    The same :class:`VehiclePlant`, :class:`~regen_suspension.plant.corner_unit.CornerUnit`
+    and :class:`~regen_suspension.plant.lockstep.LockstepCoordinator` the nodes use.
+    ``progress``, if given, is called as ``progress(sim_time_s)`` about every 0.5 s of sim time.
+    """
+    return run_plant(VehiclePlant(cfg, eager_failsafe=False), build_units(cfg), progress)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -26,7 +27,19 @@ from regen_suspension.physics.vehicle import (
     simulate,
 )
 
-__all__ = ["CSV_CHANNELS", "csv_table", "parse_damper", "profile_from_csv", "road_inputs", "run_ride", "summarize"]
+__all__ = [
+    "CSV_CHANNELS",
+    "CornerDamper",
+    "corner_summary",
+    "csv_table",
+    "parse_corner_damper",
+    "parse_damper",
+    "profile_from_csv",
+    "road_inputs",
+    "run_ride",
+    "run_ride_corner",
+    "summarize",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -71,6 +84,116 @@ def parse_damper(spec: str) -> Damper:
         except (OSError, ValueError, KeyError) as exc:
             raise ValueError(f"cannot read damper map {value!r}: {exc}") from None
     raise ValueError(f"unknown damper {spec!r} (expected linear:C or map:FILE)")
+
+
+@dataclass(frozen=True)
+class CornerDamper:
+    """The EHA corner as the damper of a ride run (``--damper corner:CALIBRATION``)."""
+
+    calibration: str
+    fidelity: str = "fast"
+    law: str = "constant_ceq:20"
+
+
+def parse_corner_damper(spec: str, law: str | None, fidelity: str) -> CornerDamper | None:
+    """``corner:prototype`` / ``corner:design`` -> :class:`CornerDamper`; other specs -> ``None``.
+
+    Raises
+    ------
+    ValueError
+        An unknown calibration or law (one line), or ``law`` given for a passive damper.
+    """
+    from regen_suspension.plant.corner import CALIBRATIONS, FIDELITIES
+    from regen_suspension.plant.corner_unit import parse_law
+
+    kind, _, value = spec.partition(":")
+    if kind != "corner":
+        if law is not None:
+            raise ValueError(f"a damping law needs the EHA corner (--damper corner:prototype), not {spec!r}")
+        return None
+    calibration = value or "prototype"
+    if calibration not in CALIBRATIONS:
+        raise ValueError(f"unknown corner calibration {calibration!r} (known: {', '.join(CALIBRATIONS)})")
+    if fidelity not in FIDELITIES:
+        raise ValueError(f"unknown fidelity {fidelity!r} (known: {', '.join(FIDELITIES)})")
+    text = law or "constant_ceq:20"
+    parse_law(text)
+    return CornerDamper(calibration, fidelity, text)
+
+
+def run_ride_corner(
+    model: str,
+    corner: str,
+    damper: CornerDamper,
+    road: VehicleRoad,
+    duration_s: float,
+    dt_s: float,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[SimulationResult, LinearVehicle, Any]:
+    """A ride run with EHA corners: the plant's run loop on the quarter or full car.
+
+    Returns the time series (the :func:`simulate` channels, damper power being each
+    corner's own mechanical input), the vehicle and the plant's
+    :class:`~regen_suspension.plant.run.Summary` (DC power, η_g per corner).
+    """
+    from regen_suspension.plant.corner_unit import CornerUnit, parse_law
+    from regen_suspension.plant.run import CORNERS, RunConfig, VehiclePlant, run_plant
+
+    vehicle: LinearVehicle = load_quarter_car(corner) if model == "quarter" else load_full_car()
+    n_steps = max(round(duration_s / dt_s), 2)
+    r = road_inputs(vehicle, road, n_steps)
+    cfg = RunConfig(
+        duration_s=n_steps * dt_s,
+        dt_s=dt_s,
+        calibration=damper.calibration,
+        fidelity=damper.fidelity,
+        damping=parse_law(damper.law),
+    )
+    plant = VehiclePlant(cfg, eager_failsafe=False, vehicle=vehicle, road=r)
+    names = CORNERS if vehicle.n_corners == len(CORNERS) else ("fl" if corner == "front" else "rl",)
+    units = [CornerUnit.from_settings(cfg.calibration, cfg.fidelity, cfg.damping_of(c), True, (), c) for c in names]
+    ch = {nme: np.zeros((plant.n_steps, vehicle.n_corners)) for nme in CSV_CHANNELS}
+
+    def record(exc: Any, out: Any) -> None:
+        k = plant.k
+        ch["z_road_m"][k] = exc.road_m
+        ch["z_body_m"][k] = exc.z_body_m
+        ch["z_hub_m"][k] = exc.z_hub_m
+        ch["v_body_mps"][k] = exc.v_body_mps
+        ch["v_hub_mps"][k] = exc.v_hub_mps
+        ch["a_body_mps2"][k] = exc.body_accel_mps2
+        ch["a_hub_mps2"][k] = exc.hub_accel_mps2
+        ch["stroke_m"][k] = exc.stroke_m
+        ch["stroke_velocity_mps"][k] = exc.stroke_velocity_mps
+        ch["damper_force_N"][k] = out.force
+        ch["damper_power_W"][k] = out.power_damper
+        ch["tyre_force_N"][k] = exc.tyre_force_N
+        if progress is not None and k % 500 == 0:
+            progress(k, plant.n_steps)
+
+    summary = run_plant(plant, units, on_step=record)
+    res = SimulationResult(np.arange(plant.n_steps) * dt_s, ch, plant.state, dt_s)
+    return res, vehicle, summary
+
+
+def corner_summary(summary: Any, vehicle: LinearVehicle) -> dict[str, Any]:
+    """The EHA figures of a corner ride run: DC (harvested) power, η_g, per-corner powers."""
+    quarter = isinstance(vehicle, QuarterCar)
+    p_dc = list(summary.mean_power_dc_W)
+    p_d = list(summary.mean_power_damper_W)
+    out: dict[str, Any] = {
+        "harvested_power_mean_W": float(sum(p_dc)),
+        "eta_g": float(summary.total_eta_g),
+    }
+    if quarter:
+        out["damper_power_corner_W"] = float(p_d[0])
+    else:
+        for i, nme in enumerate(vehicle.corner_names):
+            out[f"harvested_power_mean_W_{nme}"] = float(p_dc[i])
+            out[f"damper_power_corner_W_{nme}"] = float(p_d[i])
+            out[f"eta_g_{nme}"] = float(summary.eta_g[i])
+    out["faults"] = dict(summary.faults)
+    return out
 
 
 def profile_from_csv(path: str, speed_mps: float) -> TrackProfile:

@@ -1,0 +1,158 @@
+"""The plant layer's run loop and its CLI: ``up --batch``, ``--law``, ``--inject``, ``simulate --damper corner:``."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from regen_suspension.plant.corner_unit import (
+    CornerUnit,
+    ScheduledFault,
+    VelocityObserver,
+    parse_fault_schedule,
+    parse_law,
+    route_dc_power,
+)
+from regen_suspension.plant.run import RunConfig, run_batch, run_config_from_params
+from test.conftest import REPO
+
+CLI = [sys.executable, "-m", "regen_suspension.cli"]
+
+
+def _cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300, cwd=str(cwd or REPO))
+
+
+# -- pure pieces -------------------------------------------------------------------------------
+def test_parse_law_gives_the_parameter_of_each_law() -> None:
+    assert parse_law("constant_ceq:5") == {"damping.mode": "constant_ceq", "damping.ceq": 5.0}
+    assert parse_law("skyhook:2000") == {"damping.mode": "skyhook", "damping.skyhook_gain": 2000.0}
+    assert parse_law("shunt:0.14") == {"damping.mode": "shunt", "damping.shunt_resistance": 0.14}
+    assert parse_law("short_circuit") == {"damping.mode": "short_circuit"}
+    for bad, why in (
+        ("foo", "unknown damping law"),
+        ("skyhook:abc", "must be a number"),
+        ("open_circuit:3", "takes no value"),
+        ("constant_ceq:-1", "ceq"),
+        ("linear:nan", "finite"),
+    ):
+        with pytest.raises(ValueError, match=why):
+            parse_law(bad)
+
+
+def test_fault_schedule_parses_and_names_the_bad_entry() -> None:
+    (f,) = parse_fault_schedule("rr:overcurrent@2.0+0.5")
+    assert f == ScheduledFault("rr", 0, 2.0, 0.5) and f.text() == "rr:overcurrent@2+0.5"
+    assert f.first_step(0.002) == 1000
+    assert parse_fault_schedule("fl:sensor_fault@1")[0].duration_s == 0.5
+    for bad in ("rr:overcurrent", "xx:overcurrent@1", "rr:node_lost@1", "rr:overcurrent@-1", "rr:overcurrent@a+b"):
+        with pytest.raises(ValueError, match="fault schedule"):
+            parse_fault_schedule(bad)
+
+
+def test_route_dc_power_sends_only_generated_power_to_the_load() -> None:
+    assert route_dc_power(12.0, True) == (0.0, 12.0)
+    assert route_dc_power(-3.0, True) == (-3.0, 0.0)  # what the inverter draws still comes from the bus
+    assert route_dc_power(12.0, False) == (12.0, 0.0)
+
+
+def test_velocity_observer_integrates_a_constant_acceleration() -> None:
+    obs = VelocityObserver()
+    dt = 0.002
+    for _ in range(500):  # 1 s of 1 m/s² body acceleration
+        vb, vh = obs.update(1.0, 0.0, dt)
+    # v_n = (v_{n-1} + a·dt)·λ, λ = exp(-dt/τ), τ = 2 s, over the 499 intervals after the first sample
+    lam = math.exp(-dt / 2.0)
+    assert vb == pytest.approx(dt * lam * (1.0 - lam**499) / (1.0 - lam), rel=1e-12)
+    assert vb == pytest.approx(2.0 * (1.0 - math.exp(-0.998 / 2.0)), rel=2e-3)  # → τ·a·(1 - e^{-t/τ})
+    assert vh == 0.0
+
+
+def test_a_scheduled_fault_trips_the_corner_at_its_step() -> None:
+    unit = CornerUnit.from_settings(schedule=parse_fault_schedule("fl:overcurrent@0.01+0.02"), name="fl")
+    states = [unit.step(k, 0.002, 0.0, 0.1, 0.0, 0.0).control_state for k in range(20)]
+    assert states[:5] == [2] * 5 and states[5] == 3  # EXECUTING until step 5 (t = 0.01 s), then FAULT
+    other = CornerUnit.from_settings(schedule=parse_fault_schedule("fl:overcurrent@0.01+0.02"), name="rr")
+    assert all(other.step(k, 0.002, 0.0, 0.1, 0.0, 0.0).control_state == 2 for k in range(20))
+
+
+def test_run_config_rejects_bad_values_naming_them() -> None:
+    with pytest.raises(ValueError, match="failsafe_calibration"):
+        RunConfig(failsafe_calibration="bogus")
+    with pytest.raises(ValueError, match="speed_kmh"):
+        RunConfig(speed_kmh=float("nan"))
+    with pytest.raises(ValueError, match="fr: damping"):
+        RunConfig(corner_damping={"fr": {"damping.mode": "linear", "damping.coefficient": -5.0}})
+
+
+# -- the batch run -----------------------------------------------------------------------------
+def test_batch_run_handles_every_law_including_the_semi_active_ones() -> None:
+    """Issue 9: run_batch with skyhook raised 'needs LawInputs' (the observer lived in the node)."""
+    for law in ("skyhook:2000", "groundhook:2000", "shunt:0.14", "open_circuit"):
+        cfg = run_config_from_params("nodes", {"duration": 0.2}, parse_law(law))
+        s = run_batch(cfg)
+        assert s.steps == 100 and np.isfinite(s.physics_vector()).all(), law
+
+
+def test_full_battery_routes_the_dc_power_to_the_load() -> None:
+    cfg = run_config_from_params("nodes", {"duration": 1.0, "battery.initial_soc": 0.995})
+    s = run_batch(cfg)
+    assert sum(s.energy_load_J) > 0.1
+    assert s.battery_soc <= 0.995 + 1e-12  # took no charge
+    assert s.faults.get("BATTERY_FULL") == 2  # one per axle ECU
+
+
+# -- the CLI -----------------------------------------------------------------------------------
+def test_up_batch_with_a_law_and_an_injected_fault(tmp_path: Path) -> None:
+    out = tmp_path / "s.json"
+    p = _cli(
+        "up", "--batch", "--duration", "1", "--law", "skyhook:2000", "--inject", "rr:overcurrent@0.5+0.1",
+        "--quiet", "--json", str(out),
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    s = json.loads(out.read_text())
+    assert s["extra"]["batch"] and s["extra"]["complete"] and s["faults"] == {"OVERCURRENT": 1}
+    assert "FL" in p.stdout and "faults: OVERCURRENT x1" in p.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "names"),
+    [
+        (("up", "--batch", "--law", "skyhook:abc"), "--law"),
+        (("up", "--law", "bogus"), "--law"),
+        (("up", "--batch", "--inject", "zz:overcurrent@1"), "--inject"),
+        (("up", "--batch", "--bag"), "--bag"),
+        (("up", "--batch", "--calibration", "bogus"), "--calibration"),
+        (("up", "--batch", "--json", "/proc/nope/s.json"), "--json"),
+        (("simulate", "--damper", "corner:bogus"), "--damper"),
+        (("simulate", "--damper", "linear:1500", "--law", "skyhook:2000"), "--law"),
+        (("simulate", "--damper", "corner:prototype", "--law", "linear:x"), "--law"),
+    ],
+)
+def test_bad_input_is_one_line_naming_the_option(args: tuple[str, ...], names: str, tmp_path: Path) -> None:
+    p = _cli(*args, cwd=tmp_path)
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    lines = [ln for ln in p.stderr.strip().splitlines() if ln.strip() and not ln.startswith("regen-suspension up --")]
+    assert len(lines) == 1 and names in lines[0], p.stderr
+    assert "Traceback" not in p.stderr
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_simulate_drives_the_eha_corner(tmp_path: Path) -> None:
+    p = _cli(
+        "simulate", "--damper", "corner:prototype", "--law", "constant_ceq:5", "--duration", "3", "--quiet",
+        "--out", str(tmp_path / "run.csv"), "--json", str(tmp_path / "run.json"),
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    s = json.loads((tmp_path / "run.json").read_text())
+    assert s["law"] == "constant_ceq:5" and s["fidelity"] == "fast"
+    assert 0.0 < s["harvested_power_mean_W"] < s["damper_power_corner_W"]
+    assert 0.0 < s["eta_g"] < 1.0
+    header = (tmp_path / "run.csv").read_text().splitlines()[0].split(",")
+    assert header[:3] == ["t_s", "z_road_m", "z_body_m"] and "damper_force_N" in header
