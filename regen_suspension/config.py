@@ -80,6 +80,8 @@ def load_yaml(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise ConfigError("file not found", source=src) from None
     except OSError as exc:
         raise ConfigError(f"cannot read file: {exc.strerror}", source=src) from None
+    except UnicodeDecodeError:
+        raise ConfigError("not a text (UTF-8 YAML) file", source=src) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""

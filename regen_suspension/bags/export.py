@@ -133,11 +133,14 @@ def export_topics(
     if fmt not in ("csv", "parquet"):
         raise BagError(f"unknown export format {fmt!r} (csv or parquet)")
     out = Path(out_dir)
+    tables = {}
+    for topic in topics:  # decode (and validate topics and fields) before anything is created
+        tables[topic] = table_columns(bag, topic, fields)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for topic in topics:
-        cols = table_columns(bag, topic, fields)
-        path = out / f"{_safe_name(topic)}.{fmt}"
+    for topic, cols in tables.items():
+        final = out / f"{_safe_name(topic)}.{fmt}"
+        path = final.with_name(f".{final.name}.tmp")  # renamed when complete: no half-written file
         if fmt == "parquet":
             import pyarrow as pa
             import pyarrow.parquet as pq
@@ -148,7 +151,11 @@ def export_topics(
                     arrays[k] = pa.array([x.tolist() for x in v])
                 else:
                     arrays[k] = pa.array(v.tolist() if v.dtype == object else v)
-            pq.write_table(pa.table(arrays), path, compression="zstd")
+            try:
+                pq.write_table(pa.table(arrays), path, compression="zstd")
+            except BaseException:
+                path.unlink(missing_ok=True)
+                raise
         else:
             names = list(cols)
             n = len(cols["log_time_ns"])
@@ -161,9 +168,14 @@ def export_topics(
                     text_cols.append([repr(float(x)) for x in v])
                 else:
                     text_cols.append(v.tolist())
-            with open(path, "w", newline="", encoding="utf-8") as fh:
-                w = csv.writer(fh)
-                w.writerow(names)
-                w.writerows(zip(*text_cols, strict=True))
-        written.append(path)
+            try:
+                with open(path, "w", newline="", encoding="utf-8") as fh:
+                    w = csv.writer(fh)
+                    w.writerow(names)
+                    w.writerows(zip(*text_cols, strict=True))
+            except BaseException:
+                path.unlink(missing_ok=True)
+                raise
+        os.replace(path, final)
+        written.append(final)
     return written

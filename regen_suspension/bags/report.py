@@ -148,6 +148,17 @@ def _plots(res: AnalysisResult, out: Path, emap: dict[str, Any] | None = None) -
     return files
 
 
+def _write_atomic(path: Path, text: str) -> None:
+    """Write under a temporary name, then rename: a full disk never leaves a half-written file."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def write_report(
     res: AnalysisResult,
     out_dir: str | os.PathLike[str],
@@ -166,7 +177,7 @@ def write_report(
     doc = res.to_json()
     jp = Path(json_path) if json_path else out / "analysis.json"
     jp.parent.mkdir(parents=True, exist_ok=True)
-    jp.write_text(json.dumps(doc, indent=2) + "\n")
+    _write_atomic(jp, json.dumps(doc, indent=2) + "\n")
     files = _plots(res, out, emap) if plots else {}
     s = res.summary
     lines = [
@@ -242,5 +253,5 @@ def write_report(
     if res.warnings:
         lines += ["", "## Notes", ""] + [f"- {w}" for w in res.warnings]
     report = out / "report.md"
-    report.write_text("\n".join(lines) + "\n")
+    _write_atomic(report, "\n".join(lines) + "\n")
     return report

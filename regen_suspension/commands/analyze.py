@@ -41,16 +41,31 @@ def run(args: argparse.Namespace) -> int:
     from regen_suspension.bags.analysis import analyze_bag, default_mapping, load_mapping
     from regen_suspension.bags.reader import Bag
     from regen_suspension.bags.report import write_report
+    from regen_suspension.commands.args import check_output_dir, check_output_file
+    from regen_suspension.errors import UserError
     from regen_suspension.studies.bench_static import efficiency_map
 
     t0 = time.perf_counter()
     mapping = load_mapping(args.mapping) if args.mapping else default_mapping()
+    # output paths are checked before the analysis runs, not after it
+    check_output_dir(args.out, "--out")
+    if args.json_path:
+        check_output_file(args.json_path, "--json")
     with Bag(args.bag) as bag:
-        res = analyze_bag(bag, mapping, vehicle_config=args.vehicle, skip_s=args.skip)
+        span_s = (bag.end_ns - bag.start_ns) * 1e-9
+        if args.skip and args.skip >= span_s:
+            raise UserError(f"--skip: {args.skip:g} s leaves nothing of the bag ({span_s:.3f} s long)")
+        try:
+            res = analyze_bag(bag, mapping, vehicle_config=args.vehicle, skip_s=args.skip)
+        except ValueError as exc:
+            raise UserError(f"analyze: {exc}") from None
     emap = None
     if not args.no_plots and args.efficiency_map != "bag" and any("force" in s for s in res.series.values()):
         emap = efficiency_map(args.efficiency_map)
-    report = write_report(res, args.out, args.json_path, plots=not args.no_plots, emap=emap)
+    try:
+        report = write_report(res, args.out, args.json_path, plots=not args.no_plots, emap=emap)
+    except OSError as exc:
+        raise UserError(f"--out: cannot write the report to {args.out}: {exc.strerror or exc}") from None
     s = res.summary
     g = s["G_r"]
     print(

@@ -3,11 +3,21 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
-from collections.abc import Callable
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+from regen_suspension.errors import UserError
 
 __all__ = [
+    "atomic_output",
     "bounded_float",
+    "bounded_int",
+    "check_output_dir",
+    "check_output_file",
     "existing_file",
     "finite_float",
     "non_negative_float",
@@ -67,3 +77,84 @@ def existing_file(text: str) -> str:
     except OSError as exc:
         raise argparse.ArgumentTypeError(f"cannot read {text!r}: {exc.strerror}") from None
     return text
+
+
+def bounded_int(lo: int, hi: int) -> Callable[[str], int]:
+    """An integer in ``[lo, hi]``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be in {lo}..{hi}, got {text!r}")
+        return value
+
+    parse.__name__ = "bounded_int"
+    return parse
+
+
+def _probe_dir(d: Path, flag: str, what: str) -> None:
+    if not d.is_dir():
+        raise UserError(f"{flag}: cannot write {what}: {d} is not a directory")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=d)
+    except OSError as exc:
+        raise UserError(f"{flag}: cannot write {what}: {exc.strerror or exc}") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def check_output_file(path: str | os.PathLike[str], flag: str) -> Path:
+    """Refuse, before any work, an output file that cannot be written (its directory must exist)."""
+    p = Path(path)
+    if p.is_dir():
+        raise UserError(f"{flag}: {p} is a directory, not a file")
+    if p.exists() and not p.is_file():
+        raise UserError(f"{flag}: {p} is not a regular file; not replacing it")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise UserError(f"{flag}: cannot write {p}: permission denied")
+    parent = p.parent if str(p.parent) else Path(".")
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    _probe_dir(parent, flag, str(p))
+    return p
+
+
+def check_output_dir(path: str | os.PathLike[str], flag: str) -> Path:
+    """Refuse, before any work, an output directory that cannot be created or written."""
+    p = Path(path)
+    if p.exists():
+        _probe_dir(p, flag, str(p))
+        return p
+    parent = p.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    _probe_dir(parent, flag, str(p))
+    return p
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | os.PathLike[str], flag: str) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; renamed onto it only if the block succeeds.
+
+    A full or unwritable disk leaves neither a half-written file nor the temporary one;
+    an ``OSError`` becomes a one-line :class:`UserError` naming ``flag``.
+    """
+    p = Path(path)
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent if str(p.parent) else ".")
+    except OSError as exc:
+        raise UserError(f"{flag}: cannot write {p}: {exc.strerror or exc}") from None
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.replace(tmp, p)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise UserError(f"{flag}: cannot write {p}: {exc.strerror or exc}") from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise

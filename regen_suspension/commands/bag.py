@@ -77,9 +77,17 @@ def run_recover(args: argparse.Namespace) -> int:
 def run_export(args: argparse.Namespace) -> int:
     from regen_suspension.bags.export import export_topics
     from regen_suspension.bags.reader import Bag
+    from regen_suspension.commands.args import check_output_dir
+    from regen_suspension.errors import UserError
 
     with Bag(args.bag) as bag:
-        paths = export_topics(bag, args.topics, args.out, fields=args.fields, fmt=args.format)
+        for t in args.topics:
+            bag.topic(t)
+        check_output_dir(args.out, "-o/--out")
+        try:
+            paths = export_topics(bag, args.topics, args.out, fields=args.fields, fmt=args.format)
+        except OSError as exc:
+            raise UserError(f"-o/--out: cannot write {args.out}: {exc.strerror or exc}") from None
     for p in paths:
         print(p)
     return 0
