@@ -68,10 +68,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from regen_suspension.config import find_config, load_yaml
 from regen_suspension.errors import ConfigError
+from regen_suspension.faults import FAULT_CODES, STATE_MACHINE_FAULTS, FaultCode, fault_code
 from regen_suspension.physics.hydraulics import (
     P_ATM_PA,
     CircuitParams,
@@ -87,7 +88,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CALIBRATIONS",
-    "FAULT_CODES",
+    "FAULT_CODES",  # re-exported from regen_suspension.faults
     "FIDELITIES",
     "Corner",
     "CornerConfig",
@@ -98,21 +99,11 @@ __all__ = [
 
 FIDELITIES: tuple[str, ...] = ("fast", "detailed")
 CALIBRATIONS: tuple[str, ...] = ("prototype", "design")
-# Fault codes of regen_suspension_msgs/Fault (bit index in fault_flags).
-FAULT_CODES: dict[str, int] = {
-    "OVERCURRENT": 0,
-    "OVERTEMPERATURE": 1,
-    "DC_OVERVOLTAGE": 2,
-    "DC_UNDERVOLTAGE": 3,
-    "EXCITATION_TIMEOUT": 4,
-    "SENSOR_FAULT": 5,
-    "OVERPRESSURE": 6,
-    "CAVITATION": 7,
-    "NODE_LOST": 8,
-    "BATTERY_FULL": 9,
-}
 _NAN = float("nan")
-_SM_FAULTS = (0, 1, 2, 5)  # OVERCURRENT, OVERTEMPERATURE, DC_OVERVOLTAGE, SENSOR_FAULT: trip the bridge
+_SM_FAULTS = frozenset(int(c) for c in STATE_MACHINE_FAULTS)  # trip the bridge
+_CAVITATION_BIT = 1 << FaultCode.CAVITATION
+_OVERPRESSURE_BIT = 1 << FaultCode.OVERPRESSURE
+_FORCES_OFF = frozenset((int(FaultCode.OVERCURRENT), int(FaultCode.OVERTEMPERATURE)))
 
 
 @dataclass(slots=True)
@@ -287,6 +278,38 @@ _DRIVE_FIELDS = (
 
 def _get(obj: Any, name: str, default: float = 0.0) -> Any:
     return getattr(obj, name, default)
+
+
+class _CylinderStep(NamedTuple):
+    """Phase-averaged cylinder quantities of one step (:meth:`Corner._cylinder`)."""
+
+    q_in: float  # mean flow into the pump-inlet node [m³/s]
+    f_normal: float  # fraction of the step in normal (non-void) operation
+    pc: float  # compression-chamber pressure [Pa] (rebound) or valve drop above P_r (compression)
+    void_fraction: float  # fraction of the step with the rebound chamber at vapour pressure
+    q_base: float  # base-valve refill flow [m³/s]
+    loss_valves: float  # valve dissipation [W]
+    dv_cav: float  # change of the cavity volume over the step [m³]
+    slope_valves: float  # valves' dF/dv [N·s/m]
+
+
+class _RotorStep(NamedTuple):
+    """Result of the rotor solvers (:meth:`Corner._rotor_fast`, :meth:`Corner._rotor_detailed`)."""
+
+    omega_end: float  # Ω at the end of the step [rad/s]
+    omega_mid: float  # Ω at the midpoint [rad/s]
+    dp_mean: float  # mean ΔP_g [Pa]
+    dH: float  # dΔP_g/dq at the node [Pa·s/m³]
+    torque_machine: float  # mean T_m [N·m]
+    torque_loss: float  # mean T_loss [N·m]
+    drive_out: Any  # the drive's last output
+    power_electrical: float  # mean T_m·Ω at the drive's evaluation speed [W]
+    slope_omega: float  # dΩ_m/dq_in [rad/m³]
+    oil_energy_delta: float  # change of the high-side oil energy [J]
+    q_out: float  # mean flow out of the node [m³/s]
+    power_mech: float  # mean V_g·ΔP_g·Ω [W]
+    loss_node: float  # node dissipation (leakage, relief, freewheel) [W]
+    loss_torque: float  # T_loss·Ω [W]
 
 
 # --------------------------------------------------------------------------------------------
@@ -543,14 +566,7 @@ class Corner:
 
     def inject_fault(self, code: str | int, duration_s: float, value: float | None = None) -> None:
         """Raise fault ``code`` (name or number of Fault.msg) for ``duration_s`` (inf = until reset)."""
-        if isinstance(code, str):
-            if code.upper() not in FAULT_CODES:
-                raise ValueError(f"code: unknown fault {code!r} (known: {', '.join(FAULT_CODES)})")
-            num = FAULT_CODES[code.upper()]
-        else:
-            num = int(code)
-            if num not in FAULT_CODES.values():
-                raise ValueError(f"code: unknown fault number {code!r}")
+        num = int(fault_code(code))
         d = float(duration_s)
         if math.isnan(d) or d < 0.0:
             raise ValueError(f"duration_s: must be >= 0, got {duration_s!r}")
@@ -625,7 +641,7 @@ class Corner:
     def _gas_energy(self) -> float:
         return self.circuit.accumulator.stored_work(self.v_gas)
 
-    def _cylinder(self, v: float, dt: float, p_a: float) -> tuple[float, ...]:
+    def _cylinder(self, v: float, dt: float, p_a: float) -> _CylinderStep:
         """Phase-averaged cylinder quantities over the step (cavitation aware).
 
         Returns (q_in, f_normal, pc_avg, pr_void_frac, q_base, loss_valves, dv_cav, slope_valves).
@@ -639,7 +655,7 @@ class Corner:
             if self.v_cav <= 0.0 and d <= q_max:
                 dp_bv, s_bv = self.circuit.base_valve.drop_and_slope(d)
                 # normal rebound: compression chamber refilled through the base valve
-                return (self.A_a * v, 1.0, p_a - dp_bv, 0.0, d, d * dp_bv, 0.0, self.A_p * self.A_p * s_bv)
+                return _CylinderStep(self.A_a * v, 1.0, p_a - dp_bv, 0.0, d, d * dp_bv, 0.0, self.A_p * self.A_p * s_bv)
             rate = d - q_max  # growth of the void [m³/s]
             f_cav = 1.0
             if rate < 0.0 and self.v_cav + rate * dt < 0.0:
@@ -648,7 +664,9 @@ class Corner:
             pc = f_cav * p_vap + (1.0 - f_cav) * (p_a - dp_bv)
             q_b = f_cav * q_max + (1.0 - f_cav) * d
             loss = f_cav * q_max * (p_a - p_vap) + (1.0 - f_cav) * d * dp_bv
-            return (self.A_a * v, 1.0, pc, 0.0, q_b, loss, f_cav * rate * dt, (1.0 - f_cav) * self.A_p**2 * s_bv)
+            return _CylinderStep(
+                self.A_a * v, 1.0, pc, 0.0, q_b, loss, f_cav * rate * dt, (1.0 - f_cav) * self.A_p**2 * s_bv
+            )
         u = -v
         if self.v_cav > 0.0:
             q_max = self._base_refill(p_a - p_vap) if p_a > p_vap else 0.0
@@ -662,7 +680,7 @@ class Corner:
         dp_pv, s_pv = self.circuit.piston_valve.drop_and_slope(d)
         f_n = 1.0 - f_cav
         # pc here is the valve drop above P_r for the normal part (completed by the caller)
-        return (
+        return _CylinderStep(
             f_n * self.A_r * u,
             f_n,
             dp_pv,
@@ -843,9 +861,10 @@ class Corner:
             state = self.state
         cav = (not bench) and (self.v_cav > 0.0 or f_void > 0.0 or dv_cav > 0.0 or p_r < self.p_vap)
         if cav:
-            flags |= 1 << 7
+            flags |= _CAVITATION_BIT
         if q_rv > 0.0:
-            flags |= 1 << 6
+            flags |= _OVERPRESSURE_BIT
+        # positional (keywords cost ~2 µs per step); test_corner_output_fields_are_placed_by_name pins the order
         out = CornerOutput(
             int(state),
             self._damping_mode,
@@ -931,7 +950,7 @@ class Corner:
             return self.drive.step(omega, dt, bridge)
         return self.drive.step(omega, dt, bridge, law_aux)
 
-    def _rotor_fast(self, q_in: float, omega0: float, dt: float, bridge: bool, law_aux: Any) -> tuple[Any, ...]:
+    def _rotor_fast(self, q_in: float, omega0: float, dt: float, bridge: bool, law_aux: Any) -> _RotorStep:
         """Implicit midpoint on Ω with the quasi-static node ``ΔP_g = H(q_in − V_g·Ω)``."""
         V_g = self.V_g
         a = 2.0 * self.J / dt
@@ -974,7 +993,7 @@ class Corner:
             tls = V_g * dp - t_m - a * (wm - omega0)
         self._t_pred, self._k_pred = t_m, k_m
         slope_omega = V_g * dH / dg  # dΩ_m/dq_in
-        return (
+        return _RotorStep(
             omega1,
             wm,
             dp,
@@ -993,7 +1012,7 @@ class Corner:
 
     def _rotor_detailed(
         self, q_in: float, omega0: float, dt: float, bridge: bool, law_aux: Any, p_a: float
-    ) -> tuple[Any, ...]:
+    ) -> _RotorStep:
         """Compressible pump-inlet chamber (Eq. 2.9) + rotor, sub-stepped, linearly implicit midpoint."""
         c = self.circuit
         V_g = self.V_g
@@ -1069,7 +1088,7 @@ class Corner:
         dH = self.circuit.node_pressure(q_in - V_g * omega_m)[1]
         dg = 2.0 * self.J / dt + V_g * V_g * dH
         slope_omega = V_g * dH / dg
-        return (
+        return _RotorStep(
             w,
             omega_m,
             dp_mean,
@@ -1087,9 +1106,7 @@ class Corner:
         )
 
     def _fault_forces_off(self) -> bool:
-        return self.state_machine is None and bool(
-            {FAULT_CODES["OVERCURRENT"], FAULT_CODES["OVERTEMPERATURE"]} & set(self._faults)
-        )
+        return self.state_machine is None and bool(_FORCES_OFF.intersection(self._faults))
 
     def _tick_faults(self, dt: float) -> None:
         if not self._faults:

@@ -129,3 +129,43 @@ def test_damper_adapter() -> None:
     assert f.shape == (1,) and s.shape == (1,)
     with pytest.raises(ValueError, match="stroke_m"):
         d.step(np.zeros(2), np.zeros(2), 0.002)
+
+
+def test_corner_output_fields_are_placed_by_name() -> None:
+    """CornerOutput is built positionally on the hot path: every field must land under its own name."""
+    from regen_suspension.plant.corner import corner_output_fields
+
+    c = _corner("fast", ceq=5.0)
+    seen = []
+    step = c.drive.step
+
+    def spy(*args: object) -> object:
+        out = step(*args)  # type: ignore[arg-type]
+        seen.append(out)
+        return out
+
+    c.drive.step = spy  # type: ignore[method-assign, assignment]
+    for k in range(200):
+        out = c.step(0.01 * math.sin(0.1 * k), 0.4 * math.cos(0.1 * k), 0.002, stroke_acceleration_mps2=2.0)
+    d = seen[-1]
+    drive_names = (
+        "current_d current_q current_d_ref current_q_ref voltage_d voltage_q voltage_d_ref voltage_q_ref "
+        "dc_bus_voltage dc_bus_current regenerative voltage_limited current_limited power_dc "
+        "power_loss_copper power_loss_inverter_conduction power_loss_inverter_switching "
+        "power_loss_control_supply power_load torque_machine"
+    ).split()
+    for name in drive_names:
+        assert getattr(out, name) == getattr(d, name), name
+    assert out.pump_speed_estimate == d.speed_estimate and out.electrical_angle == d.electrical_angle
+    assert (out.step, out.dt, out.pump_speed) == (c.k, 0.002, c.omega)
+    assert (out.accumulator_gas_volume, out.cavity_volume) == (c.v_gas, c.v_cav)
+    assert (out.energy_dc, out.energy_losses, out.energy_load) == (c.e_dc, c.e_loss, c.e_load)
+    assert (out.energy_mechanical, out.energy_hydraulic, out.energy_damper) == (c.e_mech, c.e_hyd, c.e_mech)
+    assert (out.temperature_winding, out.temperature_magnet, out.temperature_housing) == c._temps
+    assert out.power_damper == pytest.approx(out.force_mean * out.stroke_velocity_mean)
+    assert out.torque_hydraulic == pytest.approx(c.V_g * out.pressure_pump_delta)
+    assert out.energy_residual == pytest.approx(
+        out.energy_mechanical - out.energy_dc - out.energy_losses - out.energy_stored
+    )
+    assert out.control_state == 2 and out.damping_mode == "constant_ceq" and isinstance(out.fault_flags, int)
+    assert len(corner_output_fields()) == 75
