@@ -14,13 +14,14 @@ CONSOLE_SCRIPTS = [
     "corner_controller = regen_suspension.nodes.corner_controller:main",
     "axle_ecu = regen_suspension.nodes.axle_ecu:main",
     "road_vehicle = regen_suspension.nodes.road_vehicle:main",
+    "dashboard = regen_suspension.nodes.dashboard:main",
 ]
 
 setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
-    package_data={PACKAGE: ["py.typed"]},
+    package_data={PACKAGE: ["py.typed", "web/*"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

@@ -13,6 +13,7 @@ NODES: dict[str, str] = {
     "axle_ecu": "regen_suspension.nodes.axle_ecu",
     "road_vehicle": "regen_suspension.nodes.road_vehicle",
     "bag_logger": "regen_suspension.nodes.bag_logger",
+    "dashboard": "regen_suspension.nodes.dashboard",
     "single_process": "regen_suspension.nodes.single_process",
 }
 
