@@ -27,6 +27,7 @@ from regen_suspension import topics as T
 from regen_suspension.bags.reader import Bag, BagError
 from regen_suspension.config import load_yaml
 from regen_suspension.errors import ConfigError
+from regen_suspension.faults import FAULT_NAMES
 
 __all__ = [
     "FAULT_NAMES",
@@ -39,18 +40,6 @@ __all__ = [
     "one_dof_body_model",
 ]
 
-FAULT_NAMES = {
-    0: "OVERCURRENT",
-    1: "OVERTEMPERATURE",
-    2: "DC_OVERVOLTAGE",
-    3: "DC_UNDERVOLTAGE",
-    4: "EXCITATION_TIMEOUT",
-    5: "SENSOR_FAULT",
-    6: "OVERPRESSURE",
-    7: "CAVITATION",
-    8: "NODE_LOST",
-    9: "BATTERY_FULL",
-}
 CORNER_SIGNALS = (
     "power_regen",
     "energy_regen",

@@ -15,4 +15,5 @@ BENCHMARK_MODULES: tuple[str, ...] = (
     "regen_suspension.benchmarks.physics_drive",
     "regen_suspension.benchmarks.bags",
     "regen_suspension.benchmarks.ros_vehicle",
+    "regen_suspension.benchmarks.plant",
 )

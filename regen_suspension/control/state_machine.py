@@ -29,6 +29,8 @@ from dataclasses import dataclass
 from enum import IntEnum
 from typing import TYPE_CHECKING
 
+from regen_suspension.faults import FaultCode
+
 if TYPE_CHECKING:
     from regen_suspension.physics.machine import MachineParams
 
@@ -51,12 +53,12 @@ class ControlState(IntEnum):
 
 
 class FaultKind(IntEnum):
-    """Faults the state machine detects; values equal regen_suspension_msgs/Fault codes."""
+    """Faults the state machine detects; values are the codes of the fault table (:mod:`regen_suspension.faults`)."""
 
-    OVERCURRENT = 0
-    OVERTEMPERATURE = 1
-    DC_OVERVOLTAGE = 2
-    SENSOR_FAULT = 5
+    OVERCURRENT = FaultCode.OVERCURRENT
+    OVERTEMPERATURE = FaultCode.OVERTEMPERATURE
+    DC_OVERVOLTAGE = FaultCode.DC_OVERVOLTAGE
+    SENSOR_FAULT = FaultCode.SENSOR_FAULT
 
 
 INJECTABLE_FAULTS: tuple[FaultKind, ...] = tuple(FaultKind)

@@ -31,6 +31,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from regen_suspension import topics
+from regen_suspension.faults import FAULT_NAMES
 from regen_suspension.nodes._cdr import CornerStateCodec, decode_excitation, encode_damper_force
 from regen_suspension.nodes._runtime import (
     declare_all,
@@ -56,21 +57,14 @@ __all__ = ["CORNER_PARAMETERS", "CornerControllerNode", "main"]
 
 _SPECS = {s.name: s for s in CORNER_PARAMETERS}
 _DAMPING_NAMES = ("damping.mode", *DAMPING_PARAMETERS)
-_FAULT_NAMES = {
-    Fault.OVERCURRENT: "overcurrent",
-    Fault.OVERTEMPERATURE: "overtemperature",
-    Fault.DC_OVERVOLTAGE: "DC overvoltage",
-    Fault.DC_UNDERVOLTAGE: "DC undervoltage",
-    Fault.EXCITATION_TIMEOUT: "excitation timeout",
-    Fault.SENSOR_FAULT: "sensor fault",
-    Fault.OVERPRESSURE: "overpressure",
-    Fault.CAVITATION: "cavitation",
-    Fault.NODE_LOST: "node lost",
-    Fault.BATTERY_FULL: "battery full",
-}
 _INJECTABLE = tuple(getattr(Fault, name) for name in INJECTABLE_FAULTS)
 _COMMANDS = {CornerCommand.Request.ENABLE: "enable", CornerCommand.Request.FORCE_IDLE: "idle"}
 _COMMANDS[CornerCommand.Request.FAULT_RESET] = "reset"
+
+
+def _fault_text(code: int) -> str:
+    """``OVERCURRENT`` -> ``overcurrent`` (the fault table of :mod:`regen_suspension.faults`)."""
+    return FAULT_NAMES.get(code, f"fault {code}").lower().replace("_", " ")
 
 
 class CornerControllerNode(Node):
@@ -175,10 +169,10 @@ class CornerControllerNode(Node):
                 self.corner_name,
                 self.corner_id,
                 step,
-                r.force_N,
-                r.slope_Nspm,
-                r.power_damper_W,
-                r.power_dc_W,
+                r.force,
+                r.slope,
+                r.power_damper,
+                r.power_dc,
                 r.control_state,
                 r.failsafe,
             )
@@ -194,7 +188,7 @@ class CornerControllerNode(Node):
         for code in range(32):
             if changed & (1 << code):
                 active = bool(flags & (1 << code))
-                name = _FAULT_NAMES.get(code, f"fault {code}")
+                name = _fault_text(code)
                 self._set_fault(code, active, *self.unit.fault_detail(code), name)
 
     def _set_fault(self, code: int, active: bool, value: float, threshold: float, text: str) -> None:
@@ -236,7 +230,7 @@ class CornerControllerNode(Node):
             resp.accepted, resp.message = True, f"stalling for {duration:g} s of sim time"
             return resp
         if req.code not in _INJECTABLE:
-            known = "OVERCURRENT=0, OVERTEMPERATURE=1, DC_OVERVOLTAGE=2, SENSOR_FAULT=5, NODE_STALL=255"
+            known = ", ".join(f"{n}={getattr(Fault, n)}" for n in INJECTABLE_FAULTS) + ", NODE_STALL=255"
             resp.accepted, resp.message = False, f"code {req.code} cannot be injected (known: {known})"
             return resp
         try:
@@ -245,7 +239,7 @@ class CornerControllerNode(Node):
             resp.accepted, resp.message = False, str(exc)
             return resp
         resp.accepted = True
-        resp.message = f"{_FAULT_NAMES[req.code]} injected for {duration:g} s"
+        resp.message = f"{_fault_text(req.code)} injected for {duration:g} s"
         return resp
 
     # -- periodic publications ---------------------------------------------------------------

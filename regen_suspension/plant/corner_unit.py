@@ -31,7 +31,9 @@ from typing import Any, NamedTuple
 
 from regen_suspension.control.laws import DAMPING_MODES, DampingCommand
 from regen_suspension.control.state_machine import ControlState
-from regen_suspension.plant.corner import FAULT_CODES, Corner, CornerOutput
+from regen_suspension.faults import FAULT_CODES, FAULT_NAMES, STATE_MACHINE_FAULTS
+from regen_suspension.plant.corner import Corner, CornerOutput
+from regen_suspension.plant.lockstep import CornerReply
 
 __all__ = [
     "DAMPING_DEFAULTS",
@@ -41,7 +43,6 @@ __all__ = [
     "VELOCITY_LEAK_S",
     "CornerUnit",
     "ScheduledFault",
-    "UnitReply",
     "VelocityObserver",
     "check_damping",
     "damping_command_kwargs",
@@ -79,7 +80,7 @@ DAMPING_DEFAULTS: dict[str, Any] = {
 }
 VELOCITY_LEAK_S = 2.0  # assumed: integrator time constant of the skyhook/groundhook velocity estimate
 # faults that can be injected into a corner (the state machine's trip conditions)
-INJECTABLE_FAULTS: tuple[str, ...] = ("OVERCURRENT", "OVERTEMPERATURE", "DC_OVERVOLTAGE", "SENSOR_FAULT")
+INJECTABLE_FAULTS: tuple[str, ...] = tuple(c.name for c in STATE_MACHINE_FAULTS)
 
 
 def damping_command_kwargs(values: Mapping[str, Any]) -> dict[str, Any]:
@@ -163,7 +164,7 @@ class ScheduledFault(NamedTuple):
 
     def text(self) -> str:
         """Back to the ``CORNER:FAULT@T+D`` form."""
-        name = next(n for n, c in FAULT_CODES.items() if c == self.code).lower()
+        name = FAULT_NAMES[self.code].lower()
         return f"{self.corner}:{name}@{self.at_s:g}+{self.duration_s:g}"
 
 
@@ -235,19 +236,6 @@ class VelocityObserver:
         return self.body_velocity_mps, self.hub_velocity_mps
 
 
-class UnitReply(NamedTuple):
-    """What a corner answers for one lockstep step (the ``damper_force`` message)."""
-
-    force_N: float
-    slope_Nspm: float
-    power_damper_W: float
-    power_dc_W: float
-    """DC power the corner delivers (before any routing to the dissipative load)."""
-    control_state: int
-    failsafe: bool
-    """True when the FOC is not executing (passive loss damping only)."""
-
-
 class CornerUnit:
     """One corner with its damping parameters, velocity observer, fault schedule and load relay.
 
@@ -310,6 +298,7 @@ class CornerUnit:
             raise ValueError(reason)
         self.corner.set_damping(**damping_command_kwargs(merged))
         self.damping = merged
+        self._semi_active = merged["damping.mode"] in ("skyhook", "groundhook")
 
     def request_damping(self, values: Mapping[str, Any]) -> None:
         """Set the damping law from the next step (values already validated with :func:`check_damping`)."""
@@ -329,24 +318,32 @@ class CornerUnit:
         stroke_velocity_mps: float,
         hub_accel_mps2: float,
         body_accel_mps2: float,
-    ) -> UnitReply:
-        """Lockstep step ``step`` of length ``dt_s`` with the excitation's values."""
+    ) -> CornerReply:
+        """Lockstep step ``step`` of length ``dt_s`` with the excitation's values; the reply for the vehicle.
+
+        ``power_dc`` of the reply is the DC power the corner delivers, before any routing to
+        the dissipative load (the vehicle plant routes it); ``failsafe`` is true when the FOC
+        is not executing (passive loss damping only).
+        """
         if self._pending is not None:
             self.apply_damping(self._pending)
             self._pending = None
-        for j, f in enumerate(self.schedule):
-            if not self._schedule_done[j] and step >= f.first_step(dt_s):
-                self._schedule_done[j] = True
-                self.corner.inject_fault(f.code, f.duration_s)
+        if self.schedule:
+            for j, f in enumerate(self.schedule):
+                if not self._schedule_done[j] and step >= f.first_step(dt_s):
+                    self._schedule_done[j] = True
+                    self.corner.inject_fault(f.code, f.duration_s)
         v_body, v_hub = self.observer.update(body_accel_mps2, hub_accel_mps2, dt_s)
-        mode = self.damping["damping.mode"]
-        semi_active = mode == "skyhook" or mode == "groundhook"
+        semi_active = self._semi_active
+        # stroke = z_body - z_hub, so the stroke acceleration is body minus hub acceleration; the
+        # corner integrates the step with v(t) = v_k + a_k·(t - t_k) (second-order coupling)
         out = self.corner.step(
             stroke_m,
             stroke_velocity_mps,
             dt_s,
             v_body if semi_active else None,
             v_hub if semi_active else None,
+            stroke_acceleration_mps2=body_accel_mps2 - hub_accel_mps2,
         )
         self.out = out
         self.last_step = step
@@ -354,7 +351,9 @@ class CornerUnit:
         if self.dissipative and out.power_dc > 0.0:
             self.energy_diverted_J += out.power_dc * dt_s
         cs = int(out.control_state)
-        return UnitReply(out.force, out.force_slope, out.power_damper, out.power_dc, cs, cs != ControlState.EXECUTING)
+        return CornerReply(
+            step, out.force, out.force_slope, out.power_damper, out.power_dc, cs, cs != ControlState.EXECUTING
+        )
 
     def fault_detail(self, code: int) -> tuple[float, float]:
         """(value that tripped fault ``code``, its threshold) in the quantity's unit; NaN if unknown."""

@@ -30,7 +30,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -61,9 +61,8 @@ class LinkState(Enum):
     LOST = "lost"
 
 
-@dataclass(frozen=True)
-class CornerReply:
-    """One corner's answer for step ``step``.
+class CornerReply(NamedTuple):
+    """One corner's answer for step ``step`` (a NamedTuple: built once per corner and step).
 
     Attributes
     ----------
@@ -226,35 +225,33 @@ class LockstepCoordinator:
         """
         if not self._is_open:
             raise RuntimeError("no step is open")
-        n = self.n
-        force = np.zeros(n)
-        slope = np.zeros(n)
-        p_d = np.zeros(n)
-        p_dc = np.zeros(n)
-        sub = np.zeros(n, dtype=bool)
-        fs = np.zeros(n, dtype=bool)
-        cs = np.zeros(n, dtype=np.int64)
+        rows: list[tuple[float, float, float, float, bool, bool, int]] = []
         waited = 0.0 if now_s is None else max(0.0, now_s - self.started_s)
-        for i in range(n):
-            r = self._replies[i]
+        for i, r in enumerate(self._replies):
             if r is None:
                 if self.links[i] is LinkState.ONLINE:
                     self.links[i] = LinkState.LOST
                     self._events.append(LinkEvent(i, self.step, lost=True, waited_s=waited))
-                f, s = failsafe[i].step(float(stroke_m[i]), float(stroke_velocity_mps[i]), dt_s)
-                force[i], slope[i] = float(f), float(s)
+                v = float(stroke_velocity_mps[i])
+                f, s = failsafe[i].step(float(stroke_m[i]), v, dt_s)
                 # P_d = F·v (Eq. 2.42); a lost corner returns nothing to the bus
-                p_d[i] = force[i] * float(stroke_velocity_mps[i])
-                sub[i] = fs[i] = True
-                cs[i] = 0
+                rows.append((float(f), float(s), float(f) * v, 0.0, True, True, 0))
             else:
-                force[i], slope[i] = r.force, r.slope
-                p_d[i], p_dc[i] = r.power_damper, r.power_dc
-                fs[i] = r.failsafe
-                cs[i] = r.control_state
+                rows.append((r.force, r.slope, r.power_damper, r.power_dc, False, r.failsafe, r.control_state))
+        force, slope, p_d, p_dc, sub, fs, cs = zip(*rows, strict=True)
         events, self._events = self._events, []
         self._is_open = False
-        return StepOutcome(self.step, force, slope, p_d, p_dc, sub, fs, cs, events)
+        return StepOutcome(
+            self.step,
+            np.array(force),
+            np.array(slope),
+            np.array(p_d),
+            np.array(p_dc),
+            np.array(sub, dtype=bool),
+            np.array(fs, dtype=bool),
+            np.array(cs, dtype=np.int64),
+            events,
+        )
 
 
 class ScalarDamper:

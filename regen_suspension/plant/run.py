@@ -34,8 +34,9 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from regen_suspension.faults import FAULT_NAMES
 from regen_suspension.physics.battery import Battery, BatteryParams
-from regen_suspension.plant.corner import CALIBRATIONS, FAULT_CODES, FIDELITIES
+from regen_suspension.plant.corner import CALIBRATIONS, FIDELITIES
 from regen_suspension.plant.corner_unit import (
     DAMPING_DEFAULTS,
     CornerUnit,
@@ -43,7 +44,7 @@ from regen_suspension.plant.corner_unit import (
     check_damping,
     parse_fault_schedule,
 )
-from regen_suspension.plant.lockstep import CornerReply, LockstepCoordinator, ScalarDamper, StepOutcome
+from regen_suspension.plant.lockstep import LockstepCoordinator, ScalarDamper, StepOutcome
 
 __all__ = [
     "CORNERS",
@@ -623,9 +624,6 @@ def summarize(rec: RunRecorder, vehicle: Any, dt_s: float, final_state: FloatArr
     )
 
 
-_FAULT_NAMES = {code: name for name, code in FAULT_CODES.items()}
-
-
 def run_plant(
     plant: VehiclePlant,
     units: list[CornerUnit],
@@ -650,13 +648,14 @@ def run_plant(
         k, dt = e.step, e.dt_s
         coord.begin(k, 0.0)
         for i, unit in enumerate(units):
-            r = unit.step(k, dt, e.stroke_m[i], e.stroke_velocity_mps[i], e.hub_accel_mps2[i], e.body_accel_mps2[i])
-            coord.offer(i, CornerReply(k, *r))
+            coord.offer(
+                i, unit.step(k, dt, e.stroke_m[i], e.stroke_velocity_mps[i], e.hub_accel_mps2[i], e.body_accel_mps2[i])
+            )
             f = unit.out.fault_flags if unit.out is not None else 0
             if f != flags[i]:
                 for code in range(32):
                     if f & ~flags[i] & (1 << code):
-                        name = _FAULT_NAMES.get(code, str(code))
+                        name = FAULT_NAMES.get(code, str(code))
                         faults[name] = faults.get(name, 0) + 1
                 flags[i] = f
         out = plant.close_step(coord)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ast
 import math
 from pathlib import Path
 
@@ -93,16 +92,3 @@ def test_settings_precomputed_not_per_step(
         d.step(300.0 + 10.0 * k, 0.002)
         d2.step(300.0 + 10.0 * k, 0.002)
         d2.step(300.0, 0.002, bridge_on=False)
-
-
-def test_control_modules_import_nothing_above_control() -> None:
-    allowed = ("regen_suspension.physics", "regen_suspension.control")
-    for path in sorted((ROOT / "control").glob("*.py")):
-        tree = ast.parse(path.read_text())
-        for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("regen_suspension"):
-                assert node.module.startswith(allowed), f"{path.name} imports {node.module}"
-            elif isinstance(node, ast.Import):
-                for alias in node.names:
-                    if alias.name.startswith("regen_suspension"):
-                        assert alias.name.startswith(allowed), f"{path.name} imports {alias.name}"

@@ -1,0 +1,120 @@
+"""Benchmarks of the plant layer: what the run loop and the corner unit cost on top of the physics.
+
+* ``plant.vehicle_batch``: the batch run (``up --batch``: full car, four fast corners,
+  battery, recording) against the bare physics of the same steps in the same run
+  (the full car's lockstep calls and four bare :class:`~regen_suspension.plant.corner.Corner`
+  objects, nothing else). Targets: the batch run holds >= 10x real time (issue 9)
+  and keeps >= 80 % of the bare physics' speed.
+* ``plant.corner_unit``: a fast corner stepped through its
+  :class:`~regen_suspension.plant.corner_unit.CornerUnit` (what the node runs per
+  excitation) against the same corner stepped bare: the plant must not make the
+  node's per-step cost worse (ratio >= 0.9; the unit adds the velocity observer,
+  the fault schedule check and the reply record).
+
+The machine is shared, so each side is timed several times and the fastest run counts.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from regen_suspension.benchmarks.harness import Check, Measurement, benchmark
+
+__all__ = ["corner_unit_step", "vehicle_batch"]
+
+_REPEATS = 3
+
+
+def _bare_physics_rtf(duration_s: float) -> float:
+    """The same full-car run with bare corners: the physics alone, no plant bookkeeping."""
+    from regen_suspension.plant.corner import Corner
+    from regen_suspension.plant.run import build_road, build_vehicle, run_config_from_params
+
+    cfg = run_config_from_params("nodes", {"duration": duration_s})
+    vehicle = build_vehicle(cfg)
+    road = build_road(cfg, vehicle)
+    corners = []
+    for _ in range(4):
+        c = Corner.from_config(cfg.calibration, cfg.fidelity)
+        c.set_damping("constant_ceq", ceq_mA_per_rpm=float(cfg.damping["damping.ceq"]))
+        c.command("enable")
+        corners.append(c)
+    state = vehicle.initial_state(road[0])
+    dt = cfg.dt_s
+    force = [0.0] * 4
+    slope = [0.0] * 4
+    t0 = time.perf_counter()
+    for k in range(cfg.n_steps):
+        exc = vehicle.corner_kinematics(state, road[k])
+        s, v = exc.stroke_m.tolist(), exc.stroke_velocity_mps.tolist()
+        a = (exc.body_accel_mps2 - exc.hub_accel_mps2).tolist()
+        for i, c in enumerate(corners):
+            out = c.step(s[i], v[i], dt, stroke_acceleration_mps2=a[i])
+            force[i], slope[i] = out.force, out.force_slope
+        state = vehicle.advance(state, road[k], road[k + 1], force, slope, dt)
+    return duration_s / (time.perf_counter() - t0)
+
+
+@benchmark(
+    "plant.vehicle_batch",
+    description="up --batch (full car, 4 fast corners, battery, recording): real-time factor vs the bare physics "
+    "of the same steps (target ratio >= 0.8, and >= 10x real time)",
+    target_ratio=0.8,
+)
+def vehicle_batch(quick: bool) -> Measurement:
+    from regen_suspension.plant.run import run_batch, run_config_from_params
+
+    duration = 4.0 if quick else 20.0
+    best = ref = 0.0
+    for _ in range(_REPEATS):
+        s = run_batch(run_config_from_params("nodes", {"duration": duration}))
+        best = max(best, float(s.extra["real_time_factor"]))
+        ref = max(ref, _bare_physics_rtf(duration))
+    return Measurement(
+        value=best,
+        reference=ref,
+        unit="x real time",
+        reference_name="bare physics of the same run (vehicle lockstep calls + 4 bare corners)",
+        extra_checks=[Check("batch real-time factor (full car, 4 fast corners)", best, ">=", 10.0)],
+        details={"sim_time_s": duration},
+    )
+
+
+def _unit_step_rate(n: int, with_unit: bool) -> float:
+    from regen_suspension.plant.corner_unit import CornerUnit
+
+    best = math.inf
+    for _ in range(_REPEATS):
+        unit = CornerUnit.from_settings(damping={"damping.mode": "constant_ceq", "damping.ceq": 5.0}, name="fl")
+        corner = unit.corner
+        dt = 0.002
+        t0 = time.perf_counter()
+        for k in range(n):
+            t = k * dt
+            w1, w2 = 2 * math.pi * 1.1, 2 * math.pi * 3.7
+            x = 0.012 * math.sin(w1 * t) + 0.005 * math.sin(w2 * t)
+            v = 0.012 * w1 * math.cos(w1 * t) + 0.005 * w2 * math.cos(w2 * t)
+            a = -0.012 * w1 * w1 * math.sin(w1 * t) - 0.005 * w2 * w2 * math.sin(w2 * t)
+            if with_unit:
+                unit.step(k, dt, x, v, 0.0, a)
+            else:
+                corner.step(x, v, dt, stroke_acceleration_mps2=a)
+        best = min(best, time.perf_counter() - t0)
+    return n / best
+
+
+@benchmark(
+    "plant.corner_unit",
+    description="a fast corner stepped through its CornerUnit (what corner_controller runs) vs the bare corner: "
+    "steps/s (target ratio >= 0.9)",
+    target_ratio=0.9,
+)
+def corner_unit_step(quick: bool) -> Measurement:
+    n = 2000 if quick else 10000
+    return Measurement(
+        value=_unit_step_rate(n, True),
+        reference=_unit_step_rate(n, False),
+        unit="steps/s",
+        reference_name="the same corner stepped bare (Corner.step)",
+    )
