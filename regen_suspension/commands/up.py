@@ -47,6 +47,7 @@ class UpOptions:
     calibration: str | None = None
     inject: list[str] | None = None
     bag: str | None = None
+    dashboard: int | None = None
     single_process: bool = False
     batch: bool = False
     json: str | None = None
@@ -138,6 +139,15 @@ def add_up_arguments(p: argparse.ArgumentParser) -> None:
         metavar="DIR",
         help="also record every topic with the bag_logger (to DIR, default bags/vehicle-<time>)",
     )
+    p.add_argument(
+        "--dashboard",
+        nargs="?",
+        const=8048,
+        default=None,
+        type=int,
+        metavar="PORT",
+        help="also serve the road-test console on http://127.0.0.1:PORT/ (default 8048; docs/dashboard.md)",
+    )
     p.add_argument("--single-process", action="store_true", help="all nodes in one process on one executor")
     p.add_argument(
         "--batch",
@@ -227,6 +237,8 @@ def _overrides(args: UpOptions, summary_path: Path, bag_dir: str | None) -> dict
     corner = _corner_values(args)
     if corner:
         over[f"/**/{topics.NODE_CORNER_CONTROLLER}"] = {"ros__parameters": corner}
+    if args.dashboard is not None:
+        over["/dashboard"] = {"ros__parameters": {"port": args.dashboard}}
     if bag_dir:
         over["/bag_logger"] = {"ros__parameters": {"output": bag_dir}}
         # the first step waits until the logger subscribes too, so the bag starts at step 0
@@ -328,7 +340,12 @@ def _run_batch(args: UpOptions, params_file: str, params: dict[str, Any], progre
 
     # --domain-id, --log-dir and --deadline have nothing to act on without ROS (accepted, so that one
     # command line runs all three modes); these would change what the run produces:
-    for flag, used in (("--bag", args.bag), ("--single-process", args.single_process), ("--pace", args.pace)):
+    for flag, used in (
+        ("--bag", args.bag),
+        ("--single-process", args.single_process),
+        ("--pace", args.pace),
+        ("--dashboard", args.dashboard is not None),
+    ):
         if used:
             raise UserError(f"{flag}: not available with --batch (no ROS graph to record, no wall-clock pacing)")
     rv = _road_vehicle_values(args, params)
@@ -434,6 +451,11 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
         else:
             for spec in vehicle_nodes(bag=bool(bag_dir)):
                 procs.start_node(spec, files)
+        if args.dashboard is not None:
+            from regen_suspension.bringup import DASHBOARD
+
+            procs.start_node(DASHBOARD, files)
+            print(f"regen-suspension up: dashboard on http://127.0.0.1:{args.dashboard}/", file=sys.stderr, flush=True)
         monitor = _Monitor(domain_id)
         show = (not args.quiet) if progress is None else progress
         reported: set[str] = set()
