@@ -20,7 +20,9 @@ from regen_suspension.errors import ConfigError
 __all__ = [
     "config_dir",
     "find_config",
+    "load_calibration",
     "load_yaml",
+    "merge_mappings",
     "require",
     "require_number",
 ]
@@ -130,3 +132,37 @@ def require_number(
     if max_value is not None and value > max_value:
         raise ConfigError(f"must be <= {max_value}, got {value}", key=key, source=source)
     return value
+
+
+def merge_mappings(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` updated by ``over``, recursively for nested mappings (neither is changed)."""
+    out: dict[str, Any] = dict(base)
+    for k, v in over.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = merge_mappings(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def load_calibration(name: str, calibration: str, path: str | None = None) -> tuple[dict[str, Any], str]:
+    """The ``common`` mapping of ``config/<name>.yaml`` merged with ``calibrations.<calibration>``.
+
+    The one loader of calibrated config files (``machine``, ``corners``). Returns the
+    merged mapping and the file it came from.
+
+    Raises
+    ------
+    ConfigError
+        Unknown calibration, missing file or malformed content (naming key and file).
+    """
+    src = str(find_config(path or name))
+    data = load_yaml(src)
+    cals = data.get("calibrations")
+    if not isinstance(cals, Mapping) or calibration not in cals:
+        known = sorted(cals) if isinstance(cals, Mapping) else []
+        raise ConfigError(f"unknown calibration {calibration!r} (known: {', '.join(known)})", "calibrations", src)
+    common = data.get("common")
+    if not isinstance(common, Mapping):
+        raise ConfigError("missing mapping", "common", src)
+    return merge_mappings(common, cals[calibration] or {}), src

@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from regen_suspension.config import find_config, load_yaml
+from regen_suspension.config import load_calibration
 from regen_suspension.errors import ConfigError
 
 __all__ = [
@@ -266,16 +266,6 @@ _YAML_KEYS: dict[str, str] = {
 }
 
 
-def _merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = v
-    return out
-
-
 def load_machine_config(calibration: str = "prototype", path: str | None = None) -> tuple[dict[str, Any], str]:
     """The merged ``common`` + ``calibrations.<calibration>`` mapping of machine.yaml and its source path.
 
@@ -284,16 +274,7 @@ def load_machine_config(calibration: str = "prototype", path: str | None = None)
     ConfigError
         Unknown calibration, missing file or malformed content.
     """
-    src = str(find_config(path or "machine"))
-    data = load_yaml(src)
-    cals = data.get("calibrations")
-    if not isinstance(cals, Mapping) or calibration not in cals:
-        known = sorted(cals) if isinstance(cals, Mapping) else []
-        raise ConfigError(f"unknown calibration {calibration!r} (known: {', '.join(known)})", "calibrations", src)
-    common = data.get("common")
-    if not isinstance(common, Mapping):
-        raise ConfigError("missing mapping", "common", src)
-    return _merge(common, cals[calibration] or {}), src
+    return load_calibration("machine", calibration, path)
 
 
 def load_machine_params(calibration: str = "prototype", path: str | None = None) -> MachineParams:

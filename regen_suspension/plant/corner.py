@@ -66,11 +66,10 @@ evaluation speed and the gas law's curvature).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any, NamedTuple
 
-from regen_suspension.config import find_config, load_yaml
+from regen_suspension.config import load_calibration
 from regen_suspension.errors import ConfigError
 from regen_suspension.faults import FAULT_CODES, STATE_MACHINE_FAULTS, FaultCode, fault_code
 from regen_suspension.physics.hydraulics import (
@@ -209,16 +208,6 @@ class CornerConfig:
     resistance_update_step_K: float = 0.5
 
 
-def _merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = v
-    return out
-
-
 def load_corner_config(calibration: str = "prototype", path: str | None = None) -> CornerConfig:
     """Read one calibration (``common`` merged with ``calibrations.<name>``) of ``config/corners.yaml``.
 
@@ -227,16 +216,7 @@ def load_corner_config(calibration: str = "prototype", path: str | None = None) 
     ConfigError
         Unknown calibration, unknown or invalid key (naming key and file).
     """
-    src = str(find_config(path or "corners"))
-    data = load_yaml(src)
-    cals = data.get("calibrations")
-    if not isinstance(cals, Mapping) or calibration not in cals:
-        known = sorted(cals) if isinstance(cals, Mapping) else []
-        raise ConfigError(f"unknown calibration {calibration!r} (known: {', '.join(known)})", "calibrations", src)
-    common = data.get("common")
-    if not isinstance(common, Mapping):
-        raise ConfigError("missing mapping", "common", src)
-    m = _merge(common, cals[calibration] or {})
+    m, src = load_calibration("corners", calibration, path)
     try:
         oil = OilProperties(**{k: float(v) for k, v in dict(m.get("oil", {})).items()})
         circuit = CircuitParams.from_mapping(dict(m.get("circuit", {})), src)
