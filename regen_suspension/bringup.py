@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from regen_suspension import topics
 
 __all__ = [
+    "DASHBOARD",
     "DEFAULT_PARAMS_FILE",
     "NODE_TABLE",
     "NodeSpec",
@@ -71,6 +72,10 @@ NODE_TABLE: tuple[NodeSpec, ...] = (
     NodeSpec(topics.NODE_ROAD_VEHICLE, topics.NODE_ROAD_VEHICLE, "", f"{PACKAGE}.nodes.road_vehicle"),
     NodeSpec(topics.NODE_BAG_LOGGER, topics.NODE_BAG_LOGGER, "", f"{PACKAGE}.nodes.bag_logger", optional=True),
 )
+
+# The road-test console (docs/dashboard.md): started on request (`up --dashboard`, `replay --dashboard`),
+# outside NODE_TABLE, which is the vehicle's graph.
+DASHBOARD = NodeSpec("dashboard", "dashboard", "", f"{PACKAGE}.nodes.dashboard", optional=True)
 
 
 def bag_logger_available() -> bool:

@@ -104,4 +104,21 @@ install_pkg() {
 }
 step package "$(hash_of "$ROOT/setup.py" "$ROOT/setup.cfg" "$ROOT/package.xml" "$ROOT/requirements/lock.txt")" install_pkg
 
+# 6. Debian's chromium for the dashboard's browser test (Playwright drives it; its own browser
+#    download is not used). Skipped when present; needs root (or sudo) to install.
+install_browser() {
+  local sudo=""
+  [[ $(id -u) -eq 0 ]] || sudo="sudo -n"
+  $sudo apt-get update -q
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q --no-install-recommends chromium
+  /usr/bin/chromium --version
+}
+if [[ -x /usr/bin/chromium ]]; then
+  say "browser: up to date"
+elif [[ "${REGEN_SKIP_BROWSER:-0}" == 1 ]] || ! command -v apt-get >/dev/null; then
+  say "browser: skipped (no /usr/bin/chromium; the dashboard's browser test will be skipped)"
+else
+  step browser "chromium" install_browser
+fi
+
 say "ready: $VENV (activate with: source $VENV/bin/activate)"

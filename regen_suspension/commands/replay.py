@@ -46,6 +46,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         metavar="S",
         help="wait up to S s until every topic has a subscriber",
     )
+    p.add_argument(
+        "--dashboard",
+        nargs="?",
+        const=8048,
+        default=None,
+        type=int,
+        metavar="PORT",
+        help="also serve the road-test console on http://127.0.0.1:PORT/ (default 8048; docs/dashboard.md)",
+    )
     p.set_defaults(func=run)
 
 
@@ -67,7 +76,12 @@ def run(args: argparse.Namespace) -> int:
                 raise BagError(f"{args.bag}: topic {t}: cannot replay it: {exc}") from None
         rclpy.init(args=[])
         node = None
+        dashboard = None
         try:
+            if getattr(args, "dashboard", None) is not None:
+                from regen_suspension.nodes.dashboard import start_dashboard
+
+                dashboard = start_dashboard(args.dashboard)
             from regen_suspension.nodes.bag_player import BagPlayerNode
 
             node = BagPlayerNode(bag, args.topics, clock_hz=args.clock or 0.0)
@@ -89,5 +103,7 @@ def run(args: argparse.Namespace) -> int:
         finally:
             if node is not None:
                 node.destroy_node()
+            if dashboard is not None:
+                dashboard.stop()
             rclpy.try_shutdown()
     return 0

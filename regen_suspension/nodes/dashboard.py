@@ -53,13 +53,13 @@ from regen_suspension.nodes._tables import CORNER_PARAMETERS
 from regen_suspension_msgs.msg import AxlePower, CornerState, Fault, VehicleState
 from regen_suspension_msgs.srv import CornerCommand
 
-__all__ = ["DASHBOARD_PARAMETERS", "DashboardNode", "main"]
+__all__ = ["DASHBOARD_PARAMETERS", "DashboardNode", "main", "start_dashboard"]
 
 NODE_NAME = "dashboard"
 DASHBOARD_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("host", "127.0.0.1", "address the web page is served on (loopback unless named)", read_only=True),
     ParamSpec("port", 8048, "TCP port of the web page; 0 = any free port (printed)", "", 0, 65535, read_only=True),
-    ParamSpec("push_rate_hz", 20.0, "snapshots pushed to each browser per second (wall time)", "Hz", 10.0, 60.0),
+    ParamSpec("push_rate_hz", 12.0, "snapshots pushed to each browser per second (wall time)", "Hz", 10.0, 60.0),
     ParamSpec("lost_timeout", 1.0, "a corner without CornerState for this long (sim time) shows LOST", "s", 0.05, 60.0),
     ParamSpec("history_s", 30.0, "length of the strip charts (sim time)", "s", 5.0, 600.0, read_only=True),
     ParamSpec("request_timeout", 5.0, "how long a control from the page waits for the corner's answer", "s", 0.5, 60.0),
@@ -257,6 +257,42 @@ def _named(name: str, value: Any) -> Any:
     from rcl_interfaces.msg import Parameter as ParameterMsg
 
     return ParameterMsg(name=name, value=value)
+
+
+def start_dashboard(port: int, timeout_s: float = 20.0) -> Any:
+    """Start the dashboard as a child process (``replay --dashboard``) and wait until it serves.
+
+    Returns the :class:`regen_suspension.launcher.VehicleProcesses` holding it (``.stop()`` ends it).
+
+    Raises
+    ------
+    UserError
+        The dashboard exited (its log tail says why) or did not serve within ``timeout_s``.
+    """
+    import tempfile
+    import time
+    from pathlib import Path
+
+    from regen_suspension.bringup import DASHBOARD
+    from regen_suspension.errors import UserError
+    from regen_suspension.launcher import VehicleProcesses
+    from regen_suspension.ros_env import ros_child_env
+
+    procs = VehicleProcesses(ros_child_env(None), Path(tempfile.mkdtemp(prefix="regen-dashboard-")))
+    p = procs.start(DASHBOARD.label, [sys.executable, "-m", DASHBOARD.module, "--ros-args", "-p", f"port:={port}"])
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        text = p.log_path.read_text(errors="replace") if p.log_path.exists() else ""
+        line = next((ln for ln in text.splitlines() if ln.startswith("dashboard: serving")), None)
+        if line:
+            print(line, file=sys.stderr, flush=True)
+            return procs
+        if not p.alive():
+            break
+        time.sleep(0.1)
+    tail = p.log_tail()
+    procs.stop()
+    raise UserError(f"--dashboard: the dashboard did not start: {tail or 'no output'}")
 
 
 def main(args: list[str] | None = None) -> int:

@@ -21,6 +21,7 @@ let historyS = 30;
 let rows = [];          // strip-chart rows [t, front, rear, fl.*, fr.*, ...]
 let lastSnapshot = null;
 let lastMessageAt = 0;
+let lastDrawAt = 0;
 const cards = {};
 let axleChart = null;
 
@@ -60,7 +61,6 @@ function buildCorner(c) {
     const input = el(row, "input");
     input.setAttribute("aria-label", `${C} ${name}`);
     input.setAttribute("aria-describedby", `${id}-reason`);
-    el(row, ".reason").setAttribute("aria-label", `${C} ${name} reason`);
     input.addEventListener("input", () => { input.dataset.dirty = "1"; });
     fields.appendChild(row);
   }
@@ -112,9 +112,9 @@ function makeCharts() {
     const box = el(cards[c].root, "[data-role=chart]");
     const sel = el(cards[c].root, "[data-role=signal]");
     cards[c].chart = new uPlot({
-      width: box.clientWidth || 300, height: 80,
+      width: box.clientWidth || 300, height: 96,
       scales: { x: { time: false } },
-      axes: [{ ...AXIS, size: 18, font: "10px system-ui" }, { ...AXIS, size: 42, font: "10px system-ui" }],
+      axes: [{ ...AXIS, size: 24, font: "10px system-ui" }, { ...AXIS, size: 42, font: "10px system-ui" }],
       series: [{}, { label: signalLabel(sel.value), stroke: "#9ccc65", width: 1.2 }],
       legend: { show: false },
       cursor: { show: false },
@@ -124,7 +124,7 @@ function makeCharts() {
     axleChart.setSize({ width: axleEl.clientWidth, height: 170 });
     for (const c of CORNERS) {
       const box = el(cards[c].root, "[data-role=chart]");
-      cards[c].chart.setSize({ width: box.clientWidth, height: 80 });
+      cards[c].chart.setSize({ width: box.clientWidth, height: 96 });
     }
   });
 }
@@ -228,6 +228,8 @@ function showSnapshot(s) {
     const x = s.axles[a] || {};
     setText(`${a}-power`, fmt(x.power_W, 1));
     setText(`${a}-energy`, fmt(x.energy_J, 1));
+    setText(`${a}-lr`, `${fmt(x.power_left_W, 1)} / ${fmt(x.power_right_W, 1)}`);
+    setText(`${a}-pd`, fmt(x.power_damper_W, 1));
     setText(`${a}-eta`, x.eta_g === null || x.eta_g === undefined ? "–" : fmt(100 * x.eta_g, 1));
     setText(`${a}-load`, x.dissipative_load ? "dissipative load" : x.power_W === undefined ? "–" : "battery");
   }
@@ -303,6 +305,9 @@ function connect() {
       if (!axleChart) makeCharts();
     } else if (m.type === "snapshot") {
       showSnapshot(m);
+      // strip charts at ~4 Hz: smooth enough for 30 s windows, light on a machine that also runs the car
+      const now = performance.now();
+      if (now - lastDrawAt > 240) { lastDrawAt = now; requestAnimationFrame(redrawCharts); }
     }
   };
   setInterval(() => {
@@ -312,8 +317,6 @@ function connect() {
       link.textContent = "live"; link.className = "link live";
     }
   }, 500);
-  const draw = () => { redrawCharts(); setTimeout(() => requestAnimationFrame(draw), 100); };
-  draw();
 }
 
 CORNERS.forEach(buildCorner);
