@@ -14,8 +14,12 @@ common:
 
   circuit:
     piston_diameter_m: 0.035             # MODEL.md §1
-    rod_diameter_m: 0.02475              # assumed: piston/sqrt(2), rod area = annulus area = A_p
-    displacement_m3prad: 5.72958e-7      # V_g = 3.6 cm3/rev (§3.4); tau = V_g/A_p = 1.1937e-3 m/rad
+    # Rod area A_rod = A_p = V_g / tau with tau of config/machine.yaml (the one tau, Eq. 3.3):
+    # 3.6 cm3/rev / (1.5 m/s per 12 krpm) = 4.800e-4 m2, d = sqrt(4 A_p/pi). Corner.from_config
+    # checks V_g/A_rod = tau (1e-5). The rod size itself is  # assumed (≈ piston/sqrt(2),
+    # so the rod area ≈ the annulus area 4.82e-4 m2 and rebound/compression flows ≈ equal)
+    rod_diameter_m: 0.02472155
+    displacement_m3prad: 5.729578e-7     # V_g = 3.6 cm3/rev (§3.4)
     oil_volume_m3: 340.0e-6              # §6.2.1 fill
     manifold_volume_m3: 115.0e-6         # §6.2.1 valve + manifold
     high_side_volume_m3: 60.0e-6         # assumed: rebound chamber at mid stroke (A_ann x 60 mm = 29 cm3) + pump-inlet passages (~1/4 of the manifold)

@@ -24,10 +24,9 @@ common:
     magnet_limit_C: 150.0                 # Table 4.2
 
   kinematics:
-    # tau = v_p / Omega_g = 1.5 m/s / 12 krpm (Eq. 3.2-3.5). Same number as
-    # config/corners.yaml; the corner passes its own value to Drive() and the
-    # damping laws, this one is the default for machine-only use.
-    transmission_ratio_m_per_rad: 1.1937e-3
+    # tau = v_p / Omega_g = 1.5 m/s / 12 krpm (Eq. 3.2-3.5): THE transmission ratio of the
+    # project. config/corners.yaml sizes the rod area to V_g/tau and Corner.from_config checks it.
+    transmission_ratio_m_per_rad: 1.193662e-3
 
   inverter:                               # MPPM, three IXYS FMM150-0075X2F MOSFET legs (§5.2.3)
     dc_bus_voltage_V: 48.0                # battery array, |v_dq| <= V_dc/sqrt(3) with SVM

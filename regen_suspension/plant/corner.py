@@ -376,8 +376,15 @@ class Corner:
 
         cfg = load_corner_config(calibration, corners_path)
         mp = load_machine_params(calibration, machine_path)
+        # one τ: machine.yaml (Eq. 3.3); the rod area of corners.yaml must give V_g/A_rod = τ
         tau = cfg.circuit.displacement_m3prad / (math.pi / 4.0 * cfg.circuit.rod_diameter_m**2)
-        mp = mp.with_changes(transmission_ratio_m_per_rad=tau)
+        if abs(tau / mp.transmission_ratio_m_per_rad - 1.0) > 1e-5:
+            raise ConfigError(
+                f"V_g/A_rod = {tau:.6e} m/rad differs from transmission_ratio_m_per_rad "
+                f"{mp.transmission_ratio_m_per_rad:.6e} (machine.yaml); make the rod area V_g/tau",
+                "common.circuit.rod_diameter_m",
+                corners_path or "corners.yaml",
+            )
         drive = Drive.create(mp, fidelity)
         from regen_suspension.control.state_machine import CornerStateMachine
 

@@ -44,7 +44,8 @@ def test_ceq_conversion_ideal(params: MachineParams) -> None:
 def test_shunt_damping_eq_2_28(params: MachineParams) -> None:
     for R_ext in (0.0, 0.055, 0.135, 0.465):
         c = m.shunt_piston_damping(R_ext, params)
-        assert c == pytest.approx(1.5 * 0.02112**2 / ((0.020 + R_ext) * 1.1937e-3**2), rel=1e-9)
+        tau = 1.5 / (12000.0 * 2.0 * math.pi / 60.0)  # Eq. 3.3: 1.5 m/s at 12 krpm
+        assert c == pytest.approx(1.5 * 0.02112**2 / ((0.020 + R_ext) * tau**2), rel=1e-6)
         # steady state of Eq. 2.2-2.3 at low speed (omega L << R) gives the same torque
         w = 1.0
         _, i_q = m.shunt_steady_state(w, R_ext, params)
