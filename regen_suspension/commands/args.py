@@ -19,7 +19,9 @@ __all__ = [
     "check_output_dir",
     "check_output_file",
     "existing_file",
+    "fault_schedule_arg",
     "finite_float",
+    "law_arg",
     "non_negative_float",
     "positive_float",
     "positive_int",
@@ -158,3 +160,25 @@ def atomic_output(path: str | os.PathLike[str], flag: str) -> Iterator[Path]:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def law_arg(text: str) -> str:
+    """``MODE[:VALUE]`` of a damping law (``constant_ceq:5``, ``skyhook:2000``, ``short_circuit``)."""
+    from regen_suspension.plant.corner_unit import parse_law
+
+    try:
+        parse_law(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def fault_schedule_arg(text: str) -> str:
+    """``CORNER:FAULT@T_S[+DURATION_S]`` of a fault to inject at a sim time."""
+    from regen_suspension.plant.corner_unit import parse_fault_schedule
+
+    try:
+        parse_fault_schedule(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from regen_suspension.commands.args import existing_file, positive_float
+from regen_suspension.commands.args import existing_file, law_arg, positive_float
 from regen_suspension.commands.road import road_class_arg
 
 __all__ = ["damper_arg", "register", "run"]
@@ -19,16 +19,6 @@ def damper_arg(text: str) -> str:
             parse_corner_damper(text, None, "fast")
         else:
             parse_damper(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return text
-
-
-def _law_arg(text: str) -> str:
-    from regen_suspension.plant.corner_unit import parse_law
-
-    try:
-        parse_law(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
@@ -60,7 +50,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument(
         "--law",
-        type=_law_arg,
+        type=law_arg,
         default=None,
         metavar="MODE[:VALUE]",
         help="damping law of the EHA corner: constant_ceq:C [mA/rpm], linear:C [N*s/m], shunt:R [ohm], "
