@@ -25,7 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from regen_suspension import topics
-from regen_suspension.commands.args import non_negative_float, positive_float
+from regen_suspension.commands.args import fault_schedule_arg, law_arg, non_negative_float, positive_float
+from regen_suspension.faults import FAULT_NAMES
 
 __all__ = ["UpOptions", "add_up_arguments", "format_summary", "register", "run", "run_up"]
 
@@ -61,26 +62,6 @@ class UpOptions:
         return cls(**{f.name: getattr(args, f.name) for f in fields(cls) if hasattr(args, f.name)})
 
 
-def _law_arg(text: str) -> str:
-    from regen_suspension.plant.corner_unit import parse_law
-
-    try:
-        parse_law(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return text
-
-
-def _inject_arg(text: str) -> str:
-    from regen_suspension.plant.corner_unit import parse_fault_schedule
-
-    try:
-        parse_fault_schedule(text, topics.CORNERS)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return text
-
-
 def add_up_arguments(p: argparse.ArgumentParser) -> None:
     """Options shared by ``up`` and ``demo``; road, speed, duration, seed, pace and deadline
     override the ``/road_vehicle`` values of the parameter file."""
@@ -110,7 +91,7 @@ def add_up_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--law",
-        type=_law_arg,
+        type=law_arg,
         default=None,
         metavar="MODE[:VALUE]",
         help="damping law of every corner, e.g. constant_ceq:5 [mA/rpm], linear:2500 [N*s/m], shunt:0.14 [ohm], "
@@ -124,7 +105,7 @@ def add_up_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--inject",
-        type=_inject_arg,
+        type=fault_schedule_arg,
         action="append",
         default=None,
         metavar="CORNER:FAULT@T_S[+D_S]",
@@ -183,7 +164,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     summary = run_up(UpOptions.from_args(args))
-    return 0 if summary.get("extra", {}).get("complete") else 1
+    extra = summary.get("extra", {})
+    # a node that died unexpectedly (the bag logger included) makes the run fail, even if it completed
+    return 0 if extra.get("complete") and not extra.get("dead_nodes") else 1
 
 
 # --------------------------------------------------------------------------------------------
@@ -270,9 +253,6 @@ class _Monitor:
         self.power = {a: float("nan") for a in topics.AXLES}
         self.faults: dict[str, int] = {}
         self.fault_log: list[str] = []
-        self._fault_names = {
-            v: k for k, v in vars(Fault).items() if k.isupper() and not k.startswith("SEVERITY") and isinstance(v, int)
-        }
         self.node.create_subscription(VehicleState, topics.VEHICLE_STATE, self._on_state, 10)
         for a in topics.AXLES:
             self.node.create_subscription(
@@ -288,7 +268,7 @@ class _Monitor:
         self.power[axle] = m.power_sum
 
     def _on_fault(self, m: Any) -> None:
-        name = self._fault_names.get(m.code, str(m.code))
+        name = FAULT_NAMES.get(m.code, str(m.code))
         if m.active:
             self.faults[name] = self.faults.get(name, 0) + 1
         t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
@@ -445,6 +425,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     monitor: _Monitor | None = None
     t0 = time.monotonic()
     error: str | None = None
+    dead_nodes: list[dict[str, Any]] = []
     try:
         if args.single_process:
             procs.start_single(files, bag=bool(bag_dir))
@@ -459,6 +440,18 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
         monitor = _Monitor(domain_id)
         show = (not args.quiet) if progress is None else progress
         reported: set[str] = set()
+
+        def sweep() -> None:
+            """Record every child that exited by itself (a finished road_vehicle exits with 0)."""
+            for p in procs.dead():
+                if p.label in reported:
+                    continue
+                reported.add(p.label)
+                rc = p.popen.returncode
+                if rc == 0 and p.label in ("road_vehicle", "vehicle") and summary_path.exists():
+                    continue
+                dead_nodes.append({"node": p.label, "exit_status": rc, "log_tail": p.log_tail(8)})
+
         with Progress(float(rv["duration"]), label="vehicle", unit="s sim", enabled=show) as bar:
             while stop["signal"] is None:
                 monitor.spin(0.25)
@@ -468,6 +461,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
                     if p.label in reported:
                         continue
                     reported.add(p.label)
+                    dead_nodes.append({"node": p.label, "exit_status": p.popen.returncode, "log_tail": p.log_tail(8)})
                     text = f"{p.label} exited with status {p.popen.returncode}"
                     if p.label in ("road_vehicle", "vehicle") or monitor.sim_time == 0.0:
                         # the time master, or anything before the first step (a bad parameter file)
@@ -483,6 +477,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
                     f"front {pw['front']:.1f} W, rear {pw['rear']:.1f} W, faults {sum(monitor.faults.values())}",
                 )
             bar.update(monitor.sim_time)
+        sweep()
     finally:
         # a second Ctrl-C while stopping must not leave children behind: keep our handler
         wall = time.monotonic() - t0
@@ -517,12 +512,13 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
             "log_dir": str(run_dir),
             "bag": bag_dir,
             "fault_log": monitor.fault_log if monitor else [],
+            "dead_nodes": dead_nodes,
         }
     )
     summary["faults"] = dict(monitor.faults) if monitor else {}
     if error:
         extra["error"] = error
-    if not error and not args.log_dir and clean and extra.get("complete"):
+    if not error and not dead_nodes and not args.log_dir and clean and extra.get("complete"):
         import shutil
 
         shutil.rmtree(run_dir, ignore_errors=True)  # the temporary logs of a clean run
@@ -532,6 +528,14 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
         _write_json(args.json, summary)
     if error:
         print(f"regen-suspension up: error: {error}", file=sys.stderr)
+    for d in dead_nodes:
+        if error and d["node"] in error:
+            continue
+        print(
+            f"regen-suspension up: error: {d['node']} died during the run (exit status {d['exit_status']}); "
+            f"its log is kept in {run_dir}",
+            file=sys.stderr,
+        )
     return summary
 
 
@@ -576,6 +580,8 @@ def format_summary(s: dict[str, Any]) -> str:
         "comfort: ISO 2631 weighted RMS body acceleration [m/s^2]; eta_rh: road-holding index RMS; "
         "eta_g = E_dc / E_damper"
     )
+    for d in extra.get("dead_nodes") or []:
+        lines.append(f"DIED DURING THE RUN: {d['node']} (exit status {d['exit_status']})")
     faults = s.get("faults") or {}
     lines.append("faults: " + (", ".join(f"{k} x{v}" for k, v in sorted(faults.items())) if faults else "none"))
     soc = s.get("battery_soc", math.nan)

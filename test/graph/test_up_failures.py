@@ -1,0 +1,58 @@
+"""``up`` tells the truth about nodes that die: a SIGKILLed bag logger fails the run (issue 10, item 4)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from test.conftest import Processes
+
+CLI = str(Path(sys.executable).parent / "regen-suspension")
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+
+def _children(pid: int) -> list[int]:
+    """Direct children of ``pid`` (from /proc; no psutil needed)."""
+    out: list[int] = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out += [int(c) for c in (task / "children").read_text().split()]
+        except OSError:
+            continue
+    return out
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
+
+
+def test_a_killed_bag_logger_makes_up_fail_and_the_summary_says_so(procs: Processes, tmp_path: Path) -> None:
+    out = tmp_path / "s.json"
+    up = procs.start(
+        [CLI, "up", "--duration", "12", "--pace", "1", "--bag", str(tmp_path / "bag"), "--json", str(out), "--quiet"]
+    )
+    logger = None
+    deadline = time.monotonic() + 60
+    while logger is None and time.monotonic() < deadline:
+        time.sleep(0.5)
+        logger = next((c for c in _children(up.pid) if "bag_logger" in _cmdline(c)), None)
+    assert logger is not None, "no bag_logger child found"
+    time.sleep(4.0)  # recording is under way
+    os.kill(logger, signal.SIGKILL)
+    _, err = up.communicate(timeout=120)
+    assert up.returncode == 1, err[-2000:]
+    s = json.loads(out.read_text())
+    assert s["extra"]["complete"]  # the vehicle itself finished its run
+    dead = s["extra"]["dead_nodes"]
+    assert [d["node"] for d in dead] == ["bag_logger"] and dead[0]["exit_status"] == -signal.SIGKILL
+    assert "bag_logger died during the run" in err
+    assert s["extra"]["log_dir"]  # the logs are kept
