@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import queue
 import sys
+import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -125,6 +126,7 @@ class DashboardNode(Node):
             )
         self.server.start()
         self._ticks = 0
+        self._asked: dict[str, float] = {}
         self.create_timer(1.0 / self.params["push_rate_hz"], self._tick)
         self.get_logger().info(f"road-test console on {self.server.url}")
         print(f"dashboard: serving {self.server.url}", flush=True)
@@ -166,8 +168,13 @@ class DashboardNode(Node):
     def _follow_graph(self) -> None:
         names = {(ns.rstrip("/") + "/" + n) for n, ns in self.get_node_names_and_namespaces()}
         joined = self.state.set_in_graph({c: _FQN[c] in names for c in topics.CORNERS})
-        for c in joined:
-            self._read_parameters(c)
+        now = time.monotonic()
+        for c in topics.CORNERS:
+            view = self.state.corners[c]
+            # (re)joined, or no answer yet: a request sent just after discovery can be lost; ask again after 2 s
+            if c in joined or (view.in_graph and not view.params and now - self._asked.get(c, 0.0) > 2.0):
+                self._asked[c] = now
+                self._read_parameters(c)
 
     def _read_parameters(self, corner: str) -> None:
         client = self.param_clients[corner]
