@@ -41,6 +41,7 @@ __all__ = [
     "road_holding_rms",
     "suspension_working_space",
     "weighted_acceleration",
+    "weighted_acceleration_filter",
     "weighted_rms",
 ]
 
@@ -102,6 +103,11 @@ def _check_fs(fs: float) -> float:
     if not (fs > 0 and math.isfinite(fs)):
         raise ValueError(f"fs: sample rate must be > 0, got {fs}")
     return fs
+
+
+def weighted_acceleration_filter(fs: float) -> tuple[FloatArray, FloatArray]:
+    """Digital ``(b, a)`` of ``H_2631`` at ``fs`` [Hz] (bilinear transform), for filtering in blocks."""
+    return _iso2631_digital(_check_fs(fs))
 
 
 def weighted_acceleration(a_body_mps2: ArrayLike, fs: float, axis: int = 0) -> FloatArray:

@@ -50,6 +50,7 @@ __all__ = [
     "CORNERS",
     "ROAD_CLASSES",
     "ExcitationValues",
+    "RoadBlocks",
     "RunConfig",
     "RunRecorder",
     "Summary",
@@ -57,6 +58,7 @@ __all__ = [
     "build_road",
     "build_units",
     "build_vehicle",
+    "build_vehicle_road",
     "run_batch",
     "run_config_from_data",
     "run_config_from_params",
@@ -292,6 +294,59 @@ def build_vehicle(cfg: RunConfig) -> Any:
     return load_full_car(cfg.vehicle_config)
 
 
+def build_vehicle_road(cfg: RunConfig, vehicle: Any) -> Any:
+    """The ISO road of ``cfg`` under the car (``VehicleRoad``; heights per step on demand)."""
+    from regen_suspension.physics.road import VehicleRoad
+
+    return VehicleRoad.iso(
+        cfg.road_class,
+        cfg.speed_mps,
+        cfg.duration_s + 1.0,
+        cfg.seed,
+        wheelbase_m=vehicle.wheelbase_m,
+        track_m=vehicle.track_m,
+        dt_s=cfg.dt_s,
+    )
+
+
+class RoadBlocks:
+    """Wheel heights per step, computed a block of steps at a time (bounded memory on long runs).
+
+    ``road[k]`` is the ``(n_corners,)`` row of step k. Backed by a ``VehicleRoad``
+    (blocks of :attr:`BLOCK` steps, the same numbers as ``VehicleRoad.heights``) or a
+    precomputed ``(n_steps + 1, n_corners)`` array.
+    """
+
+    BLOCK = 8192
+
+    def __init__(self, source: Any) -> None:
+        self._array: FloatArray | None = None
+        self._road = None
+        if isinstance(source, np.ndarray):
+            self._array = source
+            self.n_steps = source.shape[0] - 1
+        else:
+            self._road = source
+            self.n_steps = -1  # as long as asked
+        self._k0 = 0
+        self._blk: FloatArray = np.zeros((0, 4))
+
+    def __getitem__(self, k: int) -> FloatArray:
+        if self._array is not None:
+            return self._array[k]
+        j = k - self._k0
+        if not 0 <= j < self._blk.shape[0]:
+            road = self._road
+            assert road is not None
+            self._k0 = k
+            # d_k = d_0 + v·k·dt, the same samples as VehicleRoad.heights()
+            t = np.arange(k, k + self.BLOCK + 1) * road.dt_s
+            d = road.start_distance_m + road.speed_mps * t
+            self._blk = road.profile.wheel_heights(d, road.wheelbase_m)
+            j = 0
+        return self._blk[j]
+
+
 def build_road(cfg: RunConfig, vehicle: Any) -> FloatArray:
     """Road heights under the four wheels at steps ``0..n_steps``, shape ``(n_steps + 1, 4)`` [m]."""
     from regen_suspension.physics.road import VehicleRoad
@@ -317,22 +372,51 @@ def build_units(cfg: RunConfig) -> list[CornerUnit]:
 
 
 class RunRecorder:
-    """Per-step record of a lockstep run (what :func:`summarize` needs), preallocated.
+    """What :func:`summarize` needs of a run, accumulated in blocks: memory does not grow with the run.
+
+    Each step's values go into a block buffer; a full block is folded into running
+    sums (energies, Σ a_w² of the ISO 2631-weighted body acceleration with the filter
+    state carried across blocks, Σ η_rh²), so a 10 h run needs no more memory than a
+    10 s one. ``vehicle`` gives the road-holding parameters (Eq. 2.46).
 
     Parameters
     ----------
     n_steps
-        Capacity (steps).
+        Steps the run will record (more are ignored).
     n_corners
         Corners (4 for the full car, 1 for the quarter car).
+    dt_s
+        Step [s] (the ISO 2631 filter's sample period).
+    vehicle
+        The vehicle (``k_u`` and the corner masses); ``None``: road holding is NaN.
+    block
+        Steps per block.
     """
 
-    CHANNELS = ("a_body", "z_hub", "z_road", "force", "stroke_velocity", "power_damper", "power_dc", "power_load")
+    CHANNELS = ("a_body", "z_hub", "z_road", "power_damper", "power_dc", "power_load")
 
-    def __init__(self, n_steps: int, n_corners: int = 4) -> None:
+    def __init__(
+        self, n_steps: int, n_corners: int = 4, dt_s: float = 0.002, vehicle: Any = None, block: int = 4096
+    ) -> None:
         self.k = 0
-        self.data: dict[str, FloatArray] = {c: np.zeros((n_steps, n_corners)) for c in self.CHANNELS}
+        self.n_steps = n_steps
+        self.n_corners = n_corners
+        self.dt_s = dt_s
+        self._block = max(1, min(block, n_steps))
+        self._buf: dict[str, FloatArray] = {c: np.zeros((self._block, n_corners)) for c in self.CHANNELS}
+        self._i = 0
         self.failsafe_steps = np.zeros(n_corners, dtype=np.int64)
+        self.energy_dc_J = np.zeros(n_corners)
+        self.energy_damper_J = np.zeros(n_corners)
+        self.energy_load_J = np.zeros(n_corners)
+        self._sum_aw2 = np.zeros(n_corners)
+        self._sum_eta2 = np.zeros(n_corners)
+        self._rh: tuple[Any, Any, Any] | None = None
+        if vehicle is not None:
+            m_s, m_u = _corner_masses(vehicle)
+            self._rh = (vehicle.k_u, m_s, m_u)
+        self._iso: tuple[FloatArray, FloatArray] | None = None
+        self._zi: FloatArray | None = None
 
     def record(
         self,
@@ -343,27 +427,66 @@ class RunRecorder:
         failsafe: NDArray[np.bool_] | None = None,
         power_load: FloatArray | None = None,
     ) -> None:
-        """Record step k from the vehicle excitation and the corners' replies (arrays of 4)."""
-        k = self.k
-        if k >= self.data["force"].shape[0]:
+        """Record step k from the vehicle excitation and the corners' replies (arrays of ``n_corners``)."""
+        if self.k >= self.n_steps:
             return
-        d = self.data
-        d["a_body"][k] = exc.body_accel_mps2
-        d["z_hub"][k] = exc.z_hub_m
-        d["z_road"][k] = exc.road_m
-        d["force"][k] = force
-        d["stroke_velocity"][k] = exc.stroke_velocity_mps
-        d["power_damper"][k] = power_damper
-        d["power_dc"][k] = power_dc
-        if power_load is not None:
-            d["power_load"][k] = power_load
+        i = self._i
+        b = self._buf
+        b["a_body"][i] = exc.body_accel_mps2
+        b["z_hub"][i] = exc.z_hub_m
+        b["z_road"][i] = exc.road_m
+        b["power_damper"][i] = power_damper
+        b["power_dc"][i] = power_dc
+        b["power_load"][i] = 0.0 if power_load is None else power_load
         if failsafe is not None:
             self.failsafe_steps += failsafe
-        self.k = k + 1
+        self.k += 1
+        self._i = i + 1
+        if self._i == self._block:
+            self.flush()
 
-    def view(self) -> dict[str, FloatArray]:
-        """The recorded part, each ``(k, 4)``."""
-        return {c: v[: self.k] for c, v in self.data.items()}
+    def flush(self) -> None:
+        """Fold the buffered steps into the running sums."""
+        m = self._i
+        if m == 0:
+            return
+        from scipy.signal import lfilter
+
+        from regen_suspension.physics.metrics import road_holding, weighted_acceleration_filter
+
+        b = self._buf
+        dt = self.dt_s
+        self.energy_dc_J += b["power_dc"][:m].sum(axis=0) * dt
+        self.energy_damper_J += b["power_damper"][:m].sum(axis=0) * dt
+        self.energy_load_J += b["power_load"][:m].sum(axis=0) * dt
+        if self._iso is None:
+            self._iso = weighted_acceleration_filter(1.0 / dt)
+            # the filter starts at rest, as a one-shot lfilter over the whole record does
+            self._zi = np.zeros((max(len(self._iso[0]), len(self._iso[1])) - 1, self.n_corners))
+        num, den = self._iso
+        aw, self._zi = lfilter(num, den, b["a_body"][:m], axis=0, zi=self._zi)
+        self._sum_aw2 += (np.asarray(aw) ** 2).sum(axis=0)
+        if self._rh is not None:
+            eta = road_holding(b["z_hub"][:m], b["z_road"][:m], *self._rh)
+            self._sum_eta2 += (eta**2).sum(axis=0)
+        self._i = 0
+
+    def comfort_rms_mps2(self) -> FloatArray:
+        """ISO 2631 weighted RMS of the body acceleration so far [m/s²] (Eq. 2.45)."""
+        self.flush()
+        return np.sqrt(self._sum_aw2 / self.k) if self.k else np.full(self.n_corners, np.nan)
+
+    def road_holding_rms(self) -> FloatArray:
+        """RMS of the road-holding index so far (Eq. 2.46); NaN without the vehicle."""
+        self.flush()
+        if not self.k or self._rh is None:
+            return np.full(self.n_corners, np.nan)
+        return np.asarray(np.sqrt(self._sum_eta2 / self.k))
+
+    def energies(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(DC, damper, to the load) energy per corner so far [J]."""
+        self.flush()
+        return self.energy_dc_J, self.energy_damper_J, self.energy_load_J
 
 
 class ExcitationValues(NamedTuple):
@@ -427,14 +550,14 @@ class VehiclePlant:
         self.cfg = cfg
         self.dt = cfg.dt_s
         self.vehicle = build_vehicle(cfg) if vehicle is None else vehicle
-        self.road = build_road(cfg, self.vehicle) if road is None else np.asarray(road, dtype=float)
+        self.road = RoadBlocks(build_vehicle_road(cfg, self.vehicle) if road is None else np.asarray(road, dtype=float))
         self.n_corners = int(self.vehicle.n_corners)
-        self.n_steps = min(cfg.n_steps, self.road.shape[0] - 1)
+        self.n_steps = cfg.n_steps if road is None else min(cfg.n_steps, self.road.n_steps)
         self.state = self.vehicle.initial_state(self.road[0])
         self.battery = Battery(cfg.battery)
         # a lost corner gets a corner model in S1 READY: bridge off, its passive loss damping (§3)
         self.failsafe = [_FailsafeCorner(cfg.failsafe_calibration, eager_failsafe) for _ in range(self.n_corners)]
-        self.recorder = RunRecorder(self.n_steps, self.n_corners)
+        self.recorder = RunRecorder(self.n_steps, self.n_corners, self.dt, self.vehicle)
         self.k = 0
         self.exc: Any = None
         self.to_load = False
@@ -575,15 +698,13 @@ def _corner_masses(vehicle: Any) -> tuple[Any, Any]:
 
 def summarize(rec: RunRecorder, vehicle: Any, dt_s: float, final_state: FloatArray | None = None) -> Summary:
     """Summary of a recorded run (the same function for distributed and batch runs)."""
-    from regen_suspension.physics.metrics import road_holding, road_holding_rms, weighted_rms
-
-    d = rec.view()
+    if rec._rh is None and vehicle is not None and rec.k:
+        raise ValueError("summarize: the recorder was made without the vehicle (road holding needs it)")
     k = rec.k
-    n = d["force"].shape[1]
+    n = rec.n_corners
     T = k * dt_s
-    e_dc = (d["power_dc"].sum(axis=0) * dt_s).tolist() if k else [0.0] * n
-    e_d = (d["power_damper"].sum(axis=0) * dt_s).tolist() if k else [0.0] * n
-    e_load = (d["power_load"].sum(axis=0) * dt_s).tolist() if k else [0.0] * n
+    e_dc_a, e_d_a, e_load_a = rec.energies()
+    e_dc, e_d, e_load = e_dc_a.tolist(), e_d_a.tolist(), e_load_a.tolist()
     p_dc = [e / T if T > 0 else float("nan") for e in e_dc]
     p_d = [e / T if T > 0 else float("nan") for e in e_d]
     eta = [_ratio(a, b) for a, b in zip(e_dc, e_d, strict=True)]
@@ -592,10 +713,8 @@ def summarize(rec: RunRecorder, vehicle: Any, dt_s: float, final_state: FloatArr
     ax_p = {a: ax_e[a] / T if T > 0 else float("nan") for a in axles}
     ax_eta = {a: _ratio(ax_e[a], e_d[i] + e_d[j]) for a, (i, j) in axles.items()}
     if k >= 8:
-        comfort = weighted_rms(d["a_body"], 1.0 / dt_s, axis=0).tolist()
-        m_s, m_u = _corner_masses(vehicle)
-        eta_rh = road_holding(d["z_hub"], d["z_road"], vehicle.k_u, m_s, m_u)
-        rh = road_holding_rms(eta_rh, axis=0).tolist()
+        comfort = rec.comfort_rms_mps2().tolist()
+        rh = rec.road_holding_rms().tolist()
     else:
         comfort = [float("nan")] * n
         rh = [float("nan")] * n

@@ -156,3 +156,31 @@ def test_simulate_drives_the_eha_corner(tmp_path: Path) -> None:
     assert 0.0 < s["eta_g"] < 1.0
     header = (tmp_path / "run.csv").read_text().splitlines()[0].split(",")
     assert header[:3] == ["t_s", "z_road_m", "z_body_m"] and "damper_force_N" in header
+
+
+def test_block_recorder_and_road_equal_the_whole_run_arrays() -> None:
+    """Bounded memory (issue 10): summaries folded block by block equal the one-shot metrics."""
+    from regen_suspension.physics import metrics
+    from regen_suspension.plant.run import RoadBlocks, VehiclePlant, build_road, build_units, run_plant
+
+    cfg = run_config_from_params("nodes", {"duration": 20.0})  # 10,000 steps: more than one block of each kind
+    plant = VehiclePlant(cfg, eager_failsafe=False)
+    whole = build_road(cfg, plant.vehicle)
+    assert isinstance(plant.road, RoadBlocks)
+    for k in (0, 1, 8191, 8192, 8193, 9999, 10000):
+        assert np.array_equal(plant.road[k], whole[k]), k
+    a_body, z_hub, z_road = [], [], []
+
+    def keep(exc: object, out: object) -> None:
+        a_body.append(exc.body_accel_mps2.copy())  # type: ignore[attr-defined]
+        z_hub.append(exc.z_hub_m.copy())  # type: ignore[attr-defined]
+        z_road.append(exc.road_m.copy())  # type: ignore[attr-defined]
+
+    s = run_plant(plant, build_units(cfg), on_step=keep)
+    v = plant.vehicle
+    aw = metrics.weighted_rms(np.array(a_body), 1.0 / cfg.dt_s, axis=0)
+    eta = metrics.road_holding(
+        np.array(z_hub), np.array(z_road), v.k_u, v.corner_sprung_mass_kg, v.corner_unsprung_mass_kg
+    )
+    np.testing.assert_allclose(s.comfort_rms_mps2, aw, rtol=1e-12)
+    np.testing.assert_allclose(s.road_holding_rms, metrics.road_holding_rms(eta, axis=0), rtol=1e-12)

@@ -60,7 +60,7 @@ def test_summarize_and_format_summary() -> None:
     from regen_suspension.plant.run import RunConfig, RunRecorder, build_vehicle, summarize
 
     vehicle = build_vehicle(RunConfig())
-    rec = RunRecorder(100)
+    rec = RunRecorder(100, 4, 0.002, vehicle)
 
     class Exc:
         body_accel_mps2 = np.ones(4)
