@@ -32,12 +32,12 @@ common:
     dc_bus_voltage_V: 48.0                # battery array, |v_dq| <= V_dc/sqrt(3) with SVM
     switching_frequency_Hz: 40000.0       # inner loop and PWM (§5.2.3)
     outer_loop_frequency_Hz: 4000.0       # one tenth of the inner loop (§5.2.3)
-    # Loss model, fitted to the electrical efficiency of Table 6.2 (see `efficiency_fit`):
+    # Loss model, fitted to the electrical efficiency of Table 6.2 on the static bench (see `bench`):
     #   conduction  P_cond = 3/2 * R_cond * |i_dq|^2         (one switch per phase conducts)
     #   switching   P_sw   = (3/pi) * f_sw * t_sw * V_dc * |i_dq|   (mean |i_phase| = 2/pi |i_dq|)
     #   control     P_ctrl = constant
     conduction_resistance_ohm: 0.0047     # R_ds,on 2.0 mOhm  # assumed; + phase wiring 2.7 mOhm (Table 6.3 mean)
-    switching_time_s: 1.162e-6            # t_sw = t_rise + t_fall, FITTED to the Table 6.2 mean eta_e (78.3 %)
+    switching_time_s: 9.465e-7            # t_sw = t_rise + t_fall, FITTED (`regen-suspension bench static --fit-inverter-loss`) to the Table 6.2 mean eta_e (78.3 %) on the static bench
     control_supply_W: 3.0                 # DSP, gate drivers, sensors  # assumed
     # The control side is fed from the 12 V car supply (§6.3.1), so on the bench and in the
     # car the control supply is not drawn from the 48 V bus (Table 6.2 reaches eta_e = 100 %
@@ -58,26 +58,25 @@ common:
     hall_timeout_s: 0.2                        # capture timeout (§5.2.1)
     hall_min_speed_rpm: 60.0                   # estimates below are reported as zero (§5.2.1)
 
-  # Data the inverter loss model was fitted to (Table 6.2, static bench, front right
-  # prototype). The map covers piston speed 0.3-0.8 m/s and force 400-1400 N; a point
-  # (v, F) is the rotor speed Omega = v/tau and the machine torque
-  # T_m = F*tau - T_loss(Omega), where T_loss is the prototype's speed-only torque loss
-  # taken linear in speed through the measured minimum force of 500 N at 0.5 m/s
-  # (§6.1.2, Eq. 6.10; assumed shape). Points with T_m <= 0 (zero current, eta_hm = 0)
-  # or i_q > 40 A are outside the electrical map. The eta_t-max point is taken at the
-  # highest force, 1400 N, where eta_hm = 1 - T_loss/(F tau) equals the table's 62.4 %
-  # (v = 0.526 m/s); its location is not given in the text  # assumed
-  efficiency_fit:
-    speed_range_mps: [0.3, 0.8]
-    force_range_N: [400.0, 1400.0]
-    grid_points: 26                     # per axis
-    minimum_force_at_half_mps_N: 500.0  # §6.1.2 (prototype)
-    optimum_speed_mps: 0.526            # assumed, see above
-    optimum_force_N: 1400.0
-    target_mean: 0.783                  # Table 6.2
-    target_optimum: 0.782               # Table 6.2
-    target_std: 0.075                   # Table 6.2
-    target_min: 0.501                   # Table 6.2
+  # Static bench of §6.1 (regen_suspension.studies.bench_static) and the Table 6.2 targets
+  # the inverter loss is fitted to there (front right prototype, map 0.3-0.8 m/s, 0-1400 N).
+  bench:
+    # Winding held at 300 K, the oil temperature of Table 3.2 the viscosity is given at
+    # (the thesis does not state the bench temperature): R(T) = 20.54 mOhm  # assumed
+    temperature_C: 26.85
+    target_eta_e_mean: 0.783            # Table 6.2 (calibration target of the inverter loss)
+    target_eta_e_std: 0.075             # Table 6.2 (validation)
+    target_eta_e_min: 0.501             # Table 6.2 (validation)
+    target_eta_e_at_max: 0.782          # Table 6.2, at the eta_t-max point (validation)
+
+  # The Table 6.2 loss beyond copper and conduction is not split by the thesis into current-
+  # and speed-proportional parts. inverter.switching_time_s is the "current" end (used by the
+  # plant); the "speed" end below (t_sw = 0, P = k_Omega |Omega| while the bridge conducts) is
+  # FITTED to the same mean eta_e on the same bench and gives the uncertainty band of the
+  # harvested power (regen_suspension.studies.uncertainty). Refit both with
+  # `regen-suspension bench static --fit-inverter-loss` (bench_static.fit_inverter_loss).
+  loss_split:
+    speed_loss_W_per_radps: 0.02994     # FITTED (form "speed", t_sw = 0) to the mean eta_e 78.3 %
 
   thermal:                              # lumped network, calibrated to Table 4.2
     ambient_C: 50.0                     # = initial system temperature of Table 4.2  # assumed
@@ -86,17 +85,17 @@ common:
     capacity_winding_J_per_K: 60.0      # ~0.15 kg copper + insulation  # assumed
     capacity_magnet_J_per_K: 40.0       # magnets + rotor iron + shaft  # assumed
     capacity_housing_J_per_K: 600.0     # casing, stator iron, oil, manifold  # assumed
-    # Conductances CALIBRATED (regen_suspension.physics.thermal.calibrate_conductances) so the
-    # Table 4.2 worst case settles at winding 137.7 C and magnet 123.5 C. Data: front quarter
-    # car (Table 2.2), ISO C, 120 km/h, linear damper c_sc/tau^2 = 23.48 kN s/m -> stroke
-    # velocity 0.0897 m/s RMS, rotor 574 rpm mean / 717 rpm RMS; machine in short circuit
-    # (with L) -> copper 109.47 W + iron 0.26 W in the winding node, magnet 0.004 W
-    # (`regen-suspension study thermal`). Chosen: housing 110 C  # assumed,
+    # Conductances CALIBRATED (regen_suspension.studies.thermal.calibrate_table_4_2) so the
+    # Table 4.2 worst case settles at winding 137.7 C and magnet 123.5 C from 50 C. Data: the
+    # plant's corner (fast) in the front quarter car, ISO C, 120 km/h, 30 s, seed 1, drive in the
+    # short_circuit law, R(137.7 C) = 29.25 mOhm + R_cond 4.7 mOhm in the current path: copper
+    # 45.21 W + iron 0.45 W in the winding node, magnet 0.014 W (damping capped by the 60 bar
+    # relief: P_d 167 W, v 0.215 m/s RMS). Chosen: housing 110 C  # assumed,
     # winding-magnet (oil-filled air gap) 0.5 W/K  # assumed.
-    conductance_winding_housing_W_per_K: 3.7048
+    conductance_winding_housing_W_per_K: 1.3921
     conductance_winding_magnet_W_per_K: 0.5
-    conductance_magnet_housing_W_per_K: 0.5262
-    conductance_housing_ambient_W_per_K: 1.8288
+    conductance_magnet_housing_W_per_K: 0.5270
+    conductance_housing_ambient_W_per_K: 0.7612
     # Iron (stator, Bertotti-type) and magnet eddy losses vs electrical frequency f = p*Omega/2pi:
     #   P_fe = k_h f + k_e f^2 (in the winding/stator node), P_pm = k_pm f^2 (magnet node)
     iron_hysteresis_W_per_Hz: 5.0e-3    # assumed (≈ 5 W at 1 kHz)

@@ -9,7 +9,7 @@ from typing import Any
 
 from regen_suspension.commands.args import positive_float, positive_int
 
-__all__ = ["register", "run_dynamic", "run_static"]
+__all__ = ["register", "run_dynamic", "run_fit", "run_static"]
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -40,6 +40,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                 help="force bound [N] (default 1400 for prototype as Table 6.2, 1000 for design as Fig. 6.8)",
             )
             q.add_argument("--speeds", type=positive_int, default=11, help="number of speeds in 0.3-0.8 m/s (11)")
+            q.add_argument(
+                "--fit-inverter-loss",
+                action="store_true",
+                help="instead of one run: refit the Table 6.2 inverter loss on this bench, both attributions "
+                "(t_sw, the 'current' end used by the plant, and k_Omega with t_sw = 0, the 'speed' end of the "
+                "uncertainty band) to the mean eta_e 78.3 % with the corner's pump losses and R(T) at the bench "
+                "temperature (config/machine.yaml `bench`); prints the config values (about 30 s)",
+            )
         else:
             q.add_argument(
                 "--speeds-mmps",
@@ -78,6 +86,9 @@ def _emit(doc: dict[str, Any], path: str | None) -> None:
 
 def run_static(args: argparse.Namespace) -> int:
     import numpy as np
+
+    if getattr(args, "fit_inverter_loss", False):
+        return run_fit(args)
 
     from regen_suspension.progress import Progress
     from regen_suspension.studies.bench_static import plot_static_maps, run_static_bench
@@ -130,4 +141,32 @@ def run_dynamic(args: argparse.Namespace) -> int:
         f"dynamic bench ({args.calibration}): eta_t best {doc['eta_t_best']:.1f} % "
         f"({doc['eta_t_best_speed_mmps']:g} mm/s, c_eq {doc['eta_t_best_ceq_mA_per_rpm']:g}); cavitation {cav}"
     )
+    return 0
+
+
+def run_fit(args: argparse.Namespace) -> int:
+    from regen_suspension.physics.machine import load_machine_config
+    from regen_suspension.progress import Progress
+    from regen_suspension.studies.bench_static import LOSS_FORMS, fit_inverter_loss
+
+    cfg, _ = load_machine_config(args.calibration)
+    current = {
+        "inverter.switching_time_s": float(cfg["inverter"]["switching_time_s"]),
+        "loss_split.speed_loss_W_per_radps": float(cfg.get("loss_split", {}).get("speed_loss_W_per_radps", 0.0)),
+    }
+    fits = []
+    with Progress(1.0, "bench fit", "", enabled=not args.quiet) as prog:
+        for k, form in enumerate(LOSS_FORMS):
+            fits.append(fit_inverter_loss(args.calibration, form, fidelity=args.fidelity))
+            prog.update((k + 1) / len(LOSS_FORMS), form)
+    doc = {"calibration": args.calibration, "fits": fits, "config": current}
+    _emit(doc, args.json)
+    for f in fits:
+        s = f["summary"]
+        print(
+            f"{f['form']:>7}: {f['parameter']} = {f['value']:.4g} (config {current[f['parameter']]:.4g}); "
+            f"bench at {s['bench_temperature_C']:.2f} C, R {1e3 * s['phase_resistance_ohm']:.2f} mOhm: "
+            f"eta_e mean {s['mean']['eta_e']:.1f} std {s['std']['eta_e']:.1f} min {s['min']['eta_e']:.1f} "
+            f"at max {s['eta_e_at_max']:.1f} %; eta_t max {s['eta_t_max']:.1f} %, mean {s['mean']['eta_t']:.1f} %"
+        )
     return 0

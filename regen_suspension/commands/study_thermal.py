@@ -13,10 +13,10 @@ def register(study_sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
     p = study_sub.add_parser(
         "thermal",
         help="machine temperatures of the Table 4.2 worst case (ISO C, 120 km/h, short-circuit damping)",
-        description="Quarter car (Table 2.2) with the short-circuit damping c_sc/tau^2 on an ISO 8608 road; "
-        "the machine's mean copper and iron losses drive the winding/magnet/housing network of "
-        "config/machine.yaml. Prints steady and transient temperatures against Table 4.2 "
-        "(winding 137.7 °C, magnet 123.5 °C from 50 °C).",
+        description="Quarter car (Table 2.2) with the plant's EHA corner in the short_circuit law on an "
+        "ISO 8608 road; the machine's mean copper (R(T) of the winding) and iron losses drive the "
+        "winding/magnet/housing network of config/machine.yaml, iterated on R(T_winding). Prints steady "
+        "and transient temperatures against Table 4.2 (winding 137.7 °C, magnet 123.5 °C from 50 °C).",
     )
     p.add_argument("--calibration", default="prototype", help="machine.yaml calibration (default prototype)")
     p.add_argument("--corner", choices=("front", "rear"), default="front", help="quarter car (default front)")
@@ -24,13 +24,9 @@ def register(study_sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
     p.add_argument("--speed", type=positive_float, default=120.0, help="vehicle speed in km/h (default 120)")
     p.add_argument("--duration", type=positive_float, default=7200.0, help="transient length in s (default 7200)")
     p.add_argument(
-        "--method",
-        choices=("spectral", "time"),
-        default="spectral",
-        help="speed statistics from the quarter car's transfer function (default) or a time-domain run",
+        "--road-duration", type=positive_float, default=30.0, help="road run of the corner in s (default 30)"
     )
-    p.add_argument("--road-duration", type=positive_float, default=120.0, help="time-domain run in s (default 120)")
-    p.add_argument("--seed", type=int, default=1, help="road seed of the time-domain run (default 1)")
+    p.add_argument("--seed", type=int, default=1, help="road seed (default 1)")
     p.add_argument("--json", default=None, metavar="FILE", help="write the result as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=run)
@@ -52,7 +48,6 @@ def run(args: argparse.Namespace) -> int:
                 args.speed,
                 args.duration,
                 progress=lambda x: bar.update(x),
-                method=args.method,
                 road_duration_s=args.road_duration,
                 seed=args.seed,
             )
@@ -62,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     lo = r["losses"]
     print(
         f"thermal worst case: {r['corner']} quarter car, ISO {r['road_class']}, {r['speed_kmh']:g} km/h, "
-        f"short-circuit damping {lo['damping_Nspm']:.0f} N·s/m ({r['method']})"
+        f"short-circuit law, equivalent damping {lo['damping_Nspm']:.0f} N·s/m, R {1e3 * lo['phase_resistance_ohm']:.2f} mOhm "
+        f"at {lo['winding_C']:.1f} °C ({r['iterations']} road runs)"
     )
     print(
         f"  stroke velocity {lo['stroke_velocity_rms_mps']:.4f} m/s RMS, rotor {lo['speed_mean_rpm']:.0f} rpm mean "

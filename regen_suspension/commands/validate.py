@@ -96,11 +96,9 @@ def _machine() -> Results:
     from regen_suspension.physics import machine as m
 
     p = m.load_machine_params("prototype")
-    e = m.table_6_2_electrical_efficiency(p)
     return {
         "c_sc_piston_kNspm": p.piston_short_circuit_damping_Nspm / 1e3,
         "ceq_piston_Nspm": m.ceq_to_piston_damping(1.0, p),
-        "eta_e": {k: 100.0 * float(e[k]) for k in ("mean", "std", "min", "optimum")},
     }
 
 
@@ -181,13 +179,6 @@ def _machine_checks() -> list[Check]:
         v = float(d["ceq_piston_Nspm"])
         return f"{v:.1f} N·s/m", v, _within(v, 212.3, 212.3 * 1e-3)
 
-    def eta(key: str, target: float, tol: float) -> Callable[[Any], tuple[str, float, bool]]:
-        def ev(d: Any) -> tuple[str, float, bool]:
-            v = float(d["eta_e"][key])
-            return f"{v:.1f} %", v, _within(v, target, tol)
-
-        return ev
-
     return [
         Check(
             sec,
@@ -209,48 +200,6 @@ def _machine_checks() -> list[Check]:
             ceq,
             True,
         ),
-        Check(
-            sec,
-            "η_e mean over the Table 6.2 map",
-            "78.3 %",
-            "± 0.5 points",
-            CALIBRATION,
-            "machine",
-            eta("mean", 78.3, 0.5),
-            True,
-            "η_e mean: the inverter switching time `switching_time_s` is fitted to it (`config/machine.yaml`)",
-        ),
-        Check(
-            sec,
-            "η_e standard deviation over the Table 6.2 map",
-            "7.5 %",
-            "± 1.5 points",
-            VALIDATION,
-            "machine",
-            eta("std", 7.5, 1.5),
-            True,
-        ),
-        Check(
-            sec,
-            "η_e minimum over the Table 6.2 map",
-            "50.1 %",
-            "± 6 points",
-            VALIDATION,
-            "machine",
-            eta("min", 50.1, 6.0),
-            True,
-        ),
-        Check(
-            sec,
-            "η_e at the η_t-max point (Table 6.2)",
-            "78.2 %",
-            "± 3 points",
-            VALIDATION,
-            "machine",
-            eta("optimum", 78.2, 3.0),
-            True,
-            "η_e at the η_t-max point: the point's location (0.526 m/s, 1400 N) is assumed; the thesis does not give it",
-        ),
     ]
 
 
@@ -264,7 +213,11 @@ def _thermal_checks() -> list[Check]:
 
         return ev
 
-    note = "The four conductances of the network are calibrated to both temperatures (`calibrate_conductances`); the heat capacities are assumed"
+    note = (
+        "The four conductances of the network are calibrated to both temperatures (`studies.thermal."
+        "calibrate_table_4_2`: the plant's corner in the short_circuit law, R(T) at 137.7 °C and the "
+        "conduction resistance); the heat capacities, housing 110 °C and G_wm are assumed"
+    )
     return [
         Check(
             sec,
@@ -287,7 +240,8 @@ def _static_checks() -> list[Check]:
     sec = "Static bench, §6.1 (`studies/bench_static.py`, `config/corners.yaml`)"
     fit = (
         "Prototype: the six pump-loss parameters are fitted (Nelder-Mead) to Table 6.2 (η_t max, η_v and η_hm "
-        "there; the means of η_v, η_hm and η_t) and the ≈ 500 N minimum force; η_e is not a target"
+        "there; the means of η_v, η_hm and η_t) and the ≈ 500 N minimum force, with the inverter loss of "
+        "the time (t_sw 1.162 µs, R 22.36 mΩ); they were not refitted with the bench-temperature t_sw"
     )
     fit_d = (
         "Design: torque-loss scale and leakage slope are fitted to η_t max 48.7 %, ≈ 200 N and the Fig. 2.14 "
@@ -364,10 +318,33 @@ def _static_checks() -> list[Check]:
             sec,
             "prototype: mean η_e over the map",
             "78.3 %",
-            "± 4 points",
+            "± 0.5 points",
+            CALIBRATION,
+            g,
+            _pct("eta_e", 78.3, 0.5, mean=True),
+            True,
+            "η_e mean: the inverter switching time `switching_time_s` is fitted to it on this bench "
+            "(`regen-suspension bench static --fit-inverter-loss`, the corner's own pump losses, winding at the bench temperature "
+            "26.85 °C = 300 K, assumed, R 20.54 mΩ); η_e std, minimum and η_e at the η_t max are predictions",
+        ),
+        Check(
+            sec,
+            "prototype: η_e standard deviation over the map",
+            "7.5 %",
+            "± 1.5 points",
             VALIDATION,
             g,
-            _pct("eta_e", 78.3, 4.0, mean=True),
+            lambda d: _pct("eta_e", 7.5, 1.5)(d["std"]),
+            True,
+        ),
+        Check(
+            sec,
+            "prototype: η_e minimum over the map",
+            "50.1 %",
+            "± 6 points",
+            VALIDATION,
+            g,
+            lambda d: _pct("eta_e", 50.1, 6.0)(d["min"]),
             True,
         ),
         Check(

@@ -28,8 +28,9 @@ Power stages
 ``"inverter"``
     Three-phase MOSFET bridge with averaged SVM: ``|v_dq| <= V_dc/sqrt(3)``.
     Conduction (series resistance ``R_cond`` in the current path), switching
-    (``(3/pi) f_sw t_sw V_dc |i|``) and control-supply losses, fitted to the
-    electrical efficiency of Table 6.2 (see :func:`table_6_2_electrical_efficiency`).
+    (``(3/pi) f_sw t_sw V_dc |i|``) and control-supply losses; t_sw is fitted to the
+    electrical efficiency of Table 6.2 on the static bench with the corner's own models
+    (:func:`regen_suspension.studies.bench_static.fit_inverter_loss`).
     With the bridge off the body diodes form a diode bridge into the DC bus.
 ``"diode_bridge"``
     Road-test stage (§6.3.2): a three-phase diode rectifier into a resistor
@@ -77,7 +78,6 @@ __all__ = [
     "shunt_piston_damping",
     "shunt_steady_state",
     "steady_state_electrical_efficiency",
-    "table_6_2_electrical_efficiency",
 ]
 
 CALIBRATIONS: tuple[str, ...] = ("prototype", "design")
@@ -444,46 +444,3 @@ def steady_state_electrical_efficiency(
     p_dc = p_em - p_cu - p_cond - p_sw - (p_ctrl if params.control_supply_from_dc_bus else 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(p_em > 0.0, p_dc / p_em, np.nan)
-
-
-def table_6_2_electrical_efficiency(params: MachineParams, calibration: str = "prototype") -> dict[str, float]:
-    """Statistics of eta_e over the static-bench map of Table 6.2 (definition in machine.yaml ``efficiency_fit``).
-
-    Returns
-    -------
-    dict
-        ``mean``, ``std``, ``min``, ``max`` over the map and ``optimum`` at the
-        eta_t-max point, plus the Table 6.2 targets ``target_*`` [-].
-    """
-    cfg, src = load_machine_config(calibration)
-    fit = cfg.get("efficiency_fit")
-    if not isinstance(fit, Mapping):
-        raise ConfigError("missing mapping", "common.efficiency_fit", src)
-    tau = params.transmission_ratio_m_per_rad
-    n = int(fit["grid_points"])
-    v_lo, v_hi = (float(x) for x in fit["speed_range_mps"])
-    F_lo, F_hi = (float(x) for x in fit["force_range_N"])
-    v, F = np.meshgrid(np.linspace(v_lo, v_hi, n), np.linspace(F_lo, F_hi, n))
-    F_min = float(fit["minimum_force_at_half_mps_N"])
-
-    def torque(v_: Any, F_: Any) -> Any:
-        # T_m = F tau - T_loss(Omega), T_loss linear in speed through F_min at 0.5 m/s
-        return F_ * tau - F_min * tau * v_ / 0.5
-
-    T = torque(v, F)
-    ok = (T > 0.0) & (T / params.torque_constant_Nm_per_A <= params.current_limit_A)
-    eta = steady_state_electrical_efficiency(v[ok] / tau, T[ok], params)
-    v_o, F_o = float(fit["optimum_speed_mps"]), float(fit["optimum_force_N"])
-    eta_o = float(steady_state_electrical_efficiency(v_o / tau, torque(v_o, F_o), params))
-    return {
-        "mean": float(np.mean(eta)),
-        "std": float(np.std(eta)),
-        "min": float(np.min(eta)),
-        "max": float(np.max(eta)),
-        "optimum": eta_o,
-        "points": float(eta.size),
-        "target_mean": float(fit["target_mean"]),
-        "target_optimum": float(fit["target_optimum"]),
-        "target_std": float(fit["target_std"]),
-        "target_min": float(fit["target_min"]),
-    }

@@ -8,9 +8,26 @@ Eq. 3.19 (``F = A_p·ΔP``, ``v = Q/A_p``) and interpolated, along each speed, o
 a uniform force grid from the minimum (zero-current) force up to ``force_max``;
 the statistics of Table 6.2 are taken over that grid.
 
+The bench holds the machine at the bench temperature (``bench.temperature_C`` in
+``config/machine.yaml``: 300 K, the oil temperature of Table 3.2, **assumed**): the
+winding resistance is R(T) of the corner's drive at that temperature and the thermal
+network is off (a thermostatted bench), so every bench point sees the same machine.
+
+Inverter-loss calibration (:func:`fit_inverter_loss`): the Table 6.2 electrical
+efficiency leaves a loss beyond copper and conduction that the thesis does not split
+into current- and speed-proportional parts. Both extreme attributions are fitted on
+this bench, with the corner's own pump-loss model and R(T):
+
+- ``"current"``: a switching time ``t_sw`` (P_sw = 3/π·f_sw·t_sw·V_dc·|i|), the one the
+  plant uses (``inverter.switching_time_s``);
+- ``"speed"``: t_sw = 0 and a speed-proportional loss P_Ω = k_Ω·|Ω| (hysteresis-like,
+  ``loss_split.speed_loss_W_per_radps``), used for the uncertainty band of the
+  harvested power (:mod:`regen_suspension.studies.uncertainty`).
+
 JSON keys (contract): ``eta_t_max``, ``eta_v_at_max``, ``eta_hm_at_max``,
-``eta_e_at_max``, ``speed_at_max_mps``, ``force_at_max_N``, ``mean`` {``eta_v``,
-``eta_hm``, ``eta_e``, ``eta_t``}, ``min_force_at_0p5_mps_N``; efficiencies in percent.
+``eta_e_at_max``, ``speed_at_max_mps``, ``force_at_max_N``, ``mean`` / ``std`` / ``min`` /
+``max`` {``eta_v``, ``eta_hm``, ``eta_e``, ``eta_t``}, ``min_force_at_0p5_mps_N``,
+``bench_temperature_C``, ``phase_resistance_ohm``; efficiencies in percent.
 """
 
 from __future__ import annotations
@@ -25,12 +42,19 @@ from numpy.typing import NDArray
 
 __all__ = [
     "DEFAULT_FORCE_MAX_N",
+    "LOSS_FORMS",
     "StaticBenchResult",
+    "bench_conditions",
+    "bench_corner",
     "efficiency_map",
+    "fit_inverter_loss",
     "plot_static_maps",
     "run_static_bench",
     "static_point",
 ]
+
+#: The two extreme attributions of the Table 6.2 inverter loss (see the module docstring).
+LOSS_FORMS: tuple[str, ...] = ("current", "speed")
 
 # Force bound of the characterised area per calibration: Table 6.2 (1400 N), Fig. 6.8 (1000 N).
 DEFAULT_FORCE_MAX_N: dict[str, float] = {"prototype": 1400.0, "design": 1000.0}
@@ -54,16 +78,89 @@ class StaticBenchResult:
         return dict(self.summary)
 
 
-def _make_corner(calibration: str, fidelity: str, corner_factory: Callable[..., Any] | None) -> Any:
-    if corner_factory is not None:
-        return corner_factory(calibration=calibration, fidelity=fidelity)
+def bench_conditions(calibration: str = "prototype") -> dict[str, float]:
+    """Bench conditions and Table 6.2 targets of ``bench`` in ``config/machine.yaml``.
+
+    Returns ``temperature_C`` and the targets ``target_eta_e_mean`` etc. (fractions).
+
+    Raises
+    ------
+    ConfigError
+        Missing or non-numeric key (naming key and file).
+    """
+    from regen_suspension.errors import ConfigError
+    from regen_suspension.physics.machine import load_machine_config
+
+    cfg, src = load_machine_config(calibration)
+    bench = cfg.get("bench")
+    if not isinstance(bench, dict):
+        raise ConfigError("missing mapping", "common.bench", src)
+    out: dict[str, float] = {}
+    for key in ("temperature_C", "target_eta_e_mean", "target_eta_e_std", "target_eta_e_min", "target_eta_e_at_max"):
+        v = bench.get(key)
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise ConfigError(f"expected a number, got {v!r}", f"common.bench.{key}", src)
+        out[key] = float(v)
+    return out
+
+
+def bench_corner(
+    calibration: str = "prototype",
+    fidelity: str = "fast",
+    *,
+    temperature_C: float | None = None,
+    machine_changes: dict[str, float] | None = None,
+) -> Any:
+    """The corner of :meth:`Corner.from_config` held at the bench temperature.
+
+    The drive's winding resistance is R(``temperature_C``) (default the configured
+    bench temperature) and the thermal network is off, so the temperature stays.
+    ``machine_changes`` replaces :class:`MachineParams` fields (e.g. the switching time
+    of a fit).
+    """
     from regen_suspension.plant.corner import Corner
 
-    return Corner.from_config(calibration=calibration, fidelity=fidelity)
+    corner = Corner.from_config(calibration=calibration, fidelity=fidelity)
+    if machine_changes:
+        from regen_suspension.plant.drive import Drive
+
+        assert corner.machine_params is not None
+        mp = corner.machine_params.with_changes(**machine_changes)
+        corner = Corner(
+            corner.config,
+            Drive.create(mp, fidelity),
+            corner.state_machine,
+            rotor_inertia_kgm2=mp.rotor_inertia_kgm2,
+            fidelity=fidelity,
+            thermal=None,
+            machine_params=mp,
+        )
+    corner.thermal = None
+    t = bench_conditions(calibration)["temperature_C"] if temperature_C is None else float(temperature_C)
+    corner.drive.set_winding_temperature(t)
+    return corner
 
 
-def static_point(corner: Any, speed_mps: float, settle_s: float, dt_s: float, average_s: float) -> dict[str, float]:
-    """Run the pump-only bench at ``speed_mps`` until settled; mean outputs over ``average_s``."""
+def _make_corner(
+    calibration: str,
+    fidelity: str,
+    corner_factory: Callable[..., Any] | None,
+    machine_changes: dict[str, float] | None = None,
+    temperature_C: float | None = None,
+) -> Any:
+    if corner_factory is not None:
+        return corner_factory(calibration=calibration, fidelity=fidelity)
+    return bench_corner(calibration, fidelity, temperature_C=temperature_C, machine_changes=machine_changes)
+
+
+def static_point(
+    corner: Any, speed_mps: float, settle_s: float, dt_s: float, average_s: float, speed_loss_W_per_radps: float = 0.0
+) -> dict[str, float]:
+    """Run the pump-only bench at ``speed_mps`` until settled; mean outputs over ``average_s``.
+
+    ``speed_loss_W_per_radps`` subtracts a speed-proportional loss k_Ω·|Ω| from the DC
+    power while the bridge conducts current (the ``"speed"`` loss attribution).
+    """
     q = corner.A_r * speed_mps
     n_settle = max(1, round(settle_s / dt_s))
     n_avg = max(1, round(average_s / dt_s))
@@ -81,6 +178,8 @@ def static_point(corner: Any, speed_mps: float, settle_s: float, dt_s: float, av
     m = {k: v / n_avg for k, v in acc.items()}
     V_g = corner.V_g
     dp, q_g, w, t_m, p_dc = m["dp"], m["q_g"], m["w"], m["t_m"], m["p_dc"]
+    if speed_loss_W_per_radps and abs(m["i_q"]) > 1e-3:
+        p_dc -= speed_loss_W_per_radps * abs(w)
     nan = math.nan
     # Eq. 2.16-2.19 / 6.5-6.8
     eta_v = V_g * w / q_g if q_g > 0 else nan
@@ -116,6 +215,9 @@ def run_static_bench(
     fidelity: str = "fast",
     corner_factory: Callable[..., Any] | None = None,
     progress: Callable[[float, str], None] | None = None,
+    temperature_C: float | None = None,
+    machine_changes: dict[str, float] | None = None,
+    speed_loss_W_per_radps: float = 0.0,
 ) -> StaticBenchResult:
     """Run the §6.1 procedure and compute the four efficiency maps and Table 6.2 statistics.
 
@@ -130,6 +232,11 @@ def run_static_bench(
         Table 6.2, 1000 N for the design model as Fig. 6.8).
     n_ceq, ceq_max_mA_per_rpm
         The damping sweep: 0, then geometric up to ``ceq_max`` (stops at ``force_max``).
+    temperature_C
+        Winding temperature of the bench (default ``bench.temperature_C``, machine.yaml).
+    machine_changes, speed_loss_W_per_radps
+        Machine-parameter changes and a speed-proportional loss (the inverter-loss fit,
+        :func:`fit_inverter_loss`).
     """
     speeds = np.linspace(0.3, 0.8, 11) if speeds_mps is None else np.asarray(speeds_mps, dtype=float)
     if force_max_N is None:
@@ -140,7 +247,7 @@ def run_static_bench(
         raise ValueError(f"speeds_mps: need finite speeds > 0, got {speeds_mps!r}")
     if n_ceq < 2:
         raise ValueError(f"n_ceq: need at least 2 damping settings, got {n_ceq!r}")
-    corner = _make_corner(calibration, fidelity, corner_factory)
+    corner = _make_corner(calibration, fidelity, corner_factory, machine_changes, temperature_C)
     corner.command("enable")
     ceqs = [0.0, *list(np.geomspace(0.05, ceq_max_mA_per_rpm, n_ceq - 1))]
     points: list[dict[str, float]] = []
@@ -152,7 +259,9 @@ def run_static_bench(
         row: list[dict[str, float]] = []
         for j, ceq in enumerate(ceqs):
             corner.set_damping("constant_ceq", ceq_mA_per_rpm=float(ceq))
-            pt = static_point(corner, float(v), settle_s if j else 3 * settle_s, dt_s, average_s)
+            pt = static_point(
+                corner, float(v), settle_s if j else 3 * settle_s, dt_s, average_s, speed_loss_W_per_radps
+            )
             pt["ceq_mA_per_rpm"] = float(ceq)
             if pt["force_N"] > force_max_N * 1.05 or not math.isfinite(pt["force_N"]):
                 row.append(pt)
@@ -178,7 +287,7 @@ def run_static_bench(
         raise RuntimeError("static bench produced no valid points")
     idx = np.unravel_index(np.nanargmax(et), et.shape)
     # min force at 0.5 m/s with the bridge off (S1 READY: only the loss damping, §6.1.2)
-    idle = _make_corner(calibration, fidelity, corner_factory)
+    idle = _make_corner(calibration, fidelity, corner_factory, machine_changes, temperature_C)
     f_min_05 = static_point(idle, 0.5, 3 * settle_s, dt_s, average_s)["force_N"]
     summary = {
         "calibration": calibration,
@@ -189,12 +298,15 @@ def run_static_bench(
         "speed_at_max_mps": float(speeds[idx[0]]),
         "force_at_max_N": float(grid[idx[1]]),
         "mean": {k: 100 * float(np.nanmean(maps[k])) for k in names},
+        "std": {k: 100 * float(np.nanstd(maps[k])) for k in names},
         "min": {k: 100 * float(np.nanmin(maps[k])) for k in names},
         "max": {k: 100 * float(np.nanmax(maps[k])) for k in names},
         "min_force_at_0p5_mps_N": f_min_05,
         "speeds_mps": [float(s) for s in speeds],
         "force_range_N": [0.0, force_max_N],
         "n_points": len(points),
+        "bench_temperature_C": float(corner.drive.winding_temperature),
+        "phase_resistance_ohm": float(corner.drive.phase_resistance),
         "units": "efficiencies in percent",
     }
     return StaticBenchResult(calibration, speeds, grid, maps, points, summary)
@@ -232,3 +344,59 @@ def efficiency_map(calibration: str) -> dict[str, Any]:
     if np.nanmax(eta) <= 1.0:
         eta = 100.0 * eta
     return {"speeds_mps": r.speeds_mps, "forces_N": r.forces_N, "eta_t_percent": eta, "calibration": calibration}
+
+
+def fit_inverter_loss(
+    calibration: str = "prototype",
+    form: str = "current",
+    *,
+    fidelity: str = "fast",
+    xtol: float = 1e-4,
+) -> dict[str, Any]:
+    """Fit the Table 6.2 inverter loss on this bench (the calibration of ``inverter`` in machine.yaml).
+
+    The unknown term is solved (Brent) so the bench's mean η_e over the Table 6.2 map
+    equals ``bench.target_eta_e_mean`` (78.3 %), with the corner's pump-loss model and
+    R(T) at the bench temperature.
+
+    Parameters
+    ----------
+    form
+        ``"current"``: switching time t_sw [s] (``inverter.switching_time_s``);
+        ``"speed"``: t_sw = 0 and the speed-proportional loss k_Ω [W·s/rad]
+        (``loss_split.speed_loss_W_per_radps``).
+    xtol
+        Relative tolerance of the fitted value.
+
+    Returns
+    -------
+    dict
+        ``form``, ``parameter`` (the config key), ``value``, the bench ``summary``
+        at the fitted value and the targets.
+    """
+    import scipy.optimize
+
+    if form not in LOSS_FORMS:
+        raise ValueError(f"form: must be one of {', '.join(LOSS_FORMS)}, got {form!r}")
+    targets = bench_conditions(calibration)
+    target = 100.0 * targets["target_eta_e_mean"]
+
+    def bench(x: float) -> dict[str, Any]:
+        if form == "current":
+            return run_static_bench(calibration, fidelity=fidelity, machine_changes={"switching_time_s": x}).summary
+        return run_static_bench(
+            calibration, fidelity=fidelity, machine_changes={"switching_time_s": 0.0}, speed_loss_W_per_radps=x
+        ).summary
+
+    def residual(x: float) -> float:
+        return float(bench(x)["mean"]["eta_e"]) - target
+
+    hi = 5e-6 if form == "current" else 0.2
+    if residual(0.0) <= 0.0:
+        raise RuntimeError(f"mean eta_e without the fitted loss is already below the target {target:.1f} %")
+    while residual(hi) > 0.0:
+        hi *= 2.0
+    x = float(scipy.optimize.brentq(residual, 0.0, hi, xtol=xtol * hi * 1e-2, rtol=xtol))
+    summary = bench(x)
+    key = "inverter.switching_time_s" if form == "current" else "loss_split.speed_loss_W_per_radps"
+    return {"form": form, "parameter": key, "value": x, "summary": summary, "targets": targets}

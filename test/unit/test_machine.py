@@ -93,14 +93,6 @@ def test_diode_bridge_does_not_conduct_on_the_road(params: MachineParams) -> Non
         m.diode_bridge_equivalent(params)
 
 
-def test_electrical_efficiency_matches_table_6_2(params: MachineParams) -> None:
-    s = m.table_6_2_electrical_efficiency(params)
-    assert s["mean"] == pytest.approx(s["target_mean"], abs=0.005)
-    assert s["optimum"] == pytest.approx(s["target_optimum"], abs=0.03)
-    assert s["std"] == pytest.approx(s["target_std"], abs=0.015)
-    assert s["min"] == pytest.approx(s["target_min"], abs=0.06)
-
-
 def test_phase_resistance_rises_with_temperature(params: MachineParams) -> None:
     R = params.phase_resistance_ohm
     assert params.phase_resistance_at(params.resistance_reference_temperature_C) == pytest.approx(R)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from regen_suspension.cli import main
+from regen_suspension.physics.machine import load_machine_params
 from regen_suspension.physics.thermal import (
     ThermalNetwork,
     ThermalParams,
@@ -17,7 +18,7 @@ from regen_suspension.physics.thermal import (
     iron_losses,
     load_thermal_params,
 )
-from regen_suspension.studies.thermal import short_circuit_losses, thermal_worst_case
+from regen_suspension.studies.thermal import calibrate_table_4_2, thermal_worst_case
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +31,7 @@ def test_steady_state_is_the_limit_of_the_stepper(tp: ThermalParams) -> None:
     assert net.temperatures == (50.0, 50.0, 50.0)
     target = net.steady_state(100.0, 1.0, 5.0)
     for _ in range(400):
-        net.step(30.0, 100.0, 1.0, 5.0)
+        net.step(150.0, 100.0, 1.0, 5.0)
     np.testing.assert_allclose(net.temperatures, target, atol=1e-6)
     assert target[0] > target[1] > target[2] > tp.ambient_C
 
@@ -98,38 +99,47 @@ def test_calibration_reproduces_targets() -> None:
     }
 
 
-def test_worst_case_losses_from_the_quarter_car() -> None:
-    lo = short_circuit_losses()
-    assert lo["damping_Nspm"] == pytest.approx(23.5e3, rel=5e-3)
-    # linear damper: mean damper power ≈ pi^2 G_r v k_u (Eq. 2.43), independent of the damping
-    assert lo["damper_power_W"] == pytest.approx(math.pi**2 * 2.56e-6 * 120 / 3.6 * 226e3, rel=0.03)
-    # short circuit: copper loss below the damper power (the inductance limits the current)
-    assert 0.3 * lo["damper_power_W"] < lo["copper_loss_W"] < lo["damper_power_W"]
+@pytest.fixture(scope="module")
+def table_4_2_calibration() -> dict:
+    return calibrate_table_4_2()
 
 
-def test_time_domain_cross_check() -> None:
-    spectral = short_circuit_losses()
-    time = short_circuit_losses(method="time", duration_s=120.0)
-    assert time["copper_loss_W"] == pytest.approx(spectral["copper_loss_W"], rel=0.1)
-    assert time["speed_mean_rpm"] == pytest.approx(spectral["speed_mean_rpm"], rel=0.1)
-    with pytest.raises(ValueError, match="method"):
-        short_circuit_losses(method="monte-carlo")
+def test_worst_case_losses_use_the_plant_corner(table_4_2_calibration: dict) -> None:
+    lo = table_4_2_calibration["losses"]
+    mp = load_machine_params("prototype")
+    # the drive's R(T) at the Table 4.2 winding temperature and the inverter's conduction path
+    assert lo["phase_resistance_ohm"] == pytest.approx(mp.phase_resistance_at(137.7))
+    assert lo["conduction_resistance_ohm"] == pytest.approx(mp.conduction_resistance_ohm)
+    assert lo["conduction_loss_W"] == pytest.approx(
+        lo["copper_loss_W"] * mp.conduction_resistance_ohm / lo["phase_resistance_ohm"], rel=1e-6
+    )
+    # mean damper power ≈ pi^2 G_r v k_u (Eq. 2.43) within 15 % over 30 s (lift-off free class C)
+    assert lo["damper_power_W"] == pytest.approx(math.pi**2 * 2.56e-6 * 120 / 3.6 * 226e3, rel=0.15)
+    assert 0.1 * lo["damper_power_W"] < lo["copper_loss_W"] < lo["damper_power_W"]
 
 
-def test_table_4_2_worst_case() -> None:
-    r = thermal_worst_case(duration_s=3600.0, dt_s=5.0)
+def test_calibration_conductances_are_the_config_ones(table_4_2_calibration: dict, tp: ThermalParams) -> None:
+    # machine.yaml's conductances are what calibrate_table_4_2 computes (not hand-edited)
+    for k, v in table_4_2_calibration["conductances"].items():
+        assert getattr(tp, k) == pytest.approx(v, rel=1e-3), k
+
+
+def test_calibration_table_4_2_worst_case() -> None:
+    r = thermal_worst_case(duration_s=14400.0, dt_s=10.0)
     assert r["winding_C"] == pytest.approx(137.7, abs=10.0)
     assert r["magnet_C"] == pytest.approx(123.5, abs=10.0)
+    assert r["iterations"] <= 2  # calibrated at R(137.7 °C): the first road run is already consistent
     assert r["transient"]["winding_C"] == pytest.approx(r["winding_C"], abs=1.0)
+    assert r["transient"]["initial_C"] == 50.0
     assert r["within_limits"]
 
 
 def test_cli_study_thermal_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "t.json"
-    assert main(["study", "thermal", "--json", str(out), "--quiet", "--duration", "600"]) == 0
+    assert main(["study", "thermal", "--json", str(out), "--quiet", "--duration", "600", "--road-duration", "10"]) == 0
     data = json.loads(out.read_text())
-    assert abs(data["winding_C"] - 137.7) <= 10.0
-    assert abs(data["magnet_C"] - 123.5) <= 10.0
+    assert abs(data["winding_C"] - 137.7) <= 15.0  # 10 s of road only
+    assert abs(data["magnet_C"] - 123.5) <= 15.0
     assert "Table 4.2" in capsys.readouterr().out
     assert main(["study", "thermal", "--road-class", "Q", "--quiet"]) == 2
     assert "road_class" in capsys.readouterr().err

@@ -55,7 +55,7 @@ def test_kinds_follow_the_config() -> None:
         return match
 
     # fitted (config/*.yaml): t_sw to the mean eta_e, thermal conductances, pump losses, the design fit
-    assert of("η_e mean over the Table 6.2 map") == CALIBRATION
+    assert of("prototype: mean η_e over the map") == CALIBRATION
     assert of("winding hot spot") == CALIBRATION
     assert of("prototype: η_t max") == CALIBRATION
     assert of("design: η_t max") == CALIBRATION
@@ -63,6 +63,7 @@ def test_kinds_follow_the_config() -> None:
     # predicted
     assert of("Eq. 4.8") == VALIDATION
     assert of("η_e minimum") == VALIDATION
+    assert of("η_e standard deviation") == VALIDATION
     assert of("prototype: η_e at the η_t max") == VALIDATION
     assert of("η_t best") == VALIDATION
     assert of("class C, four corners") == VALIDATION
