@@ -16,7 +16,19 @@ def register(study_sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
         description="CO2 saving S = eta_conv*eta_g/eta_a*pi^2*G_r*sum(k_u)*V_pe*C_f in g/km (Eq. 2.48) "
         "for the ISO 8608 classes, four corners of Table 2.2; compared with Table 2.3.",
     )
-    p.add_argument("--eta-g", type=positive_float, default=None, help="conversion efficiency eta_g (default 0.54)")
+    p.add_argument(
+        "--eta-g", type=positive_float, default=None, help="conversion efficiency eta_g of Eq. 2.48 (default 0.54)"
+    )
+    p.add_argument(
+        "--no-range-check",
+        action="store_true",
+        help="skip the check where Eq. 2.43 holds (quarter cars, 30 s per class: the wheels must stay on the road)",
+    )
+    p.add_argument(
+        "--model-eta-g",
+        action="store_true",
+        help="also the saving with the model's own eta_g (EHA corner, prototype, default law, 10 s per class)",
+    )
     p.add_argument("--json", default=None, metavar="FILE", help="write the rows as JSON")
     p.set_defaults(func=run)
 
@@ -29,11 +41,26 @@ def run(args: argparse.Namespace) -> int:
 
     if args.eta_g is not None and args.eta_g > 1:
         raise UserError(f"--eta-g: must be <= 1, got {args.eta_g}")
-    rows = co2_table(args.eta_g)
-    print(f"{'class':<6}{'G_r [m/cycle]':>15}{'S_CO2 [g/km]':>14}{'thesis':>9}")
+    rows = co2_table(args.eta_g, check_range=not args.no_range_check, eta_g_model=args.model_eta_g)
+    head = f"{'class':<6}{'G_r [m/cycle]':>15}{'S_CO2 [g/km]':>14}{'thesis':>9}"
+    if args.model_eta_g:
+        head += f"{'eta_g model':>13}{'S_CO2 model':>13}"
+    print(head + ("  note" if not args.no_range_check else ""))
     for r in rows:
         thesis = "" if r["thesis_g_per_km"] is None else f"{r['thesis_g_per_km']:g}"
-        print(f"{r['road_class']:<6}{r['G_r']:>15.3g}{r['co2_saving_g_per_km']:>14.3g}{thesis:>9}")
+        line = f"{r['road_class']:<6}{r['G_r']:>15.3g}{r['co2_saving_g_per_km']:>14.3g}{thesis:>9}"
+        if args.model_eta_g:
+            em = r.get("eta_g_model")
+            sm = r.get("co2_saving_model_eta_g_g_per_km")
+            line += f"{'' if em is None else format(em, '.3f'):>13}{'' if sm is None else format(sm, '.3g'):>13}"
+        if r.get("in_range") is False:
+            line += (
+                f"  OUTSIDE Eq. 2.43: wheels off the road {100 * r['lift_off_fraction']:.0f} % of the time, "
+                f"simulated/Eq. 2.43 = {r['simulated_over_eq_2_43']:.2f}"
+            )
+        print(line)
+    if any(r.get("in_range") is False for r in rows):
+        print("rows marked OUTSIDE overstate the saving: Eq. 2.43/2.48 assume the tyre never leaves the road")
     if args.json:
         try:
             with open(args.json, "w") as f:

@@ -92,7 +92,7 @@ def test_unreadable_road_file_content(tmp_path, capsys):
 
 def test_study_co2_table_2_3(tmp_path, capsys):
     js = tmp_path / "co2.json"
-    assert main(["study", "co2", "--json", str(js)]) == 0
+    assert main(["study", "co2", "--no-range-check", "--json", str(js)]) == 0
     rows = {r["road_class"]: r for r in json.loads(js.read_text())["rows"]}
     assert f"{rows['C']['co2_saving_g_per_km']:.2g}" == "2.6"
     assert "2.6" in capsys.readouterr().out

@@ -1,0 +1,30 @@
+"""Table 2.3 outside its range (issue 12): Eq. 2.43/2.48 only where this vehicle's wheels stay on the road."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from regen_suspension.cli import main
+from regen_suspension.studies.co2 import co2_table
+
+
+def test_classes_where_the_wheels_lift_off_are_flagged_and_the_model_eta_g_is_offered() -> None:
+    rows = {r["road_class"]: r for r in co2_table(classes=("C", "F"), check_range=True, eta_g_model=True)}
+    c, f = rows["C"], rows["F"]
+    # validation: the simulated damper power follows Eq. 2.43 on class C, not on F
+    assert c["in_range"] and c["lift_off_fraction"] < 0.02 and 0.9 < c["simulated_over_eq_2_43"] < 1.1
+    assert not f["in_range"] and f["lift_off_fraction"] > 0.2 and f["simulated_over_eq_2_43"] < 0.8
+    # the model's own η_g on class C is far below the thesis's 0.54 (the prototype's pump losses)
+    assert 0.0 < c["eta_g_model"] < 0.54
+    assert c["co2_saving_model_eta_g_g_per_km"] < c["co2_saving_g_per_km"]
+    assert "eta_g_model" not in f  # not computed outside the range
+
+
+def test_study_co2_prints_the_flag(tmp_path: Path, capsys: object) -> None:
+    js = tmp_path / "co2.json"
+    assert main(["study", "co2", "--json", str(js)]) == 0
+    out = capsys.readouterr().out  # type: ignore[attr-defined]
+    assert "OUTSIDE Eq. 2.43" in out
+    rows = {r["road_class"]: r for r in json.loads(js.read_text())["rows"]}
+    assert rows["C"]["in_range"] and not rows["H"]["in_range"]
