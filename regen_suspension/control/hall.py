@@ -75,11 +75,13 @@ class HallEstimator:
         self.speed_raw = 0.0
         self.speed = speed_filtered
         self.angle_cumulative = (self._k + 0.5) * _SECTOR
+        self._theta_prev = theta_e
 
     def rebase(self, turns: int) -> None:
         """Follow the true angle being rewound by ``turns`` whole electrical turns (no spurious edges)."""
         self._k -= 6 * turns
         self.angle_cumulative -= turns * _TWO_PI
+        self._theta_prev -= turns * _TWO_PI
 
     @property
     def angle(self) -> float:
@@ -93,6 +95,8 @@ class HallEstimator:
         """
         k = math.floor(theta_e / _SECTOR)
         self._count += 1
+        theta_prev = self._theta_prev
+        self._theta_prev = theta_e
         if k != self._k:
             edges = k - self._k
             if self._edges_seen > 0:
@@ -101,8 +105,13 @@ class HallEstimator:
             self._edges_seen += 1
             self._k = k
             self._count = 0
-            self.angle_cumulative = k * _SECTOR
             w = self._period_speed
+            # edge capture: the timer holds the edge instant, so the angle at this sample is the edge
+            # angle plus the rotation since the edge, f·T_s at the captured speed (f ∈ [0, 1))
+            self.angle_cumulative = k * _SECTOR
+            if self._edges_seen > 1 and theta_e > theta_prev:
+                f = (theta_e - k * _SECTOR) / (theta_e - theta_prev)
+                self.angle_cumulative += self.pole_pairs * w * (f if f < 1.0 else 1.0) * self.sample_period_s
         else:
             w = self._period_speed
             if self._edges_seen > 1 and w > 0.0:
@@ -166,6 +175,7 @@ class HallEstimator:
             a = self.angle_cumulative + self.pole_pairs * P * self.sample_period_s * n
             lim = (k + 1) * S
             self.angle_cumulative = a if a < lim else lim
+            self._theta_prev = theta0 + (n - 1) * dtheta
             return P + d * (1.0 - bL) * (1.0 - self.alpha) / (self.alpha * n)
         total = 0.0
         alpha = self.alpha
@@ -194,8 +204,14 @@ class HallEstimator:
             self._edges_seen += 1
             self._k = k = kk
             self._count = 0
-            self.angle_cumulative = k * S
             w = self._period_speed
+            # edge capture, as in sample(): the rotation since the edge at the captured speed
+            self.angle_cumulative = k * S
+            th = theta0 + me * dtheta
+            th_prev = theta0 + (me - 1) * dtheta if me > 0 else self._theta_prev
+            if self._edges_seen > 1 and th > th_prev:
+                f = (th - k * S) / (th - th_prev)
+                self.angle_cumulative += self.pole_pairs * w * (f if f < 1.0 else 1.0) * self.sample_period_s
             if w < self.min_speed:
                 w = 0.0
             self.speed_raw = w
@@ -203,6 +219,7 @@ class HallEstimator:
             total += s
             m = me + 1
         self.speed = s
+        self._theta_prev = theta0 + (n - 1) * dtheta
         return total / n
 
     def _no_edge(self, s: float, L: int) -> tuple[float, float]:
