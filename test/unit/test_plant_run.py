@@ -154,6 +154,10 @@ def test_simulate_drives_the_eha_corner(tmp_path: Path) -> None:
     assert s["law"] == "constant_ceq:5" and s["fidelity"] == "fast"
     assert 0.0 < s["harvested_power_mean_W"] < s["damper_power_corner_W"]
     assert 0.0 < s["eta_g"] < 1.0
+    # the loss-attribution band (switching loss ∝ current vs ∝ speed, both fitted to Table 6.2)
+    lo, hi = s["harvested_power_band_W"]
+    assert lo <= s["harvested_power_mean_W"] <= hi and hi > lo
+    assert s["eta_g_band"][0] <= s["eta_g"] <= s["eta_g_band"][1]
     header = (tmp_path / "run.csv").read_text().splitlines()[0].split(",")
     assert header[:3] == ["t_s", "z_road_m", "z_body_m"] and "damper_force_N" in header
 
