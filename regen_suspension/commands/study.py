@@ -20,6 +20,7 @@ STUDY_MODULES: tuple[str, ...] = (
     "regen_suspension.commands.study_damper_power",
     "regen_suspension.commands.study_thermal",
     "regen_suspension.commands.study_shunt",
+    "regen_suspension.commands.study_sweep",
 )
 
 

@@ -1,0 +1,96 @@
+"""``regen-suspension study sweep SPEC.yaml --out DIR``: a design-space sweep, in-process or on Dask."""
+
+from __future__ import annotations
+
+import argparse
+
+from regen_suspension.commands.args import existing_file, positive_int
+
+__all__ = ["register", "run"]
+
+
+def _workers(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return n
+
+
+def register(study_sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = study_sub.add_parser(
+        "sweep",
+        help="design-space sweep from a YAML spec (grid, random or LHS) on the plant, in-process or on Dask",
+        description="Run every variant of a sweep spec (config/sweeps/*.yaml; docs/sweeps.md) through the "
+        "plant's run loop: quarter or full car with the EHA corners. Writes DIR/results.parquet (one row per "
+        "variant: the factors, harvested_power_W, damper_power_W, eta_g, comfort_aw_rms_mps2, "
+        "road_holding_rms, ...), DIR/plots/*.png (Pareto fronts per road class, heat map) and DIR/summary.md. "
+        "Finished chunks are kept in DIR/chunks: run the same command again to resume a killed sweep.",
+    )
+    p.add_argument("spec", type=existing_file, metavar="SPEC.yaml", help="sweep spec (YAML)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created; resumed if it exists)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers",
+        type=_workers,
+        default=0,
+        metavar="N",
+        help="0: run in this process (default); N: a Dask LocalCluster of N single-threaded worker processes",
+    )
+    where.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS", help="an existing Dask cluster, e.g. tcp://10.0.0.5:8786"
+    )
+    p.add_argument(
+        "--chunk", type=positive_int, default=None, metavar="N", help="variants per chunk (default: spec, else 4)"
+    )
+    p.add_argument("--no-plots", action="store_true", help="skip the plots (results and summary only)")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+    from pathlib import Path
+
+    from regen_suspension.progress import Progress
+    from regen_suspension.studies.sweep import prepare_out, read_results, run_sweep
+    from regen_suspension.studies.sweep_report import plot_sweep, write_summary
+    from regen_suspension.studies.sweep_spec import load_spec
+
+    spec = load_spec(args.spec)  # every problem reported here, before anything runs
+    n = len(spec.variants)
+    prepare_out(spec, Path(args.out), args.chunk)  # another spec's sweep in --out: refused before anything runs
+    print(
+        f"study sweep: {n} variants ({spec.model} car, {spec.sampling['method']}), "
+        f"{spec.sim_seconds():g} s of sim time -> {args.out}",
+        file=sys.stderr,
+    )
+
+    def dashboard(addr: str | None) -> None:
+        print(f"study sweep: Dask dashboard {addr or 'not available'}", file=sys.stderr, flush=True)
+
+    with Progress(spec.sim_seconds(), label="study sweep", unit="s sim", enabled=not args.quiet) as bar:
+        res = run_sweep(
+            spec,
+            args.out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            chunk=args.chunk,
+            progress=bar.update,
+            on_dashboard=dashboard,
+        )
+    rows = read_results(res.results_path)
+    plots: list[str] = []
+    if not args.no_plots:
+        plots = plot_sweep(spec, rows, str(res.out / "plots"))
+    write_summary(spec, rows, str(res.out / "summary.md"), plots)
+    skipped = f", {len(res.skipped)} already done (skipped)" if res.skipped else ""
+    print(
+        f"study sweep: {len(res.computed)} of {res.n_chunks} chunks computed{skipped} in {res.wall_s:.1f} s; "
+        f"wrote {res.results_path} ({len(rows)} rows), {res.out / 'summary.md'}"
+        + (f" and {len(plots)} plots" if plots else ""),
+        file=sys.stderr,
+    )
+    return 0
