@@ -33,6 +33,7 @@ __all__ = [
     "ParamSpec",
     "declare_all",
     "diagnostic_array",
+    "drop_clock_subscription",
     "fault_qos",
     "init_ros",
     "is_shutdown_error",
@@ -154,6 +155,22 @@ def diagnostic_array(node: Node, hardware_id: str, level: bytes, message: str, v
     arr = DiagnosticArray()
     arr.status = [st]
     return arr
+
+
+def drop_clock_subscription(node: Node) -> None:
+    """Remove the ``/clock`` subscription rclpy made for ``use_sim_time``; the node sets its clock itself.
+
+    The corners and ECUs take sim time from the lockstep's own messages (excitation,
+    CornerState stamps) and set their node clock with ``set_ros_time_override``:
+    ``/clock`` at 500 Hz would wake each of their processes once more per step
+    (docs/performance.md). ``use_sim_time`` stays what the parameter files say, so
+    ``get_clock().now()`` is sim time; setting the parameter again re-subscribes.
+    """
+    ts = node._time_source
+    sub = getattr(ts, "_clock_sub", None)
+    if sub is not None:
+        node.destroy_subscription(sub)
+        ts._clock_sub = None
 
 
 # History of every publisher (RELIABLE, KEEP_LAST). A subscriber that falls behind,

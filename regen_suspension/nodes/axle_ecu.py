@@ -10,6 +10,12 @@ their ``dissipative_load`` parameter (raising a ``BATTERY_FULL`` fault; cleared
 when the battery takes charge again). ``/diagnostics`` at 1 Hz with a
 hardware_id per ECU.
 
+Sim time comes from the messages it receives (CornerState and
+``/vehicle/battery`` stamps), not from ``/clock`` (one wake-up less per step,
+docs/performance.md): a power window closes at each multiple of the period once
+both channels have reported up to it (or one of them is ``state_timeout`` late),
+diagnostics at each multiple of theirs; the node clock is set from those stamps.
+
 Per-channel damping, as the road-test UI of Fig. 6.19: parameters
 ``<corner>.damping.mode``, ``<corner>.damping.ceq`` (mA/rpm), ... for its two
 corners, validated here with the same rules as on the corner and forwarded to
@@ -30,6 +36,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.time import Time
 from sensor_msgs.msg import BatteryState
 
 from regen_suspension import topics
@@ -39,6 +46,7 @@ from regen_suspension.nodes._runtime import (
     ParamSpec,
     declare_all,
     diagnostic_array,
+    drop_clock_subscription,
     fault_qos,
     main_for,
     reject,
@@ -110,6 +118,7 @@ class _Channel:
         self.id = topics.CORNERS.index(corner)
         self.state: _Mirror | None = None
         self.t_state = -math.inf
+        self.t_ns = -1
         self.book = ChannelEnergy()
 
     def update(self, raw: bytes) -> None:
@@ -120,6 +129,7 @@ class _Channel:
             cs, int(v[_IX["fault_flags"]]), float(v[_IX["pump_speed"]]), float(v[_IX["current_q_ref"]])
         )
         self.t_state = sec + 1e-9 * nsec
+        self.t_ns = sec * 1_000_000_000 + nsec
 
 
 class AxleEcuNode(Node):
@@ -155,7 +165,7 @@ class AxleEcuNode(Node):
             self.create_subscription(
                 CornerState,
                 topics.corner_topic(ch.corner, topics.CORNER_STATE),
-                lambda m, ch=ch: ch.update(m),
+                lambda m, ch=ch: self._on_state(ch, m),
                 10,
                 raw=True,
             )
@@ -163,8 +173,14 @@ class AxleEcuNode(Node):
         self.pub_power = self.create_publisher(AxlePower, topics.AXLE_POWER, reliable_qos())
         self.pub_fault = self.create_publisher(Fault, topics.FAULTS, fault_qos())
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, reliable_qos())
-        self.create_timer(1.0 / self.params["power_rate_hz"], self._publish_power)
-        self.create_timer(1.0 / self.params["diagnostics_rate_hz"], self._publish_diagnostics)
+        # power and diagnostics on the sim time of the received stamps (no timers, no /clock)
+        self._now_ns = 0
+        self._power_period_ns = max(1, round(1e9 / self.params["power_rate_hz"]))
+        self._diag_period_ns = max(1, round(1e9 / self.params["diagnostics_rate_hz"]))
+        self._power_due_ns = self._power_period_ns
+        self._diag_due_ns = self._diag_period_ns
+        self._clock = self.get_clock()
+        drop_clock_subscription(self)
         self._power = AxlePower()
         self._power.axle = AxlePower.FRONT if ns == "front" else AxlePower.REAR
         self._power.left = CornerId(id=self.channels[0].id)
@@ -274,13 +290,35 @@ class AxleEcuNode(Node):
 
     def _on_battery(self, msg: BatteryState) -> None:
         self.battery = msg
+        self._advance_time(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
         # FULL: the vehicle plant routes the DC power to the dissipative load; switch the relays
         self.set_dissipative(msg.power_supply_status == BatteryState.POWER_SUPPLY_STATUS_FULL)
 
+    def _on_state(self, ch: _Channel, raw: bytes) -> None:
+        ch.update(raw)
+        self._advance_time(ch.t_ns)
+
+    def _advance_time(self, t_ns: int) -> None:
+        """Sim time reached ``t_ns`` (a received stamp): close the power windows and diagnostics due."""
+        if t_ns > self._now_ns:
+            self._now_ns = t_ns
+            self._clock.set_ros_time_override(Time(nanoseconds=t_ns))
+        now = self._now_ns
+        while now >= self._power_due_ns:
+            due = self._power_due_ns
+            # wait for the other channel's state of that instant, unless it is state_timeout late
+            if any(ch.t_ns < due for ch in self.channels) and (now - due) * 1e-9 < self.params["state_timeout"]:
+                break
+            self._power_due_ns += self._power_period_ns
+            self._publish_power(due)
+        if now >= self._diag_due_ns:
+            self._diag_due_ns += self._diag_period_ns * ((now - self._diag_due_ns) // self._diag_period_ns + 1)
+            self._publish_diagnostics(now)
+
     # -- outputs ---------------------------------------------------------------------------
-    def _publish_power(self) -> None:
-        now = self.get_clock().now()
-        t = now.nanoseconds * 1e-9
+    def _publish_power(self, t_ns: int) -> None:
+        now = Time(nanoseconds=t_ns)
+        t = t_ns * 1e-9
         t_prev, self._t_power = self._t_power, t
         (dl, ddl), (dr, ddr) = (ch.book.take_window() for ch in self.channels)
         if t_prev is None or t <= t_prev:
@@ -304,8 +342,8 @@ class AxleEcuNode(Node):
         m.dissipative_load = self.dissipative
         self.pub_power.publish(m)
 
-    def _publish_diagnostics(self) -> None:
-        t = self.get_clock().now().nanoseconds * 1e-9
+    def _publish_diagnostics(self, t_ns: int) -> None:
+        t = t_ns * 1e-9
         lost = [ch.corner for ch in self.channels if t - ch.t_state > self.params["state_timeout"]]
         faults = [ch.corner for ch in self.channels if ch.state is not None and ch.state.fault_flags]
         if lost or faults:
@@ -325,7 +363,7 @@ class AxleEcuNode(Node):
                 kv[f"{ch.corner}.pump_speed_rpm"] = f"{s.pump_speed * 60.0 / (2.0 * math.pi):.0f}"
                 kv[f"{ch.corner}.current_q_ref_A"] = f"{s.current_q_ref:.2f}"
         arr = diagnostic_array(self, f"axle_ecu_{self.axle}", level, message, kv)
-        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.header.stamp = Time(nanoseconds=t_ns).to_msg()
         self.pub_diag.publish(arr)
 
 

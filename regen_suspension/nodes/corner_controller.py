@@ -14,8 +14,14 @@ Damping is set live through the standard parameter services (``damping.mode``,
 ``damping.ceq`` mA/rpm, ``damping.coefficient`` N·s/m,
 ``damping.shunt_resistance`` Ω, ``damping.skyhook_gain``,
 ``damping.groundhook_gain`` N·s/m); a change is validated by the damping law
-(reason on rejection) and acts from the next step. Timers run on the node clock
-(``use_sim_time``).
+(reason on rejection) and acts from the next step.
+
+Sim time comes from the excitations, not from ``/clock``: ``state`` and
+``/diagnostics`` are decimated from the excitation callback (published when the
+step's end time t_k + dt reaches the next multiple of their period, the instants a
+sim-time timer would fire at) and the node clock (``use_sim_time``) is set from the
+excitation stamps. A ``/clock`` subscription would wake the process once more per
+step (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.time import Time
 
 from regen_suspension import topics
 from regen_suspension.faults import FAULT_NAMES
@@ -36,6 +43,7 @@ from regen_suspension.nodes._cdr import CornerStateCodec, decode_excitation, enc
 from regen_suspension.nodes._runtime import (
     declare_all,
     diagnostic_array,
+    drop_clock_subscription,
     fault_qos,
     main_for,
     reject,
@@ -112,8 +120,13 @@ class CornerControllerNode(Node):
         self.create_subscription(CornerExcitation, topics.EXCITATION, self._on_excitation, reliable_qos(), raw=True)
         self.create_service(CornerCommand, topics.CORNER_COMMAND, self._on_command)
         self.create_service(InjectFault, topics.CORNER_INJECT_FAULT, self._on_inject)
-        self.create_timer(1.0 / self.params["state_rate_hz"], self._publish_state)
-        self.create_timer(1.0 / self.params["diagnostics_rate_hz"], self._publish_diagnostics)
+        # state and diagnostics by decimation on the excitations' sim time (no timers, no /clock)
+        self._state_period_ns = max(1, round(1e9 / self.params["state_rate_hz"]))
+        self._diag_period_ns = max(1, round(1e9 / self.params["diagnostics_rate_hz"]))
+        self._state_due_ns = self._state_period_ns
+        self._diag_due_ns = self._diag_period_ns
+        self._clock = self.get_clock()
+        drop_clock_subscription(self)
         self._state_codec = CornerStateCodec()
         self._state_values = operator.attrgetter(*self._state_codec.names)
         self._state_index = {n: i for i, n in enumerate(self._state_codec.names)}
@@ -158,8 +171,10 @@ class CornerControllerNode(Node):
         self.sim_time_s = t
         if self.stall_until_s >= 0.0:
             if t < self.stall_until_s:
+                self._decimate(sec * 1_000_000_000 + nsec + round(dt * 1e9))  # a stalled corner still reports
                 return
             self.stall_until_s = -1.0
+            self._sync_clock(sec * 1_000_000_000 + nsec)
             self._set_fault(Fault.EXCITATION_TIMEOUT, False, 0.0, 0.0, "stall over: answering again")
         r = self.unit.step(step, dt, stroke, velocity, hub_a, body_a)
         self.pub_force.publish(
@@ -179,7 +194,26 @@ class CornerControllerNode(Node):
         )
         flags = self.unit.out.fault_flags if self.unit.out is not None else 0
         if flags != self._fault_flags:
+            self._sync_clock(sec * 1_000_000_000 + nsec)
             self._publish_fault_changes(flags)
+        end_ns = sec * 1_000_000_000 + nsec + round(dt * 1e9)
+        if end_ns >= self._state_due_ns or end_ns >= self._diag_due_ns:
+            self._decimate(end_ns)
+
+    def _sync_clock(self, t_ns: int) -> None:
+        """The node clock (sim time) at ``t_ns``; set where something is stamped, not every step."""
+        self._clock.set_ros_time_override(Time(nanoseconds=t_ns))
+
+    def _decimate(self, end_ns: int) -> None:
+        """Publish ``state`` / ``/diagnostics`` whose sim-time instant the step ending at ``end_ns`` reached."""
+        if end_ns >= self._state_due_ns:
+            self._state_due_ns += self._state_period_ns * ((end_ns - self._state_due_ns) // self._state_period_ns + 1)
+            self._sync_clock(end_ns)
+            self._publish_state()
+        if end_ns >= self._diag_due_ns:
+            self._diag_due_ns += self._diag_period_ns * ((end_ns - self._diag_due_ns) // self._diag_period_ns + 1)
+            self._sync_clock(end_ns)
+            self._publish_diagnostics()
 
     # -- faults ----------------------------------------------------------------------------
     def _publish_fault_changes(self, flags: int) -> None:

@@ -3,7 +3,9 @@
 The nodes are the same classes the separate processes run, created from the
 node table of :mod:`regen_suspension.bringup` with their namespaces; parameter
 files given with ``--ros-args --params-file`` apply by node name as they do for
-separate processes. Messages still travel over DDS between the nodes.
+separate processes. Messages still travel over DDS between the nodes. No node
+subscribes to ``/clock``: the corners and ECUs take sim time from the lockstep
+messages (``_runtime.drop_clock_subscription``).
 """
 
 from __future__ import annotations
@@ -48,26 +50,8 @@ def main(args: list[str] | None = None) -> int:
             n.destroy_node()
         rclpy.try_shutdown()
         return 2
-    _share_clock(nodes)
     spin_nodes(nodes)
     return 0
-
-
-def _share_clock(nodes: list[Node]) -> None:
-    """One ``/clock`` subscription for the whole process instead of one per node.
-
-    Every node with ``use_sim_time`` would deliver each step's ``/clock`` to its own
-    TimeSource (six deliveries and callbacks per step, the largest cost left after
-    the physics). Here the first such node's TimeSource drives the clocks of the
-    others (``TimeSource.attach_clock``); their timers still run on sim time.
-    """
-    sim = [n for n in nodes if n.get_parameter("use_sim_time").value]
-    if len(sim) < 2:
-        return
-    master = sim[0]._time_source
-    for n in sim[1:]:
-        n._time_source.detach_node()  # drops its /clock subscription
-        master.attach_clock(n.get_clock())
 
 
 if __name__ == "__main__":  # pragma: no cover
