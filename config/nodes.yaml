@@ -47,6 +47,7 @@
     battery_rate_hz: 10.0               # [Hz] /vehicle/battery
     diagnostics_rate_hz: 1.0            # [Hz]
     summary_path: ""                    # run summary JSON (set by `regen-suspension up`)
+    exit_on_complete: true              # end the process after the run (summary first)
     battery.capacity_ah: 10.0           # [A*h]  # assumed
     battery.initial_soc: 0.6            # assumed
     battery.full_soc: 0.98              # assumed

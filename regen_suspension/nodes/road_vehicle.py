@@ -15,8 +15,10 @@ Pacing: ``pace`` = 0 runs as fast as the corners answer (default), ``pace`` > 0
 holds that real-time factor. ``/vehicle/state`` (100 Hz), ``/vehicle/battery``
 (10 Hz) and ``/diagnostics`` (1 Hz) are decimated by step count (this node owns
 time). At the end of ``duration`` (sim s) it stops stepping and writes the run
-summary (:func:`regen_suspension.plant.run.summarize`) to ``summary_path``;
-on shutdown before that it writes the partial summary.
+summary (:func:`regen_suspension.plant.run.summarize`) to ``summary_path``
+and, with ``exit_on_complete`` (default), ends its process, so that a launch file
+(OnProcessExit, Shutdown) or ``up`` ends the graph; on shutdown before that it
+writes the partial summary.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from sensor_msgs.msg import BatteryState
 from regen_suspension import topics
 from regen_suspension.nodes._cdr import decode_damper_force, encode_excitation
 from regen_suspension.nodes._runtime import (
+    ListenedPublisher,
     ParamSpec,
     declare_all,
     diagnostic_array,
@@ -102,6 +105,7 @@ ROAD_VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("battery_rate_hz", 10.0, "/vehicle/battery rate (sim time)", "Hz", 0.1, 1000.0, read_only=True),
     ParamSpec("diagnostics_rate_hz", 1.0, "/diagnostics rate (sim time)", "Hz", 0.1, 100.0, read_only=True),
     ParamSpec("summary_path", "", "write the run summary (JSON) here at the end; empty = do not", read_only=True),
+    ParamSpec("exit_on_complete", True, "end the process after a finished run (summary written first)", read_only=True),
     ParamSpec("battery.capacity_ah", _B.capacity_Ah, "48 V battery capacity", "A·h", 0.01, 1e5, read_only=True),
     ParamSpec("battery.initial_soc", _B.initial_soc, "state of charge at start", "-", 0.0, 1.0, read_only=True),
     ParamSpec(
@@ -151,6 +155,13 @@ class RoadVehicleNode(Node):
         self.rtf = 0.0
         self._rtf_mark = (0.0, 0)
         self._publish_due = False
+        # real-time health of the lockstep (summary, diagnostics): steps closed by the deadline,
+        # the slowest step (wall time from its excitations to the advanced car)
+        self.deadline_misses = 0
+        self.worst_step_wall_s = 0.0
+        self.worst_step = -1
+        self._local: list[Any] | None = None  # --single-process: corner nodes stepped by direct calls
+        self._local_exc: list[bytes] = []
         self._failsafe_now = np.zeros(4, dtype=bool)
         self._every_state = max(1, round(1.0 / (p["state_rate_hz"] * self.dt)))
         self._every_batt = max(1, round(1.0 / (p["battery_rate_hz"] * self.dt)))
@@ -159,19 +170,23 @@ class RoadVehicleNode(Node):
         self._body_pinv = np.linalg.pinv(self.vehicle.body_map[:, :3])
 
         self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, reliable_qos())
+        # no node of the vehicle subscribes to /clock (they take sim time from the lockstep messages)
+        self._clock_out = ListenedPublisher(self.pub_clock)
         self.pub_exc = [
             self.create_publisher(CornerExcitation, topics.corner_topic(c, topics.EXCITATION), reliable_qos())
             for c in topics.CORNERS
         ]
+        self._reply_subs: list[Any] = []
         for i, c in enumerate(topics.CORNERS):
             # raw: the per-step replies are decoded with struct (nodes/_cdr.py), no message objects
-            self.create_subscription(
+            sub = self.create_subscription(
                 DamperForce,
                 topics.corner_topic(c, topics.DAMPER_FORCE),
                 lambda m, i=i: self._on_reply(i, m),
                 reliable_qos(),
                 raw=True,
             )
+            self._reply_subs.append(sub)
         self.pub_state = self.create_publisher(VehicleState, topics.VEHICLE_STATE, reliable_qos())
         self.pub_batt = self.create_publisher(BatteryState, topics.VEHICLE_BATTERY, reliable_qos())
         self.pub_fault = self.create_publisher(Fault, topics.FAULTS, fault_qos())
@@ -203,6 +218,10 @@ class RoadVehicleNode(Node):
         return SetParametersResult(successful=True)
 
     def _corners_present(self) -> list[bool]:
+        if self._local is not None:
+            # in-process corners; only other subscribers (the bag logger) must have matched
+            need = self.params["startup_subscribers"] - 1
+            return [p.get_subscription_count() >= need for p in self.pub_exc]
         out = []
         for i, c in enumerate(topics.CORNERS):
             subs = self.pub_exc[i].get_subscription_count()
@@ -242,6 +261,7 @@ class RoadVehicleNode(Node):
             self._publish_step(now, first=True)
             return
         if self.coord.open and self.coord.expired(now):
+            self.deadline_misses += 1
             self._advance(now)
         elif self._publish_due and now >= self._due_at():
             self._publish_step(now)
@@ -252,7 +272,7 @@ class RoadVehicleNode(Node):
 
     def _publish_clock(self) -> None:
         _stamp(self._clock_msg.clock, self.plant.time_s)
-        self.pub_clock.publish(self._clock_msg)
+        self._clock_out.publish(self._clock_msg)
 
     def _publish_step(self, now: float, first: bool = False) -> None:
         self._publish_due = False
@@ -264,10 +284,54 @@ class RoadVehicleNode(Node):
         sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
         dt, speed = e.dt_s, e.speed_mps
         s, v, ha, ba, rd = e.stroke_m, e.stroke_velocity_mps, e.hub_accel_mps2, e.body_accel_mps2, e.road_m
+        if self._local is not None:
+            # a new list: local_work() may still be handing the previous one to a late corner
+            self._local_exc = [
+                encode_excitation(sec, nsec, name, i, k, (dt, s[i], v[i], ha[i], ba[i], rd[i], speed))
+                for i, name in enumerate(topics.CORNERS)
+            ]
+            for out, raw in zip(self.pub_exc, self._local_exc, strict=True):
+                out.publish(raw)
+            return
         for i, name in enumerate(topics.CORNERS):
             self.pub_exc[i].publish(
                 encode_excitation(sec, nsec, name, i, k, (dt, s[i], v[i], ha[i], ba[i], rd[i], speed))
             )
+
+    def use_local_corners(self, corners: list[Any]) -> None:
+        """``--single-process``: step these corner nodes (index = corner id) by direct calls.
+
+        Each needs ``lockstep(excitation_bytes) -> damper_force_bytes | None`` and
+        ``use_local_lockstep()``. The excitations and replies are the same CDR bytes,
+        handed over in corner order (as the coordinator indexes them in every mode),
+        and still published on their topics for any other subscriber (skipped
+        while there is none). :meth:`local_work` runs the steps between executor turns.
+        """
+        if len(corners) != len(topics.CORNERS):
+            raise ValueError(f"corners: expected {len(topics.CORNERS)}, got {len(corners)}")
+        for sub in self._reply_subs:
+            self.destroy_subscription(sub)
+        self._reply_subs = []
+        for c in corners:
+            c.use_local_lockstep()
+        self._local = list(corners)
+        self.pub_exc = [ListenedPublisher(p) for p in self.pub_exc]
+
+    def local_work(self, budget_s: float = 0.002) -> bool:
+        """Run in-process lockstep steps for up to ``budget_s`` of wall time; True if a step is still due."""
+        local = self._local
+        if local is None:
+            return False
+        end = time.monotonic() + budget_s
+        while self._local_exc:
+            excs, self._local_exc = self._local_exc, []
+            for i, corner in enumerate(local):
+                reply = corner.lockstep(excs[i])
+                if reply is not None:
+                    self._on_reply(i, reply)
+            if time.monotonic() >= end:
+                break
+        return bool(self._local_exc)
 
     def _on_reply(self, corner: int, raw: bytes) -> None:
         if not self.started or self.finished:
@@ -282,6 +346,9 @@ class RoadVehicleNode(Node):
         exc = self.plant.exc
         out = self.plant.close_step(self.coord, now)
         self.plant.advance(out)
+        step_wall = time.monotonic() - self.coord.started_s
+        if step_wall > self.worst_step_wall_s:
+            self.worst_step_wall_s, self.worst_step = step_wall, out.step
         done = self.plant.done
         paced = self.params["pace"] > 0 and now < self._due_at()
         if not done and not paced:
@@ -322,6 +389,10 @@ class RoadVehicleNode(Node):
             f"(real-time factor {k * self.dt / max(wall, 1e-9):.2f})"
         )
         self.write_summary()
+        if self.params["exit_on_complete"]:
+            # like a launch file's node ending: the process leaves once the summary is on disk
+            self.get_logger().info("exiting (exit_on_complete)")
+            self.context.try_shutdown()
 
     # -- outputs ---------------------------------------------------------------------------
     def _link_fault(self, corner: int, lost: bool, waited_s: float) -> None:
@@ -419,6 +490,8 @@ class RoadVehicleNode(Node):
             "lost_corners": ",".join(lost),
             "battery_soc": f"{self.battery.soc:.5f}",
             "stale_replies": str(self.coord.stale_replies),
+            "deadline_misses": str(self.deadline_misses),
+            "worst_step_wall_ms": f"{1e3 * self.worst_step_wall_s:.2f}",
         }
         arr = diagnostic_array(self, "vehicle", level, message, kv)
         _stamp(arr.header.stamp, self.plant.time_s)
@@ -434,6 +507,9 @@ class RoadVehicleNode(Node):
                 "wall_time_s": wall,
                 "real_time_factor": (self.plant.time_s / wall) if wall > 0 else float("nan"),
                 "node_lost_events": self.node_lost_events,
+                "deadline_misses": self.deadline_misses,
+                "worst_step_wall_s": self.worst_step_wall_s,
+                "worst_step": self.worst_step,
                 "config": {
                     "road_class": self.cfg.road_class,
                     "speed_kmh": self.cfg.speed_kmh,

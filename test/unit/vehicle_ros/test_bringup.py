@@ -59,7 +59,8 @@ def test_launch_file_matches_the_node_table() -> None:
         {"executable": n.executable, "name": n.name, "namespace": n.namespace, "conditional": n.optional}
         for n in bringup.NODE_TABLE
     ]
-    assert got == want
+    # road_vehicle is built in its own function (arguments, shutdown on exit): compare as sets of nodes
+    assert sorted(got, key=str) == sorted(want, key=str)
     # and it is what the generator writes (modulo formatting)
     assert ast.dump(ast.parse(bringup.render_launch_file())) == ast.dump(
         ast.parse((REPO / "launch" / "vehicle.launch.py").read_text())
