@@ -16,4 +16,5 @@ BENCHMARK_MODULES: tuple[str, ...] = (
     "regen_suspension.benchmarks.bags",
     "regen_suspension.benchmarks.ros_vehicle",
     "regen_suspension.benchmarks.plant",
+    "regen_suspension.benchmarks.sweep",
 )

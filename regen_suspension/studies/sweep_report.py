@@ -30,6 +30,7 @@ __all__ = [
     "best_compromise",
     "design_points",
     "pareto_front",
+    "peak_of",
     "plot_sweep",
     "write_summary",
 ]
@@ -197,7 +198,7 @@ def plot_sweep(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], out_dir: str)
             if best is not None and cost == "comfort_aw_rms_mps2":
                 ax.scatter([c[best]], [g[best]], s=260, facecolors="none", edgecolors="red", lw=2, zorder=5,
                            label=f"best compromise: {pts[best]['label']}")  # fmt: skip
-            for i in front[:8]:
+            for i in front[:8] if len(pts) > 12 else range(len(pts)):
                 ax.annotate(
                     pts[i]["label"], (c[i], g[i]), textcoords="offset points", xytext=(6, 4), fontsize=7, zorder=6
                 )
@@ -207,16 +208,91 @@ def plot_sweep(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], out_dir: str)
             ax.legend(fontsize=8, loc="best")
         axes[0].set_title("harvested power vs comfort")
         axes[1].set_title("harvested power vs road holding")
-        fig.suptitle(f"{title}: {model}, ISO 8608 class {road}, {sp} ({len(pts)} designs)")
+        head = title if "car" in title else f"{title}: {model}"
+        fig.suptitle(f"{head}, ISO 8608 class {road}, {sp} ({len(pts)} designs)")
         fig.tight_layout()
         path = os.path.join(out_dir, f"pareto_{road}.png")
         fig.savefig(path, dpi=100)
         plt.close(fig)
         paths.append(path)
+    one = _line_factor(spec)
+    if one is not None:
+        paths.append(_line_plot(spec, rows, one, os.path.join(out_dir, f"vs_{one}.png"), title, model))
     axes_pair = _heat_axes(spec)
     if axes_pair is not None:
         paths.append(_heatmap(spec, rows, axes_pair, os.path.join(out_dir, "heatmap.png"), title, model))
     return paths
+
+
+def _line_factor(spec: SweepSpec) -> str | None:
+    """The design number factor (c_eq, R_ext, a gain) of a grid over it and at most two others, else None."""
+    if spec.sampling["method"] != "grid":
+        return None
+    multi = [f for f in spec.swept if len({repr(v.values[f]) for v in spec.variants}) > 1]
+    numeric = [f for f in multi if FACTORS[f] in ("float", "float0") and f in DESIGN_FACTORS]
+    return numeric[0] if len(numeric) == 1 and len(multi) <= 3 else None
+
+
+def peak_of(x: Sequence[float], y: Sequence[float]) -> float:
+    """x of the maximum of y, refined by a parabola (in log x for a log-spaced grid) through its neighbours."""
+    xa, ya = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    order = np.argsort(xa)
+    xa, ya = xa[order], ya[order]
+    logx = bool(xa[0] > 0 and xa[-1] / xa[0] >= 20)
+    u = np.log(xa) if logx else xa
+    i = int(np.nanargmax(ya))
+    if 0 < i < xa.size - 1:
+        x0, x1, x2 = u[i - 1], u[i], u[i + 1]
+        y0, y1, y2 = ya[i - 1], ya[i], ya[i + 1]
+        den = (x0 - x1) * (x0 - x2) * (x1 - x2)
+        a = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
+        b = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
+        best = float(min(max(-b / (2.0 * a), x0), x2)) if a < 0 else float(x1)
+    else:
+        best = float(u[i])
+    return float(math.exp(best)) if logx else best
+
+
+def _line_groups(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], f: str) -> dict[str, list[Mapping[str, Any]]]:
+    rest = [g for g in spec.swept if g != f and g != "seed"]
+    groups: dict[str, list[Mapping[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(", ".join(f"{r[g]}" for g in rest) or "all", []).append(r)
+    return groups
+
+
+def _line_plot(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], f: str, path: str, title: str, model: str) -> str:
+    import matplotlib.pyplot as plt
+
+    shown = ("harvested_power_W", "eta_g", "comfort_aw_rms_mps2", "road_holding_rms")
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), sharex=True)
+    notes = []
+    for name, group in sorted(_line_groups(spec, rows, f).items()):
+        xs = sorted({float(r[f]) for r in group})
+        means = {m: [float(np.mean([r[m] for r in group if float(r[f]) == x])) for x in xs] for m in shown}
+        x_opt = peak_of(xs, means["harvested_power_W"])
+        label = LABELS.get(f, f)
+        at = f"P_g max at {label.split(' [')[0].split()[-1]} = {x_opt:.3g} {label.partition('[')[2].rstrip(']')}"
+        notes.append(f"{name}: {at}" if name != "all" else at)
+        for ax, m in zip(axes.flat, shown, strict=True):
+            ax.plot(xs, means[m], "o-", ms=4, label=name if name != "all" else None)
+            ax.axvline(x_opt, color="k", ls="--", lw=0.8)
+    logx = min(float(r[f]) for r in rows) > 0 and max(float(r[f]) for r in rows) / min(float(r[f]) for r in rows) >= 20
+    for ax, m in zip(axes.flat, shown, strict=True):
+        ax.set_ylabel(LABELS[m])
+        ax.grid(True, which="both", alpha=0.35)
+        if logx:
+            ax.set_xscale("log")
+        if ax.get_legend_handles_labels()[1]:
+            ax.legend(fontsize=8)
+    for ax in axes[1]:
+        ax.set_xlabel(LABELS.get(f, f))
+    head = title if "car" in title else f"{title}: {model}"
+    fig.suptitle(f"{head}\n{'; '.join(notes)} (dashed)", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
 
 
 def _heatmap(
@@ -245,10 +321,15 @@ def _heatmap(
             ax = axes[gi][mi]
             cmap = "viridis_r" if m == "comfort_aw_rms_mps2" else "viridis"
             im = ax.imshow(grid, origin="lower", aspect="auto", cmap=cmap)
+            lo, hi = np.nanmin(grid), np.nanmax(grid)
             for yi in range(len(ys)):
                 for xi in range(len(xs)):
                     if np.isfinite(grid[yi, xi]):
-                        ax.text(xi, yi, f"{grid[yi, xi]:.3g}", ha="center", va="center", fontsize=7, color="w")
+                        # dark text on the bright end of the colour map, white on the dark end
+                        u = (grid[yi, xi] - lo) / (hi - lo) if hi > lo else 0.5
+                        bright = u > 0.55 if cmap == "viridis" else u < 0.45
+                        ax.text(xi, yi, f"{grid[yi, xi]:.3g}", ha="center", va="center", fontsize=8,
+                                color="k" if bright else "w")  # fmt: skip
             ax.set_xticks(range(len(xs)), [f"{v:g}" if isinstance(v, float) else str(v) for v in xs], fontsize=8)
             ax.set_yticks(range(len(ys)), [f"{v:g}" if isinstance(v, float) else str(v) for v in ys], fontsize=8)
             ax.set_xlabel(LABELS.get(fx, fx))
@@ -257,8 +338,9 @@ def _heatmap(
             cb.set_label(LABELS[m].replace(" (lower is better)", ""), fontsize=8)
             where = ", ".join(f"{f} {v}" for f, v in zip(rest, key, strict=True))
             ax.set_title(f"{LABELS[m].split(' [')[0]}" + (f"\n{where}" if where else ""), fontsize=9)
-    fig.suptitle(f"{title}: {model} (dark = worse for a_w; mean over road seeds)")
-    fig.tight_layout()
+    head = title if "car" in title else f"{title}: {model}"
+    fig.suptitle(f"{head}: yellow is better in every panel (a_w scale reversed); mean over road seeds", fontsize=12)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.5 / (3.6 * len(keys) + 0.8)))
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
@@ -287,9 +369,15 @@ def write_summary(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], path: str,
         "is averaged over the sweep's speeds and road seeds.",
         "",
     ]
-    faults = sum(int(r["fault_count"]) for r in rows)
-    if faults:
-        lines += [f"**{faults} faults** were raised (column `faults` of results.parquet).", ""]
+    counts: dict[str, int] = {}
+    for r in rows:
+        for item in filter(None, str(r["faults"]).split(",")):
+            name, _, n = item.partition(":")
+            counts[name] = counts.get(name, 0) + int(n or 1)
+    if counts:
+        listed = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+        hit = sum(1 for r in rows if int(r["fault_count"]))
+        lines += [f"Fault flags raised in {hit} of {len(rows)} variants: {listed} (column `faults`).", ""]
     header = "| design | P_g [W] | P_d [W] | eta_g | a_w [m/s²] | eta_rh | peak stroke [mm] | variants |"
     rule = "|---|---:|---:|---:|---:|---:|---:|---:|"
 
@@ -313,10 +401,29 @@ def write_summary(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], path: str,
         if top is not None:
             lines.append(row(pts[top], " — most power"))
         lines.append(row(pts[comfy], " — most comfort"))
+        cals = sorted({str(p["calibration"]) for p in pts})
+        if len(cals) > 1:
+            for cal in cals:
+                sub = [p for p in pts if str(p["calibration"]) == cal]
+                b = best_compromise(sub)
+                if b is not None:
+                    lines.append(row(sub[b], f" — best compromise of the {cal} corner"))
         lines.append(row(pts[holding], " — best road holding"))
         front = pareto_front(g, [p["comfort_aw_rms_mps2"] for p in pts])
         lines += ["", f"Pareto front, P_g vs a_w ({len(front)} of {len(pts)} designs):", "", header, rule]
         lines += [row(pts[i]) for i in front[:12]]
+        lines.append("")
+    one = _line_factor(spec)
+    if one is not None:
+        lines += [f"## Optimum over {one}", ""]
+        for name, group in sorted(_line_groups(spec, rows, one).items()):
+            xs = sorted({float(r[one]) for r in group})
+            pg = [float(np.mean([r["harvested_power_W"] for r in group if float(r[one]) == x])) for x in xs]
+            where = "" if name == "all" else f" ({name})"
+            lines.append(
+                f"- harvested power maximum{where}: {max(pg):.3g} W at {one} = {peak_of(xs, pg):.3g} "
+                f"(best sample {xs[int(np.argmax(pg))]:.3g}; parabola through it and its neighbours)"
+            )
         lines.append("")
     if plots:
         lines += ["## Plots", ""] + [f"- [{os.path.basename(p)}](plots/{os.path.basename(p)})" for p in plots] + [""]

@@ -109,8 +109,8 @@ class Variant:
         pname = LAW_VALUE_PARAMETER.get(mode)
         damping = self.damping()
         if self.values.get("power_stage") == "shunt":
-            return f"shunt stage {damping['damping.shunt_resistance']:g} ohm"
-        return f"{mode}:{damping[pname]:g}" if pname else mode
+            return f"shunt stage {damping['damping.shunt_resistance']:.3g} ohm"
+        return f"{mode}:{damping[pname]:.4g}" if pname else mode
 
     def damping(self) -> dict[str, Any]:
         """Corner damping parameters (``damping.mode`` and values): the law, then the parameter factors."""

@@ -1,0 +1,139 @@
+"""Benchmark of ``study sweep`` on Dask: 2 workers against 1 worker on the same sweep, per-chunk overhead.
+
+``sweep.dask_scaling`` runs one sweep (front quarter car, ``constant_ceq`` over c_eq
+and road seeds, short runs) through :func:`~regen_suspension.studies.sweep.run_sweep`
+on a LocalCluster of 1 worker process and on one of 2, each warmed up first (every
+worker has imported the plant and run one variant, so start-up is not counted).
+Throughput is simulated seconds per wall second of the whole sweep, writing of the
+chunk files included. Target: 2 workers >= 1.7x one worker on a 2-core machine.
+
+The per-chunk overhead is the 1-worker wall time minus the variants' own compute
+time (their ``wall_time_s``), per chunk: scheduling, moving the chunk and its rows,
+writing the Parquet file. From it and the measured cost of a full-car variant the
+details give the expected wall time of a 100,000-variant full-car sweep on 64 cores
+(:func:`projected_wall_s`).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from typing import Any
+
+from regen_suspension.benchmarks.harness import Check, Measurement, benchmark
+
+__all__ = ["dask_scaling", "projected_wall_s"]
+
+
+def projected_wall_s(n_variants: int, cores: int, variant_s: float, overhead_s: float, chunk: int, eff: float) -> float:
+    """Wall time [s] of ``n_variants`` on ``cores`` single-threaded workers.
+
+    Each variant costs ``variant_s`` of compute, each chunk of ``chunk`` variants
+    ``overhead_s`` more; ``eff`` is the parallel efficiency per worker (measured:
+    2-worker ratio / 2).
+    """
+    n_chunks = -(-n_variants // chunk)
+    work = n_variants * variant_s + n_chunks * overhead_s
+    return work / (cores * eff)
+
+
+def _spec(quick: bool) -> Any:
+    from regen_suspension.studies.sweep_spec import parse_spec
+
+    return parse_spec(
+        {
+            "model": "quarter",
+            "duration_s": 1.5,
+            "settle_s": 0.5,
+            "law": "constant_ceq",
+            "calibration": "prototype",
+            "factors": {"ceq_mA_per_rpm": [2.0, 5.0, 10.0, 20.0], "seed": [1, 2, 3] if quick else [1, 2, 3, 4, 5, 6]},
+        }
+    )
+
+
+def _warm(client: Any) -> None:
+    from regen_suspension.studies.sweep_run import run_variant
+
+    settings = {"model": "quarter", "corner": "front", "settle_s": 0.1, "dt_s": 0.002, "fidelity": "fast"}
+    values = {"calibration": "prototype", "law": "constant_ceq:5", "road_class": "C", "speed_kmh": 35.0}
+    values |= {"seed": 1, "duration_s": 0.3, "power_stage": "inverter"}
+    client.run(run_variant, settings, values)  # on every worker
+
+
+def _timed(spec: Any, workers: int, chunk: int) -> tuple[float, list[dict[str, Any]]]:
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    from regen_suspension.studies.sweep import read_results, run_sweep
+
+    with (
+        LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            host="127.0.0.1",
+            silence_logs=logging.ERROR,
+        ) as cluster,
+        Client(cluster) as client,
+        tempfile.TemporaryDirectory(prefix="sweep-bench-") as tmp,
+    ):
+        _warm(client)
+        t0 = time.perf_counter()
+        res = run_sweep(spec, tmp, chunk=chunk, client=client)
+        wall = time.perf_counter() - t0
+        return wall, read_results(res.results_path)
+
+
+def _full_car_variant_s() -> float:
+    """Compute time of one full-car variant of 10 s (measured on 2 s, in this process) [s]."""
+    from regen_suspension.studies.sweep_run import run_variant
+
+    settings = {"model": "full", "corner": "all", "settle_s": 0.5, "dt_s": 0.002, "fidelity": "fast"}
+    values = {"calibration": "prototype", "law": "constant_ceq:5", "road_class": "C", "speed_kmh": 35.0}
+    values |= {"seed": 1, "duration_s": 2.0, "power_stage": "inverter"}
+    run_variant(settings, {**values, "duration_s": 0.2})  # imports and config caches
+    row = run_variant(settings, values)
+    return float(row["wall_time_s"]) * 10.0 / 2.0
+
+
+@benchmark(
+    "sweep.dask_scaling",
+    description="study sweep on a Dask LocalCluster: throughput (sim s per wall s) of 2 workers vs 1 worker on the "
+    "same sweep (target ratio >= 1.7 on 2 cores); per-chunk overhead and a 100,000-variant projection in details",
+    target_ratio=1.7,
+)
+def dask_scaling(quick: bool) -> Measurement:
+    spec = _spec(quick)
+    chunk = 2
+    sim = spec.sim_seconds()
+    wall1, rows1 = _timed(spec, 1, chunk)
+    wall2, _ = _timed(spec, 2, chunk)
+    compute = sum(float(r["wall_time_s"]) for r in rows1)
+    n_chunks = -(-len(spec.variants) // chunk)
+    overhead = max(wall1 - compute, 0.0) / n_chunks
+    ratio = wall1 / wall2
+    full_s = _full_car_variant_s()
+    eff = min(ratio / 2.0, 1.0)
+    proj = projected_wall_s(100_000, 64, full_s, overhead, 16, eff)
+    return Measurement(
+        value=sim / wall2,
+        reference=sim / wall1,
+        unit="sim s / wall s",
+        reference_name="the same sweep on a 1-worker LocalCluster",
+        extra_checks=[Check("per-chunk overhead [s]", overhead, "<=", 0.5)],
+        details={
+            "variants": len(spec.variants),
+            "chunk": chunk,
+            "sim_s": sim,
+            "wall_1_worker_s": wall1,
+            "wall_2_workers_s": wall2,
+            "variant_compute_s_mean": compute / len(spec.variants),
+            "per_chunk_overhead_s": overhead,
+            "full_car_10s_variant_s": full_s,
+            "parallel_efficiency": eff,
+            "projected_100k_full_car_10s_64_cores_chunk16_h": proj / 3600.0,
+        },
+    )
