@@ -29,11 +29,15 @@ PROG = "regen-suspension"
 # Order is the order in --help.
 COMMAND_MODULES: tuple[str, ...] = (
     "regen_suspension.commands.doctor",
+    "regen_suspension.commands.config_cmd",
     "regen_suspension.commands.demo",
     "regen_suspension.commands.up",
     "regen_suspension.commands.run",
     "regen_suspension.commands.param",
     "regen_suspension.commands.command",
+    "regen_suspension.commands.topic",
+    "regen_suspension.commands.node",
+    "regen_suspension.commands.interface",
     "regen_suspension.commands.benchmark",
     "regen_suspension.commands.bag",
     "regen_suspension.commands.analyze",

@@ -15,8 +15,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "doctor",
         help="check the installation: Python, rclpy, RMW, interfaces, DDS settings",
-        description="Check that rclpy, the Fast DDS RMW and regen_suspension_msgs import, "
-        "and show the DDS settings in force. Exit status 1 if a check fails.",
+        description="Check that rclpy, the Fast DDS RMW and regen_suspension_msgs import, show where the "
+        "installed config lives ('regen-suspension config path') and the DDS settings in force. "
+        "Exit status 1 if a check fails.",
     )
     p.set_defaults(func=run)
 
@@ -58,6 +59,12 @@ def run(args: argparse.Namespace) -> int:
         line("regen_suspension_msgs", True, ", ".join(names))
     except Exception as exc:
         line("regen_suspension_msgs", False, f"{type(exc).__name__}: {exc} (run tools/setup.sh)")
+    try:
+        from regen_suspension.config import config_dir
+
+        line("config directory", (config_dir() / "nodes.yaml").is_file(), str(config_dir().resolve()))
+    except Exception as exc:
+        line("config directory", False, f"{type(exc).__name__}: {exc}")
     for var in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION"):
         print(f"  [info] {var:<28} {os.environ.get(var, '(unset)')}")
     return 0 if ok else 1
