@@ -214,3 +214,23 @@ def test_config_path_prints_the_installed_config(tmp_path: Path) -> None:
     assert r.returncode == 0 and (Path(r.stdout.strip()) / "vehicle.yaml").is_file()
     r = subprocess.run([*CLI, "config", "path", "nope"], capture_output=True, text=True, cwd=REPO, timeout=60)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "nope" in r.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["topic", "info", "/a b"], "topic '/a b' is not a valid topic name"),
+        (["topic", "echo", "//x", "--once"], "topic '//x' is not a valid topic name"),
+        (["topic", "hz", "/x", "--window", "0"], "--window"),
+        (["topic", "echo", "/x", "--field", ".a"], "--field: '.a' is not a field path"),
+        (["interface", "show", "std_msgs"], "interface 'std_msgs': not a type name"),
+        (["param", "dump", "fl", "extra"], "param dump: unexpected argument 'extra'"),
+        (["param", "load", "fl"], "param load: FILE is required"),
+        (["config", "path", "../x"], "config path: '../x'"),
+    ],
+)
+def test_bad_graph_input_is_one_line_and_exit_2(args: list[str], fragment: str) -> None:
+    env = {**os.environ, "ROS_DOMAIN_ID": "101", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    r = subprocess.run([*CLI, *args], capture_output=True, text=True, cwd=REPO, env=env, timeout=60)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+    assert fragment in r.stderr, r.stderr
