@@ -24,6 +24,8 @@ from regen_suspension.benchmarks.harness import Check, Measurement, benchmark
 
 __all__ = ["dask_scaling", "projected_wall_s"]
 
+_REPEATS = 2
+
 
 def projected_wall_s(n_variants: int, cores: int, variant_s: float, overhead_s: float, chunk: int, eff: float) -> float:
     """Wall time [s] of ``n_variants`` on ``cores`` single-threaded workers.
@@ -43,11 +45,14 @@ def _spec(quick: bool) -> Any:
     return parse_spec(
         {
             "model": "quarter",
-            "duration_s": 1.5,
+            "duration_s": 3.0,
             "settle_s": 0.5,
             "law": "constant_ceq",
             "calibration": "prototype",
-            "factors": {"ceq_mA_per_rpm": [2.0, 5.0, 10.0, 20.0], "seed": [1, 2, 3] if quick else [1, 2, 3, 4, 5, 6]},
+            "factors": {
+                "ceq_mA_per_rpm": [2.0, 5.0, 10.0, 20.0],
+                "seed": [1, 2] if quick else [1, 2, 3, 4, 5, 6, 7, 8],
+            },
         }
     )
 
@@ -61,26 +66,29 @@ def _warm(client: Any) -> None:
     client.run(run_variant, settings, values)  # on every worker
 
 
-def _timed(spec: Any, workers: int, chunk: int) -> tuple[float, list[dict[str, Any]]]:
+def _cluster(workers: int) -> tuple[Any, Any]:
     import logging
 
     from distributed import Client, LocalCluster
 
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+    cluster = LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        host="127.0.0.1",
+        silence_logs=logging.ERROR,
+    )
+    client = Client(cluster)
+    _warm(client)
+    return cluster, client
+
+
+def _timed(spec: Any, client: Any, chunk: int) -> tuple[float, list[dict[str, Any]]]:
     from regen_suspension.studies.sweep import read_results, run_sweep
 
-    with (
-        LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            host="127.0.0.1",
-            silence_logs=logging.ERROR,
-        ) as cluster,
-        Client(cluster) as client,
-        tempfile.TemporaryDirectory(prefix="sweep-bench-") as tmp,
-    ):
-        _warm(client)
+    with tempfile.TemporaryDirectory(prefix="sweep-bench-") as tmp:
         t0 = time.perf_counter()
         res = run_sweep(spec, tmp, chunk=chunk, client=client)
         wall = time.perf_counter() - t0
@@ -109,9 +117,21 @@ def dask_scaling(quick: bool) -> Measurement:
     spec = _spec(quick)
     chunk = 2
     sim = spec.sim_seconds()
-    wall1, rows1 = _timed(spec, 1, chunk)
-    wall2, _ = _timed(spec, 2, chunk)
-    compute = sum(float(r["wall_time_s"]) for r in rows1)
+    # both clusters up and warm; the runs alternate and the fastest of each counts (a shared machine)
+    c1, k1 = _cluster(1)
+    c2, k2 = _cluster(2)
+    wall1 = wall2 = float("inf")
+    compute = 0.0
+    try:
+        for _ in range(_REPEATS):
+            w, rows1 = _timed(spec, k1, chunk)
+            if w < wall1:
+                wall1, compute = w, sum(float(r["wall_time_s"]) for r in rows1)
+            wall2 = min(wall2, _timed(spec, k2, chunk)[0])
+    finally:
+        for k, c in ((k1, c1), (k2, c2)):
+            k.close()
+            c.close()
     n_chunks = -(-len(spec.variants) // chunk)
     overhead = max(wall1 - compute, 0.0) / n_chunks
     ratio = wall1 / wall2

@@ -182,7 +182,7 @@ def plot_sweep(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], out_dir: str)
     if spec.sampling["method"] != "grid":
         sp = "each point one sample"
     for road, pts in pts_by_road.items():
-        fig, axes = plt.subplots(1, 2, figsize=(13, 5.4))
+        fig, axes = plt.subplots(1, 2, figsize=(13, 6.4))
         g = [p["harvested_power_W"] for p in pts]
         best = best_compromise(pts)
         for ax, cost in zip(axes, ("comfort_aw_rms_mps2", "road_holding_rms"), strict=True):
@@ -205,7 +205,8 @@ def plot_sweep(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], out_dir: str)
             ax.set_xlabel(LABELS[cost] + " (lower is better)")
             ax.set_ylabel(LABELS["harvested_power_W"] + " (higher is better)")
             ax.grid(True, alpha=0.35)
-            ax.legend(fontsize=8, loc="best")
+            # below the axes: never over a point
+            ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, frameon=False)
         axes[0].set_title("harvested power vs comfort")
         axes[1].set_title("harvested power vs road holding")
         head = title if "car" in title else f"{title}: {model}"
