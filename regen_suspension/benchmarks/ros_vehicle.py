@@ -7,8 +7,10 @@ stepping, start-up excluded) from the run summary, then times the batch library
 (:func:`regen_suspension.plant.run.run_batch`, the same config: road,
 vehicle, four corners) in the same call as the reference.
 
-Targets on the 2-core machines: distributed (eight processes) >= 1.5x real time,
-``--single-process`` >= 4x, total resident memory of the bring-up < 1 GB.
+Targets on the 2-core machines (issue 14, docs/performance.md): distributed
+(seven node processes) >= 3x real time and >= 0.3 of the batch run's real-time
+factor, ``--single-process`` >= 8x and >= 0.7 of the batch run; total resident
+memory of the bring-up < 1 GB; no deadline miss in either.
 """
 
 from __future__ import annotations
@@ -46,7 +48,10 @@ def _measure(quick: bool, single_process: bool, target: float) -> Measurement:
     rtf = float(extra["real_time_factor"])
     rss_mib = float(extra.get("resident_memory_bytes", 0)) / 2**20
     ref = _batch_rtf(duration)
-    checks = [Check("real-time factor", rtf, ">=", target)]
+    checks = [
+        Check("real-time factor", rtf, ">=", target),
+        Check("deadline misses", float(extra.get("deadline_misses", 0)), "<=", 0.0),
+    ]
     if not single_process:
         checks.append(Check("resident memory of the 7 node processes [MiB]", rss_mib, "<=", 1024.0))
     return Measurement(
@@ -61,6 +66,8 @@ def _measure(quick: bool, single_process: bool, target: float) -> Measurement:
             "wall_time_s": extra.get("wall_time_s"),
             "resident_memory_MiB": rss_mib,
             "failsafe_steps": summary["failsafe_steps"],
+            "deadline_misses": extra.get("deadline_misses"),
+            "worst_step_wall_ms": 1e3 * float(extra.get("worst_step_wall_s", float("nan"))),
             "clean_shutdown": extra.get("clean_shutdown"),
         },
     )
@@ -68,15 +75,17 @@ def _measure(quick: bool, single_process: bool, target: float) -> Measurement:
 
 @benchmark(
     "ros.vehicle_distributed",
-    description="real-time factor of the 8-process bring-up (4 corners, 2 ECUs, road_vehicle, up) vs batch library",
+    description="real-time factor of the 7 node processes (4 corners, 2 ECUs, road_vehicle) vs batch library",
+    target_ratio=0.3,
 )
 def vehicle_distributed(quick: bool) -> Measurement:
-    return _measure(quick, single_process=False, target=1.5)
+    return _measure(quick, single_process=False, target=3.0)
 
 
 @benchmark(
     "ros.vehicle_single_process",
-    description="real-time factor of up --single-process (all nodes on one EventsExecutor) vs batch library",
+    description="real-time factor of up --single-process (all nodes on one EventsExecutor, in-process lockstep) vs batch",
+    target_ratio=0.7,
 )
 def vehicle_single_process(quick: bool) -> Measurement:
-    return _measure(quick, single_process=True, target=4.0)
+    return _measure(quick, single_process=True, target=8.0)

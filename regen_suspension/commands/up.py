@@ -591,6 +591,11 @@ def format_summary(s: dict[str, Any]) -> str:
             f"battery: SOC {100 * soc:.3f} %, {_f(s.get('battery_energy_in_J', 0.0), 1)} J in"
             + (f"; {load:.1f} J to the dissipative load (battery full)" if load > 0 else "")
         )
+    if "deadline_misses" in extra:
+        lines.append(
+            f"lockstep: {extra['deadline_misses']} deadline misses, worst step "
+            f"{1e3 * extra.get('worst_step_wall_s', math.nan):.2f} ms wall (step {extra.get('worst_step')})"
+        )
     if extra.get("resident_memory_bytes"):
         lines.append(f"resident memory of the node processes: {extra['resident_memory_bytes'] / 2**20:.0f} MiB")
     return "\n".join(lines)

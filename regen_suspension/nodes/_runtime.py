@@ -30,6 +30,7 @@ from regen_suspension.errors import UserError
 
 __all__ = [
     "PUBLISH_DEPTH",
+    "ListenedPublisher",
     "ParamSpec",
     "declare_all",
     "diagnostic_array",
@@ -171,6 +172,36 @@ def drop_clock_subscription(node: Node) -> None:
     if sub is not None:
         node.destroy_subscription(sub)
         ts._clock_sub = None
+
+
+class ListenedPublisher:
+    """A publisher's ``publish`` that skips the write while the topic has no subscriber.
+
+    The subscriber count is looked up every ``every`` publications (a lookup costs
+    about as much as a publish to nobody, 4–8 µs): a subscriber that joins gets the
+    messages from at most ``every`` publications after its match on. For the
+    per-step topics whose regular reader is gone (``/clock`` without sim-time
+    nodes, the lockstep topics of ``--single-process``).
+    """
+
+    __slots__ = ("_countdown", "_every", "_live", "pub")
+
+    def __init__(self, pub: Any, every: int = 50) -> None:
+        self.pub = pub
+        self._every = int(every)
+        self._countdown = 0
+        self._live = True
+
+    def publish(self, data: Any) -> None:
+        self._countdown -= 1
+        if self._countdown <= 0:
+            self._countdown = self._every
+            self._live = self.pub.get_subscription_count() > 0
+        if self._live:
+            self.pub.publish(data)
+
+    def get_subscription_count(self) -> int:
+        return int(self.pub.get_subscription_count())
 
 
 # History of every publisher (RELIABLE, KEEP_LAST). A subscriber that falls behind,

@@ -41,6 +41,7 @@ from regen_suspension import topics
 from regen_suspension.faults import FAULT_NAMES
 from regen_suspension.nodes._cdr import CornerStateCodec, decode_excitation, encode_damper_force
 from regen_suspension.nodes._runtime import (
+    ListenedPublisher,
     declare_all,
     diagnostic_array,
     drop_clock_subscription,
@@ -117,7 +118,10 @@ class CornerControllerNode(Node):
         self.pub_fault = self.create_publisher(Fault, topics.FAULTS, fault_qos())
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, reliable_qos())
         # raw: the per-step lockstep messages are coded with struct (nodes/_cdr.py), no message objects
-        self.create_subscription(CornerExcitation, topics.EXCITATION, self._on_excitation, reliable_qos(), raw=True)
+        self._exc_sub: Any = self.create_subscription(
+            CornerExcitation, topics.EXCITATION, self._on_excitation, reliable_qos(), raw=True
+        )
+        self._force_out: Any = self.pub_force
         self.create_service(CornerCommand, topics.CORNER_COMMAND, self._on_command)
         self.create_service(InjectFault, topics.CORNER_INJECT_FAULT, self._on_inject)
         # state and diagnostics by decimation on the excitations' sim time (no timers, no /clock)
@@ -165,33 +169,51 @@ class CornerControllerNode(Node):
             self.unit.request_damping(changed)  # acts from the next step
 
     # -- lockstep --------------------------------------------------------------------------
+    def use_local_lockstep(self) -> None:
+        """``--single-process``: the road_vehicle of this process calls :meth:`lockstep` directly.
+
+        The excitation subscription goes (the same bytes arrive by the call) and
+        ``damper_force`` is still published, for whoever else subscribes
+        (skipped while nobody does, :class:`~regen_suspension.nodes._runtime.ListenedPublisher`).
+        """
+        if self._exc_sub is not None:
+            self.destroy_subscription(self._exc_sub)
+            self._exc_sub = None
+        self._force_out = ListenedPublisher(self.pub_force)
+
     def _on_excitation(self, raw: bytes) -> None:
+        self.lockstep(raw)
+
+    def lockstep(self, raw: bytes) -> bytes | None:
+        """Step the unit for one CornerExcitation (CDR bytes); publish and return the DamperForce bytes.
+
+        None while a NODE_STALL holds the replies back.
+        """
         sec, nsec, _fid, _cid, step, dt, stroke, velocity, hub_a, body_a, _road, _speed = decode_excitation(raw)
         t = sec + 1e-9 * nsec
         self.sim_time_s = t
         if self.stall_until_s >= 0.0:
             if t < self.stall_until_s:
                 self._decimate(sec * 1_000_000_000 + nsec + round(dt * 1e9))  # a stalled corner still reports
-                return
+                return None
             self.stall_until_s = -1.0
             self._sync_clock(sec * 1_000_000_000 + nsec)
             self._set_fault(Fault.EXCITATION_TIMEOUT, False, 0.0, 0.0, "stall over: answering again")
         r = self.unit.step(step, dt, stroke, velocity, hub_a, body_a)
-        self.pub_force.publish(
-            encode_damper_force(
-                sec,
-                nsec,
-                self.corner_name,
-                self.corner_id,
-                step,
-                r.force,
-                r.slope,
-                r.power_damper,
-                r.power_dc,
-                r.control_state,
-                r.failsafe,
-            )
+        reply = encode_damper_force(
+            sec,
+            nsec,
+            self.corner_name,
+            self.corner_id,
+            step,
+            r.force,
+            r.slope,
+            r.power_damper,
+            r.power_dc,
+            r.control_state,
+            r.failsafe,
         )
+        self._force_out.publish(reply)
         flags = self.unit.out.fault_flags if self.unit.out is not None else 0
         if flags != self._fault_flags:
             self._sync_clock(sec * 1_000_000_000 + nsec)
@@ -199,6 +221,7 @@ class CornerControllerNode(Node):
         end_ns = sec * 1_000_000_000 + nsec + round(dt * 1e9)
         if end_ns >= self._state_due_ns or end_ns >= self._diag_due_ns:
             self._decimate(end_ns)
+        return reply
 
     def _sync_clock(self, t_ns: int) -> None:
         """The node clock (sim time) at ``t_ns``; set where something is stamped, not every step."""

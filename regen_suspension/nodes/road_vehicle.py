@@ -285,13 +285,16 @@ class RoadVehicleNode(Node):
         dt, speed = e.dt_s, e.speed_mps
         s, v, ha, ba, rd = e.stroke_m, e.stroke_velocity_mps, e.hub_accel_mps2, e.body_accel_mps2, e.road_m
         if self._local is not None:
-            # a new list: local_work() may still be handing the previous one to a late corner
+            # a new list: _local_step() may still be handing the previous one to a late corner
             self._local_exc = [
                 encode_excitation(sec, nsec, name, i, k, (dt, s[i], v[i], ha[i], ba[i], rd[i], speed))
                 for i, name in enumerate(topics.CORNERS)
             ]
             for out, raw in zip(self.pub_exc, self._local_exc, strict=True):
                 out.publish(raw)
+            # one executor event per step (~13 µs), queued behind the states, services and
+            # parameter changes already waiting: the graph interleaves with the lockstep
+            self.executor.create_task(self._local_step)
             return
         for i, name in enumerate(topics.CORNERS):
             self.pub_exc[i].publish(
@@ -305,7 +308,7 @@ class RoadVehicleNode(Node):
         ``use_local_lockstep()``. The excitations and replies are the same CDR bytes,
         handed over in corner order (as the coordinator indexes them in every mode),
         and still published on their topics for any other subscriber (skipped
-        while there is none). :meth:`local_work` runs the steps between executor turns.
+        while there is none); each step is one executor task (:meth:`_local_step`).
         """
         if len(corners) != len(topics.CORNERS):
             raise ValueError(f"corners: expected {len(topics.CORNERS)}, got {len(corners)}")
@@ -317,21 +320,16 @@ class RoadVehicleNode(Node):
         self._local = list(corners)
         self.pub_exc = [ListenedPublisher(p) for p in self.pub_exc]
 
-    def local_work(self, budget_s: float = 0.002) -> bool:
-        """Run in-process lockstep steps for up to ``budget_s`` of wall time; True if a step is still due."""
-        local = self._local
-        if local is None:
-            return False
-        end = time.monotonic() + budget_s
-        while self._local_exc:
-            excs, self._local_exc = self._local_exc, []
-            for i, corner in enumerate(local):
-                reply = corner.lockstep(excs[i])
-                if reply is not None:
-                    self._on_reply(i, reply)
-            if time.monotonic() >= end:
-                break
-        return bool(self._local_exc)
+    def _local_step(self) -> None:
+        """Hand the open step's excitations to the in-process corners, offer their replies in corner order."""
+        local, excs = self._local, self._local_exc
+        self._local_exc = []
+        if local is None or not excs:
+            return
+        for i, corner in enumerate(local):
+            reply = corner.lockstep(excs[i])
+            if reply is not None:
+                self._on_reply(i, reply)  # the last one closes the step and queues the next
 
     def _on_reply(self, corner: int, raw: bytes) -> None:
         if not self.started or self.finished:

@@ -3,9 +3,14 @@
 The nodes are the same classes the separate processes run, created from the
 node table of :mod:`regen_suspension.bringup` with their namespaces; parameter
 files given with ``--ros-args --params-file`` apply by node name as they do for
-separate processes. Messages still travel over DDS between the nodes. No node
-subscribes to ``/clock``: the corners and ECUs take sim time from the lockstep
-messages (``_runtime.drop_clock_subscription``).
+separate processes. The lockstep runs in-process: the road_vehicle hands each
+step's excitation bytes to the four corner nodes by direct calls and takes their
+DamperForce bytes back (``RoadVehicleNode.use_local_corners``), one executor
+task per step; both are still published on their topics for
+any other subscriber. Everything else (states, power, battery, faults,
+diagnostics, services, parameters) travels over DDS as between processes. No
+node subscribes to ``/clock``: the corners and ECUs take sim time from the
+lockstep messages (``_runtime.drop_clock_subscription``).
 """
 
 from __future__ import annotations
@@ -50,8 +55,17 @@ def main(args: list[str] | None = None) -> int:
             n.destroy_node()
         rclpy.try_shutdown()
         return 2
+    _link_lockstep(nodes)
     spin_nodes(nodes)
     return 0
+
+
+def _link_lockstep(nodes: list[Node]) -> None:
+    """Connect the road_vehicle to the corner nodes of this process (in-process lockstep)."""
+    vehicle = next((n for n in nodes if hasattr(n, "use_local_corners")), None)
+    corners = sorted((n for n in nodes if hasattr(n, "lockstep")), key=lambda n: int(getattr(n, "corner_id", 0)))
+    if vehicle is not None and len(corners) == 4:
+        vehicle.use_local_corners(corners)
 
 
 if __name__ == "__main__":  # pragma: no cover
