@@ -11,7 +11,7 @@
     calibration: prototype              # prototype (measured losses, §6.1) or design (CFD model)
     fidelity: fast                      # fast (averaged current loop) or detailed (40 kHz FOC)
     damping.mode: constant_ceq          # Algorithm 2: i_q,ref = c_eq * Omega[rpm]
-    damping.ceq: 20.0                   # [mA/rpm]  # assumed (road test swept c_eq, §6.3)
+    damping.ceq: 6.0                    # [mA/rpm]  best harvest/comfort of the prototype c_eq sweep (docs/sweeps.md)
     damping.coefficient: 1500.0         # [N*s/m] linear law; floor of skyhook/groundhook  # assumed
     damping.shunt_resistance: 0.14      # [ohm] near the Fig. 2.14 optimum
     damping.skyhook_gain: 2000.0        # [N*s/m]  # assumed

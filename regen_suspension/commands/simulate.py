@@ -54,7 +54,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         default=None,
         metavar="MODE[:VALUE]",
         help="damping law of the EHA corner: constant_ceq:C [mA/rpm], linear:C [N*s/m], shunt:R [ohm], "
-        "skyhook:C / groundhook:C [N*s/m], open_circuit, short_circuit (default constant_ceq:20)",
+        "skyhook:C / groundhook:C [N*s/m], open_circuit, short_circuit (default constant_ceq:6)",
     )
     p.add_argument(
         "--fidelity",

@@ -95,7 +95,7 @@ def add_up_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="MODE[:VALUE]",
         help="damping law of every corner, e.g. constant_ceq:5 [mA/rpm], linear:2500 [N*s/m], shunt:0.14 [ohm], "
-        "skyhook:2000 / groundhook:2000 [N*s/m], open_circuit, short_circuit (config: constant_ceq:20)",
+        "skyhook:2000 / groundhook:2000 [N*s/m], open_circuit, short_circuit (config: constant_ceq:6)",
     )
     p.add_argument(
         "--calibration",
@@ -543,6 +543,38 @@ def _f(x: float, digits: int = 2) -> str:
     return "nan" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
+def _thesis_line(cfg: dict[str, Any], damper_power_W: float, eta_g: float, comfort: float) -> str:
+    """One line: the run against the thesis (Eq. 2.43 damper power, Table 2.3's eta_g, ISO 2631 comfort)."""
+    from regen_suspension.errors import ConfigError
+
+    try:
+        from regen_suspension.physics import metrics
+        from regen_suspension.physics.road import iso_class
+        from regen_suspension.physics.vehicle import load_vehicle_config
+
+        G_r = iso_class(str(cfg["road_class"])).G_r
+        v = float(cfg["speed_kmh"]) / 3.6
+        vc = load_vehicle_config()
+        k_u = 2.0 * (vc.front.k_u_Npm + vc.rear.k_u_Npm)
+    except (KeyError, TypeError, ValueError, ConfigError):
+        return ""
+    est = float(metrics.damper_power_estimate(G_r, v, k_u))
+    # ISO 2631-1 Annex C comfort bands (a_w in m/s²)
+    bands: tuple[tuple[float, str], ...] = (
+        (0.315, "not uncomfortable"),
+        (0.63, "a little uncomfortable"),
+        (1.0, "fairly uncomfortable"),
+        (1.6, "uncomfortable"),
+        (2.5, "very uncomfortable"),
+    )
+    feel = next((b for lim, b in bands if comfort < lim), "extremely uncomfortable")
+    return (
+        f"against the thesis: damper power {_f(damper_power_W, 0)} W vs {est:.0f} W of Eq. 2.43 "
+        f"(pi^2*G_r*v*sum k_u, class {cfg['road_class']} at {float(cfg['speed_kmh']):g} km/h); "
+        f"eta_g {_f(eta_g, 2)} vs the 0.54 Table 2.3 assumes; comfort {_f(comfort, 2)} m/s^2 = {feel} (ISO 2631)"
+    )
+
+
 def format_summary(s: dict[str, Any]) -> str:
     """The summary as a readable table."""
     from regen_suspension import topics
@@ -580,6 +612,9 @@ def format_summary(s: dict[str, Any]) -> str:
         "comfort: ISO 2631 weighted RMS body acceleration [m/s^2]; eta_rh: road-holding index RMS; "
         "eta_g = E_dc / E_damper"
     )
+    thesis = _thesis_line(cfg, total_pd, s.get("total_eta_g", math.nan), s.get("comfort_mean_rms_mps2", math.nan))
+    if thesis:
+        lines.append(thesis)
     for d in extra.get("dead_nodes") or []:
         lines.append(f"DIED DURING THE RUN: {d['node']} (exit status {d['exit_status']})")
     faults = s.get("faults") or {}

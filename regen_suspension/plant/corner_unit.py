@@ -46,6 +46,7 @@ __all__ = [
     "VelocityObserver",
     "check_damping",
     "damping_command_kwargs",
+    "default_law",
     "parse_fault_schedule",
     "parse_law",
     "route_dc_power",
@@ -69,10 +70,13 @@ LAW_VALUE_PARAMETER: dict[str, str | None] = {
     "open_circuit": None,
     "short_circuit": None,
 }
-# the damping parameter defaults of every corner (the corner_controller declares these)
+# the damping parameter defaults of every corner (the corner_controller declares these).
+# c_eq 6 mA/rpm: the prototype's best harvest/comfort compromise of the c_eq sweep on the full car
+# (config/sweeps/ceq_full_car.yaml, docs/sweeps.md): on ISO C at 50 km/h 57 W of 288 W damper power
+# (η_g 0.20) at a_w 1.52 m/s², against 24 W (η_g 0.08) at a_w 1.93 m/s² with the former 20 mA/rpm.
 DAMPING_DEFAULTS: dict[str, Any] = {
     "damping.mode": "constant_ceq",
-    "damping.ceq": 20.0,
+    "damping.ceq": 6.0,
     "damping.coefficient": 1500.0,
     "damping.shunt_resistance": 0.14,
     "damping.skyhook_gain": 2000.0,
@@ -81,6 +85,13 @@ DAMPING_DEFAULTS: dict[str, Any] = {
 VELOCITY_LEAK_S = 2.0  # assumed: integrator time constant of the skyhook/groundhook velocity estimate
 # faults that can be injected into a corner (the state machine's trip conditions)
 INJECTABLE_FAULTS: tuple[str, ...] = tuple(c.name for c in STATE_MACHINE_FAULTS)
+
+
+def default_law() -> str:
+    """The corners' default damping law as ``MODE[:VALUE]`` (``constant_ceq:6``), from :data:`DAMPING_DEFAULTS`."""
+    mode = str(DAMPING_DEFAULTS["damping.mode"])
+    pname = LAW_VALUE_PARAMETER[mode]
+    return mode if pname is None else f"{mode}:{DAMPING_DEFAULTS[pname]:g}"
 
 
 def damping_command_kwargs(values: Mapping[str, Any]) -> dict[str, Any]:

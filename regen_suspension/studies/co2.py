@@ -54,13 +54,11 @@ def model_eta_g(road_class: str, speed_kmh: float = 50.0, duration_s: float = 10
     """
     from regen_suspension.physics.road import VehicleRoad
     from regen_suspension.physics.vehicle import load_vehicle_config
-    from regen_suspension.plant.corner_unit import DAMPING_DEFAULTS, LAW_VALUE_PARAMETER
+    from regen_suspension.plant.corner_unit import default_law
     from regen_suspension.studies.ride import CornerDamper, run_ride_corner
 
     if law is None:
-        mode = DAMPING_DEFAULTS["damping.mode"]
-        pname = LAW_VALUE_PARAMETER[mode]
-        law = mode if pname is None else f"{mode}:{DAMPING_DEFAULTS[pname]}"
+        law = default_law()
     cfg = load_vehicle_config()
     v = speed_kmh / 3.6
     road = VehicleRoad.iso(

@@ -92,7 +92,8 @@ class CornerDamper:
 
     calibration: str
     fidelity: str = "fast"
-    law: str = "constant_ceq:20"
+    law: str = ""
+    """``MODE[:VALUE]``; empty: the corners' default law."""
 
 
 def parse_corner_damper(spec: str, law: str | None, fidelity: str) -> CornerDamper | None:
@@ -116,7 +117,9 @@ def parse_corner_damper(spec: str, law: str | None, fidelity: str) -> CornerDamp
         raise ValueError(f"unknown corner calibration {calibration!r} (known: {', '.join(CALIBRATIONS)})")
     if fidelity not in FIDELITIES:
         raise ValueError(f"unknown fidelity {fidelity!r} (known: {', '.join(FIDELITIES)})")
-    text = law or "constant_ceq:20"
+    from regen_suspension.plant.corner_unit import default_law
+
+    text = law or default_law()
     parse_law(text)
     return CornerDamper(calibration, fidelity, text)
 
@@ -136,7 +139,7 @@ def run_ride_corner(
     corner's own mechanical input), the vehicle and the plant's
     :class:`~regen_suspension.plant.run.Summary` (DC power, η_g per corner).
     """
-    from regen_suspension.plant.corner_unit import CornerUnit, parse_law
+    from regen_suspension.plant.corner_unit import CornerUnit, default_law, parse_law
     from regen_suspension.plant.run import CORNERS, RunConfig, VehiclePlant, run_plant
 
     vehicle: LinearVehicle = load_quarter_car(corner) if model == "quarter" else load_full_car()
@@ -147,7 +150,7 @@ def run_ride_corner(
         dt_s=dt_s,
         calibration=damper.calibration,
         fidelity=damper.fidelity,
-        damping=parse_law(damper.law),
+        damping=parse_law(damper.law or default_law()),
     )
     plant = VehiclePlant(cfg, eager_failsafe=False, vehicle=vehicle, road=r)
     names = CORNERS if vehicle.n_corners == len(CORNERS) else ("fl" if corner == "front" else "rl",)

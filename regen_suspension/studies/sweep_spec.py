@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from regen_suspension.errors import ConfigError
+from regen_suspension.plant.corner_unit import default_law
 
 __all__ = [
     "DEFAULTS",
@@ -82,7 +83,7 @@ LAW_PARAMETER_FACTORS: dict[str, str] = {
 }
 DEFAULTS: dict[str, Any] = {
     "calibration": "prototype",
-    "law": "constant_ceq:20",
+    "law": default_law(),  # the corners' default (plant/corner_unit.py)
     "power_stage": "inverter",
     "road_class": "C",
     "speed_kmh": 35.0,

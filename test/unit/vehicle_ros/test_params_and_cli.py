@@ -50,7 +50,7 @@ def test_run_config_from_the_parameter_file_matches_the_nodes() -> None:
     assert (cfg.road_class, cfg.speed_kmh, cfg.duration_s, cfg.seed, cfg.dt_s) == ("C", 50.0, 10.0, 7, 0.002)
     assert cfg.n_steps == 5000 and cfg.calibration == "prototype"
     kw = damping_command_kwargs(cfg.damping)
-    assert kw["mode"] == "constant_ceq" and kw["ceq_mA_per_rpm"] == 20.0 and kw["resistance_ohm"] == 0.14
+    assert kw["mode"] == "constant_ceq" and kw["ceq_mA_per_rpm"] == 6.0 and kw["resistance_ohm"] == 0.14
 
 
 def test_summarize_and_format_summary() -> None:
