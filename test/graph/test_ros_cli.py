@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from regen_suspension.config import load_yaml
 from regen_suspension.ros_env import leaked_shm_segments, ros_child_env, shm_segments_of_process_groups
 from test.conftest import REPO
 
@@ -106,6 +107,11 @@ READ_ONLY: tuple[tuple[str, ...], ...] = (
 )
 
 
+# the corners' c_eq in the shipped parameter file (what a dump shows before the load)
+_CEQ = load_yaml(REPO / "config" / "nodes.yaml")["/**/corner_controller"]["ros__parameters"]["damping.ceq"]
+assert _CEQ != 31.5
+
+
 def _param_flow(car: Bringup, d: Path) -> dict[str, Result]:
     """dump, change one value in the file, load it, get it back (the part that needs the live node, in order)."""
     d.mkdir(exist_ok=True)
@@ -163,6 +169,11 @@ def test_topic_list_and_info(car: Bringup) -> None:
         assert t in names, typed.stdout
     assert "/vehicle/battery [sensor_msgs/msg/BatteryState]" in typed.stdout.splitlines(), typed.stdout
     assert "/fl/state [regen_suspension_msgs/msg/CornerState]" in typed.stdout.splitlines()
+    # discovery on a loaded machine may need a second look (there is no daemon caching the graph)
+    if "Publisher count: 1\nSubscription count: 1" not in info.stdout:
+        info = car.cli("topic", "info", "/fl/excitation", "--timeout", "30")
+    if verbose.stdout.count("Endpoint type: SUBSCRIPTION") < 2 or "Publisher count: 1" not in verbose.stdout:
+        verbose = car.cli("topic", "info", "/vehicle/battery", "-v", "--timeout", "30")
     assert info.returncode == 0, info.stderr
     assert info.stdout.splitlines()[:3] == [
         "Type: regen_suspension_msgs/msg/CornerExcitation",
@@ -262,10 +273,10 @@ def test_param_dump_and_load(car: Bringup) -> None:
     assert res["dump"].returncode == 0 and dump_file.returncode == 0, (res["dump"].stderr, dump_file.stderr)
     doc = yaml.safe_load(res["dump"].stdout)
     p = doc["/fl/corner_controller"]["ros__parameters"]
-    assert p["damping"]["ceq"] == 20.0 and p["calibration"] == "prototype" and p["use_sim_time"] is True, p
+    assert p["damping"]["ceq"] == _CEQ and p["calibration"] == "prototype" and p["use_sim_time"] is True, p
     # --output: the same document (damping.ceq may already be the loaded 31.5: both run at once)
     from_file = yaml.safe_load((car.run_dir / "params" / "fl.yaml").read_text())
-    assert from_file["/fl/corner_controller"]["ros__parameters"]["damping"].pop("ceq") in (20.0, 31.5)
+    assert from_file["/fl/corner_controller"]["ros__parameters"]["damping"].pop("ceq") in (_CEQ, 31.5)
     p_file = dict(p, damping={k: v for k, v in p["damping"].items() if k != "ceq"})
     assert from_file == {"/fl/corner_controller": {"ros__parameters": p_file}}
     # one live value changed in the file: only it is set (the read-only values in force are skipped)
