@@ -163,7 +163,6 @@ class RoadVehicleNode(Node):
         self.worst_step = -1
         self._local: list[Any] | None = None  # --single-process: corner nodes stepped by direct calls
         self._local_exc: list[bytes] = []
-        self._local_task = False
         self._failsafe_now = np.zeros(4, dtype=bool)
         self._every_state = max(1, round(1.0 / (p["state_rate_hz"] * self.dt)))
         self._every_batt = max(1, round(1.0 / (p["battery_rate_hz"] * self.dt)))
@@ -294,11 +293,9 @@ class RoadVehicleNode(Node):
             ]
             for out, raw in zip(self.pub_exc, self._local_exc, strict=True):
                 out.publish(raw)
-            if not self._local_task:
-                # an executor task (~13 µs) queued behind the states, services and parameter
-                # changes already waiting, so the rest of the graph interleaves with the lockstep
-                self._local_task = True
-                self.executor.create_task(self._local_step)
+            # one executor event per step (~13 µs), queued behind the states, services and
+            # parameter changes already waiting: the graph interleaves with the lockstep
+            self.executor.create_task(self._local_step)
             return
         for i, name in enumerate(topics.CORNERS):
             self.pub_exc[i].publish(
@@ -324,33 +321,16 @@ class RoadVehicleNode(Node):
         self._local = list(corners)
         self.pub_exc = [ListenedPublisher(p) for p in self.pub_exc]
 
-    # steps per executor task: between tasks the executor delivers what waits (states to the
-    # ECUs, parameter changes, services); 4 steps = 8 ms of sim time, less than one CornerState
-    LOCAL_STEPS_PER_TASK = 4
-
     def _local_step(self) -> None:
-        """Hand the open step's excitations to the in-process corners, offer their replies in corner order.
-
-        Runs up to :attr:`LOCAL_STEPS_PER_TASK` steps (each closing step publishes the
-        next one's excitations), then leaves the rest to the next task.
-        """
-        self._local_task = False
-        local = self._local
-        if local is None:
+        """Hand the open step's excitations to the in-process corners, offer their replies in corner order."""
+        local, excs = self._local, self._local_exc
+        self._local_exc = []
+        if local is None or not excs:
             return
-        for _ in range(self.LOCAL_STEPS_PER_TASK):
-            excs, self._local_exc = self._local_exc, []
-            if not excs:
-                return
-            self._local_task = True  # steps published from here on wait for the loop, not a task
-            for i, corner in enumerate(local):
-                reply = corner.lockstep(excs[i])
-                if reply is not None:
-                    self._on_reply(i, reply)  # the last one closes the step and publishes the next
-            self._local_task = False
-        if self._local_exc:
-            self._local_task = True
-            self.executor.create_task(self._local_step)
+        for i, corner in enumerate(local):
+            reply = corner.lockstep(excs[i])
+            if reply is not None:
+                self._on_reply(i, reply)  # the last one closes the step and queues the next
 
     def _on_reply(self, corner: int, raw: bytes) -> None:
         if not self.started or self.finished:
