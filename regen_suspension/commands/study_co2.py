@@ -9,6 +9,15 @@ from regen_suspension.commands.args import positive_float
 __all__ = ["register", "run"]
 
 
+def _eta_g_arg(text: str) -> float | str:
+    if text.strip().lower() == "model":
+        return "model"
+    value = positive_float(text)
+    if value > 1.0:
+        raise argparse.ArgumentTypeError(f"must be <= 1 or 'model', got {text}")
+    return value
+
+
 def register(study_sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = study_sub.add_parser(
         "co2",
@@ -17,18 +26,19 @@ def register(study_sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
         "for the ISO 8608 classes, four corners of Table 2.2; compared with Table 2.3.",
     )
     p.add_argument(
-        "--eta-g", type=positive_float, default=None, help="conversion efficiency eta_g of Eq. 2.48 (default 0.54)"
+        "--eta-g",
+        type=_eta_g_arg,
+        default=None,
+        metavar="ETA|model",
+        help="conversion efficiency eta_g of Eq. 2.48 (default 0.54, the thesis's); 'model' adds the saving with "
+        "the model's own eta_g per class (EHA corner, prototype, default law; 10 s per class)",
     )
     p.add_argument(
         "--no-range-check",
         action="store_true",
-        help="skip the check where Eq. 2.43 holds (quarter cars, 30 s per class: the wheels must stay on the road)",
+        help="skip the check where Eq. 2.43 holds (quarter cars, 120 s per class: the wheels must stay on the road)",
     )
-    p.add_argument(
-        "--model-eta-g",
-        action="store_true",
-        help="also the saving with the model's own eta_g (EHA corner, prototype, default law, 10 s per class)",
-    )
+
     p.add_argument("--json", default=None, metavar="FILE", help="write the rows as JSON")
     p.set_defaults(func=run)
 
@@ -39,17 +49,16 @@ def run(args: argparse.Namespace) -> int:
     from regen_suspension.errors import UserError
     from regen_suspension.studies.co2 import co2_table
 
-    if args.eta_g is not None and args.eta_g > 1:
-        raise UserError(f"--eta-g: must be <= 1, got {args.eta_g}")
-    rows = co2_table(args.eta_g, check_range=not args.no_range_check, eta_g_model=args.model_eta_g)
+    model = args.eta_g == "model"
+    rows = co2_table(None if model else args.eta_g, check_range=not args.no_range_check, eta_g_model=model)
     head = f"{'class':<6}{'G_r [m/cycle]':>15}{'S_CO2 [g/km]':>14}{'thesis':>9}"
-    if args.model_eta_g:
+    if model:
         head += f"{'eta_g model':>13}{'S_CO2 model':>13}"
     print(head + ("  note" if not args.no_range_check else ""))
     for r in rows:
         thesis = "" if r["thesis_g_per_km"] is None else f"{r['thesis_g_per_km']:g}"
         line = f"{r['road_class']:<6}{r['G_r']:>15.3g}{r['co2_saving_g_per_km']:>14.3g}{thesis:>9}"
-        if args.model_eta_g:
+        if model:
             em = r.get("eta_g_model")
             sm = r.get("co2_saving_model_eta_g_g_per_km")
             line += f"{'' if em is None else format(em, '.3f'):>13}{'' if sm is None else format(sm, '.3g'):>13}"

@@ -82,11 +82,13 @@ def run(args: argparse.Namespace) -> int:
         )
     print(
         f"{'corner':<7}{'c [N·s/m]':>10}{'class':>6}{'v [km/h]':>9}{'P_d [W]':>11}{'Eq.2.43 [W]':>12}{'ratio':>7}{'lift-off':>9}"
+        "  note"
     )
     for r in rows:
         print(
             f"{r['corner']:<7}{r['damping_Nspm']:>10g}{r['road_class']:>6}{r['speed_kmh']:>9g}"
             f"{r['damper_power_mean_W']:>11.4g}{r['damper_power_estimate_W']:>12.4g}{r['ratio']:>7.3f}{r['lift_off_fraction']:>9.2%}"
+            + ("  DEPARTS from Eq. 2.43 (> 5 %)" if r["departs_from_eq_2_43"] else "")
         )
     if args.json:
         try:

@@ -460,6 +460,8 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
                 for p in procs.dead():
                     if p.label in reported:
                         continue
+                    if p.popen.returncode == 0 and p.label in ("road_vehicle", "vehicle") and summary_path.exists():
+                        continue  # exit_on_complete: it wrote the summary, then ended (the sweep below sees it)
                     reported.add(p.label)
                     dead_nodes.append({"node": p.label, "exit_status": p.popen.returncode, "log_tail": p.log_tail(8)})
                     text = f"{p.label} exited with status {p.popen.returncode}"

@@ -8,7 +8,7 @@ from regen_suspension.physics import metrics
 from regen_suspension.physics.road import iso_classes
 from regen_suspension.physics.vehicle import load_vehicle_config
 
-__all__ = ["LIFT_OFF_LIMIT", "RATIO_LIMITS", "THESIS_TABLE_2_3", "co2_table", "eq_2_43_range", "model_eta_g"]
+__all__ = ["THESIS_TABLE_2_3", "co2_table", "eq_2_43_range", "model_eta_g"]
 
 # Table 2.3 as printed (g CO₂/km, four corners, η_g = 0.54), for comparison only.
 THESIS_TABLE_2_3: dict[str, float] = {"A": 0.16, "B": 0.64, "C": 2.6, "D": 10.0, "E": 41.0}
@@ -16,12 +16,12 @@ THESIS_TABLE_2_3: dict[str, float] = {"A": 0.16, "B": 0.64, "C": 2.6, "D": 10.0,
 
 # Eq. 2.43 (P_d = π²·G_r·v·k_u) assumes the tyre never leaves the road; where this vehicle's
 # wheels lift off, the simulated damper power falls below it and Eq. 2.48 overstates the saving.
-LIFT_OFF_LIMIT = 0.02  # assumed: at most 2 % of the time off the road on either axle
-RATIO_LIMITS = (0.9, 1.1)  # assumed: simulated / Eq. 2.43 damper power within ±10 %
+# A class is in range when neither axle departs from Eq. 2.43 by more than
+# studies.damper_power.EQ_2_43_TOLERANCE (5 %).
 
 
 def eq_2_43_range(
-    classes: tuple[str, ...], speed_kmh: float = 50.0, duration_s: float = 30.0
+    classes: tuple[str, ...], speed_kmh: float = 50.0, duration_s: float = 120.0
 ) -> dict[str, dict[str, float | bool]]:
     """Where Eq. 2.43 holds for this vehicle: per class, simulated/Eq. 2.43 and the lift-off fraction.
 
@@ -32,18 +32,14 @@ def eq_2_43_range(
     from regen_suspension.studies.damper_power import damper_power_study
 
     rows = damper_power_study(
-        dampings_Nspm=(1500.0,), classes=classes, speeds_kmh=(speed_kmh,), duration_s=duration_s, settle_s=2.0
+        dampings_Nspm=(1500.0,), classes=classes, speeds_kmh=(speed_kmh,), duration_s=duration_s, settle_s=5.0
     )
     out: dict[str, dict[str, float | bool]] = {}
     for r in rows:
-        d = out.setdefault(r["road_class"], {})
+        d = out.setdefault(r["road_class"], {"in_range": True})
         d[f"ratio_{r['corner']}"] = float(r["ratio"])
         d[f"lift_off_{r['corner']}"] = float(r["lift_off_fraction"])
-    lo, hi = RATIO_LIMITS
-    for d in out.values():
-        d["in_range"] = all(
-            d[f"lift_off_{c}"] <= LIFT_OFF_LIMIT and lo <= d[f"ratio_{c}"] <= hi for c in ("front", "rear")
-        )
+        d["in_range"] = bool(d["in_range"]) and not r["departs_from_eq_2_43"]
     return out
 
 

@@ -15,7 +15,9 @@ from regen_suspension.physics import metrics
 from regen_suspension.physics.road import VehicleRoad, iso_class
 from regen_suspension.physics.vehicle import LinearDamper, load_quarter_car, simulate
 
-__all__ = ["damper_power_study"]
+__all__ = ["EQ_2_43_TOLERANCE", "damper_power_study"]
+
+EQ_2_43_TOLERANCE = 0.05  # a row departs from Eq. 2.43 beyond ±5 % (issue: lift-off makes it invalid)
 
 
 def damper_power_study(
@@ -78,6 +80,8 @@ def damper_power_study(
                     "damper_power_estimate_W": est,
                     "ratio": float(P[i]) / est if est > 0 else math.nan,
                     "lift_off_fraction": float(lift[i]),
+                    # Eq. 2.43 assumes the tyre never leaves the road: flag where the simulation departs
+                    "departs_from_eq_2_43": not (est > 0 and abs(float(P[i]) / est - 1.0) <= EQ_2_43_TOLERANCE),
                 }
             )
     return rows

@@ -323,7 +323,10 @@ def test_cli_param_and_command_reach_the_running_vehicle(vehicle: Vehicle) -> No
     r = cli("param", "set", "fl", "damping.ceq", "-1")
     assert r.returncode == 1 and "out of range" in r.stderr.lower(), r.stderr
     r = cli("param", "get", "fl", "damping.ceq")
-    assert r.returncode == 0 and "20.0" in r.stdout, r.stdout
+    from regen_suspension.config import load_yaml
+
+    ceq = load_yaml(REPO / "config" / "nodes.yaml")["/**/corner_controller"]["ros__parameters"]["damping.ceq"]
+    assert r.returncode == 0 and str(float(ceq)) in r.stdout, r.stdout  # the rejected -1 changed nothing
     r = cli("command", "fl", "reset")
     assert r.returncode == 1 and "rejected" in r.stdout and "not in FAULT" in r.stdout, r.stdout
     r = cli("param", "list", "road_vehicle")
