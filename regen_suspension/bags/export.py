@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import datetime as _dt
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -126,16 +126,21 @@ def export_topics(
     topics: Sequence[str],
     out_dir: str | os.PathLike[str],
     *,
-    fields: Sequence[str] | None = None,
+    fields: Sequence[str] | Mapping[str, Sequence[str]] | None = None,
     fmt: str = "csv",
 ) -> list[Path]:
-    """Write one CSV or Parquet file per topic into ``out_dir``; returns the paths."""
+    """Write one CSV or Parquet file per topic into ``out_dir``; returns the paths.
+
+    ``fields``: the same fields for every topic, or ``{topic: fields}`` (topics not in it: all
+    fields). Every topic and field is checked before anything is written.
+    """
     if fmt not in ("csv", "parquet"):
         raise BagError(f"unknown export format {fmt!r} (csv or parquet)")
     out = Path(out_dir)
     tables = {}
     for topic in topics:  # decode (and validate topics and fields) before anything is created
-        tables[topic] = table_columns(bag, topic, fields)
+        chosen = fields.get(topic) if isinstance(fields, Mapping) else fields
+        tables[topic] = table_columns(bag, topic, chosen)
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for topic, cols in tables.items():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
 
 __all__ = ["register", "run_export", "run_info", "run_recover"]
 
@@ -38,9 +39,23 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "bag start) and one column per field; fixed arrays become name[0], name[1], ...",
     )
     exp.add_argument("bag", help="bag directory or .mcap file")
-    exp.add_argument("-t", "--topics", nargs="+", required=True, metavar="TOPIC", help="topics to export")
     exp.add_argument(
-        "-f", "--fields", nargs="+", metavar="FIELD", help="dotted field paths, e.g. header.stamp.sec stroke[2]"
+        "-t",
+        "--topics",
+        nargs="+",
+        required=True,
+        action=_TopicGroup,
+        metavar="TOPIC",
+        help="topics to export; repeat -t for another group with its own -f",
+    )
+    exp.add_argument(
+        "-f",
+        "--fields",
+        nargs="+",
+        action=_FieldsForGroup,
+        metavar="FIELD",
+        help="dotted field paths (space or comma separated, e.g. force,stroke_velocity header.stamp.sec "
+        "stroke[2]) of the topics of the -t before it; every name is checked before any file is written",
     )
     exp.add_argument("--format", choices=("csv", "parquet"), default="csv", help="output format (default csv)")
     exp.add_argument("-o", "--out", default="export", help="output directory (default ./export)")
@@ -51,6 +66,31 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         return 2
 
     p.set_defaults(func=usage)
+
+
+class _TopicGroup(argparse.Action):
+    """``-t A B``: a new group of topics (the next ``-f`` gives their fields)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, ns: argparse.Namespace, values: Any, opt: Any = None) -> None:
+        groups = list(getattr(ns, "export_groups", None) or [])
+        groups.append((list(values), None))
+        ns.export_groups = groups
+        ns.topics = [t for g, _ in groups for t in g]
+
+
+class _FieldsForGroup(argparse.Action):
+    """``-f x,y z``: the fields of the topics of the preceding ``-t`` group."""
+
+    def __call__(self, parser: argparse.ArgumentParser, ns: argparse.Namespace, values: Any, opt: Any = None) -> None:
+        groups = list(getattr(ns, "export_groups", None) or [])
+        fields = [f for v in values for f in str(v).split(",") if f]
+        if not groups:
+            raise argparse.ArgumentError(self, "give -t TOPIC before -f FIELD")
+        topics, old = groups[-1]
+        if old is not None:
+            raise argparse.ArgumentError(self, f"the topics {' '.join(topics)} already have fields (one -f per -t)")
+        groups[-1] = (topics, fields)
+        ns.export_groups = groups
 
 
 def run_info(args: argparse.Namespace) -> int:
@@ -84,8 +124,9 @@ def run_export(args: argparse.Namespace) -> int:
         for t in args.topics:
             bag.topic(t)
         check_output_dir(args.out, "-o/--out")
+        per_topic = {t: f for topics, f in (getattr(args, "export_groups", None) or []) for t in topics if f}
         try:
-            paths = export_topics(bag, args.topics, args.out, fields=args.fields, fmt=args.format)
+            paths = export_topics(bag, args.topics, args.out, fields=per_topic or None, fmt=args.format)
         except OSError as exc:
             raise UserError(f"-o/--out: cannot write {args.out}: {exc.strerror or exc}") from None
     for p in paths:
