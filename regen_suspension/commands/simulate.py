@@ -71,7 +71,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="drive on a profile CSV "
         "(columns z_left_m [, z_right_m] and distance_m or t_s, e.g. from 'regen-suspension road')",
     )
-    p.add_argument("--speed", type=positive_float, default=35.0, help="vehicle speed in km/h (default 35)")
+    p.add_argument(
+        "--speed",
+        type=positive_float,
+        default=None,
+        help="vehicle speed in km/h (default 35; with --road-file the file's speed, from its t_s and distance_m)",
+    )
     p.add_argument("--duration", type=positive_float, default=300.0, help="simulated time in s (default 300)")
     p.add_argument("--seed", type=int, default=1, help="road seed (default 1)")
     p.add_argument("--dt", type=positive_float, default=None, help="vehicle step in s (default config, 0.002)")
@@ -96,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from regen_suspension.studies.ride import (
         corner_summary,
         csv_table,
+        file_speed_kmh,
         parse_corner_damper,
         parse_damper,
         profile_from_csv,
@@ -106,6 +112,20 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = load_vehicle_config()
     dt = cfg.dt_s if args.dt is None else args.dt
+    if args.road_file:
+        try:
+            file_speed = file_speed_kmh(args.road_file)
+        except ValueError as exc:
+            raise UserError(f"--road-file: {exc}") from None
+        if file_speed is not None:
+            if args.speed is not None and abs(args.speed / file_speed - 1.0) > 0.01:
+                raise UserError(
+                    f"--speed: {args.speed:g} km/h disagrees with {args.road_file}'s {file_speed:.4g} km/h "
+                    "(its t_s and distance_m); leave --speed out to drive at the file's speed"
+                )
+            args.speed = file_speed
+    if args.speed is None:
+        args.speed = 35.0
     v = args.speed / 3.6
     try:
         eha = parse_corner_damper(args.damper, args.law, args.fidelity)

@@ -32,6 +32,7 @@ __all__ = [
     "CornerDamper",
     "corner_summary",
     "csv_table",
+    "file_speed_kmh",
     "parse_corner_damper",
     "parse_damper",
     "profile_from_csv",
@@ -229,6 +230,31 @@ def corner_summary(summary: Any, vehicle: LinearVehicle) -> dict[str, Any]:
             out[f"eta_g_{nme}"] = float(summary.eta_g[i])
     out["faults"] = dict(summary.faults)
     return out
+
+
+def file_speed_kmh(path: str) -> float | None:
+    """The speed a road CSV was made at [km/h], from its ``t_s`` and ``distance_m`` columns (else None).
+
+    Raises
+    ------
+    ValueError
+        Unreadable file, or time and distance that do not both increase.
+    """
+    try:
+        data = np.genfromtxt(path, delimiter=",", names=True)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"cannot read {path!r}: {exc}") from None
+    names = data.dtype.names or ()
+    if "t_s" not in names or "distance_m" not in names:
+        return None
+    t = np.atleast_1d(np.asarray(data["t_s"], dtype=float))
+    d = np.atleast_1d(np.asarray(data["distance_m"], dtype=float))
+    if t.shape[0] < 2 or not (np.all(np.isfinite(t)) and np.all(np.isfinite(d))) or t[-1] <= t[0]:
+        raise ValueError(f"{path!r}: t_s must increase over at least 2 finite rows")
+    v = (d[-1] - d[0]) / (t[-1] - t[0])
+    if not v > 0:
+        raise ValueError(f"{path!r}: distance_m must increase with t_s")
+    return float(v * 3.6)
 
 
 def profile_from_csv(path: str, speed_mps: float) -> TrackProfile:

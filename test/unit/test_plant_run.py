@@ -188,3 +188,17 @@ def test_block_recorder_and_road_equal_the_whole_run_arrays() -> None:
     )
     np.testing.assert_allclose(s.comfort_rms_mps2, aw, rtol=1e-12)
     np.testing.assert_allclose(s.road_holding_rms, metrics.road_holding_rms(eta, axis=0), rtol=1e-12)
+
+
+def test_simulate_takes_the_speed_from_the_road_file(tmp_path: Path) -> None:
+    """Issue 11: a road made at 80 km/h used to run at the default 35 km/h without a word."""
+    road = tmp_path / "road.csv"
+    p = _cli("road", "--class", "C", "--speed", "80", "--duration", "6", "--seed", "2", "--out", str(road))
+    assert p.returncode == 0, p.stderr
+    p = _cli("simulate", "--road-file", str(road), "--duration", "3", "--quiet", "--out", str(tmp_path / "r.csv"),
+             "--json", str(tmp_path / "r.json"))  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    assert json.loads((tmp_path / "r.json").read_text())["speed_kmh"] == pytest.approx(80.0, rel=1e-3)
+    p = _cli("simulate", "--road-file", str(road), "--speed", "35", "--out", str(tmp_path / "s.csv"))
+    assert p.returncode == 2 and "--speed" in p.stderr and "80" in p.stderr and p.stderr.count("\n") == 1, p.stderr
+    assert not (tmp_path / "s.csv").exists()
