@@ -87,6 +87,10 @@ def format_info(info: dict[str, Any]) -> str:
 def table_columns(bag: Bag, topic: str, fields: Sequence[str] | None) -> dict[str, np.ndarray]:
     """Decode a topic into flat columns: ``log_time_ns``, ``t_s`` and one column per scalar.
 
+    ``t_s`` is the header stamp [s] for stamped messages (sim time on the vehicle's graph;
+    ``receive_time_s``, the log time since the bag start, beside it), else the log time
+    since the bag start.
+
     Fixed arrays become ``name[0]``, ``name[1]``, ...; numeric sequences become
     space-separated text (CSV) or lists (Parquet).
     """
@@ -97,9 +101,21 @@ def table_columns(bag: Bag, topic: str, fields: Sequence[str] | None) -> dict[st
             if base not in known:
                 raise BagError(f"{topic} has no field {f!r}; fields: {', '.join(sorted(known))}")
     paths = sorted({f.split("[")[0] for f in fields}) if fields else list(known)
-    data = bag.read_fields(topic, paths)
+    stamped = "header.stamp.sec" in known and "header.stamp.nanosec" in known
+    read = paths + [p for p in ("header.stamp.sec", "header.stamp.nanosec") if stamped and p not in paths]
+    data = bag.read_fields(topic, read)
     t0 = bag.start_ns
-    cols: dict[str, np.ndarray] = {"log_time_ns": data["log_time"], "t_s": (data["log_time"] - t0) * 1e-9}
+    receive_s = (data["log_time"] - t0) * 1e-9
+    cols: dict[str, np.ndarray] = {"log_time_ns": data["log_time"]}
+    if stamped:
+        # one time base: t_s is the message's own stamp (sim time on the vehicle's graph), the
+        # receive time since the bag start stays beside it
+        sec = np.asarray(data["header.stamp.sec"], dtype=np.int64)
+        nsec = np.asarray(data["header.stamp.nanosec"], dtype=np.int64)
+        cols["t_s"] = sec + 1e-9 * nsec
+        cols["receive_time_s"] = receive_s
+    else:
+        cols["t_s"] = receive_s
     order = list(fields) if fields else paths
     for f in order:
         base, _, idx = f.partition("[")

@@ -240,11 +240,13 @@ def test_info_and_export(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
         assert bag_info(b)["messages"] == 40 * len(TYPES)
         paths = export_topics(b, ["/vehicle/state"], tmp_path / "x", fields=["speed", "stroke"], fmt="parquet")
         table = pq.read_table(paths[0])
-        assert table.column_names == ["log_time_ns", "t_s", "speed", "stroke[0]", "stroke[1]", "stroke[2]", "stroke[3]"]
+        assert table.column_names == [
+            "log_time_ns", "t_s", "receive_time_s", "speed", "stroke[0]", "stroke[1]", "stroke[2]", "stroke[3]"
+        ]  # fmt: skip
         assert table.num_rows == 40
     code, out, _ = _cli(
         capsys, "bag", "export", str(tmp_path / "e"), "-t", "/fl/state", "-f", "force", "-o", str(tmp_path / "c")
     )
     assert code == 0
     lines = (tmp_path / "c" / "fl__state.csv").read_text().splitlines()
-    assert lines[0] == "log_time_ns,t_s,force" and len(lines) == 41
+    assert lines[0] == "log_time_ns,t_s,receive_time_s,force" and len(lines) == 41
