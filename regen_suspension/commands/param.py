@@ -52,13 +52,31 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def parse_value(text: str) -> Any:
-    """A parameter value from the command line (YAML scalar or list)."""
+    """A parameter value from the command line, as ``ros2 param set`` reads it.
+
+    Decimal integers are integers, anything Python reads as a float is a double
+    (``2.5e3`` too, which YAML 1.1 would leave a string), ``true``/``false`` are
+    booleans, ``[...]`` is a YAML list; everything else is a string (``0x10`` stays
+    the text ``"0x10"``, it is not silently taken as 16).
+    """
+    import re
+
     import yaml
 
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
+    t = text.strip()
+    if re.fullmatch(r"[+-]?\d+", t):
+        return int(t)
+    if re.fullmatch(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(inf|nan|infinity)", t, flags=re.IGNORECASE):
+        return float(t)
+    if t.lower() in ("true", "false"):
+        return t.lower() == "true"
+    if t.startswith("["):
+        try:
+            value = yaml.safe_load(t)
+        except yaml.YAMLError:
+            return text
+        return value
+    return text
 
 
 def _value_of(pv: Any) -> Any:

@@ -98,6 +98,10 @@ def test_param_values_parse_like_ros2_param_set() -> None:
 
     assert parse_value("30") == 30 and parse_value("30.0") == 30.0 and parse_value("true") is True
     assert parse_value("linear") == "linear"
+    # issue 10: '2.5e3' was refused as a STRING (YAML 1.1) while '0x10' was taken as 16
+    assert parse_value("2.5e3") == 2500.0 and isinstance(parse_value("2.5e3"), float)
+    assert parse_value("0x10") == "0x10" and parse_value("[1, 2]") == [1, 2]
+    assert parse_value("{a: 1}") == "{a: 1}"  # a string the node rejects with its reason, not a mapping
 
 
 def test_launcher_escalates_sigint_sigterm_sigkill(tmp_path: Path) -> None:
