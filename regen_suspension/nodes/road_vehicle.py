@@ -220,9 +220,13 @@ class RoadVehicleNode(Node):
 
     def _corners_present(self) -> list[bool]:
         if self._local is not None:
-            # in-process corners; only other subscribers (the bag logger) must have matched
+            # in-process corners; only other subscribers (the bag logger) must have matched, on
+            # the excitations and on the replies (published only while someone listens)
             need = self.params["startup_subscribers"] - 1
-            return [p.get_subscription_count() >= need for p in self.pub_exc]
+            return [
+                p.get_subscription_count() >= need and c.pub_force.get_subscription_count() >= need
+                for p, c in zip(self.pub_exc, self._local, strict=True)
+            ]
         out = []
         for i, c in enumerate(topics.CORNERS):
             subs = self.pub_exc[i].get_subscription_count()
