@@ -1,7 +1,10 @@
 """Hand-written CDR codec of the two per-step lockstep messages (``CornerExcitation``, ``DamperForce``).
 
 ``CornerStateCodec`` does the same for the 100 Hz ``CornerState`` (70 fields),
-whose layout is derived from the generated message's field list.
+whose layout is derived from the generated message's field list, and
+:func:`encode_vehicle_state` for the 100 Hz ``VehicleState`` of the time master
+(fixed layout: empty frame_id, 4-element arrays), whose message object was
+the largest publishing cost left in ``road_vehicle`` (docs/performance.md).
 
 The lockstep sends 4 excitations and 4 replies every vehicle step; building a
 Python message object on receipt (``__init__`` of the message, its Header and
@@ -27,6 +30,7 @@ __all__ = [
     "decode_excitation",
     "encode_damper_force",
     "encode_excitation",
+    "encode_vehicle_state",
 ]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR little-endian, options 0
@@ -94,6 +98,32 @@ def decode_damper_force(buf: bytes) -> ReplyFields:
     (n,) = struct.unpack_from("<I", buf, 12)
     sec, nsec, _n, fid, corner, step, f, s, pd, pdc, cs, fs = _reply_struct(n).unpack_from(buf, 4)
     return (sec, nsec, fid[:-1].decode(), corner, step, f, s, pd, pdc, cs, fs)
+
+
+# VehicleState: stamp, frame_id "" (length 1, NUL), step, 10 float64 scalars, 11 float64[4],
+# 2 bool[4], real_time_factor; offsets in the payload: step at 16, the last double at 464
+_VEHICLE_STATE = struct.Struct("<iII1s3xQ10d44d8?d")
+
+
+def encode_vehicle_state(
+    sec: int,
+    nanosec: int,
+    step: int,
+    scalars: tuple[float, ...],
+    arrays: list[float],
+    flags: list[bool],
+    real_time_factor: float,
+) -> bytes:
+    """VehicleState bytes with an empty frame_id.
+
+    ``scalars`` = dt, speed, distance, heave, pitch, roll, heave_velocity, pitch_rate,
+    roll_rate, heave_acceleration; ``arrays`` = the 11 float64[4] fields in message order
+    (body_position ... tyre_force), 44 values; ``flags`` = tyre_contact then
+    corner_failsafe, 8 values.
+    """
+    return _ENCAPSULATION + _VEHICLE_STATE.pack(
+        sec, nanosec, 1, b"\0", step, *scalars, *arrays, *flags, real_time_factor
+    )
 
 
 _PRIMITIVES = {"double": ("d", 8), "boolean": ("?", 1), "uint64": ("Q", 8), "uint32": ("I", 4), "uint8": ("B", 1)}

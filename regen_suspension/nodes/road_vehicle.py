@@ -41,7 +41,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import BatteryState
 
 from regen_suspension import topics
-from regen_suspension.nodes._cdr import decode_damper_force, encode_excitation
+from regen_suspension.nodes._cdr import decode_damper_force, encode_excitation, encode_vehicle_state
 from regen_suspension.nodes._runtime import (
     ListenedPublisher,
     ParamSpec,
@@ -428,31 +428,41 @@ class RoadVehicleNode(Node):
         x = self.plant.state.x
         nd = v.n_dof
         k = self.plant.k
-        m = VehicleState()
-        _stamp(m.header.stamp, k * self.dt)
-        m.step = k
-        m.dt = self.dt
-        m.speed = self.cfg.speed_mps
-        m.distance = self.cfg.speed_mps * k * self.dt
-        m.heave, m.pitch, m.roll = float(x[0]), float(x[1]), float(x[2])
-        m.heave_velocity, m.pitch_rate, m.roll_rate = float(x[nd]), float(x[nd + 1]), float(x[nd + 2])
+        ns = round(k * self.dt * 1e9)
         acc = self._body_pinv @ exc.body_accel_mps2
-        m.heave_acceleration = float(acc[0])
-        m.body_position = exc.z_body_m.tolist()
-        m.body_acceleration = exc.body_accel_mps2.tolist()
-        m.hub_position = exc.z_hub_m.tolist()
-        m.hub_velocity = exc.v_hub_mps.tolist()
-        m.hub_acceleration = exc.hub_accel_mps2.tolist()
-        m.road_height = exc.road_m.tolist()
-        m.stroke = exc.stroke_m.tolist()
-        m.stroke_velocity = exc.stroke_velocity_mps.tolist()
-        m.damper_force = out.force.tolist()
-        m.spring_force = (v.k_s * exc.stroke_m).tolist()
-        m.tyre_force = (exc.tyre_force_N - v.k_u * v.delta0).tolist()
-        m.tyre_contact = [bool(t > 0.0) for t in exc.tyre_force_N]
-        m.corner_failsafe = [bool(s) for s in out.substituted]
-        m.real_time_factor = self.rtf
-        self.pub_state.publish(m)
+        scalars = (
+            self.dt,
+            self.cfg.speed_mps,
+            self.cfg.speed_mps * k * self.dt,
+            float(x[0]),
+            float(x[1]),
+            float(x[2]),
+            float(x[nd]),
+            float(x[nd + 1]),
+            float(x[nd + 2]),
+            float(acc[0]),
+        )
+        # the 11 float64[4] fields in message order (body_position ... tyre_force)
+        arrays = np.concatenate(
+            (
+                exc.z_body_m,
+                exc.body_accel_mps2,
+                exc.z_hub_m,
+                exc.v_hub_mps,
+                exc.hub_accel_mps2,
+                exc.road_m,
+                exc.stroke_m,
+                exc.stroke_velocity_mps,
+                out.force,
+                v.k_s * exc.stroke_m,
+                exc.tyre_force_N - v.k_u * v.delta0,
+            )
+        ).tolist()
+        flags = [bool(t > 0.0) for t in exc.tyre_force_N] + [bool(s) for s in out.substituted]
+        # raw CDR (nodes/_cdr.py): the 30-field message object cost more than publishing it
+        self.pub_state.publish(
+            encode_vehicle_state(ns // 1_000_000_000, ns % 1_000_000_000, k, scalars, arrays, flags, self.rtf)
+        )
 
     def _publish_battery(self) -> None:
         b = self.battery

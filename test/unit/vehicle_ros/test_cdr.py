@@ -10,8 +10,9 @@ from regen_suspension.nodes._cdr import (
     decode_excitation,
     encode_damper_force,
     encode_excitation,
+    encode_vehicle_state,
 )
-from regen_suspension_msgs.msg import CornerExcitation, DamperForce
+from regen_suspension_msgs.msg import CornerExcitation, DamperForce, VehicleState
 
 
 @pytest.mark.parametrize("frame_id", ["fl", "rr", "", "a_longer_frame"])
@@ -63,3 +64,50 @@ def test_corner_state_codec_matches_rclpy(frame_id: str, mode: str) -> None:
     sec, nsec, fid, corner, cs, got_mode, got = codec.decode(serialize_message(m))
     assert (sec, nsec, fid, corner, cs, got_mode) == (4, 200, frame_id, 2, 3, mode)
     assert list(got) == values
+
+
+_VS_SCALARS = (
+    "dt",
+    "speed",
+    "distance",
+    "heave",
+    "pitch",
+    "roll",
+    "heave_velocity",
+    "pitch_rate",
+    "roll_rate",
+    "heave_acceleration",
+)
+_VS_ARRAYS = (
+    "body_position",
+    "body_acceleration",
+    "hub_position",
+    "hub_velocity",
+    "hub_acceleration",
+    "road_height",
+    "stroke",
+    "stroke_velocity",
+    "damper_force",
+    "spring_force",
+    "tyre_force",
+)
+
+
+def test_vehicle_state_matches_rclpy() -> None:
+    m = VehicleState()
+    m.header.stamp.sec, m.header.stamp.nanosec = 3, 250_000_000
+    m.step = 1625
+    scalars = tuple(0.1 * (i + 1) - 0.37 for i in range(len(_VS_SCALARS)))
+    for name, v in zip(_VS_SCALARS, scalars, strict=True):
+        setattr(m, name, v)
+    arrays: list[float] = []
+    for j, name in enumerate(_VS_ARRAYS):
+        vals = [j + 0.25 * i - 1.5 for i in range(4)]
+        setattr(m, name, vals)
+        arrays += vals
+    m.tyre_contact, m.corner_failsafe = [True, False, True, True], [False, False, True, False]
+    m.real_time_factor = 2.75
+    flags = [*m.tyre_contact, *m.corner_failsafe]
+    mine = encode_vehicle_state(3, 250_000_000, 1625, scalars, arrays, flags, 2.75)
+    assert deserialize_message(mine, VehicleState) == m
+    assert len(mine) == len(serialize_message(m))  # same layout (rclpy leaves its padding bytes unset)
