@@ -202,10 +202,12 @@ class DashboardServer:
                 with server._lock:
                     server.clients += 1
                 try:
+                    # the broadcast position before the hello: a push that races with it is sent after it
+                    # (at worst once twice), never lost
+                    seq = server._bcast.seq
                     for msg in server.hello():
                         self.wfile.write(b"data: " + json.dumps(msg, allow_nan=False).encode() + b"\n\n")
                     self.wfile.flush()
-                    seq = server._bcast.seq
                     while not server._bcast.closed:
                         new, data = server._bcast.wait(seq, 1.0)
                         if new == seq:

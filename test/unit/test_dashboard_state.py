@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import threading
+import time
 import urllib.error
 import urllib.request
 from collections.abc import Iterator
@@ -234,9 +235,11 @@ def test_http_page_assets_events_and_controls(server: DashboardServer) -> None:
         got = [ev.readline(), ev.readline(), ev.readline(), ev.readline()]
         assert json.loads(got[0][6:])["type"] == "history" and json.loads(got[2][6:])["n"] == 0
         server.publish({"type": "snapshot", "n": 1})
+        deadline = time.monotonic() + 10.0
         line = ev.readline()
-        while not line.startswith(b"data: "):
-            line = ev.readline()
+        while not line.startswith(b"data: ") and time.monotonic() < deadline:
+            line = ev.readline()  # keep-alive comments every second
+        assert line.startswith(b"data: "), "the pushed snapshot never arrived"
         assert json.loads(line[6:]) == {"type": "snapshot", "n": 1}
     status, body = _post(base + "api/param", json.dumps({"corner": "fl", "values": {"damping.ceq": "25"}}).encode())
     assert status == 200 and body["kind"] == "param" and body["echo"]["corner"] == "fl"
