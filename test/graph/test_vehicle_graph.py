@@ -189,31 +189,30 @@ def test_every_topic_at_its_rate(vehicle: Vehicle) -> None:
 
 
 def test_damping_set_through_parameters_changes_the_force_as_the_physics_predicts(vehicle: Vehicle) -> None:
-    from regen_suspension.plant.corner import Corner
+    from regen_suspension.plant.corner_unit import CornerUnit
 
     coefficients = [1000.0, 4000.0]
     r = vehicle.probe("damping", coefficients=coefficients, segment_s=0.6)
     assert all(ok for seg in r["segments"] for ok, _ in seg["set"]), r["segments"]
-    samples = np.array(r["samples"])  # step, segment, stroke, velocity, dt, force, slope
+    samples = np.array(r["samples"])  # step, segment, stroke, velocity, dt, hub acc, body acc, force, slope
     slopes = []
+
+    def unit_forces(c: float, seg: np.ndarray) -> np.ndarray:
+        # the physics: the plant's corner unit (what the node steps) with the same law, fed the same excitations
+        unit = CornerUnit.from_settings(damping={"damping.mode": "linear", "damping.coefficient": c}, name="fl")
+        return np.array([unit.step(int(k), dt, x, v, ha, ba).force for k, _, x, v, dt, ha, ba, _, _ in seg])
+
     for i, c in enumerate(coefficients):
         seg = samples[samples[:, 1] == i]
         assert len(seg) > 200, f"segment {i}: {len(seg)} samples"
-        # the physics: a corner with the same law fed the same excitation sequence
-        corner = Corner.from_config(calibration="prototype", fidelity="fast")
-        corner.set_damping(mode="linear", coefficient_Nspm=c)
-        corner.command("enable")
-        predicted = np.array([corner.step(x, v, dt).force for _, _, x, v, dt, _, _ in seg])
+        predicted = unit_forces(c, seg)
         settled = slice(100, None)  # the fresh model forgets its initial state within 0.2 s
-        measured = seg[settled, 5]
+        measured = seg[settled, 7]
         err = np.median(np.abs(predicted[settled] - measured))
         # the fresh model starts from rest at the static gas volume: some N of offset remain
         assert err <= 0.1 * np.median(np.abs(measured)) + 10.0, (c, err)
         # and it discriminates: the other coefficient predicts a clearly different force
-        other = Corner.from_config(calibration="prototype", fidelity="fast")
-        other.set_damping(mode="linear", coefficient_Nspm=coefficients[1 - i])
-        other.command("enable")
-        wrong = np.array([other.step(x, v, dt).force for _, _, x, v, dt, _, _ in seg])
+        wrong = unit_forces(coefficients[1 - i], seg)
         assert np.median(np.abs(wrong[settled] - measured)) > 3.0 * err, (c, err)
         fast = np.abs(seg[settled, 3]) > 0.05
         slopes.append(np.median(np.abs(measured[fast] / seg[settled, 3][fast])))

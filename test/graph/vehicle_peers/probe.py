@@ -214,7 +214,9 @@ def scenario_damping(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
     p.create_subscription(
         CornerExcitation,
         topics.corner_topic(corner, topics.EXCITATION),
-        lambda m: exc.setdefault(m.step, [segment["id"], m.stroke, m.stroke_velocity, m.dt]),
+        lambda m: exc.setdefault(
+            m.step, [segment["id"], m.stroke, m.stroke_velocity, m.dt, m.hub_acceleration, m.body_acceleration]
+        ),
         RELIABLE,
     )
     p.create_subscription(
