@@ -349,18 +349,7 @@ class RoadBlocks:
 
 def build_road(cfg: RunConfig, vehicle: Any) -> FloatArray:
     """Road heights under the four wheels at steps ``0..n_steps``, shape ``(n_steps + 1, 4)`` [m]."""
-    from regen_suspension.physics.road import VehicleRoad
-
-    road = VehicleRoad.iso(
-        cfg.road_class,
-        cfg.speed_mps,
-        cfg.duration_s + 1.0,
-        cfg.seed,
-        wheelbase_m=vehicle.wheelbase_m,
-        track_m=vehicle.track_m,
-        dt_s=cfg.dt_s,
-    )
-    return np.asarray(road.heights(cfg.n_steps), dtype=float)
+    return np.asarray(build_vehicle_road(cfg, vehicle).heights(cfg.n_steps), dtype=float)
 
 
 def build_units(cfg: RunConfig) -> list[CornerUnit]:
