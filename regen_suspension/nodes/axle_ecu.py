@@ -198,11 +198,21 @@ class AxleEcuNode(Node):
                 return reject(reason)
             proposed[p.name] = p.value
         for ch in self.channels:
-            if any(p.name.startswith(f"{ch.corner}.damping.") for p in params):
+            damping = any(p.name.startswith(f"{ch.corner}.damping.") for p in params)
+            if damping:
                 values = {k[len(ch.corner) + 1 :]: v for k, v in proposed.items() if k.startswith(f"{ch.corner}.")}
                 reason = check_damping(values)
                 if reason:
                     return reject(f"{ch.corner}.{reason}")
+                if not self.param_clients[ch.corner].services_are_ready():
+                    # never report success for a change that cannot reach the corner
+                    return reject(
+                        f"{ch.corner}: /{ch.corner}/corner_controller is not running (its parameter services do not "
+                        "answer); nothing forwarded"
+                    )
+            command = next((p.value for p in params if p.name == f"{ch.corner}.command"), "none")
+            if command != "none" and not self.command_clients[ch.corner].service_is_ready():
+                return reject(f"{ch.corner}.command: /{ch.corner}/command is not available; {command} not sent")
         return SetParametersResult(successful=True)
 
     def _after_set_parameters(self, params: list[Parameter]) -> None:
