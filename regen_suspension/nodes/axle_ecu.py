@@ -190,6 +190,8 @@ class AxleEcuNode(Node):
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         proposed = dict(self.params)
         for p in params:
+            if not p.name:
+                return reject("a parameter name must not be empty")
             spec = self._specs.get(p.name)
             if spec is None:
                 continue

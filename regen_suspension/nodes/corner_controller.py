@@ -143,6 +143,8 @@ class CornerControllerNode(Node):
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         proposed = dict(self.params)
         for p in params:
+            if not p.name:
+                return reject("a parameter name must not be empty")
             spec = _SPECS.get(p.name)
             if spec is None:
                 continue

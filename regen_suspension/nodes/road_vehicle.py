@@ -206,6 +206,8 @@ class RoadVehicleNode(Node):
     # -- parameters ----------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for prm in params:
+            if not prm.name:
+                return reject("a parameter name must not be empty")
             spec = _SPECS.get(prm.name)
             if spec is not None:
                 reason = spec.check(prm.value)

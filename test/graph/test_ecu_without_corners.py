@@ -39,6 +39,8 @@ def test_ecu_rejects_changes_for_a_corner_that_is_not_running(procs: Processes) 
     assert r.returncode == 1 and "not running" in r.stderr, (r.stdout, r.stderr)
     r = _cli(procs, "param", "set", "front", "fr.command", "enable")
     assert r.returncode == 1 and "not available" in r.stderr, (r.stdout, r.stderr)
+    r = _cli(procs, "param", "set", "front", "", "1")  # an empty name used to return success
+    assert r.returncode != 0, (r.stdout, r.stderr)
     after = _cli(procs, "param", "get", "front", "fr.damping.ceq")
     assert after.stdout == before.stdout  # nothing changed
     ecu.send_signal(signal.SIGINT)
