@@ -9,6 +9,7 @@ anything is imported (:func:`regen_suspension.bags.msgdefs.import_message_type`)
 from __future__ import annotations
 
 import argparse
+import struct
 import sys
 import time
 from typing import Any
@@ -267,15 +268,20 @@ def run_hz(args: argparse.Namespace) -> int:
             if topic == CLOCK:
                 sim.add(msg.clock.sec + 1e-9 * msg.clock.nanosec)
             elif has_clock and stamped:
-                sim.add(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+                # raw CDR: a std_msgs/Header first field puts the stamp right after the 4-byte
+                # encapsulation header (int32 sec, uint32 nanosec); no deserialisation per message,
+                # so the CLI keeps up with a 100 Hz VehicleState on a loaded machine
+                little = msg[1] == 1
+                sec, nsec = struct.unpack_from("<iI" if little else ">iI", msg, 4)
+                sim.add(sec + 1e-9 * nsec)
             elif has_clock and clock["t"] is not None:
                 sim.add(clock["t"])
 
         def on_clock(msg: Any) -> None:
             clock["t"] = msg.clock.sec + 1e-9 * msg.clock.nanosec
 
-        # without a header only the arrival matters: the topic is then taken raw (no deserialisation)
-        node.create_subscription(cls, topic, on_msg, qos, raw=topic != CLOCK and not (has_clock and stamped))
+        # the topic is taken raw (no deserialisation): arrival times, and the header stamp read from the bytes
+        node.create_subscription(cls, topic, on_msg, qos, raw=topic != CLOCK)
         if has_clock and not stamped:
             node.create_subscription(Clock, CLOCK, on_clock, subscription_qos(node.get_publishers_info_by_topic(CLOCK)))
         start = time.monotonic()
