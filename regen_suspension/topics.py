@@ -17,6 +17,7 @@ __all__ = [
     "CORNER_INJECT_FAULT",
     "CORNER_STATE",
     "DAMPER_FORCE",
+    "DASHBOARD_PORT",
     "DIAGNOSTICS",
     "EXCITATION",
     "FAULTS",
@@ -64,3 +65,7 @@ def corner_topic(corner: str, name: str) -> str:
     if corner not in CORNERS:
         raise ValueError(f"unknown corner {corner!r}; expected one of {', '.join(CORNERS)}")
     return f"/{corner}/{name}"
+
+
+# TCP port of the road-test console (the dashboard node's default ``port``)
+DASHBOARD_PORT = 8048

@@ -13,6 +13,7 @@ from pathlib import Path
 from regen_suspension.errors import UserError
 
 __all__ = [
+    "add_dashboard_argument",
     "atomic_output",
     "bounded_float",
     "bounded_int",
@@ -182,3 +183,18 @@ def fault_schedule_arg(text: str) -> str:
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
+
+
+def add_dashboard_argument(p: argparse.ArgumentParser) -> None:
+    """``--dashboard [PORT]`` of ``up`` and ``replay``: also serve the road-test console."""
+    from regen_suspension.topics import DASHBOARD_PORT
+
+    p.add_argument(
+        "--dashboard",
+        nargs="?",
+        const=DASHBOARD_PORT,
+        default=None,
+        type=int,
+        metavar="PORT",
+        help=f"also serve the road-test console on http://127.0.0.1:PORT/ (default {DASHBOARD_PORT}; docs/dashboard.md)",
+    )

@@ -6,7 +6,7 @@ import argparse
 import sys
 import time
 
-from regen_suspension.commands.args import bounded_float
+from regen_suspension.commands.args import add_dashboard_argument, bounded_float
 
 _RATE = bounded_float(1e-6, 1e6)
 _SECONDS = bounded_float(0.0, 86400.0)
@@ -46,15 +46,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         metavar="S",
         help="wait up to S s until every topic has a subscriber",
     )
-    p.add_argument(
-        "--dashboard",
-        nargs="?",
-        const=8048,
-        default=None,
-        type=int,
-        metavar="PORT",
-        help="also serve the road-test console on http://127.0.0.1:PORT/ (default 8048; docs/dashboard.md)",
-    )
+    add_dashboard_argument(p)
     p.set_defaults(func=run)
 
 

@@ -25,7 +25,13 @@ from pathlib import Path
 from typing import Any
 
 from regen_suspension import topics
-from regen_suspension.commands.args import fault_schedule_arg, law_arg, non_negative_float, positive_float
+from regen_suspension.commands.args import (
+    add_dashboard_argument,
+    fault_schedule_arg,
+    law_arg,
+    non_negative_float,
+    positive_float,
+)
 from regen_suspension.faults import FAULT_NAMES
 
 __all__ = ["UpOptions", "add_up_arguments", "format_summary", "register", "run", "run_up"]
@@ -120,15 +126,7 @@ def add_up_arguments(p: argparse.ArgumentParser) -> None:
         metavar="DIR",
         help="also record every topic with the bag_logger (to DIR, default bags/vehicle-<time>)",
     )
-    p.add_argument(
-        "--dashboard",
-        nargs="?",
-        const=8048,
-        default=None,
-        type=int,
-        metavar="PORT",
-        help="also serve the road-test console on http://127.0.0.1:PORT/ (default 8048; docs/dashboard.md)",
-    )
+    add_dashboard_argument(p)
     p.add_argument("--single-process", action="store_true", help="all nodes in one process on one executor")
     p.add_argument(
         "--batch",

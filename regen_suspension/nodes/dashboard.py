@@ -59,7 +59,15 @@ __all__ = ["DASHBOARD_PARAMETERS", "DashboardNode", "main", "start_dashboard"]
 NODE_NAME = "dashboard"
 DASHBOARD_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("host", "127.0.0.1", "address the web page is served on (loopback unless named)", read_only=True),
-    ParamSpec("port", 8048, "TCP port of the web page; 0 = any free port (printed)", "", 0, 65535, read_only=True),
+    ParamSpec(
+        "port",
+        topics.DASHBOARD_PORT,
+        "TCP port of the web page; 0 = any free port (printed)",
+        "",
+        0,
+        65535,
+        read_only=True,
+    ),
     ParamSpec("push_rate_hz", 12.0, "snapshots pushed to each browser per second (wall time)", "Hz", 10.0, 60.0),
     ParamSpec("lost_timeout", 1.0, "a corner without CornerState for this long (sim time) shows LOST", "s", 0.05, 60.0),
     ParamSpec("history_s", 30.0, "length of the strip charts (sim time)", "s", 5.0, 600.0, read_only=True),
