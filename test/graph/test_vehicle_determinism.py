@@ -161,6 +161,8 @@ def test_up_single_process_and_batch_agree_for_every_law_fault_and_full_battery(
 
 
 def test_pace_holds_the_requested_real_time_factor(ros_domain: int, tmp_path: Path) -> None:
-    s = _up(ros_domain, tmp_path, "--pace", "1", "--duration", "3")
+    # single process: it runs at several times real time on 2 cores, so pace 1 is well below what it can do
+    # (the 7-process graph reaches only ~1.1x here, too little headroom for a pacing test; docs/performance.md)
+    s = _up(ros_domain, tmp_path, "--pace", "1", "--duration", "3", "--single-process")
     rtf = s["extra"]["real_time_factor"]
-    assert 0.85 <= rtf <= 1.05, rtf  # below what the machine can do, so the pace holds it
+    assert 0.85 <= rtf <= 1.05, rtf
