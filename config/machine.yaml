@@ -79,8 +79,12 @@ common:
     speed_loss_W_per_radps: 0.02994     # FITTED (form "speed", t_sw = 0) to the mean eta_e 78.3 %
 
   thermal:                              # lumped network, calibrated to Table 4.2
-    ambient_C: 50.0                     # = initial system temperature of Table 4.2  # assumed
-    initial_C: 50.0                     # Table 4.2
+    # THE ambient of a road run (simulate, up, study): every corner's network starts in
+    # equilibrium with it (initial_C omitted = ambient_C). 25 C: a mild road day, the reference
+    # temperature of the component datasheets  # assumed (the thesis gives no road ambient).
+    # Benches are not at this temperature: they hold the winding at bench.temperature_C
+    # (300 K of Table 3.2); the Table 4.2 worst case starts at its 50 C (studies.thermal).
+    ambient_C: 25.0                     # assumed
     # Heat capacities from the masses of Table 4.1 geometry  # assumed
     capacity_winding_J_per_K: 60.0      # ~0.15 kg copper + insulation  # assumed
     capacity_magnet_J_per_K: 40.0       # magnets + rotor iron + shaft  # assumed

@@ -98,6 +98,10 @@ def load_thermal_params(calibration: str = "prototype", path: str | None = None)
         if f.name == "pole_pairs":
             kwargs[f.name] = merged.get("machine", {}).get("pole_pairs", 5)
             continue
+        if f.name == "initial_C" and f.name not in th:
+            # a run starts in equilibrium with the ambient unless the file says otherwise
+            kwargs[f.name] = kwargs["ambient_C"]
+            continue
         if f.name not in th:
             raise ConfigError("missing key", f"common.thermal.{f.name}", src)
         v = th[f.name]

@@ -6,7 +6,9 @@ velocity reversals are ramped at the bench actuator's acceleration limit
 (``accel_mps2``, assumed 30 m/s²; the reflected rotor inertia J/τ² ≈ 28 kg makes the reversal force ∝ acceleration). For each test the force–displacement loop
 is recorded; the total conversion efficiency of a cycle is the electrical
 (DC) work over the mechanical work (the loop area, ∮F dx) of the last cycle;
-a test cavitates if any step of that cycle reached vapour pressure.
+a test cavitates if any step of that cycle reached vapour pressure. The corner is
+the static bench's (:func:`~regen_suspension.studies.bench_static.bench_corner`):
+winding held at the bench temperature (300 K, Table 3.2, assumed), no thermal network.
 
 JSON keys (contract): ``eta_t_best`` [%], ``eta_t_by_test`` (list of
 {``speed_mmps``, ``ceq_mA_per_rpm``, ``eta_t``, ``work_mech_J``, ``work_dc_J``,
@@ -79,7 +81,7 @@ def run_dynamic_bench(
     progress: Callable[[float, str], None] | None = None,
 ) -> DynamicBenchResult:
     """Run the §6.2 triangle tests; the last of ``cycles`` cycles is evaluated."""
-    from regen_suspension.plant.corner import Corner
+    from regen_suspension.studies.bench_static import bench_corner
 
     res = DynamicBenchResult(calibration)
     total = len(speeds_mmps) * len(ceqs_mA_per_rpm)
@@ -94,7 +96,8 @@ def run_dynamic_bench(
             if corner_factory is not None:
                 corner = corner_factory(calibration=calibration, fidelity=fidelity)
             else:
-                corner = Corner.from_config(calibration=calibration, fidelity=fidelity)
+                # the bench temperature (300 K of Table 3.2), as on the static bench
+                corner = bench_corner(calibration, fidelity)
             corner.command("enable")
             corner.set_damping("constant_ceq", ceq_mA_per_rpm=float(ceq))
             # settle at the bottom of the stroke, then run the cycles

@@ -28,12 +28,40 @@ def tp() -> ThermalParams:
 
 def test_steady_state_is_the_limit_of_the_stepper(tp: ThermalParams) -> None:
     net = ThermalNetwork(tp)
-    assert net.temperatures == (50.0, 50.0, 50.0)
+    assert net.temperatures == (tp.ambient_C,) * 3
     target = net.steady_state(100.0, 1.0, 5.0)
     for _ in range(400):
         net.step(150.0, 100.0, 1.0, 5.0)
     np.testing.assert_allclose(net.temperatures, target, atol=1e-6)
     assert target[0] > target[1] > target[2] > tp.ambient_C
+
+
+def test_one_temperature_convention(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Road runs start at the configured ambient, benches at 300 K, Table 4.2 at its 50 °C."""
+    import shutil
+
+    from regen_suspension.plant.corner import Corner
+    from regen_suspension.studies.bench_static import bench_conditions, bench_corner
+
+    mp = load_machine_params("prototype")
+    tp = load_thermal_params("prototype")
+    assert tp.ambient_C == 25.0 and tp.initial_C == tp.ambient_C  # the documented road default
+    road = Corner.from_config("prototype", "fast")
+    assert road.step(0.0, 0.0, 1e-3).temperature_winding == pytest.approx(25.0)
+    assert road.drive.phase_resistance == pytest.approx(mp.phase_resistance_at(25.0))
+    bench = bench_corner("prototype", "fast")
+    assert bench.thermal is None and bench_conditions("prototype")["temperature_C"] == pytest.approx(300.0 - 273.15)
+    assert bench.drive.phase_resistance == pytest.approx(mp.phase_resistance_at(26.85))
+    # the ambient is one key of machine.yaml: changing it moves where every road corner starts
+    cfg = tmp_path / "config"
+    shutil.copytree(Path(__file__).resolve().parents[2] / "config", cfg)
+    text = (cfg / "machine.yaml").read_text()
+    assert text.count("ambient_C: 25.0") == 1
+    (cfg / "machine.yaml").write_text(text.replace("ambient_C: 25.0", "ambient_C: -10.0"))
+    monkeypatch.setenv("REGEN_SUSPENSION_CONFIG_DIR", str(cfg))
+    cold = Corner.from_config("prototype", "fast")
+    assert cold.step(0.0, 0.0, 1e-3).temperature_winding == pytest.approx(-10.0)
+    assert cold.drive.phase_resistance < road.drive.phase_resistance
 
 
 def test_exact_step_does_not_depend_on_step_size(tp: ThermalParams) -> None:
@@ -53,9 +81,9 @@ def test_energy_is_conserved(tp: ThermalParams) -> None:
         net.step(dt, P)
         q_out += tp.conductance_housing_ambient_W_per_K * 0.5 * (th_before + net.housing_C - 2 * tp.ambient_C) * dt
     stored = (
-        tp.capacity_winding_J_per_K * (net.winding_C - 50.0)
-        + tp.capacity_magnet_J_per_K * (net.magnet_C - 50.0)
-        + tp.capacity_housing_J_per_K * (net.housing_C - 50.0)
+        tp.capacity_winding_J_per_K * (net.winding_C - tp.initial_C)
+        + tp.capacity_magnet_J_per_K * (net.magnet_C - tp.initial_C)
+        + tp.capacity_housing_J_per_K * (net.housing_C - tp.initial_C)
     )
     assert stored + q_out == pytest.approx(P * dt * n, rel=2e-3)
 
