@@ -59,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
             res = analyze_bag(bag, mapping, vehicle_config=args.vehicle, skip_s=args.skip)
         except ValueError as exc:
             raise UserError(f"analyze: {exc}") from None
+        _add_band(bag, mapping, res, args.skip)
     emap = None
     if not args.no_plots and args.efficiency_map != "bag" and any("force" in s for s in res.series.values()):
         emap = efficiency_map(args.efficiency_map)
@@ -75,7 +76,70 @@ def run(args: argparse.Namespace) -> int:
         end="",
     )
     print(f"P_g {s['power_regen_total_W']:.3g} W, P_d {s['power_suspension_total_W']:.3g} W, η_g {s['eta_g']:.3g}")
+    if "uncertainty" in s:
+        lo, hi = s["uncertainty"]["harvested_power_band_W"]
+        print(f"loss-split band: P_g {lo:.3g}-{hi:.3g} W, η_g {s['uncertainty']['eta_g']['low']:.3g}-", end="")
+        print(f"{s['uncertainty']['eta_g']['high']:.3g}")
     print(f"report: {report} ({time.perf_counter() - t0:.1f} s)")
     if args.json_path:
         print(f"json: {args.json_path}")
     return 0
+
+
+def _add_band(bag: object, mapping: object, res: object, skip_s: float) -> None:
+    """The loss-split band of P_g and η_g (studies.uncertainty) from the recorded corner states.
+
+    Per corner: P_g booked with the speed end = P_g + mean(P_sw - k_Ω·|Ω|) over the
+    samples where the bridge conducts; corners without the corner-state fields get none.
+    """
+    import numpy as np
+
+    from regen_suspension.bags.analysis import Signal, TopicMapping, _load
+    from regen_suspension.bags.reader import BagError
+    from regen_suspension.studies.uncertainty import band_from_alternative, band_from_samples, speed_loss_W_per_radps
+
+    assert isinstance(mapping, TopicMapping)
+    k = speed_loss_W_per_radps("prototype")  # loss_split is common to both calibrations (one power stage)
+    fields = {
+        "p_sw": "power_loss_inverter_switching",
+        "w": "pump_speed",
+        "i_q": "current_q",
+        "i_d": "current_d",
+        "state": "control_state.value",
+    }
+    sigs: dict[str, dict[str, Signal]] = {}
+    for c, m in mapping.corners.items():
+        src = m.get("power_regen")
+        if src is not None:
+            sigs[c] = {n: Signal(src.topic, f) for n, f in fields.items()}
+    try:
+        loaded = _load(bag, TopicMapping(corners=sigs, source=mapping.source))[0]  # type: ignore[arg-type]
+    except BagError:  # a mapped bag without the corner-state fields: no band, the analysis stands
+        return
+    summary, corners, axles = res.summary, res.corners, res.axles  # type: ignore[attr-defined]
+    alt: dict[str, float] = {}
+    for c, s in loaded.items():
+        if c not in corners or set(s) != set(fields):
+            continue
+        keep = s["p_sw"].t >= skip_s
+        on = (s["state"].v[keep] == 2) & ((s["i_q"].v[keep] != 0.0) | (s["i_d"].v[keep] != 0.0))
+        delta = band_from_samples(s["p_sw"].v[keep], s["w"].v[keep], on, k)
+        r = corners[c]
+        alt[c] = r["power_regen_mean_W"] + delta
+        r["uncertainty"] = band_from_alternative(r["power_regen_mean_W"], alt[c], r["power_suspension_mean_W"])
+    if not alt:
+        return
+    for r in axles.values():
+        members = [c for c in r["corners"] if c in alt]
+        if members and len(members) == len(r["corners"]):
+            r["uncertainty"] = band_from_alternative(
+                r["power_regen_mean_W"], float(np.sum([alt[c] for c in members])), r["power_suspension_mean_W"]
+            )
+    if len(alt) == len(corners):
+        total_alt = float(sum(alt.values()))
+        summary["uncertainty"] = band_from_alternative(
+            summary["power_regen_total_W"], total_alt, summary["power_suspension_total_W"]
+        )
+        summary["uncertainty"]["method"] = (
+            f"loss attribution of Table 6.2: current end (switching time) vs speed end (k_Omega = {k:g} W s/rad)"
+        )

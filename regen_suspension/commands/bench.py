@@ -78,10 +78,12 @@ def _floats(text: str, flag: str) -> list[float]:
 
 
 def _emit(doc: dict[str, Any], path: str | None) -> None:
+    from regen_suspension.commands.args import atomic_output
+
     text = json.dumps(doc, indent=2, default=float)
     if path:
-        with open(path, "w", encoding="utf-8") as f:
-            f.write(text + "\n")
+        with atomic_output(path, "--json") as tmp:
+            tmp.write_text(text + "\n", encoding="utf-8")
 
 
 def run_static(args: argparse.Namespace) -> int:
@@ -113,6 +115,9 @@ def run_static(args: argparse.Namespace) -> int:
         f"means eta_v {m['eta_v']:.1f}, eta_hm {m['eta_hm']:.1f}, eta_e {m['eta_e']:.1f}, eta_t {m['eta_t']:.1f}; "
         f"min force at 0.5 m/s {doc['min_force_at_0p5_mps_N']:.0f} N"
     )
+    if "band" in doc:
+        b = doc["band"]["eta_t_max"]
+        print(f"  loss-split band (current end .. speed end): eta_t max {b['low']:.1f}-{b['high']:.1f} %")
     return 0
 
 
@@ -139,7 +144,8 @@ def run_dynamic(args: argparse.Namespace) -> int:
     cav = ", ".join(f"{k}:{'yes' if v else 'no'}" for k, v in doc["cavitation_by_speed_mmps"].items())
     print(
         f"dynamic bench ({args.calibration}): eta_t best {doc['eta_t_best']:.1f} % "
-        f"({doc['eta_t_best_speed_mmps']:g} mm/s, c_eq {doc['eta_t_best_ceq_mA_per_rpm']:g}); cavitation {cav}"
+        f"({doc['eta_t_best_speed_mmps']:g} mm/s, c_eq {doc['eta_t_best_ceq_mA_per_rpm']:g}; loss-split band "
+        f"{doc['eta_t_best_band'][0]:.1f}-{doc['eta_t_best_band'][1]:.1f} %); cavitation {cav}"
     )
     return 0
 

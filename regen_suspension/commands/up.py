@@ -313,8 +313,9 @@ def _write_json(path: str, summary: dict[str, Any]) -> None:
 def _run_batch(args: UpOptions, params_file: str, params: dict[str, Any], progress: bool | None) -> dict[str, Any]:
     """``up --batch``: the same run through the plant in this process, no ROS."""
     from regen_suspension.errors import UserError
-    from regen_suspension.plant.run import run_batch, run_config_from_data
+    from regen_suspension.plant.run import run_config_from_data
     from regen_suspension.progress import Progress
+    from regen_suspension.studies.uncertainty import run_batch_with_band
 
     # --domain-id, --log-dir and --deadline have nothing to act on without ROS (accepted, so that one
     # command line runs all three modes); these would change what the run produces:
@@ -339,7 +340,7 @@ def _run_batch(args: UpOptions, params_file: str, params: dict[str, Any], progre
     )
     show = (not args.quiet) if progress is None else progress
     with Progress(cfg.duration_s, label="vehicle", unit="s sim", enabled=show) as bar:
-        s = run_batch(cfg, progress=bar.update)
+        s = run_batch_with_band(cfg, progress=bar.update)  # extra.uncertainty: the loss-split band
         bar.update(s.sim_time_s)
     summary = s.to_dict()
     summary["extra"].update(

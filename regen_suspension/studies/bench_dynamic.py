@@ -11,8 +11,10 @@ the static bench's (:func:`~regen_suspension.studies.bench_static.bench_corner`)
 winding held at the bench temperature (300 K, Table 3.2, assumed), no thermal network.
 
 JSON keys (contract): ``eta_t_best`` [%], ``eta_t_by_test`` (list of
-{``speed_mmps``, ``ceq_mA_per_rpm``, ``eta_t``, ``work_mech_J``, ``work_dc_J``,
-``cavitation``}), ``cavitation_by_speed_mmps`` ({"<speed>": bool}).
+{``speed_mmps``, ``ceq_mA_per_rpm``, ``eta_t``, ``eta_t_band``, ``work_mech_J``, ``work_dc_J``,
+``work_dc_band_J``, ``cavitation``}), ``eta_t_best_band``, ``cavitation_by_speed_mmps``
+({"<speed>": bool}). The bands are the cycle booked with both ends of the inverter-loss
+split (:mod:`regen_suspension.studies.uncertainty`), ``[low, high]``.
 """
 
 from __future__ import annotations
@@ -82,6 +84,7 @@ def run_dynamic_bench(
 ) -> DynamicBenchResult:
     """Run the §6.2 triangle tests; the last of ``cycles`` cycles is evaluated."""
     from regen_suspension.studies.bench_static import bench_corner
+    from regen_suspension.studies.uncertainty import LossSplitMeter, band
 
     res = DynamicBenchResult(calibration)
     total = len(speeds_mmps) * len(ceqs_mA_per_rpm)
@@ -105,6 +108,7 @@ def run_dynamic_bench(
                 corner.step(float(x[0]), 0.0, h)
             fs = np.empty(x.size)
             cav = False
+            meter = LossSplitMeter(1, calibration)
             for c in range(cycles):
                 last = c == cycles - 1
                 if last:
@@ -114,9 +118,13 @@ def run_dynamic_bench(
                     if last:
                         fs[k] = o.force
                         cav = cav or o.cavitation
+                        meter.record((o,), h)
             w_mech = o.energy_mechanical
             w_dc = o.energy_dc
             eta = 100.0 * w_dc / w_mech if w_mech > 0 else math.nan
+            # the same cycle booked with the speed end of the inverter-loss split (studies.uncertainty)
+            w_dc_alt = meter.alternative_power_W([w_dc / meter.time_s])[0] * meter.time_s
+            eta_b = band(eta, 100.0 * w_dc_alt / w_mech if w_mech > 0 else math.nan)
             res.tests.append(
                 {
                     "speed_mmps": float(s_mm),
@@ -124,6 +132,8 @@ def run_dynamic_bench(
                     "eta_t": eta,
                     "work_mech_J": w_mech,
                     "work_dc_J": w_dc,
+                    "work_dc_band_J": [min(w_dc, w_dc_alt), max(w_dc, w_dc_alt)],
+                    "eta_t_band": [eta_b["low"], eta_b["high"]],
                     "work_loop_J": float(np.sum(fs * v) * h),
                     "peak_force_N": float(np.max(np.abs(fs))),
                     "cavitation": bool(cav),
@@ -141,6 +151,7 @@ def run_dynamic_bench(
     res.summary = {
         "calibration": calibration,
         "eta_t_best": float(best["eta_t"]),
+        "eta_t_best_band": best["eta_t_band"],
         "eta_t_best_speed_mmps": best["speed_mmps"],
         "eta_t_best_ceq_mA_per_rpm": best["ceq_mA_per_rpm"],
         "eta_t_mean": float(np.mean(etas)) if etas else math.nan,

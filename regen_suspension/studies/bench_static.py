@@ -27,7 +27,9 @@ this bench, with the corner's own pump-loss model and R(T):
 JSON keys (contract): ``eta_t_max``, ``eta_v_at_max``, ``eta_hm_at_max``,
 ``eta_e_at_max``, ``speed_at_max_mps``, ``force_at_max_N``, ``mean`` / ``std`` / ``min`` /
 ``max`` {``eta_v``, ``eta_hm``, ``eta_e``, ``eta_t``}, ``min_force_at_0p5_mps_N``,
-``bench_temperature_C``, ``phase_resistance_ohm``; efficiencies in percent.
+``bench_temperature_C``, ``phase_resistance_ohm``, ``band`` ({``eta_t_max``, ``eta_t_mean``,
+``eta_e_mean``, ``eta_e_min``}: each ``{value, low, high}``, the loss-split band);
+efficiencies in percent.
 """
 
 from __future__ import annotations
@@ -141,6 +143,12 @@ def bench_corner(
     return corner
 
 
+def _band_speed_loss(calibration: str) -> float:
+    from regen_suspension.studies.uncertainty import speed_loss_W_per_radps
+
+    return speed_loss_W_per_radps(calibration)
+
+
 def _make_corner(
     calibration: str,
     fidelity: str,
@@ -154,19 +162,27 @@ def _make_corner(
 
 
 def static_point(
-    corner: Any, speed_mps: float, settle_s: float, dt_s: float, average_s: float, speed_loss_W_per_radps: float = 0.0
+    corner: Any,
+    speed_mps: float,
+    settle_s: float,
+    dt_s: float,
+    average_s: float,
+    speed_loss_W_per_radps: float = 0.0,
+    band_speed_loss_W_per_radps: float = 0.0,
 ) -> dict[str, float]:
     """Run the pump-only bench at ``speed_mps`` until settled; mean outputs over ``average_s``.
 
     ``speed_loss_W_per_radps`` subtracts a speed-proportional loss k_Ω·|Ω| from the DC
     power while the bridge conducts current (the ``"speed"`` loss attribution).
+    ``band_speed_loss_W_per_radps`` > 0 adds the point booked with the other end of the
+    split (switching loss given back, k_Ω·|Ω| taken): ``eta_e_speed_end``, ``eta_t_speed_end``.
     """
     q = corner.A_r * speed_mps
     n_settle = max(1, round(settle_s / dt_s))
     n_avg = max(1, round(average_s / dt_s))
     for _ in range(n_settle):
         corner.step_pump(q, dt_s)
-    acc = dict.fromkeys(("dp", "q_g", "w", "t_m", "p_dc", "i_q"), 0.0)
+    acc = dict.fromkeys(("dp", "q_g", "w", "t_m", "p_dc", "i_q", "p_sw"), 0.0)
     for _ in range(n_avg):
         o = corner.step_pump(q, dt_s)
         acc["dp"] += o.pressure_pump_delta
@@ -175,6 +191,7 @@ def static_point(
         acc["t_m"] += o.torque_machine
         acc["p_dc"] += o.power_dc
         acc["i_q"] += o.current_q
+        acc["p_sw"] += o.power_loss_inverter_switching
     m = {k: v / n_avg for k, v in acc.items()}
     V_g = corner.V_g
     dp, q_g, w, t_m, p_dc = m["dp"], m["q_g"], m["w"], m["t_m"], m["p_dc"]
@@ -186,7 +203,15 @@ def static_point(
     eta_hm = t_m / (V_g * dp) if dp > 0 else nan
     eta_e = p_dc / (t_m * w) if t_m * w > 1e-6 else nan
     eta_t = p_dc / (dp * q_g) if dp * q_g > 0 else nan
+    alt: dict[str, float] = {}
+    if band_speed_loss_W_per_radps:
+        p_alt = p_dc + m["p_sw"] - (band_speed_loss_W_per_radps * abs(w) if abs(m["i_q"]) > 1e-3 else 0.0)
+        alt = {
+            "eta_e_speed_end": p_alt / (t_m * w) if t_m * w > 1e-6 else nan,
+            "eta_t_speed_end": p_alt / (dp * q_g) if dp * q_g > 0 else nan,
+        }
     return {
+        **alt,
         "speed_mps": speed_mps,
         "force_N": corner.A_r * dp,
         "dp_Pa": dp,
@@ -254,13 +279,17 @@ def run_static_bench(
     f_lo = 0.0
     grid = np.arange(0.0, force_max_N + 1e-9, force_step_N)
     names = ("eta_v", "eta_hm", "eta_e", "eta_t")
-    maps = {k: np.full((speeds.size, grid.size), np.nan) for k in names}
+    # the loss-split band (studies.uncertainty): each point booked with the speed end too, unless
+    # this run is itself a fit of one end
+    k_band = 0.0 if (speed_loss_W_per_radps or machine_changes) else _band_speed_loss(calibration)
+    alt_names = ("eta_e_speed_end", "eta_t_speed_end") if k_band else ()
+    maps = {k: np.full((speeds.size, grid.size), np.nan) for k in (*names, *alt_names)}
     for i, v in enumerate(speeds):
         row: list[dict[str, float]] = []
         for j, ceq in enumerate(ceqs):
             corner.set_damping("constant_ceq", ceq_mA_per_rpm=float(ceq))
             pt = static_point(
-                corner, float(v), settle_s if j else 3 * settle_s, dt_s, average_s, speed_loss_W_per_radps
+                corner, float(v), settle_s if j else 3 * settle_s, dt_s, average_s, speed_loss_W_per_radps, k_band
             )
             pt["ceq_mA_per_rpm"] = float(ceq)
             if pt["force_N"] > force_max_N * 1.05 or not math.isfinite(pt["force_N"]):
@@ -273,9 +302,9 @@ def run_static_bench(
         fs = fs[order]
         f_lo = fs[0]
         inside = (grid >= f_lo) & (grid <= min(fs[-1], force_max_N))
-        for k in names:
+        for k in (*names, *alt_names):
             ys = np.array([row[o][k] for o in order], dtype=float)
-            if k == "eta_e":
+            if k in ("eta_e", "eta_e_speed_end"):
                 ys = np.where(np.isfinite(ys), ys, 1.0)  # null current: eta_e -> 1 (§6.1.2)
             ok = np.isfinite(ys)
             if ok.sum() >= 2:
@@ -309,6 +338,17 @@ def run_static_bench(
         "phase_resistance_ohm": float(corner.drive.phase_resistance),
         "units": "efficiencies in percent",
     }
+    if alt_names:
+        from regen_suspension.studies.uncertainty import band
+
+        alt_t, alt_e = maps["eta_t_speed_end"], maps["eta_e_speed_end"]
+        summary["band"] = {
+            "eta_t_max": band(100 * float(et[idx]), 100 * float(np.nanmax(alt_t))),
+            "eta_t_mean": band(100 * float(np.nanmean(et)), 100 * float(np.nanmean(alt_t))),
+            "eta_e_mean": band(100 * float(np.nanmean(maps["eta_e"])), 100 * float(np.nanmean(alt_e))),
+            "eta_e_min": band(100 * float(np.nanmin(maps["eta_e"])), 100 * float(np.nanmin(alt_e))),
+            "method": "each point booked with both ends of the inverter-loss split (studies.uncertainty)",
+        }
     return StaticBenchResult(calibration, speeds, grid, maps, points, summary)
 
 

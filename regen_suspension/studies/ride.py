@@ -26,6 +26,7 @@ from regen_suspension.physics.vehicle import (
     load_quarter_car,
     simulate,
 )
+from regen_suspension.studies.uncertainty import LossSplitMeter, summary_band
 
 __all__ = [
     "CSV_CHANNELS",
@@ -157,20 +158,12 @@ def run_ride_corner(
     names = CORNERS if vehicle.n_corners == len(CORNERS) else ("fl" if corner == "front" else "rl",)
     units = [CornerUnit.from_settings(cfg.calibration, cfg.fidelity, cfg.damping_of(c), True, (), c) for c in names]
     ch = {nme: np.zeros((plant.n_steps, vehicle.n_corners)) for nme in CSV_CHANNELS}
-    # the two ends of the inverter-loss attribution (Table 6.2 does not separate them): the fitted
-    # switching loss (current-proportional, t_sw) against a speed-proportional loss k_Ω·|Ω| while
-    # current flows, fitted to the same bench mean η_e
-    k_omega = _speed_loss_W_per_radps(cfg.calibration)
-    e_switching = np.zeros(len(units))
-    e_speed = np.zeros(len(units))
+    # the two ends of the inverter-loss attribution (Table 6.2 does not separate them), studies.uncertainty
+    meter = LossSplitMeter(len(units), cfg.calibration)
 
     def record(exc: Any, out: Any) -> None:
         k = plant.k
-        for i, u in enumerate(units):
-            o = u.out
-            if o is not None and (o.current_q != 0.0 or o.current_d != 0.0) and o.control_state == 2:
-                e_switching[i] += o.power_loss_inverter_switching * dt_s
-                e_speed[i] += k_omega * abs(o.pump_speed) * dt_s
+        meter.record((u.out for u in units), dt_s)
         ch["z_road_m"][k] = exc.road_m
         ch["z_body_m"][k] = exc.z_body_m
         ch["z_hub_m"][k] = exc.z_hub_m
@@ -187,20 +180,9 @@ def run_ride_corner(
             progress(k, plant.n_steps)
 
     summary = run_plant(plant, units, on_step=record)
-    T = plant.n_steps * dt_s
-    summary.extra["harvested_power_speed_loss_split_W"] = (
-        (np.asarray(summary.mean_power_dc_W) + (e_switching - e_speed) / T).tolist() if T > 0 else []
-    )
+    summary.extra["uncertainty"] = summary_band(summary, meter)
     res = SimulationResult(np.arange(plant.n_steps) * dt_s, ch, plant.state, dt_s)
     return res, vehicle, summary
-
-
-def _speed_loss_W_per_radps(calibration: str) -> float:
-    """``loss_split.speed_loss_W_per_radps`` of ``config/machine.yaml`` (0 if the calibration has none)."""
-    from regen_suspension.config import load_calibration
-
-    m, _src = load_calibration("machine", calibration)
-    return float((m.get("loss_split") or {}).get("speed_loss_W_per_radps", 0.0))
 
 
 def corner_summary(summary: Any, vehicle: LinearVehicle) -> dict[str, Any]:
@@ -208,19 +190,17 @@ def corner_summary(summary: Any, vehicle: LinearVehicle) -> dict[str, Any]:
     quarter = isinstance(vehicle, QuarterCar)
     p_dc = list(summary.mean_power_dc_W)
     p_d = list(summary.mean_power_damper_W)
-    alt = list(summary.extra.get("harvested_power_speed_loss_split_W") or p_dc)
-    total, total_alt = float(sum(p_dc)), float(sum(alt))
-    p_d_total = float(sum(p_d))
+    unc = summary.extra.get("uncertainty") or {}
     out: dict[str, Any] = {
-        "harvested_power_mean_W": total,
+        "harvested_power_mean_W": float(sum(p_dc)),
         "eta_g": float(summary.total_eta_g),
-        # uncertainty of the loss attribution: the same run booked with the speed-proportional loss
-        "harvested_power_band_W": [min(total, total_alt), max(total, total_alt)],
-        "eta_g_band": [
-            min(total, total_alt) / p_d_total if p_d_total > 0 else float("nan"),
-            max(total, total_alt) / p_d_total if p_d_total > 0 else float("nan"),
-        ],
     }
+    # uncertainty of the loss attribution: the same run booked with the speed-proportional loss
+    for key in ("harvested_power_band_W", "eta_g_band"):
+        if key in unc:
+            out[key] = unc[key]
+    if unc:
+        out["uncertainty"] = {k: unc[k] for k in ("harvested_power_W", "eta_g", "method")}
     if quarter:
         out["damper_power_corner_W"] = float(p_d[0])
     else:

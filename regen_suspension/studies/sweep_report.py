@@ -47,8 +47,12 @@ DESIGN_FACTORS: tuple[str, ...] = (
 )
 METRICS: tuple[str, ...] = (
     "harvested_power_W",
+    "harvested_power_low_W",
+    "harvested_power_high_W",
     "damper_power_W",
     "eta_g",
+    "eta_g_low",
+    "eta_g_high",
     "comfort_aw_rms_mps2",
     "road_holding_rms",
     "sws_peak_m",
@@ -59,6 +63,10 @@ LABELS = {
     "harvested_power_W": "harvested power P_g [W]",
     "damper_power_W": "damper power P_d [W]",
     "eta_g": "conversion efficiency eta_g [-]",
+    "harvested_power_low_W": "P_g, low end of the loss-split band [W]",
+    "harvested_power_high_W": "P_g, high end of the loss-split band [W]",
+    "eta_g_low": "eta_g, low end of the loss-split band [-]",
+    "eta_g_high": "eta_g, high end of the loss-split band [-]",
     "comfort_aw_rms_mps2": "ISO 2631 weighted acceleration a_w RMS [m/s²]",
     "road_holding_rms": "road-holding index eta_rh RMS [-]",
     "sws_peak_m": "peak |stroke| [m]",

@@ -188,7 +188,11 @@ def run_variant(settings: Mapping[str, Any], values: Mapping[str, Any]) -> dict[
         for u in units:
             u.corner.set_power_stage("shunt", float(damping["damping.shunt_resistance"]))
     n = len(units)
-    rec = VariantRecorder(n, dt, round(float(settings["settle_s"]) / dt), vehicle)
+    k_settle = round(float(settings["settle_s"]) / dt)
+    rec = VariantRecorder(n, dt, k_settle, vehicle)
+    from regen_suspension.studies.uncertainty import LossSplitMeter, band_from_alternative
+
+    meter = LossSplitMeter(n, cfg.calibration)  # the loss-split band (the shunt stage has no inverter)
     t_peak = [[-math.inf] * n for _ in range(3)]
     p_h = np.zeros(n)
 
@@ -207,6 +211,8 @@ def run_variant(settings: Mapping[str, Any], values: Mapping[str, Any]) -> dict[
             if th > t_peak[2][i]:
                 t_peak[2][i] = th
         rec.record(exc.body_accel_mps2, exc.z_hub_m, exc.road_m, exc.stroke_m, out.power_damper, p_h)
+        if not shunt_stage and plant.k >= k_settle:
+            meter.record((u.out for u in units), dt)
 
     summary = run_plant(plant, units, on_step=on_step)
     m = rec.metrics()
@@ -217,6 +223,10 @@ def run_variant(settings: Mapping[str, Any], values: Mapping[str, Any]) -> dict[
     row["damper_power_W"] = e_d
     # η_g = P_g / P_d (Eq. 2.44), of the vehicle
     row["eta_g"] = e_h / e_d if e_d > 0 else math.nan
+    alt = float(np.sum(meter.alternative_power_W(m["harvested_power_W"].tolist()))) if meter.time_s > 0 else e_h
+    lo_hi = band_from_alternative(e_h, alt, e_d)
+    row["harvested_power_low_W"], row["harvested_power_high_W"] = lo_hi["harvested_power_band_W"]
+    row["eta_g_low"], row["eta_g_high"] = lo_hi["eta_g_band"]
     row["comfort_aw_rms_mps2"] = float(m["comfort_aw_rms_mps2"].mean())
     row["road_holding_rms"] = float(m["road_holding_rms"].mean())
     row["sws_rms_m"] = float(m["sws_rms_m"].max())
