@@ -42,8 +42,10 @@ def road_vehicle_overrides(config):
         if text:
             values[name] = float(text) if kind == "float" else int(text) if kind == "int" else text.upper()
     if str(config.get("bag", "false")).lower() == "true":
-        # ... and for the bag logger on every excitation topic, so the bag starts at step 0
+        # ... and for the bag logger on every excitation topic, so the bag starts at step 0;
+        # it never runs further ahead of what the logger wrote than this (back-pressure)
         values["startup_subscribers"] = 2
+        values["recorder_window"] = 0.1
     return values
 
 

@@ -17,6 +17,7 @@ __all__ = [
     "DEFAULT_PARAMS_FILE",
     "LAUNCH_ARGUMENTS",
     "NODE_TABLE",
+    "RECORDER_WINDOW_S",
     "NodeSpec",
     "bag_logger_available",
     "render_launch_file",
@@ -27,6 +28,11 @@ __all__ = [
 PACKAGE = "regen_suspension"
 # The ros__parameters file every node of the bring-up loads (config/).
 DEFAULT_PARAMS_FILE = "nodes.yaml"
+# /road_vehicle recorder_window of a bring-up with the bag logger [sim s]: the vehicle waits while
+# it is further ahead of the last /clock the logger wrote (50 steps of 2 ms; the publishers keep
+# 200 samples, the logger's subscriptions 1000, so no history overflows while it waits). Larger
+# than the logger's ack_period_s (0.01 s), else the vehicle would wait for an ack still due.
+RECORDER_WINDOW_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -165,8 +171,10 @@ def render_launch_file() -> str:
         "        if text:",
         '            values[name] = float(text) if kind == "float" else int(text) if kind == "int" else text.upper()',
         '    if str(config.get("bag", "false")).lower() == "true":',
-        "        # ... and for the bag logger on every excitation topic, so the bag starts at step 0",
+        "        # ... and for the bag logger on every excitation topic, so the bag starts at step 0;",
+        "        # it never runs further ahead of what the logger wrote than this (back-pressure)",
         '        values["startup_subscribers"] = 2',
+        f'        values["recorder_window"] = {RECORDER_WINDOW_S!r}',
         "    return values",
         "",
         "",

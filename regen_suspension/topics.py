@@ -25,9 +25,12 @@ __all__ = [
     "NODE_BAG_LOGGER",
     "NODE_CORNER_CONTROLLER",
     "NODE_ROAD_VEHICLE",
+    "RECORDED",
+    "RECORDED_BY_LOGGER",
     "VEHICLE_BATTERY",
     "VEHICLE_STATE",
     "corner_topic",
+    "in_namespace",
 ]
 
 # Namespaces, in CornerId order (FL=0, FR=1, RL=2, RR=3), the order of
@@ -59,6 +62,12 @@ CORNER_INJECT_FAULT = "inject_fault"
 # Relative to an axle namespace.
 AXLE_POWER = "power"
 
+# The bag logger's progress (rosgraph_msgs/Clock, transient local): the latest /clock it has
+# written to the bag. Private to the logger (``~/recorded``); the road vehicle, which waits for
+# the recorder with ``recorder_window``, subscribes to it by its name relative to the namespace.
+RECORDED = "recorded"
+RECORDED_BY_LOGGER = f"{NODE_BAG_LOGGER}/{RECORDED}"
+
 
 def corner_topic(corner: str, name: str) -> str:
     """Absolute name of a per-corner topic or service, e.g. ``corner_topic("fl", EXCITATION)``."""
@@ -69,3 +78,10 @@ def corner_topic(corner: str, name: str) -> str:
 
 # TCP port of the road-test console (the dashboard node's default ``port``)
 DASHBOARD_PORT = 8048
+
+
+def in_namespace(prefix: str, name: str) -> str:
+    """An absolute name of the vehicle under a namespace prefix: ``in_namespace("/car1", CLOCK)`` is
+    ``/car1/clock``; the root ("" or "/") leaves it as it is."""
+    prefix = prefix.strip("/")
+    return f"/{prefix}{name}" if prefix else name

@@ -11,8 +11,35 @@ it (exact for one publisher, a close estimate for several).
 from __future__ import annotations
 
 import bisect
+from typing import TYPE_CHECKING, Any
 
-__all__ = ["SequenceGapCounter"]
+import yaml
+
+if TYPE_CHECKING:
+    from regen_suspension.bags.reader import Bag
+
+__all__ = ["SequenceGapCounter", "dropped_messages"]
+
+
+def dropped_messages(bag: Bag) -> dict[str, int] | None:
+    """Messages the recorder found lost, per topic of the bag (0 when none), from ``metadata.yaml``.
+
+    The writer keeps them in ``custom_data["dropped_messages"]`` (a YAML mapping of the topics
+    with losses). None when the bag has no ``metadata.yaml`` (a bare .mcap, or a recorder that
+    was killed before it finished): then nothing is known about losses.
+    """
+    meta = bag.metadata_yaml()
+    if meta is None:
+        return None
+    custom: Any = meta.get("custom_data") or {}
+    text = custom.get("dropped_messages") if isinstance(custom, dict) else None
+    lost = yaml.safe_load(text) if text else {}
+    if not isinstance(lost, dict):
+        lost = {}
+    out = {name: 0 for name in sorted(bag.topics)}
+    for name, n in lost.items():
+        out[str(name)] = int(n)
+    return out
 
 
 class SequenceGapCounter:

@@ -221,10 +221,27 @@ def _overrides(args: UpOptions, summary_path: Path, bag_dir: str | None) -> dict
     if args.dashboard is not None:
         over["/dashboard"] = {"ros__parameters": {"port": args.dashboard}}
     if bag_dir:
+        from regen_suspension.bringup import RECORDER_WINDOW_S
+
         over["/bag_logger"] = {"ros__parameters": {"output": bag_dir}}
         # the first step waits until the logger subscribes too, so the bag starts at step 0
         rv["startup_subscribers"] = 2
+        # back-pressure: the vehicle never runs more than this far ahead of what the logger wrote
+        rv["recorder_window"] = RECORDER_WINDOW_S
     return over
+
+
+def _bag_drops(bag_dir: str) -> dict[str, int] | None:
+    """Per-topic messages the logger found lost (0 when none); None if the bag is unreadable or unfinished."""
+    from regen_suspension.bags.drops import dropped_messages
+    from regen_suspension.bags.reader import Bag
+    from regen_suspension.errors import UserError
+
+    try:
+        with Bag(bag_dir) as bag:
+            return dropped_messages(bag)
+    except (UserError, OSError):
+        return None
 
 
 class _Monitor:
@@ -483,7 +500,10 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
         # a second Ctrl-C while stopping must not leave children behind: keep our handler
         wall = time.monotonic() - t0
         rss = procs.resident_memory_bytes()
-        clean = procs.stop()
+        # the bag logger last, once every publisher is gone: it writes what is still on its way
+        logger = [p for p in procs.procs if p.label == topics.NODE_BAG_LOGGER]
+        clean = procs.stop([p for p in procs.procs if p not in logger])
+        clean = procs.stop(logger) and clean
         if monitor is not None:
             monitor.close()
         if claim is not None:
@@ -519,7 +539,11 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     summary["faults"] = dict(monitor.faults) if monitor else {}
     if error:
         extra["error"] = error
-    if not error and not dead_nodes and not args.log_dir and clean and extra.get("complete"):
+    drops = _bag_drops(bag_dir) if bag_dir else {}
+    # per topic, 0 when none; None: the bag is unfinished (its logger died), losses unknown
+    extra["dropped_messages"] = drops
+    lost = sum((drops or {}).values())
+    if not error and not dead_nodes and not args.log_dir and clean and extra.get("complete") and not lost:
         import shutil
 
         shutil.rmtree(run_dir, ignore_errors=True)  # the temporary logs of a clean run
@@ -529,6 +553,12 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
         _write_json(args.json, summary)
     if error:
         print(f"regen-suspension up: error: {error}", file=sys.stderr)
+    if lost:
+        print(
+            f"regen-suspension up: warning: the bag lost {lost} messages "
+            f"({', '.join(f'{t} {n}' for t, n in (drops or {}).items() if n)}); the logs are kept in {run_dir}",
+            file=sys.stderr,
+        )
     for d in dead_nodes:
         if error and d["node"] in error:
             continue
@@ -631,6 +661,21 @@ def format_summary(s: dict[str, Any]) -> str:
         lines.append(
             f"lockstep: {extra['deadline_misses']} deadline misses, worst step "
             f"{1e3 * extra.get('worst_step_wall_s', math.nan):.2f} ms wall (step {extra.get('worst_step')})"
+        )
+    if extra.get("bag"):
+        drops = extra.get("dropped_messages")
+        lost = {t: n for t, n in (drops or {}).items() if n}
+        text = (
+            "unknown (the bag is unfinished)"
+            if drops is None
+            else ", ".join(f"{t} {n}" for t, n in lost.items())
+            if lost
+            else f"none on {len(drops)} topics"
+        )
+        waited = extra.get("recorder_wait_s")
+        lines.append(
+            f"bag: {extra['bag']}; dropped messages: {text}"
+            + (f"; the vehicle waited {waited:.2f} s wall for the logger" if waited else "")
         )
     if extra.get("resident_memory_bytes"):
         lines.append(f"resident memory of the node processes: {extra['resident_memory_bytes'] / 2**20:.0f} MiB")

@@ -17,13 +17,23 @@ it then rides out seconds without CPU instead of milliseconds. Measured at
 Parameters (all read-only after start): ``output`` (bag directory), ``topics``
 (record only these; empty = all), ``exclude`` (never these), ``include_hidden``,
 ``discovery_period_s``, ``max_bag_size_mb``, ``max_bag_duration_s``,
-``chunk_size_kb``, ``queue_depth``, ``status_period_s``.
+``chunk_size_kb``, ``queue_depth``, ``status_period_s``, ``ack_period_s``.
+
+Back-pressure: the logger publishes ``~/recorded`` (rosgraph_msgs/Clock, reliable,
+transient local) with the latest ``/clock`` it has written to the bag, whenever
+that sim time has advanced by ``ack_period_s``. The road vehicle's
+``recorder_window`` waits on it (``up --bag`` sets it): the publishers of the
+vehicle then never run so far ahead that a history overflows, and the bag loses
+nothing on a starved machine; the run only gets slower. Publishers the logger
+cannot slow down still lose messages when it falls behind, and those losses
+are counted exactly from the sequence numbers.
 """
 
 from __future__ import annotations
 
 import inspect
 import math
+import struct
 import sys
 import time
 from collections.abc import Callable
@@ -34,7 +44,9 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
 
+from regen_suspension import topics
 from regen_suspension.bags.drops import SequenceGapCounter
 from regen_suspension.bags.msgdefs import MessageDefinitionError, import_message_type, message_definition
 from regen_suspension.bags.writer import INFINITE_DURATION, BagWriter
@@ -167,6 +179,8 @@ class _Sink:
             self.node.fail(exc)
             return
         self.count += 1
+        if self.topic == self.node.clock_topic:
+            self.node.recorded_clock(data)
 
 
 _MIN_PERIOD_S = 0.01  # shorter timer periods only burn CPU (a 0 period would be a busy loop)
@@ -220,6 +234,9 @@ class BagLoggerNode(Node):
         chunk_kb = int(param("chunk_size_kb", 1024, "uncompressed MCAP chunk size [KiB]"))
         self.depth = int(param("queue_depth", 1000, "subscription history depth [messages]"))
         status = float(param("status_period_s", 5.0, "period of the drop check and status log [s] (0: off)"))
+        ack = float(
+            param("ack_period_s", 0.01, "publish ~/recorded each time the recorded /clock advanced this much [s]")
+        )
         _check_range("discovery_period_s", period, _MIN_PERIOD_S, 3600.0)
         _check_range("max_bag_size_mb", max_mb, 0.0, 1e9)
         _check_range("max_bag_duration_s", max_s, 0.0, 1e9)
@@ -227,6 +244,8 @@ class BagLoggerNode(Node):
         _check_range("queue_depth", self.depth, 1, 1_000_000)
         if status != 0.0:
             _check_range("status_period_s", status, _MIN_PERIOD_S, 86400.0, zero_ok=True)
+        _check_range("ack_period_s", ack, 1e-6, 3600.0)
+        self.ack_period_ns = round(ack * 1e9)
 
         self.writer: BagWriter | None = BagWriter(
             self.output,
@@ -240,6 +259,22 @@ class BagLoggerNode(Node):
         self._skipped: set[str] = set()
         self._reported_drops = 0
         self._t0 = time.monotonic()
+        # back-pressure (module docstring): the latest /clock of this namespace's vehicle written to the bag
+        self.clock_topic = topics.in_namespace(self.get_namespace(), topics.CLOCK)
+        self.recorded_topic = self.resolve_topic_name(f"~/{topics.RECORDED}")
+        self._recorded_ns = -1
+        self._acked_ns = -(2**62)
+        self._ack_msg = ClockMsg()
+        self.pub_recorded = self.create_publisher(
+            ClockMsg,
+            self.recorded_topic,
+            QoSProfile(
+                depth=1,
+                history=HistoryPolicy.KEEP_LAST,
+                reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL,
+            ),
+        )
         self.create_timer(period, self.discover)
         if status > 0:
             self.create_timer(status, self.status)
@@ -247,10 +282,38 @@ class BagLoggerNode(Node):
         self.get_logger().info(f"recording to {self.output}")
         print(f"bag_logger: recording to {self.output}", flush=True)
 
+    # -- back-pressure -----------------------------------------------------------
+    def recorded_clock(self, data: bytes) -> None:
+        """A /clock message is in the bag: publish ``~/recorded`` once it advanced ``ack_period_s``."""
+        if len(data) < 12:
+            return
+        # CDR: 4-byte encapsulation header, then builtin_interfaces/Time (int32 sec, uint32 nanosec)
+        sec, nsec = struct.unpack_from("<iI" if data[1] else ">iI", data, 4)
+        ns = sec * 1_000_000_000 + nsec
+        self._recorded_ns = max(self._recorded_ns, ns)
+        if self._recorded_ns - self._acked_ns >= self.ack_period_ns:
+            self.ack()
+
+    def ack(self) -> None:
+        """Publish the latest recorded /clock on ``~/recorded`` (also at the end: nothing left waiting)."""
+        if self._recorded_ns < 0:
+            return
+        self._acked_ns = self._recorded_ns
+        self._ack_msg.clock.sec, self._ack_msg.clock.nanosec = divmod(self._recorded_ns, 1_000_000_000)
+        try:
+            self.pub_recorded.publish(self._ack_msg)
+        except Exception as exc:  # a publisher whose context shut down
+            from regen_suspension.nodes._runtime import is_shutdown_error
+
+            if not is_shutdown_error(exc):
+                raise
+
     # -- discovery -------------------------------------------------------------
     def _wanted(self, topic: str) -> bool:
         if topic in self.exclude or topic in self.sinks or topic in self._skipped:
             return False
+        if topic == self.recorded_topic:
+            return False  # the logger's own progress, not the graph's data
         if self.only:
             return topic in self.only
         return self.include_hidden or not any(part.startswith("_") for part in topic.split("/"))
@@ -272,6 +335,8 @@ class BagLoggerNode(Node):
         """Subscribe to topics that appeared since the last call; refresh publisher counts."""
         if self.writer is None:
             return
+        if self._recorded_ns > self._acked_ns:
+            self.ack()  # the last /clock of a run, short of a full ack period
         for sink in self.sinks.values():
             sink.publishers = max(1, sink.publisher_count())
         for topic, types in self.get_topic_names_and_types():

@@ -12,7 +12,12 @@ by fail-safe loss damping (a corner model with the bridge off) and a
 ``NODE_LOST`` fault is raised on ``/faults``; it rejoins when it answers again.
 
 Pacing: ``pace`` = 0 runs as fast as the corners answer (default), ``pace`` > 0
-holds that real-time factor. ``/vehicle/state`` (100 Hz), ``/vehicle/battery``
+holds that real-time factor. With ``recorder_window`` > 0 (``up --bag``) it also
+waits for the bag logger: a step is not started while the sim time is more than
+that window ahead of the last ``/clock`` the logger reports written
+(``bag_logger/recorded``), and the run ends only once the logger has its last
+``/clock``; a logger that stops answering for ``recorder_timeout`` or leaves the
+graph is no longer waited for (a warning). ``/vehicle/state`` (100 Hz), ``/vehicle/battery``
 (10 Hz) and ``/diagnostics`` (1 Hz) are decimated by step count (this node owns
 time). At the end of ``duration`` (sim s) it stops stepping and writes the run
 summary (:func:`regen_suspension.plant.run.summarize`) to ``summary_path``
@@ -37,6 +42,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import BatteryState
 
@@ -106,6 +112,24 @@ ROAD_VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("battery_rate_hz", 10.0, "/vehicle/battery rate (sim time)", "Hz", 0.1, 1000.0, read_only=True),
     ParamSpec("diagnostics_rate_hz", 1.0, "/diagnostics rate (sim time)", "Hz", 0.1, 100.0, read_only=True),
     ParamSpec("summary_path", "", "write the run summary (JSON) here at the end; empty = do not", read_only=True),
+    ParamSpec(
+        "recorder_window",
+        0.0,
+        "sim time the vehicle may run ahead of the bag logger's recorded /clock (0: do not wait for it)",
+        "s",
+        0.0,
+        3600.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "recorder_timeout",
+        10.0,
+        "wall time without progress of the bag logger after which it is no longer waited for",
+        "s",
+        0.1,
+        3600.0,
+        read_only=True,
+    ),
     ParamSpec("exit_on_complete", True, "end the process after a finished run (summary written first)", read_only=True),
     ParamSpec("battery.capacity_ah", _B.capacity_Ah, "48 V battery capacity", "A·h", 0.01, 1e5, read_only=True),
     ParamSpec("battery.initial_soc", _B.initial_soc, "state of charge at start", "-", 0.0, 1.0, read_only=True),
@@ -189,6 +213,27 @@ class RoadVehicleNode(Node):
             )
             self._reply_subs.append(sub)
         self.pub_state = self.create_publisher(VehicleState, topics.VEHICLE_STATE, reliable_qos())
+        # back-pressure of the bag logger (module docstring): its latest recorded /clock
+        self._recorded_s = 0.0
+        self._recorder_seen = False
+        self._recorder_off = p["recorder_window"] <= 0.0
+        self._recorder_progress_at = time.monotonic()
+        self._hold_since: float | None = None
+        self._drain = False
+        self.recorder_holds = 0
+        self.recorder_wait_s = 0.0
+        self._recorded_sub = None
+        if not self._recorder_off:
+            self._recorded_sub = self.create_subscription(
+                ClockMsg,
+                topics.RECORDED_BY_LOGGER,
+                self._on_recorded,
+                QoSProfile(
+                    depth=1,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                ),
+            )
         self.pub_batt = self.create_publisher(BatteryState, topics.VEHICLE_BATTERY, reliable_qos())
         self.pub_fault = self.create_publisher(Fault, topics.FAULTS, fault_qos())
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, reliable_qos())
@@ -240,6 +285,9 @@ class RoadVehicleNode(Node):
     def _on_tick(self) -> None:
         now = time.monotonic()
         if self.finished:
+            if self._drain and not self._recorder_behind(now, 0.0):
+                self._drain = False
+                self._end_run()
             return
         if not self.started:
             present = self._corners_present()
@@ -270,8 +318,44 @@ class RoadVehicleNode(Node):
         if self.coord.open and self.coord.expired(now):
             self.deadline_misses += 1
             self._advance(now)
-        elif self._publish_due and now >= self._due_at():
+        elif self._publish_due and now >= self._due_at() and not self._recorder_behind(now):
             self._publish_step(now)
+
+    # -- back-pressure of the bag logger ---------------------------------------------------
+    def _on_recorded(self, msg: Any) -> None:
+        t = msg.clock.sec + 1e-9 * msg.clock.nanosec
+        now = time.monotonic()
+        if t > self._recorded_s or not self._recorder_seen:
+            self._recorder_progress_at = now
+        self._recorded_s = max(self._recorded_s, t)
+        self._recorder_seen = True
+        if self._publish_due and self.started and not self.finished and now >= self._due_at():
+            if not self._recorder_behind(now):
+                self._publish_step(now)
+
+    def _recorder_behind(self, now: float, window: float | None = None) -> bool:
+        """True while the vehicle must wait for the bag logger (more than ``window`` sim s ahead of it)."""
+        if self._recorder_off:
+            return False
+        w = self.params["recorder_window"] if window is None else window
+        if self.plant.time_s - self._recorded_s <= w + 1e-9:
+            if self._hold_since is not None:
+                self.recorder_wait_s += now - self._hold_since
+                self._hold_since = None
+            return False
+        if self._hold_since is None:
+            self._hold_since = now
+            self.recorder_holds += 1
+        sub = self._recorded_sub
+        gone = self._recorder_seen and sub is not None and sub.get_publisher_count() == 0
+        if gone or now - self._recorder_progress_at > self.params["recorder_timeout"]:
+            why = "left the graph" if gone else f"recorded nothing for {self.params['recorder_timeout']:g} s"
+            self.get_logger().warning(f"the bag logger {why}: no longer waiting for it")
+            self._recorder_off = True
+            self.recorder_wait_s += now - self._hold_since
+            self._hold_since = None
+            return False
+        return True
 
     def _due_at(self) -> float:
         pace = self.params["pace"]
@@ -356,7 +440,8 @@ class RoadVehicleNode(Node):
             self.worst_step_wall_s, self.worst_step = step_wall, out.step
         done = self.plant.done
         paced = self.params["pace"] > 0 and now < self._due_at()
-        if not done and not paced:
+        held = not done and self._recorder_behind(now)
+        if not done and not paced and not held:
             # the next excitations first, then /clock = t_{k+1}: the corners start their step at
             # once and the bookkeeping below runs while they compute
             self._publish_step(now)
@@ -375,7 +460,7 @@ class RoadVehicleNode(Node):
         if done:
             self._publish_clock()
             self._finish_run()
-        elif paced:
+        elif paced or held:
             self._publish_clock()
             self._publish_due = True
 
@@ -387,6 +472,12 @@ class RoadVehicleNode(Node):
 
     def _finish_run(self) -> None:
         self.finished = True
+        if self._recorder_behind(time.monotonic(), 0.0):
+            self._drain = True  # the bag logger has not written the last /clock yet: _on_tick ends the run
+            return
+        self._end_run()
+
+    def _end_run(self) -> None:
         wall = time.monotonic() - self.wall_start
         k = self.plant.k
         self.get_logger().info(
@@ -527,6 +618,8 @@ class RoadVehicleNode(Node):
                 "deadline_misses": self.deadline_misses,
                 "worst_step_wall_s": self.worst_step_wall_s,
                 "worst_step": self.worst_step,
+                "recorder_holds": self.recorder_holds,
+                "recorder_wait_s": self.recorder_wait_s,
                 "config": {
                     "road_class": self.cfg.road_class,
                     "speed_kmh": self.cfg.speed_kmh,

@@ -1,0 +1,122 @@
+"""Recording that loses nothing (issue 11, item 4).
+
+* ``up --bag`` with the bag logger frozen (SIGSTOP) for 3 s mid-run: the vehicle waits for it
+  (``recorder_window``), the bag holds every message each publisher sent (counted from the
+  steps the run made) and ``up``'s ``--json`` reports 0 dropped on every topic.
+* Outside ``up`` the logger cannot slow a foreign publisher down: frozen for 1 s next to one
+  that publishes at 1 kHz with a 10-deep history, it loses messages and reports them
+  exactly (recorded + dropped = published, per topic). Exact for losses between received
+  messages; a stream whose first or last messages are lost is indistinguishable from a
+  publisher that joined late or ended early, so the freeze is in the middle.
+
+Without the back-pressure the first run lost ~1,100 messages on each lockstep topic
+(measured with ``recorder_window`` 0, same 3 s freeze).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from regen_suspension import topics as T
+from regen_suspension.bags.drops import dropped_messages
+from regen_suspension.bags.reader import Bag
+from test.conftest import Processes
+
+CLI = str(Path(sys.executable).parent / "regen-suspension")
+VENV_BIN = Path(sys.executable).parent
+PEERS = Path(__file__).parent / "bag_peers"
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+
+def _children(pid: int) -> list[int]:
+    out: list[int] = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out += [int(c) for c in (task / "children").read_text().split()]
+        except OSError:
+            continue
+    return out
+
+
+def _logger_of(up: subprocess.Popen[str]) -> int:
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        for c in _children(up.pid):
+            try:
+                if b"bag_logger" in Path(f"/proc/{c}/cmdline").read_bytes():
+                    return c
+            except OSError:
+                continue
+        time.sleep(0.2)
+    raise AssertionError("no bag_logger child of up")
+
+
+def test_up_bag_waits_for_a_frozen_logger_and_loses_nothing(procs: Processes, tmp_path: Path) -> None:
+    bag, out = tmp_path / "bag", tmp_path / "up.json"
+    up = procs.start([CLI, "up", "--duration", "6", "--bag", str(bag), "--json", str(out), "--quiet"])
+    logger = _logger_of(up)
+    deadline = time.monotonic() + 60
+    # frozen once the first 1 MiB chunk is on disk (~2 s of the 6 s run)
+    while sum(f.stat().st_size for f in bag.glob("*.mcap")) < 100_000 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.kill(logger, signal.SIGSTOP)
+    time.sleep(3.0)
+    os.kill(logger, signal.SIGCONT)
+    text, err = up.communicate(timeout=300)
+    assert up.returncode == 0, err[-3000:]
+    assert "dropped messages: none on" in text
+    s = json.loads(out.read_text())
+    extra = s["extra"]
+    steps = s["steps"]
+    assert extra["complete"] and steps == 3000
+    assert extra["recorder_wait_s"] > 2.0, extra["recorder_wait_s"]  # it did wait for the frozen logger
+    drops = extra["dropped_messages"]
+    with Bag(bag) as b:
+        assert drops == dropped_messages(b)
+        assert set(drops) == set(b.topics) and not any(drops.values()), drops
+        count = {name: t.count for name, t in b.topics.items()}
+        # what the publishers sent, from the steps: one excitation and one reply per corner and step,
+        # /clock t_0..t_N, the 100 Hz states and the 10 Hz battery on sim time
+        for c in T.CORNERS:
+            for name in (T.EXCITATION, T.DAMPER_FORCE):
+                got = b.read_fields(T.corner_topic(c, name), ["step"])["step"]
+                assert np.array_equal(np.sort(got), np.arange(steps)), (c, name)
+            assert count[T.corner_topic(c, T.CORNER_STATE)] == steps // 5
+        assert count[T.CLOCK] == steps + 1
+        assert count[T.VEHICLE_STATE] == steps // 5
+        assert count[T.VEHICLE_BATTERY] == steps // 50
+
+
+def test_outside_up_losses_are_reported_exactly(procs: Processes, tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    logger = procs.start([str(VENV_BIN / "bag_logger"), "--ros-args", "-p", f"output:={bag}"])
+    procs.wait_line(logger, "recording to")
+    pub = procs.python(PEERS / "vehicle_publisher.py", "4000", "--dt", "0.001", "--wait-subscribers")
+    procs.wait_line(pub, "PUBLISHING", timeout=60)
+    time.sleep(1.0)
+    os.kill(logger.pid, signal.SIGSTOP)
+    time.sleep(1.0)
+    os.kill(logger.pid, signal.SIGCONT)
+    stdout, stderr = pub.communicate(timeout=120)
+    assert pub.returncode == 0, stderr
+    published: dict[str, int] = json.loads(stdout.strip().splitlines()[-1])["counts"]
+    logger.send_signal(signal.SIGINT)
+    out, err = logger.communicate(timeout=30)
+    assert logger.returncode == 0, err
+    with Bag(bag) as b:
+        drops = dropped_messages(b)
+        assert drops is not None
+        recorded = {name: t.count for name, t in b.topics.items()}
+    assert sum(drops.values()) > 0, "the frozen logger next to a 10-deep publisher should have lost messages"
+    assert f"LOST {sum(drops.values())} messages" in out
+    for topic, n in published.items():
+        assert recorded.get(topic, 0) + drops.get(topic, 0) == n, (topic, recorded.get(topic), drops.get(topic), n)
