@@ -13,20 +13,31 @@ Generators (both deterministic for a given ``seed``):
     ``H_r(s) = 2π·sqrt(G_r·v) / (s + 2π·f0)``, ``f0 = v/λ0`` (Eq. 2.40). At
     constant speed this is, in distance, the Ornstein–Uhlenbeck process with
     one-sided PSD ``G_d(n) = G_r / (n² + 1/λ0²)``; it is generated in distance with
-    its exact discretisation, so it holds for varying speed as well.
+    its exact discretisation, so it holds for varying speed as well. Generated
+    block by block (:class:`StreamProfile`): memory does not grow with the length,
+    and a longer road of the same seed starts with the shorter one.
 ``"harmonic"``
     The standard's sum of cosines with random phases,
     ``z(s) = Σ sqrt(2·G_d(n_i)·Δn)·cos(2π·n_i·s + φ_i)`` for ``n_min ≤ n_i ≤ n_max``,
     evaluated with an inverse FFT (so the profile is periodic in its length).
 
-Left/right coherence: the right track is ``Z_R(n) = γ(n)·Z_L(n) + sqrt(1 − γ²)·Z_2(n)``
+Left/right coherence: the right track is ``Z_R(n) = γ(n)·Z_L(n) + B(n)·Z_2(n)``
 with an independent ``Z_2`` of the same PSD, ``γ(n) = 1 / (1 + (n·track/ρ)²)``
-(ρ assumed, ``config/road.yaml``), which keeps both tracks' PSD.
+(ρ assumed, ``config/road.yaml``) and ``|B|² = 1 − γ²``, which keeps both tracks'
+PSD and makes ``γ`` the coherence. The harmonic method applies it on the FFT bins
+of the whole profile (``B = sqrt(1 − γ²)``). The thesis method filters in distance,
+so that it streams: ``γ = |H_1|²`` with ``H_1(p) = ω_c/(p + ω_c)``, ``ω_c = 2π·ρ/track``,
+run forward and backward (zero phase), and ``B(p) = p·(p + √2·ω_c)/(p + ω_c)²``, the
+causal factor of ``1 − γ²``, both discretised with the bilinear transform (exact
+at the warped frequency: below 5 cycle/m within 3 % in n). Only the phase of the
+independent part differs from the FFT form, which no statistic of the pair sees.
 
 Main API
 --------
 ``iso_class(name) -> RoadClass`` ; ``classify_G_r(G_r) -> str`` ;
-``generate_profile(road_class, length_m, seed, ...) -> TrackProfile`` ;
+``generate_profile(road_class, length_m, seed, ...) -> TrackProfile`` (arrays) ;
+``stream_profile(road_class, seed, ...) -> StreamProfile`` (thesis method, any length, block by block) ;
+``profile_memory_bytes`` and ``check_profile_memory`` (a profile too big for the machine is refused) ;
 ``event_profile(kind, ...) -> TrackProfile`` ;
 ``TrackProfile.heights(distance_m, side)``, ``TrackProfile.wheel_heights(front_distance_m, wheelbase_m)``
 (``(..., 4)``, order FL, FR, RL, RR) ;
@@ -37,12 +48,15 @@ road_vehicle node and :func:`regen_suspension.physics.vehicle.simulate`) ;
 
 from __future__ import annotations
 
+import copy
 import functools
 import itertools
 import math
+import os
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -54,8 +68,11 @@ __all__ = [
     "GENERATORS",
     "RoadClass",
     "RoadConfig",
+    "StreamProfile",
     "TrackProfile",
     "VehicleRoad",
+    "available_memory_bytes",
+    "check_profile_memory",
     "classify_G_r",
     "coherence",
     "distance_travelled",
@@ -66,6 +83,8 @@ __all__ = [
     "iso_class",
     "iso_classes",
     "load_road_config",
+    "profile_memory_bytes",
+    "stream_profile",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -196,8 +215,31 @@ def coherence(n: ArrayLike, track_m: float, rho: float | None = None) -> FloatAr
     return np.asarray(1.0 / (1.0 + (n_arr * track_m / rho) ** 2), dtype=float)
 
 
+class _WheelHeights:
+    """``wheel_heights`` of a two-track profile from its ``heights``."""
+
+    def heights(self, distance_m: ArrayLike, side: Side = "left") -> FloatArray:
+        raise NotImplementedError
+
+    def wheel_heights(self, front_distance_m: ArrayLike, wheelbase_m: float) -> FloatArray:
+        """Road height under each wheel, shape ``(..., 4)`` ordered FL, FR, RL, RR [m].
+
+        The front wheels are at ``front_distance_m``, the rear wheels ``wheelbase_m`` behind.
+        """
+        d = np.asarray(front_distance_m, dtype=float)
+        return np.stack(
+            [
+                self.heights(d, "left"),
+                self.heights(d, "right"),
+                self.heights(d - wheelbase_m, "left"),
+                self.heights(d - wheelbase_m, "right"),
+            ],
+            axis=-1,
+        )
+
+
 @dataclass(frozen=True)
-class TrackProfile:
+class TrackProfile(_WheelHeights):
     """Heights of the left and right tracks on a uniform distance grid.
 
     Attributes
@@ -249,22 +291,6 @@ class TrackProfile:
         # linear interpolation between grid samples
         return np.asarray(z[i] * (1.0 - frac) + z[j] * frac, dtype=float)
 
-    def wheel_heights(self, front_distance_m: ArrayLike, wheelbase_m: float) -> FloatArray:
-        """Road height under each wheel, shape ``(..., 4)`` ordered FL, FR, RL, RR [m].
-
-        The front wheels are at ``front_distance_m``, the rear wheels ``wheelbase_m`` behind.
-        """
-        d = np.asarray(front_distance_m, dtype=float)
-        return np.stack(
-            [
-                self.heights(d, "left"),
-                self.heights(d, "right"),
-                self.heights(d - wheelbase_m, "left"),
-                self.heights(d - wheelbase_m, "right"),
-            ],
-            axis=-1,
-        )
-
 
 def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
     if isinstance(seed, np.random.Generator):
@@ -272,22 +298,52 @@ def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
     return np.random.default_rng(seed)
 
 
-def _thesis_track(G_r: float, n_points: int, ds_m: float, lambda0_m: float, rng: np.random.Generator) -> FloatArray:
-    from scipy.signal import lfilter
+# Samples per generated block of a streamed profile (1.3 km at 0.02 m; ~1.5 MB per cached block).
+_BLOCK = 1 << 16
+_CACHED_BLOCKS = 4
+# Bytes per sample at the peak of generate_profile (tracemalloc, 2 M samples: thesis 44,
+# harmonic 65 with its FFT work space), with a margin.
+_BYTES_PER_SAMPLE = {"thesis": 48, "harmonic": 80}
 
-    # Eq. 2.39 in distance: dz/ds = -a·z + 2π·sqrt(G_r)·w(s), a = 2π/λ0, one-sided PSD of w = 1
-    a = 2.0 * math.pi / lambda0_m
-    phi = math.exp(-a * ds_m)
-    # stationary variance ∫ G_r/(n² + 1/λ0²) dn = π·G_r·λ0/2
-    var = math.pi * G_r * lambda0_m / 2.0
-    xi = rng.standard_normal(n_points)
-    drive = math.sqrt(var * (1.0 - phi * phi)) * xi[1:]
-    z0 = math.sqrt(var) * xi[0]
-    out = np.empty(n_points)
-    out[0] = z0
-    # exact discretisation: z_{k+1} = φ·z_k + sqrt(var·(1-φ²))·ξ_k
-    out[1:], _ = lfilter([1.0], [1.0, -phi], drive, zi=[phi * z0])
-    return out
+
+def available_memory_bytes() -> int:
+    """Memory the machine can still give [bytes] (``MemAvailable`` of /proc/meminfo, else physical memory)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+
+
+def profile_memory_bytes(length_m: float, method: str, ds_m: float | None = None) -> int:
+    """Peak memory [bytes] :func:`generate_profile` needs for a whole profile of ``length_m``.
+
+    A :class:`StreamProfile` (what :meth:`VehicleRoad.iso` uses for the thesis method)
+    needs a few MB whatever its length.
+    """
+    ds = load_road_config().ds_m if ds_m is None else ds_m
+    return int(max(math.ceil(length_m / ds), 16) * _BYTES_PER_SAMPLE[method])
+
+
+def check_profile_memory(length_m: float, method: str, ds_m: float | None = None) -> None:
+    """Refuse, before any work, a whole profile that needs more memory than the machine has.
+
+    Raises
+    ------
+    ValueError
+        Naming ``length_m``, the estimate and what is available.
+    """
+    need = profile_memory_bytes(length_m, method, ds_m)
+    have = available_memory_bytes()
+    if need > have:
+        raise ValueError(
+            f"length_m: a {method} road of {length_m / 1000:.6g} km needs ~{need / 1e9:.3g} GB of memory, "
+            f"more than the {have / 1e9:.3g} GB available"
+            + ("; the thesis method streams any length" if method != "thesis" else "")
+        )
 
 
 def _harmonic_spectrum(
@@ -302,6 +358,250 @@ def _harmonic_spectrum(
     # A_i = sqrt(2·G_d(n_i)·Δn), G_d = G_r·n⁻² (Eq. 2.33, β = -2)
     amp[band] = np.sqrt(2.0 * G_r * n[band] ** -2 * dn)
     return amp, np.asarray(n, dtype=float)
+
+
+class _StreamState(NamedTuple):
+    """What the thesis generator carries from one block to the next (a checkpoint)."""
+
+    rngs: tuple[np.random.Generator, np.random.Generator]
+    z_last: tuple[float, float]  # last height of track 1 (left) and track 2 (independent)
+    zi_h1: FloatArray  # forward H_1 filter of the left track
+    zi_b: FloatArray  # B filter of track 2
+
+
+class _ThesisStream:
+    """Both tracks of the thesis generator, generated a block of samples at a time.
+
+    Sample ``i`` of a track depends only on the seed and ``i``: the blocks are
+    generated in order (the random streams and the filter states carried over; a
+    checkpoint of them is kept per block, ~1 kB), a block that fell out of the
+    cache is generated again from its checkpoint, to the same bits. The right
+    track's zero-phase part needs the left track ``_lookahead`` samples ahead.
+    """
+
+    def __init__(
+        self,
+        G_r: float,
+        ds_m: float,
+        lambda0_m: float,
+        track_m: float,
+        rho: float,
+        seed: int | np.random.Generator | None,
+        block: int = _BLOCK,
+    ) -> None:
+        from scipy.signal import bilinear, lfilter_zi
+
+        self.block = int(block)
+        # the left track draws from the seed's own stream (the same numbers as before streaming),
+        # the independent track from a child stream of it; a Generator passed in gives a child
+        # (each call a new one) and is not drawn from
+        rng = seed.spawn(1)[0] if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        second = rng.spawn(1)[0]
+        a = 2.0 * math.pi / lambda0_m
+        self._phi = math.exp(-a * ds_m)
+        # stationary variance ∫ G_r/(n² + 1/λ0²) dn = π·G_r·λ0/2
+        self._var = math.pi * G_r * lambda0_m / 2.0
+        self._same = track_m == 0.0
+        fs = 1.0 / ds_m
+        wc = 2.0 * math.pi * rho / track_m if track_m > 0 else 1.0
+        # γ = |H_1|², H_1(p) = ω_c/(p + ω_c) (bilinear)
+        self._h1 = bilinear([wc], [1.0, wc], fs)
+        # |B|² = 1 − γ², B(p) = p·(p + √2·ω_c)/(p + ω_c)² (its causal, minimum-phase factor)
+        self._b = bilinear([1.0, math.sqrt(2.0) * wc, 0.0], [1.0, 2.0 * wc, wc * wc], fs)
+        self._zi1 = np.asarray(lfilter_zi(*self._h1), dtype=float)
+        self._zib = np.asarray(lfilter_zi(*self._b), dtype=float)
+        pole = abs(float((2.0 * fs - wc) / (2.0 * fs + wc)))
+        # the backward pass starts this far ahead: its start-up error decays as pole^M < e^-40
+        self._lookahead = 1 if pole == 0.0 else math.ceil(40.0 / -math.log(pole)) + 1
+        self._ckpt: list[_StreamState | None] = [None]  # state at the start of block b (None: the start)
+        self._first_rngs = (rng, second)
+        self._base: OrderedDict[int, tuple[FloatArray, FloatArray, FloatArray]] = OrderedDict()
+        self._tracks: OrderedDict[int, tuple[FloatArray, FloatArray]] = OrderedDict()
+
+    def _ou(self, rng: np.random.Generator, z_last: float | None) -> FloatArray:
+        from scipy.signal import lfilter
+
+        phi, var = self._phi, self._var
+        xi = rng.standard_normal(self.block)
+        c = math.sqrt(var * (1.0 - phi * phi))
+        out = np.empty(self.block)
+        if z_last is None:
+            z0 = math.sqrt(var) * xi[0]  # the stationary distribution at the start
+            out[0] = z0
+            # exact discretisation: z_{k+1} = φ·z_k + sqrt(var·(1-φ²))·ξ_k
+            out[1:], _ = lfilter([1.0], [1.0, -phi], c * xi[1:], zi=[phi * z0])
+        else:
+            out[:], _ = lfilter([1.0], [1.0, -phi], c * xi, zi=[phi * z_last])
+        return out
+
+    def _generate(self, state: _StreamState | None) -> tuple[tuple[FloatArray, FloatArray, FloatArray], _StreamState]:
+        """One block from the state at its start; the checkpoint itself is left as it was."""
+        from scipy.signal import lfilter
+
+        r1, r2 = (copy.deepcopy(r) for r in (state.rngs if state else self._first_rngs))
+        z1 = self._ou(r1, state.z_last[0] if state else None)
+        z2 = self._ou(r2, state.z_last[1] if state else None)
+        # filters start in their steady state for the first samples (no start-up transient)
+        zi1 = state.zi_h1 if state else self._zi1 * z1[0]
+        zib = state.zi_b if state else self._zib * z2[0]
+        y1, zf1 = lfilter(*self._h1, z1, zi=zi1)
+        w2, zfb = lfilter(*self._b, z2, zi=zib)
+        nxt = _StreamState((r1, r2), (float(z1[-1]), float(z2[-1])), np.asarray(zf1), np.asarray(zfb))
+        return (z1, np.asarray(y1, dtype=float), np.asarray(w2, dtype=float)), nxt
+
+    def _base_block(self, b: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Left track, its forward H_1 and B of the independent track, block ``b``."""
+        hit = self._base.get(b)
+        if hit is not None:
+            self._base.move_to_end(b)
+            return hit
+        while len(self._ckpt) <= b:  # blocks never generated: in order, keeping checkpoints
+            k = len(self._ckpt) - 1
+            self._base_block(k)
+        out, nxt = self._generate(self._ckpt[b])
+        if len(self._ckpt) == b + 1:
+            self._ckpt.append(nxt)
+        self._base[b] = out
+        while len(self._base) > _CACHED_BLOCKS + math.ceil(self._lookahead / self.block):
+            self._base.popitem(last=False)
+        return out
+
+    def block_tracks(self, b: int) -> tuple[FloatArray, FloatArray]:
+        """Left and right track of block ``b`` (samples ``b·block .. (b+1)·block - 1``)."""
+        hit = self._tracks.get(b)
+        if hit is not None:
+            self._tracks.move_to_end(b)
+            return hit
+        from scipy.signal import lfilter
+
+        z1, y1, w2 = self._base_block(b)
+        if self._same:
+            out = (z1, z1)
+        else:
+            ahead = [y1]
+            k = b
+            while sum(a.shape[0] for a in ahead) < self.block + self._lookahead:
+                k += 1
+                ahead.append(self._base_block(k)[1])
+            y = np.concatenate(ahead)[: self.block + self._lookahead]
+            # backward pass of H_1 (zero phase: γ = |H_1|²), from its steady state far ahead
+            back = lfilter(*self._h1, y[::-1], zi=self._zi1 * y[-1])[0][::-1]
+            # Z_R = γ·Z_L + B·Z_2
+            out = (z1, np.asarray(back[: self.block] + w2, dtype=float))
+        self._tracks[b] = out
+        while len(self._tracks) > _CACHED_BLOCKS:
+            self._tracks.popitem(last=False)
+        return out
+
+    def samples(self, i0: int, i1: int) -> tuple[FloatArray, FloatArray]:
+        """Left and right heights of samples ``i0 .. i1 - 1`` (``0 <= i0 <= i1``)."""
+        if i1 <= i0:
+            return np.zeros(0), np.zeros(0)
+        b0, b1 = i0 // self.block, (i1 - 1) // self.block
+        if b0 == b1:
+            left, right = self.block_tracks(b0)
+            j = i0 - b0 * self.block
+            return left[j : j + i1 - i0], right[j : j + i1 - i0]
+        left, right = np.empty(i1 - i0), np.empty(i1 - i0)
+        for b in range(b0, b1 + 1):
+            lb, rb = self.block_tracks(b)
+            s0, s1 = max(i0, b * self.block), min(i1, (b + 1) * self.block)
+            left[s0 - i0 : s1 - i0] = lb[s0 - b * self.block : s1 - b * self.block]
+            right[s0 - i0 : s1 - i0] = rb[s0 - b * self.block : s1 - b * self.block]
+        return left, right
+
+
+class StreamProfile(_WheelHeights):
+    """A thesis-method ISO road of unbounded length, generated a block at a time as it is read.
+
+    The same interface as :class:`TrackProfile` (``heights``, ``wheel_heights``,
+    ``ds_m``, ``start_m``, ``G_r``); sample ``i`` is at ``start_m + i·ds_m``.
+    Distances before ``start_m`` see the first sample; there is no end. Memory is a
+    few cached blocks (~10 MB) whatever is read; reading forward is what it is fast
+    at, reading far back regenerates the block from its checkpoint.
+    """
+
+    periodic = False
+
+    def __init__(self, stream: _ThesisStream, ds_m: float, start_m: float, G_r: float, description: str) -> None:
+        self._stream = stream
+        self.ds_m = float(ds_m)
+        self.start_m = float(start_m)
+        self.G_r = float(G_r)
+        self.description = description
+
+    @property
+    def length_m(self) -> float:
+        """Unbounded."""
+        return math.inf
+
+    def samples(self, i0: int, i1: int) -> tuple[FloatArray, FloatArray]:
+        """Left and right grid samples ``i0 .. i1 - 1`` [m]."""
+        return self._stream.samples(int(i0), int(i1))
+
+    def heights(self, distance_m: ArrayLike, side: Side = "left") -> FloatArray:
+        """Height [m] of one track at ``distance_m`` (any shape), linear interpolation."""
+        u = (np.asarray(distance_m, dtype=float) - self.start_m) / self.ds_m
+        if u.size == 0:
+            return np.zeros(u.shape)
+        if not np.all(np.isfinite(u)):
+            raise ValueError("distance_m: must be finite")
+        i0 = np.floor(u)
+        frac = u - i0
+        i = i0.astype(np.int64)
+        before = i < 0
+        frac = np.where(before, 0.0, frac)  # before the start the first sample holds
+        i = np.maximum(i, 0)
+        lo = int(i.min())
+        left, right = self._stream.samples(lo, int(i.max()) + 2)
+        z = left if side == "left" else right
+        j = i - lo
+        # linear interpolation between grid samples
+        return np.asarray(z[j] * (1.0 - frac) + z[j + 1] * frac, dtype=float)
+
+
+def _road_params(
+    road_class: str | float, ds_m: float | None, track_m: float, method: str | None
+) -> tuple[RoadConfig, str, float, float, str]:
+    """Config, method, grid step, G_r and label of a generator call (arguments checked, named)."""
+    cfg = load_road_config()
+    method = cfg.default_method if method is None else method
+    if method not in GENERATORS:
+        raise ValueError(f"method: must be one of {', '.join(GENERATORS)}, got {method!r}")
+    ds = cfg.ds_m if ds_m is None else float(ds_m)
+    if not (ds > 0 and math.isfinite(ds)):
+        raise ValueError(f"ds_m: must be > 0, got {ds_m}")
+    if not (track_m >= 0 and math.isfinite(track_m)):
+        raise ValueError(f"track_m: must be >= 0, got {track_m}")
+    if isinstance(road_class, str):
+        rc = iso_class(road_class)
+        return cfg, method, ds, rc.G_r, f"ISO 8608 class {rc.name}"
+    G_r = float(road_class)
+    if not (G_r > 0 and math.isfinite(G_r)):
+        raise ValueError(f"road_class: G_r must be > 0, got {road_class}")
+    return cfg, method, ds, G_r, f"G_r = {G_r:.3g} m/cycle"
+
+
+def stream_profile(
+    road_class: str | float = "C",
+    seed: int | np.random.Generator | None = 1,
+    *,
+    ds_m: float | None = None,
+    track_m: float = 1.55,
+    start_m: float = 0.0,
+    rho: float | None = None,
+    lambda0_m: float | None = None,
+) -> StreamProfile:
+    """A two-track thesis-method ISO 8608 road of any length, generated as it is read.
+
+    Its first ``N`` samples are those of ``generate_profile(road_class, N·ds_m, seed,
+    method="thesis", ...)``. Parameters as :func:`generate_profile`.
+    """
+    cfg, _, ds, G_r, label = _road_params(road_class, ds_m, track_m, "thesis")
+    lam0 = cfg.lambda0_m if lambda0_m is None else lambda0_m
+    r = cfg.coherence_rho if rho is None else rho
+    stream = _ThesisStream(G_r, ds, lam0, track_m, r, seed)
+    return StreamProfile(stream, ds, start_m, G_r, f"{label}, thesis")
 
 
 def generate_profile(
@@ -343,45 +643,35 @@ def generate_profile(
     Returns
     -------
     TrackProfile
-        Periodic profile of ``ceil(length_m/ds_m)`` samples per track.
+        Periodic profile of ``ceil(length_m/ds_m)`` samples per track (the thesis
+        method: the first samples of :func:`stream_profile`'s).
+
+    Raises
+    ------
+    ValueError
+        A bad argument (named), or a profile that needs more memory than the
+        machine has (``length_m``, with the estimate).
     """
-    cfg = load_road_config()
-    method = cfg.default_method if method is None else method
-    if method not in GENERATORS:
-        raise ValueError(f"method: must be one of {', '.join(GENERATORS)}, got {method!r}")
-    ds = cfg.ds_m if ds_m is None else float(ds_m)
-    if not (ds > 0 and math.isfinite(ds)):
-        raise ValueError(f"ds_m: must be > 0, got {ds_m}")
+    cfg, method, ds, G_r, label = _road_params(road_class, ds_m, track_m, method)
     if not (length_m > 0 and math.isfinite(length_m)):
         raise ValueError(f"length_m: must be > 0, got {length_m}")
-    if track_m < 0:
-        raise ValueError(f"track_m: must be >= 0, got {track_m}")
-    if isinstance(road_class, str):
-        rc = iso_class(road_class)
-        G_r, label = rc.G_r, f"ISO 8608 class {rc.name}"
-    else:
-        G_r = float(road_class)
-        if not (G_r > 0 and math.isfinite(G_r)):
-            raise ValueError(f"road_class: G_r must be > 0, got {road_class}")
-        label = f"G_r = {G_r:.3g} m/cycle"
-    lam0 = cfg.lambda0_m if lambda0_m is None else lambda0_m
+    check_profile_memory(length_m, method, ds)
+    n_points = max(math.ceil(length_m / ds), 16)
+    if method == "thesis":
+        lam0 = cfg.lambda0_m if lambda0_m is None else lambda0_m
+        r = cfg.coherence_rho if rho is None else rho
+        z1, zr = _ThesisStream(G_r, ds, lam0, track_m, r, seed).samples(0, n_points)
+        return TrackProfile(ds, z1, zr, start_m=start_m, periodic=True, G_r=G_r, description=f"{label}, {method}")
     nlo = cfg.n_min if n_min is None else n_min
     nhi = cfg.n_max if n_max is None else n_max
-    n_points = max(math.ceil(length_m / ds), 16)
     rng = _rng(seed)
-    if method == "thesis":
-        z1 = _thesis_track(G_r, n_points, ds, lam0, rng)
-        z2 = _thesis_track(G_r, n_points, ds, lam0, rng)
-        Z1, Z2 = np.fft.rfft(z1), np.fft.rfft(z2)
-        n = np.fft.rfftfreq(n_points, ds)
-    else:
-        amp, n = _harmonic_spectrum(G_r, n_points, ds, nlo, nhi, rng)
-        ph1 = rng.uniform(0.0, 2.0 * math.pi, n.shape[0])
-        ph2 = rng.uniform(0.0, 2.0 * math.pi, n.shape[0])
-        # irfft(N/2·A·e^{iφ}) = Σ A·cos(2π·n·s + φ)
-        Z1 = 0.5 * n_points * amp * np.exp(1j * ph1)
-        Z2 = 0.5 * n_points * amp * np.exp(1j * ph2)
-        z1 = np.fft.irfft(Z1, n_points)
+    amp, n = _harmonic_spectrum(G_r, n_points, ds, nlo, nhi, rng)
+    ph1 = rng.uniform(0.0, 2.0 * math.pi, n.shape[0])
+    ph2 = rng.uniform(0.0, 2.0 * math.pi, n.shape[0])
+    # irfft(N/2·A·e^{iφ}) = Σ A·cos(2π·n·s + φ)
+    Z1 = 0.5 * n_points * amp * np.exp(1j * ph1)
+    Z2 = 0.5 * n_points * amp * np.exp(1j * ph2)
+    z1 = np.fft.irfft(Z1, n_points)
     gam = coherence(n, track_m, rho)
     # Z_R = γ·Z_L + sqrt(1-γ²)·Z_2 keeps the PSD of both tracks
     zr = np.fft.irfft(gam * Z1 + np.sqrt(1.0 - gam**2) * Z2, n_points)
@@ -499,12 +789,13 @@ class VehicleRoad:
     Notes
     -----
     ``heights_at_step(k)`` returns shape ``(4,)`` (FL, FR, RL, RR); ``heights(n_steps)``
-    returns all ``(n_steps + 1, 4)`` samples at once. Both are deterministic.
+    returns all ``(n_steps + 1, 4)`` samples at once, ``heights_between(k0, k1)`` the
+    steps ``k0..k1-1`` (the same numbers, a block at a time). All are deterministic.
     """
 
     def __init__(
         self,
-        profile: TrackProfile,
+        profile: TrackProfile | StreamProfile,
         speed_mps: float | Callable[[FloatArray], FloatArray],
         wheelbase_m: float,
         dt_s: float,
@@ -532,6 +823,17 @@ class VehicleRoad:
         """Wheel heights at steps ``0..n_steps``, shape ``(n_steps + 1, 4)`` [m]."""
         return self.profile.wheel_heights(self.distance(n_steps), self.wheelbase_m)
 
+    def distance_between(self, k0: int, k1: int) -> FloatArray:
+        """Front-axle distance at steps ``k0..k1-1`` [m] (the values of :meth:`distance`)."""
+        if callable(self.speed_mps):
+            return self.distance(k1 - 1)[k0:k1]
+        # d_k = d_0 + v·k·dt, the same samples as distance()
+        return np.asarray(self.start_distance_m + self.speed_mps * (np.arange(k0, k1) * self.dt_s), dtype=float)
+
+    def heights_between(self, k0: int, k1: int) -> FloatArray:
+        """Wheel heights at steps ``k0..k1-1``, shape ``(k1 - k0, 4)`` [m] (rows of :meth:`heights`)."""
+        return self.profile.wheel_heights(self.distance_between(k0, k1), self.wheelbase_m)
+
     def heights_at_step(self, k: int) -> FloatArray:
         """Wheel heights at step ``k``, shape ``(4,)`` [m] (FL, FR, RL, RR)."""
         if callable(self.speed_mps):
@@ -556,14 +858,25 @@ class VehicleRoad:
         method: str | None = None,
         **kwargs: Any,
     ) -> VehicleRoad:
-        """ISO road long enough for ``duration_s`` at ``speed_mps`` (plus the wheelbase behind)."""
+        """ISO road for ``duration_s`` at ``speed_mps`` (plus the wheelbase behind).
+
+        The thesis method gives a :class:`StreamProfile` (any duration in a few MB;
+        its samples are those of :func:`generate_profile`), the harmonic method a whole
+        periodic profile of the needed length (refused if the machine lacks the memory).
+        """
         if not (speed_mps > 0 and math.isfinite(speed_mps)):
             raise ValueError(f"speed_mps: must be > 0, got {speed_mps}")
         if not (duration_s > 0 and math.isfinite(duration_s)):
             raise ValueError(f"duration_s: must be > 0, got {duration_s}")
         margin = wheelbase_m + 5.0
         length = speed_mps * duration_s + margin + 5.0
-        prof = generate_profile(road_class, length, seed, method=method, track_m=track_m, start_m=-margin, **kwargs)
+        resolved = load_road_config().default_method if method is None else method
+        prof: TrackProfile | StreamProfile
+        if resolved == "thesis":
+            kw = {k: v for k, v in kwargs.items() if k not in ("n_min", "n_max")}  # harmonic-only
+            prof = stream_profile(road_class, seed, track_m=track_m, start_m=-margin, **kw)
+        else:
+            prof = generate_profile(road_class, length, seed, method=method, track_m=track_m, start_m=-margin, **kwargs)
         return cls(prof, speed_mps, wheelbase_m, dt_s)
 
 

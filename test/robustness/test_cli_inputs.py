@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import errno
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -78,9 +79,12 @@ def test_road(cli, files: dict[str, str], tmp_path: Path, extra: list[str], name
 def test_road_out_on_a_full_disk_leaves_nothing(cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:  # type: ignore[no-untyped-def]
     real = np.savetxt
 
-    def full(fname: str, *a: object, **k: object) -> None:
-        with open(fname, "w") as f:
-            f.write("t_s,dist")  # a half-written start, then the disk is full
+    def full(fname: Any, *a: object, **k: object) -> None:
+        if hasattr(fname, "write"):  # rows written block by block to an open file
+            fname.write("0.0,0.0,1.")  # a half-written row, then the disk is full
+        else:
+            with open(fname, "w") as f:
+                f.write("t_s,dist")
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(np, "savetxt", full)
