@@ -171,7 +171,9 @@ def load_mapping(path: str | os.PathLike[str]) -> TopicMapping:
     Top-level keys: ``corners`` (corner -> signal -> {topic, field, scale, offset},
     plus ``axle: front|rear``), ``axles`` (axle -> signal), ``speed`` (a signal or a
     number in m/s), ``battery`` (voltage/current signals), ``faults`` (topic),
-    ``vehicle`` (front/rear overrides of ``m_s_kg``, ``m_u_kg``, ``k_s_Npm``, ``k_u_Npm``).
+    ``vehicle`` (front/rear overrides of ``m_s_kg``, ``m_u_kg``, ``k_s_Npm``, ``k_u_Npm``),
+    ``time`` (``header``, the default: the messages' header stamps, sim time on the vehicle's
+    graph, whatever the real-time factor of the recording; ``log``: the receive times).
     """
     src = str(path)
     data = load_yaml(path)
@@ -179,7 +181,7 @@ def load_mapping(path: str | os.PathLike[str]) -> TopicMapping:
     for k in data:
         if k not in known:
             raise ConfigError(f"unknown key (expected {', '.join(sorted(known))})", str(k), src)
-    m = TopicMapping(source=src, time=str(data.get("time", "log")))
+    m = TopicMapping(source=src, time=str(data.get("time", TopicMapping.time)))
     if m.time not in ("log", "header"):
         raise ConfigError("time must be 'log' (receive time) or 'header' (header.stamp)", "time", src)
     corners = data.get("corners") or {}

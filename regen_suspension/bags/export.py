@@ -13,17 +13,87 @@ import numpy as np
 
 from regen_suspension.bags.reader import Bag, BagError
 
-__all__ = ["bag_info", "export_topics", "format_info", "table_columns"]
+__all__ = ["STAMP_FIELDS", "bag_info", "export_topics", "format_info", "stamp_spans", "table_columns"]
+
+# The message's own time, where its first field carries one: std_msgs/Header (header.stamp), or
+# rosgraph_msgs/Clock (clock). Sim time on the vehicle's graph.
+STAMP_FIELDS: tuple[tuple[str, str], ...] = (
+    ("header.stamp.sec", "header.stamp.nanosec"),
+    ("clock.sec", "clock.nanosec"),
+)
+
+
+def _stamp_fields(bag: Bag, topic: str) -> tuple[str, str] | None:
+    try:
+        known = {p for p, _ in bag.fields(topic)}
+    except BagError:  # no definition in the bag: no stamp to read
+        return None
+    return next((pair for pair in STAMP_FIELDS if set(pair) <= known), None)
+
+
+def stamp_spans(bag: Bag) -> dict[str, tuple[str, int, int]]:
+    """Per topic with messages: ``(time base, first, last)`` [ns] of the messages' own times.
+
+    The time base is ``header`` or ``clock`` (the stamp inside the message, sim time on the
+    vehicle's graph) and else ``publish`` (the publish times the recorder wrote). Stamped
+    topics are decoded in one pass over the chunks (only their stamp fields).
+    """
+    spec: dict[str, list[str] | None] = {}
+    bases: dict[str, str] = {}
+    for name, t in bag.topics.items():
+        if not t.count:
+            continue
+        pair = _stamp_fields(bag, name)
+        if pair is not None:
+            spec[name] = list(pair)
+            bases[name] = pair[0].split(".")[0]
+    data = bag.read_topics(spec) if spec else {}
+    out: dict[str, tuple[str, int, int]] = {}
+    for name, t in bag.topics.items():
+        if not t.count:
+            continue
+        if name in data:
+            d = data[name]
+            sec, nsec = (np.asarray(d[f], dtype=np.int64) for f in spec[name] or ())
+            ns = sec * 1_000_000_000 + nsec
+            if ns.size:
+                out[name] = (bases[name], int(ns.min()), int(ns.max()))
+                continue
+        out[name] = ("publish", *_publish_span(bag, name))
+    return out
+
+
+def _publish_span(bag: Bag, topic: str) -> tuple[int, int]:
+    lo, hi = 2**63 - 1, 0
+    for _, _, pt, _ in bag.messages([topic]):
+        lo, hi = min(lo, pt), max(hi, pt)
+    return (lo, hi) if hi else (0, 0)
+
+
+def _rate(count: int, lo: int, hi: int) -> float:
+    span = (hi - lo) * 1e-9
+    return (count - 1) / span if count > 1 and span > 0 else float("nan")
 
 
 def bag_info(bag: Bag) -> dict[str, Any]:
-    """Summary of a bag as plain data (what ``bag info --json`` prints)."""
+    """Summary of a bag as plain data (what ``bag info --json`` prints).
+
+    Per topic, ``rate_hz`` is over the messages' own times (``time_base``: the header or
+    clock stamp, sim time on the vehicle's graph, else the publish time) and
+    ``wall_rate_hz`` over the receive (log) times beside it; ``sim_duration_s`` is the
+    span of ``/clock`` when the bag has one.
+    """
+    from regen_suspension.bags.drops import dropped_messages
+    from regen_suspension.topics import CLOCK
+
+    spans = stamp_spans(bag)
     files = []
     for f in bag.files:
         files.append({"path": str(f.path), "bytes": os.path.getsize(f.path), "messages": f.message_count})
     start, end = bag.start_ns, bag.end_ns
     meta = bag.metadata_yaml() or {}
     custom = meta.get("custom_data") or {}
+    clock = spans.get(CLOCK)
     return {
         "path": str(bag.path),
         "files": files,
@@ -32,14 +102,18 @@ def bag_info(bag: Bag) -> dict[str, Any]:
         "start_ns": start,
         "end_ns": end,
         "duration_s": (end - start) * 1e-9 if end > start else 0.0,
+        "sim_duration_s": (clock[2] - clock[1]) * 1e-9 if clock and clock[0] == "clock" else None,
         "messages": bag.message_count,
+        "dropped_messages": dropped_messages(bag),
         "custom_data": custom,
         "topics": [
             {
                 "name": t.name,
                 "type": t.type,
                 "count": t.count,
-                "rate_hz": t.rate_hz,
+                "rate_hz": _rate(t.count, *spans[t.name][1:]) if t.name in spans else float("nan"),
+                "time_base": spans[t.name][0] if t.name in spans else None,
+                "wall_rate_hz": t.rate_hz,
                 "start_ns": t.start_ns,
                 "end_ns": t.end_ns,
             }
@@ -66,7 +140,8 @@ def format_info(info: dict[str, Any]) -> str:
         f"Files:             {', '.join(Path(f['path']).name for f in info['files'])}",
         f"Bag size:          {_human_bytes(info['bytes'])}",
         "Storage id:        mcap",
-        f"Duration:          {info['duration_s']:.3f} s",
+        f"Duration:          {info['duration_s']:.3f} s wall"
+        + (f", {info['sim_duration_s']:.3f} s sim (/clock)" if info.get("sim_duration_s") is not None else ""),
         f"Start:             {_stamp(info['start_ns'])}",
         f"End:               {_stamp(info['end_ns'])}",
         f"Messages:          {info['messages']}",
@@ -76,11 +151,20 @@ def format_info(info: dict[str, Any]) -> str:
         lines.append(f"Dropped:           {dropped}")
     w_name = max([len(t["name"]) for t in info["topics"]] + [5])
     w_type = max([len(t["type"]) for t in info["topics"]] + [4])
-    lines.append("Topic information:")
-    lines.append(f"  {'topic':<{w_name}}  {'type':<{w_type}}  {'count':>9}  {'rate [Hz]':>10}")
+    lines.append("Topic information (rate over the messages' own stamps: header/clock = sim time, else publish time;")
+    lines.append("wall: over the receive times, start-up and pauses included):")
+    lines.append(
+        f"  {'topic':<{w_name}}  {'type':<{w_type}}  {'count':>9}  {'rate [Hz]':>10}  {'stamp':<7}  {'wall [Hz]':>10}"
+    )
+
+    def hz(x: Any) -> str:
+        return f"{x:.1f}" if isinstance(x, float | int) and x == x else "-"
+
     for t in info["topics"]:
-        rate = f"{t['rate_hz']:.1f}" if t["rate_hz"] == t["rate_hz"] else "-"
-        lines.append(f"  {t['name']:<{w_name}}  {t['type']:<{w_type}}  {t['count']:>9}  {rate:>10}")
+        lines.append(
+            f"  {t['name']:<{w_name}}  {t['type']:<{w_type}}  {t['count']:>9}  {hz(t['rate_hz']):>10}  "
+            f"{t.get('time_base') or '-':<7}  {hz(t.get('wall_rate_hz')):>10}"
+        )
     return "\n".join(lines)
 
 

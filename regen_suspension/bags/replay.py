@@ -8,12 +8,37 @@ logic is testable without ROS.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
+
+import numpy as np
 
 from regen_suspension.bags.reader import Bag, BagError
 
-__all__ = ["ReplayItem", "replay_schedule"]
+__all__ = ["ReplayItem", "replay_schedule", "sim_clock"]
+
+
+def sim_clock(bag: Bag) -> Callable[[int], int] | None:
+    """Bag (log) time [ns] -> the recorded sim time [ns], from the bag's ``/clock``; None without one.
+
+    What ``replay --clock`` publishes: the last ``/clock`` recorded at or before that log time
+    (what a subscriber saw then; the sim time before the first one is that first value).
+    """
+    from regen_suspension.topics import CLOCK
+
+    if CLOCK not in bag.topics or bag.topics[CLOCK].count == 0:
+        return None
+    d = bag.read_fields(CLOCK, ["clock.sec", "clock.nanosec"])
+    log = np.asarray(d["log_time"], dtype=np.int64)
+    sim = np.asarray(d["clock.sec"], dtype=np.int64) * 1_000_000_000 + np.asarray(d["clock.nanosec"], dtype=np.int64)
+    # monotonic in log time: a reordered message never runs the clock backwards
+    sim = np.maximum.accumulate(sim)
+
+    def at(log_ns: int) -> int:
+        i = int(np.searchsorted(log, log_ns, side="right")) - 1
+        return int(sim[max(i, 0)])
+
+    return at
 
 
 @dataclass(frozen=True)

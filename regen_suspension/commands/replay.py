@@ -20,8 +20,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "replay",
         help="republish a bag with the recorded timing (and /clock), e.g. to drive live corner controllers",
         description="Republish the recorded messages of a bag at their recorded times (scaled by --rate). "
-        "With --clock, /clock carries the bag time and the recorded /clock is not replayed, so nodes on "
-        "use_sim_time follow the recording. Replay only the excitation topics to drive live corner "
+        "With --clock, /clock carries the bag's sim time (the last /clock recorded by then; the log time for "
+        "a bag without /clock) and the recorded /clock is not replayed, so nodes on use_sim_time follow the "
+        "recording on its time base. Replay only the excitation topics to drive live corner "
         "controllers running another damping law (hardware-in-the-loop style).",
     )
     p.add_argument("bag", help="bag directory or .mcap file")
@@ -34,7 +35,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         const=100.0,
         type=_HZ,
         metavar="HZ",
-        help="publish /clock with the bag time at HZ (default 100 Hz when given)",
+        help="publish /clock with the bag's sim time at HZ (default 100 Hz when given)",
     )
     p.add_argument(
         "--delay", type=_SECONDS, default=0.5, metavar="S", help="wait S s for discovery first (default 0.5)"

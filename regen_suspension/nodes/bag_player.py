@@ -3,9 +3,11 @@
 Publishes the recorded CDR bytes as they are (``publish(bytes)``), on publishers
 of the recorded types with the recorded QoS (reliability, durability, depth),
 at the due times of :func:`regen_suspension.bags.replay.replay_schedule`. With
-``clock_hz`` > 0 it also publishes ``/clock`` with the bag time (the recorded
-``/clock`` topic is then not replayed), so nodes on ``use_sim_time`` follow the
-recording: a recorded road run drives live corner controllers running another
+``clock_hz`` > 0 it also publishes ``/clock`` at that rate (the recorded
+``/clock`` topic is then not replayed) with the bag's sim time — the last
+``/clock`` recorded by then (:func:`regen_suspension.bags.replay.sim_clock`)
+— or, for a bag without ``/clock``, the log time (as ``ros2 bag play --clock``), so
+nodes on ``use_sim_time`` follow the recording on its own time base: a recorded road run drives live corner controllers running another
 damping law, hardware-in-the-loop style.
 """
 
@@ -23,7 +25,7 @@ from rosgraph_msgs.msg import Clock
 
 from regen_suspension.bags.msgdefs import MessageDefinitionError, import_message_type
 from regen_suspension.bags.reader import Bag, BagError
-from regen_suspension.bags.replay import replay_schedule
+from regen_suspension.bags.replay import replay_schedule, sim_clock
 from regen_suspension.topics import CLOCK
 
 __all__ = ["BagPlayerNode"]
@@ -71,7 +73,8 @@ class BagPlayerNode(Node):
             except MessageDefinitionError as exc:
                 raise BagError(f"{name}: cannot replay it: {exc}") from None
             self.pubs[name] = self.create_publisher(cls, name, _qos(info.qos))
-        if clock_hz > 0 and bag.end_ns > _CLOCK_MAX_NS:
+        self.sim_clock = sim_clock(bag) if clock_hz > 0 else None
+        if clock_hz > 0 and self.sim_clock is None and bag.end_ns > _CLOCK_MAX_NS:
             raise BagError(
                 f"--clock: the bag's log times reach {bag.end_ns} ns (after 2038), beyond what /clock "
                 "(int32 seconds) can carry; replay without --clock"
@@ -80,10 +83,11 @@ class BagPlayerNode(Node):
         self.published = 0
 
     def wait_for_subscribers(self, timeout_s: float) -> bool:
-        """Wait until every publisher is matched (or the timeout passes)."""
+        """Wait until every publisher (``/clock`` included) is matched (or the timeout passes)."""
         end = time.monotonic() + timeout_s
         while time.monotonic() < end and rclpy_ok():
-            if all(p.get_subscription_count() > 0 for p in self.pubs.values()):
+            pubs = [*self.pubs.values(), *([self.clock_pub] if self.clock_pub is not None else [])]
+            if all(p.get_subscription_count() > 0 for p in pubs):
                 return True
             time.sleep(0.01)
         return False
@@ -113,7 +117,8 @@ class BagPlayerNode(Node):
             while True:
                 now = time.perf_counter() - start
                 if self.clock_pub is not None and next_clock <= min(now, item.due_s):
-                    self._publish_clock(t0_ns + int(next_clock * rate * 1e9))
+                    bag_ns = t0_ns + int(next_clock * rate * 1e9)
+                    self._publish_clock(self.sim_clock(bag_ns) if self.sim_clock is not None else bag_ns)
                     next_clock += clock_period
                     continue
                 wait = min(item.due_s, next_clock) - now

@@ -233,7 +233,7 @@ def test_info_and_export(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     assert code == 0
     info = json.loads(out)
     assert {t["name"]: t["count"] for t in info["topics"]} == {t: 40 for t in TYPES}
-    assert info["topics"][0]["rate_hz"] == pytest.approx(100.0, rel=0.01)
+    assert info["topics"][0]["wall_rate_hz"] == pytest.approx(100.0, rel=0.01)
     code, out, _ = _cli(capsys, "bag", "info", str(tmp_path / "e"))
     assert "CornerState" in out and "Duration" in out
     with Bag(tmp_path / "e") as b:
