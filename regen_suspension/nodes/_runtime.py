@@ -123,22 +123,29 @@ class ParamSpec:
 def declare_all(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
     """Declare every spec (values from the parameter files override defaults); check them.
 
+    An integer given for a double parameter (``ceq: 5`` in a parameter file) is taken as
+    that double, as the ``param set`` command does.
+
     Raises
     ------
     UserError
         A value from a parameter file is invalid (the reason names the parameter).
     """
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+    from rclpy.parameter import Parameter
 
     values: dict[str, Any] = {}
+    overrides: dict[str, Parameter] = node._parameter_overrides
     for s in specs:
+        given = overrides.get(s.name)
+        if isinstance(s.default, float) and given is not None and given.type_ == Parameter.Type.INTEGER:
+            # a parameter file's 5 for a double is 5.0 (ROS users write integers; rclpy alone refuses the type)
+            overrides[s.name] = Parameter(s.name, Parameter.Type.DOUBLE, float(given.value))
         try:
             p = node.declare_parameter(s.name, s.default, s.descriptor())
         except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
             raise UserError(f"{node.get_fully_qualified_name()}: parameter {s.name}: {exc}") from None
         v = p.value
-        if isinstance(s.default, float) and isinstance(v, int) and not isinstance(v, bool):
-            v = float(v)
         reason = s.check(v)
         if reason:
             raise UserError(f"{node.get_fully_qualified_name()}: parameter {reason}")
