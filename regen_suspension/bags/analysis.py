@@ -289,7 +289,8 @@ class AnalysisResult:
 
 def _load(
     bag: Bag, mapping: TopicMapping
-) -> tuple[dict[str, dict[str, Series]], dict[str, dict[str, Series]], dict[str, Series], list[str], int]:
+) -> tuple[dict[str, dict[str, Series]], dict[str, dict[str, Series]], dict[str, Series], list[str], int, bool]:
+    """Signals of the mapping as series on one time base (the last value: header stamps used)."""
     warnings: list[str] = []
     wanted: dict[str, set[str]] = {}
     all_sigs: list[Signal] = []
@@ -319,18 +320,28 @@ def _load(
                 fields.update(("header.stamp.sec", "header.stamp.nanosec"))
                 stamped.add(topic)
     data = bag.read_topics({t: sorted(f) for t, f in wanted.items()})
+    stamps: dict[str, np.ndarray] = {}
     for topic in stamped:
         d = data[topic]
         sec, nsec = d.pop("header.stamp.sec"), d.pop("header.stamp.nanosec")
-        d["time_ns"] = sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)
+        stamps[topic] = sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)
         del sec, nsec
+    # one time base: header stamps only if every topic read has them set (not all equal); a mix of
+    # stamps and receive times would put two clocks (sim and wall) on one axis
+    unset = sorted(t for t, ns in stamps.items() if ns.size > 1 and not np.any(np.diff(ns) > 0))
+    unstamped = sorted(set(data) - stamped)
+    use_header = bool(stamps) and not unset and not unstamped
+    if stamps and not use_header:
+        why = (
+            f"{', '.join(unstamped)} {'has' if len(unstamped) == 1 else 'have'} no header"
+            if unstamped
+            else f"the header stamps of {', '.join(unset)} are not set"
+        )
+        warnings.append(f"{why}: receive times used for every topic (one time base)")
     for topic, d in data.items():
-        if topic not in stamped:
-            d["time_ns"] = d["log_time"]
+        d["time_ns"] = stamps[topic] if use_header else d["log_time"]
     firsts = [int(d["time_ns"][0]) for d in data.values() if d["time_ns"].size]
     t0 = min(firsts) if firsts else 0
-    if stamped and len(stamped) < len(data):
-        warnings.append("some topics have no header: their receive times were used alongside header stamps")
 
     def series(s: Signal) -> Series | None:
         if s.topic not in data:
@@ -370,7 +381,7 @@ def _load(
     missing = sorted({s.topic for s in all_sigs if s.topic not in bag.topics})
     if missing:
         warnings.append(f"topics not in the bag (signals skipped): {', '.join(missing)}")
-    return corners, axles, other, warnings, t0
+    return corners, axles, other, warnings, t0, use_header
 
 
 def _uniform(s: Series, fs: float | None = None) -> tuple[np.ndarray, np.ndarray, float]:
@@ -469,7 +480,7 @@ def analyze_bag(
         base = {"m_s_kg": p.m_s_kg, "m_u_kg": p.m_u_kg, "k_s_Npm": p.k_s_Npm, "k_u_Npm": p.k_u_Npm}
         base.update(mapping.vehicle.get(axle, {}))
         params[axle] = base
-    corners_s, axles_s, other, warnings, t0_ns = _load(bag, mapping)
+    corners_s, axles_s, other, warnings, t0_ns, use_header = _load(bag, mapping)
     if skip_s > 0:
 
         def cut(s: Series) -> Series:
@@ -634,7 +645,7 @@ def analyze_bag(
         p_b = bv.v * np.interp(bv.t, bc.t, bc.v)
         summary["battery_power_mean_W"] = float(np.mean(p_b))
         summary["battery_voltage_mean_V"] = float(np.mean(bv.v))
-    faults = _faults(bag, mapping, warnings, t0_ns)
+    faults = _faults(bag, mapping, warnings, t0_ns, use_header)
     series = {
         c: {k: v for k, v in s.items() if k in ("force", "stroke_velocity", "eta_t", "power_regen", "power_suspension")}
         for c, s in corners_s.items()
@@ -642,7 +653,8 @@ def analyze_bag(
     return AnalysisResult(summary, corners, axles, faults, series, model, warnings)
 
 
-def _faults(bag: Bag, mapping: TopicMapping, warnings: list[str], t0: int) -> list[dict[str, Any]]:
+def _faults(bag: Bag, mapping: TopicMapping, warnings: list[str], t0: int, use_header: bool) -> list[dict[str, Any]]:
+    """The fault timeline, on the time base of the signals (``use_header``: header stamps)."""
     topic = mapping.faults_topic
     if not topic or topic not in bag.topics:
         return []
@@ -651,7 +663,7 @@ def _faults(bag: Bag, mapping: TopicMapping, warnings: list[str], t0: int) -> li
     if not all(f in fields for f in need):
         warnings.append(f"{topic} is not regen_suspension_msgs/Fault: fault timeline skipped")
         return []
-    header = mapping.time == "header" and "header.stamp.sec" in fields
+    header = use_header and "header.stamp.sec" in fields
     d = bag.read_fields(topic, need + (["header.stamp.sec", "header.stamp.nanosec"] if header else []))
     times = (
         d["header.stamp.sec"].astype(np.int64) * 1_000_000_000 + d["header.stamp.nanosec"].astype(np.int64)

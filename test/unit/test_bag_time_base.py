@@ -104,3 +104,28 @@ def test_replay_clock_without_a_recorded_clock_is_the_log_time(tmp_path: Path) -
     w.close()
     with Bag(tmp_path / "b") as b:
         assert sim_clock(b) is None
+
+
+def test_analysis_of_a_slower_recording_equals_the_real_time_one(tmp_path: Path) -> None:
+    """The same road run recorded at real-time factor 1 and at 0.6 after 4 s of start-up: the default
+    mapping goes by header stamps, so duration and powers agree (receive times gave 26.7 s vs 20 s)."""
+    from regen_suspension.bags.analysis import analyze_bag
+    from regen_suspension.bags.synthetic import SyntheticRun, write_synthetic_bag
+
+    fast, slow = tmp_path / "rtf1", tmp_path / "rtf06"
+    write_synthetic_bag(fast, SyntheticRun(duration_s=10.0))
+    with Bag(fast) as b:
+        w = BagWriter(slow)
+        for name, t in b.topics.items():
+            w.add_topic(name, t.type)
+        t0 = b.start_ns
+        for topic, lt, pt, data in b.messages():
+            w.write(topic, t0 + 4_000_000_000 + round((lt - t0) / 0.6), data, pt)
+        w.close()
+        ref = analyze_bag(b).to_json()
+    with Bag(slow) as b:
+        got = analyze_bag(b).to_json()
+    assert got["duration_s"] == pytest.approx(ref["duration_s"], rel=1e-6)
+    for c in ref["corners"]:
+        for key in ("power_regen_mean_W", "power_suspension_mean_W", "eta_g"):
+            assert got["corners"][c][key] == pytest.approx(ref["corners"][c][key], rel=1e-6), (c, key)
