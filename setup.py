@@ -17,6 +17,23 @@ CONSOLE_SCRIPTS = [
     "dashboard = regen_suspension.nodes.dashboard:main",
 ]
 
+# The Python libraries the code imports (from PyPI; the ROS packages are package.xml's
+# exec_depends, which also name these by rosdep key). test/unit/test_package_dependencies.py
+# checks both lists against the imports.
+INSTALL_REQUIRES = [
+    "setuptools",
+    "numpy",
+    "scipy",
+    "pyyaml",
+    "matplotlib",
+    "zstandard",
+    "lz4",
+    "rosbags",
+    "pyarrow",
+]
+# Optional: `study sweep --workers N` / `--scheduler` (a Dask cluster and its dashboard).
+EXTRAS_REQUIRE = {"sweep": ["dask[distributed]", "bokeh"]}
+
 setup(
     name=PACKAGE,
     version="0.1.0",
@@ -28,7 +45,8 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
     ],
-    install_requires=["setuptools"],
+    install_requires=INSTALL_REQUIRES,
+    extras_require=EXTRAS_REQUIRE,
     zip_safe=False,
     maintainer="regen_suspension developers",
     maintainer_email="dev@regen-suspension.org",

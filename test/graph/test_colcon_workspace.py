@@ -1,13 +1,19 @@
-"""The colcon route of a ROS user: build both packages in a scratch workspace.
+"""The colcon route of a ROS user: the repository cloned into ``ws/src``, both packages built.
 
-Uses colcon from PyPI against the pip-installed ROS (AMENT_PREFIX_PATH=$VIRTUAL_ENV)
-as README.md describes, then checks that the console scripts land in
-``lib/regen_suspension`` (where ``ros2 run`` looks), that the package is in the
-ament index and that the workspace's interface package is the one imported.
+Runs exactly the command README.md gives (:data:`COLCON_BUILD`, from the workspace root) with
+colcon from PyPI against the pip-installed ROS (AMENT_PREFIX_PATH=$VIRTUAL_ENV), then checks
+that the console scripts land in ``lib/regen_suspension`` (where ``ros2 run`` looks), that the
+package is in the ament index, that the workspace's interface package is the one imported, and
+runs the installed ``corner_controller`` and ``regen-suspension up --duration 2``.
+
+A plain ``colcon build`` finds only ``regen_suspension``: colcon stops descending at a
+directory that is a package (the repository root), so the nested ``regen_suspension_msgs``
+needs its own base path.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -18,25 +24,34 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 VENV = Path(sys.prefix)
 pytestmark = [pytest.mark.slow, pytest.mark.graph]
+# README.md's command, run in the workspace root with the repository in src/<anything>
+COLCON_BUILD = "colcon build --base-paths src src/*/regen_suspension_msgs"
 
 
-def test_colcon_builds_both_packages(tmp_path: Path) -> None:
+def test_colcon_builds_both_packages(tmp_path: Path, ros_env: dict[str, str]) -> None:
     colcon = VENV / "bin" / "colcon"
     assert colcon.exists(), "colcon-common-extensions is in requirements/lock.txt"
     files = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True, check=True).stdout
     ws = tmp_path / "ws"
-    ws.mkdir()
-    subprocess.run(["tar", "-cf", "-", *files.split()], cwd=REPO, check=True, stdout=open(tmp_path / "src.tar", "wb"))
-    subprocess.run(["tar", "-xf", str(tmp_path / "src.tar"), "-C", str(ws)], check=True)
-    env = {k: v for k, v in os.environ.items() if not k.startswith("COLCON")}
+    clone = ws / "src" / "regen_suspension"
+    clone.mkdir(parents=True)
+    readme = (REPO / "README.md").read_text()
+    assert COLCON_BUILD in readme, "README.md gives the colcon command this test runs"
+    with open(tmp_path / "src.tar", "wb") as tar:
+        subprocess.run(["tar", "-cf", "-", *files.split()], cwd=REPO, check=True, stdout=tar)
+    subprocess.run(["tar", "-xf", str(tmp_path / "src.tar"), "-C", str(clone)], check=True)
+    # the test session's own DDS domain; the workspace, not the repository, on the Python path
+    env = {k: v for k, v in ros_env.items() if not k.startswith("COLCON") and k != "PYTHONPATH"}
     env.update(
         VIRTUAL_ENV=str(VENV),
         PATH=f"{VENV / 'bin'}{os.pathsep}{env.get('PATH', '')}",
         AMENT_PREFIX_PATH=str(VENV),
         CMAKE_PREFIX_PATH=str(VENV),
     )
+    plain = subprocess.run([str(colcon), "list", "-n"], cwd=ws, env=env, capture_output=True, text=True, timeout=120)
+    assert plain.stdout.split() == ["regen_suspension"], plain.stdout  # why the README gives base paths
     r = subprocess.run(
-        [str(colcon), "build", "--base-paths", ".", "regen_suspension_msgs", "--event-handlers", "console_cohesion-"],
+        ["bash", "-c", f"{COLCON_BUILD} --event-handlers console_cohesion-"],
         cwd=ws,
         env=env,
         capture_output=True,
@@ -66,3 +81,15 @@ def test_colcon_builds_both_packages(tmp_path: Path) -> None:
     assert pkg_file.startswith(str(install))
     assert value == "0.0"
     assert version.startswith("regen-suspension ")
+
+    # the installed nodes run: a corner controller (then SIGINT), and the whole vehicle for 2 s
+    run = (
+        f"source {install}/setup.bash && export AMENT_PREFIX_PATH=$AMENT_PREFIX_PATH:{VENV} && "
+        f"(timeout -s INT 8 {scripts}/corner_controller --ros-args -r __ns:=/fl; true) && "
+        f"{scripts}/regen-suspension up --duration 2 --quiet --json {tmp_path / 'up.json'}"
+    )
+    r = subprocess.run(["bash", "-c", run], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    assert "corner fl: prototype" in r.stdout + r.stderr  # the controller's start-up line
+    summary = json.loads((tmp_path / "up.json").read_text())
+    assert summary["extra"]["complete"] and summary["steps"] == 1000
