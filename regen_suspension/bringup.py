@@ -8,7 +8,9 @@ checks the shipped file equals it). Names come from :mod:`regen_suspension.topic
 from __future__ import annotations
 
 import importlib.util
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, replace
+from typing import Any
 
 from regen_suspension import topics
 
@@ -20,6 +22,8 @@ __all__ = [
     "RECORDER_WINDOW_S",
     "NodeSpec",
     "bag_logger_available",
+    "check_namespace",
+    "namespaced_params",
     "render_launch_file",
     "ros_args",
     "vehicle_nodes",
@@ -51,6 +55,9 @@ class NodeSpec:
         Python module with the node class and ``main()``.
     optional
         Only started on request (the bag logger).
+    prefix
+        Namespace of the whole vehicle without the leading slash ("" at the root, ``car1`` for
+        ``up --namespace car1``): the node runs in ``/<prefix>/<namespace>``.
     """
 
     executable: str
@@ -58,11 +65,18 @@ class NodeSpec:
     namespace: str
     module: str
     optional: bool = False
+    prefix: str = ""
+
+    @property
+    def full_namespace(self) -> str:
+        """The node's namespace with the vehicle's prefix, without the leading slash (``car1/fl``)."""
+        return "/".join(p for p in (self.prefix, self.namespace) if p)
 
     @property
     def fqn(self) -> str:
-        """Fully qualified node name, e.g. ``/fl/corner_controller``."""
-        return f"/{self.namespace}/{self.name}" if self.namespace else f"/{self.name}"
+        """Fully qualified node name, e.g. ``/fl/corner_controller`` (``/car1/fl/corner_controller``)."""
+        ns = self.full_namespace
+        return f"/{ns}/{self.name}" if ns else f"/{self.name}"
 
     @property
     def label(self) -> str:
@@ -93,16 +107,44 @@ def bag_logger_available() -> bool:
         return False
 
 
-def vehicle_nodes(bag: bool = False) -> list[NodeSpec]:
-    """Nodes to start: four corners, two ECUs, the road vehicle, and the bag logger if asked."""
-    return [n for n in NODE_TABLE if not n.optional or (bag and n.name == topics.NODE_BAG_LOGGER)]
+def vehicle_nodes(bag: bool = False, prefix: str = "") -> list[NodeSpec]:
+    """Nodes to start: four corners, two ECUs, the road vehicle, and the bag logger if asked;
+    under the vehicle namespace ``prefix`` if given (``car1``)."""
+    prefix = check_namespace(prefix) if prefix else ""
+    return [
+        replace(n, prefix=prefix) for n in NODE_TABLE if not n.optional or (bag and n.name == topics.NODE_BAG_LOGGER)
+    ]
+
+
+_NAME_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def check_namespace(text: str) -> str:
+    """A vehicle namespace without slashes at the ends (``car1``, ``fleet/car1``); ValueError if it is
+    not a valid ROS namespace or ends in a corner or axle name (the nodes could not tell it apart)."""
+    parts = text.strip("/").split("/")
+    if not text.strip("/") or not all(_NAME_TOKEN.fullmatch(p) for p in parts):
+        raise ValueError(f"not a ROS namespace (letters, digits, _ and /, no leading digit): {text!r}")
+    if parts[-1] in (*topics.CORNERS, *topics.AXLES):
+        raise ValueError(f"must not end in a corner or axle name, got {text!r}")
+    return "/".join(parts)
+
+
+def namespaced_params(params: dict[str, Any], prefix: str) -> dict[str, Any]:
+    """A ros__parameters document for a vehicle under ``prefix``: every node section moves under it
+    (``/road_vehicle`` -> ``/car1/road_vehicle``); wildcard sections (``/**``, ``/**/axle_ecu``) stay."""
+    out: dict[str, Any] = {}
+    for key, value in params.items():
+        k = str(key)
+        out[k if k.startswith("/**") else f"/{prefix}/{k.lstrip('/')}"] = value
+    return out
 
 
 def ros_args(spec: NodeSpec, params_files: list[str]) -> list[str]:
     """``--ros-args`` for one node process: namespace remap and parameter files (in order)."""
     args = ["--ros-args"]
-    if spec.namespace:
-        args += ["-r", f"__ns:=/{spec.namespace}"]
+    if spec.full_namespace:
+        args += ["-r", f"__ns:=/{spec.full_namespace}"]
     for f in params_files:
         args += ["--params-file", f]
     return args

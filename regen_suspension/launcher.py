@@ -123,11 +123,13 @@ class VehicleProcesses:
         """Start one node of the table as ``python -m <module> --ros-args ...``."""
         return self.start(spec.label, [self.python, "-m", spec.module, *ros_args(spec, params_files)])
 
-    def start_single(self, params_files: list[str], bag: bool) -> NodeProcess:
-        """Start every node in one process on one executor."""
+    def start_single(self, params_files: list[str], bag: bool, prefix: str = "") -> NodeProcess:
+        """Start every node in one process on one executor (under the vehicle namespace ``prefix``)."""
         args = [self.python, "-m", "regen_suspension.nodes.single_process"]
         if bag:
             args.append("--bag")
+        if prefix:
+            args += ["--namespace", prefix]
         args += ["--ros-args"]
         for f in params_files:
             args += ["--params-file", f]

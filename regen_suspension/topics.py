@@ -3,6 +3,13 @@
 The names are contracts (ARCHITECTURE.md): tests, the bag analysis, the launch
 file and users rely on them. Per-corner and per-axle names are relative and are
 resolved in the node's namespace (``/fl/excitation``).
+
+A whole vehicle can live under a namespace prefix (``up --namespace car1``): the
+corners are then ``/car1/fl`` .. ``/car1/rr``, the ECUs ``/car1/front`` and
+``/car1/rear``, the road vehicle ``/car1/road_vehicle``, and every absolute name
+below moves with them (``/car1/clock``, ``/car1/vehicle/state``, ``/car1/fl/state``):
+:func:`vehicle_prefix` splits a node's namespace, :func:`in_namespace` applies a
+prefix. Two vehicles then share one graph without crosstalk.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ __all__ = [
     "VEHICLE_STATE",
     "corner_topic",
     "in_namespace",
+    "vehicle_prefix",
 ]
 
 # Namespaces, in CornerId order (FL=0, FR=1, RL=2, RR=3), the order of
@@ -85,3 +93,17 @@ def in_namespace(prefix: str, name: str) -> str:
     ``/car1/clock``; the root ("" or "/") leaves it as it is."""
     prefix = prefix.strip("/")
     return f"/{prefix}{name}" if prefix else name
+
+
+def vehicle_prefix(namespace: str, leaves: tuple[str, ...]) -> tuple[str, str]:
+    """``("/car1", "fl")`` for a node namespace ``/car1/fl`` whose last part is one of ``leaves``.
+
+    The prefix is "" for a vehicle at the root (``/fl``). Raises ValueError if the last part
+    is not one of ``leaves``.
+    """
+    parts = [p for p in namespace.strip("/").split("/") if p]
+    if not parts or parts[-1] not in leaves:
+        raise ValueError(
+            f"the namespace must end in one of {', '.join(leaves)} (e.g. /{leaves[0]} or /car1/{leaves[0]})"
+        )
+    return ("/" + "/".join(parts[:-1]) if len(parts) > 1 else ""), parts[-1]

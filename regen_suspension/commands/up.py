@@ -59,6 +59,7 @@ class UpOptions:
     batch: bool = False
     json: str | None = None
     domain_id: int | None = None
+    namespace: str | None = None
     log_dir: str | None = None
     quiet: bool = False
 
@@ -142,6 +143,13 @@ def add_up_arguments(p: argparse.ArgumentParser) -> None:
         metavar="ID",
         help="ROS_DOMAIN_ID to use (default: claim a free one, printed at start)",
     )
+    p.add_argument(
+        "--namespace",
+        default=None,
+        metavar="NAME",
+        help="bring the whole car up under this namespace (/NAME/fl/..., /NAME/road_vehicle, /NAME/clock), "
+        "so that several cars share one ROS graph (e.g. with --domain-id); --dashboard is refused",
+    )
     p.add_argument("--log-dir", default=None, metavar="DIR", help="keep the node logs here (default: a temp dir)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
 
@@ -206,7 +214,9 @@ def _road_vehicle_values(args: UpOptions, params: dict[str, Any]) -> dict[str, A
     return values
 
 
-def _overrides(args: UpOptions, summary_path: Path, bag_dir: str | None) -> dict[str, Any]:
+def _overrides(args: UpOptions, summary_path: Path, bag_dir: str | None, prefix: str = "") -> dict[str, Any]:
+    """The parameter file ``up`` writes after the user's: start-up gates, options, output paths
+    (node sections under the vehicle namespace ``prefix``)."""
     rv: dict[str, Any] = {"summary_path": str(summary_path)}
     for opt, name in _RV_OPTIONS.items():
         v = getattr(args, opt, None)
@@ -214,7 +224,8 @@ def _overrides(args: UpOptions, summary_path: Path, bag_dir: str | None) -> dict
             rv[name] = float(v) if name in ("speed_kmh", "duration", "pace", "deadline") else v
     # the first step also waits for both axle ECUs to subscribe to the battery
     rv["startup_battery_subscribers"] = len(topics.AXLES)
-    over: dict[str, Any] = {"/road_vehicle": {"ros__parameters": rv}}
+    root = f"/{prefix}" if prefix else ""
+    over: dict[str, Any] = {f"{root}/{topics.NODE_ROAD_VEHICLE}": {"ros__parameters": rv}}
     corner = _corner_values(args)
     if corner:
         over[f"/**/{topics.NODE_CORNER_CONTROLLER}"] = {"ros__parameters": corner}
@@ -223,7 +234,7 @@ def _overrides(args: UpOptions, summary_path: Path, bag_dir: str | None) -> dict
     if bag_dir:
         from regen_suspension.bringup import RECORDER_WINDOW_S
 
-        over["/bag_logger"] = {"ros__parameters": {"output": bag_dir}}
+        over[f"{root}/{topics.NODE_BAG_LOGGER}"] = {"ros__parameters": {"output": bag_dir}}
         # the first step waits until the logger subscribes too, so the bag starts at step 0
         rv["startup_subscribers"] = 2
         # back-pressure: the vehicle never runs more than this far ahead of what the logger wrote
@@ -247,7 +258,7 @@ def _bag_drops(bag_dir: str) -> dict[str, int] | None:
 class _Monitor:
     """A small rclpy node in the ``up`` process: progress, axle power and the fault log."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, prefix: str = "") -> None:
         import rclpy
         from rclpy.signals import SignalHandlerOptions
 
@@ -258,7 +269,7 @@ class _Monitor:
         self.rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(args=[], context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("up_monitor", context=self.context)
+        self.node = rclpy.create_node("up_monitor", namespace=f"/{prefix}" if prefix else "", context=self.context)
         from rclpy.executors import SingleThreadedExecutor
 
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -268,12 +279,13 @@ class _Monitor:
         self.power = {a: float("nan") for a in topics.AXLES}
         self.faults: dict[str, int] = {}
         self.fault_log: list[str] = []
-        self.node.create_subscription(VehicleState, topics.VEHICLE_STATE, self._on_state, 10)
+        ns = f"/{prefix}" if prefix else ""
+        self.node.create_subscription(VehicleState, topics.in_namespace(ns, topics.VEHICLE_STATE), self._on_state, 10)
         for a in topics.AXLES:
             self.node.create_subscription(
-                AxlePower, f"/{a}/{topics.AXLE_POWER}", lambda m, a=a: self._on_power(a, m), 10
+                AxlePower, f"{ns}/{a}/{topics.AXLE_POWER}", lambda m, a=a: self._on_power(a, m), 10
             )
-        self.node.create_subscription(Fault, topics.FAULTS, self._on_fault, fault_qos())
+        self.node.create_subscription(Fault, topics.in_namespace(ns, topics.FAULTS), self._on_fault, fault_qos())
 
     def _on_state(self, m: Any) -> None:
         self.sim_time = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
@@ -394,6 +406,16 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     params_file = str(find_config(args.config or DEFAULT_PARAMS_FILE))
     params = load_yaml(params_file)
     _check_json_path(args.json)
+    prefix = ""
+    if args.namespace is not None:
+        from regen_suspension.bringup import check_namespace
+
+        try:
+            prefix = check_namespace(args.namespace)
+        except ValueError as exc:
+            raise UserError(f"--namespace: {exc}") from None
+        if args.dashboard is not None:
+            raise UserError("--dashboard: not available with --namespace (the console shows the vehicle at the root)")
     if args.batch:
         return _run_batch(args, params_file, params, progress)
     rv = _road_vehicle_values(args, params)
@@ -417,14 +439,23 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     import yaml
 
     over_path = run_dir / "overrides.yaml"
-    over_path.write_text(yaml.safe_dump(_overrides(args, summary_path, bag_dir)))
+    over_path.write_text(yaml.safe_dump(_overrides(args, summary_path, bag_dir, prefix)))
+    if prefix:
+        # the parameter file's node sections under the vehicle namespace (wildcard sections stay)
+        from regen_suspension.bringup import namespaced_params
+
+        moved = run_dir / "params.yaml"
+        moved.write_text(yaml.safe_dump(namespaced_params(params, prefix)))
+        params_file = str(moved)
     files = [params_file, str(over_path)]
     env = ros_child_env(domain_id)
     procs = VehicleProcesses(env, run_dir)
     mode = "one process" if args.single_process else "separate processes"
     pace_text = "max" if rv["pace"] <= 0 else f"{rv['pace']:g}x"
     print(
-        f"regen-suspension up: ROS_DOMAIN_ID={domain_id} ({mode}); road {rv['road.class']} at "
+        f"regen-suspension up: ROS_DOMAIN_ID={domain_id} ({mode}"
+        + (f", namespace /{prefix}" if prefix else "")
+        + f"); road {rv['road.class']} at "
         f"{rv['speed_kmh']:g} km/h for {rv['duration']:g} s sim, seed {rv['road.seed']}, "
         f"pace {pace_text}; "
         f"logs in {run_dir}" + ("" if args.log_dir else " (removed after a clean run)"),
@@ -444,16 +475,16 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     dead_nodes: list[dict[str, Any]] = []
     try:
         if args.single_process:
-            procs.start_single(files, bag=bool(bag_dir))
+            procs.start_single(files, bag=bool(bag_dir), prefix=prefix)
         else:
-            for spec in vehicle_nodes(bag=bool(bag_dir)):
+            for spec in vehicle_nodes(bag=bool(bag_dir), prefix=prefix):
                 procs.start_node(spec, files)
         if args.dashboard is not None:
             from regen_suspension.bringup import DASHBOARD
 
             procs.start_node(DASHBOARD, files)
             print(f"regen-suspension up: dashboard on http://127.0.0.1:{args.dashboard}/", file=sys.stderr, flush=True)
-        monitor = _Monitor(domain_id)
+        monitor = _Monitor(domain_id, prefix)
         show = (not args.quiet) if progress is None else progress
         reported: set[str] = set()
 
@@ -526,6 +557,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     extra.update(
         {
             "domain_id": domain_id,
+            "namespace": f"/{prefix}" if prefix else "/",
             "single_process": bool(args.single_process),
             "bringup_wall_time_s": wall,
             "resident_memory_bytes": rss,

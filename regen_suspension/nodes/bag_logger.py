@@ -19,6 +19,9 @@ Parameters (all read-only after start): ``output`` (bag directory), ``topics``
 ``discovery_period_s``, ``max_bag_size_mb``, ``max_bag_duration_s``,
 ``chunk_size_kb``, ``queue_depth``, ``status_period_s``, ``ack_period_s``.
 
+In a namespace (``-r __ns:=/car1``, ``up --namespace car1``) the logger records only
+the topics under it: one vehicle of a graph that may hold several.
+
 Back-pressure: the logger publishes ``~/recorded`` (rosgraph_msgs/Clock, reliable,
 transient local) with the latest ``/clock`` it has written to the bag, whenever
 that sim time has advanced by ``ack_period_s``. The road vehicle's
@@ -261,6 +264,7 @@ class BagLoggerNode(Node):
         self._t0 = time.monotonic()
         # back-pressure (module docstring): the latest /clock of this namespace's vehicle written to the bag
         self.clock_topic = topics.in_namespace(self.get_namespace(), topics.CLOCK)
+        self._under = "" if self.get_namespace() == "/" else self.get_namespace().rstrip("/") + "/"
         self.recorded_topic = self.resolve_topic_name(f"~/{topics.RECORDED}")
         self._recorded_ns = -1
         self._acked_ns = -(2**62)
@@ -314,6 +318,8 @@ class BagLoggerNode(Node):
             return False
         if topic == self.recorded_topic:
             return False  # the logger's own progress, not the graph's data
+        if self._under and not topic.startswith(self._under):
+            return False  # a logger in a namespace records that vehicle only
         if self.only:
             return topic in self.only
         return self.include_hidden or not any(part.startswith("_") for part in topic.split("/"))

@@ -194,11 +194,15 @@ class RoadVehicleNode(Node):
         # body accelerations -> heave/pitch/roll accelerations (least squares over the 4 corners)
         self._body_pinv = np.linalg.pinv(self.vehicle.body_map[:, :3])
 
-        self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK, reliable_qos())
+        # the vehicle's names under its namespace (topics.py: /car1/clock, /car1/fl/excitation, ...)
+        ns = self.get_namespace()
+        self.pub_clock = self.create_publisher(ClockMsg, topics.in_namespace(ns, topics.CLOCK), reliable_qos())
         # no node of the vehicle subscribes to /clock (they take sim time from the lockstep messages)
         self._clock_out = ListenedPublisher(self.pub_clock)
         self.pub_exc = [
-            self.create_publisher(CornerExcitation, topics.corner_topic(c, topics.EXCITATION), reliable_qos())
+            self.create_publisher(
+                CornerExcitation, topics.in_namespace(ns, topics.corner_topic(c, topics.EXCITATION)), reliable_qos()
+            )
             for c in topics.CORNERS
         ]
         self._reply_subs: list[Any] = []
@@ -206,13 +210,15 @@ class RoadVehicleNode(Node):
             # raw: the per-step replies are decoded with struct (nodes/_cdr.py), no message objects
             sub = self.create_subscription(
                 DamperForce,
-                topics.corner_topic(c, topics.DAMPER_FORCE),
+                topics.in_namespace(ns, topics.corner_topic(c, topics.DAMPER_FORCE)),
                 lambda m, i=i: self._on_reply(i, m),
                 reliable_qos(),
                 raw=True,
             )
             self._reply_subs.append(sub)
-        self.pub_state = self.create_publisher(VehicleState, topics.VEHICLE_STATE, reliable_qos())
+        self.pub_state = self.create_publisher(
+            VehicleState, topics.in_namespace(ns, topics.VEHICLE_STATE), reliable_qos()
+        )
         # back-pressure of the bag logger (module docstring): its latest recorded /clock
         self._recorded_s = 0.0
         self._recorder_seen = False
@@ -234,9 +240,13 @@ class RoadVehicleNode(Node):
                     durability=DurabilityPolicy.TRANSIENT_LOCAL,
                 ),
             )
-        self.pub_batt = self.create_publisher(BatteryState, topics.VEHICLE_BATTERY, reliable_qos())
-        self.pub_fault = self.create_publisher(Fault, topics.FAULTS, fault_qos())
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, reliable_qos())
+        self.pub_batt = self.create_publisher(
+            BatteryState, topics.in_namespace(ns, topics.VEHICLE_BATTERY), reliable_qos()
+        )
+        self.pub_fault = self.create_publisher(Fault, topics.in_namespace(ns, topics.FAULTS), fault_qos())
+        self.pub_diag = self.create_publisher(
+            DiagnosticArray, topics.in_namespace(ns, topics.DIAGNOSTICS), reliable_qos()
+        )
         self._clock_msg = ClockMsg()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         pace = p["pace"]
@@ -277,7 +287,9 @@ class RoadVehicleNode(Node):
         out = []
         for i, c in enumerate(topics.CORNERS):
             subs = self.pub_exc[i].get_subscription_count()
-            pubs = self.count_publishers(topics.corner_topic(c, topics.DAMPER_FORCE))
+            pubs = self.count_publishers(
+                topics.in_namespace(self.get_namespace(), topics.corner_topic(c, topics.DAMPER_FORCE))
+            )
             out.append(subs >= self.params["startup_subscribers"] and pubs > 0)
         return out
 

@@ -43,12 +43,13 @@ def main(args: list[str] | None = None) -> int:
     own = rclpy.utilities.remove_ros_args(argv)[1:]
     parser = argparse.ArgumentParser(prog="single_process")
     parser.add_argument("--bag", action="store_true")
+    parser.add_argument("--namespace", default="", help="the vehicle's namespace prefix (up --namespace)")
     opts = parser.parse_args(own)
     nodes: list[Node] = []
     try:
-        for spec in vehicle_nodes(bag=opts.bag):
+        for spec in vehicle_nodes(bag=opts.bag, prefix=opts.namespace):
             cls = getattr(importlib.import_module(spec.module), _CLASSES[spec.name])
-            nodes.append(cls(namespace=spec.namespace) if spec.namespace else cls())
+            nodes.append(cls(namespace=spec.full_namespace) if spec.full_namespace else cls())
     except UserError as exc:
         print(f"single_process: error: {exc}", file=sys.stderr)
         for n in nodes:
