@@ -23,7 +23,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("bag", help="bag directory or .mcap file")
     p.add_argument("--out", default="analysis", help="report directory (default ./analysis)")
     p.add_argument("--json", dest="json_path", metavar="FILE", help="JSON results file (default OUT/analysis.json)")
-    p.add_argument("--mapping", metavar="YAML", help="topic-mapping file pointing the analysis at other topics/fields")
+    p.add_argument(
+        "--mapping",
+        metavar="YAML",
+        help="topic-mapping file pointing the analysis at other topics/fields; its key 'time' chooses the time "
+        "base: header (default, the messages' header stamps) or log (receive times)",
+    )
     p.add_argument("--vehicle", default="vehicle", help="vehicle config with the quarter-car values (default vehicle)")
     p.add_argument("--skip", type=non_negative_float, default=0.0, metavar="S", help="leave out the first S seconds")
     p.add_argument("--no-plots", action="store_true", help="JSON and Markdown only")
