@@ -967,6 +967,9 @@ def _loop(
     """The lockstep loop of :func:`simulate`; fills ``out`` and returns the final state."""
     n_steps = road.shape[0] - 1
     with_acc = bool(getattr(damper, "accepts_stroke_acceleration", False))
+    reset = getattr(damper, "reset_coupling", None)
+    if reset is not None:
+        reset()  # a new run: its first step continues nothing
     for k in range(n_steps):
         r0 = road[k]
         exc = vehicle.corner_kinematics(state, r0)

@@ -57,6 +57,24 @@ step's linearisation evaluated at the excitation's velocity,
 ``a_k = 0`` gives the first-order coupling (velocity held over the step).
 ``power_damper`` is ``F̄·v̄``, the corner's own mechanical input.
 
+The predicted ``v̄`` misses the vehicle's realised step-mean velocity by ≈ 1.5 %
+rms on a random road at 2 ms (the road under the tyre and the damper's own
+reflected rotor inertia change the stroke acceleration within the step), which
+left the corner's mechanical input +1.1 % above the vehicle's damper work. A
+coupled run therefore steps through :class:`CouplingCorrector` (``CornerUnit``
+and :class:`DamperAdapter` do): at the next excitation the realised mean velocity
+is known exactly from the strokes, ``v̄_real = (x_{k+1} − x_k)/dt``, and the
+corner re-integrates step k with it from a snapshot of its state
+(:meth:`Corner.correct`), so its state and energies follow the motion the vehicle
+actually made. What the vehicle applied over step k (the linearisation
+``F_k + s·(v̄_real − v_k)``) differs from the re-integrated ``F̄(v̄_real)`` only by
+the curvature of ``F̄(v̄)`` (valve, freewheel and rotor-stop kinks); that impulse
+defect is added to the next reply (impulse-conserving defect correction, the
+idea of NEPCE in co-simulation), and the powers of the reply carry the
+correction of the step before. Result (quarter and full car, ISO C 35 km/h,
+prototype, c_eq 5): corner input = vehicle damper work within 0.04 % at 2 ms
+(test/unit/plant/test_coupling.py). The price is a second corner step per step.
+
 Energies: every power term is evaluated at the step midpoint so that the
 cumulative balance ``energy_mechanical = energy_dc + energy_losses +
 energy_stored`` closes (``energy_residual`` is what is left, from the drive's
@@ -65,6 +83,8 @@ evaluation speed and the gas law's curvature).
 
 from __future__ import annotations
 
+import copy
+import enum
 import math
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -92,6 +112,8 @@ __all__ = [
     "Corner",
     "CornerConfig",
     "CornerOutput",
+    "CoupledReply",
+    "CouplingCorrector",
     "DamperAdapter",
     "load_corner_config",
 ]
@@ -357,6 +379,9 @@ class Corner:
         self._fault_values: dict[int, float] = {}
         self._r_step_K = float(config.resistance_update_step_K)
         self._r_temp_C = math.nan
+        self._correcting = False
+        self._stateful: tuple[Any, ...] = ()
+        self._snap_plan: dict[int, tuple[int, tuple[str, ...]]] = {}
         self._precompute()
         self.reset()
 
@@ -488,6 +513,8 @@ class Corner:
         else:
             self._temps = (25.0, 25.0, 25.0)
         self.last: CornerOutput | None = None
+        self._snapshot: Snapshot | None = None
+        self._trial_args: tuple[float, float, float, Any] | None = None
 
     def _set_winding_temperature(self, temperature_C: float) -> None:
         """Winding resistance R(T) of the drive (copper), re-evaluated only on a change > the step."""
@@ -498,6 +525,7 @@ class Corner:
 
     def reset_energies(self) -> None:
         """Zero the cumulative energies (keeps the physical state)."""
+        self._drop_snapshot()
         self.e_mech = self.e_dc = self.e_loss = self.e_load = self.e_hyd = 0.0
         self.e_kin = 0.5 * self.J * self.omega**2
         self.e_gas0 = self._gas_energy()
@@ -522,6 +550,7 @@ class Corner:
 
     def set_damping(self, mode: str, **values: float) -> None:
         """Set the damping law (``DampingCommand(mode=..., **values)``); ``ValueError`` with reason."""
+        self._drop_snapshot()
         from regen_suspension.control.laws import DampingCommand
 
         cmd = DampingCommand(mode=mode, **values)
@@ -535,6 +564,7 @@ class Corner:
         The passive stages ignore the damping law and the bridge state; the harvested
         power is ``power_load`` (``3/2·R_ext·|i|²`` for the shunt, Eq. 2.41).
         """
+        self._drop_snapshot()
         self.drive.set_power_stage(power_stage, load_resistance_ohm)
         self._damping_mode = (
             "shunt_stage"
@@ -544,6 +574,7 @@ class Corner:
 
     def command(self, name: str) -> tuple[bool, Any, str]:
         """``"enable"`` (S1→S2), ``"idle"`` (S2→S1), ``"reset"`` (S3→S1 without faults)."""
+        self._drop_snapshot()
         if name not in ("enable", "idle", "reset"):
             raise ValueError(f"command: must be enable, idle or reset, got {name!r}")
         if self.state_machine is None:
@@ -553,6 +584,7 @@ class Corner:
 
     def inject_fault(self, code: str | int, duration_s: float, value: float | None = None) -> None:
         """Raise fault ``code`` (name or number of Fault.msg) for ``duration_s`` (inf = until reset)."""
+        self._drop_snapshot()
         num = int(fault_code(code))
         d = float(duration_s)
         if math.isnan(d) or d < 0.0:
@@ -610,6 +642,47 @@ class Corner:
             aux = (body_velocity_mps or 0.0, hub_velocity_mps or 0.0)
         # v(t) = v_k + a_k·(t − t_k): the midpoint rule sees the step-mean velocity v̄ = v_k + a_k·dt/2
         vbar = v + 0.5 * a * dt
+        if self._correcting:
+            self._snapshot = _take_snapshot(self._stateful, self._snap_plan)
+            self._trial_args = (x, v, dt, aux)
+        return self._advance(x, vbar, dt, aux, None, v)
+
+    # -- coupling correction -------------------------------------------------------------------
+    def enable_correction(self, on: bool = True) -> None:
+        """Keep a snapshot before every :meth:`step` so that :meth:`correct` can redo it."""
+        self._correcting = bool(on)
+        self._stateful = _stateful_objects(self) if on else ()
+        self._snap_plan = {}
+        self._snapshot = None
+        self._trial_args = None
+
+    @property
+    def can_correct(self) -> bool:
+        """A step was taken with correction on and nothing changed the corner since."""
+        return self._snapshot is not None
+
+    def _drop_snapshot(self) -> None:
+        """A command, setting or fault changed the corner after its step: that step stays as it was."""
+        self._snapshot = None
+        self._trial_args = None
+
+    def correct(self, stroke_velocity_mean_mps: float) -> CornerOutput:
+        """Redo the last :meth:`step` with the step-mean stroke velocity the vehicle realised [m/s].
+
+        The state goes back to the snapshot taken before that step and the step is
+        integrated again with ``stroke_velocity_mean_mps`` (same stroke, excitation
+        velocity, length and semi-active inputs); returns the corrected output (also
+        :attr:`last`). Needs :meth:`enable_correction` and one step since the last correction.
+        """
+        snap, args = self._snapshot, self._trial_args
+        if snap is None or args is None:
+            raise RuntimeError("correct: no step to correct (enable_correction() and step() first)")
+        vbar = float(stroke_velocity_mean_mps)
+        if not math.isfinite(vbar):
+            raise ValueError(f"stroke_velocity_mean_mps: must be finite, got {stroke_velocity_mean_mps!r}")
+        _restore_snapshot(snap)
+        self._snapshot = self._trial_args = None
+        x, v, dt, aux = args
         return self._advance(x, vbar, dt, aux, None, v)
 
     def step_pump(self, flow_m3ps: float, dt_s: float, outlet_pressure_Pa: float | None = None) -> CornerOutput:
@@ -1135,6 +1208,162 @@ def _make_thermal(mod: Any, calibration: str, machine_path: str | None = None) -
     return mod.ThermalNetwork(mod.load_thermal_params(calibration, machine_path))
 
 
+class CoupledReply(NamedTuple):
+    """One coupled step of a corner: what the vehicle gets and what the corner reports."""
+
+    output: CornerOutput  #: the step as integrated with the predicted velocity (published state)
+    force: float  #: reply force at the excitation's velocity, with the last step's impulse defect [N]
+    slope: float  #: dF/dv of the reply [N·s/m]
+    power_damper: float  #: this step's damper power plus the last step's correction [W]
+    power_dc: float  #: this step's DC power plus the last step's correction [W]
+
+
+class CouplingCorrector:
+    """Steps a corner coupled to a vehicle and corrects each step with the motion realised.
+
+    See the module docstring ("Coupling"). :meth:`close` redoes the previous step
+    with ``v̄_real = (x_now − x_previous)/dt_previous`` (when ``continues``: the call is
+    the step right after the previous one, and nothing changed the corner in
+    between); :meth:`step` closes the previous step if that was not done and
+    integrates the new one with the predicted velocity. The reply's force carries the
+    previous step's impulse defect ``F̄(v̄_real) − (F_k + s·(v̄_real − v_k))``; its
+    powers carry the previous step's correction, so that summed over a run they are
+    the corrected energies (the last step of a run stays uncorrected).
+    """
+
+    def __init__(self, corner: Corner) -> None:
+        self.corner = corner
+        corner.enable_correction()
+        self._x = math.nan
+        self._dt = 0.0
+        self._trial: CornerOutput | None = None
+        self._eps = 0.0
+        self._d_e_pd = 0.0
+        self._d_e_pdc = 0.0
+
+    def reset(self) -> None:
+        """Forget the last step (the next one starts a new run or follows a gap)."""
+        self._trial = None
+        self._eps = self._d_e_pd = self._d_e_pdc = 0.0
+        self.corner.enable_correction()
+
+    def close(self, stroke_m: float, continues: bool = True) -> CornerOutput | None:
+        """Correct the previous step with the stroke now reached; the corrected output or None."""
+        trial = self._trial
+        self._trial = None
+        if trial is None or not continues or not self.corner.can_correct:
+            return None
+        dt0 = self._dt
+        vbar = (stroke_m - self._x) / dt0
+        fixed = self.corner.correct(vbar)
+        # what the vehicle applied over the last step: the reply's linearisation at v̄_real
+        self._eps = fixed.force_mean - (trial.force + trial.force_slope * (vbar - trial.stroke_velocity))
+        self._d_e_pd = (fixed.power_damper - trial.power_damper) * dt0
+        self._d_e_pdc = (fixed.power_dc - trial.power_dc) * dt0
+        return fixed
+
+    def step(
+        self,
+        stroke_m: float,
+        stroke_velocity_mps: float,
+        dt_s: float,
+        body_velocity_mps: float | None,
+        hub_velocity_mps: float | None,
+        stroke_acceleration_mps2: float,
+        continues: bool = True,
+    ) -> CoupledReply:
+        """The coupled step (arguments as :meth:`Corner.step`)."""
+        if self._trial is not None:
+            self.close(stroke_m, continues)
+        out = self.corner.step(
+            stroke_m, stroke_velocity_mps, dt_s, body_velocity_mps, hub_velocity_mps, stroke_acceleration_mps2
+        )
+        eps, d_pd, d_pdc = self._eps, self._d_e_pd / dt_s, self._d_e_pdc / dt_s
+        self._eps = self._d_e_pd = self._d_e_pdc = 0.0
+        self._x, self._dt, self._trial = stroke_m, dt_s, out
+        return CoupledReply(out, out.force + eps, out.force_slope, out.power_damper + d_pd, out.power_dc + d_pdc)
+
+
+_HYDRAULICS = TwinTubeCircuit.__module__
+
+
+def _stateful_objects(root: Any) -> tuple[Any, ...]:
+    """``root`` and the project objects reachable from it that hold state (not parameters, enums, frozen records).
+
+    test/unit/plant/test_coupling.py pins that a snapshot of these restores everything a step changes.
+    """
+    seen: dict[int, Any] = {}
+
+    def walk(o: Any) -> None:
+        mod = type(o).__module__
+        # hydraulic components are parameter objects (nothing in them changes in a step)
+        if id(o) in seen or not mod.startswith("regen_suspension") or mod == _HYDRAULICS or isinstance(o, enum.Enum):
+            return
+        if getattr(o, "__dict__", None) is None:
+            return
+        params = getattr(o, "__dataclass_params__", None)
+        if params is not None and params.frozen:
+            return
+        seen[id(o)] = o
+        for v in vars(o).values():
+            if isinstance(v, (list, tuple)):
+                for item in v:
+                    walk(item)
+            else:
+                walk(v)
+
+    walk(root)
+    return tuple(seen.values())
+
+
+def _needs_copy(v: Any) -> bool:
+    """True for attribute values a step updates in place (containers, arrays, slotted records)."""
+    if isinstance(v, (float, int, bool, str, complex, tuple, frozenset, enum.Enum)) or v is None or callable(v):
+        return False
+    t = type(v)
+    if t is dict or t is list or t is set:
+        return True
+    if hasattr(v, "__array__"):
+        return False  # numpy state is replaced by assignment, never updated in place (the thermal network)
+    # project objects with a __dict__ have their own snapshot entry (or are parameters)
+    params = getattr(t, "__dataclass_params__", None)
+    return hasattr(t, "__slots__") and params is not None and not params.frozen
+
+
+def _dup(v: Any) -> Any:
+    t = type(v)
+    if t is dict:
+        return {k: copy.copy(x) if _needs_copy(x) or hasattr(x, "__dict__") else x for k, x in v.items()}
+    return v.copy() if (t is list or t is set) else copy.copy(v)
+
+
+#: the corner's own bookkeeping of the correction and its last output: restored by reference
+_NOT_COPIED = frozenset(("_snap_plan", "_snapshot", "_trial_args", "_stateful", "last"))
+
+Snapshot = list[tuple[Any, dict[str, Any], tuple[str, ...]]]
+
+
+def _take_snapshot(objs: tuple[Any, ...], plan: dict[int, tuple[int, tuple[str, ...]]]) -> Snapshot:
+    """Copies of the objects' attribute dicts; ``plan`` caches per object which values to duplicate."""
+    snap = []
+    for o in objs:
+        d = o.__dict__.copy()
+        p = plan.get(id(o))
+        if p is None or p[0] != len(d):
+            p = (len(d), tuple(k for k, v in d.items() if k not in _NOT_COPIED and _needs_copy(v)))
+            plan[id(o)] = p
+        for k in p[1]:
+            d[k] = _dup(d[k])
+        snap.append((o, d, p[1]))
+    return snap
+
+
+def _restore_snapshot(snap: Snapshot) -> None:
+    for o, d, _ in snap:
+        o.__dict__.clear()
+        o.__dict__.update(d)
+
+
 class DamperAdapter:
     """Makes a :class:`Corner` follow the vehicle's damper protocol (arrays of one corner).
 
@@ -1146,6 +1375,12 @@ class DamperAdapter:
     def __init__(self, corners: Corner | list[Corner]) -> None:
         self.corners = corners if isinstance(corners, list) else [corners]
         self.outputs: list[CornerOutput | None] = [None] * len(self.corners)
+        self.couplers = [CouplingCorrector(c) for c in self.corners]
+
+    def reset_coupling(self) -> None:
+        """Forget the last step (a new run starts: its first step is not a continuation)."""
+        for cc in self.couplers:
+            cc.reset()
 
     #: :func:`regen_suspension.physics.vehicle.simulate` passes ``stroke_acceleration_mps2``.
     accepts_stroke_acceleration = True
@@ -1167,11 +1402,11 @@ class DamperAdapter:
         )
         f = np.empty(x.size)
         s = np.empty(x.size)
-        for i, corner in enumerate(self.corners):
-            out = corner.step(float(x[i]), float(v[i]), dt_s, stroke_acceleration_mps2=float(acc[i]))
-            self.outputs[i] = out
-            f[i] = out.force
-            s[i] = out.force_slope
+        for i, cc in enumerate(self.couplers):
+            r = cc.step(float(x[i]), float(v[i]), dt_s, None, None, float(acc[i]))
+            self.outputs[i] = r.output
+            f[i] = r.force
+            s[i] = r.slope
         shape = np.shape(stroke_m)
         return f.reshape(shape), s.reshape(shape)
 

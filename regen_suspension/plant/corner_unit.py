@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 from regen_suspension.control.laws import DAMPING_MODES, DampingCommand
 from regen_suspension.control.state_machine import ControlState
 from regen_suspension.faults import FAULT_CODES, FAULT_NAMES, STATE_MACHINE_FAULTS
-from regen_suspension.plant.corner import Corner, CornerOutput
+from regen_suspension.plant.corner import Corner, CornerOutput, CouplingCorrector
 from regen_suspension.plant.lockstep import CornerReply
 
 __all__ = [
@@ -270,6 +270,7 @@ class CornerUnit:
         name: str = "",
     ) -> None:
         self.corner = corner
+        self.coupler = CouplingCorrector(corner)
         self.name = name
         self.damping: dict[str, Any] = {}
         self._pending: dict[str, Any] | None = None
@@ -336,6 +337,10 @@ class CornerUnit:
         the dissipative load (the vehicle plant routes it); ``failsafe`` is true when the FOC
         is not executing (passive loss damping only).
         """
+        # first correct the previous step with the stroke the vehicle reached (plant.corner, "Coupling"),
+        # then apply what changes the corner from this step on
+        continues = step == self.last_step + 1
+        self.coupler.close(stroke_m, continues)
         if self._pending is not None:
             self.apply_damping(self._pending)
             self._pending = None
@@ -348,23 +353,23 @@ class CornerUnit:
         semi_active = self._semi_active
         # stroke = z_body - z_hub, so the stroke acceleration is body minus hub acceleration; the
         # corner integrates the step with v(t) = v_k + a_k·(t - t_k) (second-order coupling)
-        out = self.corner.step(
+        r = self.coupler.step(
             stroke_m,
             stroke_velocity_mps,
             dt_s,
             v_body if semi_active else None,
             v_hub if semi_active else None,
-            stroke_acceleration_mps2=body_accel_mps2 - hub_accel_mps2,
+            body_accel_mps2 - hub_accel_mps2,
+            continues,
         )
+        out = r.output
         self.out = out
         self.last_step = step
         self.replies += 1
-        if self.dissipative and out.power_dc > 0.0:
-            self.energy_diverted_J += out.power_dc * dt_s
+        if self.dissipative and r.power_dc > 0.0:
+            self.energy_diverted_J += r.power_dc * dt_s
         cs = int(out.control_state)
-        return CornerReply(
-            step, out.force, out.force_slope, out.power_damper, out.power_dc, cs, cs != ControlState.EXECUTING
-        )
+        return CornerReply(step, r.force, r.slope, r.power_damper, r.power_dc, cs, cs != ControlState.EXECUTING)
 
     def fault_detail(self, code: int) -> tuple[float, float]:
         """(value that tripped fault ``code``, its threshold) in the quantity's unit; NaN if unknown."""
