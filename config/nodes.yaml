@@ -27,6 +27,7 @@
     power_rate_hz: 50.0                 # [Hz] AxlePower
     diagnostics_rate_hz: 1.0            # [Hz]
     state_timeout: 0.5                  # [s sim] channel reported lost without CornerState
+    forward_timeout: 3.0                # [s wall] a corner answers a forwarded change or command within this
 
 /road_vehicle:
   ros__parameters:

@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from regen_suspension import topics
     from regen_suspension.commands._graph import resolve_node, temporary_node, wait_future, wait_ready
     from regen_suspension.errors import UserError
+    from regen_suspension.nodes._runtime import service_qos
     from regen_suspension_msgs.srv import CornerCommand, InjectFault
 
     fqn = resolve_node(args.node)
@@ -54,13 +55,13 @@ def run(args: argparse.Namespace) -> int:
         if args.action == "inject":
             if args.fault is None:
                 raise UserError("command inject: name the fault (" + ", ".join(FAULT_CODES) + ")")
-            client = node.create_client(InjectFault, f"{ns}/{topics.CORNER_INJECT_FAULT}")
+            client = node.create_client(InjectFault, f"{ns}/{topics.CORNER_INJECT_FAULT}", qos_profile=service_qos())
             wait_ready(node, client.service_is_ready, args.timeout, f"service {ns}/{topics.CORNER_INJECT_FAULT}")
             req = InjectFault.Request(code=FAULT_CODES[args.fault], duration=args.duration, value=args.value)
             res = wait_future(node, client.call_async(req), args.timeout, "inject_fault")
             print(f"{'accepted' if res.accepted else 'rejected'}: {res.message}")
             return 0 if res.accepted else 1
-        cmd_client = node.create_client(CornerCommand, f"{ns}/{topics.CORNER_COMMAND}")
+        cmd_client = node.create_client(CornerCommand, f"{ns}/{topics.CORNER_COMMAND}", qos_profile=service_qos())
         wait_ready(node, cmd_client.service_is_ready, args.timeout, f"service {ns}/{topics.CORNER_COMMAND}")
         res = wait_future(
             node, cmd_client.call_async(CornerCommand.Request(command=COMMANDS[args.action])), args.timeout, "command"

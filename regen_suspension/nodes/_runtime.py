@@ -30,9 +30,11 @@ from regen_suspension.errors import UserError
 
 __all__ = [
     "PUBLISH_DEPTH",
+    "SERVICE_DEPTH",
     "ListenedPublisher",
     "ParamSpec",
     "declare_all",
+    "defer_responses",
     "diagnostic_array",
     "drop_clock_subscription",
     "fault_qos",
@@ -42,6 +44,7 @@ __all__ = [
     "make_executor",
     "reject",
     "reliable_qos",
+    "service_qos",
     "spin_nodes",
     "stamp_to_s",
 ]
@@ -153,6 +156,37 @@ def declare_all(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
     return values
 
 
+def defer_responses(service: Any) -> None:
+    """Let ``service``'s callback answer later: it may return a ``rclpy.task.Future`` of the response.
+
+    The response is sent when that future is done (from whatever callback completes
+    it, e.g. a client's answer), so the callback returns at once and the executor
+    never waits in it: a server it calls on the same executor still gets to answer.
+    The EventsExecutor takes no coroutine as a service callback; both it and
+    rclpy's own executors send the callback's return value through
+    ``service.send_response``, which is wrapped here.
+    """
+    from rclpy.task import Future
+
+    send = service.send_response
+
+    def send_response(response: Any, header: Any) -> None:
+        if not isinstance(response, Future):
+            send(response, header)
+            return
+
+        def done(f: Any) -> None:
+            try:
+                send(f.result(), header)
+            except Exception as exc:  # the node was destroyed meanwhile: nobody to answer
+                if not is_shutdown_error(exc) and "InvalidHandle" not in type(exc).__name__:
+                    raise
+
+        response.add_done_callback(done)
+
+    service.send_response = send_response
+
+
 def diagnostic_array(node: Node, hardware_id: str, level: bytes, message: str, values: Mapping[str, str]) -> Any:
     """A ``DiagnosticArray`` with this node's one status (name = fully qualified node name).
 
@@ -222,6 +256,19 @@ def reliable_qos(depth: int = PUBLISH_DEPTH) -> Any:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+
+
+# Requests a service keeps until its executor takes them. rclpy's default for services is 10:
+# of 40 concurrent CornerCommand calls to a corner of a running vehicle only 12-16 were
+# answered, the others overwritten in the queue. The parameter services keep 1000.
+SERVICE_DEPTH = 1000
+
+
+def service_qos() -> Any:
+    """QoS of the nodes' own services: reliable, volatile, :data:`SERVICE_DEPTH` requests kept."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=SERVICE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def fault_qos() -> Any:

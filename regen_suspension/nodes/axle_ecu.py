@@ -19,10 +19,16 @@ diagnostics at each multiple of theirs; the node clock is set from those stamps.
 Per-channel damping, as the road-test UI of Fig. 6.19: parameters
 ``<corner>.damping.mode``, ``<corner>.damping.ceq`` (mA/rpm), ... for its two
 corners, validated here with the same rules as on the corner and forwarded to
-the corner's standard parameter service (AsyncParameterClient). A corner's own
-rejection is logged with its reason. Commands are forwarded the same way:
-setting ``<corner>.command`` to ``enable``, ``idle`` or ``reset`` calls the
-corner's ``command`` service (the UI's ON / OFF / FaultReset cells).
+the corner's standard parameter service (AsyncParameterClient). Commands are
+forwarded the same way: setting ``<corner>.command`` to ``enable``, ``idle`` or
+``reset`` calls the corner's ``command`` service (the UI's ON / OFF / FaultReset
+cells). The ECU's answer to such a set is the corner's own verdict: its parameter
+services answer a forwarded change only once the corner has (the response is sent
+from the client's callback, :func:`~regen_suspension.nodes._runtime.defer_responses`,
+so the executor never waits and a corner on the same executor, ``up
+--single-process``, still answers); a corner's rejection comes back with the
+corner's reason and the ECU keeps its old value; no answer within
+``forward_timeout`` is a rejection too.
 """
 
 from __future__ import annotations
@@ -33,9 +39,13 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.task import Future
 from rclpy.time import Time
 from sensor_msgs.msg import BatteryState
 
@@ -45,12 +55,14 @@ from regen_suspension.nodes._cdr import CornerStateCodec
 from regen_suspension.nodes._runtime import (
     ParamSpec,
     declare_all,
+    defer_responses,
     diagnostic_array,
     drop_clock_subscription,
     fault_qos,
     main_for,
     reject,
     reliable_qos,
+    service_qos,
 )
 from regen_suspension.nodes._tables import CORNER_PARAMETERS
 from regen_suspension.plant.axle import ChannelEnergy
@@ -64,7 +76,15 @@ ECU_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("power_rate_hz", 50.0, "AxlePower publication rate (sim time)", "Hz", 1.0, 1000.0, read_only=True),
     ParamSpec("diagnostics_rate_hz", 1.0, "diagnostics rate (sim time)", "Hz", 0.1, 100.0, read_only=True),
     ParamSpec("state_timeout", 0.5, "a channel without CornerState for this long is reported lost", "s", 0.01, 60.0),
+    ParamSpec(
+        "forward_timeout", 3.0, "wall time a corner may take to answer a forwarded change or command", "s", 0.1, 60.0
+    ),
 )
+_COMMAND_CODES = {
+    "enable": CornerCommand.Request.ENABLE,
+    "idle": CornerCommand.Request.FORCE_IDLE,
+    "reset": CornerCommand.Request.FAULT_RESET,
+}
 _DAMPING_SPECS = tuple(s for s in CORNER_PARAMETERS if s.name.startswith("damping."))
 
 
@@ -132,6 +152,30 @@ class _Channel:
         self.t_ns = sec * 1_000_000_000 + nsec
 
 
+def _gather(results: list[SetParametersResult | Future], fill: Any) -> Any:
+    """``fill(results)`` now if none is pending, else a Future of it once every pending one is done."""
+    pending = [r for r in results if isinstance(r, Future)]
+    if not pending:
+        return fill(results)
+    out: Future = Future()
+
+    def one_done(_: Future) -> None:
+        if not out.done() and all(f.done() for f in pending):
+            out.set_result(fill([r.result() if isinstance(r, Future) else r for r in results]))
+
+    for f in pending:
+        f.add_done_callback(one_done)
+    return out
+
+
+def _fill(response: Any, field: str, value: Any) -> Any:
+    if field == "results":
+        response.results = list(value)
+    else:
+        response.result = value
+    return response
+
+
 class AxleEcuNode(Node):
     """The ECU of one axle; the namespace (front, rear) says which."""
 
@@ -150,11 +194,25 @@ class AxleEcuNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
         fqn = {n.namespace: n.fqn for n in NODE_TABLE}
-        self.param_clients = {c.corner: AsyncParameterClient(self, fqn[c.corner]) for c in self.channels}
+        # deep reply queues: every client of a service gets every reply on its topic (DDS), 10 overflow
+        self.param_clients = {
+            c.corner: AsyncParameterClient(self, fqn[c.corner], qos_profile=service_qos()) for c in self.channels
+        }
         self.command_clients = {
-            c.corner: self.create_client(CornerCommand, topics.corner_topic(c.corner, topics.CORNER_COMMAND))
+            c.corner: self.create_client(
+                CornerCommand, topics.corner_topic(c.corner, topics.CORNER_COMMAND), qos_profile=service_qos()
+            )
             for c in self.channels
         }
+        # the set-parameters services answer a forwarded change with the corner's verdict, once it has come
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        for srv in self.services:
+            if srv.srv_type is SetParameters:
+                srv.callback = self._srv_set_parameters
+                defer_responses(srv)
+            elif srv.srv_type is SetParametersAtomically:
+                srv.callback = self._srv_set_parameters_atomically
+                defer_responses(srv)
         self.dissipative = False
         self.battery: BatteryState | None = None
         self._t_power: float | None = None
@@ -218,61 +276,100 @@ class AxleEcuNode(Node):
         return SetParametersResult(successful=True)
 
     def _after_set_parameters(self, params: list[Parameter]) -> None:
-        forward: dict[str, list[Parameter]] = {}
         for p in params:
-            if p.name not in self._specs:
-                continue
-            self.params[p.name] = p.value
+            if p.name in self._specs:
+                self.params[p.name] = p.value
+
+    # -- forwarding: the corner's verdict is the answer ---------------------------------------
+    def _srv_set_parameters(self, request: Any, response: Any) -> Any:
+        """``set_parameters``: each parameter on its own; the response once every forward is answered."""
+        results = [self._apply([Parameter.from_parameter_msg(p)]) for p in request.parameters]
+        return _gather(results, lambda done: _fill(response, "results", done))
+
+    def _srv_set_parameters_atomically(self, request: Any, response: Any) -> Any:
+        """``set_parameters_atomically``: all or nothing (the corners asked first, then the ECU commits)."""
+        result = self._apply([Parameter.from_parameter_msg(p) for p in request.parameters])
+        return _gather([result], lambda done: _fill(response, "result", done[0]))
+
+    def _apply(self, params: list[Parameter]) -> SetParametersResult | Future:
+        """Check ``params``, forward what goes to a corner, commit here only if every corner accepted."""
+        check = self._on_set_parameters(params)
+        if not check.successful:
+            return check
+        calls: list[tuple[Future, Any]] = []
+        damping: dict[str, list[Parameter]] = {}
+        for p in params:
             corner, _, local = p.name.partition(".")
             if corner in self.param_clients and local.startswith("damping."):
-                forward.setdefault(corner, []).append(Parameter(local, value=p.value))
+                damping.setdefault(corner, []).append(Parameter(local, value=p.value))
             elif corner in self.command_clients and local == "command" and p.value != "none":
-                self._send_command(corner, str(p.value))
-        for corner, plist in forward.items():
-            self._forward(corner, plist)
+                calls.append(self._send_command(corner, str(p.value)))
+        for corner, plist in damping.items():
+            calls.append(self._forward(corner, plist))
+        if not calls:
+            return self._commit(params)
+        out: Future = Future()
+        timer: list[Any] = []
 
-    def _send_command(self, corner: str, name: str) -> None:
-        """Forward ENABLE / FORCE_IDLE / FAULT_RESET to a corner (asynchronously; the answer is logged)."""
-        client = self.command_clients[corner]
-        if not client.service_is_ready():
-            self.get_logger().warning(f"/{corner}/command not ready; {name} not sent")
-            return
-        code = {"enable": CornerCommand.Request.ENABLE, "idle": CornerCommand.Request.FORCE_IDLE}.get(
-            name, CornerCommand.Request.FAULT_RESET
-        )
-        fut = client.call_async(CornerCommand.Request(command=code))
+        def finish(reasons: list[str]) -> None:
+            if out.done():
+                return
+            if timer:
+                timer[0].cancel()
+                self.destroy_timer(timer[0])
+            out.set_result(reject("; ".join(reasons)) if reasons else self._commit(params))
+
+        def answered(_: Future) -> None:
+            if all(f.done() for f, _v in calls):
+                finish([r for f, verdict in calls if (r := verdict(f))])
+
+        def expired() -> None:
+            late = ", ".join(sorted({p.name for p in params}))
+            finish([f"{late}: no answer from the corner within {self.params['forward_timeout']:g} s; not confirmed"])
+
+        timer.append(self.create_timer(float(self.params["forward_timeout"]), expired, clock=self._steady))
+        for f, _v in calls:
+            f.add_done_callback(answered)
+        return out
+
+    def _commit(self, params: list[Parameter]) -> SetParametersResult:
+        try:
+            return self.set_parameters_atomically(params)
+        except ParameterNotDeclaredException as exc:
+            return reject(str(exc))
+
+    def _send_command(self, corner: str, name: str) -> tuple[Future, Any]:
+        """ENABLE / FORCE_IDLE / FAULT_RESET to a corner; the verdict gives the reason of a rejection or ''."""
+        fut = self.command_clients[corner].call_async(CornerCommand.Request(command=_COMMAND_CODES[name]))
         self.forwarded += 1
 
-        def done(f: Any) -> None:
+        def verdict(f: Future) -> str:
             try:
                 r = f.result()
-            except Exception as exc:  # pragma: no cover - service vanished
-                self.get_logger().warning(f"{name} to {corner} failed: {exc}")
-                return
-            verdict = "accepted" if r.accepted else "rejected"
-            self.get_logger().info(f"{corner} {name}: {verdict}: {r.message}")
+            except Exception as exc:  # the service went away mid-call
+                return f"{corner}.command: {name} to /{corner}/corner_controller failed: {exc}"
+            if r.accepted:
+                return ""
+            return f"{corner}.command: /{corner}/corner_controller rejected {name}: {r.message}"
 
-        fut.add_done_callback(done)
+        return fut, verdict
 
-    def _forward(self, corner: str, plist: list[Parameter]) -> None:
-        client = self.param_clients[corner]
-        if not client.services_are_ready():
-            self.get_logger().warning(f"/{corner}/corner_controller parameter service not ready; not forwarded")
-            return
-        fut = client.set_parameters(plist)
+    def _forward(self, corner: str, plist: list[Parameter]) -> tuple[Future, Any]:
+        """Damping values to a corner (atomically); the verdict gives the corner's reason or ''."""
+        fut = self.param_clients[corner].set_parameters_atomically(plist)
         self.forwarded += 1
 
-        def done(f: Any, corner: str = corner, plist: list[Parameter] = plist) -> None:
+        def verdict(f: Future) -> str:
             try:
-                results = f.result().results
-            except Exception as exc:  # pragma: no cover - service vanished
-                self.get_logger().warning(f"forwarding to {corner} failed: {exc}")
-                return
-            for p, r in zip(plist, results, strict=False):
-                if not r.successful:
-                    self.get_logger().warning(f"{corner} rejected {p.name}: {r.reason}")
+                r = f.result().result
+            except Exception as exc:  # the service went away mid-call
+                return f"{corner}: forwarding to /{corner}/corner_controller failed: {exc}"
+            if r.successful:
+                return ""
+            names = ", ".join(f"{corner}.{p.name}" for p in plist)
+            return f"{names}: /{corner}/corner_controller rejected it: {r.reason}"
 
-        fut.add_done_callback(done)
+        return fut, verdict
 
     def set_dissipative(self, on: bool) -> None:
         """Switch both corners to (or back from) the dissipative load."""

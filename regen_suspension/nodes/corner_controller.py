@@ -49,6 +49,7 @@ from regen_suspension.nodes._runtime import (
     main_for,
     reject,
     reliable_qos,
+    service_qos,
 )
 from regen_suspension.nodes._tables import CORNER_PARAMETERS
 from regen_suspension.plant.corner_unit import (
@@ -122,8 +123,8 @@ class CornerControllerNode(Node):
             CornerExcitation, topics.EXCITATION, self._on_excitation, reliable_qos(), raw=True
         )
         self._force_out: Any = self.pub_force
-        self.create_service(CornerCommand, topics.CORNER_COMMAND, self._on_command)
-        self.create_service(InjectFault, topics.CORNER_INJECT_FAULT, self._on_inject)
+        self.create_service(CornerCommand, topics.CORNER_COMMAND, self._on_command, qos_profile=service_qos())
+        self.create_service(InjectFault, topics.CORNER_INJECT_FAULT, self._on_inject, qos_profile=service_qos())
         # state and diagnostics by decimation on the excitations' sim time (no timers, no /clock)
         self._state_period_ns = max(1, round(1e9 / self.params["state_rate_hz"]))
         self._diag_period_ns = max(1, round(1e9 / self.params["diagnostics_rate_hz"]))
