@@ -74,6 +74,7 @@ from typing import Any, ClassVar, NamedTuple
 from regen_suspension.control.foc import FocCurrentController
 from regen_suspension.control.hall import HallEstimator
 from regen_suspension.control.laws import DampingCommand, LawInputs, reference_current
+from regen_suspension.physics.diode_bridge import overlap_lookup
 from regen_suspension.physics.machine import POWER_STAGES, RPM_PER_RADPS, MachineParams, diode_bridge_equivalent
 
 __all__ = [
@@ -636,8 +637,25 @@ class Drive:
         mean_i2 = abs(i_ss) ** 2 + 2.0 * (i_ss.conjugate() * d * ph).real + abs(d) ** 2 * _psi(r, math.exp(r)).real
         return _Linear(i_ss + d * e, i_ss + d * ph, i_ss + d * eh, mean_i2, ph)
 
-    def _diode(self, i0: complex, w_e: float, E: float, R_eq: float, V_0: float, h: float) -> _DiodeStep:
+    def _diode_overlap(self, w_e: float, E: float) -> tuple[float, float]:
+        """(R_eq [ohm], χ) of the road-test diode bridge at electrical speed w_e and EMF E: the commutation overlap.
+
+        The plain averaged bridge (R_eq = 6/π² R_L, reactance ω_e L) is 0 to +14 % off in
+        load power against the switched phase-domain bridge; κ = R_eq/R_L and the reactance
+        factor χ fitted to it (:data:`regen_suspension.physics.diode_bridge.OVERLAP_TABLE`,
+        over ξ = ω_e L/R_L and ν = V_f/E) give its load and EMF power.
+        """
+        R_L = self._load_R
+        kappa, chi = overlap_lookup(w_e * self._L / R_L, self._V_f / E if E > 0.0 else math.inf)
+        return kappa * R_L, chi
+
+    def _diode(
+        self, i0: complex, w_e: float, E: float, R_eq: float, V_0: float, h: float, chi: float = 1.0
+    ) -> _DiodeStep:
         """Averaged diode bridge v = R_eq i + V_0 i/|i| [ohm, V] over h [s] at electrical speed w_e [rad/s].
+
+        ``chi`` scales the reactance ω_e L of the steady state (the commutation-overlap fit of
+        the road-test bridge, :meth:`_diode_overlap`; 1 for the body diodes into the bus).
 
         Above the onset speed (E > V_0) the conducting
         steady state is reached with the voltage direction held over h. Below it the
@@ -648,7 +666,7 @@ class Drive:
         """
         L = self._L
         R_t = self._R + R_eq
-        X = w_e * L
+        X = chi * w_e * L
         Z = complex(R_t, X)
         if E > V_0:
             jE = 1j * E
@@ -1001,7 +1019,10 @@ class FastDrive(Drive):
                 label = "shunt_stage"
             else:
                 R_eq, V_0, label = self._R_eq, self._V_0, self._passive_label
-                i1, i_avg, mean_i2, di_avg, diode, u_avg, mean_abs, i_pk = self._diode(i0, w_e, E, R_eq, V_0, h)
+                chi = 1.0
+                if stage is _DIODE_BRIDGE:
+                    R_eq, chi = self._diode_overlap(w_e, E)
+                i1, i_avg, mean_i2, di_avg, diode, u_avg, mean_abs, i_pk = self._diode(i0, w_e, E, R_eq, V_0, h, chi)
                 I_o = 3.0 / math.pi * mean_abs
                 p_cond = 2.0 * self._V_f * I_o
                 if stage is _DIODE_BRIDGE:
@@ -1174,7 +1195,10 @@ class DetailedDrive(Drive):
             p_sw = 0.0
             p_ctrl = self._P_ctrl if self._inverter else 0.0
             R_eq, V_0, label = self._R_eq, self._V_0, self._passive_label
-            Zd = complex(self._R + R_eq, w_e * L)
+            chi = 1.0
+            if self._stage is _DIODE_BRIDGE:
+                R_eq, chi = self._diode_overlap(w_e, E)
+            Zd = complex(self._R + R_eq, chi * w_e * L)
             lam_d = -Zd / L
             eps_h = cmath.exp(0.5 * lam_d * h)
             eps = eps_h * eps_h

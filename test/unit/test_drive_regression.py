@@ -1,9 +1,10 @@
 """Drive regression: every DriveOutput field and the energies, pinned to recorded values.
 
 The reference ``test_drive_regression.npz`` was recorded on the drive before the
-fidelity classes / control-layer split, then again for two intended changes of the
+fidelity classes / control-layer split, then again for three intended changes of the
 numbers: the refitted switching time (bench at its own temperature, t_sw 1.162 ->
-0.9465 µs) and the Hall edge capture of the angle (control/hall.py). Run this file as
+0.9465 µs), the Hall edge capture of the angle (control/hall.py) and the commutation-overlap
+fit of the road-test diode bridge (physics/diode_bridge.py). Run this file as
 a script to record it again, only for an intended change of the numbers: several laws, the three
 power stages, bridge off, voltage saturation, a winding-temperature change,
 law switches and stops, for both fidelities.
