@@ -3,11 +3,13 @@
 * ``plant.vehicle_batch``: the batch run (``up --batch``: full car, four fast corners,
   battery, recording) against the bare physics of the same steps in the same run
   (the full car's lockstep calls and four bare :class:`~regen_suspension.plant.corner.Corner`
-  objects, nothing else). Targets: the batch run holds >= 10x real time (issue 9)
+  objects stepped through their :class:`~regen_suspension.plant.corner.CouplingCorrector`,
+  the coupling scheme being physics: each step is integrated twice, nothing else). Targets: the batch run holds >= 10x real time (issue 9)
   and keeps >= 80 % of the bare physics' speed.
 * ``plant.corner_unit``: a fast corner stepped through its
   :class:`~regen_suspension.plant.corner_unit.CornerUnit` (what the node runs per
-  excitation) against the same corner stepped bare: the plant must not make the
+  excitation) against the same corner stepped bare through its coupling corrector
+  (prediction + correction, the scheme of plant.corner): the plant must not make the
   node's per-step cost worse (ratio >= 0.9; the unit adds the velocity observer,
   the fault schedule check and the reply record).
 
@@ -28,7 +30,7 @@ _REPEATS = 3
 
 def _bare_physics_rtf(duration_s: float) -> float:
     """The same full-car run with bare corners: the physics alone, no plant bookkeeping."""
-    from regen_suspension.plant.corner import Corner
+    from regen_suspension.plant.corner import Corner, CouplingCorrector
     from regen_suspension.plant.run import build_road, build_vehicle, run_config_from_params
 
     cfg = run_config_from_params("nodes", {"duration": duration_s})
@@ -39,7 +41,7 @@ def _bare_physics_rtf(duration_s: float) -> float:
         c = Corner.from_config(cfg.calibration, cfg.fidelity)
         c.set_damping("constant_ceq", ceq_mA_per_rpm=float(cfg.damping["damping.ceq"]))
         c.command("enable")
-        corners.append(c)
+        corners.append(CouplingCorrector(c))
     state = vehicle.initial_state(road[0])
     dt = cfg.dt_s
     force = [0.0] * 4
@@ -50,8 +52,8 @@ def _bare_physics_rtf(duration_s: float) -> float:
         s, v = exc.stroke_m.tolist(), exc.stroke_velocity_mps.tolist()
         a = (exc.body_accel_mps2 - exc.hub_accel_mps2).tolist()
         for i, c in enumerate(corners):
-            out = c.step(s[i], v[i], dt, stroke_acceleration_mps2=a[i])
-            force[i], slope[i] = out.force, out.force_slope
+            r = c.step(s[i], v[i], dt, None, None, a[i])
+            force[i], slope[i] = r.force, r.slope
         state = vehicle.advance(state, road[k], road[k + 1], force, slope, dt)
     return duration_s / (time.perf_counter() - t0)
 
@@ -75,19 +77,20 @@ def vehicle_batch(quick: bool) -> Measurement:
         value=best,
         reference=ref,
         unit="x real time",
-        reference_name="bare physics of the same run (vehicle lockstep calls + 4 bare corners)",
+        reference_name="bare physics of the same run (vehicle lockstep calls + 4 bare corrected corners)",
         extra_checks=[Check("batch real-time factor (full car, 4 fast corners)", best, ">=", 10.0)],
         details={"sim_time_s": duration},
     )
 
 
 def _unit_step_rate(n: int, with_unit: bool) -> float:
+    from regen_suspension.plant.corner import CouplingCorrector
     from regen_suspension.plant.corner_unit import CornerUnit
 
     best = math.inf
     for _ in range(_REPEATS):
         unit = CornerUnit.from_settings(damping={"damping.mode": "constant_ceq", "damping.ceq": 5.0}, name="fl")
-        corner = unit.corner
+        bare = CouplingCorrector(unit.corner)
         dt = 0.002
         t0 = time.perf_counter()
         for k in range(n):
@@ -99,7 +102,7 @@ def _unit_step_rate(n: int, with_unit: bool) -> float:
             if with_unit:
                 unit.step(k, dt, x, v, 0.0, a)
             else:
-                corner.step(x, v, dt, stroke_acceleration_mps2=a)
+                bare.step(x, v, dt, None, None, a)
         best = min(best, time.perf_counter() - t0)
     return n / best
 
@@ -116,5 +119,5 @@ def corner_unit_step(quick: bool) -> Measurement:
         value=_unit_step_rate(n, True),
         reference=_unit_step_rate(n, False),
         unit="steps/s",
-        reference_name="the same corner stepped bare (Corner.step)",
+        reference_name="the same corner stepped bare through its CouplingCorrector",
     )
