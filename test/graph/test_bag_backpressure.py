@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -25,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from regen_suspension import topics as T
 from regen_suspension.bags.drops import dropped_messages
@@ -120,3 +122,37 @@ def test_outside_up_losses_are_reported_exactly(procs: Processes, tmp_path: Path
     assert f"LOST {sum(drops.values())} messages" in out
     for topic, n in published.items():
         assert recorded.get(topic, 0) + drops.get(topic, 0) == n, (topic, recorded.get(topic), drops.get(topic), n)
+
+
+def test_up_reports_drops_and_keeps_the_logs_when_the_logger_lost_messages(procs: Processes, tmp_path: Path) -> None:
+    """A logger with a 1-deep subscription queue (a user's parameter file) loses messages even while
+    the vehicle waits for it: up's table and --json name the topics, and the node logs are kept."""
+    from regen_suspension.config import find_config, load_yaml
+
+    params = load_yaml(find_config("nodes.yaml"))
+    params["/bag_logger"] = {"ros__parameters": {"queue_depth": 1}}
+    cfg = tmp_path / "nodes.yaml"
+    cfg.write_text(yaml.safe_dump(params))
+    bag, out = tmp_path / "bag", tmp_path / "up.json"
+    up = procs.start(
+        [CLI, "up", "--config", str(cfg), "--duration", "3", "--bag", str(bag), "--json", str(out), "--quiet"]
+    )
+    logger = _logger_of(up)
+    deadline = time.monotonic() + 60
+    while sum(f.stat().st_size for f in bag.glob("*.mcap")) < 1000 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.kill(logger, signal.SIGSTOP)  # the 50 steps in flight then meet a 1-deep queue
+    time.sleep(1.0)
+    os.kill(logger, signal.SIGCONT)
+    text, err = up.communicate(timeout=300)
+    assert up.returncode == 0, err[-3000:]
+    extra = json.loads(out.read_text())["extra"]
+    drops = extra["dropped_messages"]
+    lost = {t: n for t, n in drops.items() if n}
+    assert lost, drops
+    with Bag(bag) as b:
+        assert drops == dropped_messages(b)
+    assert f"the bag lost {sum(lost.values())} messages" in err
+    assert extra["log_dir"] and (Path(extra["log_dir"]) / f"{T.NODE_BAG_LOGGER}.log").is_file()
+    assert "dropped messages: " in text and "none on" not in text
+    shutil.rmtree(extra["log_dir"])  # kept for the user; a test leaves nothing behind
