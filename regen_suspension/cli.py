@@ -47,6 +47,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "regen_suspension.commands.study",
     "regen_suspension.commands.bench",
     "regen_suspension.commands.validate",
+    "regen_suspension.commands.figures",
 )
 
 

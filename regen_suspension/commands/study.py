@@ -21,6 +21,7 @@ STUDY_MODULES: tuple[str, ...] = (
     "regen_suspension.commands.study_thermal",
     "regen_suspension.commands.study_shunt",
     "regen_suspension.commands.study_sweep",
+    "regen_suspension.commands.study_sensitivity",
 )
 
 

@@ -165,29 +165,73 @@ def run_dynamic_bench(
 
 
 def plot_loops(result: DynamicBenchResult, path: str) -> None:
-    """Force–displacement loops (Fig. 6.14) and η_t per test, saved to ``path``."""
+    """Force–displacement loops (Fig. 6.14) for several c_eq, cavitating cycles dashed, and η_t per test.
+
+    One loop panel per damping setting (at most four: the lowest, the middle, the best and
+    the highest), each with every peak speed; a cycle that reached vapour pressure is
+    drawn dashed and labelled "cav.". The right panel gives η_t per test with the
+    loss-split band, the cavitating tests as open markers.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5))
     ceqs = sorted({k[1] for k in result.loops})
-    mid = ceqs[len(ceqs) // 2] if ceqs else None
-    for (s, c), (x, f) in sorted(result.loops.items()):
-        if c == mid:
-            ax1.plot(1000 * x, f, label=f"{s:g} mm/s")
-    ax1.set_xlabel("displacement [mm]")
-    ax1.set_ylabel("force [N] (+ rebound)")
-    ax1.set_title(f"force-displacement, c_eq = {mid:g} mA/rpm ({result.calibration})")
-    ax1.legend(fontsize=7)
-    for c in ceqs:
-        pts = [(t["speed_mmps"], t["eta_t"]) for t in result.tests if t["ceq_mA_per_rpm"] == c]
-        ax2.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=f"c_eq {c:g}")
-    ax2.set_xlabel("peak speed [mm/s]")
-    ax2.set_ylabel("total efficiency per cycle [%]")
+    best = result.summary.get("eta_t_best_ceq_mA_per_rpm")
+    if len(ceqs) > 4:
+        pick = {ceqs[0], ceqs[-1], ceqs[len(ceqs) // 2]}
+        if best in ceqs:
+            pick.add(best)
+        ceqs = sorted(pick)[:4]
+    n = max(1, len(ceqs))
+    fig = plt.figure(figsize=(4.6 * n + 5.5, 5.2))
+    gs = fig.add_gridspec(1, n + 1, width_ratios=[1.0] * n + [1.15])
+    cav = {(t["speed_mmps"], t["ceq_mA_per_rpm"]): t["cavitation"] for t in result.tests}
+    speeds = sorted({k[0] for k in result.loops})
+    colours = plt.get_cmap("viridis")(np.linspace(0.0, 0.9, max(1, len(speeds))))
+    for j, c in enumerate(ceqs):
+        ax = fig.add_subplot(gs[0, j])
+        for s_mm, col in zip(speeds, colours, strict=True):
+            if (s_mm, c) not in result.loops:
+                continue
+            x, f = result.loops[(s_mm, c)]
+            is_cav = cav.get((s_mm, c), False)
+            ax.plot(
+                1000 * x, f, color=col, ls="--" if is_cav else "-", lw=1.0,
+                label=f"{s_mm:g} mm/s" + (" (cav.)" if is_cav else ""),
+            )  # fmt: skip
+        ax.set_xlabel("displacement [mm]")
+        ax.set_ylabel("damper force [N] (+ rebound)")
+        ax.set_title(f"c_eq = {c:g} mA/rpm" + (" (best η_t)" if c == best else ""))
+        ax.grid(True, alpha=0.4)
+        ax.legend(fontsize=6, loc="upper left")
+    ax2 = fig.add_subplot(gs[0, n])
+    for c in sorted({t["ceq_mA_per_rpm"] for t in result.tests}):
+        ts = [t for t in result.tests if t["ceq_mA_per_rpm"] == c]
+        xs = [t["speed_mmps"] for t in ts]
+        (line,) = ax2.plot(xs, [t["eta_t"] for t in ts], "-", label=f"c_eq {c:g} mA/rpm")
+        if all("eta_t_band" in t for t in ts):
+            lo = [t["eta_t_band"][0] for t in ts]
+            hi = [t["eta_t_band"][1] for t in ts]
+            ax2.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.15)
+        for t in ts:
+            ax2.plot(
+                [t["speed_mmps"]], [t["eta_t"]], "o", color=line.get_color(),
+                mfc="none" if t["cavitation"] else line.get_color(),
+            )  # fmt: skip
+    ax2.plot([], [], "o", color="gray", mfc="none", label="cavitating cycle")
+    ax2.fill_between([], [], [], color="gray", alpha=0.15, label="loss-split band")
+    ax2.set_xlabel("peak piston speed [mm/s]")
+    ax2.set_ylabel("total efficiency per cycle η_t [%]")
+    ax2.set_title("η_t per test")
     ax2.legend(fontsize=7)
-    ax2.grid(True)
+    ax2.grid(True, alpha=0.4)
+    fig.suptitle(
+        f"Dynamic bench (§6.2): {result.calibration}, triangle ±{1000 * result.summary.get('amplitude_m', 0.045):.0f} mm, "
+        f"reversals at {result.summary.get('accel_mps2', 30.0):g} m/s², winding at the bench temperature (300 K)",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -50,6 +50,7 @@ __all__ = [
     "bench_corner",
     "efficiency_map",
     "fit_inverter_loss",
+    "map_triangulation",
     "plot_static_maps",
     "run_static_bench",
     "static_point",
@@ -352,23 +353,76 @@ def run_static_bench(
     return StaticBenchResult(calibration, speeds, grid, maps, points, summary)
 
 
+def map_triangulation(speeds_mps: Any, forces_N: Any, z: Any) -> tuple[Any, Any]:
+    """A triangulation of a bench map's finite cells for ``tricontourf`` (no staircase edges) and its values.
+
+    The map lives between each speed's minimum (zero-current) force and its largest force;
+    triangles whose centroid falls outside that band (interpolated between the speeds)
+    are masked, so the plot does not fill where the bench has no points.
+    """
+    from matplotlib.tri import Triangulation
+
+    V, F = np.meshgrid(np.asarray(speeds_mps, dtype=float), np.asarray(forces_N, dtype=float), indexing="ij")
+    ok = np.isfinite(z)
+    tri = Triangulation(V[ok], F[ok])
+    rows = [np.flatnonzero(ok[i]) for i in range(V.shape[0])]
+    v_rows = np.array([V[i, 0] for i, r in enumerate(rows) if r.size])
+    lo = np.array([F[i, r[0]] for i, r in enumerate(rows) if r.size])
+    hi = np.array([F[i, r[-1]] for i, r in enumerate(rows) if r.size])
+    vc = V[ok][tri.triangles].mean(axis=1)
+    fc = F[ok][tri.triangles].mean(axis=1)
+    tol = 0.5 * (F[0, 1] - F[0, 0]) if F.shape[1] > 1 else 0.0
+    tri.set_mask((fc < np.interp(vc, v_rows, lo) - tol) | (fc > np.interp(vc, v_rows, hi) + tol))
+    return tri, z[ok]
+
+
 def plot_static_maps(result: StaticBenchResult, path: str) -> None:
-    """The four efficiency maps in the force–speed plane (Fig. 6.3), saved to ``path``."""
+    """The four efficiency maps in the force–speed plane (Fig. 6.3), saved to ``path``.
+
+    Each map has its own colour range (η_t 20-50 %, where the map lives, not 0-100 %),
+    labelled contour lines, the measured points' envelope (no staircase: the map is drawn
+    only where the bench has points) and the η_t optimum marked on every panel.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 2, figsize=(10, 8), sharex=True, sharey=True)
-    titles = {"eta_v": "volumetric", "eta_hm": "hydro-mechanical", "eta_e": "electrical", "eta_t": "total"}
-    V, F = np.meshgrid(result.speeds_mps, result.forces_N, indexing="ij")
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8.5), sharex=True, sharey=True)
+    titles = {
+        "eta_v": "volumetric η_v",
+        "eta_hm": "hydro-mechanical η_hm",
+        "eta_e": "electrical η_e",
+        "eta_t": "total η_t",
+    }
+    # colour ranges [%] that resolve each map (η_t: 20-50 %)
+    ranges = {"eta_v": (60, 100), "eta_hm": (20, 80), "eta_e": (50, 100), "eta_t": (20, 50)}
+    s = result.summary
+    v_opt, f_opt = s.get("speed_at_max_mps"), s.get("force_at_max_N")
     for ax, (k, t) in zip(axes.flat, titles.items(), strict=False):
         z = 100 * result.maps[k]
-        cs = ax.contourf(V, F, z, levels=np.arange(0, 101, 5), cmap="viridis")
-        fig.colorbar(cs, ax=ax, label="%")
-        ax.set_title(f"{t} efficiency ({result.calibration})")
+        lo, hi = ranges[k]
+        step = 2.5 if hi - lo <= 30 else 5.0
+        levels = np.arange(lo, hi + 1e-9, step)
+        tri, zt = map_triangulation(result.speeds_mps, result.forces_N, z)
+        cs = ax.tricontourf(tri, np.clip(zt, lo, hi), levels=levels, cmap="viridis")
+        lines = ax.tricontour(tri, zt, levels=levels[::2], colors="k", linewidths=0.6)
+        ax.clabel(lines, fmt="%g %%", fontsize=7)
+        fig.colorbar(cs, ax=ax, label=f"{t} [%]")
+        if v_opt is not None and f_opt is not None:
+            ax.plot(
+                [v_opt], [f_opt], marker="*", ms=14, color="red", mec="k", ls="none",
+                label=f"η_t max {s['eta_t_max']:.1f} % ({v_opt:.2f} m/s, {f_opt:.0f} N)",
+            )  # fmt: skip
+            ax.legend(fontsize=7, loc="lower right")
+        ax.set_title(f"{t}, {result.calibration} static bench")
         ax.set_xlabel("piston speed [m/s]")
-        ax.set_ylabel("force [N]")
+        ax.set_ylabel("damper force [N]")
+    fig.suptitle(
+        f"Static bench (§6.1): {result.calibration}, winding at {s.get('bench_temperature_C', float('nan')):.2f} °C, "
+        f"{len(result.speeds_mps)} speeds, force 0-{result.forces_N[-1]:.0f} N",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
