@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     rows = co2_table(None if model else args.eta_g, check_range=not args.no_range_check, eta_g_model=model)
     head = f"{'class':<6}{'G_r [m/cycle]':>15}{'S_CO2 [g/km]':>14}{'thesis':>9}"
     if model:
-        head += f"{'eta_g model':>13}{'S_CO2 model':>13}"
+        head += f"{'eta_g model':>13}{'band':>13}{'S_CO2 model':>13}"
     print(head + ("  note" if not args.no_range_check else ""))
     for r in rows:
         thesis = "" if r["thesis_g_per_km"] is None else f"{r['thesis_g_per_km']:g}"
@@ -61,7 +61,11 @@ def run(args: argparse.Namespace) -> int:
         if model:
             em = r.get("eta_g_model")
             sm = r.get("co2_saving_model_eta_g_g_per_km")
-            line += f"{'' if em is None else format(em, '.3f'):>13}{'' if sm is None else format(sm, '.3g'):>13}"
+            b = r.get("eta_g_model_band")
+            band = "" if b is None else f"{b[0]:.3f}-{b[1]:.3f}"
+            line += (
+                f"{'' if em is None else format(em, '.3f'):>13}{band:>13}{'' if sm is None else format(sm, '.3g'):>13}"
+            )
         if r.get("in_range") is False:
             line += (
                 f"  OUTSIDE Eq. 2.43: wheels off the road {100 * r['lift_off_fraction']:.0f} % of the time, "

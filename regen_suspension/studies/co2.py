@@ -8,7 +8,7 @@ from regen_suspension.physics import metrics
 from regen_suspension.physics.road import iso_classes
 from regen_suspension.physics.vehicle import load_vehicle_config
 
-__all__ = ["THESIS_TABLE_2_3", "co2_table", "eq_2_43_range", "model_eta_g"]
+__all__ = ["THESIS_TABLE_2_3", "co2_table", "eq_2_43_range", "model_eta_g", "model_eta_g_with_band"]
 
 # Table 2.3 as printed (g CO₂/km, four corners, η_g = 0.54), for comparison only.
 THESIS_TABLE_2_3: dict[str, float] = {"A": 0.16, "B": 0.64, "C": 2.6, "D": 10.0, "E": 41.0}
@@ -48,10 +48,17 @@ def model_eta_g(road_class: str, speed_kmh: float = 50.0, duration_s: float = 10
 
     ``law`` defaults to the corners' default damping (``config/nodes.yaml``).
     """
+    return float(model_eta_g_with_band(road_class, speed_kmh, duration_s, law)["value"])
+
+
+def model_eta_g_with_band(
+    road_class: str, speed_kmh: float = 50.0, duration_s: float = 10.0, law: str | None = None
+) -> dict[str, float]:
+    """:func:`model_eta_g` with its loss-split band, ``{value, low, high}`` (studies.uncertainty)."""
     from regen_suspension.physics.road import VehicleRoad
     from regen_suspension.physics.vehicle import load_vehicle_config
     from regen_suspension.plant.corner_unit import default_law
-    from regen_suspension.studies.ride import CornerDamper, run_ride_corner
+    from regen_suspension.studies.ride import CornerDamper, corner_summary, run_ride_corner
 
     if law is None:
         law = default_law()
@@ -60,10 +67,11 @@ def model_eta_g(road_class: str, speed_kmh: float = 50.0, duration_s: float = 10
     road = VehicleRoad.iso(
         road_class, v, duration_s, 1, wheelbase_m=cfg.wheelbase_m, track_m=cfg.track_m, dt_s=cfg.dt_s
     )
-    _, _, summary = run_ride_corner(
+    _, vehicle, summary = run_ride_corner(
         "quarter", "front", CornerDamper("prototype", "fast", law), road, duration_s, cfg.dt_s
     )
-    return float(summary.total_eta_g)
+    lo, hi = corner_summary(summary, vehicle)["eta_g_band"]
+    return {"value": float(summary.total_eta_g), "low": float(lo), "high": float(hi)}
 
 
 def co2_table(
@@ -78,7 +86,9 @@ def co2_table(
     ``check_range`` adds ``in_range``, ``lift_off_fraction`` and ``simulated_over_eq_2_43``
     (:func:`eq_2_43_range`): Eq. 2.43/2.48 only hold where the wheels stay on the road.
     ``eta_g_model`` adds ``eta_g_model`` (:func:`model_eta_g`) and the saving with it,
-    ``co2_saving_model_eta_g_g_per_km``, for the classes in range (all if not checked).
+    ``co2_saving_model_eta_g_g_per_km``, for the classes in range (all if not checked),
+    each with its loss-split band ``[low, high]`` (``eta_g_model_band``,
+    ``co2_saving_model_eta_g_band_g_per_km``).
     """
     cfg = load_vehicle_config()
     k_u = [cfg.front.k_u_Npm, cfg.front.k_u_Npm, cfg.rear.k_u_Npm, cfg.rear.k_u_Npm]
@@ -102,11 +112,17 @@ def co2_table(
             row["lift_off_fraction"] = max(float(rg["lift_off_front"]), float(rg["lift_off_rear"]))
             row["simulated_over_eq_2_43"] = min(float(rg["ratio_front"]), float(rg["ratio_rear"]))
         if eta_g_model and row.get("in_range", True):
-            em = model_eta_g(name)
+            band = model_eta_g_with_band(name)
+            em = band["value"]
             row["eta_g_model"] = em
+            row["eta_g_model_band"] = [band["low"], band["high"]]
+
             # η_g ≤ 0: the corner's losses exceed what it harvests, nothing is saved
-            row["co2_saving_model_eta_g_g_per_km"] = (
-                float(metrics.co2_saving_estimate(rc.G_r, k_u, em)) if em > 0.0 else 0.0
-            )
+            sv = [
+                float(metrics.co2_saving_estimate(rc.G_r, k_u, e)) if e > 0.0 else 0.0
+                for e in (em, *row["eta_g_model_band"])
+            ]
+            row["co2_saving_model_eta_g_g_per_km"] = sv[0]
+            row["co2_saving_model_eta_g_band_g_per_km"] = sv[1:]
         rows.append(row)
     return rows

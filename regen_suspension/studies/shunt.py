@@ -223,6 +223,10 @@ def run_shunt_study(
         "dt_s": dt_s,
         "seed": seed,
         "units": "powers in W, eta_g a fraction, a_w in m/s^2, eta_rh dimensionless",
+        # the loss-split band of the inverter (studies.uncertainty) does not apply: no switching bridge
+        "harvested_power_band_W": [float(p_g[i_best])] * 2,
+        "eta_g_band": [float(eta[i_best])] * 2,
+        "band_note": "closed: the shunt stage has no inverter, P_g = 3/2 R_ext |i|^2 (Eq. 2.41) has no loss split",
     }
     return ShuntStudyResult(rows, summary)
 

@@ -21,6 +21,11 @@ def test_classes_where_the_wheels_lift_off_are_flagged_and_the_model_eta_g_is_of
     assert 0.0 < c["eta_g_model"] < 0.54
     assert c["co2_saving_model_eta_g_g_per_km"] < c["co2_saving_g_per_km"]
     assert "eta_g_model" not in f  # not computed outside the range
+    # the loss-split band (studies.uncertainty) around the model's η_g and the saving with it
+    lo, hi = c["eta_g_model_band"]
+    assert lo <= c["eta_g_model"] <= hi and hi > lo
+    s_lo, s_hi = c["co2_saving_model_eta_g_band_g_per_km"]
+    assert s_lo <= c["co2_saving_model_eta_g_g_per_km"] <= s_hi
 
 
 def test_study_co2_prints_the_flag(tmp_path: Path, capsys: object) -> None:

@@ -28,6 +28,8 @@ def test_shunt_study_optimum() -> None:
         assert math.isfinite(row["weighted_accel_rms_mps2"]) and 0.0 < row["road_holding_rms"] < 1.0
     # stiffer damping (smaller R_ext) -> harsher ride
     assert rows[0]["weighted_accel_rms_mps2"] > rows[-1]["weighted_accel_rms_mps2"]
+    # no inverter on the shunt stage: the loss-split band is closed at the value
+    assert d["harvested_power_band_W"] == [d["harvested_power_max_W"]] * 2
 
 
 @pytest.fixture(scope="module")
