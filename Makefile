@@ -38,10 +38,11 @@ bench: setup
 clean:
 	rm -rf $(VENV) build install log bench-results .pytest_cache .mypy_cache .ruff_cache
 
-# Regenerate the docs' pictures (Graphviz: apt-get install -y graphviz) and docs/validation.md.
-# Not part of `make test`: the committed SVG/PNG and validation.md are what the docs show.
+# Regenerate the docs' pictures (Graphviz: apt-get install -y graphviz), docs/validation.md and the
+# figures gallery (docs/gallery.md). Not part of `make test`: the committed files are what the docs show.
 .PHONY: docs
 docs: setup
 	@command -v dot >/dev/null || { echo "make docs: needs Graphviz 'dot' (apt-get install -y graphviz)" >&2; exit 1; }
 	for f in docs/figures/*.dot; do dot -Tsvg "$$f" -o "$${f%.dot}.svg" && dot -Tpng -Gdpi=90 "$$f" -o "$${f%.dot}.png" || exit 1; done
 	$(CLI) validate --out docs/validation.md
+	$(CLI) figures --out docs/figures/gallery --markdown docs/gallery.md --quiet

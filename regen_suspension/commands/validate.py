@@ -619,6 +619,13 @@ def render_markdown(doc: dict[str, Any]) -> str:
         "fitted to it. Tolerances are those the unit tests accept. The model itself:",
         "[model.md](model.md).",
         "",
+        "One temperature convention: the benches hold the winding at 300 K (the operating",
+        "temperature of Table 3.2; the thesis does not state the bench temperature, assumed),",
+        "the road studies start every corner at the ambient of `config/machine.yaml`",
+        "(`thermal.ambient_C`, 25 °C, assumed) and the thermal worst case at the 50 °C of",
+        "Table 4.2. Harvested power and η_g carry the loss-split band in the commands' JSON",
+        "([cli.md](cli.md)); this table gives the plant's own (switching-time) value.",
+        "",
         f"{s['within_tolerance']} of {s['rows']} rows within tolerance; "
         f"{s['calibration']} calibration, {s['validation']} validation.",
     ]

@@ -166,6 +166,7 @@ def run_sensitivity(
             "name": LOSS_SPLIT,
             "key": "inverter.switching_time_s / loss_split.speed_loss_W_per_radps",
             "kind": "fitted",
+            "range": "current end .. speed end",
             "base_value": math.nan,
             "low_value": math.nan,
             "high_value": math.nan,
@@ -188,6 +189,7 @@ def run_sensitivity(
                 "name": p.name,
                 "key": f"{p.file}: {p.key}",
                 "kind": p.kind,
+                "range": f"x{p.low:g} .. x{p.high:g}" if p.relative else f"{p.low:g} .. {p.high:g}",
                 "base_value": b,
                 "low_value": ends[0],
                 "high_value": ends[1],
@@ -241,9 +243,11 @@ def plot_tornado(result: dict[str, Any], path: str) -> None:
         x0 = base[bkey]
         for y, r in enumerate(rows):
             lo, hi = r[lo_k], r[hi_k]
-            ax.barh(y, lo - x0, left=x0, color="tab:blue", height=0.6, label="low end" if y == 0 else None)
-            ax.barh(y, hi - x0, left=x0, color="tab:orange", height=0.6, label="high end" if y == 0 else None)
-        ax.set_yticks(range(len(rows)), [f"{r['name']} ({r['kind']})" for r in rows], fontsize=8)
+            ax.barh(y, lo - x0, left=x0, color="tab:blue", height=0.6, label="low end of the range" if y == 0 else None)
+            ax.barh(
+                y, hi - x0, left=x0, color="tab:orange", height=0.6, label="high end of the range" if y == 0 else None
+            )
+        ax.set_yticks(range(len(rows)), [f"{r['name']} ({r['kind']}, {r['range']})" for r in rows], fontsize=8)
         ax.axvline(x0, color="k", lw=1, label=f"base {x0:.3g}")
         ax.set_xlabel(label)
         ax.grid(True, axis="x", alpha=0.4)
