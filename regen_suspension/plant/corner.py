@@ -1333,8 +1333,13 @@ def _needs_copy(v: Any) -> bool:
 def _dup(v: Any) -> Any:
     t = type(v)
     if t is dict:
+        if not v:
+            return {}
         return {k: copy.copy(x) if _needs_copy(x) or hasattr(x, "__dict__") else x for k, x in v.items()}
-    return v.copy() if (t is list or t is set) else copy.copy(v)
+    if t is list or t is set:
+        return v.copy()
+    dup = getattr(v, "copy", None)  # records with their own cheap copy (DriveEnergy.copy)
+    return dup() if dup is not None else copy.copy(v)
 
 
 #: the corner's own bookkeeping of the correction and its last output: restored by reference

@@ -245,6 +245,20 @@ class DriveEnergy:
     load: float = 0.0
     magnetic_change: float = 0.0
 
+    def copy(self) -> DriveEnergy:
+        """An independent copy (the corner's step snapshot takes one per step)."""
+        return DriveEnergy(
+            self.electromagnetic,
+            self.dc,
+            self.copper,
+            self.inverter_conduction,
+            self.inverter_switching,
+            self.control_supply,
+            self.control_supply_from_bus,
+            self.load,
+            self.magnetic_change,
+        )
+
     @property
     def losses(self) -> float:
         """Every electrical loss including the control supply [J]."""
