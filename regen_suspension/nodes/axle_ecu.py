@@ -181,11 +181,13 @@ class AxleEcuNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(topics.NODE_AXLE_ECU, **kwargs)
-        ns = self.get_namespace().strip("/")
-        if ns not in topics.AXLES:
+        try:
+            # any namespace ending in the axle's name: /front, or /car1/front under a vehicle prefix
+            prefix, ns = topics.vehicle_prefix(self.get_namespace(), topics.AXLES)
+        except ValueError as exc:
             from regen_suspension.errors import UserError
 
-            raise UserError(f"axle_ecu needs an axle namespace ({', '.join(topics.AXLES)}), got {ns!r}")
+            raise UserError(f"axle_ecu: {exc}, got {self.get_namespace()!r}") from None
         self.axle = ns
         left, right = topics.AXLE_CORNERS[ns]
         self.channels = (_Channel(left), _Channel(right))
@@ -193,14 +195,16 @@ class AxleEcuNode(Node):
         self.params = declare_all(self, self._specs.values())
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
-        fqn = {n.namespace: n.fqn for n in NODE_TABLE}
+        fqn = {n.namespace: topics.in_namespace(prefix, n.fqn) for n in NODE_TABLE}
         # deep reply queues: every client of a service gets every reply on its topic (DDS), 10 overflow
         self.param_clients = {
             c.corner: AsyncParameterClient(self, fqn[c.corner], qos_profile=service_qos()) for c in self.channels
         }
         self.command_clients = {
             c.corner: self.create_client(
-                CornerCommand, topics.corner_topic(c.corner, topics.CORNER_COMMAND), qos_profile=service_qos()
+                CornerCommand,
+                topics.in_namespace(prefix, topics.corner_topic(c.corner, topics.CORNER_COMMAND)),
+                qos_profile=service_qos(),
             )
             for c in self.channels
         }
@@ -222,15 +226,19 @@ class AxleEcuNode(Node):
         for ch in self.channels:
             self.create_subscription(
                 CornerState,
-                topics.corner_topic(ch.corner, topics.CORNER_STATE),
+                topics.in_namespace(prefix, topics.corner_topic(ch.corner, topics.CORNER_STATE)),
                 lambda m, ch=ch: self._on_state(ch, m),
                 10,
                 raw=True,
             )
-        self.create_subscription(BatteryState, topics.VEHICLE_BATTERY, self._on_battery, 10)
+        self.create_subscription(
+            BatteryState, topics.in_namespace(prefix, topics.VEHICLE_BATTERY), self._on_battery, 10
+        )
         self.pub_power = self.create_publisher(AxlePower, topics.AXLE_POWER, reliable_qos())
-        self.pub_fault = self.create_publisher(Fault, topics.FAULTS, fault_qos())
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, reliable_qos())
+        self.pub_fault = self.create_publisher(Fault, topics.in_namespace(prefix, topics.FAULTS), fault_qos())
+        self.pub_diag = self.create_publisher(
+            DiagnosticArray, topics.in_namespace(prefix, topics.DIAGNOSTICS), reliable_qos()
+        )
         # power and diagnostics on the sim time of the received stamps (no timers, no /clock)
         self._now_ns = 0
         self._power_period_ns = max(1, round(1e9 / self.params["power_rate_hz"]))

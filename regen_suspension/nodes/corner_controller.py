@@ -78,15 +78,17 @@ def _fault_text(code: int) -> str:
 
 
 class CornerControllerNode(Node):
-    """The corner node; the namespace (fl, fr, rl, rr) says which corner it is."""
+    """The corner node; the last part of the namespace (fl, fr, rl, rr; e.g. /car1/fl) says which corner it is."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(topics.NODE_CORNER_CONTROLLER, **kwargs)
-        ns = self.get_namespace().strip("/")
-        if ns not in topics.CORNERS:
+        try:
+            # any namespace ending in the corner's name: /fl, or /car1/fl for a vehicle under a prefix
+            self.vehicle_prefix, ns = topics.vehicle_prefix(self.get_namespace(), topics.CORNERS)
+        except ValueError as exc:
             from regen_suspension.errors import UserError
 
-            raise UserError(f"corner_controller needs a corner namespace ({', '.join(topics.CORNERS)}), got {ns!r}")
+            raise UserError(f"corner_controller: {exc}, got {self.get_namespace()!r}") from None
         self.corner_name = ns
         self.corner_id = topics.CORNERS.index(ns)
         self.params = declare_all(self, CORNER_PARAMETERS)
@@ -116,8 +118,11 @@ class CornerControllerNode(Node):
 
         self.pub_force = self.create_publisher(DamperForce, topics.DAMPER_FORCE, reliable_qos())
         self.pub_state = self.create_publisher(CornerState, topics.CORNER_STATE, reliable_qos())
-        self.pub_fault = self.create_publisher(Fault, topics.FAULTS, fault_qos())
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, reliable_qos())
+        prefix = self.vehicle_prefix
+        self.pub_fault = self.create_publisher(Fault, topics.in_namespace(prefix, topics.FAULTS), fault_qos())
+        self.pub_diag = self.create_publisher(
+            DiagnosticArray, topics.in_namespace(prefix, topics.DIAGNOSTICS), reliable_qos()
+        )
         # raw: the per-step lockstep messages are coded with struct (nodes/_cdr.py), no message objects
         self._exc_sub: Any = self.create_subscription(
             CornerExcitation, topics.EXCITATION, self._on_excitation, reliable_qos(), raw=True
