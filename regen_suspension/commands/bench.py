@@ -122,11 +122,17 @@ def run_static(args: argparse.Namespace) -> int:
 
 
 def run_dynamic(args: argparse.Namespace) -> int:
+    from regen_suspension.errors import UserError
+    from regen_suspension.plant.corner_unit import check_damping
     from regen_suspension.progress import Progress
     from regen_suspension.studies.bench_dynamic import plot_loops, run_dynamic_bench
 
     speeds = _floats(args.speeds_mmps, "--speeds-mmps")
     ceqs = _floats(args.ceq, "--ceq")
+    for c in ceqs:  # the constant_ceq law's own range, before the run
+        reason = check_damping({"damping.mode": "constant_ceq", "damping.ceq": c})
+        if reason:
+            raise UserError(f"--ceq: {reason}")
     with Progress(1.0, "bench dynamic", "", enabled=not args.quiet) as prog:
         res = run_dynamic_bench(
             args.calibration,

@@ -4,23 +4,47 @@ from __future__ import annotations
 
 import argparse
 
-from regen_suspension.commands.args import existing_file, law_arg, positive_float
+from regen_suspension.commands.args import bounded_float, bounded_int, existing_file, law_arg
 from regen_suspension.commands.road import road_class_arg
 
 __all__ = ["damper_arg", "register", "run"]
 
+# Peak memory per simulated step (every step is kept for the CSV): tracemalloc, 40 s runs,
+# full car 3.7 kB, quarter car 3.1 kB, rounded up.
+_BYTES_PER_STEP = 4000
+
+
+def _nonempty(path: str, what: str) -> None:
+    """Refuse a missing, unreadable or empty file in one line naming ``what``."""
+    import os
+
+    try:
+        size = os.path.getsize(path)
+    except OSError as exc:
+        raise ValueError(f"{what}: cannot read {path!r}: {exc.strerror}") from None
+    if size == 0:
+        raise ValueError(f"{what}: {path!r} is empty")
+
 
 def damper_arg(text: str) -> str:
     """``linear:C`` with C > 0 [N·s/m], ``map:FILE`` or ``corner:CAL``; checked here so errors name --damper."""
+    import numpy as np
+
     from regen_suspension.studies.ride import parse_corner_damper, parse_damper
 
+    kind, _, value = text.partition(":")
     try:
-        if text.partition(":")[0] == "corner":
+        if kind == "corner":
             parse_corner_damper(text, None, "fast")
         else:
-            parse_damper(text)
+            if kind == "map":
+                _nonempty(value, "damper map")
+            d = parse_damper(text)
+            table = [getattr(d, a) for a in ("v", "f") if hasattr(d, a)]
+            if not all(np.all(np.isfinite(x)) for x in table):
+                raise ValueError(f"damper map {value!r}: every velocity_mps and force_N must be a finite number")
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+        raise argparse.ArgumentTypeError(" ".join(str(exc).split())) from None
     return text
 
 
@@ -73,13 +97,20 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument(
         "--speed",
-        type=positive_float,
+        type=bounded_float(0.0, 500.0, lo_inclusive=False),
         default=None,
-        help="vehicle speed in km/h (default 35; with --road-file the file's speed, from its t_s and distance_m)",
+        help="vehicle speed in km/h, up to 500 (default 35; with --road-file the file's speed, from its t_s and distance_m)",
     )
-    p.add_argument("--duration", type=positive_float, default=300.0, help="simulated time in s (default 300)")
-    p.add_argument("--seed", type=int, default=1, help="road seed (default 1)")
-    p.add_argument("--dt", type=positive_float, default=None, help="vehicle step in s (default config, 0.002)")
+    p.add_argument(
+        "--duration",
+        type=bounded_float(0.0, 86400.0, lo_inclusive=False),
+        default=300.0,
+        help="simulated time in s, up to one day (default 300)",
+    )
+    p.add_argument("--seed", type=bounded_int(0, 2**32 - 1), default=1, help="road seed, 0..2^32-1 (default 1)")
+    p.add_argument(
+        "--dt", type=bounded_float(1e-5, 0.1), default=None, help="vehicle step in s, 1e-5..0.1 (default config, 0.002)"
+    )
     p.add_argument("--method", choices=("thesis", "harmonic"), default=None, help="road generator")
     p.add_argument("--out", default="run.csv", metavar="FILE", help="time-series CSV (default run.csv)")
     p.add_argument("--json", default=None, metavar="FILE", help="metrics JSON (default: print only)")
@@ -94,8 +125,9 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
+    from regen_suspension.commands.args import atomic_output, check_output_file
     from regen_suspension.errors import UserError
-    from regen_suspension.physics.road import VehicleRoad, iso_class
+    from regen_suspension.physics.road import VehicleRoad, available_memory_bytes, iso_class
     from regen_suspension.physics.vehicle import load_vehicle_config
     from regen_suspension.progress import Progress
     from regen_suspension.studies.ride import (
@@ -110,13 +142,27 @@ def run(args: argparse.Namespace) -> int:
         summarize,
     )
 
+    check_output_file(args.out, "--out")  # before the work, not after it
+    if args.json:
+        check_output_file(args.json, "--json")
     cfg = load_vehicle_config()
     dt = cfg.dt_s if args.dt is None else args.dt
+    steps = max(round(args.duration / dt), 2)
+    need, have = steps * _BYTES_PER_STEP, available_memory_bytes()
+    if need > have:  # refused before any work
+        raise UserError(
+            f"--duration/--dt: {steps} steps need ~{need / 1e9:.3g} GB of memory (every step is kept for the CSV), "
+            f"more than the {have / 1e9:.3g} GB available; use a larger --dt or a shorter --duration"
+        )
     if args.road_file:
+        try:
+            _nonempty(args.road_file, "--road-file")
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
         try:
             file_speed = file_speed_kmh(args.road_file)
         except ValueError as exc:
-            raise UserError(f"--road-file: {exc}") from None
+            raise UserError(f"--road-file: {' '.join(str(exc).split())}") from None
         if file_speed is not None:
             if args.speed is not None and abs(args.speed / file_speed - 1.0) > 0.01:
                 raise UserError(
@@ -137,7 +183,12 @@ def run(args: argparse.Namespace) -> int:
         try:
             prof = profile_from_csv(args.road_file, v)
         except ValueError as exc:
-            raise UserError(f"--road-file: {exc}") from None
+            raise UserError(f"--road-file: {' '.join(str(exc).split())}") from None
+        if not (np.all(np.isfinite(prof.left_m)) and np.all(np.isfinite(prof.right_m))):
+            raise UserError(
+                f"--road-file: {args.road_file!r}: every z_left_m and z_right_m must be a finite number "
+                "(a NaN, inf or text cell)"
+            )
         # the front axle replays the file from its first row; the rear wheels see its first value until they reach it
         road = VehicleRoad(prof, v, cfg.wheelbase_m, dt, start_distance_m=prof.start_m)
         G_r = None
@@ -190,17 +241,12 @@ def run(args: argparse.Namespace) -> int:
         **extra,
     }
     header, data = csv_table(res, vehicle)
-    try:
-        np.savetxt(args.out, data, delimiter=",", header=",".join(header), comments="", fmt="%.7g")
-    except OSError as exc:
-        raise UserError(f"--out: cannot write {args.out!r}: {exc.strerror}") from None
+    with atomic_output(args.out, "--out") as tmp:  # a full disk leaves no half-written file
+        np.savetxt(tmp, data, delimiter=",", header=",".join(header), comments="", fmt="%.7g")
     text = json.dumps(summary, indent=2, default=float)
     if args.json:
-        try:
-            with open(args.json, "w") as f:
-                f.write(text + "\n")
-        except OSError as exc:
-            raise UserError(f"--json: cannot write {args.json!r}: {exc.strerror}") from None
+        with atomic_output(args.json, "--json") as tmp:
+            tmp.write_text(text + "\n")
     key = "damper_power_mean_W" if args.model == "quarter" else "damper_power_total_W"
     print(
         f"wrote {args.out} ({data.shape[0]} rows){' and ' + args.json if args.json else ''}: "
