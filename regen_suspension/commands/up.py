@@ -133,7 +133,8 @@ def add_up_arguments(p: argparse.ArgumentParser) -> None:
         "--batch",
         action="store_true",
         help="the same run through the plant in this process, without ROS (same summary and --json; "
-        "--domain-id, --log-dir and --deadline have no effect, --bag, --single-process and --pace are refused)",
+        "--domain-id, --log-dir, --deadline and --namespace have no effect, --bag, --single-process and --pace "
+        "are refused)",
     )
     p.add_argument("--json", default=None, metavar="FILE", help="write the summary as JSON")
     p.add_argument(
