@@ -6,6 +6,8 @@ Runs (all seeded, all through the same corner and run loop as every other comman
   ``efficiency_map.png`` (labelled contours, η_t 20-50 % colour range, optimum marked);
 * the dynamic bench (:func:`regen_suspension.studies.bench_dynamic.run_dynamic_bench`)
   for several c_eq → ``loops.png`` (cavitating cycles dashed, η_t with its band);
+* the one-at-a-time sensitivity (:func:`regen_suspension.studies.sensitivity.run_sensitivity`)
+  → ``sensitivity.png`` (tornado of the η_g and comfort swings);
 * one full-car road run (:func:`regen_suspension.plant.run.run_plant`, ISO class, speed,
   seed, the default law, one injected fault so the timeline has something to show) →
   ``powers.png`` (damper and harvested power on their own axes per corner and axle, η_g
@@ -47,6 +49,8 @@ FIGURES: dict[str, str] = {
     "map computed over the range the points cover.",
     "timeline.png": "Road run: control state of each corner (S1 READY, S2 EXECUTING, S3 FAULT) and the faults, "
     "over time; written also when there were none.",
+    "sensitivity.png": "study sensitivity: the swing of road η_g and comfort when each calibration parameter goes "
+    "to the ends of its assumed range, one at a time (front quarter car, ISO C, 50 km/h, 10 s, seed 1).",
 }
 
 
@@ -380,6 +384,13 @@ def make_gallery(
     tick(0.8, "operating points")
     plot_operating_points(run, out / "operating_points.png")
     plot_timeline(run, out / "timeline.png")
+    tick(0.85, "sensitivity")
+    from regen_suspension.studies.sensitivity import PARAMETERS, plot_tornado, run_sensitivity
+
+    params = [p for p in PARAMETERS if p.key in ("machine.inductance_H", "pump_losses.torque_viscous_Nmspr")]
+    sens = run_sensitivity(calibration, duration_s=3.0 if quick else 10.0, parameters=params if quick else PARAMETERS)
+    plot_tornado(sens, str(out / "sensitivity.png.tmp.png"))
+    (out / "sensitivity.png.tmp.png").replace(out / "sensitivity.png")
     tick(1.0, "done")
     return [out / name for name in FIGURES]
 

@@ -46,6 +46,7 @@ class Parameter(NamedTuple):
     high: float
     relative: bool
     kind: str  # "fitted" or "assumed"
+    unit: str = ""  # of an absolute range
 
 
 PARAMETERS: tuple[Parameter, ...] = (
@@ -59,7 +60,7 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter("conduction resistance", "machine.yaml", "inverter.conduction_resistance_ohm", 0.5, 1.5, True, "assumed"),
     Parameter("phase inductance L", "machine.yaml", "machine.inductance_H", 0.5, 1.5, True, "assumed"),
     Parameter("rotor inertia J", "machine.yaml", "machine.rotor_inertia_kgm2", 0.5, 1.5, True, "assumed"),
-    Parameter("ambient temperature", "machine.yaml", "thermal.ambient_C", 0.0, 50.0, False, "assumed"),
+    Parameter("ambient temperature", "machine.yaml", "thermal.ambient_C", 0.0, 50.0, False, "assumed", "°C"),
 )
 
 
@@ -189,7 +190,7 @@ def run_sensitivity(
                 "name": p.name,
                 "key": f"{p.file}: {p.key}",
                 "kind": p.kind,
-                "range": f"x{p.low:g} .. x{p.high:g}" if p.relative else f"{p.low:g} .. {p.high:g}",
+                "range": f"x{p.low:g} .. x{p.high:g}" if p.relative else f"{p.low:g} .. {p.high:g} {p.unit}".rstrip(),
                 "base_value": b,
                 "low_value": ends[0],
                 "high_value": ends[1],
