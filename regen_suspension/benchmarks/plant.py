@@ -36,7 +36,7 @@ def _bare_physics_rtf(duration_s: float) -> float:
     cfg = run_config_from_params("nodes", {"duration": duration_s})
     vehicle = build_vehicle(cfg)
     road = build_road(cfg, vehicle)
-    corners = []
+    corners: list[CouplingCorrector] = []
     for _ in range(4):
         c = Corner.from_config(cfg.calibration, cfg.fidelity)
         c.set_damping("constant_ceq", ceq_mA_per_rpm=float(cfg.damping["damping.ceq"]))
@@ -51,8 +51,8 @@ def _bare_physics_rtf(duration_s: float) -> float:
         exc = vehicle.corner_kinematics(state, road[k])
         s, v = exc.stroke_m.tolist(), exc.stroke_velocity_mps.tolist()
         a = (exc.body_accel_mps2 - exc.hub_accel_mps2).tolist()
-        for i, c in enumerate(corners):
-            r = c.step(s[i], v[i], dt, None, None, a[i])
+        for i, cc in enumerate(corners):
+            r = cc.step(s[i], v[i], dt, None, None, a[i])
             force[i], slope[i] = r.force, r.slope
         state = vehicle.advance(state, road[k], road[k + 1], force, slope, dt)
     return duration_s / (time.perf_counter() - t0)
