@@ -44,6 +44,7 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -279,9 +280,12 @@ class BagLoggerNode(Node):
                 durability=DurabilityPolicy.TRANSIENT_LOCAL,
             ),
         )
-        self.create_timer(period, self.discover)
+        # wall-clock timers: with use_sim_time (the bring-up's /** section) a ROS-time timer would not
+        # fire before the first /clock, and the vehicle sends none before the logger has subscribed
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(period, self.discover, clock=steady)
         if status > 0:
-            self.create_timer(status, self.status)
+            self.create_timer(status, self.status, clock=steady)
         self.discover()
         self.get_logger().info(f"recording to {self.output}")
         print(f"bag_logger: recording to {self.output}", flush=True)

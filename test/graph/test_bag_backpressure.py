@@ -131,6 +131,8 @@ def test_up_reports_drops_and_keeps_the_logs_when_the_logger_lost_messages(procs
 
     params = load_yaml(find_config("nodes.yaml"))
     params["/bag_logger"] = {"ros__parameters": {"queue_depth": 1}}
+    # a dropped /clock is an acknowledgement that never comes: stop waiting for it after 1 s, not 10
+    params["/road_vehicle"]["ros__parameters"]["recorder_timeout"] = 1.0
     cfg = tmp_path / "nodes.yaml"
     cfg.write_text(yaml.safe_dump(params))
     bag, out = tmp_path / "bag", tmp_path / "up.json"
