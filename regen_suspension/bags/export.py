@@ -146,9 +146,18 @@ def format_info(info: dict[str, Any]) -> str:
         f"End:               {_stamp(info['end_ns'])}",
         f"Messages:          {info['messages']}",
     ]
-    dropped = info.get("custom_data", {}).get("dropped_messages")
-    if dropped:
-        lines.append(f"Dropped:           {dropped}")
+    drops = info.get("dropped_messages")
+    lost = {t: n for t, n in (drops or {}).items() if n}
+    lines.append(
+        "Dropped:           "
+        + (
+            "unknown (no metadata.yaml: a bare .mcap or an unfinished recording)"
+            if drops is None
+            else ", ".join(f"{t} {n}" for t, n in lost.items())
+            if lost
+            else "none"
+        )
+    )
     w_name = max([len(t["name"]) for t in info["topics"]] + [5])
     w_type = max([len(t["type"]) for t in info["topics"]] + [4])
     lines.append("Topic information (rate over the messages' own stamps: header/clock = sim time, else publish time;")

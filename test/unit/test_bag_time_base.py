@@ -65,6 +65,7 @@ def test_bag_info_rates_are_over_sim_time_with_wall_time_beside(
     assert info["duration_s"] == pytest.approx(8.0, abs=1e-3)
     text = format_info(info)
     assert "8.000 s wall, 2.000 s sim (/clock)" in text
+    assert "Dropped:           none" in text
     row = next(line for line in text.splitlines() if "/fl/state" in line).split()
     assert row[-3:] == ["100.0", "header", "50.0"]
     assert cli_main(["bag", "info", str(bag), "--json"]) == 0
