@@ -31,23 +31,48 @@ def _plots(res: AnalysisResult, out: Path, emap: dict[str, Any] | None = None) -
 
     files: dict[str, str] = {}
     corners = list(res.corners)
-    # 1. powers per corner
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    x = np.arange(len(corners))
-    pg = [res.corners[c]["power_regen_mean_W"] for c in corners]
-    pd = [res.corners[c]["power_suspension_mean_W"] for c in corners]
-    ax.bar(x - 0.2, pd, 0.4, label="suspension P_d")
-    ax.bar(x + 0.2, pg, 0.4, label="regenerated P_g")
-    for i, c in enumerate(corners):
-        eta = res.corners[c]["eta_g"]
-        if math.isfinite(eta):
-            ax.text(
-                i, max(pd[i], pg[i]) * 1.02 if math.isfinite(pd[i]) else 0, f"η_g={eta:.2f}", ha="center", fontsize=8
-            )
-    ax.set_xticks(x, corners)
-    ax.set_ylabel("mean power [W]")
-    ax.legend(fontsize=8)
-    ax.set_title("Mean suspension and regenerated power per corner")
+    # 1. powers per corner and axle: damper and harvested power on their own axes, η_g with the band
+    names = corners + [f"{a} axle" for a in res.axles]
+    recs = [res.corners[c] for c in corners] + [res.axles[a] for a in res.axles]
+    x = np.arange(len(names))
+    colours = ["tab:blue"] * len(corners) + ["tab:purple"] * len(res.axles)
+    pd = [r["power_suspension_mean_W"] for r in recs]
+    pg = [r["power_regen_mean_W"] for r in recs]
+    bands = [r.get("uncertainty") for r in recs]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    axes[0].bar(x, pd, color=colours)
+    axes[0].set_ylabel("mean suspension power P_d [W]")
+    axes[0].set_title("Suspension (damper) power")
+    if all(b is not None for b in bands):
+        lo = [b["harvested_power_W"]["low"] for b in bands]  # type: ignore[index]
+        hi = [b["harvested_power_W"]["high"] for b in bands]  # type: ignore[index]
+        axes[1].bar(x, pg, color=colours, yerr=[np.subtract(pg, lo), np.subtract(hi, pg)], capsize=4)
+        axes[1].set_title("Regenerated power (own scale), loss-split band")
+    else:
+        axes[1].bar(x, pg, color=colours)
+        axes[1].set_title("Regenerated power (own scale)")
+    axes[1].set_ylabel("mean regenerated power P_g [W]")
+    axes[1].axhline(0.0, color="k", lw=0.6)
+    eta = [r["eta_g"] for r in recs]
+    if all(b is not None for b in bands):
+        e_lo = [b["eta_g"]["low"] for b in bands]  # type: ignore[index]
+        e_hi = [b["eta_g"]["high"] for b in bands]  # type: ignore[index]
+        yerr = [np.subtract(eta, e_lo), np.subtract(e_hi, eta)]
+        axes[2].errorbar(x, eta, yerr=yerr, fmt="o", color="k", capsize=4, label="η_g with the loss-split band")
+    else:
+        axes[2].plot(x, eta, "o", color="k", label="η_g")
+    axes[2].set_ylabel("η_g = P_g / P_d [-]")
+    finite = [v for v in eta if math.isfinite(v)]
+    if finite:
+        axes[2].set_ylim(min(0.0, *finite) - 0.02, max(*finite, 0.0) * 1.3 + 0.05)
+    axes[2].ticklabel_format(axis="y", useOffset=False)
+    axes[2].set_title("Conversion efficiency")
+    axes[2].legend(fontsize=8)
+    for ax in axes:
+        ax.set_xticks(x, names, fontsize=8)
+        ax.set_xlabel("corner / axle")
+        ax.grid(True, axis="y", alpha=0.4)
+    fig.suptitle(f"Road test: mean powers per corner and axle ({_f(res.summary.get('duration_s'))} s recorded)")
     fig.tight_layout()
     fig.savefig(out / "powers.png", dpi=90)
     plt.close(fig)
@@ -61,15 +86,22 @@ def _plots(res: AnalysisResult, out: Path, emap: dict[str, Any] | None = None) -
             t = m["t"]
             fs = 1.0 / np.median(np.diff(t))
             mid = t.size // 2
-            w = slice(mid, min(t.size, mid + int(10 * fs)))
+            w = slice(mid, min(t.size, mid + int(3 * fs)))  # 3 s: the cycles stay readable
             axes[row, 0].plot(t[w], m["a_body_measured"][w], lw=0.8, label="measured")
             axes[row, 0].plot(t[w], m["a_body_model"][w], lw=0.8, ls="--", label="1-DOF model")
             axes[row, 0].set_ylabel(f"{c} z̈_s [m/s²]")
+            axes[row, 0].set_xlabel("time [s]")
+            axes[row, 1].set_xlabel("frequency [Hz]")
             axes[row, 0].legend(fontsize=7)
+            top = 0.0
             for key, lab in (("a_body_measured", "measured"), ("a_body_model", "model")):
-                f, p = welch(m[key], fs=fs, nperseg=min(m[key].size, int(fs * 20)))
-                axes[row, 1].semilogy(f, p, lw=0.8, label=lab)
-            axes[row, 1].set_xlim(0, 20)
+                f, p = welch(m[key], fs=fs, nperseg=min(m[key].size, int(fs * 8)))  # Welch, 8 s segments
+                keep = (f >= 0.25) & (f <= 20.0)
+                axes[row, 1].loglog(f[keep], p[keep], lw=0.8, label=lab)
+                top = max(top, float(np.max(p[keep]))) if keep.any() else top
+            axes[row, 1].set_xlim(0.25, 20)
+            if top > 0.0:
+                axes[row, 1].set_ylim(top * 1e-5, top * 3)  # five decades below the peak, not 1e-24
             axes[row, 1].set_ylabel("PSD [(m/s²)²/Hz]")
             axes[row, 1].legend(fontsize=7)
         axes[-1, 0].set_xlabel("time [s]")
@@ -119,32 +151,37 @@ def _plots(res: AnalysisResult, out: Path, emap: dict[str, Any] | None = None) -
         fig.savefig(out / "operating_points.png", dpi=90)
         plt.close(fig)
         files["operating_points"] = "operating_points.png"
-    # 4. fault timeline
-    if res.faults:
-        fig, ax = plt.subplots(figsize=(8, 1.8 + 0.4 * len({(f["corner"], f["name"]) for f in res.faults})))
-        end = res.summary.get("duration_s", 0.0)
-        lanes: dict[tuple[str, str], list[float]] = {}
-        for f in res.faults:
-            lane = (str(f["corner"]), str(f["name"]))
-            lanes.setdefault(lane, []).append(f["t_s"] if f["active"] else -f["t_s"])
-        for i, (_lane, events) in enumerate(sorted(lanes.items())):
-            start = None
-            for ev in events:
-                if ev >= 0 and start is None:
-                    start = ev
-                elif ev < 0 and start is not None:
-                    ax.barh(i, -ev - start, left=start, color="tab:red")
-                    start = None
-            if start is not None:
-                ax.barh(i, end - start, left=start, color="tab:red")
-        ax.set_yticks(range(len(lanes)), [f"{c} {n}" for c, n in sorted(lanes)])
-        ax.set_xlim(0, max(end, 1e-3))
-        ax.set_xlabel("time [s]")
-        ax.set_title("Fault timeline (active intervals)")
-        fig.tight_layout()
-        fig.savefig(out / "faults.png", dpi=90)
-        plt.close(fig)
-        files["faults"] = "faults.png"
+    # 4. fault timeline, written also when there were none
+    fig, ax = plt.subplots(figsize=(8, 1.8 + 0.4 * max(1, len({(f["corner"], f["name"]) for f in res.faults}))))
+    end = res.summary.get("duration_s", 0.0)
+    lanes: dict[tuple[str, str], list[float]] = {}
+    for f in res.faults:
+        lane = (str(f["corner"]), str(f["name"]))
+        lanes.setdefault(lane, []).append(f["t_s"] if f["active"] else -f["t_s"])
+    for i, (_lane, events) in enumerate(sorted(lanes.items())):
+        start = None
+        for ev in events:
+            if ev >= 0 and start is None:
+                start = ev
+            elif ev < 0 and start is not None:
+                ax.barh(i, -ev - start, left=start, color="tab:red")
+                start = None
+        if start is not None:
+            ax.barh(i, end - start, left=start, color="tab:red")
+    ax.set_yticks(range(len(lanes)), [f"{c} {n}" for c, n in sorted(lanes)])
+    if not lanes:
+        ax.text(0.5, 0.5, "no faults", transform=ax.transAxes, ha="center", va="center", fontsize=14, alpha=0.6)
+        ax.set_yticks([])
+    ax.set_xlim(0, max(end, 1e-3))
+    ax.set_xlabel("time [s]")
+    from matplotlib.patches import Patch
+
+    ax.legend(handles=[Patch(color="tab:red", label="fault active")], fontsize=8, loc="upper right")
+    ax.set_title("Fault timeline (active intervals)")
+    fig.tight_layout()
+    fig.savefig(out / "faults.png", dpi=90)
+    plt.close(fig)
+    files["faults"] = "faults.png"
     return files
 
 
@@ -247,9 +284,10 @@ def write_report(
                 f"| {f['t_s']:.2f} | {f['corner']} | {f['name']} | {'raised' if f['active'] else 'cleared'} | "
                 f"{_f(f['value'])} | {_f(f['threshold'])} | {f['source']} |"
             )
-        lines += ["", "![faults](faults.png)"]
     else:
         lines.append("No faults recorded.")
+    if "faults" in files:
+        lines += ["", "![faults](faults.png)"]
     if res.warnings:
         lines += ["", "## Notes", ""] + [f"- {w}" for w in res.warnings]
     report = out / "report.md"

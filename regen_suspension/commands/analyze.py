@@ -67,7 +67,13 @@ def run(args: argparse.Namespace) -> int:
         _add_band(bag, mapping, res, args.skip)
     emap = None
     if not args.no_plots and args.efficiency_map != "bag" and any("force" in s for s in res.series.values()):
-        emap = efficiency_map(args.efficiency_map)
+        # the map covers the recorded operating points (99.5 % of them)
+        import numpy as np
+
+        sv = [s for s in res.series.values() if "force" in s and "stroke_velocity" in s]
+        v_all = np.concatenate([np.abs(s["stroke_velocity"].v) for s in sv]) if sv else np.zeros(1)
+        f_all = np.concatenate([np.abs(s["force"].v) for s in sv]) if sv else np.zeros(1)
+        emap = efficiency_map(args.efficiency_map, float(np.quantile(v_all, 0.995)), float(np.quantile(f_all, 0.995)))
     try:
         report = write_report(res, args.out, args.json_path, plots=not args.no_plots, emap=emap)
     except OSError as exc:

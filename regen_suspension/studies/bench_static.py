@@ -428,12 +428,28 @@ def plot_static_maps(result: StaticBenchResult, path: str) -> None:
     plt.close(fig)
 
 
-def efficiency_map(calibration: str) -> dict[str, Any]:
+def efficiency_map(
+    calibration: str, speed_max_mps: float | None = None, force_max_N: float | None = None
+) -> dict[str, Any]:
     """Modelled η_t map of one corner on the force–speed plane (static bench of §6.1, coarse grid).
 
+    By default 0.1-0.8 m/s and the calibration's force range; ``speed_max_mps`` and
+    ``force_max_N`` widen it to cover a set of operating points (from 0.02 m/s then).
     Returns ``{"speeds_mps", "forces_N", "eta_t_percent" (n_speed, n_force), "calibration"}``.
     """
-    r = run_static_bench(calibration, speeds_mps=np.linspace(0.1, 0.8, 8), n_ceq=12, force_step_N=50.0)
+    if speed_max_mps is None and force_max_N is None:
+        r = run_static_bench(calibration, speeds_mps=np.linspace(0.1, 0.8, 8), n_ceq=12, force_step_N=50.0)
+    else:
+        v_max = max(0.1, float(speed_max_mps or 0.8))
+        f_max = max(200.0, float(force_max_N or DEFAULT_FORCE_MAX_N.get(calibration, 1400.0)))
+        r = run_static_bench(
+            calibration,
+            speeds_mps=np.linspace(0.02, v_max, 10),
+            force_max_N=f_max,
+            force_step_N=f_max / 40.0,
+            n_ceq=16,
+            ceq_max_mA_per_rpm=80.0,
+        )
     eta = np.asarray(r.maps["eta_t"], dtype=float)
     if np.nanmax(eta) <= 1.0:
         eta = 100.0 * eta

@@ -48,3 +48,22 @@ def test_unwritable_out_is_one_line_exit_2(capsys: pytest.CaptureFixture[str]) -
     assert main(["figures", "--out", "/proc/nope/fig", "--quick", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--out" in err[0]
+
+
+def test_analyze_report_always_has_its_fault_timeline(tmp_path: Path) -> None:
+    """issue 12: faults.png was missing when there were no faults, though the report lists it."""
+    from regen_suspension.bags.analysis import analyze_bag
+    from regen_suspension.bags.reader import Bag
+    from regen_suspension.bags.report import write_report
+    from regen_suspension.bags.synthetic import SyntheticRun, write_synthetic_bag
+
+    bag = tmp_path / "bag"
+    write_synthetic_bag(bag, SyntheticRun(duration_s=12.0, seed=2))
+    with Bag(bag) as b:
+        res = analyze_bag(b, skip_s=0.0)
+    res.faults = []
+    report = write_report(res, tmp_path / "r", None, plots=True)
+    for name in ("powers.png", "one_dof_model.png", "faults.png"):
+        assert (tmp_path / "r" / name).read_bytes()[:8] == PNG, name
+    text = report.read_text()
+    assert "No faults recorded." in text and "![faults](faults.png)" in text
