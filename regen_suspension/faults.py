@@ -13,6 +13,7 @@ __all__ = [
     "FAULT_CODES",
     "FAULT_DESCRIPTIONS",
     "FAULT_NAMES",
+    "INJECT_NODE_STALL",
     "STATE_MACHINE_FAULTS",
     "FaultCode",
     "fault_bit",
@@ -53,6 +54,9 @@ FAULT_DESCRIPTIONS: dict[int, str] = {
     FaultCode.NODE_LOST: "a node stopped answering (lockstep deadline missed)",
     FaultCode.BATTERY_FULL: "battery full, corners switched to the dissipative load",
 }
+#: ``InjectFault.Request.NODE_STALL``: the injection that makes a corner stop answering (not a Fault.msg code)
+INJECT_NODE_STALL = 255
+
 #: Faults the corner state machine trips on (they turn the bridge off, Table 5.1).
 STATE_MACHINE_FAULTS: tuple[FaultCode, ...] = (
     FaultCode.OVERCURRENT,

@@ -9,15 +9,15 @@ from __future__ import annotations
 
 import argparse
 
+from regen_suspension.faults import INJECT_NODE_STALL, STATE_MACHINE_FAULTS
+
 __all__ = ["FAULT_CODES", "register", "run"]
 
 COMMANDS = {"enable": 1, "idle": 2, "reset": 3}
+#: what ``inject`` takes: the state machine's faults (faults.py, from Fault.msg) and the node stall
 FAULT_CODES = {
-    "overcurrent": 0,
-    "overtemperature": 1,
-    "dc_overvoltage": 2,
-    "sensor_fault": 5,
-    "node_stall": 255,
+    **{c.name.lower(): int(c) for c in STATE_MACHINE_FAULTS},
+    "node_stall": INJECT_NODE_STALL,
 }
 _STATES = {1: "READY", 2: "EXECUTING", 3: "FAULT"}
 
@@ -29,7 +29,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         description="Call a corner's command service (enable = ENABLE S1->S2, idle = FORCE_IDLE S2->S1, "
         "reset = FAULT_RESET S3->S1 when no fault remains; thesis Table 5.1) or its inject_fault service "
         "(inject overcurrent|overtemperature|dc_overvoltage|sensor_fault|node_stall --duration S). NODE is "
-        "fl, fr, rl, rr or /fl/corner_controller. Exit status 1 if the request is rejected.",
+        "fl, fr, rl, rr, /fl/corner_controller or a namespaced corner (/car1/fl/corner_controller, "
+        "/car1/fl). Exit status 1 if the request is rejected.",
     )
     p.add_argument("node", metavar="NODE")
     p.add_argument("action", choices=(*COMMANDS, "inject"))
@@ -48,9 +49,15 @@ def run(args: argparse.Namespace) -> int:
     from regen_suspension_msgs.srv import CornerCommand, InjectFault
 
     fqn = resolve_node(args.node)
+    if fqn.rsplit("/", 1)[-1] in topics.CORNERS:
+        fqn += "/corner_controller"  # a corner's namespace (/car1/fl) names its controller
     ns = fqn.rsplit("/", 1)[0]
-    if ns.strip("/") not in topics.CORNERS:
-        raise UserError(f"{fqn} is not a corner_controller (commands go to fl, fr, rl or rr)")
+    try:
+        topics.vehicle_prefix(ns, topics.CORNERS)
+    except ValueError:
+        raise UserError(
+            f"{fqn} is not a corner_controller (commands go to fl, fr, rl or rr, or /car1/fl under a namespace)"
+        ) from None
     with temporary_node("regen_command") as node:
         if args.action == "inject":
             if args.fault is None:

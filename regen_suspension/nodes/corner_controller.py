@@ -38,7 +38,7 @@ from rclpy.parameter import Parameter
 from rclpy.time import Time
 
 from regen_suspension import topics
-from regen_suspension.faults import FAULT_NAMES
+from regen_suspension.faults import FAULT_NAMES, INJECT_NODE_STALL
 from regen_suspension.nodes._cdr import CornerStateCodec, decode_excitation, encode_damper_force
 from regen_suspension.nodes._runtime import (
     ListenedPublisher,
@@ -289,13 +289,15 @@ class CornerControllerNode(Node):
         if not (math.isfinite(duration) and duration >= 0.0):
             resp.accepted, resp.message = False, f"duration: must be finite and >= 0 s, got {req.duration}"
             return resp
-        if req.code == InjectFault.Request.NODE_STALL:
+        if req.code == InjectFault.Request.NODE_STALL:  # == faults.INJECT_NODE_STALL (test_faults)
             self.stall_until_s = self.sim_time_s + max(duration, 1e-9)
             self._set_fault(Fault.EXCITATION_TIMEOUT, True, duration, 0.0, "node stall injected: not answering")
             resp.accepted, resp.message = True, f"stalling for {duration:g} s of sim time"
             return resp
         if req.code not in _INJECTABLE:
-            known = ", ".join(f"{n}={getattr(Fault, n)}" for n in INJECTABLE_FAULTS) + ", NODE_STALL=255"
+            known = (
+                ", ".join(f"{n}={getattr(Fault, n)}" for n in INJECTABLE_FAULTS) + f", NODE_STALL={INJECT_NODE_STALL}"
+            )
             resp.accepted, resp.message = False, f"code {req.code} cannot be injected (known: {known})"
             return resp
         try:

@@ -52,3 +52,13 @@ def test_lookups() -> None:
         fault_code("MELTDOWN")
     with pytest.raises(ValueError, match="unknown fault number"):
         fault_code(42)
+
+
+def test_node_stall_is_the_service_constant() -> None:
+    from regen_suspension.commands.command import FAULT_CODES as CLI_FAULTS
+    from regen_suspension.faults import INJECT_NODE_STALL, STATE_MACHINE_FAULTS
+
+    srv = pytest.importorskip("regen_suspension_msgs.srv")
+    assert srv.InjectFault.Request.NODE_STALL == INJECT_NODE_STALL
+    # the CLI injects exactly the state machine's faults and the stall
+    assert CLI_FAULTS == {**{c.name.lower(): int(c) for c in STATE_MACHINE_FAULTS}, "node_stall": INJECT_NODE_STALL}
