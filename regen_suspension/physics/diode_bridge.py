@@ -51,7 +51,7 @@ OVERLAP_TABLE_RHO = 0.15
 OVERLAP_XI: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0)
 OVERLAP_NU: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
 # (κ, χ) per (ξ, ν), FITTED to the switched reference by overlap_table() (regenerate with it; the test
-# test_diode_bridge.py::test_overlap_table_is_the_fit checks nodes against a fresh fit)
+# test_diode_bridge.py::test_calibration_overlap_table_is_the_fit checks nodes against a fresh fit)
 OVERLAP_TABLE: tuple[tuple[tuple[float, float], ...], ...] = (
     (
         (0.51837, 16.96478),

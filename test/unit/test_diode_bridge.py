@@ -1,4 +1,9 @@
-"""The road-test diode bridge (§6.3.2): the averaged drive against a switched phase-domain reference."""
+"""The road-test diode bridge (§6.3.2): the averaged drive against a switched phase-domain reference.
+
+calibration: the overlap table (κ, χ) is fitted to the switched model at its nodes;
+validation: the drive (interpolating the table, R/R_L and temperatures off the nodes)
+against the switched model at the road-test speeds and resistors.
+"""
 
 from __future__ import annotations
 
@@ -70,7 +75,7 @@ def test_reference_tends_to_the_resistive_network_as_L_vanishes() -> None:
 
 @pytest.mark.parametrize("rpm", [1000, 4000, 12000])
 @pytest.mark.parametrize("R_L", [0.055, 0.135, 0.465])
-def test_drive_load_power_within_3_percent_of_the_switched_bridge(rpm: float, R_L: float) -> None:
+def test_validation_drive_load_power_within_3_percent_of_the_switched_bridge(rpm: float, R_L: float) -> None:
     ref = _reference(rpm, R_L)
     for fidelity in ("fast", "detailed"):
         p_load, p_emf = _drive_power(rpm, R_L, fidelity)
@@ -95,7 +100,7 @@ def test_plain_averaged_bridge_is_what_the_overlap_fit_corrects() -> None:
 
 
 @pytest.mark.parametrize(("i", "j"), [(5, 2), (10, 0)])
-def test_overlap_table_is_the_fit(i: int, j: int) -> None:
+def test_calibration_overlap_table_is_the_fit(i: int, j: int) -> None:
     kappa, chi, err_load, _err_emf = overlap_factors(OVERLAP_XI[i], OVERLAP_NU[j])
     assert OVERLAP_TABLE[i][j] == pytest.approx((kappa, chi), abs=2e-3)
     assert abs(err_load) < 1e-3
