@@ -128,3 +128,22 @@ def procs(ros_env: dict[str, str]) -> Iterator[Processes]:
     leaked = leaked_shm_segments(tracker.segments)
     assert not tracker.killed, f"children ignored SIGINT and were killed: {tracker.killed}"
     assert not leaked, f"Fast DDS shared-memory segments left behind: {sorted(leaked)}"
+
+
+def child_pids(pid: int) -> list[int]:
+    """Direct children of ``pid`` (from /proc; no psutil needed)."""
+    out: list[int] = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out += [int(c) for c in (task / "children").read_text().split()]
+        except OSError:
+            continue
+    return out
+
+
+def process_cmdline(pid: int) -> str:
+    """``pid``'s command line joined by spaces, "" once it has gone."""
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""

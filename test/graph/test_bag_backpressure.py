@@ -31,7 +31,7 @@ import yaml
 from regen_suspension import topics as T
 from regen_suspension.bags.drops import dropped_messages
 from regen_suspension.bags.reader import Bag
-from test.conftest import Processes
+from test.conftest import Processes, child_pids
 
 CLI = str(Path(sys.executable).parent / "regen-suspension")
 VENV_BIN = Path(sys.executable).parent
@@ -39,20 +39,10 @@ PEERS = Path(__file__).parent / "bag_peers"
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
-def _children(pid: int) -> list[int]:
-    out: list[int] = []
-    for task in Path(f"/proc/{pid}/task").glob("*"):
-        try:
-            out += [int(c) for c in (task / "children").read_text().split()]
-        except OSError:
-            continue
-    return out
-
-
 def _logger_of(up: subprocess.Popen[str]) -> int:
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
-        for c in _children(up.pid):
+        for c in child_pids(up.pid):
             try:
                 if b"bag_logger" in Path(f"/proc/{c}/cmdline").read_bytes():
                     return c

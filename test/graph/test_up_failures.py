@@ -11,28 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from test.conftest import Processes
+from test.conftest import Processes, child_pids, process_cmdline
 
 CLI = str(Path(sys.executable).parent / "regen-suspension")
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
-
-
-def _children(pid: int) -> list[int]:
-    """Direct children of ``pid`` (from /proc; no psutil needed)."""
-    out: list[int] = []
-    for task in Path(f"/proc/{pid}/task").glob("*"):
-        try:
-            out += [int(c) for c in (task / "children").read_text().split()]
-        except OSError:
-            continue
-    return out
-
-
-def _cmdline(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-    except OSError:
-        return ""
 
 
 def test_a_killed_bag_logger_makes_up_fail_and_the_summary_says_so(procs: Processes, tmp_path: Path) -> None:
@@ -44,7 +26,7 @@ def test_a_killed_bag_logger_makes_up_fail_and_the_summary_says_so(procs: Proces
     deadline = time.monotonic() + 60
     while logger is None and time.monotonic() < deadline:
         time.sleep(0.5)
-        logger = next((c for c in _children(up.pid) if "bag_logger" in _cmdline(c)), None)
+        logger = next((c for c in child_pids(up.pid) if "bag_logger" in process_cmdline(c)), None)
     assert logger is not None, "no bag_logger child found"
     time.sleep(4.0)  # recording is under way
     os.kill(logger, signal.SIGKILL)
