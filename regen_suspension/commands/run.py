@@ -79,9 +79,12 @@ def prepare_ros_args(args: list[str], tmp_dir: str | os.PathLike[str]) -> tuple[
     Raises
     ------
     UserError
-        A ``--params-file`` is missing or unreadable (naming it).
+        A ``--params-file`` is missing or unreadable (naming it), or a ROS argument
+        (``--params-file``, ``-p``, ``-r``) before ``--ros-args``.
     """
     import yaml
+
+    from regen_suspension.errors import UserError
 
     out: list[str] = []
     params: dict[str, Any] = {}
@@ -95,6 +98,9 @@ def prepare_ros_args(args: list[str], tmp_dir: str | os.PathLike[str]) -> tuple[
             in_ros = True
         elif a == "--" and in_ros:
             in_ros = False
+        elif not in_ros and a in ("--params-file", "-p", "--param", "-r", "--remap"):
+            # rcl reads these only after --ros-args: anywhere else the node would run without them
+            raise UserError(f"{a}: a ROS argument goes after --ros-args (run NODE --ros-args {a} ...)")
         elif in_ros and a == "--params-file" and i + 1 < len(args):
             keys |= _check_params_file(args[i + 1])
             files += 1

@@ -88,3 +88,22 @@ def test_a_wrong_type_is_refused_in_one_line_naming_the_parameter(
         _node(kind, ns, f)
     text = str(exc.value)
     assert name in text and "\n" not in text, text
+
+
+RUN = [
+    (["run", "road_vehicle", "--params-file", "{missing}"], "--params-file"),  # before --ros-args: was ignored
+    (["run", "corner_controller", "-p", "damping.ceq:=5", "--ros-args", "-r", "__ns:=/fl"], "-p"),
+    (["run", "road_vehicle", "--ros-args", "--params-file", "{missing}"], "missing.yaml"),
+    (["run", "road_vehicle", "--ros-args", "--params-file", "{binary}"], "binary.yaml"),
+]
+
+
+@pytest.mark.parametrize("argv", [a for a, _ in RUN], ids=[" ".join(a) for a, _ in RUN])
+def test_run_refuses_a_params_file_it_would_not_read(cli, tmp_path: Path, argv: list[str]) -> None:  # type: ignore[no-untyped-def]
+    from test.robustness.conftest import assert_user_error
+
+    (tmp_path / "binary.yaml").write_bytes(bytes(range(256)))
+    files = {"missing": str(tmp_path / "missing.yaml"), "binary": str(tmp_path / "binary.yaml")}
+    name = dict((tuple(a), n) for a, n in RUN)[tuple(argv)]
+    code, _, err = cli(*[a.format(**files) for a in argv])
+    assert_user_error(code, err, name)
