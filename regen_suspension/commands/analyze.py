@@ -8,7 +8,7 @@ import time
 
 from regen_suspension.commands.args import non_negative_float
 
-__all__ = ["register", "run"]
+__all__ = ["loss_split_deltas", "register", "run", "summary_band_from_bag"]
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -97,17 +97,16 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_band(bag: object, mapping: object, res: object, skip_s: float) -> None:
-    """The loss-split band of P_g and η_g (studies.uncertainty) from the recorded corner states.
+def loss_split_deltas(bag: object, mapping: object, skip_s: float = 0.0) -> dict[str, float]:
+    """Per corner the mean DC-power difference speed end - current end [W] from a bag's corner states.
 
-    Per corner: P_g booked with the speed end = P_g + mean(P_sw - k_Ω·|Ω|) over the
-    samples where the bridge conducts; corners without the corner-state fields get none.
+    The mean of P_sw - k_Ω·|Ω| over the recorded samples where the bridge conducts
+    (:func:`regen_suspension.studies.uncertainty.band_from_samples`); corners whose state
+    lacks the fields are left out (empty for a bag without them).
     """
-    import numpy as np
-
     from regen_suspension.bags.analysis import Signal, TopicMapping, _load
     from regen_suspension.bags.reader import BagError
-    from regen_suspension.studies.uncertainty import band_from_alternative, band_from_samples, speed_loss_W_per_radps
+    from regen_suspension.studies.uncertainty import band_from_samples, speed_loss_W_per_radps
 
     assert isinstance(mapping, TopicMapping)
     k = speed_loss_W_per_radps("prototype")  # loss_split is common to both calibrations (one power stage)
@@ -126,15 +125,51 @@ def _add_band(bag: object, mapping: object, res: object, skip_s: float) -> None:
     try:
         loaded = _load(bag, TopicMapping(corners=sigs, source=mapping.source))[0]  # type: ignore[arg-type]
     except BagError:  # a mapped bag without the corner-state fields: no band, the analysis stands
-        return
-    summary, corners, axles = res.summary, res.corners, res.axles  # type: ignore[attr-defined]
-    alt: dict[str, float] = {}
+        return {}
+    out: dict[str, float] = {}
     for c, s in loaded.items():
-        if c not in corners or set(s) != set(fields):
+        if set(s) != set(fields):
             continue
         keep = s["p_sw"].t >= skip_s
         on = (s["state"].v[keep] == 2) & ((s["i_q"].v[keep] != 0.0) | (s["i_d"].v[keep] != 0.0))
-        delta = band_from_samples(s["p_sw"].v[keep], s["w"].v[keep], on, k)
+        out[c] = band_from_samples(s["p_sw"].v[keep], s["w"].v[keep], on, k)
+    return out
+
+
+def summary_band_from_bag(bag_dir: str, summary: dict[str, object]) -> dict[str, object] | None:
+    """The loss-split band of an ``up`` run summary, its deltas from the run's bag (None without them).
+
+    The summary's own (exact) DC and damper powers per corner, plus the speed-end
+    difference sampled from the recorded corner states.
+    """
+    from regen_suspension.bags.analysis import default_mapping
+    from regen_suspension.bags.reader import Bag
+    from regen_suspension.studies.uncertainty import band_document, speed_loss_W_per_radps
+    from regen_suspension.topics import CORNERS
+
+    with Bag(bag_dir) as bag:
+        deltas = loss_split_deltas(bag, default_mapping())
+    p_dc = [float(v) for v in summary.get("mean_power_dc_W", [])]  # type: ignore[attr-defined]
+    p_d = [float(v) for v in summary.get("mean_power_damper_W", [])]  # type: ignore[attr-defined]
+    if len(p_dc) != len(CORNERS) or set(deltas) != set(CORNERS):
+        return None
+    alt = [p + deltas[c] for p, c in zip(p_dc, CORNERS, strict=True)]
+    how = "speed-end difference sampled from the bag's corner states"
+    return band_document(p_dc, p_d, alt, speed_loss_W_per_radps("prototype"), how)
+
+
+def _add_band(bag: object, mapping: object, res: object, skip_s: float) -> None:
+    """The loss-split band of P_g and η_g (studies.uncertainty) per corner, axle and car from the bag."""
+    import numpy as np
+
+    from regen_suspension.studies.uncertainty import band_from_alternative, speed_loss_W_per_radps
+
+    deltas = loss_split_deltas(bag, mapping, skip_s)
+    summary, corners, axles = res.summary, res.corners, res.axles  # type: ignore[attr-defined]
+    alt: dict[str, float] = {}
+    for c, delta in deltas.items():
+        if c not in corners:
+            continue
         r = corners[c]
         alt[c] = r["power_regen_mean_W"] + delta
         r["uncertainty"] = band_from_alternative(r["power_regen_mean_W"], alt[c], r["power_suspension_mean_W"])
@@ -147,9 +182,9 @@ def _add_band(bag: object, mapping: object, res: object, skip_s: float) -> None:
                 r["power_regen_mean_W"], float(np.sum([alt[c] for c in members])), r["power_suspension_mean_W"]
             )
     if len(alt) == len(corners):
-        total_alt = float(sum(alt.values()))
+        k = speed_loss_W_per_radps("prototype")
         summary["uncertainty"] = band_from_alternative(
-            summary["power_regen_total_W"], total_alt, summary["power_suspension_total_W"]
+            summary["power_regen_total_W"], float(sum(alt.values())), summary["power_suspension_total_W"]
         )
         summary["uncertainty"]["method"] = (
             f"loss attribution of Table 6.2: current end (switching time) vs speed end (k_Omega = {k:g} W s/rad)"

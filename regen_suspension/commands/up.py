@@ -575,6 +575,14 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     drops = _bag_drops(bag_dir) if bag_dir else {}
     # per topic, 0 when none; None: the bag is unfinished (its logger died), losses unknown
     extra["dropped_messages"] = drops
+    # the loss-split band of P_g and η_g (studies.uncertainty): the corners' switching loss and speed
+    # are in the bag's corner states only (not on the lockstep wire)
+    if bag_dir and drops is not None:
+        from regen_suspension.commands.analyze import summary_band_from_bag
+
+        extra["uncertainty"] = summary_band_from_bag(bag_dir, summary) or {"note": "no corner states in the bag"}
+    else:
+        extra["uncertainty"] = {"note": "a distributed run reports the band with --bag (or use --batch)"}
     lost = sum((drops or {}).values())
     if not error and not dead_nodes and not args.log_dir and clean and extra.get("complete") and not lost:
         import shutil

@@ -30,6 +30,7 @@ import numpy as np
 __all__ = [
     "LossSplitMeter",
     "band",
+    "band_document",
     "band_from_alternative",
     "band_from_samples",
     "conducting",
@@ -142,8 +143,19 @@ def summary_band(summary: Any, meter: LossSplitMeter) -> dict[str, Any]:
     for a four-corner car.
     """
     p_dc = list(summary.mean_power_dc_W)
-    p_d = list(summary.mean_power_damper_W)
     alt = meter.alternative_power_W(p_dc)
+    return band_document(p_dc, list(summary.mean_power_damper_W), alt, meter.k_omega)
+
+
+def band_document(
+    p_dc: Sequence[float], p_d: Sequence[float], alt: Sequence[float], k_omega: float, how: str = ""
+) -> dict[str, Any]:
+    """The band document of a run from its per-corner DC, damper and speed-end DC powers [W].
+
+    Total (``harvested_power_W``, ``eta_g``, the ``..._band`` lists), ``corners`` and, for a
+    four-corner car, ``axles`` (front = corners 0, 1; rear = 2, 3); ``method`` says how.
+    """
+    p_dc, p_d, alt = list(p_dc), list(p_d), list(alt)
     out: dict[str, Any] = band_from_alternative(float(sum(p_dc)), float(sum(alt)), float(sum(p_d)))
     out["corners"] = [band_from_alternative(a, b, c) for a, b, c in zip(p_dc, alt, p_d, strict=True)]
     if len(p_dc) == 4:
@@ -153,7 +165,7 @@ def summary_band(summary: Any, meter: LossSplitMeter) -> dict[str, Any]:
         }
     out["method"] = (
         "loss attribution of Table 6.2: current end (switching time, the plant's) vs speed end "
-        f"(k_Omega = {meter.k_omega:g} W s/rad), both fitted to the bench mean eta_e"
+        f"(k_Omega = {k_omega:g} W s/rad), both fitted to the bench mean eta_e" + (f"; {how}" if how else "")
     )
     return out
 

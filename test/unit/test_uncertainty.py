@@ -150,3 +150,19 @@ def test_sweep_rows_have_the_band(tmp_path: Path) -> None:
     for r in rows:
         assert r["harvested_power_low_W"] <= r["harvested_power_W"] <= r["harvested_power_high_W"]
         assert r["eta_g_low"] <= r["eta_g"] <= r["eta_g_high"] and r["eta_g_high"] > r["eta_g_low"]
+
+
+def test_up_summary_band_from_its_bag(tmp_path: Path) -> None:
+    """A distributed up run books the band from its bag's corner states (here: no dq current, closed)."""
+    from regen_suspension.bags.synthetic import SyntheticRun, write_synthetic_bag
+    from regen_suspension.commands.analyze import summary_band_from_bag
+
+    bag = tmp_path / "bag"
+    write_synthetic_bag(bag, SyntheticRun(duration_s=6.0, seed=1))
+    summary = {"mean_power_dc_W": [10.0, 11.0, 8.0, 9.0], "mean_power_damper_W": [40.0, 41.0, 30.0, 31.0]}
+    u = summary_band_from_bag(str(bag), summary)
+    assert u is not None
+    assert u["harvested_power_W"] == {"value": 38.0, "low": 38.0, "high": 38.0}
+    assert u["axles"]["rear"]["eta_g"]["value"] == pytest.approx(17.0 / 61.0)
+    assert "sampled from the bag" in u["method"]
+    assert summary_band_from_bag(str(bag), {"mean_power_dc_W": [1.0]}) is None  # not a four-corner summary
