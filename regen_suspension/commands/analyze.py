@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from collections.abc import Mapping
+from typing import Any
 
 from regen_suspension.commands.args import non_negative_float
 
@@ -136,7 +138,7 @@ def loss_split_deltas(bag: object, mapping: object, skip_s: float = 0.0) -> dict
     return out
 
 
-def summary_band_from_bag(bag_dir: str, summary: dict[str, object]) -> dict[str, object] | None:
+def summary_band_from_bag(bag_dir: str, summary: Mapping[str, Any]) -> dict[str, Any] | None:
     """The loss-split band of an ``up`` run summary, its deltas from the run's bag (None without them).
 
     The summary's own (exact) DC and damper powers per corner, plus the speed-end
@@ -149,8 +151,8 @@ def summary_band_from_bag(bag_dir: str, summary: dict[str, object]) -> dict[str,
 
     with Bag(bag_dir) as bag:
         deltas = loss_split_deltas(bag, default_mapping())
-    p_dc = [float(v) for v in summary.get("mean_power_dc_W", [])]  # type: ignore[attr-defined]
-    p_d = [float(v) for v in summary.get("mean_power_damper_W", [])]  # type: ignore[attr-defined]
+    p_dc = [float(v) for v in summary.get("mean_power_dc_W", [])]
+    p_d = [float(v) for v in summary.get("mean_power_damper_W", [])]
     if len(p_dc) != len(CORNERS) or set(deltas) != set(CORNERS):
         return None
     alt = [p + deltas[c] for p, c in zip(p_dc, CORNERS, strict=True)]
