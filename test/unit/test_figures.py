@@ -12,6 +12,7 @@ from regen_suspension.studies.gallery import FIGURES, gallery_markdown, plot_tim
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow  # ~10 s alone, ~20 s on the shared 2 cores: a road run, both benches, the sensitivity
 def test_figures_quick_writes_every_png_and_the_page(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out, page = tmp_path / "fig", tmp_path / "gallery.md"
     assert main(["figures", "--out", str(out), "--markdown", str(page), "--quick", "--quiet"]) == 0
