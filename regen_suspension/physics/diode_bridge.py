@@ -7,8 +7,11 @@ resistor ``R_L``. This module integrates that circuit in the phase domain, diode
 diode, with the commutation overlap (three phases conducting while the current passes
 from one diode to the next) resolved by events, at constant electrical speed until the
 periodic steady state. It is the reference the averaged dq model of the drive
-(:meth:`regen_suspension.plant.drive.Drive._diode`) is checked against; it is not used
-by the plant.
+(:meth:`regen_suspension.plant.drive.Drive._diode`) is fitted to and checked against;
+the plant never runs it, it uses the table fitted to it (:data:`OVERLAP_TABLE`,
+:func:`overlap_lookup`): the averaged bridge ``v = R_eq i + V_0 i/|i|`` behind
+``R + jχω_eL`` with ``R_eq = κ R_L`` and ``V_0 = 4/π V_f``, κ and χ over
+ξ = ω_e L/R_L and ν = V_f/E.
 
 Per conduction mode (each phase + : through its upper diode, - : lower, 0 : blocked)::
 
@@ -19,7 +22,7 @@ A conducting phase leaves when its current reaches zero; a blocked phase joins w
 its open-circuit voltage ``v_n + e_k`` leaves ``[-V_f, v_P + V_f]``. Within a mode the
 equations are linear and integrated by RK4 on a fine fixed grid; events are located by
 linear interpolation inside the step. The energy balance (EMF work = copper + diode +
-load + magnetic change) closes to the integration accuracy, and for ``L -> 0`` the
+load + magnetic change) closes to the integration accuracy, and for ``L, R -> 0`` the
 result tends to the exact resistive network (the two phases of the largest line EMF
 conduct).
 """
