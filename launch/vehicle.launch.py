@@ -19,6 +19,8 @@ from launch_ros.actions import Node
 from launch import LaunchDescription
 
 PACKAGE = "regen_suspension"
+# the lockstep runs on sim time whatever a partial params_file says (as up's overrides)
+SIM_TIME = {"use_sim_time": True}
 # launch argument -> (/road_vehicle parameter, type), as regen-suspension up's options
 ROAD_VEHICLE_ARGUMENTS = (
     ("road", "road.class", "str"),
@@ -57,7 +59,7 @@ def road_vehicle(context):
         executable="road_vehicle",
         name="road_vehicle",
         namespace="",
-        parameters=[config["params_file"], road_vehicle_overrides(config)],
+        parameters=[config["params_file"], SIM_TIME, road_vehicle_overrides(config)],
         output="screen",
     )
     on_exit = OnProcessExit(target_action=node, on_exit=[Shutdown(reason="road_vehicle finished its run")])
@@ -78,7 +80,7 @@ def generate_launch_description():
                 executable="corner_controller",
                 name="corner_controller",
                 namespace="fl",
-                parameters=[params],
+                parameters=[params, SIM_TIME],
                 output="screen",
             ),
             Node(
@@ -86,7 +88,7 @@ def generate_launch_description():
                 executable="corner_controller",
                 name="corner_controller",
                 namespace="fr",
-                parameters=[params],
+                parameters=[params, SIM_TIME],
                 output="screen",
             ),
             Node(
@@ -94,7 +96,7 @@ def generate_launch_description():
                 executable="corner_controller",
                 name="corner_controller",
                 namespace="rl",
-                parameters=[params],
+                parameters=[params, SIM_TIME],
                 output="screen",
             ),
             Node(
@@ -102,7 +104,7 @@ def generate_launch_description():
                 executable="corner_controller",
                 name="corner_controller",
                 namespace="rr",
-                parameters=[params],
+                parameters=[params, SIM_TIME],
                 output="screen",
             ),
             Node(
@@ -110,7 +112,7 @@ def generate_launch_description():
                 executable="axle_ecu",
                 name="axle_ecu",
                 namespace="front",
-                parameters=[params],
+                parameters=[params, SIM_TIME],
                 output="screen",
             ),
             Node(
@@ -118,7 +120,7 @@ def generate_launch_description():
                 executable="axle_ecu",
                 name="axle_ecu",
                 namespace="rear",
-                parameters=[params],
+                parameters=[params, SIM_TIME],
                 output="screen",
             ),
             OpaqueFunction(function=road_vehicle),
@@ -127,7 +129,7 @@ def generate_launch_description():
                 executable="bag_logger",
                 name="bag_logger",
                 namespace="",
-                parameters=[params],
+                parameters=[params, SIM_TIME],
                 output="screen",
                 condition=IfCondition(LaunchConfiguration("bag")),
             ),

@@ -195,6 +195,8 @@ def render_launch_file() -> str:
         "from launch import LaunchDescription",
         "",
         f'PACKAGE = "{PACKAGE}"',
+        "# the lockstep runs on sim time whatever a partial params_file says (as up's overrides)",
+        'SIM_TIME = {"use_sim_time": True}',
         "# launch argument -> (/road_vehicle parameter, type), as regen-suspension up's options",
         "ROAD_VEHICLE_ARGUMENTS = (",
         *(f'    ("{a}", "{n}", "{t}"),' for a, n, t in LAUNCH_ARGUMENTS),
@@ -228,7 +230,7 @@ def render_launch_file() -> str:
         f'        executable="{rv.executable}",',
         f'        name="{rv.name}",',
         f'        namespace="{rv.namespace}",',
-        '        parameters=[config["params_file"], road_vehicle_overrides(config)],',
+        '        parameters=[config["params_file"], SIM_TIME, road_vehicle_overrides(config)],',
         '        output="screen",',
         "    )",
         '    on_exit = OnProcessExit(target_action=node, on_exit=[Shutdown(reason="road_vehicle finished its run")])',
@@ -252,7 +254,7 @@ def render_launch_file() -> str:
         cond = ', condition=IfCondition(LaunchConfiguration("bag"))' if n.optional else ""
         lines.append(
             f'            Node(package=PACKAGE, executable="{n.executable}", name="{n.name}", '
-            f'namespace="{n.namespace}", parameters=[params], output="screen"{cond}),'
+            f'namespace="{n.namespace}", parameters=[params, SIM_TIME], output="screen"{cond}),'
         )
     lines += ["        ]", "    )", ""]
     return "\n".join(lines)

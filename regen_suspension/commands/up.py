@@ -226,7 +226,12 @@ def _overrides(args: UpOptions, summary_path: Path, bag_dir: str | None, prefix:
     # the first step also waits for both axle ECUs to subscribe to the battery
     rv["startup_battery_subscribers"] = len(topics.AXLES)
     root = f"/{prefix}" if prefix else ""
-    over: dict[str, Any] = {f"{root}/{topics.NODE_ROAD_VEHICLE}": {"ros__parameters": rv}}
+    over: dict[str, Any] = {
+        # the lockstep runs on sim time whatever a partial parameter file says (without it an in-process
+        # vehicle waits for ever); the bag logger and the dashboard keep wall-clock timers of their own
+        "/**": {"ros__parameters": {"use_sim_time": True}},
+        f"{root}/{topics.NODE_ROAD_VEHICLE}": {"ros__parameters": rv},
+    }
     corner = _corner_values(args)
     if corner:
         over[f"/**/{topics.NODE_CORNER_CONTROLLER}"] = {"ros__parameters": corner}
