@@ -86,41 +86,78 @@ def _sm(c: Corner) -> Any:
 
 
 class LaneTable:
-    """A :class:`MonotoneTable` per lane, evaluated on arrays (lanes sharing a table are grouped).
+    """A :class:`MonotoneTable` per lane, evaluated on arrays; ``eval_slope`` equals each lane's
+    ``table.eval_slope(x)``.
 
-    ``eval_slope(xq)`` equals ``table.eval_slope(x)`` of each lane's table.
+    The lanes' knots are concatenated (each table padded with ∓inf) and every lane keeps the
+    knot interval of its last query: a query walks from there (a step's queries move by a few
+    knots at most), and the lanes still not bracketed after a few moves are located by
+    bisection. The walk ends on the interval ``bisect_right`` gives, so the values are those
+    of the scalar table exactly.
     """
+
+    _WALK = 3
 
     def __init__(self, tables: Sequence[MonotoneTable]) -> None:
         uniq: dict[int, int] = {}
-        self._knots: list[tuple[FloatArray, FloatArray, FloatArray]] = []
-        ids = []
+        xs: list[FloatArray] = []
+        ys: list[FloatArray] = []
+        ss: list[FloatArray] = []
+        offs: list[int] = []
+        sizes: list[int] = []
+        off = 0
+        lane_group = []
         for t in tables:
             key = id(t)
             if key not in uniq:
-                uniq[key] = len(self._knots)
-                x, y = _arr(t.x), _arr(t.y)
-                self._knots.append((x, y, _arr(t._s)))
-            ids.append(uniq[key])
-        group = np.asarray(ids, dtype=np.int64)
-        self._groups = [np.nonzero(group == g)[0] for g in range(len(self._knots))]
+                uniq[key] = len(xs)
+                x = _arr(t.x)
+                n = x.size
+                xs.append(np.concatenate(([-np.inf], x, [np.inf])))
+                ys.append(np.concatenate(([0.0], _arr(t.y), [0.0])))
+                ss.append(np.concatenate(([0.0], _arr(t._s), [0.0, 0.0])))
+                offs.append(off)
+                sizes.append(n)
+                off += n + 2
+            lane_group.append(uniq[key])
+        g = np.asarray(lane_group, dtype=np.int64)
+        self._xe = np.concatenate(xs)
+        self._ye = np.concatenate(ys)
+        self._se = np.concatenate(ss)
+        self._group_x = [x[1:-1] for x in xs]
+        self._off = np.asarray(offs, dtype=np.int64)[g]
+        self._nmax = np.asarray(sizes, dtype=np.int64)[g] - 2
+        self._lane_group = g
+        self._j = self._off + 1  # per lane: index in the padded knots with xe[j] <= x < xe[j + 1]
 
-    def _one(self, g: int, xq: FloatArray) -> tuple[FloatArray, FloatArray]:
-        x, y, s = self._knots[g]
-        i = np.searchsorted(x, xq, side="right") - 1
-        np.clip(i, 0, x.size - 2, out=i)
-        si = s[i]
-        return y[i] + si * (xq - x[i]), si
+    def _locate(self, xq: FloatArray) -> IntArray:
+        xe = self._xe
+        j = self._j
+        for _ in range(self._WALK):
+            up = xe[j + 1] <= xq
+            dn = xe[j] > xq
+            if not (up.any() or dn.any()):
+                self._j = j
+                return j
+            j = j + up - dn
+        bad = np.nonzero((xe[j + 1] <= xq) | (xe[j] > xq))[0]
+        if bad.size:
+            gb = self._lane_group[bad]
+            for g, gx in enumerate(self._group_x):
+                lanes = bad[gb == g]
+                if lanes.size:
+                    j[lanes] = self._off[lanes] + np.searchsorted(gx, xq[lanes], side="right")
+        self._j = j
+        return j
 
     def eval_slope(self, xq: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Value and slope of each lane's table at ``xq`` (shape (B,))."""
-        if len(self._knots) == 1:
-            return self._one(0, xq)
-        val = np.empty_like(xq)
-        slope = np.empty_like(xq)
-        for g, idx in enumerate(self._groups):
-            val[idx], slope[idx] = self._one(g, xq[idx])
-        return val, slope
+        j = self._locate(xq)
+        off = self._off
+        # bisect_right - 1, clipped to the first/last interval, as MonotoneTable.eval_slope
+        i = np.minimum(np.maximum(j - off - 1, 0), self._nmax) + off + 1
+        s = self._se[i]
+        return self._ye[i] + s * (xq - self._xe[i]), s
 
     def __call__(self, xq: FloatArray) -> FloatArray:
         return self.eval_slope(xq)[0]
@@ -147,6 +184,33 @@ class _Valve:
             dp = np.where(lo, 0.0, dp)
             s = np.where(lo, self.slope0, s)
         return dp, s
+
+
+class _HallLanes:
+    """The Hall estimator state and constants of a subset of lanes (local copies, stored back at the end)."""
+
+    def __init__(self, b: BatchCorner, idx: IntArray) -> None:
+        self.k = b.h_k[idx]
+        self.cnt = b.h_count[idx]
+        self.es = b.h_edges[idx]
+        self.P = b.h_P[idx]
+        self.raw = b.h_raw[idx]
+        self.s = b.h_s[idx]
+        self.ang = b.h_ang[idx]
+        self.thp = b.h_thp[idx]
+        self.pp, self.T, self.alpha, self.lnb = b.pp[idx], b.h_T[idx], b.h_alpha[idx], b.h_lnb[idx]
+        self.ept, self.tout, self.wmin = b.h_ept[idx], b.h_tout[idx], b.h_wmin[idx]
+        self.cmin_inf, self.cmin = b.h_cmin_inf[idx], b.h_cmin[idx]
+
+    def store(self, b: BatchCorner, idx: IntArray, theta_last: FloatArray) -> None:
+        b.h_k[idx] = self.k
+        b.h_count[idx] = self.cnt
+        b.h_edges[idx] = self.es
+        b.h_P[idx] = self.P
+        b.h_raw[idx] = self.raw
+        b.h_s[idx] = self.s
+        b.h_ang[idx] = self.ang
+        b.h_thp[idx] = theta_last
 
 
 class BatchCorner:
@@ -427,115 +491,129 @@ class BatchCorner:
         return mean
 
     def _hall_events(self, idx: IntArray, th0: FloatArray, dth: FloatArray, nn: IntArray) -> FloatArray:
-        """The event loop of :meth:`HallEstimator.advance` on the lanes ``idx``."""
+        """The event loop of :meth:`HallEstimator.advance` on the lanes ``idx``.
+
+        Each pass takes every still-active lane to its next edge (the stretch without an
+        edge, then the edge); the arrays shrink to the lanes that have another edge.
+        """
         S = _SECTOR
-        k = self.h_k[idx].copy()
-        cnt = self.h_count[idx].copy()
-        es = self.h_edges[idx].copy()
-        P = self.h_P[idx].copy()
-        raw = self.h_raw[idx].copy()
-        s = self.h_s[idx].copy()
-        ang = self.h_ang[idx].copy()
-        thp = self.h_thp[idx]
-        pp, T, alpha, lnb = self.pp[idx], self.h_T[idx], self.h_alpha[idx], self.h_lnb[idx]
-        ept, tout, wmin = self.h_ept[idx], self.h_tout[idx], self.h_wmin[idx]
-        cmin_inf, cmin = self.h_cmin_inf[idx], self.h_cmin[idx]
+        st = _HallLanes(self, idx)
         total = np.zeros(idx.size)
         m = np.zeros(idx.size, dtype=np.int64)
-        alive = np.ones(idx.size, dtype=bool)
         pos = dth > 0.0
         dth_safe = np.where(pos, dth, 1.0)
-        while alive.any():
-            me_f = np.clip(np.ceil(((k + 1) * S - th0) / dth_safe), -1.0, nn)
-            me = np.where(pos, me_f, nn).astype(np.int64)
-            me = np.where(pos & (me < m), m, me)
-            bump = pos & (me < nn) & (np.floor((th0 + me * dth) / S) <= k)
-            me = me + bump
-            last = np.minimum(me, nn)
-            act = alive & (last > m)
-            if act.any():
-                # _no_edge(s, last - m)
-                L = np.where(act, last - m, 0)
-                c0 = cnt.copy()
-                c1 = c0 + L
-                cnt = np.where(act, c1, cnt)
-                cx = es > 1
-                cx &= P > 0.0
-                simple = act & ~cx
-                cx &= act
-                w_h = np.where(P >= wmin, P, 0.0)
-                if simple.any():
-                    s2, tot = self._hold(s, w_h, L, alpha, lnb)
-                    s = np.where(simple, s2, s)
-                    total = total + np.where(simple, tot, 0.0)
-                    raw = np.where(simple, w_h, raw)
-                if cx.any():
-                    P_safe = np.where(cx, P, 1.0)
-                    c_h = np.floor(np.minimum(ept / P_safe, tout)).astype(np.int64)
-                    A = cx & (c0 < c_h)
-                    if A.any():
-                        nh = np.minimum(c1, c_h) - c0
-                        s2, tot = self._hold(s, w_h, nh, alpha, lnb)
-                        s = np.where(A, s2, s)
-                        total = total + np.where(A, tot, 0.0)
-                        a2 = ang + pp * P * T * nh
-                        lim = (k + 1) * S
-                        ang = np.where(A, np.where(a2 < lim, a2, lim), ang)
-                        raw = np.where(A, w_h, raw)
-                        c0 = np.where(A, c0 + nh, c0)
-                    Bm = cx & (c0 < c1)
-                    ang = np.where(Bm, (k + 1) * S, ang)
-                    c_d = np.minimum(np.minimum(c1, tout), np.where(cmin_inf, c1, cmin))
-                    dec = cx & (c0 < c_d)
-                    while dec.any():
-                        width = np.maximum(c0 >> 3, 4)
-                        width = np.where(c0 + width > c_d, c_d - c0, width)
-                        w = ept / (c0 + 0.5 * (width + 1))
-                        s2, tot = self._hold(s, w, width, alpha, lnb)
-                        s = np.where(dec, s2, s)
-                        total = total + np.where(dec, tot, 0.0)
-                        raw = np.where(dec, w, raw)
-                        c0 = np.where(dec, c0 + width, c0)
-                        dec = cx & (c0 < c_d)
-                    D = cx & (c0 < c1)
-                    if D.any():
-                        P = np.where(D & (c1 > tout), 0.0, P)
-                        s2, tot = self._hold(s, 0.0, c1 - c0, alpha, lnb)
-                        s = np.where(D, s2, s)
-                        total = total + np.where(D, tot, 0.0)
-                        raw = np.where(D, 0.0, raw)
-            edge = alive & (me < nn)
-            alive = edge
+        a = np.arange(idx.size)
+        while a.size:
+            ka, th0a, dtha, nna, ma, posa = st.k[a], th0[a], dth[a], nn[a], m[a], pos[a]
+            me_f = np.clip(np.ceil(((ka + 1) * S - th0a) / dth_safe[a]), -1.0, nna)
+            me = np.where(posa, me_f, nna).astype(np.int64)
+            me = np.where(posa & (me < ma), ma, me)
+            me = me + (posa & (me < nna) & (np.floor((th0a + me * dtha) / S) <= ka))
+            L = np.minimum(me, nna) - ma
+            ne = L > 0
+            if ne.any():
+                total[a[ne]] += self._hall_no_edge(st, a[ne], L[ne])
+            edge = me < nna
             if not edge.any():
                 break
-            th = th0 + me * dth
+            e = a[edge]
+            me_e = me[edge]
+            th = th0[e] + me_e * dth[e]
             kk = np.floor(th / S).astype(np.int64)
-            count = cnt + 1
-            P = np.where(edge & (es > 0), (kk - k) * ept / count, P)
-            es = np.where(edge, es + 1, es)
-            k = np.where(edge, kk, k)
-            cnt = np.where(edge, 0, cnt)
-            th_prev = np.where(me > 0, th0 + (me - 1) * dth, thp)
-            a_edge = k * S
-            interp = (es > 1) & (th > th_prev)
-            den = np.where(interp, th - th_prev, 1.0)
-            f = (th - k * S) / den
-            a_edge = np.where(interp, a_edge + pp * P * np.where(f < 1.0, f, 1.0) * T, a_edge)
-            ang = np.where(edge, a_edge, ang)
-            w = np.where(P < wmin, 0.0, P)
-            raw = np.where(edge, w, raw)
-            s = np.where(edge, s + alpha * (w - s), s)
-            total = total + np.where(edge, s, 0.0)
-            m = np.where(edge, me + 1, m)
-        self.h_k[idx] = k
-        self.h_count[idx] = cnt
-        self.h_edges[idx] = es
-        self.h_P[idx] = P
-        self.h_raw[idx] = raw
-        self.h_s[idx] = s
-        self.h_ang[idx] = ang
-        self.h_thp[idx] = th0 + (nn - 1) * dth
+            es_e = st.es[e]
+            P_e = np.where(es_e > 0, (kk - st.k[e]) * st.ept[e] / (st.cnt[e] + 1), st.P[e])
+            es_e = es_e + 1
+            th_prev = np.where(me_e > 0, th0[e] + (me_e - 1) * dth[e], st.thp[e])
+            ang_e = kk * S
+            interp = (es_e > 1) & (th > th_prev)
+            f = (th - kk * S) / np.where(interp, th - th_prev, 1.0)
+            ang_e = np.where(interp, ang_e + st.pp[e] * P_e * np.where(f < 1.0, f, 1.0) * st.T[e], ang_e)
+            w = np.where(P_e < st.wmin[e], 0.0, P_e)
+            s_e = st.s[e] + st.alpha[e] * (w - st.s[e])
+            st.P[e], st.es[e], st.k[e], st.cnt[e], st.ang[e], st.raw[e], st.s[e] = P_e, es_e, kk, 0, ang_e, w, s_e
+            total[e] += s_e
+            m[e] = me_e + 1
+            a = e
+        st.store(self, idx, th0 + (nn - 1) * dth)
         return np.asarray(total / nn)
+
+    def _hall_no_edge(self, st: _HallLanes, q: IntArray, L: IntArray) -> FloatArray:
+        """:meth:`HallEstimator._no_edge` of the local lanes ``q`` over ``L`` samples → Σ of the filter states."""
+        S = _SECTOR
+        c0 = st.cnt[q]
+        c1 = c0 + L
+        st.cnt[q] = c1
+        P, s, alpha, lnb = st.P[q], st.s[q], st.alpha[q], st.lnb[q]
+        w_h = np.where(P >= st.wmin[q], P, 0.0)
+        cx = (st.es[q] > 1) & (P > 0.0)
+        c_h = np.floor(np.minimum(st.ept[q] / np.where(cx, P, 1.0), st.tout[q])).astype(np.int64)
+        # common: no captured speed (plain hold), or the captured speed held over all L samples
+        plain = cx & (c1 <= c_h)
+        common = ~cx | plain
+        total = np.zeros(q.size)
+        if common.any():
+            s2, tot = self._hold(s, w_h, L, alpha, lnb)
+            s = np.where(common, s2, s)
+            total = np.where(common, tot, total)
+            st.raw[q] = np.where(common, w_h, st.raw[q])
+            if plain.any():
+                k = st.k[q]
+                a2 = st.ang[q] + st.pp[q] * P * st.T[q] * L
+                lim = (k + 1) * S
+                st.ang[q] = np.where(plain, np.where(a2 < lim, a2, lim), st.ang[q])
+        rare = cx & ~plain
+        if rare.any():
+            r = np.nonzero(rare)[0]
+            total[r] = self._hall_no_edge_rare(st, q[r], c0[r], c1[r], c_h[r], w_h[r], s, r)
+        st.s[q] = s
+        return total
+
+    def _hall_no_edge_rare(
+        self, st: _HallLanes, q: IntArray, c0: IntArray, c1: IntArray, c_h: IntArray, w_h: FloatArray, s_all: FloatArray, r: IntArray
+    ) -> FloatArray:
+        """The late-edge part of :meth:`HallEstimator._no_edge`: hold to the expected edge, 1/elapsed decay, timeout."""
+        S = _SECTOR
+        s = s_all[r]
+        P, alpha, lnb, ept, tout = st.P[q], st.alpha[q], st.lnb[q], st.ept[q], st.tout[q]
+        k = st.k[q]
+        ang = st.ang[q]
+        raw = st.raw[q]
+        total = np.zeros(q.size)
+        A = c0 < c_h
+        if A.any():
+            nh = np.minimum(c1, c_h) - c0
+            s2, tot = self._hold(s, w_h, nh, alpha, lnb)
+            s = np.where(A, s2, s)
+            total = total + np.where(A, tot, 0.0)
+            a2 = ang + st.pp[q] * P * st.T[q] * nh
+            lim = (k + 1) * S
+            ang = np.where(A, np.where(a2 < lim, a2, lim), ang)
+            raw = np.where(A, w_h, raw)
+            c0 = np.where(A, c0 + nh, c0)
+        ang = np.where(c0 < c1, (k + 1) * S, ang)
+        c_d = np.minimum(np.minimum(c1, tout), np.where(st.cmin_inf[q], c1, st.cmin[q]))
+        dec = c0 < c_d
+        while dec.any():
+            width = np.maximum(c0 >> 3, 4)
+            width = np.where(c0 + width > c_d, c_d - c0, width)
+            w = ept / (c0 + 0.5 * (width + 1))
+            s2, tot = self._hold(s, w, width, alpha, lnb)
+            s = np.where(dec, s2, s)
+            total = total + np.where(dec, tot, 0.0)
+            raw = np.where(dec, w, raw)
+            c0 = np.where(dec, c0 + width, c0)
+            dec = c0 < c_d
+        D = c0 < c1
+        if D.any():
+            st.P[q] = np.where(D & (c1 > tout), 0.0, P)
+            s2, tot = self._hold(s, 0.0, c1 - c0, alpha, lnb)
+            s = np.where(D, s2, s)
+            total = total + np.where(D, tot, 0.0)
+            raw = np.where(D, 0.0, raw)
+        st.ang[q] = ang
+        st.raw[q] = raw
+        s_all[r] = s
+        return total
 
     # ------------------------------------------------------------------ drive
     def _reference(
@@ -828,8 +906,8 @@ class BatchCorner:
         qm_c = np.where(cav_c, q_max, 0.0)
         f_c = np.where(cav_c, np.minimum(1.0, v_cav / np.where(cav_c, -rate_c * dt, 1.0)), 0.0)
         d = A_p * np.abs(v)
-        dp_bv, s_bv = self.base_valve.drop_and_slope(np.where(reb, d, 0.0))
-        dp_pv, s_pv = self.piston_valve.drop_and_slope(np.where(reb, 0.0, d))
+        dp_bv, s_bv = self.base_valve.drop_and_slope(d)
+        dp_pv, s_pv = self.piston_valve.drop_and_slope(d)
         f_n_c = 1.0 - f_c
         one_r = 1.0 - f_r
         pa_vap = p_a - p_vap
