@@ -85,6 +85,73 @@ def _sm(c: Corner) -> Any:
     return c.state_machine
 
 
+def _where(m: Any, a: Any, b: Any) -> Any:
+    """``np.where(m, a, b)`` for float64/int64 values, branch-free (a bitwise select: exact, and
+    3-4x faster than ``np.where`` on a large mask that varies from lane to lane)."""
+    if m.size < 512:
+        return np.where(m, a, b)
+    ta = a.dtype if isinstance(a, np.ndarray) else np.dtype(type(a))
+    tb = b.dtype if isinstance(b, np.ndarray) else np.dtype(type(b))
+    if ta.kind in "iu" and tb.kind in "iu":
+        kind: Any = np.int64
+    elif ta.kind in "iuf" and tb.kind in "iuf":
+        kind = np.float64
+    else:
+        return np.where(m, a, b)
+    if not isinstance(a, np.ndarray) or a.dtype != kind or a.shape != m.shape:
+        a = np.full(m.shape, a, dtype=kind) if np.ndim(a) == 0 else np.asarray(a, dtype=kind)
+    if not isinstance(b, np.ndarray) or b.dtype != kind or b.shape != m.shape:
+        b = np.full(m.shape, b, dtype=kind) if np.ndim(b) == 0 else np.asarray(b, dtype=kind)
+    ai = a.view(np.int64)
+    bi = b.view(np.int64)
+    mk = m.view(np.int8).astype(np.int64)
+    np.negative(mk, out=mk)
+    ai = ai ^ bi
+    ai &= mk
+    ai ^= bi
+    return ai.view(kind)
+
+
+def _cexp(z: Any) -> Any:
+    """e^z as ``cmath.exp`` computes it: e^x (cos y + i sin y)."""
+    ex = np.exp(z.real)
+    out = np.empty(z.shape, dtype=np.complex128)
+    out.real = ex * np.cos(z.imag)
+    out.imag = ex * np.sin(z.imag)
+    return out
+
+
+def _csqrt(z: Any) -> Any:
+    """Principal square root, by the algorithm of ``cmath.sqrt`` (scaled by 1/8 against overflow)."""
+    x, y = z.real, z.imag
+    ax = np.abs(x) / 8.0
+    s = 2.0 * np.sqrt(ax + np.hypot(ax, np.abs(y) / 8.0))
+    d = np.abs(y) / (2.0 * s)
+    out = np.empty(z.shape, dtype=np.complex128)
+    pos = x >= 0.0
+    out.real = _where(pos, s, d)
+    out.imag = np.copysign(_where(pos, d, s), y)
+    return out
+
+
+def _crecip(z: Any) -> Any:
+    """1/z for complex arrays (a real division by |z|²)."""
+    a, b = z.real, z.imag
+    den = a * a + b * b
+    out = np.empty(z.shape, dtype=np.complex128)
+    out.real = a / den
+    out.imag = -b / den
+    return out
+
+
+def _cdivr(z: Any, r: Any) -> Any:
+    """z / r for a real r, part by part (what Python's complex / float gives)."""
+    out = np.empty(np.broadcast(z, r).shape, dtype=np.complex128)
+    out.real = z.real / r
+    out.imag = z.imag / r
+    return out
+
+
 class LaneTable:
     """A :class:`MonotoneTable` per lane, evaluated on arrays; ``eval_slope`` equals each lane's
     ``table.eval_slope(x)``.
@@ -177,12 +244,12 @@ class _Valve:
         r = q / self.q_max
         hi = q > self.q_max
         if hi.any():
-            dp = np.where(hi, self.dp_max * r * r, dp)
-            s = np.where(hi, 2.0 * self.dp_max * r / self.q_max, s)
+            dp = _where(hi, self.dp_max * r * r, dp)
+            s = _where(hi, 2.0 * self.dp_max * r / self.q_max, s)
         lo = q <= 0.0
         if lo.any():
-            dp = np.where(lo, 0.0, dp)
-            s = np.where(lo, self.slope0, s)
+            dp = _where(lo, 0.0, dp)
+            s = _where(lo, self.slope0, s)
         return dp, s
 
 
@@ -336,7 +403,7 @@ class BatchCorner:
         self.h_ept = _arr([h._e_per_t for h in hs])
         cmin = _arr([h._c_min for h in hs])
         self.h_cmin_inf = ~(cmin < 1e18)
-        self.h_cmin = np.floor(np.where(self.h_cmin_inf, 0.0, cmin)).astype(np.int64)
+        self.h_cmin = np.floor(_where(self.h_cmin_inf, 0.0, cmin)).astype(np.int64)
 
     def _settings(self) -> None:
         """Law, power stage and their gains of each lane, from the scalar drives."""
@@ -477,16 +544,16 @@ class BatchCorner:
             self.h_count = c1
             self.h_s = P + d * bL
             self.h_raw = P.copy()
-            self.h_ang = np.where(ang < lim, ang, lim)
+            self.h_ang = _where(ang < lim, ang, lim)
             self.h_thp = last_theta
             return mean
         slow = np.nonzero(~fast)[0]
         fi = np.nonzero(fast)[0]
         self.h_count[fi] = c1[fi]
-        self.h_s = np.where(fast, P + d * bL, s)
-        self.h_raw = np.where(fast, P, self.h_raw)
-        self.h_ang = np.where(fast, np.where(ang < lim, ang, lim), self.h_ang)
-        self.h_thp = np.where(fast, last_theta, self.h_thp)
+        self.h_s = _where(fast, P + d * bL, s)
+        self.h_raw = _where(fast, P, self.h_raw)
+        self.h_ang = _where(fast, _where(ang < lim, ang, lim), self.h_ang)
+        self.h_thp = _where(fast, last_theta, self.h_thp)
         mean[slow] = self._hall_events(slow, theta0[slow], dtheta[slow], n[slow])
         return mean
 
@@ -501,13 +568,13 @@ class BatchCorner:
         total = np.zeros(idx.size)
         m = np.zeros(idx.size, dtype=np.int64)
         pos = dth > 0.0
-        dth_safe = np.where(pos, dth, 1.0)
+        dth_safe = _where(pos, dth, 1.0)
         a = np.arange(idx.size)
         while a.size:
             ka, th0a, dtha, nna, ma, posa = st.k[a], th0[a], dth[a], nn[a], m[a], pos[a]
             me_f = np.clip(np.ceil(((ka + 1) * S - th0a) / dth_safe[a]), -1.0, nna)
-            me = np.where(posa, me_f, nna).astype(np.int64)
-            me = np.where(posa & (me < ma), ma, me)
+            me = _where(posa, me_f, nna).astype(np.int64)
+            me = _where(posa & (me < ma), ma, me)
             me = me + (posa & (me < nna) & (np.floor((th0a + me * dtha) / S) <= ka))
             L = np.minimum(me, nna) - ma
             ne = L > 0
@@ -521,14 +588,14 @@ class BatchCorner:
             th = th0[e] + me_e * dth[e]
             kk = np.floor(th / S).astype(np.int64)
             es_e = st.es[e]
-            P_e = np.where(es_e > 0, (kk - st.k[e]) * st.ept[e] / (st.cnt[e] + 1), st.P[e])
+            P_e = _where(es_e > 0, (kk - st.k[e]) * st.ept[e] / (st.cnt[e] + 1), st.P[e])
             es_e = es_e + 1
-            th_prev = np.where(me_e > 0, th0[e] + (me_e - 1) * dth[e], st.thp[e])
+            th_prev = _where(me_e > 0, th0[e] + (me_e - 1) * dth[e], st.thp[e])
             ang_e = kk * S
             interp = (es_e > 1) & (th > th_prev)
-            f = (th - kk * S) / np.where(interp, th - th_prev, 1.0)
-            ang_e = np.where(interp, ang_e + st.pp[e] * P_e * np.where(f < 1.0, f, 1.0) * st.T[e], ang_e)
-            w = np.where(P_e < st.wmin[e], 0.0, P_e)
+            f = (th - kk * S) / _where(interp, th - th_prev, 1.0)
+            ang_e = _where(interp, ang_e + st.pp[e] * P_e * _where(f < 1.0, f, 1.0) * st.T[e], ang_e)
+            w = _where(P_e < st.wmin[e], 0.0, P_e)
             s_e = st.s[e] + st.alpha[e] * (w - st.s[e])
             st.P[e], st.es[e], st.k[e], st.cnt[e], st.ang[e], st.raw[e], st.s[e] = P_e, es_e, kk, 0, ang_e, w, s_e
             total[e] += s_e
@@ -544,23 +611,23 @@ class BatchCorner:
         c1 = c0 + L
         st.cnt[q] = c1
         P, s, alpha, lnb = st.P[q], st.s[q], st.alpha[q], st.lnb[q]
-        w_h = np.where(P >= st.wmin[q], P, 0.0)
+        w_h = _where(P >= st.wmin[q], P, 0.0)
         cx = (st.es[q] > 1) & (P > 0.0)
-        c_h = np.floor(np.minimum(st.ept[q] / np.where(cx, P, 1.0), st.tout[q])).astype(np.int64)
+        c_h = np.floor(np.minimum(st.ept[q] / _where(cx, P, 1.0), st.tout[q])).astype(np.int64)
         # common: no captured speed (plain hold), or the captured speed held over all L samples
         plain = cx & (c1 <= c_h)
         common = ~cx | plain
         total = np.zeros(q.size)
         if common.any():
             s2, tot = self._hold(s, w_h, L, alpha, lnb)
-            s = np.where(common, s2, s)
-            total = np.where(common, tot, total)
-            st.raw[q] = np.where(common, w_h, st.raw[q])
+            s = _where(common, s2, s)
+            total = _where(common, tot, total)
+            st.raw[q] = _where(common, w_h, st.raw[q])
             if plain.any():
                 k = st.k[q]
                 a2 = st.ang[q] + st.pp[q] * P * st.T[q] * L
                 lim = (k + 1) * S
-                st.ang[q] = np.where(plain, np.where(a2 < lim, a2, lim), st.ang[q])
+                st.ang[q] = _where(plain, _where(a2 < lim, a2, lim), st.ang[q])
         rare = cx & ~plain
         if rare.any():
             r = np.nonzero(rare)[0]
@@ -569,7 +636,15 @@ class BatchCorner:
         return total
 
     def _hall_no_edge_rare(
-        self, st: _HallLanes, q: IntArray, c0: IntArray, c1: IntArray, c_h: IntArray, w_h: FloatArray, s_all: FloatArray, r: IntArray
+        self,
+        st: _HallLanes,
+        q: IntArray,
+        c0: IntArray,
+        c1: IntArray,
+        c_h: IntArray,
+        w_h: FloatArray,
+        s_all: FloatArray,
+        r: IntArray,
     ) -> FloatArray:
         """The late-edge part of :meth:`HallEstimator._no_edge`: hold to the expected edge, 1/elapsed decay, timeout."""
         S = _SECTOR
@@ -583,33 +658,33 @@ class BatchCorner:
         if A.any():
             nh = np.minimum(c1, c_h) - c0
             s2, tot = self._hold(s, w_h, nh, alpha, lnb)
-            s = np.where(A, s2, s)
-            total = total + np.where(A, tot, 0.0)
+            s = _where(A, s2, s)
+            total = total + _where(A, tot, 0.0)
             a2 = ang + st.pp[q] * P * st.T[q] * nh
             lim = (k + 1) * S
-            ang = np.where(A, np.where(a2 < lim, a2, lim), ang)
-            raw = np.where(A, w_h, raw)
-            c0 = np.where(A, c0 + nh, c0)
-        ang = np.where(c0 < c1, (k + 1) * S, ang)
-        c_d = np.minimum(np.minimum(c1, tout), np.where(st.cmin_inf[q], c1, st.cmin[q]))
+            ang = _where(A, _where(a2 < lim, a2, lim), ang)
+            raw = _where(A, w_h, raw)
+            c0 = _where(A, c0 + nh, c0)
+        ang = _where(c0 < c1, (k + 1) * S, ang)
+        c_d = np.minimum(np.minimum(c1, tout), _where(st.cmin_inf[q], c1, st.cmin[q]))
         dec = c0 < c_d
         while dec.any():
             width = np.maximum(c0 >> 3, 4)
-            width = np.where(c0 + width > c_d, c_d - c0, width)
+            width = _where(c0 + width > c_d, c_d - c0, width)
             w = ept / (c0 + 0.5 * (width + 1))
             s2, tot = self._hold(s, w, width, alpha, lnb)
-            s = np.where(dec, s2, s)
-            total = total + np.where(dec, tot, 0.0)
-            raw = np.where(dec, w, raw)
-            c0 = np.where(dec, c0 + width, c0)
+            s = _where(dec, s2, s)
+            total = total + _where(dec, tot, 0.0)
+            raw = _where(dec, w, raw)
+            c0 = _where(dec, c0 + width, c0)
             dec = c0 < c_d
         D = c0 < c1
         if D.any():
-            st.P[q] = np.where(D & (c1 > tout), 0.0, P)
+            st.P[q] = _where(D & (c1 > tout), 0.0, P)
             s2, tot = self._hold(s, 0.0, c1 - c0, alpha, lnb)
-            s = np.where(D, s2, s)
-            total = total + np.where(D, tot, 0.0)
-            raw = np.where(D, 0.0, raw)
+            s = _where(D, s2, s)
+            total = total + _where(D, tot, 0.0)
+            raw = _where(D, 0.0, raw)
         st.ang[q] = ang
         st.raw[q] = raw
         s_all[r] = s
@@ -621,7 +696,7 @@ class BatchCorner:
     ) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray, FloatArray]:
         """:func:`reference_current` of the non-linear laws (short circuit, skyhook, groundhook) on ``lanes``."""
         law = self.law[lanes]
-        w = np.where(wf > 0.0, wf, 0.0)
+        w = _where(wf > 0.0, wf, 0.0)
         i_d = np.zeros(lanes.size)
         i_q = np.zeros(lanes.size)
         dd = np.zeros(lanes.size)
@@ -638,10 +713,10 @@ class BatchCorner:
             X2 = pp * (w + h) * L
             den2 = R_t * R_t + X2 * X2
             E2 = K_e * (w + h)
-            i_d = np.where(sc, a_d, i_d)
-            i_q = np.where(sc, a_q, i_q)
-            dd = np.where(sc, (E2 * X2 / den2 - a_d) / h, dd)
-            dq = np.where(sc, (E2 * R_t / den2 - a_q) / h, dq)
+            i_d = _where(sc, a_d, i_d)
+            i_q = _where(sc, a_q, i_q)
+            dd = _where(sc, (E2 * X2 / den2 - a_d) / h, dd)
+            dq = _where(sc, (E2 * R_t / den2 - a_q) / h, dq)
         semi = ~sc
         if semi.any():
             if zs is None or zu is None:
@@ -649,21 +724,21 @@ class BatchCorner:
             b, u = zs[lanes], zu[lanes]
             v_rel = b - u
             floor = self.law_coef[lanes] * np.abs(v_rel)
-            F_sky = np.where(b * v_rel > 0.0, self.law_sky[lanes] * np.abs(b), 0.0)
-            F_gnd = np.where(-u * v_rel > 0.0, self.law_gnd[lanes] * np.abs(u), 0.0)
-            F = np.where(law == 3, F_sky, F_gnd)
-            F = np.where(F > floor, F, floor)
-            i_q = np.where(semi, F * self.tau[lanes] / self.K_t[lanes], i_q)
+            F_sky = _where(b * v_rel > 0.0, self.law_sky[lanes] * np.abs(b), 0.0)
+            F_gnd = _where(-u * v_rel > 0.0, self.law_gnd[lanes] * np.abs(u), 0.0)
+            F = _where(law == 3, F_sky, F_gnd)
+            F = _where(F > floor, F, floor)
+            i_q = _where(semi, F * self.tau[lanes] / self.K_t[lanes], i_q)
         I_max = self.I_max[lanes]
         mag2 = i_d * i_d + i_q * i_q
         sat = mag2 > I_max * I_max
-        sc_f = I_max / np.sqrt(np.where(sat, mag2, 1.0))
+        sc_f = I_max / np.sqrt(_where(sat, mag2, 1.0))
         return (
-            np.where(sat, i_d * sc_f, i_d),
-            np.where(sat, i_q * sc_f, i_q),
+            _where(sat, i_d * sc_f, i_d),
+            _where(sat, i_q * sc_f, i_q),
             sat,
-            np.where(sat, 0.0, dd),
-            np.where(sat, 0.0, dq),
+            _where(sat, 0.0, dd),
+            _where(sat, 0.0, dq),
         )
 
     @staticmethod
@@ -674,10 +749,10 @@ class BatchCorner:
         e = eh * eh
         mu = lam * h
         small = np.abs(mu) < 1e-6
-        ph = np.where(small, 1.0 + 0.5 * mu, (e - 1.0) / np.where(small, 1.0, mu))
+        ph = _where(small, 1.0 + 0.5 * mu, (e - 1.0) / _where(small, 1.0, mu))
         r = 2.0 * lam.real * h
         smr = np.abs(r) < 1e-6
-        psi2 = np.where(smr, 1.0 + 0.5 * r, (np.exp(r) - 1.0) / np.where(smr, 1.0, r))
+        psi2 = _where(smr, 1.0 + 0.5 * r, (np.exp(r) - 1.0) / _where(smr, 1.0, r))
         mean_i2 = np.abs(i_ss) ** 2 + 2.0 * (i_ss.conjugate() * d * ph).real + np.abs(d) ** 2 * psi2
         return i_ss + d * e, i_ss + d * ph, i_ss + d * eh, mean_i2, ph
 
@@ -696,7 +771,7 @@ class BatchCorner:
         if h != self._dt_cache:
             self._dt_cache = h
             self._phif = (1.0 - np.exp(-h / self.tau_f)) * self.tau_f / h
-        dwf = np.where(w >= self.w_min, 1.0 - self._phif, 0.0)
+        dwf = _where(w >= self.w_min, 1.0 - self._phif, 0.0)
         i0 = self.i
         z = np.zeros(B)
         i1 = np.zeros(B, dtype=complex)
@@ -720,8 +795,8 @@ class BatchCorner:
             I_max = self.I_max[f]
             i_qr = k_lin * wf
             over = i_qr > I_max
-            ir_f = 1j * np.where(over, I_max, i_qr)
-            dir_dw = 1j * np.where(over, 0.0, k_lin * dwf[f])
+            ir_f = 1j * _where(over, I_max, i_qr)
+            dir_dw = 1j * _where(over, 0.0, k_lin * dwf[f])
             cl_f = over.copy()
             nl = ~self.linear_law[f]
             if nl.any():
@@ -739,14 +814,14 @@ class BatchCorner:
             K_p, K_i = self.K_p[f], self.K_i[f]
             x_ss = -u_ss
             act = self.ctrl_active[f]
-            x0 = np.where(act, self.integ[f], -(jEf - Z * i0f) - K_p * (ir_f - i0f))
+            x0 = _where(act, self.integ[f], -(jEf - Z * i0f) - K_p * (ir_f - i0f))
             lim_v = self.V_lim[f]
             limited = np.abs(u_ss) > lim_v
             # closed form of the 2-state loop (all lanes; the limited ones are replaced below)
-            a11 = -(Z + K_p) / Lf
+            a11 = _cdivr(-(Z + K_p), Lf)
             a12 = 1.0 / Lf
             a21 = -K_i
-            disc = np.sqrt(a11 * a11 - 4.0 * K_i / Lf)
+            disc = _csqrt(a11 * a11 - 4.0 * K_i / Lf)
             l1 = 0.5 * (a11 + disc)
             l2 = 0.5 * (a11 - disc)
             dl = l1 - l2
@@ -754,16 +829,17 @@ class BatchCorner:
             d1 = x0 - x_ss
             g0 = a11 * d0 + a12 * d1
             g1 = a21 * d0
-            al1 = (g0 - l2 * d0) / dl
-            al2 = -(g0 - l1 * d0) / dl
-            be1 = (g1 - l2 * d1) / dl
-            be2 = -(g1 - l1 * d1) / dl
-            e1h = np.exp(0.5 * l1 * h)
-            e2h = np.exp(0.5 * l2 * h)
+            inv_dl = _crecip(dl)
+            al1 = (g0 - l2 * d0) * inv_dl
+            al2 = -(g0 - l1 * d0) * inv_dl
+            be1 = (g1 - l2 * d1) * inv_dl
+            be2 = -(g1 - l1 * d1) * inv_dl
+            e1h = _cexp(0.5 * l1 * h)
+            e2h = _cexp(0.5 * l2 * h)
             e1 = e1h * e1h
             e2 = e2h * e2h
-            ph1 = (e1 - 1.0) / (l1 * h)
-            ph2 = (e2 - 1.0) / (l2 * h)
+            ph1 = (e1 - 1.0) * _crecip(l1 * h)
+            ph2 = (e2 - 1.0) * _crecip(l2 * h)
             i1f = ir_f + al1 * e1 + al2 * e2
             x1 = x_ss + be1 * e1 + be2 * e2
             i_mid = ir_f + al1 * e1h + al2 * e2h
@@ -780,7 +856,7 @@ class BatchCorner:
                 + 2.0 * (ir_f.conjugate() * (i_avgf - ir_f)).real
                 + (a1r * a1r + a1i * a1i) * (np.exp(r1) - 1.0) / r1
                 + (a2r * a2r + a2i * a2i) * (np.exp(r2) - 1.0) / r2
-                + 2.0 * (al1 * al2.conjugate() * ((e1 * e2.conjugate() - 1.0) / m12)).real
+                + 2.0 * (al1 * al2.conjugate() * ((e1 * e2.conjugate() - 1.0) * _crecip(m12))).real
             )
             ua = -(K_p * (ir_f - i_avgf) + x_avg)
             ur = ua.copy()
@@ -788,7 +864,7 @@ class BatchCorner:
             dd0 = dir_dw
             dd1 = Z * dir_dw + 1j * (pp[f] * Lf) * ir_f - 1j * K_e[f]
             gg0 = a11 * dd0 + a12 * dd1
-            dia = dir_dw - ((gg0 - l2 * dd0) / dl * ph1 - (gg0 - l1 * dd0) / dl * ph2)
+            dia = dir_dw - ((gg0 - l2 * dd0) * inv_dl * ph1 - (gg0 - l1 * dd0) * inv_dl * ph2)
             vlf = np.zeros(limited.shape, dtype=bool)
             if limited.any():
                 sel = np.nonzero(limited)[0]
@@ -845,7 +921,7 @@ class BatchCorner:
         self.theta = self.theta + pp * w * h
         big = self.theta > 1e6
         if big.any():
-            turns = np.where(big, np.floor(self.theta / _TWO_PI), 0.0)
+            turns = _where(big, np.floor(self.theta / _TWO_PI), 0.0)
             self.theta = self.theta - turns * _TWO_PI
             ti = turns.astype(np.int64)
             self.h_k = self.h_k - 6 * ti
@@ -859,8 +935,8 @@ class BatchCorner:
         p_mag = (e_l1 - e_l0) / h
         p_term = p_em - p_cu - p_mag
         stage = self.stage
-        p_dc = np.where(self.inverter, p_term - p_cond - p_sw - np.where(self.ctrl_bus, p_ctrl, 0.0), 0.0)
-        p_load = np.where(stage == 2, p_term, np.where(stage == 1, p_term - p_cond, p_load))
+        p_dc = _where(self.inverter, p_term - p_cond - p_sw - _where(self.ctrl_bus, p_ctrl, 0.0), 0.0)
+        p_load = _where(stage == 2, p_term, _where(stage == 1, p_term - p_cond, p_load))
         return {
             "T": T,
             "k": 1.5 * K_e * di_avg.imag,
@@ -892,38 +968,38 @@ class BatchCorner:
         v_cav = self.v_cav
         reb = v >= 0.0
         ap = p_a > p_vap
-        q_max = np.where(ap, self.refill(np.where(ap, p_a - p_vap, 0.0)), 0.0)
+        q_max = _where(ap, self.refill(_where(ap, p_a - p_vap, 0.0)), 0.0)
         u = -v
         # rebound
         d_r = A_p * v
         normal = (v_cav <= 0.0) & (d_r <= q_max)
         rate_r = d_r - q_max
         shrink = (rate_r < 0.0) & (v_cav + rate_r * dt < 0.0)
-        f_r = np.where(normal, 0.0, np.where(shrink, v_cav / np.where(shrink, -rate_r * dt, 1.0), 1.0))
+        f_r = _where(normal, 0.0, _where(shrink, v_cav / _where(shrink, -rate_r * dt, 1.0), 1.0))
         # compression
         cav_c = v_cav > 0.0
-        rate_c = np.where(cav_c, -(A_r * u + q_max), 0.0)
-        qm_c = np.where(cav_c, q_max, 0.0)
-        f_c = np.where(cav_c, np.minimum(1.0, v_cav / np.where(cav_c, -rate_c * dt, 1.0)), 0.0)
+        rate_c = _where(cav_c, -(A_r * u + q_max), 0.0)
+        qm_c = _where(cav_c, q_max, 0.0)
+        f_c = _where(cav_c, np.minimum(1.0, v_cav / _where(cav_c, -rate_c * dt, 1.0)), 0.0)
         d = A_p * np.abs(v)
         dp_bv, s_bv = self.base_valve.drop_and_slope(d)
         dp_pv, s_pv = self.piston_valve.drop_and_slope(d)
         f_n_c = 1.0 - f_c
         one_r = 1.0 - f_r
         pa_vap = p_a - p_vap
-        q_in = np.where(reb, A_a * v, f_n_c * A_r * u)
-        f_n = np.where(reb, 1.0, f_n_c)
-        pc = np.where(reb, f_r * p_vap + one_r * (p_a - dp_bv), dp_pv)
-        f_void = np.where(reb, 0.0, f_c)
-        q_b = np.where(reb, f_r * q_max + one_r * d_r, f_c * qm_c)
-        loss = np.where(reb, f_r * q_max * pa_vap + one_r * d_r * dp_bv, f_n_c * d * dp_pv + f_c * qm_c * pa_vap)
-        dv_cav = np.where(reb, f_r * rate_r * dt, f_c * rate_c * dt)
-        slope = np.where(reb, one_r * A_p**2 * s_bv, f_n_c * A_p**2 * s_pv)
+        q_in = _where(reb, A_a * v, f_n_c * A_r * u)
+        f_n = _where(reb, 1.0, f_n_c)
+        pc = _where(reb, f_r * p_vap + one_r * (p_a - dp_bv), dp_pv)
+        f_void = _where(reb, 0.0, f_c)
+        q_b = _where(reb, f_r * q_max + one_r * d_r, f_c * qm_c)
+        loss = _where(reb, f_r * q_max * pa_vap + one_r * d_r * dp_bv, f_n_c * d * dp_pv + f_c * qm_c * pa_vap)
+        dv_cav = _where(reb, f_r * rate_r * dt, f_c * rate_c * dt)
+        slope = _where(reb, one_r * A_p**2 * s_bv, f_n_c * A_p**2 * s_pv)
         return q_in, f_n, pc, f_void, q_b, loss, dv_cav, slope
 
     def _pressure(self, v_gas: FloatArray) -> FloatArray:
         v0 = 1e-3 * self.acc_v0
-        v = np.where(v_gas > v0, v_gas, v0)
+        v = _where(v_gas > v0, v_gas, v0)
         return np.asarray(self.acc_c / v**self.acc_g)
 
     def _relief_flow(self, dp: FloatArray) -> FloatArray:
@@ -931,18 +1007,18 @@ class BatchCorner:
         on = dp > self.rv_dp
         if not on.any():
             return np.zeros(self.B)
-        area = np.where(
+        area = _where(
             dp <= self.rv_crack,
             self.rv_leak,
-            np.where(dp >= self.rv_full, self.rv_open, self.rv_leak + self.rv_slope * (dp - self.rv_crack)),
+            _where(dp >= self.rv_full, self.rv_open, self.rv_leak + self.rv_slope * (dp - self.rv_crack)),
         )
         ok = on & (area > 0.0)
-        a = np.where(ok, area, 1.0)
+        a = _where(ok, area, 1.0)
         cd = self.rv_cd
         d_h = np.sqrt(4.0 * a / math.pi)
         dp_cr = self.rv_rho / 2.0 * (self.rv_re_nu / (cd * d_h)) ** 2
         q = cd * a * self.rv_s2r * dp / (dp * dp + dp_cr * dp_cr) ** 0.25
-        return np.where(ok, q, 0.0)
+        return _where(ok, q, 0.0)
 
     def step(
         self,
@@ -989,7 +1065,7 @@ class BatchCorner:
         g = -V_g * dp + self.t_pred + t_st * th + c_m * wm + c_2 * wm * wm
         dg = a + vg2 * dH + self.k_pred + t_st / w_s * (1.0 - th * th) + c_m + 2.0 * c_2 * wm
         wm = wm - g / dg
-        wm = np.where(wm < 0.0, 0.0, wm)
+        wm = _where(wm < 0.0, 0.0, wm)
         dout = self._drive(wm, dt, bridge, zs, zu)
         t_m = dout["T"]
         k_m = dout["k"]
@@ -1001,11 +1077,11 @@ class BatchCorner:
         wm = wm - g / dg
         omega1 = 2.0 * wm - omega0
         stop = omega1 < 0.0
-        omega1 = np.where(stop, 0.0, omega1)
-        wm = np.where(stop, 0.5 * omega0, wm)
+        omega1 = _where(stop, 0.0, omega1)
+        wm = _where(stop, 0.5 * omega0, wm)
         dp, dH = self.node.eval_slope(q_in - V_g * wm)
-        t_loss = np.where(
-            stop, np.where(wm > 0.0, V_g * dp - t_m + a * omega0 * 0.5, 0.0), V_g * dp - t_m - a * (wm - omega0)
+        t_loss = _where(
+            stop, _where(wm > 0.0, V_g * dp - t_m + a * omega0 * 0.5, 0.0), V_g * dp - t_m - a * (wm - omega0)
         )
         self.t_pred, self.k_pred = t_m, k_m
         slope_omega = V_g * dH / dg
@@ -1019,22 +1095,20 @@ class BatchCorner:
         # Corner._advance: node loss split, pressures, force
         q_rv = self._relief_flow(dp_g)
         neg = dp_g < 0.0
-        q_fw = np.where(neg, self.freewheel(np.where(neg, -dp_g, 0.0)), 0.0)
-        q_fw = np.where(neg & (-dp_g > 0.0), q_fw, 0.0)
+        q_fw = _where(neg, self.freewheel(_where(neg, -dp_g, 0.0)), 0.0)
+        q_fw = _where(neg & (-dp_g > 0.0), q_fw, 0.0)
         l_rv = q_rv * dp_g
         l_fw = -q_fw * dp_g
         l_leak = l_node - l_rv - l_fw
         big = (dp_g > 1.0) | (dp_g < -1.0)
-        q_leak = np.where(
-            big, l_leak / np.where(big, dp_g, 1.0), self.leak_a * dp_g + self.leak_b * dp_g * np.abs(dp_g)
-        )
+        q_leak = _where(big, l_leak / _where(big, dp_g, 1.0), self.leak_a * dp_g + self.leak_b * dp_g * np.abs(dp_g))
         p_h = p_a + dp_g
         A_a, A_p, A_r = self.A_a, self.A_p, self.A_r
         reb = v >= 0.0
-        p_r = np.where(reb, p_h, f_n * p_h + f_void * self.p_vap)
-        p_c = np.where(reb, pc_x, f_n * (p_h + pc_x) + f_void * self.p_vap)
+        p_r = _where(reb, p_h, f_n * p_h + f_void * self.p_vap)
+        p_c = _where(reb, pc_x, f_n * (p_h + pc_x) + f_void * self.p_vap)
         f_rep = p_r * A_a - p_c * A_p + P_ATM_PA * A_r - self.f_static
-        slope = np.where(
+        slope = _where(
             reb,
             A_a * A_a * dH * (1.0 - V_g * slope_omega) + s_valves,
             f_n * A_r * A_r * dH * (1.0 - V_g * slope_omega) + s_valves,
@@ -1045,7 +1119,7 @@ class BatchCorner:
         slope = slope + (self.f_c + self.f_st / self.f_vs * (1.0 - thf * thf))
         force = f_rep + f_fric
         v_cav = self.v_cav + dv_cav
-        self.v_cav = np.where(v_cav > 0.0, v_cav, 0.0)
+        self.v_cav = _where(v_cav > 0.0, v_cav, 0.0)
         self.v_gas = self.v_gas + (q_b - q_out) * dt
         self.stroke_integral = self.stroke_integral + v * dt
         p_damper = force * v
@@ -1055,7 +1129,7 @@ class BatchCorner:
         p_em = t_m * omega_m
         p_load = dout["p_load"]
         loss_el = (
-            dout["p_cu"] + dout["p_cond"] + dout["p_sw"] + p_load + np.where(self.ctrl_from_bus, dout["p_ctrl"], 0.0)
+            dout["p_cu"] + dout["p_cond"] + dout["p_sw"] + p_load + _where(self.ctrl_from_bus, dout["p_ctrl"], 0.0)
         )
         losses = loss_valves + p_fric + l_node + l_torque + loss_el
         self.e_mech = self.e_mech + p_damper * dt
@@ -1080,11 +1154,11 @@ class BatchCorner:
         t_h = V_g * dp_g
         nan = np.nan
         with np.errstate(divide="ignore", invalid="ignore"):
-            eta_v = np.where(q_g > 1e-9, V_g * omega_m / q_g, nan)
-            eta_hm = np.where(t_h > 1e-6, t_m / t_h, nan)
-            eta_e = np.where(p_em > 1e-6, p_dc / p_em, nan)
+            eta_v = _where(q_g > 1e-9, V_g * omega_m / q_g, nan)
+            eta_hm = _where(t_h > 1e-6, t_m / t_h, nan)
+            eta_e = _where(p_em > 1e-6, p_dc / p_em, nan)
             pq = dp_g * q_g
-            eta_t = np.where(pq > 1e-6, p_dc / pq, nan)
+            eta_t = _where(pq > 1e-6, p_dc / pq, nan)
         flags = np.zeros(self.B, dtype=np.int64)
         # thermal (mean losses over thermal_update_s)
         acc = self.th_acc
@@ -1109,7 +1183,7 @@ class BatchCorner:
         active = meas.any(axis=1)
         if self._any_inj:
             active |= self.inj_on[:, sm_cols].any(axis=1)
-        self.sm_state = np.where(active & (self.sm_state != 3), 3, self.sm_state)
+        self.sm_state = _where(active & (self.sm_state != 3), 3, self.sm_state)
         if self._any_inj:
             self._age_sm_faults(dt)
             on = self.inj_on | meas
@@ -1119,7 +1193,7 @@ class BatchCorner:
             bits = np.left_shift(np.int64(1), np.arange(_N_CODES, dtype=np.int64))
             flags = flags | (on.astype(np.int64) @ bits)
         cav = (self.v_cav > 0.0) | (f_void > 0.0) | (dv_cav > 0.0) | (p_r < self.p_vap)
-        flags = flags | np.where(cav, _CAV_BIT, 0) | np.where(q_rv > 0.0, _OVP_BIT, 0)
+        flags = flags | _where(cav, _CAV_BIT, 0) | _where(q_rv > 0.0, _OVP_BIT, 0)
         i_avg, ir, u_avg, u_ref = dout["i_avg"], dout["ir"], dout["u_avg"], dout["u_ref"]
         return {
             "control_state": self.sm_state.copy(),
@@ -1226,7 +1300,7 @@ class BatchCorner:
         mask[:, sm_cols] = False
         if not mask.any():
             return
-        self.inj_rem = np.where(mask, self.inj_rem - dt, self.inj_rem)
+        self.inj_rem = _where(mask, self.inj_rem - dt, self.inj_rem)
         done = mask & (self.inj_rem <= 0.0)
         self.inj_on &= ~done
 
@@ -1235,7 +1309,7 @@ class BatchCorner:
         sm[list(_SM_CODES)] = True
         on = self.inj_on & sm[None, :]
         one = on & self.inj_one
-        self.inj_rem = np.where(on & ~one, self.inj_rem - dt, self.inj_rem)
+        self.inj_rem = _where(on & ~one, self.inj_rem - dt, self.inj_rem)
         done = one | (on & ~one & (self.inj_rem <= 0.0))
         self.inj_on &= ~done
         self._any_inj = bool(self.inj_on.any())

@@ -1,0 +1,353 @@
+"""The batched run loop: N cars (or quarter cars), each its own variant, stepped together.
+
+:func:`run_batched` is :func:`~regen_suspension.plant.run.run_batch` for N
+:class:`~regen_suspension.plant.run.RunConfig` at once: every variant has its own road
+(class, speed, seed), calibration, damping law and values (per corner), power stage,
+battery and fault schedule; cars of the same vehicle file share one batched vehicle
+model (:meth:`LinearVehicle.advance` with a batch dimension), the 4N corners are one
+:class:`~regen_suspension.plant.batch_corner.BatchCorner`. Per step it does what
+:class:`~regen_suspension.plant.run.VehiclePlant` and the
+:class:`~regen_suspension.plant.corner_unit.CornerUnit` do for one car (excitation,
+velocity observer of the semi-active laws, fault schedule, corners, vehicle
+integration, dissipative routing of a full battery, battery, recording) and ends with
+the same :func:`~regen_suspension.plant.run.summarize` per variant, so each
+:class:`~regen_suspension.plant.run.Summary` is the one ``run_batch`` gives for that
+config (tested for B = 1 and for a mixed batch).
+
+Not here: corners lost on the lockstep (a batch has none), damping changes during a run.
+No rclpy here.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from regen_suspension.faults import FAULT_NAMES
+from regen_suspension.plant.batch_corner import BatchCorner
+from regen_suspension.plant.corner import Corner
+from regen_suspension.plant.corner_unit import VELOCITY_LEAK_S, damping_command_kwargs
+from regen_suspension.plant.run import (
+    AXLES,
+    CORNERS,
+    RoadBlocks,
+    RunConfig,
+    RunRecorder,
+    Summary,
+    _corner_masses,
+    build_vehicle,
+    build_vehicle_road,
+    summarize,
+)
+
+__all__ = ["BatchStep", "CarVariant", "run_batched"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CarVariant:
+    """One variant of a batched run: its config and, optionally, another vehicle and road.
+
+    ``vehicle``/``road`` as for :class:`~regen_suspension.plant.run.VehiclePlant`
+    (e.g. a quarter car and its wheel heights ``(n_steps + 1, 1)``); ``corner_names``
+    names the corners of such a vehicle (damping overrides and fault schedule).
+    ``power_stage``/``load_resistance_ohm`` select a passive stage for every corner.
+    """
+
+    cfg: RunConfig
+    vehicle: Any = None
+    road: FloatArray | None = None
+    corner_names: tuple[str, ...] = CORNERS
+    power_stage: str | None = None
+    load_resistance_ohm: float | None = None
+
+
+@dataclass
+class BatchStep:
+    """What an ``on_step`` hook sees of step k (arrays of all lanes, lane = variant·n_corners + corner)."""
+
+    k: int
+    stroke_m: FloatArray
+    body_accel_mps2: FloatArray
+    z_hub_m: FloatArray
+    road_m: FloatArray
+    corner: dict[str, Any]  # BatchCorner.step output
+
+
+class _Group:
+    """Variants sharing one vehicle model: their batched state and roads."""
+
+    def __init__(self, vehicle: Any, members: list[int], variants: Sequence[CarVariant], n_steps: int) -> None:
+        self.vehicle = vehicle
+        self.members = members
+        self.roads: list[RoadBlocks] = []
+        for j in members:
+            v = variants[j]
+            src = v.road if v.road is not None else build_vehicle_road(v.cfg, vehicle)
+            self.roads.append(RoadBlocks(np.asarray(src, dtype=float) if v.road is not None else src))
+        self.nc = int(vehicle.n_corners)
+        self._blk = np.zeros((0, len(members), self.nc))
+        self._k0 = 0
+        r0 = self.row(0)
+        self.state = vehicle.initial_state(r0, (len(members),))
+
+    def row(self, k: int) -> FloatArray:
+        """Wheel heights of step k, ``(n_members, n_corners)`` (blocks of RoadBlocks.BLOCK steps)."""
+        j = k - self._k0
+        if not 0 <= j < self._blk.shape[0]:
+            n = RoadBlocks.BLOCK
+            self._k0 = k
+            rows = []
+            for rb in self.roads:
+                if rb._array is not None:
+                    a = rb._array[k : k + n + 1]
+                    if a.shape[0] < n + 1:
+                        a = np.concatenate([a, np.repeat(a[-1:], n + 1 - a.shape[0], axis=0)])
+                    rows.append(a)
+                else:
+                    rb[k]  # the same block RoadBlocks computes (the same numbers as VehicleRoad.heights)
+                    rows.append(rb._blk)
+            self._blk = np.stack(rows, axis=1)
+            j = 0
+        return np.asarray(self._blk[j])
+
+
+class _Battery:
+    """:class:`~regen_suspension.physics.battery.Battery` of every variant on arrays (same equations)."""
+
+    def __init__(self, params: Sequence[Any]) -> None:
+        def a(name: str) -> FloatArray:
+            return np.array([float(getattr(p, name)) for p in params])
+
+        self.V_nom, self.span, self.R = a("nominal_voltage_V"), a("voltage_span_V"), a("internal_resistance_ohm")
+        self.aux, self.full_soc, self.resume_soc = a("auxiliary_load_W"), a("full_soc"), a("resume_soc")
+        self.q_As = a("capacity_Ah") * 3600.0
+        self.soc = a("initial_soc")
+        self.energy_in_J = np.zeros(len(params))
+        self.full = self.soc >= self.full_soc
+
+    def step(self, power_in_W: FloatArray, dt_s: float) -> None:
+        P = power_in_W - self.aux
+        P = np.where((self.soc >= 1.0) & (P > 0.0), 0.0, P)
+        # V_oc = V_nom + span·(SOC − 0.5)
+        V_oc = self.V_nom + self.span * (self.soc - 0.5)
+        R = self.R
+        # P = (V_oc + R·I)·I  →  I = (−V_oc + sqrt(V_oc² + 4·R·P)) / (2R)
+        disc = V_oc * V_oc + 4.0 * R * P
+        with np.errstate(divide="ignore", invalid="ignore"):
+            I = np.where(R > 0.0, (-V_oc + np.sqrt(np.maximum(disc, 0.0))) / (2.0 * R), P / V_oc)
+        # dSOC/dt = I / Q
+        self.soc = np.minimum(1.0, np.maximum(0.0, self.soc + I * dt_s / self.q_As))
+        self.energy_in_J = self.energy_in_J + P * dt_s
+        self.full = np.where(self.soc >= self.full_soc, True, np.where(self.soc <= self.resume_soc, False, self.full))
+
+
+def _template_key(cfg: RunConfig, damping: dict[str, Any], stage: str | None, load_R: float | None) -> tuple[Any, ...]:
+    return (cfg.calibration, cfg.fidelity, tuple(sorted(damping.items())), cfg.enable, stage, load_R)
+
+
+def _slice_recorder(rec: RunRecorder, lanes: slice, vehicle: Any) -> RunRecorder:
+    """The recorder of one variant (its lanes of the batched recorder), for :func:`summarize`."""
+    rec.flush()
+    n = lanes.stop - lanes.start
+    out = RunRecorder(max(rec.n_steps, 1), n, rec.dt_s, vehicle)
+    out.k = rec.k
+    out.energy_dc_J = rec.energy_dc_J[lanes].copy()
+    out.energy_damper_J = rec.energy_damper_J[lanes].copy()
+    out.energy_load_J = rec.energy_load_J[lanes].copy()
+    out._sum_aw2 = rec._sum_aw2[lanes].copy()
+    out._sum_eta2 = rec._sum_eta2[lanes].copy()
+    out.failsafe_steps = rec.failsafe_steps[lanes].copy()
+    out._iso = rec._iso
+    return out
+
+
+def run_batched(
+    variants: Sequence[CarVariant | RunConfig],
+    *,
+    on_step: Callable[[BatchStep], None] | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> list[Summary]:
+    """Run every variant to its end in one loop; one :class:`Summary` per variant, in order.
+
+    Every variant needs the same step ``dt_s`` and number of steps. ``on_step(step)``
+    sees each step's excitation and corner outputs (before the vehicle is integrated);
+    ``progress(sim_time_s)`` is called about every 0.5 s of sim time.
+
+    Raises
+    ------
+    ValueError
+        Variants of different ``dt_s`` or length, a fidelity other than ``fast``.
+    """
+    vs = [v if isinstance(v, CarVariant) else CarVariant(v) for v in variants]
+    if not vs:
+        raise ValueError("variants: need at least one")
+    dt = vs[0].cfg.dt_s
+    n_steps = [v.cfg.n_steps if v.road is None else min(v.cfg.n_steps, np.shape(v.road)[0] - 1) for v in vs]
+    if any(v.cfg.dt_s != dt for v in vs) or len(set(n_steps)) != 1:
+        raise ValueError("variants: a batch needs one dt_s and one number of steps")
+    n = n_steps[0]
+    # vehicles: one model per vehicle file (or per vehicle object given)
+    vehicles: dict[Any, Any] = {}
+    keys = []
+    for v in vs:
+        key: Any = id(v.vehicle) if v.vehicle is not None else v.cfg.vehicle_config
+        if key not in vehicles:
+            vehicles[key] = v.vehicle if v.vehicle is not None else build_vehicle(v.cfg)
+        keys.append(key)
+    groups = [_Group(veh, [j for j, k in enumerate(keys) if k == key], vs, n) for key, veh in vehicles.items()]
+    nc = {g.nc for g in groups}
+    if len(nc) != 1:
+        raise ValueError("variants: a batch needs vehicles with the same number of corners")
+    n_c = nc.pop()
+    N = len(vs)
+    # lanes: variant j, corner i -> j·n_c + i; corners built once per distinct set-up
+    templates: list[Corner] = []
+    tkeys: dict[tuple[Any, ...], int] = {}
+    lane_t: list[int] = []
+    semi: list[bool] = []
+    for v in vs:
+        for name in v.corner_names[:n_c]:
+            damping = v.cfg.damping_of(name)
+            key2 = _template_key(v.cfg, damping, v.power_stage, v.load_resistance_ohm)
+            if key2 not in tkeys:
+                c = Corner.from_config(calibration=v.cfg.calibration, fidelity=v.cfg.fidelity)
+                c.set_damping(**damping_command_kwargs(damping))
+                if v.power_stage is not None:
+                    c.set_power_stage(v.power_stage, v.load_resistance_ohm)
+                if v.cfg.enable:
+                    c.command("enable")
+                tkeys[key2] = len(templates)
+                templates.append(c)
+            lane_t.append(tkeys[key2])
+            semi.append(damping["damping.mode"] in ("skyhook", "groundhook"))
+    corners = BatchCorner.from_corners(templates, lane_t)
+    semi_any = any(semi)
+    # fault schedules: (first step, lane, code, duration)
+    sched: dict[int, list[tuple[int, int, float]]] = {}
+    for j, v in enumerate(vs):
+        for f in v.cfg.faults:
+            names = v.corner_names[:n_c]
+            for i, name in enumerate(names):
+                if f.corner != name:  # as CornerUnit picks its entries
+                    continue
+                sched.setdefault(f.first_step(dt), []).append((j * n_c + i, f.code, f.duration_s))
+    # lanes in the order of the groups' excitations (the vehicle state is per group)
+    lanes_of = np.concatenate([(np.asarray(g.members)[:, None] * n_c + np.arange(n_c)).reshape(-1) for g in groups])
+    inv = np.empty_like(lanes_of)
+    inv[lanes_of] = np.arange(lanes_of.size)
+    battery = _Battery([v.cfg.battery for v in vs])
+    dissipative = np.array([v.cfg.dissipative_on_full for v in vs])
+    to_load_prev = np.zeros(N, dtype=bool)
+    full_events = np.zeros(N, dtype=np.int64)
+    # a block of the recorder holds 6 channels x block x lanes: keep it near 50 MB
+    rec = RunRecorder(n, N * n_c, dt, None, block=max(16, min(4096, 1_000_000 // (N * n_c))))
+    k_u = np.zeros(N * n_c)
+    m_s = np.zeros(N * n_c)
+    m_u = np.zeros(N * n_c)
+    for g in groups:
+        ms_g, mu_g = _corner_masses(g.vehicle)
+        for j in g.members:
+            sl = slice(j * n_c, (j + 1) * n_c)
+            k_u[sl] = np.broadcast_to(g.vehicle.k_u, (n_c,))
+            m_s[sl], m_u[sl] = ms_g, mu_g
+    rec._rh = (k_u, m_s, m_u)
+    leak = math.exp(-dt / VELOCITY_LEAK_S)
+    vb = np.zeros(N * n_c)
+    vh = np.zeros(N * n_c)
+    prev: tuple[FloatArray, FloatArray] | None = None
+    flags_prev = np.zeros(N * n_c, dtype=np.int64)
+    faults: list[dict[str, int]] = [{} for _ in range(N)]
+    no_sub = np.zeros(N * n_c, dtype=bool)
+    every = max(1, round(0.5 / dt))
+    t0 = time.perf_counter()
+    for k in range(n):
+        rows = [g.row(k) for g in groups]
+        excs = [g.vehicle.corner_kinematics(g.state, r) for g, r in zip(groups, rows, strict=True)]
+
+        def cat(name: str, excs: list[Any] = excs) -> FloatArray:
+            a = np.concatenate([np.asarray(getattr(e, name)).reshape(-1) for e in excs])
+            return np.asarray(a[inv])
+
+        x, xv, a_b, a_h = cat("stroke_m"), cat("stroke_velocity_mps"), cat("body_accel_mps2"), cat("hub_accel_mps2")
+        for lane, code, dur in sched.get(k, ()):
+            corners.inject_fault(lane, code, dur)
+        if prev is not None:
+            # VelocityObserver: v_k = (v_{k-1} + (a_{k-1} + a_k)/2 · dt) · exp(-dt/τ)
+            vb = (vb + 0.5 * (prev[0] + a_b) * dt) * leak
+            vh = (vh + 0.5 * (prev[1] + a_h) * dt) * leak
+        prev = (a_b, a_h)
+        out = corners.step(x, xv, dt, vb if semi_any else None, vh if semi_any else None, a_b - a_h)
+        f = out["fault_flags"]
+        new = f & ~flags_prev
+        if new.any():
+            for ln in np.nonzero(new)[0].tolist():
+                for code in range(32):
+                    if int(new[ln]) & (1 << code):
+                        name = FAULT_NAMES.get(code, str(code))
+                        d = faults[ln // n_c]
+                        d[name] = d.get(name, 0) + 1
+        flags_prev = f
+        force, slope, p_d, p_dc = out["force"], out["force_slope"], out["power_damper"], out["power_dc"]
+        z_hub, road_m = cat("z_hub_m"), cat("road_m")
+        if on_step is not None:
+            on_step(BatchStep(k, x, a_b, z_hub, road_m, out))
+        for g, r in zip(groups, rows, strict=True):
+            r1 = g.row(k + 1)
+            lanes = lanes_of_group(g, n_c)
+            g.state = g.vehicle.advance(
+                g.state, r, r1, force[lanes].reshape(-1, n_c), slope[lanes].reshape(-1, n_c), dt
+            )
+        # §2.1.2: a full battery takes no charge, the generated DC power goes to the dissipative load
+        to_load = dissipative & battery.full
+        full_events += to_load & ~to_load_prev
+        to_load_prev = to_load
+        to_load_l = np.repeat(to_load, n_c)
+        p_load = np.where(to_load_l, np.maximum(p_dc, 0.0), 0.0) if to_load.any() else None
+        p_bus = p_dc - p_load if p_load is not None else p_dc
+        rec.record(_Exc(a_b, z_hub, road_m), force, p_d, p_dc, no_sub, p_load)
+        battery.step(p_bus.reshape(N, n_c).sum(axis=1), dt)
+        if progress is not None and (k + 1) % every == 0:
+            progress((k + 1) * dt)
+    wall = time.perf_counter() - t0
+    summaries = []
+    for j in range(N):
+        g = next(g for g in groups if j in g.members)
+        m = g.members.index(j)
+        final = np.asarray(g.state.x)[m]
+        s = summarize(_slice_recorder(rec, slice(j * n_c, (j + 1) * n_c), g.vehicle), g.vehicle, dt, final)
+        s.battery_soc = float(battery.soc[j])
+        s.battery_energy_in_J = float(battery.energy_in_J[j])
+        fj = dict(faults[j])
+        if full_events[j]:
+            fj["BATTERY_FULL"] = int(full_events[j]) * len(AXLES)
+        s.faults = fj
+        s.extra["wall_time_s"] = wall
+        s.extra["real_time_factor"] = n * dt / wall if wall > 0 else float("nan")
+        summaries.append(s)
+    return summaries
+
+
+def lanes_of_group(g: _Group, n_c: int) -> NDArray[np.int64]:
+    """The corner lanes of a group's variants, in the group's order."""
+    cached: NDArray[np.int64] | None = getattr(g, "_lanes", None)
+    if cached is None:
+        cached = (np.asarray(g.members)[:, None] * n_c + np.arange(n_c)).reshape(-1)
+        g._lanes = cached  # type: ignore[attr-defined]
+    return cached
+
+
+@dataclass
+class _Exc:
+    """The recorder's view of a step's excitation (flattened lanes)."""
+
+    body_accel_mps2: FloatArray
+    z_hub_m: FloatArray
+    road_m: FloatArray
