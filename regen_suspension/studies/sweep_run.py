@@ -5,9 +5,13 @@
 (:class:`~regen_suspension.plant.run.VehiclePlant` on the quarter or full car, one
 :class:`~regen_suspension.plant.corner_unit.CornerUnit` per corner) and steps them
 with :func:`~regen_suspension.plant.run.run_plant`, the loop ``up --batch`` runs.
-The variants of a chunk step **one after another** with the scalar corner units
-(there is no array-first corner yet); a variant's result depends only on its own
-values, so any chunking and any number of workers give the same rows.
+With the fast corner the variants of a chunk (of one duration) step **together**
+through the batched run loop (:func:`run_variants_batched`:
+:func:`~regen_suspension.plant.batch_run.run_batched`, one
+:class:`~regen_suspension.plant.batch_corner.BatchCorner` for all their corners),
+giving the rows :func:`run_variant` gives one by one (tested); a variant's result
+depends only on its own values, so any chunking and any number of workers give the
+same rows (to rounding: the batched vehicle model sums in another order).
 
 Per variant only summaries are kept (a block recorder folds the time series into
 running sums after ``settle_s``), so memory does not grow with the run or the chunk.
@@ -24,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["CORNER_METRICS", "SETTINGS_KEYS", "VariantRecorder", "run_chunk", "run_variant"]
+__all__ = ["CORNER_METRICS", "SETTINGS_KEYS", "VariantRecorder", "run_chunk", "run_variant", "run_variants_batched"]
 
 FloatArray = NDArray[np.float64]
 # the run settings a chunk needs besides the variants (from SweepSpec)
@@ -145,8 +149,75 @@ def _road(settings: Mapping[str, Any], v: Mapping[str, Any], vehicle: Any, n_ste
     return road_inputs(vehicle, road, n_steps)
 
 
+def _variant_config(settings: Mapping[str, Any], values: Mapping[str, Any]) -> tuple[Any, dict[str, Any], bool]:
+    """The variant's :class:`RunConfig`, its damping parameters and whether it runs on the shunt stage."""
+    from regen_suspension.plant.run import RunConfig
+    from regen_suspension.studies.sweep_spec import Variant
+
+    damping = Variant(0, dict(values)).damping()
+    cfg = RunConfig(
+        road_class=str(values["road_class"]),
+        speed_kmh=float(values["speed_kmh"]),
+        duration_s=float(values["duration_s"]),
+        seed=int(values["seed"]),
+        dt_s=float(settings["dt_s"]),
+        calibration=str(values["calibration"]),
+        fidelity=str(settings["fidelity"]),
+        damping=damping,
+    )
+    return cfg, damping, values.get("power_stage") == "shunt"
+
+
+def _corner_names(settings: Mapping[str, Any]) -> tuple[str, ...]:
+    from regen_suspension.plant.run import CORNERS
+
+    if settings["model"] == "quarter":
+        return ("fl" if settings["corner"] == "front" else "rl",)
+    return CORNERS
+
+
+def _row(
+    m: Mapping[str, FloatArray], t_peak: Sequence[Sequence[float]], summary: Any, alt_W: float | None
+) -> dict[str, Any]:
+    """The result row of a variant from its per-corner metrics, peak temperatures, summary and the
+    loss-split alternative harvest (None: no inverter time to book)."""
+    from regen_suspension.plant.run import CORNERS
+    from regen_suspension.studies.uncertainty import band_from_alternative
+
+    n = len(m["harvested_power_W"])
+    row: dict[str, Any] = {}
+    e_h, e_d = float(m["harvested_power_W"].sum()), float(m["damper_power_W"].sum())
+    row["harvested_power_W"] = e_h
+    row["damper_power_W"] = e_d
+    # η_g = P_g / P_d (Eq. 2.44), of the vehicle
+    row["eta_g"] = e_h / e_d if e_d > 0 else math.nan
+    alt = e_h if alt_W is None else alt_W
+    lo_hi = band_from_alternative(e_h, alt, e_d)
+    row["harvested_power_low_W"], row["harvested_power_high_W"] = lo_hi["harvested_power_band_W"]
+    row["eta_g_low"], row["eta_g_high"] = lo_hi["eta_g_band"]
+    row["comfort_aw_rms_mps2"] = float(m["comfort_aw_rms_mps2"].mean())
+    row["road_holding_rms"] = float(m["road_holding_rms"].mean())
+    row["sws_rms_m"] = float(m["sws_rms_m"].max())
+    row["sws_peak_m"] = float(m["sws_peak_m"].max())
+    row["temperature_winding_peak_C"] = float(max(t_peak[0]))
+    row["temperature_magnet_peak_C"] = float(max(t_peak[1]))
+    row["temperature_housing_peak_C"] = float(max(t_peak[2]))
+    faults = {k: v for k, v in summary.faults.items() if v}
+    row["fault_count"] = int(sum(faults.values()))
+    row["faults"] = ",".join(f"{k}:{v}" for k, v in sorted(faults.items()))
+    row["failsafe_steps"] = int(sum(summary.failsafe_steps))
+    if n == len(CORNERS):
+        for j, c in enumerate(CORNERS):
+            for key in CORNER_METRICS:
+                row[f"{key}_{c}"] = float(m[key][j])
+        for axle, (a, b) in (("front", (0, 1)), ("rear", (2, 3))):
+            row[f"harvested_power_W_{axle}"] = float(m["harvested_power_W"][a] + m["harvested_power_W"][b])
+    return row
+
+
 def run_variant(settings: Mapping[str, Any], values: Mapping[str, Any]) -> dict[str, Any]:
-    """Run one variant and return its result row (factor values are added by the caller).
+    """Run one variant with the scalar corner units and return its result row (factor values are
+    added by the caller).
 
     Parameters
     ----------
@@ -157,40 +228,27 @@ def run_variant(settings: Mapping[str, Any], values: Mapping[str, Any]) -> dict[
     """
     from regen_suspension.physics.vehicle import load_quarter_car
     from regen_suspension.plant.corner_unit import CornerUnit
-    from regen_suspension.plant.run import CORNERS, RunConfig, VehiclePlant, run_plant
-    from regen_suspension.studies.sweep_spec import Variant
+    from regen_suspension.plant.run import VehiclePlant, run_plant
 
     t0 = time.perf_counter()
     dt = float(settings["dt_s"])
-    damping = Variant(0, dict(values)).damping()
-    cfg = RunConfig(
-        road_class=str(values["road_class"]),
-        speed_kmh=float(values["speed_kmh"]),
-        duration_s=float(values["duration_s"]),
-        seed=int(values["seed"]),
-        dt_s=dt,
-        calibration=str(values["calibration"]),
-        fidelity=str(settings["fidelity"]),
-        damping=damping,
-    )
+    cfg, damping, shunt_stage = _variant_config(settings, values)
     if settings["model"] == "quarter":
         vehicle = load_quarter_car(str(settings["corner"]))
         n_steps = max(round(cfg.duration_s / dt), 2)
         plant = VehiclePlant(cfg, eager_failsafe=False, vehicle=vehicle, road=_road(settings, values, vehicle, n_steps))
-        names: Sequence[str] = ("fl" if settings["corner"] == "front" else "rl",)
     else:
         plant = VehiclePlant(cfg, eager_failsafe=False)
         vehicle = plant.vehicle
-        names = CORNERS
+    names = _corner_names(settings)
     units = [CornerUnit.from_settings(cfg.calibration, cfg.fidelity, cfg.damping_of(c), True, (), c) for c in names]
-    shunt_stage = values.get("power_stage") == "shunt"
     if shunt_stage:
         for u in units:
             u.corner.set_power_stage("shunt", float(damping["damping.shunt_resistance"]))
     n = len(units)
     k_settle = round(float(settings["settle_s"]) / dt)
     rec = VariantRecorder(n, dt, k_settle, vehicle)
-    from regen_suspension.studies.uncertainty import LossSplitMeter, band_from_alternative
+    from regen_suspension.studies.uncertainty import LossSplitMeter
 
     meter = LossSplitMeter(n, cfg.calibration)  # the loss-split band (the shunt stage has no inverter)
     t_peak = [[-math.inf] * n for _ in range(3)]
@@ -217,36 +275,111 @@ def run_variant(settings: Mapping[str, Any], values: Mapping[str, Any]) -> dict[
     summary = run_plant(plant, units, on_step=on_step)
     m = rec.metrics()
     m["temperature_winding_peak_C"] = np.array(t_peak[0])
-    row: dict[str, Any] = {}
-    e_h, e_d = float(m["harvested_power_W"].sum()), float(m["damper_power_W"].sum())
-    row["harvested_power_W"] = e_h
-    row["damper_power_W"] = e_d
-    # η_g = P_g / P_d (Eq. 2.44), of the vehicle
-    row["eta_g"] = e_h / e_d if e_d > 0 else math.nan
-    alt = float(np.sum(meter.alternative_power_W(m["harvested_power_W"].tolist()))) if meter.time_s > 0 else e_h
-    lo_hi = band_from_alternative(e_h, alt, e_d)
-    row["harvested_power_low_W"], row["harvested_power_high_W"] = lo_hi["harvested_power_band_W"]
-    row["eta_g_low"], row["eta_g_high"] = lo_hi["eta_g_band"]
-    row["comfort_aw_rms_mps2"] = float(m["comfort_aw_rms_mps2"].mean())
-    row["road_holding_rms"] = float(m["road_holding_rms"].mean())
-    row["sws_rms_m"] = float(m["sws_rms_m"].max())
-    row["sws_peak_m"] = float(m["sws_peak_m"].max())
-    row["temperature_winding_peak_C"] = float(max(t_peak[0]))
-    row["temperature_magnet_peak_C"] = float(max(t_peak[1]))
-    row["temperature_housing_peak_C"] = float(max(t_peak[2]))
-    faults = {k: v for k, v in summary.faults.items() if v}
-    row["fault_count"] = int(sum(faults.values()))
-    row["faults"] = ",".join(f"{k}:{v}" for k, v in sorted(faults.items()))
-    row["failsafe_steps"] = int(sum(summary.failsafe_steps))
-    if n == len(CORNERS):
-        for j, c in enumerate(CORNERS):
-            for key in CORNER_METRICS:
-                row[f"{key}_{c}"] = float(m[key][j])
-        for axle, (a, b) in (("front", (0, 1)), ("rear", (2, 3))):
-            row[f"harvested_power_W_{axle}"] = float(m["harvested_power_W"][a] + m["harvested_power_W"][b])
+    alt = float(np.sum(meter.alternative_power_W(m["harvested_power_W"].tolist()))) if meter.time_s > 0 else None
+    row = _row(m, t_peak, summary, alt)
     row["sim_time_s"] = float(plant.k * dt)
     row["wall_time_s"] = time.perf_counter() - t0
     return row
+
+
+def run_variants_batched(settings: Mapping[str, Any], variants: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The rows of :func:`run_variant` for several variants at once, through the batched run loop.
+
+    The variants (of one duration) step together: one
+    :class:`~regen_suspension.plant.batch_corner.BatchCorner` for all their corners and one
+    batched vehicle model (:func:`~regen_suspension.plant.batch_run.run_batched`); the
+    per-step recording is that of :func:`run_variant` on arrays of all corners. The rows
+    equal those of :func:`run_variant` (tested); ``wall_time_s`` is the batch's wall time
+    divided by the number of variants.
+    """
+    from types import SimpleNamespace
+
+    from regen_suspension.physics.vehicle import load_quarter_car
+    from regen_suspension.plant.batch_run import BatchStep, CarVariant, run_batched
+    from regen_suspension.plant.run import _corner_masses, build_vehicle
+    from regen_suspension.studies.uncertainty import LossSplitMeter, speed_loss_W_per_radps
+
+    t0 = time.perf_counter()
+    dt = float(settings["dt_s"])
+    names = _corner_names(settings)
+    nc = len(names)
+    quarter = settings["model"] == "quarter"
+    cars, stage_lane, cals = [], [], []
+    vehicle: Any = load_quarter_car(str(settings["corner"])) if quarter else None
+    for values in variants:
+        cfg, damping, shunt_stage = _variant_config(settings, values)
+        road = None
+        if quarter:
+            road = _road(settings, values, vehicle, max(round(cfg.duration_s / dt), 2))
+        elif vehicle is None:
+            vehicle = build_vehicle(cfg)
+        cars.append(
+            CarVariant(
+                cfg,
+                vehicle=vehicle if quarter else None,
+                road=road,
+                corner_names=names,
+                power_stage="shunt" if shunt_stage else None,
+                load_resistance_ohm=float(damping["damping.shunt_resistance"]) if shunt_stage else None,
+            )
+        )
+        stage_lane += [shunt_stage] * nc
+        cals.append(cfg.calibration)
+    N = len(cars)
+    lanes = N * nc
+    m_s, m_u = _corner_masses(vehicle)
+    shim = SimpleNamespace(
+        corner_sprung_mass_kg=np.tile(np.broadcast_to(m_s, (nc,)), N),
+        corner_unsprung_mass_kg=np.tile(np.broadcast_to(m_u, (nc,)), N),
+        k_u=np.tile(np.broadcast_to(vehicle.k_u, (nc,)), N),
+        gravity_mps2=float(getattr(vehicle, "gravity_mps2", 9.81)),
+    )
+    k_settle = round(float(settings["settle_s"]) / dt)
+    # a recorder block of 6 channels x steps x lanes: keep it near 50 MB
+    rec_cls = type(
+        "_BatchRecorder", (VariantRecorder,), {"BLOCK": max(16, min(VariantRecorder.BLOCK, 1_000_000 // lanes))}
+    )
+    rec = rec_cls(lanes, dt, k_settle, shim)
+    shunt = np.array(stage_lane)
+    t_peak = np.full((3, lanes), -np.inf)
+    k_of = {c: speed_loss_W_per_radps(c) for c in set(cals)}
+    k_omega = np.repeat([k_of[c] for c in cals], nc)
+    e_sw = np.zeros(lanes)
+    e_sp = np.zeros(lanes)
+    metered = np.zeros(1)
+
+    def on_step(st: BatchStep) -> None:
+        o = st.corner
+        p_h = np.where(shunt, o["power_load"], o["power_dc"])
+        np.maximum(t_peak[0], o["temperature_winding"], out=t_peak[0])
+        np.maximum(t_peak[1], o["temperature_magnet"], out=t_peak[1])
+        np.maximum(t_peak[2], o["temperature_housing"], out=t_peak[2])
+        rec.record(st.body_accel_mps2, st.z_hub_m, st.road_m, st.stroke_m, o["power_damper"], p_h)
+        if st.k >= k_settle:
+            # LossSplitMeter.record on every lane: the bridge conducts (S2, non-zero dq current)
+            on = (~shunt) & (o["control_state"] == 2) & ((o["current_q"] != 0.0) | (o["current_d"] != 0.0))
+            e_sw[on] += o["power_loss_inverter_switching"][on] * dt
+            e_sp[on] += k_omega[on] * np.abs(o["pump_speed"][on]) * dt
+            metered[0] += dt
+
+    summaries = run_batched(cars, on_step=on_step)
+    m_all = rec.metrics()
+    wall = (time.perf_counter() - t0) / N
+    rows = []
+    for j, summary in enumerate(summaries):
+        sl = slice(j * nc, (j + 1) * nc)
+        m = {k: v[sl] for k, v in m_all.items()}
+        m["temperature_winding_peak_C"] = t_peak[0, sl]
+        alt = None
+        if not stage_lane[j * nc] and metered[0] > 0:
+            meter = LossSplitMeter(nc, cals[j])
+            meter.e_switching_J, meter.e_speed_J, meter.time_s = e_sw[sl], e_sp[sl], float(metered[0])
+            alt = float(np.sum(meter.alternative_power_W(m["harvested_power_W"].tolist())))
+        row = _row(m, t_peak[:, sl].tolist(), summary, alt)
+        row["sim_time_s"] = float(summary.sim_time_s)
+        row["wall_time_s"] = wall
+        rows.append(row)
+    return rows
 
 
 def run_chunk(
@@ -260,7 +393,19 @@ def run_chunk(
     and the metrics of :func:`run_variant`. ``progress(sim_s)`` after each variant.
     Runs on a Dask worker: only plain data in and out.
     """
-    rows = []
+    rows: list[dict[str, Any]] = []
+    if settings["fidelity"] == "fast" and len(variants) > 1:
+        # the variants of one duration step together through the batched run loop
+        by_len: dict[float, list[tuple[int, Mapping[str, Any]]]] = {}
+        for index, values in variants:
+            by_len.setdefault(float(values["duration_s"]), []).append((index, values))
+        done: dict[int, dict[str, Any]] = {}
+        for group in by_len.values():
+            for (index, values), out in zip(group, run_variants_batched(settings, [v for _, v in group]), strict=True):
+                done[int(index)] = {"variant": int(index), **dict(values), **out}
+                if progress is not None:
+                    progress(float(values["duration_s"]))
+        return [done[int(index)] for index, _ in variants]
     for index, values in variants:
         out = run_variant(settings, values)
         rows.append({"variant": int(index), **dict(values), **out})
