@@ -17,4 +17,5 @@ BENCHMARK_MODULES: tuple[str, ...] = (
     "regen_suspension.benchmarks.ros_vehicle",
     "regen_suspension.benchmarks.plant",
     "regen_suspension.benchmarks.sweep",
+    "regen_suspension.benchmarks.batch",
 )

@@ -1284,7 +1284,13 @@ class BatchCorner:
                 P = np.zeros((s.size, 3))
                 P[:, 0] = acc[s, 1] / acc[s, 0]
                 P[:, 1] = acc[s, 2] / acc[s, 0]
-                self.rise[s] = self.rise[s] @ Ad.T + P @ Bd.T
+                # Ad·rise + Bd·P term by term (a matrix product's BLAS path would depend on the batch)
+                r = self.rise[s]
+                new = np.zeros_like(r)
+                for i in range(3):
+                    new[:, i] = r[:, 0] * Ad[i, 0] + r[:, 1] * Ad[i, 1] + r[:, 2] * Ad[i, 2]
+                    new[:, i] += P[:, 0] * Bd[i, 0] + P[:, 1] * Bd[i, 1]
+                self.rise[s] = new
         self.temps[lanes] = self.rise[lanes] + self.ambient[lanes, None]
         acc[lanes] = 0.0
         t_w = self.temps[lanes, 0]

@@ -20,6 +20,7 @@ No rclpy here.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -95,8 +96,23 @@ class _Group:
         self.nc = int(vehicle.n_corners)
         self._blk = np.zeros((0, len(members), self.nc))
         self._k0 = 0
-        r0 = self.row(0)
-        self.state = vehicle.initial_state(r0, (len(members),))
+        # every car is stepped as two identical rows: the matrix products then take the same BLAS
+        # path (gemm) whatever the batch holds, so a variant's numbers do not depend on the others
+        self.state = vehicle.initial_state(self.rows2(0), (2 * len(members),))
+
+    def rows2(self, k: int) -> FloatArray:
+        """:meth:`row` with every car's row twice."""
+        return np.repeat(self.row(k), 2, axis=0)
+
+    def excitation(self, k: int) -> Any:
+        """The cars' corner excitation at step k (of the doubled rows)."""
+        return self.vehicle.corner_kinematics(self.state, self.rows2(k))
+
+    def advance(self, k: int, force: FloatArray, slope: FloatArray, dt: float) -> None:
+        """Integrate step k with the cars' forces and slopes ``(n_members, n_corners)``."""
+        self.state = self.vehicle.advance(
+            self.state, self.rows2(k), self.rows2(k + 1), np.repeat(force, 2, axis=0), np.repeat(slope, 2, axis=0), dt
+        )
 
     def row(self, k: int) -> FloatArray:
         """Wheel heights of step k, ``(n_members, n_corners)`` (blocks of RoadBlocks.BLOCK steps)."""
@@ -147,6 +163,20 @@ class _Battery:
         self.soc = np.minimum(1.0, np.maximum(0.0, self.soc + I * dt_s / self.q_As))
         self.energy_in_J = self.energy_in_J + P * dt_s
         self.full = np.where(self.soc >= self.full_soc, True, np.where(self.soc <= self.resume_soc, False, self.full))
+
+
+def _set_up_copy(base: Corner) -> Corner:
+    """A corner of ``base``'s calibration to set a law, stage and state on: it shares the
+    (read-only) hydraulic tables, thermal network and machine parameters, has its own drive
+    settings and state machine. Only read by :class:`BatchCorner`, never stepped."""
+    c = copy.copy(base)
+    drive = object.__new__(type(base.drive))  # Drive.__new__ wants the parameters; copy the attributes
+    drive.__dict__.update(base.drive.__dict__)
+    c.drive = drive
+    c.state_machine = copy.deepcopy(base.state_machine)
+    c._faults = {}
+    c._fault_values = {}
+    return c
 
 
 def _template_key(cfg: RunConfig, damping: dict[str, Any], stage: str | None, load_R: float | None) -> tuple[Any, ...]:
@@ -210,6 +240,7 @@ def run_batched(
     N = len(vs)
     # lanes: variant j, corner i -> j·n_c + i; corners built once per distinct set-up
     templates: list[Corner] = []
+    bases: dict[tuple[str, str], Corner] = {}
     tkeys: dict[tuple[Any, ...], int] = {}
     lane_t: list[int] = []
     semi: list[bool] = []
@@ -218,7 +249,10 @@ def run_batched(
             damping = v.cfg.damping_of(name)
             key2 = _template_key(v.cfg, damping, v.power_stage, v.load_resistance_ohm)
             if key2 not in tkeys:
-                c = Corner.from_config(calibration=v.cfg.calibration, fidelity=v.cfg.fidelity)
+                bk = (v.cfg.calibration, v.cfg.fidelity)
+                if bk not in bases:
+                    bases[bk] = Corner.from_config(calibration=v.cfg.calibration, fidelity=v.cfg.fidelity)
+                c = _set_up_copy(bases[bk])
                 c.set_damping(**damping_command_kwargs(damping))
                 if v.power_stage is not None:
                     c.set_power_stage(v.power_stage, v.load_resistance_ohm)
@@ -247,11 +281,13 @@ def run_batched(
     dissipative = np.array([v.cfg.dissipative_on_full for v in vs])
     to_load_prev = np.zeros(N, dtype=bool)
     full_events = np.zeros(N, dtype=np.int64)
-    # a block of the recorder holds 6 channels x block x lanes: keep it near 50 MB
-    rec = RunRecorder(n, N * n_c, dt, None, block=max(16, min(4096, 1_000_000 // (N * n_c))))
-    k_u = np.zeros(N * n_c)
-    m_s = np.zeros(N * n_c)
-    m_u = np.zeros(N * n_c)
+    # a fixed block (6 channels x 256 steps x lanes): the sums do not depend on the batch
+    # (and one lane more when there is one only: numpy sums a single column pairwise, several row by row)
+    pad = N * n_c == 1
+    rec = RunRecorder(n, N * n_c + pad, dt, None, block=256)
+    k_u = np.ones(N * n_c + pad)
+    m_s = np.ones(N * n_c + pad)
+    m_u = np.ones(N * n_c + pad)
     for g in groups:
         ms_g, mu_g = _corner_masses(g.vehicle)
         for j in g.members:
@@ -269,11 +305,10 @@ def run_batched(
     every = max(1, round(0.5 / dt))
     t0 = time.perf_counter()
     for k in range(n):
-        rows = [g.row(k) for g in groups]
-        excs = [g.vehicle.corner_kinematics(g.state, r) for g, r in zip(groups, rows, strict=True)]
+        excs = [g.excitation(k) for g in groups]
 
         def cat(name: str, excs: list[Any] = excs) -> FloatArray:
-            a = np.concatenate([np.asarray(getattr(e, name)).reshape(-1) for e in excs])
+            a = np.concatenate([np.asarray(getattr(e, name))[::2].reshape(-1) for e in excs])
             return np.asarray(a[inv])
 
         x, xv, a_b, a_h = cat("stroke_m"), cat("stroke_velocity_mps"), cat("body_accel_mps2"), cat("hub_accel_mps2")
@@ -299,12 +334,9 @@ def run_batched(
         z_hub, road_m = cat("z_hub_m"), cat("road_m")
         if on_step is not None:
             on_step(BatchStep(k, x, a_b, z_hub, road_m, out))
-        for g, r in zip(groups, rows, strict=True):
-            r1 = g.row(k + 1)
+        for g in groups:
             lanes = lanes_of_group(g, n_c)
-            g.state = g.vehicle.advance(
-                g.state, r, r1, force[lanes].reshape(-1, n_c), slope[lanes].reshape(-1, n_c), dt
-            )
+            g.advance(k, force[lanes].reshape(-1, n_c), slope[lanes].reshape(-1, n_c), dt)
         # §2.1.2: a full battery takes no charge, the generated DC power goes to the dissipative load
         to_load = dissipative & battery.full
         full_events += to_load & ~to_load_prev
@@ -312,7 +344,17 @@ def run_batched(
         to_load_l = np.repeat(to_load, n_c)
         p_load = np.where(to_load_l, np.maximum(p_dc, 0.0), 0.0) if to_load.any() else None
         p_bus = p_dc - p_load if p_load is not None else p_dc
-        rec.record(_Exc(a_b, z_hub, road_m), force, p_d, p_dc, no_sub, p_load)
+        if pad:
+            rec.record(
+                _Exc(*(np.append(c, 0.0) for c in (a_b, z_hub, road_m))),
+                np.append(force, 0.0),
+                np.append(p_d, 0.0),
+                np.append(p_dc, 0.0),
+                np.append(no_sub, False),
+                None if p_load is None else np.append(p_load, 0.0),
+            )
+        else:
+            rec.record(_Exc(a_b, z_hub, road_m), force, p_d, p_dc, no_sub, p_load)
         battery.step(p_bus.reshape(N, n_c).sum(axis=1), dt)
         if progress is not None and (k + 1) % every == 0:
             progress((k + 1) * dt)
@@ -321,7 +363,7 @@ def run_batched(
     for j in range(N):
         g = next(g for g in groups if j in g.members)
         m = g.members.index(j)
-        final = np.asarray(g.state.x)[m]
+        final = np.asarray(g.state.x)[2 * m]
         s = summarize(_slice_recorder(rec, slice(j * n_c, (j + 1) * n_c), g.vehicle), g.vehicle, dt, final)
         s.battery_soc = float(battery.soc[j])
         s.battery_energy_in_J = float(battery.energy_in_J[j])

@@ -328,18 +328,25 @@ def run_variants_batched(settings: Mapping[str, Any], variants: Sequence[Mapping
     N = len(cars)
     lanes = N * nc
     m_s, m_u = _corner_masses(vehicle)
+    # one lane more when there is only one: numpy sums a single column pairwise, several row by
+    # row, and a variant's sums must not depend on the batch
+    pad = lanes == 1
+    n_rec = lanes + 1 if pad else lanes
+
+    def tile(a: Any) -> FloatArray:
+        t = np.tile(np.broadcast_to(a, (nc,)), N)
+        return np.concatenate([t, t[-1:]]) if pad else t
+
     shim = SimpleNamespace(
-        corner_sprung_mass_kg=np.tile(np.broadcast_to(m_s, (nc,)), N),
-        corner_unsprung_mass_kg=np.tile(np.broadcast_to(m_u, (nc,)), N),
-        k_u=np.tile(np.broadcast_to(vehicle.k_u, (nc,)), N),
+        corner_sprung_mass_kg=tile(m_s),
+        corner_unsprung_mass_kg=tile(m_u),
+        k_u=tile(vehicle.k_u),
         gravity_mps2=float(getattr(vehicle, "gravity_mps2", 9.81)),
     )
     k_settle = round(float(settings["settle_s"]) / dt)
-    # a recorder block of 6 channels x steps x lanes: keep it near 50 MB
-    rec_cls = type(
-        "_BatchRecorder", (VariantRecorder,), {"BLOCK": max(16, min(VariantRecorder.BLOCK, 1_000_000 // lanes))}
-    )
-    rec = rec_cls(lanes, dt, k_settle, shim)
+    # a fixed block of 256 steps (6 channels x 256 x lanes): the sums do not depend on the batch
+    rec_cls = type("_BatchRecorder", (VariantRecorder,), {"BLOCK": 256})
+    rec = rec_cls(n_rec, dt, k_settle, shim)
     shunt = np.array(stage_lane)
     t_peak = np.full((3, lanes), -np.inf)
     k_of = {c: speed_loss_W_per_radps(c) for c in set(cals)}
@@ -354,7 +361,8 @@ def run_variants_batched(settings: Mapping[str, Any], variants: Sequence[Mapping
         np.maximum(t_peak[0], o["temperature_winding"], out=t_peak[0])
         np.maximum(t_peak[1], o["temperature_magnet"], out=t_peak[1])
         np.maximum(t_peak[2], o["temperature_housing"], out=t_peak[2])
-        rec.record(st.body_accel_mps2, st.z_hub_m, st.road_m, st.stroke_m, o["power_damper"], p_h)
+        chans = (st.body_accel_mps2, st.z_hub_m, st.road_m, st.stroke_m, o["power_damper"], p_h)
+        rec.record(*((np.append(c, 0.0) for c in chans) if pad else chans))
         if st.k >= k_settle:
             # LossSplitMeter.record on every lane: the bridge conducts (S2, non-zero dq current)
             on = (~shunt) & (o["control_state"] == 2) & ((o["current_q"] != 0.0) | (o["current_d"] != 0.0))
@@ -394,7 +402,7 @@ def run_chunk(
     Runs on a Dask worker: only plain data in and out.
     """
     rows: list[dict[str, Any]] = []
-    if settings["fidelity"] == "fast" and len(variants) > 1:
+    if settings["fidelity"] == "fast":
         # the variants of one duration step together through the batched run loop
         by_len: dict[float, list[tuple[int, Mapping[str, Any]]]] = {}
         for index, values in variants:

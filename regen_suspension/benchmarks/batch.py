@@ -1,0 +1,168 @@
+"""Benchmarks of the array-first fast corner and the batched run loop (issue 15).
+
+* ``plant.batch_corner``: :class:`~regen_suspension.plant.batch_corner.BatchCorner` with
+  B = 10,000 lanes (prototype and design, each lane its own road-like excitation)
+  against the scalar :class:`~regen_suspension.plant.corner.Corner` on the same
+  excitation, in corner-steps per second on one core. Target: >= 2 million
+  corner-steps/s batched.
+* ``plant.batch_full_car``: :func:`~regen_suspension.plant.batch_run.run_batched` with
+  1,000 full cars (four fast corners each, every car its own road seed and c_eq)
+  against :func:`~regen_suspension.plant.run.run_batch` of one car, over the same
+  sim time. The wall time of 60 s of sim time at 2 ms is scaled from the measured
+  span (the cost per step does not change along a run). Target: <= 60 s.
+
+One core: numpy's elementwise kernels are single-threaded; the vehicle's small
+matrix products run under ``single_threaded_blas``. The machine is shared, so each
+side is timed a few times and the fastest run counts.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from regen_suspension.benchmarks.harness import Check, Measurement, benchmark
+
+__all__ = ["batch_corner_rate", "batch_full_car_wall"]
+
+_DT = 0.002
+_REPEATS = 2
+
+
+def _excitation(k: int, phase: np.ndarray, amp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A sum of sines of 1-12 Hz (±20 mm), one phase and amplitude per lane: (x, v, a)."""
+    t = (k + 0.5) * _DT
+    x = np.zeros_like(phase)
+    v = np.zeros_like(phase)
+    a = np.zeros_like(phase)
+    for a0, f in ((0.012, 1.1), (0.005, 3.7), (0.002, 11.3)):
+        w = 2.0 * math.pi * f
+        s, c = np.sin(w * t + phase), np.cos(w * t + phase)
+        x += amp * a0 * s
+        v += amp * a0 * w * c
+        a -= amp * a0 * w * w * s
+    return x, v, a
+
+
+def _corners() -> list[Any]:
+    from regen_suspension.plant.corner import Corner
+
+    out = []
+    for cal in ("prototype", "design"):
+        c = Corner.from_config(cal, "fast")
+        c.set_damping("constant_ceq", ceq_mA_per_rpm=6.0)
+        c.command("enable")
+        out.append(c)
+    return out
+
+
+def _batch_rate(B: int, n_steps: int) -> float:
+    from regen_suspension.physics._blas import single_threaded_blas
+    from regen_suspension.plant.batch_corner import BatchCorner
+
+    rng = np.random.default_rng(1)
+    phase, amp = rng.uniform(0.0, 2.0 * math.pi, B), rng.uniform(0.5, 1.5, B)
+    exc = [_excitation(k, phase, amp) for k in range(n_steps + 20)]
+    best = math.inf
+    with single_threaded_blas():
+        for _ in range(_REPEATS):
+            batch = BatchCorner.from_corners(_corners(), (np.arange(B) % 2).tolist())
+            for k in range(20):  # warm-up: the first steps locate every lane's table intervals
+                batch.step(exc[k][0], exc[k][1], _DT, stroke_acceleration_mps2=exc[k][2])
+            t0 = time.perf_counter()
+            for k in range(20, n_steps + 20):
+                x, v, a = exc[k]
+                batch.step(x, v, _DT, stroke_acceleration_mps2=a)
+            best = min(best, time.perf_counter() - t0)
+    return B * n_steps / best
+
+
+def _scalar_rate(n_steps: int) -> float:
+    phase, amp = np.array([0.3]), np.array([1.0])
+    exc = [tuple(float(e[0]) for e in _excitation(k, phase, amp)) for k in range(n_steps)]
+    best = math.inf
+    for _ in range(_REPEATS):
+        c = _corners()[0]
+        t0 = time.perf_counter()
+        for x, v, a in exc:
+            c.step(x, v, _DT, stroke_acceleration_mps2=a)
+        best = min(best, time.perf_counter() - t0)
+    return n_steps / best
+
+
+@benchmark(
+    "plant.batch_corner",
+    description="batched fast corner, B = 10,000 lanes on one core: corner-steps/s vs the scalar corner "
+    "(target >= 2e6 corner-steps/s)",
+    target_ratio=None,
+)
+def batch_corner_rate(quick: bool) -> Measurement:
+    B = 10_000
+    n = 30 if quick else 150
+    rate = _batch_rate(B, n)
+    ref = _scalar_rate(2000 if quick else 10000)
+    return Measurement(
+        value=rate,
+        reference=ref,
+        unit="corner-steps/s",
+        reference_name="scalar Corner.step (fast), same excitation",
+        extra_checks=[Check("batched corner-steps/s (B = 10,000)", rate, ">=", 2.0e6)],
+        details={"lanes": B, "steps": n},
+    )
+
+
+def _cars(n: int, duration_s: float) -> list[Any]:
+    from regen_suspension.plant.run import RunConfig
+
+    return [
+        RunConfig(
+            road_class="CD"[j % 2],
+            speed_kmh=50.0 + 10.0 * (j % 4),
+            duration_s=duration_s,
+            seed=1 + j,
+            damping={"damping.mode": "constant_ceq", "damping.ceq": 2.0 + (j % 10)},
+        )
+        for j in range(n)
+    ]
+
+
+@benchmark(
+    "plant.batch_full_car",
+    description="1,000 full cars (4 fast corners each) through the batched run loop: wall time of 60 s sim "
+    "at 2 ms, scaled from a shorter span, vs run_batch of the cars one by one (target <= 60 s)",
+    target_ratio=None,
+)
+def batch_full_car_wall(quick: bool) -> Measurement:
+    from regen_suspension.physics._blas import single_threaded_blas
+    from regen_suspension.plant.batch_run import run_batched
+    from regen_suspension.plant.run import run_batch
+
+    n_cars = 1000
+    span = 0.2 if quick else 1.0
+    best = math.inf
+    with single_threaded_blas():
+        for _ in range(_REPEATS):
+            t0 = time.perf_counter()
+            run_batched(_cars(n_cars, span))
+            best = min(best, time.perf_counter() - t0)
+        # reference: one car by run_batch, times the number of cars
+        one = math.inf
+        for _ in range(_REPEATS):
+            t0 = time.perf_counter()
+            run_batch(_cars(1, span)[0])
+            one = min(one, time.perf_counter() - t0)
+    scale = 60.0 / span
+    wall = best * scale
+    ref = one * n_cars * scale
+    return Measurement(
+        value=wall,
+        reference=ref,
+        unit="s wall for 60 s sim",
+        reference_name="run_batch of the cars one after another (scaled)",
+        higher_is_better=False,
+        extra_checks=[Check("1,000 full cars, 60 s sim at 2 ms (scaled)", wall, "<=", 60.0)],
+        details={"cars": n_cars, "measured_sim_s": span, "measured_wall_s": best, "scale": scale},
+    )
