@@ -132,37 +132,72 @@ def _cars(n: int, duration_s: float) -> list[Any]:
 @benchmark(
     "plant.batch_full_car",
     description="1,000 full cars (4 fast corners each) through the batched run loop: wall time of 60 s sim "
-    "at 2 ms, scaled from a shorter span, vs run_batch of the cars one by one (target <= 60 s)",
+    "at 2 ms (loop cost per step measured over a shorter span, plus set-up and 60-s roads), vs run_batch "
+    "of the cars one by one (target <= 60 s)",
     target_ratio=None,
 )
 def batch_full_car_wall(quick: bool) -> Measurement:
     from regen_suspension.physics._blas import single_threaded_blas
     from regen_suspension.plant.batch_run import run_batched
-    from regen_suspension.plant.run import run_batch
+    from regen_suspension.plant.run import build_vehicle, build_vehicle_road, run_batch
 
     n_cars = 1000
     span = 0.2 if quick else 1.0
-    best = math.inf
-    with single_threaded_blas():
+    warm = 10  # steps before the loop is timed (the first steps locate every lane's table intervals)
+
+    def timed_run(cfgs: list[Any]) -> tuple[float, float, int]:
+        """(set-up s until the first step, loop s per step after the warm-up, steps timed)."""
+        marks: dict[str, float] = {}
+        t0 = time.perf_counter()
+
+        def on_step(st: Any) -> None:
+            if st.k == 0:
+                marks["first"] = time.perf_counter()
+            if st.k == warm:
+                marks["warm"] = time.perf_counter()
+            marks["last"] = time.perf_counter()
+            marks["k"] = st.k
+
+        run_batched(cfgs, on_step=on_step)
+        n = int(marks["k"]) - warm
+        return marks["first"] - t0, (marks["last"] - marks["warm"]) / n, n
+
+    def best_of(f: Any) -> float:
+        best = math.inf
         for _ in range(_REPEATS):
             t0 = time.perf_counter()
-            run_batched(_cars(n_cars, span))
+            f()
             best = min(best, time.perf_counter() - t0)
-        # reference: one car by run_batch, times the number of cars
-        one = math.inf
-        for _ in range(_REPEATS):
-            t0 = time.perf_counter()
-            run_batch(_cars(1, span)[0])
-            one = min(one, time.perf_counter() - t0)
-    scale = 60.0 / span
-    wall = best * scale
-    ref = one * n_cars * scale
+        return best
+
+    with single_threaded_blas():
+        runs = [timed_run(_cars(n_cars, span)) for _ in range(_REPEATS)]
+        setup_short = min(r[0] for r in runs)
+        per_step = min(r[1] for r in runs)
+        steps = runs[0][2]
+        # the roads of a 60-s run cost more to generate than those of the short runs
+        veh = build_vehicle(_cars(1, 60.0)[0])
+        road60 = best_of(lambda: [build_vehicle_road(c, veh) for c in _cars(5, 60.0)]) / 5
+        road_short = best_of(lambda: [build_vehicle_road(c, veh) for c in _cars(5, span)]) / 5
+        setup = setup_short + n_cars * (road60 - road_short)
+        n60 = round(60.0 / _DT)
+        wall = setup + n60 * per_step
+        one = best_of(lambda: run_batch(_cars(1, span)[0]))
+    ref = one / span * 60.0 * n_cars
     return Measurement(
         value=wall,
         reference=ref,
         unit="s wall for 60 s sim",
-        reference_name="run_batch of the cars one after another (scaled)",
+        reference_name="run_batch of the cars one after another (per sim second, scaled)",
         higher_is_better=False,
-        extra_checks=[Check("1,000 full cars, 60 s sim at 2 ms (scaled)", wall, "<=", 60.0)],
-        details={"cars": n_cars, "measured_sim_s": span, "measured_wall_s": best, "scale": scale},
+        extra_checks=[Check("1,000 full cars, 60 s sim at 2 ms (estimated)", wall, "<=", 60.0)],
+        details={
+            "cars": n_cars,
+            "loop_s_per_step": per_step,
+            "steps_timed": steps,
+            "loop_s_for_60s": n60 * per_step,
+            "setup_s_incl_60s_roads": setup,
+            "road_60s_per_car_s": road60,
+            "measured_span_s": span,
+        },
     )
