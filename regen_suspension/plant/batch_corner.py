@@ -419,6 +419,7 @@ class BatchCorner:
         self.linear_law = self.k_lin >= 0.0
         self.needs_aux = np.isin(self.law, (3, 4)) & self.inverter
         self.damping_modes = [c._damping_mode for c in self.corners]
+        self._V0_lane = _arr([d._V_0 for d in drv])
         self.ctrl_from_bus = np.array([c._ctrl_from_bus for c in self.corners])
 
     # ------------------------------------------------------------------ state
@@ -477,6 +478,9 @@ class BatchCorner:
                 self.inj_on[j, code] = True
                 self.inj_rem[j, code] = rem
         self._any_inj = bool(self.inj_on.any())
+        self._snap: dict[str, Any] | None = None
+        self._last_args: tuple[Any, ...] = ()
+        self._trial_args: tuple[Any, ...] = ()
 
     # ------------------------------------------------------------------ control
     @property
@@ -488,6 +492,7 @@ class BatchCorner:
         """``"enable"`` (S1→S2), ``"idle"`` (S2→S1), ``"reset"`` (S3→S1 without faults) of one lane."""
         if name not in ("enable", "idle", "reset"):
             raise ValueError(f"command: must be enable, idle or reset, got {name!r}")
+        self._snap = None  # a command after a step: that step stays as it was (Corner._drop_snapshot)
         st = int(self.sm_state[lane])
         sm_codes = list(_SM_CODES)
         active = bool(self.inj_on[lane, sm_codes].any() or self.meas[lane, sm_codes].any())
@@ -506,6 +511,7 @@ class BatchCorner:
         d = float(duration_s)
         if math.isnan(d) or d < 0.0:
             raise ValueError(f"duration_s: must be >= 0, got {duration_s!r}")
+        self._snap = None  # as Corner._drop_snapshot
         self.inj_on[lane, num] = True
         if num in _SM_CODES:
             self.inj_rem[lane, num] = d
@@ -814,7 +820,10 @@ class BatchCorner:
             K_p, K_i = self.K_p[f], self.K_i[f]
             x_ss = -u_ss
             act = self.ctrl_active[f]
-            x0 = _where(act, self.integ[f], -(jEf - Z * i0f) - K_p * (ir_f - i0f))
+            if act.all():
+                x0 = self.integ[f]
+            else:
+                x0 = np.where(act, self.integ[f], -(jEf - Z * i0f) - K_p * (ir_f - i0f))
             lim_v = self.V_lim[f]
             limited = np.abs(u_ss) > lim_v
             # closed form of the 2-state loop (all lanes; the limited ones are replaced below)
@@ -904,18 +913,30 @@ class BatchCorner:
                 p_load[s_] = 1.5 * self.load_R[s_] * a_m2
                 di_avg[s_] = (1.0 - m_avg) * (1j * K_e[s_] / Z)
                 i_pk[s_] = np.maximum(np.maximum(np.abs(i0[s_]), np.abs(a_mid)), np.abs(a_i1))
-            for j in np.nonzero(off & (self.stage != 2))[0]:
+            diode_lanes = off & (self.stage != 2)
+            # the inverter's control electronics stay supplied with the bridge off
+            inv_off = off & self.inverter
+            p_ctrl[inv_off] = self.P_ctrl[inv_off]
+            if diode_lanes.any():
+                # no current and the back-EMF below the diode bridge's voltage: it blocks
+                # (Drive._diode's first exit: all zeros); the other lanes take the lane's own drive
+                v0 = self._V0_lane
+                blocked = (i0 == 0j) & (E <= v0)
+                diode_lanes &= ~blocked
+            for j in np.nonzero(diode_lanes)[0]:
                 d = self.corners[j].drive
                 R_eq, V_0 = d._R_eq, d._V_0
                 d._R = float(self.R[j])  # the lane's winding resistance (the drive may be shared)
-                r = d._diode(complex(i0[j]), float(w_e[j]), float(E[j]), R_eq, V_0, h)
+                chi = 1.0
+                if self.stage[j] == 1:
+                    # the road-test bridge's commutation overlap (FastDrive: Drive._diode_overlap)
+                    R_eq, chi = d._diode_overlap(float(w_e[j]), float(E[j]))
+                r = d._diode(complex(i0[j]), float(w_e[j]), float(E[j]), R_eq, V_0, h, chi)
                 i1[j], i_avg[j], mean_i2[j], di_avg[j], diode[j], u_avg[j] = r[0], r[1], r[2], r[3], r[4], r[5]
                 i_pk[j] = r[7]
                 p_cond[j] = 2.0 * d._V_f * (3.0 / math.pi * r[6])
                 if self.stage[j] == 1:
                     p_load[j] = 1.5 * R_eq * r[2]
-                else:
-                    p_ctrl[j] = d._P_ctrl
         # Drive._finish
         self.i = i1
         self.theta = self.theta + pp * w * h
@@ -1048,7 +1069,58 @@ class BatchCorner:
         v = v_exc + 0.5 * a_s * dt
         return self._advance(x, v, dt, v_exc, zs, zu)
 
+    # ------------------------------------------------------------------ coupling correction
+    #: everything a step changes (Corner.correct restores the same from its snapshot)
+    _STATE: tuple[str, ...] = (
+        "omega", "v_gas", "v_cav", "t_pred", "k_pred", "k", "e_mech", "e_dc", "e_loss", "e_load", "e_hyd",
+        "stroke_integral", "th_acc", "rise", "temps", "r_temp", "R", "i", "theta", "ctrl_active", "integ",
+        "h_k", "h_count", "h_edges", "h_P", "h_raw", "h_s", "h_ang", "h_thp",
+        "sm_state", "inj_on", "inj_rem", "inj_one", "meas", "_any_inj",
+    )  # fmt: skip
+
+    def step_corrected(
+        self,
+        stroke_m: Any,
+        stroke_velocity_mps: Any,
+        dt_s: float,
+        body_velocity_mps: Any = None,
+        hub_velocity_mps: Any = None,
+        stroke_acceleration_mps2: Any = None,
+    ) -> dict[str, Any]:
+        """:meth:`step`, keeping a snapshot of the state before it so that :meth:`correct` can redo it."""
+        snap = {}
+        for n in self._STATE:
+            v = getattr(self, n)
+            snap[n] = v.copy() if isinstance(v, np.ndarray) else v
+        out = self.step(
+            stroke_m, stroke_velocity_mps, dt_s, body_velocity_mps, hub_velocity_mps, stroke_acceleration_mps2
+        )
+        self._snap = snap
+        self._trial_args = self._last_args
+        return out
+
+    @property
+    def can_correct(self) -> bool:
+        """A :meth:`step_corrected` was taken and nothing changed the lanes since."""
+        return self._snap is not None
+
+    def correct(self, stroke_velocity_mean_mps: Any) -> dict[str, Any]:
+        """:meth:`Corner.correct` of every lane: redo the last step with the realised step-mean velocity."""
+        snap = self._snap
+        if snap is None:
+            raise RuntimeError("correct: no step to correct (step_corrected() first)")
+        for n, v in snap.items():
+            setattr(self, n, v)
+        self._snap = None
+        x, _v, dt, v_exc, zs, zu = self._trial_args
+        vbar = np.broadcast_to(np.asarray(stroke_velocity_mean_mps, dtype=float), (self.B,))
+        if not np.isfinite(vbar).all():
+            raise ValueError("stroke_velocity_mean_mps: must be finite")
+        return self._advance(x, vbar, dt, v_exc, zs, zu)
+
     def _advance(self, x: FloatArray, v: FloatArray, dt: float, v_exc: FloatArray, zs: Any, zu: Any) -> dict[str, Any]:
+        self._last_args = (x, v, dt, v_exc, zs, zu)
+
         V_g = self.V_g
         p_a0 = self._pressure(self.v_gas)
         q_in, f_n, pc_x, f_void, q_b, loss_valves, dv_cav, s_valves = self._cylinder(v, dt, p_a0)

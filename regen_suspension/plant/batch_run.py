@@ -9,7 +9,9 @@ model (:meth:`LinearVehicle.advance` with a batch dimension), the 4N corners are
 :class:`~regen_suspension.plant.run.VehiclePlant` and the
 :class:`~regen_suspension.plant.corner_unit.CornerUnit` do for one car (excitation,
 velocity observer of the semi-active laws, fault schedule, corners, vehicle
-integration, dissipative routing of a full battery, battery, recording) and ends with
+integration, dissipative routing of a full battery, battery, recording; every corner step
+is corrected with the motion the vehicle realised, as
+:class:`~regen_suspension.plant.corner.CouplingCorrector` does) and ends with
 the same :func:`~regen_suspension.plant.run.summarize` per variant, so each
 :class:`~regen_suspension.plant.run.Summary` is the one ``run_batch`` gives for that
 config (tested for B = 1 and for a mixed batch).
@@ -72,14 +74,20 @@ class CarVariant:
 
 @dataclass
 class BatchStep:
-    """What an ``on_step`` hook sees of step k (arrays of all lanes, lane = variant·n_corners + corner)."""
+    """What an ``on_step`` hook sees of step k (arrays of all lanes, lane = variant·n_corners + corner).
+
+    As a :class:`~regen_suspension.plant.corner_unit.CornerUnit`'s ``out`` and its reply:
+    ``corner`` is the step as first integrated, ``power_damper``/``power_dc`` the reply's.
+    """
 
     k: int
     stroke_m: FloatArray
     body_accel_mps2: FloatArray
     z_hub_m: FloatArray
     road_m: FloatArray
-    corner: dict[str, Any]  # BatchCorner.step output
+    corner: dict[str, Any]  # BatchCorner.step output (the step as integrated with the predicted velocity)
+    power_damper: FloatArray  # the reply's damper power (with the previous step's correction) [W]
+    power_dc: FloatArray  # the reply's DC power (with the previous step's correction) [W]
 
 
 class _Group:
@@ -299,6 +307,8 @@ def run_batched(
     vb = np.zeros(N * n_c)
     vh = np.zeros(N * n_c)
     prev: tuple[FloatArray, FloatArray] | None = None
+    trial: dict[str, Any] | None = None
+    x_prev = zero = np.zeros(N * n_c)
     flags_prev = np.zeros(N * n_c, dtype=np.int64)
     faults: list[dict[str, int]] = [{} for _ in range(N)]
     no_sub = np.zeros(N * n_c, dtype=bool)
@@ -312,6 +322,15 @@ def run_batched(
             return np.asarray(a[inv])
 
         x, xv, a_b, a_h = cat("stroke_m"), cat("stroke_velocity_mps"), cat("body_accel_mps2"), cat("hub_accel_mps2")
+        # CouplingCorrector.close: redo step k-1 with the realised mean velocity (x_k − x_{k−1})/dt
+        if trial is not None and corners.can_correct:
+            vbar = (x - x_prev) / dt
+            fixed = corners.correct(vbar)
+            eps = fixed["force_mean"] - (trial["force"] + trial["force_slope"] * (vbar - trial["stroke_velocity"]))
+            d_e_pd = (fixed["power_damper"] - trial["power_damper"]) * dt
+            d_e_pdc = (fixed["power_dc"] - trial["power_dc"]) * dt
+        else:
+            eps = d_e_pd = d_e_pdc = zero
         for lane, code, dur in sched.get(k, ()):
             corners.inject_fault(lane, code, dur)
         if prev is not None:
@@ -319,7 +338,8 @@ def run_batched(
             vb = (vb + 0.5 * (prev[0] + a_b) * dt) * leak
             vh = (vh + 0.5 * (prev[1] + a_h) * dt) * leak
         prev = (a_b, a_h)
-        out = corners.step(x, xv, dt, vb if semi_any else None, vh if semi_any else None, a_b - a_h)
+        out = corners.step_corrected(x, xv, dt, vb if semi_any else None, vh if semi_any else None, a_b - a_h)
+        trial, x_prev = out, x
         f = out["fault_flags"]
         new = f & ~flags_prev
         if new.any():
@@ -330,10 +350,12 @@ def run_batched(
                         d = faults[ln // n_c]
                         d[name] = d.get(name, 0) + 1
         flags_prev = f
-        force, slope, p_d, p_dc = out["force"], out["force_slope"], out["power_damper"], out["power_dc"]
+        # the reply (CoupledReply): the previous step's impulse defect and energy corrections added
+        force, slope = out["force"] + eps, out["force_slope"]
+        p_d, p_dc = out["power_damper"] + d_e_pd / dt, out["power_dc"] + d_e_pdc / dt
         z_hub, road_m = cat("z_hub_m"), cat("road_m")
         if on_step is not None:
-            on_step(BatchStep(k, x, a_b, z_hub, road_m, out))
+            on_step(BatchStep(k, x, a_b, z_hub, road_m, out, p_d, p_dc))
         for g in groups:
             lanes = lanes_of_group(g, n_c)
             g.advance(k, force[lanes].reshape(-1, n_c), slope[lanes].reshape(-1, n_c), dt)

@@ -357,11 +357,12 @@ def run_variants_batched(settings: Mapping[str, Any], variants: Sequence[Mapping
 
     def on_step(st: BatchStep) -> None:
         o = st.corner
-        p_h = np.where(shunt, o["power_load"], o["power_dc"])
+        # as run_variant: the unit's output for the shunt stage, the reply's DC power otherwise
+        p_h = np.where(shunt, o["power_load"], st.power_dc)
         np.maximum(t_peak[0], o["temperature_winding"], out=t_peak[0])
         np.maximum(t_peak[1], o["temperature_magnet"], out=t_peak[1])
         np.maximum(t_peak[2], o["temperature_housing"], out=t_peak[2])
-        chans = (st.body_accel_mps2, st.z_hub_m, st.road_m, st.stroke_m, o["power_damper"], p_h)
+        chans = (st.body_accel_mps2, st.z_hub_m, st.road_m, st.stroke_m, st.power_damper, p_h)
         rec.record(*((np.append(c, 0.0) for c in chans) if pad else chans))
         if st.k >= k_settle:
             # LossSplitMeter.record on every lane: the bridge conducts (S2, non-zero dq current)

@@ -144,3 +144,22 @@ def test_lanes_share_templates_and_commands_act_per_lane() -> None:
         batch.command(0, "start")
     with pytest.raises(ValueError, match="dt_s"):
         batch.step(x, v, 0.0)
+
+
+def test_b1_correction_equals_the_scalar_corners() -> None:
+    # Corner.correct (the coupling correction): redo each step with the realised mean velocity
+    exc, _ = road_run(make_corner("design", "skyhook", LAWS[3][1], None), 400)
+    ref = make_corner("design", "skyhook", LAWS[3][1], None)
+    ref.enable_correction()
+    batch = BatchCorner.from_corners([make_corner("design", "skyhook", LAWS[3][1], None)])
+    fixed_ref, fixed_got = [], []
+    for k, e in enumerate(exc[:-1]):
+        ref.step(e["x"], e["v"], DT, e["zs"], e["zu"], stroke_acceleration_mps2=e["a"])
+        batch.step_corrected([e["x"]], [e["v"]], DT, [e["zs"]], [e["zu"]], [e["a"]])
+        vbar = (exc[k + 1]["x"] - e["x"]) / DT
+        fixed_ref.append(ref.correct(vbar))
+        fixed_got.append(batch.correct([vbar]))
+    _compare(fixed_ref, fixed_got)
+    assert not batch.can_correct
+    with pytest.raises(RuntimeError, match="correct"):
+        batch.correct([0.0])
