@@ -22,6 +22,7 @@ LAWS: tuple[tuple[str, dict[str, float], str | None], ...] = (
     ("open_circuit", {}, None),
     ("short_circuit", {}, None),
     ("constant_ceq", {"ceq_mA_per_rpm": 6.0}, "shunt"),
+    ("constant_ceq", {"ceq_mA_per_rpm": 6.0}, "diode_bridge"),
 )
 
 
