@@ -253,6 +253,16 @@ class _Valve:
         return dp, s
 
 
+def _sel(a: Any, idx: Any) -> Any:
+    """``a[idx]`` of a per-lane array, ``a`` itself for a number shared by every lane."""
+    return a[idx] if isinstance(a, np.ndarray) else a
+
+
+def _lanes(const: dict[str, Any], name: str, idx: Any) -> Any:
+    v = const[name]
+    return v[idx] if isinstance(v, np.ndarray) else v
+
+
 class _HallLanes:
     """The Hall estimator state and constants of a subset of lanes (local copies, stored back at the end)."""
 
@@ -265,9 +275,11 @@ class _HallLanes:
         self.s = b.h_s[idx]
         self.ang = b.h_ang[idx]
         self.thp = b.h_thp[idx]
-        self.pp, self.T, self.alpha, self.lnb = b.pp[idx], b.h_T[idx], b.h_alpha[idx], b.h_lnb[idx]
-        self.ept, self.tout, self.wmin = b.h_ept[idx], b.h_tout[idx], b.h_wmin[idx]
-        self.cmin_inf, self.cmin = b.h_cmin_inf[idx], b.h_cmin[idx]
+        # the estimator's constants: one number when every lane has the same (the usual case)
+        u = b._hall_const
+        self.pp, self.T, self.alpha, self.lnb = (_lanes(u, n, idx) for n in ("pp", "h_T", "h_alpha", "h_lnb"))
+        self.ept, self.tout, self.wmin = (_lanes(u, n, idx) for n in ("h_ept", "h_tout", "h_wmin"))
+        self.cmin_inf, self.cmin = _lanes(u, "h_cmin_inf", idx), _lanes(u, "h_cmin", idx)
 
     def store(self, b: BatchCorner, idx: IntArray, theta_last: FloatArray) -> None:
         b.h_k[idx] = self.k
@@ -404,6 +416,11 @@ class BatchCorner:
         cmin = _arr([h._c_min for h in hs])
         self.h_cmin_inf = ~(cmin < 1e18)
         self.h_cmin = np.floor(_where(self.h_cmin_inf, 0.0, cmin)).astype(np.int64)
+        # the same constant in every lane: kept as one number for the event passes
+        self._hall_const: dict[str, Any] = {}
+        for n in ("pp", "h_T", "h_alpha", "h_lnb", "h_ept", "h_tout", "h_wmin", "h_cmin_inf", "h_cmin"):
+            arr: NDArray[Any] = getattr(self, n)
+            self._hall_const[n] = arr[0].item() if bool(np.all(arr == arr[0])) else arr
 
     def _settings(self) -> None:
         """Law, power stage and their gains of each lane, from the scalar drives."""
@@ -594,15 +611,15 @@ class BatchCorner:
             th = th0[e] + me_e * dth[e]
             kk = np.floor(th / S).astype(np.int64)
             es_e = st.es[e]
-            P_e = _where(es_e > 0, (kk - st.k[e]) * st.ept[e] / (st.cnt[e] + 1), st.P[e])
+            P_e = _where(es_e > 0, (kk - st.k[e]) * _sel(st.ept, e) / (st.cnt[e] + 1), st.P[e])
             es_e = es_e + 1
             th_prev = _where(me_e > 0, th0[e] + (me_e - 1) * dth[e], st.thp[e])
             ang_e = kk * S
             interp = (es_e > 1) & (th > th_prev)
             f = (th - kk * S) / _where(interp, th - th_prev, 1.0)
-            ang_e = _where(interp, ang_e + st.pp[e] * P_e * _where(f < 1.0, f, 1.0) * st.T[e], ang_e)
-            w = _where(P_e < st.wmin[e], 0.0, P_e)
-            s_e = st.s[e] + st.alpha[e] * (w - st.s[e])
+            ang_e = _where(interp, ang_e + _sel(st.pp, e) * P_e * _where(f < 1.0, f, 1.0) * _sel(st.T, e), ang_e)
+            w = _where(P_e < _sel(st.wmin, e), 0.0, P_e)
+            s_e = st.s[e] + _sel(st.alpha, e) * (w - st.s[e])
             st.P[e], st.es[e], st.k[e], st.cnt[e], st.ang[e], st.raw[e], st.s[e] = P_e, es_e, kk, 0, ang_e, w, s_e
             total[e] += s_e
             m[e] = me_e + 1
@@ -616,10 +633,10 @@ class BatchCorner:
         c0 = st.cnt[q]
         c1 = c0 + L
         st.cnt[q] = c1
-        P, s, alpha, lnb = st.P[q], st.s[q], st.alpha[q], st.lnb[q]
-        w_h = _where(P >= st.wmin[q], P, 0.0)
+        P, s, alpha, lnb = st.P[q], st.s[q], _sel(st.alpha, q), _sel(st.lnb, q)
+        w_h = _where(P >= _sel(st.wmin, q), P, 0.0)
         cx = (st.es[q] > 1) & (P > 0.0)
-        c_h = np.floor(np.minimum(st.ept[q] / _where(cx, P, 1.0), st.tout[q])).astype(np.int64)
+        c_h = np.floor(np.minimum(_sel(st.ept, q) / _where(cx, P, 1.0), _sel(st.tout, q))).astype(np.int64)
         # common: no captured speed (plain hold), or the captured speed held over all L samples
         plain = cx & (c1 <= c_h)
         common = ~cx | plain
@@ -631,7 +648,7 @@ class BatchCorner:
             st.raw[q] = _where(common, w_h, st.raw[q])
             if plain.any():
                 k = st.k[q]
-                a2 = st.ang[q] + st.pp[q] * P * st.T[q] * L
+                a2 = st.ang[q] + _sel(st.pp, q) * P * _sel(st.T, q) * L
                 lim = (k + 1) * S
                 st.ang[q] = _where(plain, _where(a2 < lim, a2, lim), st.ang[q])
         rare = cx & ~plain
@@ -655,7 +672,7 @@ class BatchCorner:
         """The late-edge part of :meth:`HallEstimator._no_edge`: hold to the expected edge, 1/elapsed decay, timeout."""
         S = _SECTOR
         s = s_all[r]
-        P, alpha, lnb, ept, tout = st.P[q], st.alpha[q], st.lnb[q], st.ept[q], st.tout[q]
+        P, alpha, lnb, ept, tout = st.P[q], _sel(st.alpha, q), _sel(st.lnb, q), _sel(st.ept, q), _sel(st.tout, q)
         k = st.k[q]
         ang = st.ang[q]
         raw = st.raw[q]
@@ -666,13 +683,15 @@ class BatchCorner:
             s2, tot = self._hold(s, w_h, nh, alpha, lnb)
             s = _where(A, s2, s)
             total = total + _where(A, tot, 0.0)
-            a2 = ang + st.pp[q] * P * st.T[q] * nh
+            a2 = ang + _sel(st.pp, q) * P * _sel(st.T, q) * nh
             lim = (k + 1) * S
             ang = _where(A, _where(a2 < lim, a2, lim), ang)
             raw = _where(A, w_h, raw)
             c0 = _where(A, c0 + nh, c0)
         ang = _where(c0 < c1, (k + 1) * S, ang)
-        c_d = np.minimum(np.minimum(c1, tout), _where(st.cmin_inf[q], c1, st.cmin[q]))
+        ci = _sel(st.cmin_inf, q)
+        c_min = np.where(ci, c1, _sel(st.cmin, q)) if isinstance(ci, np.ndarray) else (c1 if ci else _sel(st.cmin, q))
+        c_d = np.minimum(np.minimum(c1, tout), c_min)
         dec = c0 < c_d
         while dec.any():
             width = np.maximum(c0 >> 3, 4)
