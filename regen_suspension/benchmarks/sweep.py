@@ -9,9 +9,10 @@ chunk files included. Target: 2 workers >= 1.7x one worker on a 2-core machine.
 
 The per-chunk overhead is the 1-worker wall time minus the variants' own compute
 time (their ``wall_time_s``), per chunk: scheduling, moving the chunk and its rows,
-writing the Parquet file. From it and the measured cost of a full-car variant the
-details give the expected wall time of a 100,000-variant full-car sweep on 64 cores
-(:func:`projected_wall_s`).
+writing the Parquet file. From it and the measured cost of a full-car variant in a
+chunk of 16 through the batched run loop (and, for comparison, on its own with the
+scalar corners) the details give the expected wall time of a 100,000-variant full-car
+sweep on 64 cores (:func:`projected_wall_s`).
 """
 
 from __future__ import annotations
@@ -95,14 +96,23 @@ def _timed(spec: Any, client: Any, chunk: int) -> tuple[float, list[dict[str, An
         return wall, read_results(res.results_path)
 
 
-def _full_car_variant_s() -> float:
-    """Compute time of one full-car variant of 10 s (measured on 2 s, in this process) [s]."""
-    from regen_suspension.studies.sweep_run import run_variant
+def _full_car_variant_s(batch: int = 1) -> float:
+    """Compute time of one full-car variant of 10 s (measured on 2 s, in this process) [s].
+
+    ``batch`` > 1: the variant's share of a chunk of ``batch`` variants through the batched
+    run loop (what ``run_chunk`` does with the fast corner); 1: one variant on its own
+    with the scalar corner units (:func:`run_variant`).
+    """
+    from regen_suspension.studies.sweep_run import run_variant, run_variants_batched
 
     settings = {"model": "full", "corner": "all", "settle_s": 0.5, "dt_s": 0.002, "fidelity": "fast"}
     values = {"calibration": "prototype", "law": "constant_ceq:5", "road_class": "C", "speed_kmh": 35.0}
     values |= {"seed": 1, "duration_s": 2.0, "power_stage": "inverter"}
     run_variant(settings, {**values, "duration_s": 0.2})  # imports and config caches
+    if batch > 1:
+        t0 = time.perf_counter()
+        run_variants_batched(settings, [{**values, "seed": 1 + j} for j in range(batch)])
+        return (time.perf_counter() - t0) / batch * 10.0 / 2.0
     row = run_variant(settings, values)
     return float(row["wall_time_s"]) * 10.0 / 2.0
 
@@ -135,7 +145,8 @@ def dask_scaling(quick: bool) -> Measurement:
     n_chunks = -(-len(spec.variants) // chunk)
     overhead = max(wall1 - compute, 0.0) / n_chunks
     ratio = wall1 / wall2
-    full_s = _full_car_variant_s()
+    full_scalar_s = _full_car_variant_s()
+    full_s = _full_car_variant_s(16)  # a chunk of 16 through the batched run loop
     eff = min(ratio / 2.0, 1.0)
     proj = projected_wall_s(100_000, 64, full_s, overhead, 16, eff)
     return Measurement(
@@ -153,6 +164,7 @@ def dask_scaling(quick: bool) -> Measurement:
             "variant_compute_s_mean": compute / len(spec.variants),
             "per_chunk_overhead_s": overhead,
             "full_car_10s_variant_s": full_s,
+            "full_car_10s_variant_scalar_s": full_scalar_s,
             "parallel_efficiency": eff,
             "projected_100k_full_car_10s_64_cores_chunk16_h": proj / 3600.0,
         },
