@@ -165,7 +165,8 @@ class LaneTable:
 
     _WALK = 3
 
-    def __init__(self, tables: Sequence[MonotoneTable]) -> None:
+    def __init__(self, tables: Sequence[MonotoneTable], walk: bool = True) -> None:
+        self.walk = walk
         uniq: dict[int, int] = {}
         xs: list[FloatArray] = []
         ys: list[FloatArray] = []
@@ -195,9 +196,21 @@ class LaneTable:
         self._off = np.asarray(offs, dtype=np.int64)[g]
         self._nmax = np.asarray(sizes, dtype=np.int64)[g] - 2
         self._lane_group = g
+        self._group_lanes = [np.nonzero(g == k)[0] for k in range(len(xs))]
         self._j = self._off + 1  # per lane: index in the padded knots with xe[j] <= x < xe[j + 1]
 
+    def _search(self, xq: FloatArray) -> IntArray:
+        """Bisection of every lane (``searchsorted`` per group of lanes sharing a table)."""
+        if len(self._group_x) == 1:
+            return np.asarray(self._off + np.searchsorted(self._group_x[0], xq, side="right"))
+        j = np.empty(xq.shape, dtype=np.int64)
+        for g, lanes in enumerate(self._group_lanes):
+            j[lanes] = self._off[lanes] + np.searchsorted(self._group_x[g], xq[lanes], side="right")
+        return j
+
     def _locate(self, xq: FloatArray) -> IntArray:
+        if not self.walk:
+            return self._search(xq)
         xe = self._xe
         j = self._j
         for _ in range(self._WALK):
@@ -217,9 +230,11 @@ class LaneTable:
         self._j = j
         return j
 
-    def eval_slope(self, xq: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Value and slope of each lane's table at ``xq`` (shape (B,))."""
-        j = self._locate(xq)
+    def eval_slope(self, xq: FloatArray, j: IntArray | None = None) -> tuple[FloatArray, FloatArray]:
+        """Value and slope of each lane's table at ``xq`` (shape (B,)); ``j``: the knot intervals
+        of another table with the same knots, located at the same ``xq`` (:meth:`locate`)."""
+        if j is None:
+            j = self._locate(xq)
         off = self._off
         # bisect_right - 1, clipped to the first/last interval, as MonotoneTable.eval_slope
         i = np.minimum(np.maximum(j - off - 1, 0), self._nmax) + off + 1
@@ -229,18 +244,27 @@ class LaneTable:
     def __call__(self, xq: FloatArray) -> FloatArray:
         return self.eval_slope(xq)[0]
 
+    def locate(self, xq: FloatArray) -> IntArray:
+        """Each lane's knot interval at ``xq`` (for :meth:`eval_slope` of a table with the same knots)."""
+        return self._locate(xq)
+
+    def same_knots(self, other: LaneTable) -> bool:
+        """Both tables have the same knots in every lane."""
+        return bool(np.array_equal(self._xe, other._xe) and np.array_equal(self._off, other._off))
+
 
 class _Valve:
     """:meth:`ValveAssembly.drop_and_slope` of each lane on arrays (q >= 0)."""
 
     def __init__(self, valves: Sequence[Any]) -> None:
-        self.table = LaneTable([v._table for v in valves])
+        # the flow jumps by many knots of this quadratic grid from step to step: bisect
+        self.table = LaneTable([v._table for v in valves], walk=False)
         self.q_max = _arr([v.q_max for v in valves])
         self.dp_max = _arr([v._dp_max for v in valves])
         self.slope0 = _arr([v._table.eval_slope(0.0)[1] for v in valves])
 
-    def drop_and_slope(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
-        dp, s = self.table.eval_slope(q)
+    def drop_and_slope(self, q: FloatArray, j: IntArray | None = None) -> tuple[FloatArray, FloatArray]:
+        dp, s = self.table.eval_slope(q, j)
         r = q / self.q_max
         hi = q > self.q_max
         if hi.any():
@@ -343,11 +367,13 @@ class BatchCorner:
         self.acc_p0 = _arr([x.p0 for x in acc])
         if np.any(self.acc_g == 1.0):
             raise ValueError("accumulator.polytropic_index: the batched corner needs γ > 1")
-        self.node = LaneTable([c.circuit._node for c in cs])
+        # the node's three queries of a step lie far apart on its fine grid: bisect
+        self.node = LaneTable([c.circuit._node for c in cs], walk=False)
         self.refill = LaneTable([c._base_refill for c in cs])
         self.freewheel = LaneTable([c._freewheel_flow for c in circ])
         self.base_valve = _Valve([c.base_valve for c in circ])
         self.piston_valve = _Valve([c.piston_valve for c in circ])
+        self._valves_share_knots = self.base_valve.table.same_knots(self.piston_valve.table)
         rv = [c.relief for c in circ]
         self.rv_dp = _arr([c.params.relief_dp_Pa for c in circ])
         self.rv_leak = _arr([r.p.leak_area_m2 for r in rv])
@@ -1022,8 +1048,9 @@ class BatchCorner:
         qm_c = _where(cav_c, q_max, 0.0)
         f_c = _where(cav_c, np.minimum(1.0, v_cav / _where(cav_c, -rate_c * dt, 1.0)), 0.0)
         d = A_p * np.abs(v)
-        dp_bv, s_bv = self.base_valve.drop_and_slope(d)
-        dp_pv, s_pv = self.piston_valve.drop_and_slope(d)
+        jv = self.base_valve.table.locate(d) if self._valves_share_knots else None
+        dp_bv, s_bv = self.base_valve.drop_and_slope(d, jv)
+        dp_pv, s_pv = self.piston_valve.drop_and_slope(d, jv)
         f_n_c = 1.0 - f_c
         one_r = 1.0 - f_r
         pa_vap = p_a - p_vap
