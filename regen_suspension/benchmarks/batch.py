@@ -139,7 +139,7 @@ def _cars(n: int, duration_s: float) -> list[Any]:
 def batch_full_car_wall(quick: bool) -> Measurement:
     from regen_suspension.physics._blas import single_threaded_blas
     from regen_suspension.plant.batch_run import run_batched
-    from regen_suspension.plant.run import build_vehicle, build_vehicle_road, run_batch
+    from regen_suspension.plant.run import RoadBlocks, build_vehicle, build_vehicle_road, run_batch
 
     n_cars = 1000
     span = 0.2 if quick else 1.0
@@ -175,12 +175,16 @@ def batch_full_car_wall(quick: bool) -> Measurement:
         setup_short = min(r[0] for r in runs)
         per_step = min(r[1] for r in runs)
         steps = runs[0][2]
-        # the roads of a 60-s run cost more to generate than those of the short runs
+        # the roads of a 60-s run: their set-up, and the wheel-height blocks (RoadBlocks.BLOCK steps
+        # each) after the first one, which the timed span does not reach
         veh = build_vehicle(_cars(1, 60.0)[0])
         road60 = best_of(lambda: [build_vehicle_road(c, veh) for c in _cars(5, 60.0)]) / 5
         road_short = best_of(lambda: [build_vehicle_road(c, veh) for c in _cars(5, span)]) / 5
-        setup = setup_short + n_cars * (road60 - road_short)
+        roads = [build_vehicle_road(c, veh) for c in _cars(5, 60.0)]
+        block = best_of(lambda: [RoadBlocks(r)[RoadBlocks.BLOCK + 1] for r in roads]) / 5
         n60 = round(60.0 / _DT)
+        extra_blocks = -(-(n60 + 1) // (RoadBlocks.BLOCK + 1)) - 1
+        setup = setup_short + n_cars * (road60 - road_short + extra_blocks * block)
         wall = setup + n60 * per_step
         one = best_of(lambda: run_batch(_cars(1, span)[0]))
     ref = one / span * 60.0 * n_cars
@@ -198,6 +202,8 @@ def batch_full_car_wall(quick: bool) -> Measurement:
             "loop_s_for_60s": n60 * per_step,
             "setup_s_incl_60s_roads": setup,
             "road_60s_per_car_s": road60,
+            "road_block_per_car_s": block,
+            "road_blocks_after_the_first": extra_blocks,
             "measured_span_s": span,
         },
     )
