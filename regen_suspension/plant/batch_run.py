@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from regen_suspension.faults import FAULT_NAMES
+from regen_suspension.physics._blas import single_threaded_blas
 from regen_suspension.plant.batch_corner import BatchCorner
 from regen_suspension.plant.corner import Corner
 from regen_suspension.plant.corner_unit import VELOCITY_LEAK_S, damping_command_kwargs
@@ -314,72 +315,74 @@ def run_batched(
     no_sub = np.zeros(N * n_c, dtype=bool)
     every = max(1, round(0.5 / dt))
     t0 = time.perf_counter()
-    for k in range(n):
-        excs = [g.excitation(k) for g in groups]
+    # one BLAS thread: a sweep runs one batch per worker process on each core
+    with single_threaded_blas():
+        for k in range(n):
+            excs = [g.excitation(k) for g in groups]
 
-        def cat(name: str, excs: list[Any] = excs) -> FloatArray:
-            a = np.concatenate([np.asarray(getattr(e, name))[::2].reshape(-1) for e in excs])
-            return np.asarray(a[inv])
+            def cat(name: str, excs: list[Any] = excs) -> FloatArray:
+                a = np.concatenate([np.asarray(getattr(e, name))[::2].reshape(-1) for e in excs])
+                return np.asarray(a[inv])
 
-        x, xv, a_b, a_h = cat("stroke_m"), cat("stroke_velocity_mps"), cat("body_accel_mps2"), cat("hub_accel_mps2")
-        # CouplingCorrector.close: redo step k-1 with the realised mean velocity (x_k − x_{k−1})/dt
-        if trial is not None and corners.can_correct:
-            vbar = (x - x_prev) / dt
-            fixed = corners.correct(vbar)
-            eps = fixed["force_mean"] - (trial["force"] + trial["force_slope"] * (vbar - trial["stroke_velocity"]))
-            d_e_pd = (fixed["power_damper"] - trial["power_damper"]) * dt
-            d_e_pdc = (fixed["power_dc"] - trial["power_dc"]) * dt
-        else:
-            eps = d_e_pd = d_e_pdc = zero
-        for lane, code, dur in sched.get(k, ()):
-            corners.inject_fault(lane, code, dur)
-        if prev is not None:
-            # VelocityObserver: v_k = (v_{k-1} + (a_{k-1} + a_k)/2 · dt) · exp(-dt/τ)
-            vb = (vb + 0.5 * (prev[0] + a_b) * dt) * leak
-            vh = (vh + 0.5 * (prev[1] + a_h) * dt) * leak
-        prev = (a_b, a_h)
-        out = corners.step_corrected(x, xv, dt, vb if semi_any else None, vh if semi_any else None, a_b - a_h)
-        trial, x_prev = out, x
-        f = out["fault_flags"]
-        new = f & ~flags_prev
-        if new.any():
-            for ln in np.nonzero(new)[0].tolist():
-                for code in range(32):
-                    if int(new[ln]) & (1 << code):
-                        name = FAULT_NAMES.get(code, str(code))
-                        d = faults[ln // n_c]
-                        d[name] = d.get(name, 0) + 1
-        flags_prev = f
-        # the reply (CoupledReply): the previous step's impulse defect and energy corrections added
-        force, slope = out["force"] + eps, out["force_slope"]
-        p_d, p_dc = out["power_damper"] + d_e_pd / dt, out["power_dc"] + d_e_pdc / dt
-        z_hub, road_m = cat("z_hub_m"), cat("road_m")
-        if on_step is not None:
-            on_step(BatchStep(k, x, a_b, z_hub, road_m, out, p_d, p_dc))
-        for g in groups:
-            lanes = lanes_of_group(g, n_c)
-            g.advance(k, force[lanes].reshape(-1, n_c), slope[lanes].reshape(-1, n_c), dt)
-        # §2.1.2: a full battery takes no charge, the generated DC power goes to the dissipative load
-        to_load = dissipative & battery.full
-        full_events += to_load & ~to_load_prev
-        to_load_prev = to_load
-        to_load_l = np.repeat(to_load, n_c)
-        p_load = np.where(to_load_l, np.maximum(p_dc, 0.0), 0.0) if to_load.any() else None
-        p_bus = p_dc - p_load if p_load is not None else p_dc
-        if pad:
-            rec.record(
-                _Exc(*(np.append(c, 0.0) for c in (a_b, z_hub, road_m))),
-                np.append(force, 0.0),
-                np.append(p_d, 0.0),
-                np.append(p_dc, 0.0),
-                np.append(no_sub, False),
-                None if p_load is None else np.append(p_load, 0.0),
-            )
-        else:
-            rec.record(_Exc(a_b, z_hub, road_m), force, p_d, p_dc, no_sub, p_load)
-        battery.step(p_bus.reshape(N, n_c).sum(axis=1), dt)
-        if progress is not None and (k + 1) % every == 0:
-            progress((k + 1) * dt)
+            x, xv, a_b, a_h = cat("stroke_m"), cat("stroke_velocity_mps"), cat("body_accel_mps2"), cat("hub_accel_mps2")
+            # CouplingCorrector.close: redo step k-1 with the realised mean velocity (x_k − x_{k−1})/dt
+            if trial is not None and corners.can_correct:
+                vbar = (x - x_prev) / dt
+                fixed = corners.correct(vbar)
+                eps = fixed["force_mean"] - (trial["force"] + trial["force_slope"] * (vbar - trial["stroke_velocity"]))
+                d_e_pd = (fixed["power_damper"] - trial["power_damper"]) * dt
+                d_e_pdc = (fixed["power_dc"] - trial["power_dc"]) * dt
+            else:
+                eps = d_e_pd = d_e_pdc = zero
+            for lane, code, dur in sched.get(k, ()):
+                corners.inject_fault(lane, code, dur)
+            if prev is not None:
+                # VelocityObserver: v_k = (v_{k-1} + (a_{k-1} + a_k)/2 · dt) · exp(-dt/τ)
+                vb = (vb + 0.5 * (prev[0] + a_b) * dt) * leak
+                vh = (vh + 0.5 * (prev[1] + a_h) * dt) * leak
+            prev = (a_b, a_h)
+            out = corners.step_corrected(x, xv, dt, vb if semi_any else None, vh if semi_any else None, a_b - a_h)
+            trial, x_prev = out, x
+            f = out["fault_flags"]
+            new = f & ~flags_prev
+            if new.any():
+                for ln in np.nonzero(new)[0].tolist():
+                    for code in range(32):
+                        if int(new[ln]) & (1 << code):
+                            name = FAULT_NAMES.get(code, str(code))
+                            d = faults[ln // n_c]
+                            d[name] = d.get(name, 0) + 1
+            flags_prev = f
+            # the reply (CoupledReply): the previous step's impulse defect and energy corrections added
+            force, slope = out["force"] + eps, out["force_slope"]
+            p_d, p_dc = out["power_damper"] + d_e_pd / dt, out["power_dc"] + d_e_pdc / dt
+            z_hub, road_m = cat("z_hub_m"), cat("road_m")
+            if on_step is not None:
+                on_step(BatchStep(k, x, a_b, z_hub, road_m, out, p_d, p_dc))
+            for g in groups:
+                lanes = lanes_of_group(g, n_c)
+                g.advance(k, force[lanes].reshape(-1, n_c), slope[lanes].reshape(-1, n_c), dt)
+            # §2.1.2: a full battery takes no charge, the generated DC power goes to the dissipative load
+            to_load = dissipative & battery.full
+            full_events += to_load & ~to_load_prev
+            to_load_prev = to_load
+            to_load_l = np.repeat(to_load, n_c)
+            p_load = np.where(to_load_l, np.maximum(p_dc, 0.0), 0.0) if to_load.any() else None
+            p_bus = p_dc - p_load if p_load is not None else p_dc
+            if pad:
+                rec.record(
+                    _Exc(*(np.append(c, 0.0) for c in (a_b, z_hub, road_m))),
+                    np.append(force, 0.0),
+                    np.append(p_d, 0.0),
+                    np.append(p_dc, 0.0),
+                    np.append(no_sub, False),
+                    None if p_load is None else np.append(p_load, 0.0),
+                )
+            else:
+                rec.record(_Exc(a_b, z_hub, road_m), force, p_d, p_dc, no_sub, p_load)
+            battery.step(p_bus.reshape(N, n_c).sum(axis=1), dt)
+            if progress is not None and (k + 1) % every == 0:
+                progress((k + 1) * dt)
     wall = time.perf_counter() - t0
     summaries = []
     for j in range(N):
