@@ -18,6 +18,8 @@ Contract::
                      hub_velocity_mps=None, stroke_acceleration_mps2=None)  # arrays (B,)
     out["force"], out["force_slope"], out["power_dc"], ...      # CornerOutput field names
     batch.command(lane, "enable" | "idle" | "reset"); batch.inject_fault(lane, code, duration_s)
+    out = batch.step_corrected(...)      # as step, with a snapshot (coupling correction)
+    fixed = batch.correct(v_mean_real)   # Corner.correct of every lane: redo it with the realised v̄
 
 Every output is an array of B values named as the :class:`CornerOutput` field
 (``damping_mode`` is :attr:`BatchCorner.damping_modes`). With B = 1 the numbers
@@ -993,8 +995,10 @@ class BatchCorner:
             self.h_k = self.h_k - 6 * ti
             self.h_ang = self.h_ang - turns * _TWO_PI
             self.h_thp = self.h_thp - turns * _TWO_PI
+        # T_m = 3/2 K_e i_q
         T = 1.5 * K_e * i_avg.imag
         p_em = T * w
+        # P_cu = 3/2 R |i|²
         p_cu = 1.5 * self.R * mean_i2
         e_l0 = 0.75 * L * (i0.real**2 + i0.imag**2)
         e_l1 = 0.75 * L * (i1.real**2 + i1.imag**2)
@@ -1065,8 +1069,10 @@ class BatchCorner:
         return q_in, f_n, pc, f_void, q_b, loss, dv_cav, slope
 
     def _pressure(self, v_gas: FloatArray) -> FloatArray:
+        """:meth:`Accumulator.pressure` of every lane [Pa]."""
         v0 = 1e-3 * self.acc_v0
         v = _where(v_gas > v0, v_gas, v0)
+        # Eq. 2.10: P = P0·(V0/V)^γ
         return np.asarray(self.acc_c / v**self.acc_g)
 
     def _relief_flow(self, dp: FloatArray) -> FloatArray:
@@ -1259,6 +1265,7 @@ class BatchCorner:
         e_stored = 0.5 * self.J * omega1 * omega1 - self.e_kin + dout["e_mag"] - self.e_mag0 + self.e_oil
         g1 = 1.0 - self.acc_g
         vg = self.v_gas
+        # Accumulator.stored_work: -∫(P - P_atm) dV from V0, P·V^γ = const (Eq. 2.10)
         w_gas = -self.acc_c * (vg**g1 - self.acc_v0**g1) / g1
         e_stored = e_stored + (
             (w_gas + P_ATM_PA * (vg - self.acc_v0))
