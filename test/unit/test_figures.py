@@ -12,6 +12,7 @@ from regen_suspension.studies.gallery import FIGURES, gallery_markdown, plot_tim
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow  # ~10 s alone, ~20 s on the shared 2 cores: a road run, both benches, the sensitivity
 def test_figures_quick_writes_every_png_and_the_page(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out, page = tmp_path / "fig", tmp_path / "gallery.md"
     assert main(["figures", "--out", str(out), "--markdown", str(page), "--quick", "--quiet"]) == 0
@@ -48,3 +49,22 @@ def test_unwritable_out_is_one_line_exit_2(capsys: pytest.CaptureFixture[str]) -
     assert main(["figures", "--out", "/proc/nope/fig", "--quick", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--out" in err[0]
+
+
+def test_analyze_report_always_has_its_fault_timeline(tmp_path: Path) -> None:
+    """issue 12: faults.png was missing when there were no faults, though the report lists it."""
+    from regen_suspension.bags.analysis import analyze_bag
+    from regen_suspension.bags.reader import Bag
+    from regen_suspension.bags.report import write_report
+    from regen_suspension.bags.synthetic import SyntheticRun, write_synthetic_bag
+
+    bag = tmp_path / "bag"
+    write_synthetic_bag(bag, SyntheticRun(duration_s=12.0, seed=2))
+    with Bag(bag) as b:
+        res = analyze_bag(b, skip_s=0.0)
+    res.faults = []
+    report = write_report(res, tmp_path / "r", None, plots=True)
+    for name in ("powers.png", "one_dof_model.png", "faults.png"):
+        assert (tmp_path / "r" / name).read_bytes()[:8] == PNG, name
+    text = report.read_text()
+    assert "No faults recorded." in text and "![faults](faults.png)" in text
