@@ -621,9 +621,14 @@ class BatchCorner:
         pos = dth > 0.0
         dth_safe = _where(pos, dth, 1.0)
         a = np.arange(idx.size)
+        whole = True  # the first pass takes every lane: no gathers
         while a.size:
-            ka, th0a, dtha, nna, ma, posa = st.k[a], th0[a], dth[a], nn[a], m[a], pos[a]
-            me_f = np.clip(np.ceil(((ka + 1) * S - th0a) / dth_safe[a]), -1.0, nna)
+            if whole:
+                ka, th0a, dtha, nna, ma, posa, dsa = st.k, th0, dth, nn, m, pos, dth_safe
+                whole = False
+            else:
+                ka, th0a, dtha, nna, ma, posa, dsa = st.k[a], th0[a], dth[a], nn[a], m[a], pos[a], dth_safe[a]
+            me_f = np.clip(np.ceil(((ka + 1) * S - th0a) / dsa), -1.0, nna)
             me = _where(posa, me_f, nna).astype(np.int64)
             me = _where(posa & (me < ma), ma, me)
             me = me + (posa & (me < nna) & (np.floor((th0a + me * dtha) / S) <= ka))
@@ -720,17 +725,23 @@ class BatchCorner:
         ci = _sel(st.cmin_inf, q)
         c_min = np.where(ci, c1, _sel(st.cmin, q)) if isinstance(ci, np.ndarray) else (c1 if ci else _sel(st.cmin, q))
         c_d = np.minimum(np.minimum(c1, tout), c_min)
-        dec = c0 < c_d
-        while dec.any():
-            width = np.maximum(c0 >> 3, 4)
-            width = _where(c0 + width > c_d, c_d - c0, width)
-            w = ept / (c0 + 0.5 * (width + 1))
-            s2, tot = self._hold(s, w, width, alpha, lnb)
-            s = _where(dec, s2, s)
-            total = total + _where(dec, tot, 0.0)
-            raw = _where(dec, w, raw)
-            c0 = _where(dec, c0 + width, c0)
-            dec = c0 < c_d
+        # the decay in chunks, on the lanes still decaying (fewer each pass)
+        c0 = np.array(c0, dtype=np.int64)
+        s = np.array(s, dtype=float)
+        raw = np.array(raw, dtype=float)
+        d_idx = np.nonzero(c0 < c_d)[0]
+        while d_idx.size:
+            c0d, cdd = c0[d_idx], c_d[d_idx]
+            width = np.maximum(c0d >> 3, 4)
+            width = np.where(c0d + width > cdd, cdd - c0d, width)
+            w = _sel(ept, d_idx) / (c0d + 0.5 * (width + 1))
+            s2, tot = self._hold(s[d_idx], w, width, _sel(alpha, d_idx), _sel(lnb, d_idx))
+            s[d_idx] = s2
+            total[d_idx] = total[d_idx] + tot
+            raw[d_idx] = w
+            c0d = c0d + width
+            c0[d_idx] = c0d
+            d_idx = d_idx[c0d < cdd]
         D = c0 < c1
         if D.any():
             st.P[q] = _where(D & (c1 > tout), 0.0, P)
