@@ -4,7 +4,9 @@ replayed road run stamps its state with sim time, and the /clock it hears is the
 from __future__ import annotations
 
 import signal
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +32,16 @@ def test_replay_clock_drives_a_corner_on_the_bags_sim_time(procs: Processes, tmp
         [str(VENV_BIN / "bag_logger"), "--ros-args", "-p", f"output:={rec}", "-p", f"topics:=[{state},{T.CLOCK}]"]
     )
     procs.wait_line(logger, "recording to")
+    # the logger subscribes to a topic once it has discovered it: replay only after it hears the corner's state
+    # (on a loaded machine the corner and then the logger's discovery can take seconds)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        r = subprocess.run([CLI, "topic", "info", state], env=procs.env, capture_output=True, text=True, timeout=60)
+        if "Subscription count: 0" not in r.stdout and "Subscription count:" in r.stdout:
+            break
+        time.sleep(0.5)
+    else:
+        raise AssertionError(f"the logger never subscribed to {state}: {r.stdout} {r.stderr}")
     rp = procs.start([CLI, "replay", str(src), "--topics", exc, "--clock", "--wait-for-subscribers", "20"])
     _, err = rp.communicate(timeout=120)
     assert rp.returncode == 0, err
