@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -58,3 +59,16 @@ def start_cli(args: list[str], tmp_path: Path, **kw: object) -> subprocess.Popen
         start_new_session=True,
         **kw,  # type: ignore[call-overload]
     )
+
+
+@pytest.fixture(scope="module")
+def ros() -> Iterator[None]:
+    """rclpy initialised in this process for the module (node-level tests), localhost discovery."""
+    import os
+
+    import rclpy
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rclpy.init(args=[])
+    yield
+    rclpy.try_shutdown()

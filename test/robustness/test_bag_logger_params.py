@@ -6,26 +6,12 @@ import math
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from test.robustness.conftest import isolated_env
-
-
-@pytest.fixture(scope="module")
-def ros() -> Iterator[None]:
-    import os
-
-    import rclpy
-
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    rclpy.init(args=[])
-    yield
-    rclpy.try_shutdown()
-
 
 BAD: list[tuple[str, Any]] = [
     ("discovery_period_s", 0.0),

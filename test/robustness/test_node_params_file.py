@@ -9,25 +9,12 @@ through rcl's parser, as on the command line.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 __all__: list[str] = []
-
-
-@pytest.fixture(scope="module")
-def ros() -> Iterator[None]:
-    import os
-
-    import rclpy
-
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    rclpy.init(args=[])
-    yield
-    rclpy.try_shutdown()
 
 
 def _node(kind: str, namespace: str, params: Path) -> Any:
