@@ -57,7 +57,29 @@ from regen_suspension.bags.writer import INFINITE_DURATION, BagWriter
 from regen_suspension.errors import UserError
 from regen_suspension.topics import NODE_BAG_LOGGER
 
-__all__ = ["FASTDDS_PROFILE", "BagLoggerNode", "main", "qos_to_dict", "use_logger_dds_profile"]
+__all__ = [
+    "BAG_LOGGER_PARAMETERS",
+    "FASTDDS_PROFILE",
+    "BagLoggerNode",
+    "main",
+    "qos_to_dict",
+    "use_logger_dds_profile",
+]
+
+#: the logger's parameters (declared in ``BagLoggerNode.__init__``, which refuses any other name)
+BAG_LOGGER_PARAMETERS: tuple[str, ...] = (
+    "output",
+    "topics",
+    "exclude",
+    "include_hidden",
+    "discovery_period_s",
+    "max_bag_size_mb",
+    "max_bag_duration_s",
+    "chunk_size_kb",
+    "queue_depth",
+    "status_period_s",
+    "ack_period_s",
+)
 
 # Fast DDS participant profile of the logger process: shared memory with a deep port
 # queue plus UDP (discovery, other hosts). Loaded through FASTRTPS_DEFAULT_PROFILES_FILE.
@@ -221,6 +243,8 @@ class BagLoggerNode(Node):
         super().__init__(NODE_BAG_LOGGER, **kwargs)
 
         def param(name: str, default: Any, text: str) -> Any:
+            if name not in BAG_LOGGER_PARAMETERS:
+                raise AssertionError(f"bag_logger: parameter {name!r} missing from BAG_LOGGER_PARAMETERS")
             d = ParameterDescriptor(description=text, read_only=True, dynamic_typing=True)
             value = self.declare_parameter(name, default, d).value
             return _check_param(name, value, default)
