@@ -402,7 +402,8 @@ def _run_batch(args: UpOptions, params_file: str, params: dict[str, Any], progre
 
 def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     """Bring up the vehicle, run it, shut it down; returns the summary dict (also printed)."""
-    from regen_suspension.bringup import DEFAULT_PARAMS_FILE, bag_logger_available, check_params_file, vehicle_nodes
+    from regen_suspension.bringup import DEFAULT_PARAMS_FILE, bag_logger_available, vehicle_nodes
+    from regen_suspension.commands._params import check_params_file
     from regen_suspension.config import find_config, load_yaml
     from regen_suspension.errors import UserError
     from regen_suspension.launcher import VehicleProcesses

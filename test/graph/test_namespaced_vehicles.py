@@ -29,7 +29,7 @@ def test_two_namespaced_cars_share_a_graph_without_crosstalk(procs: Processes, t
     for car, road in CARS.items():
         extra = ["--bag", str(tmp_path / "bagA")] if car == "carA" else []
         runs[car] = procs.start(
-            [CLI, "up", "--namespace", car, "--domain-id", str(ros_domain), "--duration", "2", "--pace", "1",
+            [CLI, "up", "--namespace", car, "--domain-id", str(ros_domain), "--duration", "2", "--pace", "0.5",
              *road, *extra, "--quiet", "--json", str(tmp_path / f"{car}.json")]
         )  # fmt: skip
     # the solo references (the same plant without ROS) meanwhile
@@ -39,7 +39,8 @@ def test_two_namespaced_cars_share_a_graph_without_crosstalk(procs: Processes, t
         )
         for car, road in CARS.items()
     }
-    # while both run: every vehicle node is under its car's prefix
+    # while both run (pace 0.5: at least 4 s of wall time, so a loaded machine's slow `node list` sees them):
+    # every vehicle node is under its car's prefix
     nodes: list[str] = []
     deadline = time.monotonic() + 90
     want = {f"/{car}/{leaf}" for car in CARS for leaf in ("fl/corner_controller", "front/axle_ecu", "road_vehicle")}

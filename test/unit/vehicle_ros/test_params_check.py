@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from regen_suspension.bringup import check_params_file, node_parameter_names
+from regen_suspension.commands._params import check_params_file, node_parameter_names
 from regen_suspension.config import find_config, load_yaml
 from regen_suspension.errors import UserError
 
