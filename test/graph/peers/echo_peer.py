@@ -14,11 +14,13 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+from regen_suspension.nodes._runtime import is_shutdown_error
 from regen_suspension_msgs import msg as M
 from regen_suspension_msgs import srv as S
 from test.msgfill import fill
@@ -79,6 +81,10 @@ def main() -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError as exc:
+        # the signal can also land between the executor's checks: "context is not valid" (a shutdown, clean)
+        if not is_shutdown_error(exc):
+            raise
     finally:
         if executor is not None:
             executor.shutdown()
