@@ -76,7 +76,8 @@ def add_up_arguments(p: argparse.ArgumentParser) -> None:
         "--config",
         default=None,
         metavar="FILE",
-        help="ros__parameters YAML of the nodes (default: config/nodes.yaml)",
+        help="ros__parameters YAML of the nodes (default: config/nodes.yaml); a section or parameter name "
+        "no vehicle node declares is refused",
     )
     p.add_argument("--road", default=None, type=str.upper, choices=ROAD_CLASSES, help="ISO 8608 road class (config: C)")
     p.add_argument("--speed", type=positive_float, default=None, metavar="KMH", help="speed [km/h] (config: 50)")
