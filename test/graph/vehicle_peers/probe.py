@@ -205,39 +205,78 @@ def scenario_ready(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
 
 
 def scenario_damping(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
-    """Set fl to linear damping with two coefficients; record excitations and replies of each segment."""
+    """Set fl to linear damping with two coefficients; record excitations and replies of each segment.
+
+    Segments are cut on sim time, not on when this probe happens to read a message: a loaded
+    probe reads its queues late (and /vehicle/state five times faster than the 500 Hz topics), so
+    a boundary taken from the probe's own progress mislabels samples. A segment starts at the sim
+    stamp of the corner's own parameter event that put the coefficient in force and ends at the
+    event of the next change; the probe waits until it has read ``segment_s`` of excitations past
+    that start before the next change.
+    """
+    from rcl_interfaces.msg import ParameterEvent
+
     corner = args.get("corner", "fl")
-    cli = p.params(f"/{corner}/corner_controller")
+    node_name = f"/{corner}/corner_controller"
+    cli = p.params(node_name)
     exc: dict[int, list[float]] = {}
     rep: dict[int, list[float]] = {}
-    segment = {"id": -1}
-    p.create_subscription(
-        CornerExcitation,
-        topics.corner_topic(corner, topics.EXCITATION),
-        lambda m: exc.setdefault(
-            m.step, [segment["id"], m.stroke, m.stroke_velocity, m.dt, m.hub_acceleration, m.body_acceleration]
-        ),
-        RELIABLE,
-    )
+    events: list[tuple[float, list[str]]] = []
+    latest = {"t": -1.0}
+
+    def on_exc(m: CornerExcitation) -> None:
+        t = stamp(m)
+        latest["t"] = max(latest["t"], t)
+        exc.setdefault(m.step, [t, m.stroke, m.stroke_velocity, m.dt, m.hub_acceleration, m.body_acceleration])
+
+    def on_event(m: ParameterEvent) -> None:
+        if m.node == node_name and m.changed_parameters:
+            events.append((m.stamp.sec + 1e-9 * m.stamp.nanosec, [x.name for x in m.changed_parameters]))
+
+    p.create_subscription(CornerExcitation, topics.corner_topic(corner, topics.EXCITATION), on_exc, RELIABLE)
     p.create_subscription(
         DamperForce,
         topics.corner_topic(corner, topics.DAMPER_FORCE),
         lambda m: rep.setdefault(m.step, [m.force, m.force_slope]),
         RELIABLE,
     )
+    p.create_subscription(ParameterEvent, "/parameter_events", on_event, RELIABLE)
     out: dict[str, Any] = {"segments": []}
     p.wait_sim(0.2)
     before = p.get_param(cli, "damping.mode")
-    for i, c in enumerate(args["coefficients"]):
-        ok_c = p.set_param(cli, "damping.coefficient", float(c))
-        ok_m = p.set_param(cli, "damping.mode", "linear")
-        segment["id"] = i
-        out["segments"].append({"coefficient": c, "set": [ok_c, ok_m]})
-        p.wait_sim(args.get("segment_s", 0.6))
-        segment["id"] = -1
-        p.wait_sim(0.02)
-    p.set_param(cli, "damping.mode", before)
-    out["samples"] = [[k, *exc[k], *rep[k]] for k in sorted(exc) if k in rep and exc[k][0] >= 0]
+    bounds: list[tuple[float, float]] = []  # (first, last) event stamp of each set
+    segment_s = float(args.get("segment_s", 0.6))
+
+    def set_and_stamp(pairs: list[tuple[str, Any]]) -> tuple[list[tuple[bool, str]], tuple[float, float]]:
+        n0 = len(events)
+        results = [p.set_param(cli, name, value) for name, value in pairs]
+        wanted = n0 + sum(ok for ok, _ in results)
+        if not p.spin_until(lambda: len(events) >= wanted, 20.0):
+            raise TimeoutError(f"parameter events of {node_name}: {len(events) - n0} of {wanted - n0}")
+        got = [t for t, _ in events[n0:wanted]]
+        return results, (min(got), max(got))
+
+    for c in args["coefficients"]:
+        results, b = set_and_stamp([("damping.coefficient", float(c)), ("damping.mode", "linear")])
+        bounds.append(b)
+        out["segments"].append({"coefficient": c, "set": results})
+        if not p.spin_until(lambda b=b: latest["t"] >= b[1] + segment_s, 90.0):
+            raise TimeoutError(f"excitations stopped at sim {latest['t']:.3f} s")
+    _, last = set_and_stamp([("damping.mode", before)])
+    bounds.append(last)
+    p.spin_until(lambda: False, 0.2)  # the replies of the last excitations read
+    # segment i: from the later event of its set (both values in force) to the first event of the next
+    windows = [(bounds[i][1], bounds[i + 1][0]) for i in range(len(args["coefficients"]))]
+    out["windows"] = windows
+    samples = []
+    for k in sorted(exc):
+        if k not in rep:
+            continue
+        t = exc[k][0]
+        seg = next((i for i, (a, b) in enumerate(windows) if a < t < b), -1)
+        if seg >= 0:
+            samples.append([k, seg, *exc[k][1:], *rep[k]])
+    out["samples"] = samples
     return out
 
 
