@@ -1,0 +1,1134 @@
+"""Per-lane compiled kernels of :class:`~regen_suspension.plant.batch_corner.BatchCorner` (numba).
+
+Each kernel is a loop ``for j in range(B)`` (or over a list of lanes) over plain arrays:
+per-lane parameters ``pf`` (float64, ``(B, NPF)``) and ``pi`` (int64, ``(B, NPI)``), state
+``sf`` (float64, ``(B, NSF)``) and ``si`` (int64, ``(B, NSI)``), the hydraulic tables
+``xe``/``ye``/``se`` (all lanes' knots, values and slopes concatenated, each table padded
+with ∓inf), a per-lane scratch row ``sc`` (the quantities a step hands from the drive to
+the rest of the corner) and the step's outputs ``of`` (float64, ``(NOF, B)``), ``oi`` (int64,
+``(NOI, B)``) and ``ob`` (bool, ``(NOB, B)``), one row per :class:`CornerOutput` field. Inside,
+the arithmetic is that of the scalar fast corner, written once more on scalars: the same
+operations in the same order, the branches as plain ``if``s, so a lane equals the scalar
+corner to rounding (the C library's ``exp``/``pow``/``tanh``, Python's complex division and
+``cmath.exp``; the complex square root follows ``cmath.sqrt``). Lanes never read each other.
+
+* :func:`step_lanes`: the whole step of every lane (cylinder, implicit-midpoint rotor, Hall
+  estimator by events, averaged current loop, node loss split, pressures and force,
+  energies, efficiencies, the thermal accumulators, state machine and flags), except that a
+  lane whose bridge is off with its diode bridge conducting stops after the drive's Hall
+  update and is marked in ``need``, and a lane whose thermal step is due is marked in
+  ``due`` (its state-machine check waits for the new temperatures).
+* :func:`finish_lanes`: the rest of the step of the marked diode lanes once the caller has
+  put the diode bridge's averages (the lane's own :meth:`Drive._diode`) into ``sc``.
+* :func:`state_machine_lanes`: the measured conditions of Table 5.1 (overcurrent,
+  overtemperature, DC overvoltage), the FAULT transition and the flags of the given lanes.
+
+Compiled with ``cache=True`` (no ``fastmath``: it would reorder the arithmetic); where no
+cache directory is writable the kernels compile in memory instead (:func:`_jit`).
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numba
+import numpy as np
+
+__all__ = [
+    "NOB",
+    "NOF",
+    "NOI",
+    "NPF",
+    "NPI",
+    "NSC",
+    "NSF",
+    "NSI",
+    "OUT_BOOL",
+    "OUT_FLOAT",
+    "OUT_INT",
+    "PF_NAMES",
+    "PI_NAMES",
+    "SC_NAMES",
+    "SF_NAMES",
+    "SI_NAMES",
+    "finish_lanes",
+    "state_machine_lanes",
+    "step_lanes",
+]
+
+
+def _jit(f: Callable[..., Any]) -> Any:
+    """``numba.njit(cache=True)``; in-memory compilation where no cache directory is writable."""
+    try:
+        return numba.njit(cache=True)(f)
+    except RuntimeError:  # "cannot cache function ...: no locator available"
+        return numba.njit(f)
+
+
+_SECTOR = math.pi / 3.0
+_TWO_PI = 2.0 * math.pi
+_P_ATM = 101325.0
+_NAN = math.nan
+_WALK = 4  # table walk: moves from the last interval before bisecting
+
+#: float parameters per lane, columns of ``pf``
+PF_NAMES: tuple[str, ...] = (
+    "A_p", "A_r", "A_a", "V_g", "p_vap", "f_static", "J", "t_st", "w_s", "c_m", "c_2", "f_c", "f_st", "f_vs",
+    "acc_c", "acc_g", "acc_v0", "acc_p0", "acc_v0g1",
+    "rv_dp", "rv_leak", "rv_open", "rv_crack", "rv_full", "rv_cd", "rv_rho", "rv_re_nu", "rv_s2r", "rv_slope",
+    "leak_a", "leak_b",
+    "bv_qmax", "bv_dpmax", "bv_slope0", "pv_qmax", "pv_dpmax", "pv_slope0",
+    "i_trip", "v_trip", "tw_trip", "tm_trip", "th_k0", "th_k1", "th_k2", "th_upd",
+    "e_kin", "e_gas0", "e_oil", "e_mag0",
+    "K_e", "R_c", "L", "V_dc", "V_lim", "I_max", "K_p", "K_i", "k_sw", "P_ctrl", "w_min", "R_nom", "K_t", "tau",
+    "k_lin", "law_coef", "law_sky", "law_gnd", "load_R", "V_0",
+    "h_T", "h_alpha", "h_lnb", "h_ept", "h_wmin",
+    "phif", "h_bLn",
+)  # fmt: skip
+(
+    F_A_P, F_A_R, F_A_A, F_V_G, F_P_VAP, F_F_STATIC, F_J, F_T_ST, F_W_S, F_C_M, F_C_2, F_F_C, F_F_ST, F_F_VS,
+    F_ACC_C, F_ACC_G, F_ACC_V0, F_ACC_P0, F_ACC_V0G1,
+    F_RV_DP, F_RV_LEAK, F_RV_OPEN, F_RV_CRACK, F_RV_FULL, F_RV_CD, F_RV_RHO, F_RV_RE_NU, F_RV_S2R, F_RV_SLOPE,
+    F_LEAK_A, F_LEAK_B,
+    F_BV_QMAX, F_BV_DPMAX, F_BV_SLOPE0, F_PV_QMAX, F_PV_DPMAX, F_PV_SLOPE0,
+    F_I_TRIP, F_V_TRIP, F_TW_TRIP, F_TM_TRIP, F_TH_K0, F_TH_K1, F_TH_K2, F_TH_UPD,
+    F_E_KIN, F_E_GAS0, F_E_OIL, F_E_MAG0,
+    F_K_E, F_R_C, F_L, F_V_DC, F_V_LIM, F_I_MAX, F_K_P, F_K_I, F_K_SW, F_P_CTRL, F_W_MIN, F_R_NOM, F_K_T, F_TAU,
+    F_K_LIN, F_LAW_COEF, F_LAW_SKY, F_LAW_GND, F_LOAD_R, F_V_0,
+    F_H_T, F_H_ALPHA, F_H_LNB, F_H_EPT, F_H_WMIN,
+    F_PHIF, F_H_BLN,
+) = range(len(PF_NAMES))  # fmt: skip
+NPF = len(PF_NAMES)
+
+#: int parameters per lane, columns of ``pi`` (t_*: offset and size of the lane's table in xe/ye/se)
+PI_NAMES: tuple[str, ...] = (
+    "pp", "law", "stage", "ctrl_from_bus", "ctrl_bus", "h_tout", "h_cmin_inf", "h_cmin", "n_s",
+    "t_node", "n_node", "t_refill", "n_refill", "t_fw", "n_fw", "t_bv", "n_bv", "t_pv", "n_pv",
+)  # fmt: skip
+(
+    I_PP, I_LAW, I_STAGE, I_CTRL_FROM_BUS, I_CTRL_BUS, I_H_TOUT, I_H_CMIN_INF, I_H_CMIN, I_N_S,
+    I_T_NODE, I_N_NODE, I_T_REFILL, I_N_REFILL, I_T_FW, I_N_FW, I_T_BV, I_N_BV, I_T_PV, I_N_PV,
+) = range(len(PI_NAMES))  # fmt: skip
+NPI = len(PI_NAMES)
+
+#: float state per lane, columns of ``sf``
+SF_NAMES: tuple[str, ...] = (
+    "omega", "v_gas", "v_cav", "t_pred", "k_pred", "e_mech", "e_dc", "e_loss", "e_load", "e_hyd", "stroke_integral",
+    "R", "i_re", "i_im", "theta", "integ_re", "integ_im",
+    "h_P", "h_raw", "h_s", "h_ang", "h_thp",
+    "th_acc0", "th_acc1", "th_acc2", "t_w", "t_mag", "t_house", "r_temp",
+)  # fmt: skip
+(
+    S_OMEGA, S_V_GAS, S_V_CAV, S_T_PRED, S_K_PRED, S_E_MECH, S_E_DC, S_E_LOSS, S_E_LOAD, S_E_HYD, S_STROKE_INT,
+    S_R, S_I_RE, S_I_IM, S_THETA, S_INTEG_RE, S_INTEG_IM,
+    S_H_P, S_H_RAW, S_H_S, S_H_ANG, S_H_THP,
+    S_TH_ACC0, S_TH_ACC1, S_TH_ACC2, S_T_W, S_T_MAG, S_T_HOUSE, S_R_TEMP,
+) = range(len(SF_NAMES))  # fmt: skip
+NSF = len(SF_NAMES)
+
+#: int state per lane, columns of ``si``
+SI_NAMES: tuple[str, ...] = ("k", "ctrl_active", "h_k", "h_count", "h_edges", "sm_state")
+(J_K, J_CTRL_ACTIVE, J_H_K, J_H_COUNT, J_H_EDGES, J_SM) = range(len(SI_NAMES))
+NSI = len(SI_NAMES)
+
+#: table-walk hints per lane (the knot interval of the query site's last lookup)
+(H_NODE0, H_NODE1, H_NODE2, H_REFILL, H_FW, H_BV, H_PV) = range(7)
+NHINT = 7
+
+#: the scratch row: what the first half of a step hands to the second
+SC_NAMES: tuple[str, ...] = (
+    "q_in", "f_n", "pc_x", "f_void", "q_b", "loss_valves", "dv_cav", "s_valves", "p_a", "wm", "omega0", "dg0",
+    "w_e", "E", "i0_re", "i0_im", "i1_re", "i1_im", "iavg_re", "iavg_im", "mean_i2", "uavg_re", "uavg_im",
+    "uref_re", "uref_im", "ir_re", "ir_im", "dia_re", "dia_im", "p_cond", "p_sw", "p_ctrl", "p_load", "i_pk",
+    "vl", "cl", "wf_end",
+)  # fmt: skip
+(
+    C_Q_IN, C_F_N, C_PC_X, C_F_VOID, C_Q_B, C_LOSS_V, C_DV_CAV, C_S_VAL, C_P_A, C_WM, C_OMEGA0, C_DG0,
+    C_W_E, C_E, C_I0_RE, C_I0_IM, C_I1_RE, C_I1_IM, C_IAVG_RE, C_IAVG_IM, C_MI2, C_UAVG_RE, C_UAVG_IM,
+    C_UREF_RE, C_UREF_IM, C_IR_RE, C_IR_IM, C_DIA_RE, C_DIA_IM, C_P_COND, C_P_SW, C_P_CTRL, C_P_LOAD, C_I_PK,
+    C_VL, C_CL, C_WF_END,
+) = range(len(SC_NAMES))  # fmt: skip
+NSC = len(SC_NAMES)
+
+#: the outputs: float rows of ``of``, int rows of ``oi``, bool rows of ``ob``
+OUT_INT: tuple[str, ...] = ("control_state", "step", "fault_flags")
+(OI_STATE, OI_STEP, OI_FLAGS) = range(3)
+NOI = 3
+OUT_BOOL: tuple[str, ...] = (
+    "cavitation", "relief_valve_open", "rotor_overrun", "regenerative", "voltage_limited", "current_limited",
+)  # fmt: skip
+(OB_CAV, OB_RELIEF, OB_OVERRUN, OB_REGEN, OB_VL, OB_CL) = range(6)
+NOB = 6
+OUT_FLOAT: tuple[str, ...] = (
+    "dt", "stroke", "stroke_velocity", "force", "force_slope", "force_friction", "pressure_rebound_chamber",
+    "pressure_compression_chamber", "pressure_accumulator", "pressure_pump_delta", "flow_pump", "flow_leakage",
+    "accumulator_gas_volume", "pump_speed", "pump_speed_estimate", "electrical_angle", "torque_hydraulic",
+    "torque_machine", "torque_loss", "current_d", "current_q", "current_d_ref", "current_q_ref", "voltage_d",
+    "voltage_q", "voltage_d_ref", "voltage_q_ref", "dc_bus_voltage", "dc_bus_current", "power_damper",
+    "power_hydraulic", "power_pump_mechanical", "power_electromagnetic", "power_dc", "power_loss_valves",
+    "power_loss_friction", "power_loss_leakage", "power_loss_pump_torque", "power_loss_copper",
+    "power_loss_inverter_conduction", "power_loss_inverter_switching", "power_loss_control_supply", "power_load",
+    "eta_v", "eta_hm", "eta_e", "eta_t", "temperature_winding", "temperature_magnet", "temperature_housing",
+    "energy_damper", "energy_dc", "energy_losses", "energy_load", "flow_relief", "flow_freewheel", "cavity_volume",
+    "power_loss_relief", "power_loss_freewheel", "energy_mechanical", "energy_stored", "energy_residual",
+    "energy_hydraulic", "force_mean", "stroke_velocity_mean",
+)  # fmt: skip
+(
+    O_DT, O_STROKE, O_STROKE_V, O_FORCE, O_SLOPE, O_F_FRIC, O_P_R, O_P_C, O_P_A, O_DP_G, O_Q_G, O_Q_LEAK, O_V_GAS,
+    O_OMEGA, O_SPEED_EST, O_THETA, O_T_H, O_T_M, O_T_LOSS, O_I_D, O_I_Q, O_I_D_REF, O_I_Q_REF, O_V_D, O_V_Q,
+    O_V_D_REF, O_V_Q_REF, O_V_DC, O_I_DC, O_P_DAMPER, O_P_HYD, O_P_MECH, O_P_EM, O_P_DC, O_L_VALVES, O_L_FRIC,
+    O_L_LEAK, O_L_TORQUE, O_P_CU, O_P_COND, O_P_SW, O_P_CTRL, O_P_LOAD, O_ETA_V, O_ETA_HM, O_ETA_E, O_ETA_T,
+    O_T_W, O_T_MAG, O_T_HOUSE, O_E_DAMPER, O_E_DC, O_E_LOSS, O_E_LOAD, O_Q_RV, O_Q_FW, O_V_CAV, O_L_RV, O_L_FW,
+    O_E_MECH, O_E_STORED, O_RESIDUAL, O_E_HYD, O_FORCE_MEAN, O_V_MEAN,
+) = range(len(OUT_FLOAT))  # fmt: skip
+NOF = len(OUT_FLOAT)
+
+_CAV_BIT = 1 << 7  # FaultCode.CAVITATION
+_OVP_BIT = 1 << 6  # FaultCode.OVERPRESSURE
+
+
+# ---------------------------------------------------------------------------------- tables
+@_jit
+def _lookup(xe: Any, ye: Any, se: Any, off: int, n: int, hint: Any, j: int, c: int, xq: float) -> tuple[float, float]:
+    """``MonotoneTable.eval_slope(xq)`` of the lane's table at ``off`` (n knots): value and slope.
+
+    The padded knots ``xe[off] = -inf``, ``xe[off + 1 …]`` the knots, ``xe[off + n + 1] = +inf``;
+    the interval ``xe[i] <= xq < xe[i + 1]`` (what ``bisect_right`` locates) is walked from the
+    query site's last one (``hint[j, c]``), or bisected after a few moves. The linear piece is
+    the knot interval clipped to the first/last one (linear extrapolation).
+    """
+    i = hint[j, c]
+    moves = 0
+    while True:
+        if xe[i + 1] <= xq:
+            i += 1
+        elif xe[i] > xq:
+            i -= 1
+        else:
+            break
+        moves += 1
+        if moves > _WALK:
+            lo = off
+            hi = off + n + 1
+            while hi - lo > 1:
+                mid = (lo + hi) >> 1
+                if xe[mid] <= xq:
+                    lo = mid
+                else:
+                    hi = mid
+            i = lo
+            break
+    hint[j, c] = i
+    k = i - off - 1
+    if k < 0:
+        k = 0
+    elif k > n - 2:
+        k = n - 2
+    k += off + 1
+    s = se[k]
+    return ye[k] + s * (xq - xe[k]), s
+
+
+@_jit
+def _valve(
+    xe: Any, ye: Any, se: Any, off: int, n: int, hint: Any, j: int, c: int, q: float, q_max: float, dp_max: float,
+    slope0: float,
+) -> tuple[float, float]:  # fmt: skip
+    """``ValveAssembly.drop_and_slope(q)``: drop [Pa] and slope of a check valve with its port at flow q."""
+    if q <= 0.0:
+        return 0.0, slope0
+    if q > q_max:
+        r = q / q_max
+        return dp_max * r * r, 2.0 * dp_max * r / q_max
+    return _lookup(xe, ye, se, off, n, hint, j, c, q)
+
+
+@_jit
+def _pressure(pf: Any, j: int, v_gas: float) -> float:
+    """``Accumulator.pressure``: Eq. 2.10, P = P0·(V0/V)^γ = c/V^γ (V floored at 1e-3·V0) [Pa]."""
+    v0 = 1e-3 * pf[j, F_ACC_V0]
+    v = v_gas if v_gas > v0 else v0
+    return pf[j, F_ACC_C] / v ** pf[j, F_ACC_G]
+
+
+@_jit
+def _csqrt(z: complex) -> complex:
+    """Principal square root by the algorithm of ``cmath.sqrt`` (scaled by 1/8 against overflow)."""
+    x = z.real
+    y = z.imag
+    if x == 0.0 and y == 0.0:
+        return complex(0.0, y)
+    ax = abs(x) / 8.0
+    s = 2.0 * math.sqrt(ax + math.hypot(ax, abs(y) / 8.0))
+    d = abs(y) / (2.0 * s)
+    if x >= 0.0:
+        return complex(s, math.copysign(d, y))
+    return complex(d, math.copysign(s, y))
+
+
+# ---------------------------------------------------------------------------------- Hall estimator
+@_jit
+def _hold(s: float, w: float, n: int, alpha: float, lnb: float) -> tuple[float, float]:
+    """The 50 Hz filter over n samples of constant raw speed w: s_n = w + (s − w)·β^n and
+    Σ s_i = n·w + (s − w)·β(1 − β^n)/α (β = 1 − α) → (end state, sum)."""
+    bL = math.exp(n * lnb)
+    d = s - w
+    return w + d * bL, n * w + d * (1.0 - bL) * (1.0 - alpha) / alpha
+
+
+@_jit
+def _no_edge(j: int, s: float, n: int, pf: Any, pi: Any, sf: Any, si: Any) -> tuple[float, float]:
+    """``HallEstimator._no_edge``: n samples without an edge → (filter state, Σ of the states).
+
+    The captured speed is held while count·T·Ω <= the edge angle, then the estimate decays as
+    E/(count·T) (in chunks at their midpoint value) down to the minimum speed, and is zero
+    after the timeout.
+    """
+    alpha = pf[j, F_H_ALPHA]
+    lnb = pf[j, F_H_LNB]
+    ept = pf[j, F_H_EPT]
+    w_min = pf[j, F_H_WMIN]
+    t_out = pi[j, I_H_TOUT]
+    c0 = si[j, J_H_COUNT]
+    c1 = c0 + n
+    si[j, J_H_COUNT] = c1
+    P = sf[j, S_H_P]
+    if not (si[j, J_H_EDGES] > 1 and P > 0.0):
+        w = P if P >= w_min else 0.0
+        sf[j, S_H_RAW] = w
+        return _hold(s, w, n, alpha, lnb)
+    total = 0.0
+    q = ept / P
+    c_h = t_out if q >= t_out else math.floor(q)
+    lim = (si[j, J_H_K] + 1) * _SECTOR
+    if c0 < c_h:
+        nh = (c1 if c1 < c_h else c_h) - c0
+        w = P if P >= w_min else 0.0
+        s, tot = _hold(s, w, nh, alpha, lnb)
+        total += tot
+        a = sf[j, S_H_ANG] + pi[j, I_PP] * P * pf[j, F_H_T] * nh
+        sf[j, S_H_ANG] = a if a < lim else lim
+        sf[j, S_H_RAW] = w
+        c0 += nh
+    if c0 < c1:
+        # past the expected edge the angle waits at the next edge
+        sf[j, S_H_ANG] = lim
+    c_d = c1
+    if t_out < c_d:
+        c_d = t_out
+    if pi[j, I_H_CMIN_INF] == 0 and pi[j, I_H_CMIN] < c_d:
+        c_d = pi[j, I_H_CMIN]
+    while c0 < c_d:
+        width = c0 >> 3
+        if width < 4:
+            width = 4
+        if c0 + width > c_d:
+            width = c_d - c0
+        w = ept / (c0 + 0.5 * (width + 1))
+        s, tot = _hold(s, w, width, alpha, lnb)
+        total += tot
+        sf[j, S_H_RAW] = w
+        c0 += width
+    if c0 < c1:
+        if c1 > t_out:
+            sf[j, S_H_P] = 0.0
+        s, tot = _hold(s, 0.0, c1 - c0, alpha, lnb)
+        total += tot
+        sf[j, S_H_RAW] = 0.0
+    return s, total
+
+
+@_jit
+def _hall_advance(j: int, theta0: float, dtheta: float, n: int, pf: Any, pi: Any, sf: Any, si: Any) -> float:
+    """``HallEstimator.advance``: n samples at θ_e = θ0 + m·dθ by events → mean filtered speed.
+
+    Jumps from Hall edge to Hall edge (the edge sample from the linear angle); at an edge the
+    speed captured is (edges · 60°/p)·f_sw/count (Eq. 5.22) and the angle the edge angle plus
+    the rotation since the edge (Eq. 5.23); between edges :func:`_no_edge`.
+    """
+    S = _SECTOR
+    k = si[j, J_H_K]
+    s = sf[j, S_H_S]
+    P = sf[j, S_H_P]
+    c1 = si[j, J_H_COUNT] + n
+    alpha = pf[j, F_H_ALPHA]
+    ept = pf[j, F_H_EPT]
+    lim = (k + 1) * S
+    if (
+        (dtheta <= 0.0 or theta0 + (n - 1) * dtheta < lim)
+        and si[j, J_H_EDGES] > 1
+        and P >= pf[j, F_H_WMIN]
+        and c1 * P <= ept
+        and c1 <= pi[j, I_H_TOUT]
+    ):
+        # the common step: no edge, the captured speed held throughout
+        si[j, J_H_COUNT] = c1
+        bL = pf[j, F_H_BLN]  # exp(n·ln β), computed once per step length
+        d = s - P
+        sf[j, S_H_S] = P + d * bL
+        sf[j, S_H_RAW] = P
+        a = sf[j, S_H_ANG] + pi[j, I_PP] * P * pf[j, F_H_T] * n
+        sf[j, S_H_ANG] = a if a < lim else lim
+        sf[j, S_H_THP] = theta0 + (n - 1) * dtheta
+        return P + d * (1.0 - bL) * (1.0 - alpha) / (alpha * n)
+    total = 0.0
+    m = 0
+    while m < n:
+        # first sample at or past the next sector boundary
+        if dtheta > 0.0:
+            mef = ((k + 1) * S - theta0) / dtheta
+            if mef > n:
+                mef = float(n)
+            elif mef < -1.0:
+                mef = -1.0
+            me = math.ceil(mef)
+            if me < m:
+                me = m
+            if me < n and math.floor((theta0 + me * dtheta) / S) <= k:
+                me += 1
+        else:
+            me = n
+        last = me if me < n else n
+        if last > m:
+            s, tot = _no_edge(j, s, last - m, pf, pi, sf, si)
+            total += tot
+        if me >= n:
+            break
+        kk = math.floor((theta0 + me * dtheta) / S)
+        count = si[j, J_H_COUNT] + 1
+        if si[j, J_H_EDGES] > 0:
+            # Eq. 5.22: Omega = theta f_sw / count
+            sf[j, S_H_P] = (kk - k) * ept / count
+        si[j, J_H_EDGES] += 1
+        si[j, J_H_K] = k = kk
+        si[j, J_H_COUNT] = 0
+        w = sf[j, S_H_P]
+        # edge capture: the rotation since the edge at the captured speed
+        ang = k * S
+        th = theta0 + me * dtheta
+        th_prev = theta0 + (me - 1) * dtheta if me > 0 else sf[j, S_H_THP]
+        if si[j, J_H_EDGES] > 1 and th > th_prev:
+            f = (th - k * S) / (th - th_prev)
+            ang += pi[j, I_PP] * w * (f if f < 1.0 else 1.0) * pf[j, F_H_T]
+        sf[j, S_H_ANG] = ang
+        if w < pf[j, F_H_WMIN]:
+            w = 0.0
+        sf[j, S_H_RAW] = w
+        s += alpha * (w - s)
+        total += s
+        m = me + 1
+    sf[j, S_H_S] = s
+    sf[j, S_H_THP] = theta0 + (n - 1) * dtheta
+    return total / n
+
+
+# ---------------------------------------------------------------------------------- drive
+@_jit
+def _linear1(i0: complex, i_ss: complex, lam: complex, h: float) -> tuple[complex, complex, complex, float, complex]:
+    """``Drive._linear1``: L di/dt = −Z (i − i_ss) exactly over h from i0 (λ = −Z/L) →
+    (i(h), mean i, i(h/2), mean |i|², (e^{λh} − 1)/(λh))."""
+    d = i0 - i_ss
+    eh = cmath.exp(0.5 * lam * h)
+    e = eh * eh
+    mu = lam * h
+    ph = 1.0 + 0.5 * mu if abs(mu) < 1e-6 else (e - 1.0) / mu
+    r = 2.0 * lam.real * h
+    psi2 = 1.0 + 0.5 * r if abs(r) < 1e-6 else (math.exp(r) - 1.0) / r
+    a_ss = abs(i_ss)
+    a_d = abs(d)
+    mean_i2 = a_ss * a_ss + 2.0 * (i_ss.conjugate() * d * ph).real + a_d * a_d * psi2
+    return i_ss + d * e, i_ss + d * ph, i_ss + d * eh, mean_i2, ph
+
+
+@_jit
+def _reference(j: int, wf: float, zs: float, zu: float, pf: Any, pi: Any) -> tuple[float, float, bool, float, float]:
+    """``reference_current`` of the non-linear laws → (i_d, i_q, limited, di_d/dΩ, di_q/dΩ).
+
+    Short circuit: the zero vector, i = j K_e Ω/(R_t + j p Ω L) (slope by a difference);
+    skyhook F = c_sky|ż_s| where it resists the stroke, groundhook F = c_gnd|ż_u|, both floored
+    at c·|v_rel|, i_q = F τ/K_t; the magnitude limited to I_max.
+    """
+    w = wf if wf > 0.0 else 0.0
+    i_d = 0.0
+    i_q = 0.0
+    dd = 0.0
+    dq = 0.0
+    law = pi[j, I_LAW]
+    if law == 6:
+        R_t = pf[j, F_R_NOM] + pf[j, F_R_C]
+        pp = pi[j, I_PP]
+        L = pf[j, F_L]
+        K_e = pf[j, F_K_E]
+        X = pp * w * L
+        den = R_t * R_t + X * X
+        E = K_e * w
+        i_d, i_q = E * X / den, E * R_t / den
+        h = 1e-3 * (w + 1.0)
+        X2 = pp * (w + h) * L
+        den2 = R_t * R_t + X2 * X2
+        E2 = K_e * (w + h)
+        dd, dq = (E2 * X2 / den2 - i_d) / h, (E2 * R_t / den2 - i_q) / h
+    else:
+        v_rel = zs - zu
+        floor = pf[j, F_LAW_COEF] * abs(v_rel)
+        if law == 3:
+            F = pf[j, F_LAW_SKY] * abs(zs) if zs * v_rel > 0.0 else 0.0
+        else:
+            F = pf[j, F_LAW_GND] * abs(zu) if -zu * v_rel > 0.0 else 0.0
+        F = F if F > floor else floor
+        i_q = F * pf[j, F_TAU] / pf[j, F_K_T]
+    I_max = pf[j, F_I_MAX]
+    mag2 = i_d * i_d + i_q * i_q
+    if mag2 > I_max * I_max:
+        s = I_max / math.sqrt(mag2)
+        return i_d * s, i_q * s, True, 0.0, 0.0
+    return i_d, i_q, False, dd, dq
+
+
+@_jit
+def _drive(
+    j: int, w: float, h: float, bridge: bool, zs: float, zu: float, pf: Any, pi: Any, sf: Any, si: Any, sc: Any
+) -> bool:
+    """``FastDrive._step_impl`` at speed w over h into the scratch row; True: the diode bridge conducts
+    (the caller steps it on the lane's own drive, ``Drive._diode``).
+
+    The Hall estimate by events over the step's PWM samples; with the bridge on, the averaged
+    FOC loop in closed form: the two-state complex-linear system di/dt = ((jE − Z i) + u)/L,
+    u = K_p (i_ref − i) + x, dx/dt = K_i (i_ref − i), its two eigenvalues, the exact step
+    means of i, u and |i|²; on the voltage limit the terminal voltage held on the limit
+    (one-state system, anti-windup); with it off the shunt stage (v = R_ext i) or the diodes.
+    """
+    L = pf[j, F_L]
+    K_e = pf[j, F_K_E]
+    pp = pi[j, I_PP]
+    w_e = pp * w
+    E = K_e * w
+    jE = 1j * E
+    n_s = pi[j, I_N_S]
+    wf_avg = _hall_advance(j, sf[j, S_THETA], pp * w * h / n_s, n_s, pf, pi, sf, si)
+    sc[j, C_WF_END] = sf[j, S_H_S]
+    # slope of the step-mean estimate: the 50 Hz filter's share of a speed change within the step
+    dwf = (1.0 - pf[j, F_PHIF]) if w >= pf[j, F_W_MIN] else 0.0
+    i0 = complex(sf[j, S_I_RE], sf[j, S_I_IM])
+    sc[j, C_W_E] = w_e
+    sc[j, C_E] = E
+    sc[j, C_I0_RE] = i0.real
+    sc[j, C_I0_IM] = i0.imag
+    vl = False
+    cl = False
+    ir = 0j
+    u_avg = 0j
+    u_ref = 0j
+    p_sw = 0.0
+    p_ctrl = 0.0
+    p_load = 0.0
+    stage = pi[j, I_STAGE]
+    if stage == 0 and bridge:
+        k_lin = pf[j, F_K_LIN]
+        I_max = pf[j, F_I_MAX]
+        if k_lin >= 0.0:
+            i_qr = k_lin * wf_avg
+            if i_qr > I_max:
+                ir = complex(0.0, I_max)
+                cl = True
+                dir_dw = 0j
+            else:
+                ir = complex(0.0, i_qr)
+                dir_dw = complex(0.0, k_lin * dwf)
+        else:
+            i_dr, i_qr, cl, dd, dq = _reference(j, wf_avg, zs, zu, pf, pi)
+            ir = complex(i_dr, i_qr)
+            dir_dw = complex(dd, dq) * dwf
+        R_c = pf[j, F_R_C]
+        R_t = sf[j, S_R] + R_c
+        Z = complex(R_t, w_e * L)
+        u_ss = jE - Z * ir
+        K_p = pf[j, F_K_P]
+        K_i = pf[j, F_K_I]
+        x_ss = -u_ss
+        if si[j, J_CTRL_ACTIVE] == 0:
+            # bumpless start: the integrator holds the present current (x = −v − K_p e)
+            x0 = -(jE - Z * i0) - K_p * (ir - i0)
+        else:
+            x0 = complex(sf[j, S_INTEG_RE], sf[j, S_INTEG_IM])
+        si[j, J_CTRL_ACTIVE] = 1
+        V_lim = pf[j, F_V_LIM]
+        if abs(u_ss) <= V_lim:
+            a11 = -(Z + K_p) / L
+            a12 = 1.0 / L
+            a21 = -K_i
+            disc = _csqrt(a11 * a11 - 4.0 * K_i / L)
+            l1 = 0.5 * (a11 + disc)
+            l2 = 0.5 * (a11 - disc)
+            dl = l1 - l2
+            d0 = i0 - ir
+            d1 = x0 - x_ss
+            g0 = a11 * d0 + a12 * d1
+            g1 = a21 * d0
+            al1 = (g0 - l2 * d0) / dl
+            al2 = -(g0 - l1 * d0) / dl
+            be1 = (g1 - l2 * d1) / dl
+            be2 = -(g1 - l1 * d1) / dl
+            e1h = cmath.exp(0.5 * l1 * h)
+            e2h = cmath.exp(0.5 * l2 * h)
+            e1 = e1h * e1h
+            e2 = e2h * e2h
+            ph1 = (e1 - 1.0) / (l1 * h)
+            ph2 = (e2 - 1.0) / (l2 * h)
+            i1 = ir + al1 * e1 + al2 * e2
+            x1 = x_ss + be1 * e1 + be2 * e2
+            i_mid = ir + al1 * e1h + al2 * e2h
+            i_avg = ir + al1 * ph1 + al2 * ph2
+            x_avg = x_ss + be1 * ph1 + be2 * ph2
+            # exact mean of |i|^2 over the step
+            r1 = 2.0 * l1.real * h
+            r2 = 2.0 * l2.real * h
+            m12 = (l1 + l2.conjugate()) * h
+            a1r, a1i, a2r, a2i = al1.real, al1.imag, al2.real, al2.imag
+            mean_i2 = (
+                ir.real * ir.real
+                + ir.imag * ir.imag
+                + 2.0 * (ir.conjugate() * (i_avg - ir)).real
+                + (a1r * a1r + a1i * a1i) * (math.exp(r1) - 1.0) / r1
+                + (a2r * a2r + a2i * a2i) * (math.exp(r2) - 1.0) / r2
+                + 2.0 * (al1 * al2.conjugate() * ((e1 * e2.conjugate() - 1.0) / m12)).real
+            )
+            u_avg = -(K_p * (ir - i_avg) + x_avg)
+            u_ref = u_avg
+            integ = x1
+            # slope: d avg_i / dOmega = (1 - M_avg) d s_ss / dOmega (A held)
+            dd0 = dir_dw
+            dd1 = Z * dir_dw + 1j * pp * L * ir - 1j * K_e
+            gg0 = a11 * dd0 + a12 * dd1
+            di_avg = dir_dw - ((gg0 - l2 * dd0) / dl * ph1 - (gg0 - l1 * dd0) / dl * ph2)
+        else:
+            vl = True
+            u = u_ss * (V_lim / abs(u_ss))
+            i_ss = (jE - u) / Z
+            i1, i_avg, i_mid, mean_i2, m_avg = _linear1(i0, i_ss, -Z / L, h)
+            u_avg = u
+            u_ref = u_ss
+            # anti-windup: the integrator held on the limit
+            integ = -u - K_p * (ir - i1)
+            di_avg = (1.0 - m_avg) * (1j * K_e / Z)
+        sf[j, S_INTEG_RE] = integ.real
+        sf[j, S_INTEG_IM] = integ.imag
+        a0, am, a1 = abs(i0), abs(i_mid), abs(i1)
+        mean_abs = (a0 + 4.0 * am + a1) / 6.0
+        i_pk = max(a0, am, a1)
+        p_cond = 1.5 * R_c * mean_i2
+        p_sw = pf[j, F_K_SW] * mean_abs
+        p_ctrl = pf[j, F_P_CTRL]
+    else:
+        si[j, J_CTRL_ACTIVE] = 0
+        if stage == 2:
+            # Eq. 2.2-2.3: v = R_ext i
+            load_R = pf[j, F_LOAD_R]
+            Z = complex(sf[j, S_R] + load_R, w_e * L)
+            i_ss = jE / Z
+            i1, i_avg, i_mid, mean_i2, m_avg = _linear1(i0, i_ss, -Z / L, h)
+            u_avg = load_R * i_avg
+            p_load = 1.5 * load_R * mean_i2
+            p_cond = 0.0
+            di_avg = (1.0 - m_avg) * (1j * K_e / Z)
+            i_pk = max(abs(i0), abs(i_mid), abs(i1))
+        else:
+            if stage == 0:
+                # the inverter's control electronics stay supplied with the bridge off
+                p_ctrl = pf[j, F_P_CTRL]
+            sc[j, C_P_CTRL] = p_ctrl
+            sc[j, C_P_SW] = 0.0
+            sc[j, C_VL] = 0.0
+            sc[j, C_CL] = 0.0
+            sc[j, C_IR_RE] = 0.0
+            sc[j, C_IR_IM] = 0.0
+            sc[j, C_UREF_RE] = 0.0
+            sc[j, C_UREF_IM] = 0.0
+            if not (i0 == 0j and E <= pf[j, F_V_0]):
+                return True
+            # no current and the back-EMF below the diodes' voltage: they block (Drive._diode's first exit)
+            i1 = 0j
+            i_avg = 0j
+            mean_i2 = 0.0
+            di_avg = 0j
+            i_pk = 0.0
+            p_cond = 0.0
+    sc[j, C_I1_RE] = i1.real
+    sc[j, C_I1_IM] = i1.imag
+    sc[j, C_IAVG_RE] = i_avg.real
+    sc[j, C_IAVG_IM] = i_avg.imag
+    sc[j, C_MI2] = mean_i2
+    sc[j, C_UAVG_RE] = u_avg.real
+    sc[j, C_UAVG_IM] = u_avg.imag
+    sc[j, C_UREF_RE] = u_ref.real
+    sc[j, C_UREF_IM] = u_ref.imag
+    sc[j, C_IR_RE] = ir.real
+    sc[j, C_IR_IM] = ir.imag
+    sc[j, C_DIA_RE] = di_avg.real
+    sc[j, C_DIA_IM] = di_avg.imag
+    sc[j, C_P_COND] = p_cond
+    sc[j, C_P_SW] = p_sw
+    sc[j, C_P_CTRL] = p_ctrl
+    sc[j, C_P_LOAD] = p_load
+    sc[j, C_I_PK] = i_pk
+    sc[j, C_VL] = 1.0 if vl else 0.0
+    sc[j, C_CL] = 1.0 if cl else 0.0
+    return False
+
+
+# ---------------------------------------------------------------------------------- corner
+@_jit
+def _lane_first(
+    j: int, v: float, dt: float, zs: float, zu: float, pf: Any, pi: Any, sf: Any, si: Any, hint: Any, xe: Any,
+    ye: Any, se: Any, sc: Any,
+) -> bool:  # fmt: skip
+    """``Corner._advance`` up to the drive: the cylinder (``Corner._cylinder``), the accumulator at the
+    step midpoint and the rotor predictor, then :func:`_drive` at the predicted speed. True: the lane
+    waits for its diode bridge."""
+    p_vap = pf[j, F_P_VAP]
+    A_p = pf[j, F_A_P]
+    A_r = pf[j, F_A_R]
+    A_a = pf[j, F_A_A]
+    v_cav = sf[j, S_V_CAV]
+    p_a0 = _pressure(pf, j, sf[j, S_V_GAS])
+    # Corner._cylinder: phase-averaged cylinder over the step, cavitation aware
+    if v >= 0.0:
+        d = A_p * v
+        q_max = (
+            _lookup(xe, ye, se, pi[j, I_T_REFILL], pi[j, I_N_REFILL], hint, j, H_REFILL, p_a0 - p_vap)[0]
+            if p_a0 > p_vap
+            else 0.0
+        )
+        dp_bv, s_bv = _valve(
+            xe, ye, se, pi[j, I_T_BV], pi[j, I_N_BV], hint, j, H_BV, d, pf[j, F_BV_QMAX], pf[j, F_BV_DPMAX],
+            pf[j, F_BV_SLOPE0],
+        )  # fmt: skip
+        q_in = A_a * v
+        f_n = 1.0
+        f_void = 0.0
+        if v_cav <= 0.0 and d <= q_max:
+            # normal rebound: the compression chamber refilled through the base valve
+            pc_x = p_a0 - dp_bv
+            q_b = d
+            loss = d * dp_bv
+            dv_cav = 0.0
+            s_val = A_p * A_p * s_bv
+        else:
+            rate = d - q_max  # growth of the void [m³/s]
+            f_cav = 1.0
+            if rate < 0.0 and v_cav + rate * dt < 0.0:
+                f_cav = v_cav / (-rate * dt)
+            pc_x = f_cav * p_vap + (1.0 - f_cav) * (p_a0 - dp_bv)
+            q_b = f_cav * q_max + (1.0 - f_cav) * d
+            loss = f_cav * q_max * (p_a0 - p_vap) + (1.0 - f_cav) * d * dp_bv
+            dv_cav = f_cav * rate * dt
+            s_val = (1.0 - f_cav) * A_p**2 * s_bv
+    else:
+        u = -v
+        if v_cav > 0.0:
+            q_max = (
+                _lookup(xe, ye, se, pi[j, I_T_REFILL], pi[j, I_N_REFILL], hint, j, H_REFILL, p_a0 - p_vap)[0]
+                if p_a0 > p_vap
+                else 0.0
+            )
+            rate = -(A_r * u + q_max)
+            f_cav = min(1.0, v_cav / (-rate * dt))
+        else:
+            f_cav = 0.0
+            q_max = 0.0
+            rate = 0.0
+        d = A_p * u
+        dp_pv, s_pv = _valve(
+            xe, ye, se, pi[j, I_T_PV], pi[j, I_N_PV], hint, j, H_PV, d, pf[j, F_PV_QMAX], pf[j, F_PV_DPMAX],
+            pf[j, F_PV_SLOPE0],
+        )  # fmt: skip
+        f_n = 1.0 - f_cav
+        # pc here is the valve drop above P_r for the normal part (completed after the rotor)
+        q_in = f_n * A_r * u
+        pc_x = dp_pv
+        f_void = f_cav
+        q_b = f_cav * q_max
+        loss = f_n * d * dp_pv + f_cav * q_max * (p_a0 - p_vap)
+        dv_cav = f_cav * rate * dt
+        s_val = f_n * A_p**2 * s_pv
+    # accumulator at the step midpoint (the reservoir gains q_in, loses the base refill q_b)
+    p_a = _pressure(pf, j, sf[j, S_V_GAS] + 0.5 * (q_b - q_in) * dt)
+    sc[j, C_Q_IN] = q_in
+    sc[j, C_F_N] = f_n
+    sc[j, C_PC_X] = pc_x
+    sc[j, C_F_VOID] = f_void
+    sc[j, C_Q_B] = q_b
+    sc[j, C_LOSS_V] = loss
+    sc[j, C_DV_CAV] = dv_cav
+    sc[j, C_S_VAL] = s_val
+    sc[j, C_P_A] = p_a
+    # Corner._rotor_fast, predictor: one Newton iteration from Ω_0 with the drive torque linearised
+    # about its last evaluation, ΔP_g = H(q_in − V_g·Ω); T_loss = T_st·tanh(Ω/ω_s) + c_m·Ω + c_2·Ω|Ω|
+    V_g = pf[j, F_V_G]
+    a = 2.0 * pf[j, F_J] / dt
+    t_st = pf[j, F_T_ST]
+    w_s = pf[j, F_W_S]
+    c_m = pf[j, F_C_M]
+    c_2 = pf[j, F_C_2]
+    omega0 = sf[j, S_OMEGA]
+    wm = omega0
+    dp, dH = _lookup(xe, ye, se, pi[j, I_T_NODE], pi[j, I_N_NODE], hint, j, H_NODE0, q_in - V_g * wm)
+    th = math.tanh(wm / w_s)
+    g = -V_g * dp + sf[j, S_T_PRED] + t_st * th + c_m * wm + c_2 * wm * wm
+    dg = a + V_g * V_g * dH + sf[j, S_K_PRED] + t_st / w_s * (1.0 - th * th) + c_m + 2.0 * c_2 * wm
+    wm -= g / dg
+    if wm < 0.0:
+        wm = 0.0
+    sc[j, C_WM] = wm
+    sc[j, C_OMEGA0] = omega0
+    return _drive(j, wm, dt, si[j, J_SM] == 2, zs, zu, pf, pi, sf, si, sc)
+
+
+@_jit
+def _lane_second(
+    j: int, x: float, v: float, v_exc: float, dt: float, pf: Any, pi: Any, sf: Any, si: Any, hint: Any, xe: Any,
+    ye: Any, se: Any, sc: Any, of: Any, ob: Any, oi: Any,
+) -> bool:  # fmt: skip
+    """The rest of ``Corner._advance`` after the drive: ``Drive._finish``, the rotor corrector, the node
+    loss split, pressures and force, volumes, powers, energies, efficiencies and the thermal
+    accumulators; the outputs of the lane. True: the lane's thermal step is due."""
+    h = dt
+    w = sc[j, C_WM]
+    omega0 = sc[j, C_OMEGA0]
+    L = pf[j, F_L]
+    K_e = pf[j, F_K_E]
+    pp = pi[j, I_PP]
+    i0 = complex(sc[j, C_I0_RE], sc[j, C_I0_IM])
+    i1 = complex(sc[j, C_I1_RE], sc[j, C_I1_IM])
+    i_avg_re = sc[j, C_IAVG_RE]
+    i_avg_im = sc[j, C_IAVG_IM]
+    mean_i2 = sc[j, C_MI2]
+    p_cond = sc[j, C_P_COND]
+    p_sw = sc[j, C_P_SW]
+    p_ctrl = sc[j, C_P_CTRL]
+    p_load = sc[j, C_P_LOAD]
+    # Drive._finish: advance the angle (rewound by whole turns past 1e6 rad, the estimator with it)
+    sf[j, S_I_RE] = i1.real
+    sf[j, S_I_IM] = i1.imag
+    theta = sf[j, S_THETA] + pp * w * h
+    if theta > 1e6:
+        turns = math.floor(theta / _TWO_PI)
+        theta -= turns * _TWO_PI
+        si[j, J_H_K] -= 6 * turns
+        sf[j, S_H_ANG] -= turns * _TWO_PI
+        sf[j, S_H_THP] -= turns * _TWO_PI
+    sf[j, S_THETA] = theta
+    # T_m = 3/2 K_e i_q, P_cu = 3/2 R mean|i|², the terminal power by the balance of the exact solution
+    t_m = 1.5 * K_e * i_avg_im
+    k_m = 1.5 * K_e * sc[j, C_DIA_IM]
+    p_em_d = t_m * w
+    p_cu = 1.5 * sf[j, S_R] * mean_i2
+    e_l0 = 0.75 * L * (i0.real**2 + i0.imag**2)
+    e_l1 = 0.75 * L * (i1.real**2 + i1.imag**2)
+    p_mag = (e_l1 - e_l0) / h
+    p_term = p_em_d - p_cu - p_mag
+    stage = pi[j, I_STAGE]
+    if stage == 2:
+        p_load = p_term  # = 3/2 R_ext mean|i|^2
+        p_dc = 0.0
+    elif stage == 1:
+        p_load = p_term - p_cond
+        p_dc = 0.0
+    else:
+        p_dc = p_term - p_cond - p_sw - (p_ctrl if pi[j, I_CTRL_BUS] != 0 else 0.0)
+    V_dc = pf[j, F_V_DC]
+    # Corner._rotor_fast, corrector: the drive's torque over the step (one Newton iteration)
+    V_g = pf[j, F_V_G]
+    a = 2.0 * pf[j, F_J] / dt
+    t_st = pf[j, F_T_ST]
+    w_s = pf[j, F_W_S]
+    c_m = pf[j, F_C_M]
+    c_2 = pf[j, F_C_2]
+    q_in = sc[j, C_Q_IN]
+    t_node = pi[j, I_T_NODE]
+    n_node = pi[j, I_N_NODE]
+    wm = w
+    dp, dH = _lookup(xe, ye, se, t_node, n_node, hint, j, H_NODE1, q_in - V_g * wm)
+    th = math.tanh(wm / w_s)
+    g = a * (wm - omega0) - V_g * dp + t_m + t_st * th + c_m * wm + c_2 * wm * abs(wm)
+    dg = a + V_g * V_g * dH + t_st / w_s * (1.0 - th * th) + c_m + 2.0 * c_2 * abs(wm) + k_m
+    wm -= g / dg
+    omega1 = 2.0 * wm - omega0
+    dp, dH = _lookup(xe, ye, se, t_node, n_node, hint, j, H_NODE2, q_in - V_g * wm)
+    if omega1 < 0.0:
+        # the rotor stops within the step: Coulomb friction holds it (pump turns one way)
+        omega1 = 0.0
+        wm = 0.5 * omega0
+        dp, dH = _lookup(xe, ye, se, t_node, n_node, hint, j, H_NODE2, q_in - V_g * wm)
+        t_loss = V_g * dp - t_m + a * omega0 * 0.5 if wm > 0.0 else 0.0
+    else:
+        # the loss torque that closes the discrete rotor balance
+        t_loss = V_g * dp - t_m - a * (wm - omega0)
+    sf[j, S_T_PRED] = t_m
+    sf[j, S_K_PRED] = k_m
+    slope_omega = V_g * dH / dg  # dΩ_m/dq_in
+    omega_m = wm
+    dp_g = dp
+    p_mech = V_g * dp * wm
+    l_node = (q_in - V_g * wm) * dp
+    l_torque = t_loss * wm
+    sf[j, S_OMEGA] = omega1
+    # split of the pump-inlet node loss (leakage / relief / freewheel) at the mean ΔP_g
+    q_rv = 0.0
+    if dp_g > pf[j, F_RV_DP]:
+        # relief valve: the area law of Fig. 2.4, Eq. 2.11-2.13
+        if dp_g <= pf[j, F_RV_CRACK]:
+            area = pf[j, F_RV_LEAK]
+        elif dp_g >= pf[j, F_RV_FULL]:
+            area = pf[j, F_RV_OPEN]
+        else:
+            area = pf[j, F_RV_LEAK] + pf[j, F_RV_SLOPE] * (dp_g - pf[j, F_RV_CRACK])
+        if area > 0.0:
+            cd = pf[j, F_RV_CD]
+            d_h = math.sqrt(4.0 * area / math.pi)
+            dp_cr = pf[j, F_RV_RHO] / 2.0 * (pf[j, F_RV_RE_NU] / (cd * d_h)) ** 2
+            q_rv = cd * area * pf[j, F_RV_S2R] * dp_g / (dp_g * dp_g + dp_cr * dp_cr) ** 0.25
+    q_fw = 0.0
+    if dp_g < 0.0 and -dp_g > 0.0:
+        q_fw = _lookup(xe, ye, se, pi[j, I_T_FW], pi[j, I_N_FW], hint, j, H_FW, -dp_g)[0]
+    l_rv = q_rv * dp_g
+    l_fw = -q_fw * dp_g
+    l_leak = l_node - l_rv - l_fw
+    if dp_g > 1.0 or dp_g < -1.0:
+        q_leak = l_leak / dp_g
+    else:
+        q_leak = pf[j, F_LEAK_A] * dp_g + pf[j, F_LEAK_B] * dp_g * abs(dp_g)
+    p_a = sc[j, C_P_A]
+    p_h = p_a + dp_g
+    A_a = pf[j, F_A_A]
+    A_p = pf[j, F_A_P]
+    A_r = pf[j, F_A_R]
+    p_vap = pf[j, F_P_VAP]
+    f_n = sc[j, C_F_N]
+    f_void = sc[j, C_F_VOID]
+    pc_x = sc[j, C_PC_X]
+    # cylinder pressures and force (absolute, then relative to the static gas force)
+    if v >= 0.0:
+        p_r = p_h
+        p_c = pc_x
+        slope = A_a * A_a * dH * (1.0 - V_g * slope_omega) + sc[j, C_S_VAL]
+    else:
+        p_r = f_n * p_h + f_void * p_vap
+        p_c = f_n * (p_h + pc_x) + f_void * p_vap
+        slope = f_n * A_r * A_r * dH * (1.0 - V_g * slope_omega) + sc[j, C_S_VAL]
+    f_rep = p_r * A_a - p_c * A_p + _P_ATM * A_r - pf[j, F_F_STATIC]
+    # Eq. 2.14 with the sign smoothed
+    f_vs = pf[j, F_F_VS]
+    thf = math.tanh(v / f_vs)
+    f_fric = pf[j, F_F_C] * v + pf[j, F_F_ST] * thf
+    slope += pf[j, F_F_C] + pf[j, F_F_ST] / f_vs * (1.0 - thf * thf)
+    force = f_rep + f_fric
+    # volumes
+    dv_cav = sc[j, C_DV_CAV]
+    v_cav = sf[j, S_V_CAV] + dv_cav
+    v_cav = v_cav if v_cav > 0.0 else 0.0
+    sf[j, S_V_CAV] = v_cav
+    vg = sf[j, S_V_GAS] + (sc[j, C_Q_B] - q_in) * dt
+    sf[j, S_V_GAS] = vg
+    s_int = sf[j, S_STROKE_INT] + v * dt
+    sf[j, S_STROKE_INT] = s_int
+    # powers (step means)
+    p_damper = force * v
+    p_hyd = dp_g * q_in
+    p_fric = f_fric * v
+    p_em = t_m * omega_m
+    loss_el = p_cu + p_cond + p_sw + p_load + (p_ctrl if pi[j, I_CTRL_FROM_BUS] != 0 else 0.0)
+    loss_valves = sc[j, C_LOSS_V]
+    losses = loss_valves + p_fric + l_node + l_torque + loss_el
+    # energies
+    e_mech = sf[j, S_E_MECH] + p_damper * dt
+    e_hyd = sf[j, S_E_HYD] + p_hyd * dt
+    e_dc = sf[j, S_E_DC] + p_dc * dt
+    e_loss = sf[j, S_E_LOSS] + losses * dt
+    e_load = sf[j, S_E_LOAD] + p_load * dt
+    sf[j, S_E_MECH] = e_mech
+    sf[j, S_E_HYD] = e_hyd
+    sf[j, S_E_DC] = e_dc
+    sf[j, S_E_LOSS] = e_loss
+    sf[j, S_E_LOAD] = e_load
+    k = si[j, J_K] + 1
+    si[j, J_K] = k
+    e_stored = 0.5 * pf[j, F_J] * omega1 * omega1 - pf[j, F_E_KIN] + e_l1 - pf[j, F_E_MAG0] + pf[j, F_E_OIL]
+    # Accumulator.stored_work: −∫(P − P_atm) dV from V0, P·V^γ = const (Eq. 2.10)
+    g1 = 1.0 - pf[j, F_ACC_G]
+    w_gas = -pf[j, F_ACC_C] * (vg**g1 - pf[j, F_ACC_V0G1]) / g1
+    e_stored += (
+        (w_gas + _P_ATM * (vg - pf[j, F_ACC_V0]))
+        - pf[j, F_E_GAS0]
+        + (pf[j, F_ACC_P0] - _P_ATM) * A_r * s_int
+        + (_P_ATM - p_vap) * v_cav
+    )
+    residual = e_mech - e_dc - e_loss - e_stored
+    # efficiencies (Eq. 2.16-2.19)
+    q_g = V_g * omega_m + q_leak
+    t_h = V_g * dp_g
+    pq = dp_g * q_g
+    # thermal: mean losses over thermal_update_s
+    acc0 = sf[j, S_TH_ACC0] + dt
+    sf[j, S_TH_ACC0] = acc0
+    sf[j, S_TH_ACC1] += (p_cu + pf[j, F_TH_K0] * omega_m + pf[j, F_TH_K1] * omega_m * omega_m) * dt
+    sf[j, S_TH_ACC2] += pf[j, F_TH_K2] * omega_m * omega_m * dt
+    oi[OI_STEP, j] = k
+    of[O_DT, j] = dt
+    of[O_STROKE, j] = x
+    of[O_STROKE_V, j] = v_exc
+    # the reply: the step's force linearised about the excitation's velocity, F̄ + s·(v_k − v̄)
+    of[O_FORCE, j] = force + slope * (v_exc - v)
+    of[O_SLOPE, j] = slope
+    of[O_F_FRIC, j] = f_fric
+    of[O_P_R, j] = p_r
+    of[O_P_C, j] = p_c
+    of[O_P_A, j] = p_a
+    of[O_DP_G, j] = dp_g
+    of[O_Q_G, j] = q_g
+    of[O_Q_LEAK, j] = q_leak
+    of[O_V_GAS, j] = vg
+    ob[OB_CAV, j] = v_cav > 0.0 or f_void > 0.0 or dv_cav > 0.0 or p_r < p_vap
+    ob[OB_RELIEF, j] = q_rv > 0.0
+    ob[OB_OVERRUN, j] = dp_g < 0.0 and omega_m > 0.0
+    ob[OB_REGEN, j] = p_term >= -1e-9 * (abs(p_em_d) + 1.0)
+    ob[OB_VL, j] = sc[j, C_VL] != 0.0
+    ob[OB_CL, j] = sc[j, C_CL] != 0.0
+    of[O_OMEGA, j] = omega1
+    of[O_SPEED_EST, j] = sc[j, C_WF_END]
+    of[O_THETA, j] = theta % _TWO_PI
+    of[O_T_H, j] = t_h
+    of[O_T_M, j] = t_m
+    of[O_T_LOSS, j] = t_loss
+    of[O_I_D, j] = i_avg_re
+    of[O_I_Q, j] = i_avg_im
+    of[O_I_D_REF, j] = sc[j, C_IR_RE]
+    of[O_I_Q_REF, j] = sc[j, C_IR_IM]
+    of[O_V_D, j] = sc[j, C_UAVG_RE]
+    of[O_V_Q, j] = sc[j, C_UAVG_IM]
+    of[O_V_D_REF, j] = sc[j, C_UREF_RE]
+    of[O_V_Q_REF, j] = sc[j, C_UREF_IM]
+    of[O_V_DC, j] = V_dc
+    of[O_I_DC, j] = p_dc / V_dc
+    of[O_P_DAMPER, j] = p_damper
+    of[O_P_HYD, j] = p_hyd
+    of[O_P_MECH, j] = p_mech
+    of[O_P_EM, j] = p_em
+    of[O_P_DC, j] = p_dc
+    of[O_L_VALVES, j] = loss_valves
+    of[O_L_FRIC, j] = p_fric
+    of[O_L_LEAK, j] = l_leak
+    of[O_L_TORQUE, j] = l_torque
+    of[O_P_CU, j] = p_cu
+    of[O_P_COND, j] = p_cond
+    of[O_P_SW, j] = p_sw
+    of[O_P_CTRL, j] = p_ctrl
+    of[O_P_LOAD, j] = p_load
+    of[O_ETA_V, j] = V_g * omega_m / q_g if q_g > 1e-9 else _NAN
+    of[O_ETA_HM, j] = t_m / t_h if t_h > 1e-6 else _NAN
+    of[O_ETA_E, j] = p_dc / p_em if p_em > 1e-6 else _NAN
+    of[O_ETA_T, j] = p_dc / pq if pq > 1e-6 else _NAN
+    of[O_E_DAMPER, j] = e_mech
+    of[O_E_DC, j] = e_dc
+    of[O_E_LOSS, j] = e_loss
+    of[O_E_LOAD, j] = e_load
+    of[O_Q_RV, j] = q_rv
+    of[O_Q_FW, j] = q_fw
+    of[O_V_CAV, j] = v_cav
+    of[O_L_RV, j] = l_rv
+    of[O_L_FW, j] = l_fw
+    of[O_E_MECH, j] = e_mech
+    of[O_E_STORED, j] = e_stored
+    of[O_RESIDUAL, j] = residual
+    of[O_E_HYD, j] = e_hyd
+    of[O_FORCE_MEAN, j] = force
+    of[O_V_MEAN, j] = v
+    return acc0 >= pf[j, F_TH_UPD]
+
+
+@_jit
+def _lane_sm(j: int, pf: Any, sf: Any, si: Any, sc: Any, meas: Any, of: Any, ob: Any, oi: Any) -> None:
+    """The measured conditions of Table 5.1 and the FAULT transition (S3 on any), the fault flags
+    (measured, cavitation, relief valve open) and the temperatures of the lane."""
+    t_w = sf[j, S_T_W]
+    t_mag = sf[j, S_T_MAG]
+    oc = abs(sc[j, C_I_PK]) > pf[j, F_I_TRIP]
+    ot = t_w > pf[j, F_TW_TRIP] or t_mag > pf[j, F_TM_TRIP]
+    ov = pf[j, F_V_DC] > pf[j, F_V_TRIP]
+    meas[j, 0] = oc
+    meas[j, 1] = ot
+    meas[j, 2] = ov
+    flags = 0
+    if oc or ot or ov:
+        si[j, J_SM] = 3
+        flags = (1 if oc else 0) | (2 if ot else 0) | (4 if ov else 0)
+    if ob[OB_CAV, j]:
+        flags |= _CAV_BIT
+    if ob[OB_RELIEF, j]:
+        flags |= _OVP_BIT
+    oi[OI_FLAGS, j] = flags
+    oi[OI_STATE, j] = si[j, J_SM]
+    of[O_T_W, j] = t_w
+    of[O_T_MAG, j] = t_mag
+    of[O_T_HOUSE, j] = sf[j, S_T_HOUSE]
+
+
+@_jit
+def step_lanes(
+    x: Any, v: Any, v_exc: Any, zs: Any, zu: Any, dt: float, pf: Any, pi: Any, sf: Any, si: Any, hint: Any,
+    xe: Any, ye: Any, se: Any, sc: Any, meas: Any, of: Any, ob: Any, oi: Any, need: Any, due: Any,
+) -> tuple[int, int]:  # fmt: skip
+    """One step of every lane (``x``: stroke, ``v``: step-mean and ``v_exc``: excitation stroke
+    velocity, ``zs``/``zu``: body and hub velocities of the semi-active laws) → (lanes waiting for
+    their diode bridge, lanes whose thermal step is due); see the module docstring."""
+    n_need = 0
+    n_due = 0
+    for j in range(x.shape[0]):
+        if _lane_first(j, v[j], dt, zs[j], zu[j], pf, pi, sf, si, hint, xe, ye, se, sc):
+            need[j] = True
+            n_need += 1
+            continue
+        need[j] = False
+        d = _lane_second(j, x[j], v[j], v_exc[j], dt, pf, pi, sf, si, hint, xe, ye, se, sc, of, ob, oi)
+        due[j] = d
+        if d:
+            n_due += 1
+        else:
+            _lane_sm(j, pf, sf, si, sc, meas, of, ob, oi)
+    return n_need, n_due
+
+
+@_jit
+def finish_lanes(
+    lanes: Any, x: Any, v: Any, v_exc: Any, dt: float, pf: Any, pi: Any, sf: Any, si: Any, hint: Any, xe: Any,
+    ye: Any, se: Any, sc: Any, meas: Any, of: Any, ob: Any, oi: Any, due: Any,
+) -> int:  # fmt: skip
+    """The rest of the step of ``lanes`` (their diode bridge's averages in ``sc``) → lanes due a thermal step."""
+    n_due = 0
+    for j in lanes:
+        d = _lane_second(j, x[j], v[j], v_exc[j], dt, pf, pi, sf, si, hint, xe, ye, se, sc, of, ob, oi)
+        due[j] = d
+        if d:
+            n_due += 1
+        else:
+            _lane_sm(j, pf, sf, si, sc, meas, of, ob, oi)
+    return n_due
+
+
+@_jit
+def state_machine_lanes(lanes: Any, pf: Any, sf: Any, si: Any, sc: Any, meas: Any, of: Any, ob: Any, oi: Any) -> None:
+    """:func:`_lane_sm` of ``lanes`` (after their thermal step)."""
+    for j in lanes:
+        _lane_sm(j, pf, sf, si, sc, meas, of, ob, oi)
+
+
+def _check() -> None:
+    for names, n in ((PF_NAMES, NPF), (SF_NAMES, NSF), (SC_NAMES, NSC), (OUT_FLOAT, NOF)):
+        assert len(set(names)) == n
+    assert np.dtype(np.float64).itemsize == 8
+
+
+_check()
