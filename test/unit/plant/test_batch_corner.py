@@ -163,3 +163,56 @@ def test_b1_correction_equals_the_scalar_corners() -> None:
     assert not batch.can_correct
     with pytest.raises(RuntimeError, match="correct"):
         batch.correct([0.0])
+
+
+def test_lanes_are_bit_identical_alone_and_in_a_batch() -> None:
+    # a lane's numbers do not depend on what else the batch holds (the kernels' per-lane state,
+    # scratch rows and table hints, the diode lanes finished after the others, the thermal steps)
+    n = 300
+    runs, templates = [], []
+    for j, (mode, values, stage) in enumerate(LAWS):
+        cal = ("design", "prototype")[j % 2]
+        runs.append(road_run(make_corner(cal, mode, values, stage), n, seed=30 + j, semi_active=True)[0])
+        templates.append(make_corner(cal, mode, values, stage))
+    lanes = [0, 3, 8, 1, 7, 4, 2, 6, 5, 0, 8]
+    batch = BatchCorner.from_corners(templates, lanes)
+    alone = [BatchCorner.from_corners([templates[t]]) for t in lanes]
+    # lanes 1 and 9 trip (overcurrent: S3, the body diodes), lane 4 has a corner fault
+    faults = {60: [(1, "OVERCURRENT", 0.02), (4, "EXCITATION_TIMEOUT", 0.05)], 150: [(9, "OVERCURRENT", 0.0)]}
+    got: list[dict[str, Any]] = []
+    ref: list[list[dict[str, Any]]] = [[] for _ in lanes]
+    for k in range(n - 1):
+        for lane, code, dur in faults.get(k, []):
+            batch.inject_fault(lane, code, dur)
+            alone[lane].inject_fault(0, code, dur)
+        e = [runs[t][k] for t in lanes]
+        nxt = [runs[t][k + 1] for t in lanes]
+        cols = {name: np.array([x[name] for x in e]) for name in ("x", "v", "zs", "zu", "a")}
+        vbar = np.array([(b["x"] - a["x"]) / DT for a, b in zip(e, nxt, strict=True)])
+        batch.step_corrected(cols["x"], cols["v"], DT, cols["zs"], cols["zu"], cols["a"])
+        got.append(batch.correct(vbar))
+        for j, one in enumerate(alone):
+            c1 = {name: c[j : j + 1] for name, c in cols.items()}
+            one.step_corrected(c1["x"], c1["v"], DT, c1["zs"], c1["zu"], c1["a"])
+            ref[j].append(one.correct(vbar[j : j + 1]))
+    for j in range(len(lanes)):
+        for f in OUTPUT_FIELDS:
+            np.testing.assert_array_equal(
+                np.array([r[f][j] for r in got]), np.array([r[f][0] for r in ref[j]]), err_msg=f"lane {j}: {f}"
+            )
+    assert {int(got[-1]["control_state"][j]) for j in (1, 9)} == {3}
+
+
+def test_b1_equals_scalar_corner_across_the_angle_rebase() -> None:
+    # the drive rewinds its angle by whole turns past 1e6 rad, the Hall estimator with it
+    def near_rebase() -> Any:
+        c = make_corner("prototype", "constant_ceq", {"ceq_mA_per_rpm": 6.0}, None)
+        c.drive._theta = 1e6 - 40.0
+        c.drive.hall.reset(1e6 - 40.0)
+        return c
+
+    exc, ref = road_run(near_rebase(), 400)
+    got = _replay(BatchCorner.from_corners([near_rebase()]), exc)
+    _compare(ref, got)
+    assert ref[0].electrical_angle != ref[-1].electrical_angle
+    assert max(o.pump_speed for o in ref) > 50.0
