@@ -20,6 +20,7 @@ import signal
 import sys
 import tempfile
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -262,6 +263,22 @@ def _bag_drops(bag_dir: str) -> dict[str, int] | None:
         return None
 
 
+def _band_from_monitor(monitor: _Monitor | None, summary: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The loss-split band of a run without a bag, from the corner states ``up``'s monitor sampled."""
+    from regen_suspension.studies.uncertainty import band_document
+    from regen_suspension.topics import CORNERS
+
+    p_dc = [float(v) for v in summary.get("mean_power_dc_W", [])]
+    p_d = [float(v) for v in summary.get("mean_power_damper_W", [])]
+    if monitor is None or len(p_dc) != len(CORNERS) or any(not monitor.loss_split.samples.get(c) for c in CORNERS):
+        return None
+    ls = monitor.loss_split
+    alt = [p + ls.delta_W(c) for p, c in zip(p_dc, CORNERS, strict=True)]
+    n = min(ls.samples[c] for c in CORNERS)
+    how = f"speed-end difference sampled from the corner states up received (>= {n} per corner)"
+    return band_document(p_dc, p_d, alt, ls.k_omega, how)
+
+
 class _Monitor:
     """A small rclpy node in the ``up`` process: progress, axle power and the fault log."""
 
@@ -271,7 +288,8 @@ class _Monitor:
 
         from regen_suspension import topics
         from regen_suspension.nodes._runtime import fault_qos
-        from regen_suspension_msgs.msg import AxlePower, Fault, VehicleState
+        from regen_suspension.studies.uncertainty import SampledLossSplit, speed_loss_W_per_radps
+        from regen_suspension_msgs.msg import AxlePower, CornerState, Fault, VehicleState
 
         self.rclpy = rclpy
         self.context = rclpy.Context()
@@ -293,6 +311,16 @@ class _Monitor:
                 AxlePower, f"{ns}/{a}/{topics.AXLE_POWER}", lambda m, a=a: self._on_power(a, m), 10
             )
         self.node.create_subscription(Fault, topics.in_namespace(ns, topics.FAULTS), self._on_fault, fault_qos())
+        # the loss-split band of a run without a bag: the speed-end difference sampled from the corner
+        # states (100 Hz), as `analyze` samples them from a bag (loss_split is one per power stage)
+        self.loss_split = SampledLossSplit(speed_loss_W_per_radps("prototype"))
+        for c in topics.CORNERS:
+            self.node.create_subscription(
+                CornerState,
+                f"{ns}{topics.corner_topic(c, topics.CORNER_STATE)}",
+                lambda m, c=c: self._on_corner_state(c, m),
+                100,
+            )
 
     def _on_state(self, m: Any) -> None:
         self.sim_time = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
@@ -300,6 +328,10 @@ class _Monitor:
 
     def _on_power(self, axle: str, m: Any) -> None:
         self.power[axle] = m.power_sum
+
+    def _on_corner_state(self, corner: str, m: Any) -> None:
+        on = m.control_state.value == 2 and (m.current_q != 0.0 or m.current_d != 0.0)
+        self.loss_split.add(corner, m.power_loss_inverter_switching, m.pump_speed, on)
 
     def _on_fault(self, m: Any) -> None:
         name = FAULT_NAMES.get(m.code, str(m.code))
@@ -590,7 +622,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
 
         extra["uncertainty"] = summary_band_from_bag(bag_dir, summary) or {"note": "no corner states in the bag"}
     else:
-        extra["uncertainty"] = {"note": "a distributed run reports the band with --bag (or use --batch)"}
+        extra["uncertainty"] = _band_from_monitor(monitor, summary) or {"note": "no corner states received"}
     lost = sum((drops or {}).values())
     if not error and not dead_nodes and not args.log_dir and clean and extra.get("complete") and not lost:
         import shutil

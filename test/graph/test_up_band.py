@@ -1,5 +1,6 @@
-"""End to end: a distributed `up --bag` run reports the loss-split band of P_g and η_g (issue 12),
-booked from its bag's corner states, and it agrees with the batch run's exact booking."""
+"""End to end: a distributed `up` run reports the loss-split band of P_g and η_g (issue 12), booked
+from its bag's corner states with --bag and from the corner states `up` received without one, and
+both agree with the batch run's exact booking."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ def test_up_bag_band_equals_the_batch_band(procs: Processes, tmp_path: Path) -> 
     runs = {
         "graph": ["up", "--duration", "2", "--bag", str(tmp_path / "bag"), "--json", str(tmp_path / "g.json")],
         "batch": ["up", "--batch", "--duration", "2", "--json", str(tmp_path / "b.json")],
-        "plain": ["up", "--duration", "1", "--json", str(tmp_path / "p.json")],
+        "plain": ["up", "--duration", "2", "--json", str(tmp_path / "p.json")],
     }
     for argv in runs.values():
         p = procs.start([CLI, *argv, "--quiet"])
@@ -32,5 +33,10 @@ def test_up_bag_band_equals_the_batch_band(procs: Processes, tmp_path: Path) -> 
     assert g["harvested_power_W"]["high"] == pytest.approx(b["harvested_power_W"]["high"], rel=0.01)
     assert g["eta_g"]["low"] < g["eta_g"]["high"]
     assert set(g["axles"]) == {"front", "rear"} and len(g["corners"]) == 4
-    # without a bag the corners' loss split is not on the wire: the summary says so
-    assert "--bag" in json.loads((tmp_path / "p.json").read_text())["extra"]["uncertainty"]["note"]
+    # without a bag: sampled from the corner states up's monitor received (it may miss the first ones)
+    p = json.loads((tmp_path / "p.json").read_text())["extra"]["uncertainty"]
+    assert "up received" in p["method"], p
+    assert p["harvested_power_W"]["value"] == pytest.approx(b["harvested_power_W"]["value"], rel=1e-6)
+    assert p["harvested_power_W"]["high"] == pytest.approx(b["harvested_power_W"]["high"], rel=0.02)
+    assert p["harvested_power_W"]["high"] != p["harvested_power_W"]["value"]
+    assert set(p["axles"]) == {"front", "rear"} and len(p["corners"]) == 4
