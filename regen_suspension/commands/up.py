@@ -264,19 +264,19 @@ def _bag_drops(bag_dir: str) -> dict[str, int] | None:
 
 
 def _band_from_monitor(monitor: _Monitor | None, summary: Mapping[str, Any]) -> dict[str, Any] | None:
-    """The loss-split band of a run without a bag, from the corner states ``up``'s monitor sampled."""
-    from regen_suspension.studies.uncertainty import band_document
+    """The loss-split band of a run without a bag, from the energies the corners report in /diagnostics."""
+    from regen_suspension.studies.uncertainty import band_document, speed_loss_W_per_radps
     from regen_suspension.topics import CORNERS
 
     p_dc = [float(v) for v in summary.get("mean_power_dc_W", [])]
     p_d = [float(v) for v in summary.get("mean_power_damper_W", [])]
-    if monitor is None or len(p_dc) != len(CORNERS) or any(not monitor.loss_split.samples.get(c) for c in CORNERS):
+    ls = monitor.loss_split if monitor is not None else {}
+    if len(p_dc) != len(CORNERS) or any(ls.get(c, (0.0, 0.0, 0.0))[2] <= 0.0 for c in CORNERS):
         return None
-    ls = monitor.loss_split
-    alt = [p + ls.delta_W(c) for p, c in zip(p_dc, CORNERS, strict=True)]
-    n = min(ls.samples[c] for c in CORNERS)
-    how = f"speed-end difference sampled from the corner states up received (>= {n} per corner)"
-    return band_document(p_dc, p_d, alt, ls.k_omega, how)
+    alt = [p + (ls[c][0] - ls[c][1]) / ls[c][2] for p, c in zip(p_dc, CORNERS, strict=True)]
+    t = min(ls[c][2] for c in CORNERS)
+    how = f"energies booked by the corner nodes every step, reported in /diagnostics (first {t:.0f} s of sim time)"
+    return band_document(p_dc, p_d, alt, speed_loss_W_per_radps("prototype"), how)
 
 
 class _Monitor:
@@ -284,12 +284,12 @@ class _Monitor:
 
     def __init__(self, domain_id: int, prefix: str = "") -> None:
         import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.signals import SignalHandlerOptions
 
         from regen_suspension import topics
         from regen_suspension.nodes._runtime import fault_qos
-        from regen_suspension.studies.uncertainty import SampledLossSplit, speed_loss_W_per_radps
-        from regen_suspension_msgs.msg import AxlePower, CornerState, Fault, VehicleState
+        from regen_suspension_msgs.msg import AxlePower, Fault, VehicleState
 
         self.rclpy = rclpy
         self.context = rclpy.Context()
@@ -311,16 +311,12 @@ class _Monitor:
                 AxlePower, f"{ns}/{a}/{topics.AXLE_POWER}", lambda m, a=a: self._on_power(a, m), 10
             )
         self.node.create_subscription(Fault, topics.in_namespace(ns, topics.FAULTS), self._on_fault, fault_qos())
-        # the loss-split band of a run without a bag: the speed-end difference sampled from the corner
-        # states (100 Hz), as `analyze` samples them from a bag (loss_split is one per power stage)
-        self.loss_split = SampledLossSplit(speed_loss_W_per_radps("prototype"))
-        for c in topics.CORNERS:
-            self.node.create_subscription(
-                CornerState,
-                f"{ns}{topics.corner_topic(c, topics.CORNER_STATE)}",
-                lambda m, c=c: self._on_corner_state(c, m),
-                100,
-            )
+        # the loss-split band of a run without a bag: each corner node reports its meter's energies
+        # (booked every step, as run_batch_with_band does) in its 1 Hz /diagnostics
+        self.loss_split: dict[str, tuple[float, float, float]] = {}
+        self.node.create_subscription(
+            DiagnosticArray, topics.in_namespace(ns, topics.DIAGNOSTICS), self._on_diagnostics, 50
+        )
 
     def _on_state(self, m: Any) -> None:
         self.sim_time = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
@@ -329,9 +325,15 @@ class _Monitor:
     def _on_power(self, axle: str, m: Any) -> None:
         self.power[axle] = m.power_sum
 
-    def _on_corner_state(self, corner: str, m: Any) -> None:
-        on = m.control_state.value == 2 and (m.current_q != 0.0 or m.current_d != 0.0)
-        self.loss_split.add(corner, m.power_loss_inverter_switching, m.pump_speed, on)
+    def _on_diagnostics(self, m: Any) -> None:
+        from regen_suspension.studies.uncertainty import LOSS_SPLIT_KEYS
+
+        for st in m.status:
+            corner = st.hardware_id.removeprefix("regen_damper_")
+            kv = {x.key: x.value for x in st.values}
+            if corner != st.hardware_id and all(k in kv for k in LOSS_SPLIT_KEYS):
+                e_sw, e_speed, t = (float(kv[k]) for k in LOSS_SPLIT_KEYS)
+                self.loss_split[corner] = (e_sw, e_speed, t)
 
     def _on_fault(self, m: Any) -> None:
         name = FAULT_NAMES.get(m.code, str(m.code))
@@ -567,6 +569,13 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
                     f"front {pw['front']:.1f} W, rear {pw['rear']:.1f} W, faults {sum(monitor.faults.values())}",
                 )
             bar.update(monitor.sim_time)
+        if not bag_dir:  # the corners' last /diagnostics (the band's energies) may still be on the way
+            t_end = math.floor(float(rv["duration"]) + 1e-9)
+            deadline = time.monotonic() + 1.0
+            while time.monotonic() < deadline and any(
+                monitor.loss_split.get(c, (0.0, 0.0, 0.0))[2] < t_end - 1e-6 for c in topics.CORNERS
+            ):
+                monitor.spin(0.05)
         sweep()
     finally:
         # a second Ctrl-C while stopping must not leave children behind: keep our handler

@@ -59,6 +59,7 @@ from regen_suspension.plant.corner_unit import (
     check_damping,
     parse_fault_schedule,
 )
+from regen_suspension.studies.uncertainty import LOSS_SPLIT_KEYS, LossSplitMeter
 from regen_suspension_msgs.msg import ControlState, CornerExcitation, CornerId, CornerState, DamperForce, Fault
 from regen_suspension_msgs.srv import CornerCommand, InjectFault
 
@@ -107,6 +108,7 @@ class CornerControllerNode(Node):
             ns,
         )
         self.corner = self.unit.corner
+        self._loss_split = LossSplitMeter(1, self.params["calibration"])
         self.unit.dissipative = bool(self.params["dissipative_load"])
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
@@ -208,6 +210,7 @@ class CornerControllerNode(Node):
             self._sync_clock(sec * 1_000_000_000 + nsec)
             self._set_fault(Fault.EXCITATION_TIMEOUT, False, 0.0, 0.0, "stall over: answering again")
         r = self.unit.step(step, dt, stroke, velocity, hub_a, body_a)
+        self._loss_split.record((self.unit.out,), dt)  # as run_batch_with_band records it
         reply = encode_damper_force(
             sec,
             nsec,
@@ -353,6 +356,11 @@ class CornerControllerNode(Node):
         if out is not None:
             kv["temperature_winding_degC"] = f"{out.temperature_winding:.1f}"
             kv["energy_dc_J"] = f"{out.energy_dc:.3f}"
+        # the loss-split band's two energies (studies.uncertainty), so a run without a bag has its band
+        ls = self._loss_split
+        kv[LOSS_SPLIT_KEYS[0]] = f"{ls.e_switching_J[0]:.17g}"
+        kv[LOSS_SPLIT_KEYS[1]] = f"{ls.e_speed_J[0]:.17g}"
+        kv[LOSS_SPLIT_KEYS[2]] = f"{ls.time_s:.17g}"
         arr = diagnostic_array(self, f"regen_damper_{self.corner_name}", level, message, kv)
         arr.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(arr)

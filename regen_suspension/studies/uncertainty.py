@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "LOSS_SPLIT_KEYS",
     "LossSplitMeter",
-    "SampledLossSplit",
     "band",
     "band_document",
     "band_from_alternative",
@@ -39,6 +39,10 @@ __all__ = [
     "speed_loss_W_per_radps",
     "summary_band",
 ]
+
+#: the /diagnostics keys a corner node reports its :class:`LossSplitMeter` under: booked switching
+#: energy [J], speed-end energy [J], time recorded [s]
+LOSS_SPLIT_KEYS = ("loss_split_switching_J", "loss_split_speed_J", "loss_split_time_s")
 
 # the bridge conducts current in S2 RUNNING (control_state 2) with a non-zero dq current
 _RUNNING = 2
@@ -96,31 +100,6 @@ def band_from_samples(
     if p.size == 0:
         return math.nan
     return float(np.mean(np.where(on, p - k_omega_W_per_radps * np.abs(w), 0.0)))
-
-
-class SampledLossSplit:
-    """:func:`band_from_samples` as a running mean, fed one corner state at a time (a live run).
-
-    What ``up`` keeps of the corner states it receives when the run has no bag: two
-    sums per corner, not the samples.
-    """
-
-    def __init__(self, k_omega_W_per_radps: float) -> None:
-        self.k_omega = k_omega_W_per_radps
-        self.samples: dict[str, int] = {}
-        self._sum: dict[str, float] = {}
-
-    def add(self, corner: str, power_switching_W: float, pump_speed_radps: float, conducting: bool) -> None:
-        """One sampled corner state: its switching loss, rotor speed and whether the bridge conducts."""
-        self.samples[corner] = self.samples.get(corner, 0) + 1
-        if conducting:
-            d = power_switching_W - self.k_omega * abs(pump_speed_radps)
-            self._sum[corner] = self._sum.get(corner, 0.0) + d
-
-    def delta_W(self, corner: str) -> float:
-        """Mean DC-power difference speed end - current end [W] of ``corner`` (nan before any sample)."""
-        n = self.samples.get(corner, 0)
-        return self._sum.get(corner, 0.0) / n if n else math.nan
 
 
 def conducting(out: Any) -> bool:

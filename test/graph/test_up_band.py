@@ -1,6 +1,6 @@
 """End to end: a distributed `up` run reports the loss-split band of P_g and η_g (issue 12), booked
-from its bag's corner states with --bag and from the corner states `up` received without one, and
-both agree with the batch run's exact booking."""
+from its bag's corner states with --bag and, without one, from the energies the corner nodes book
+every step and report in /diagnostics; both agree with the batch run's exact booking."""
 
 from __future__ import annotations
 
@@ -33,10 +33,11 @@ def test_up_bag_band_equals_the_batch_band(procs: Processes, tmp_path: Path) -> 
     assert g["harvested_power_W"]["high"] == pytest.approx(b["harvested_power_W"]["high"], rel=0.01)
     assert g["eta_g"]["low"] < g["eta_g"]["high"]
     assert set(g["axles"]) == {"front", "rear"} and len(g["corners"]) == 4
-    # without a bag: sampled from the corner states up's monitor received (it may miss the first ones)
+    # without a bag: the energies the corner nodes booked every step, as the batch books them
     p = json.loads((tmp_path / "p.json").read_text())["extra"]["uncertainty"]
-    assert "up received" in p["method"], p
+    assert "/diagnostics" in p["method"], p
     assert p["harvested_power_W"]["value"] == pytest.approx(b["harvested_power_W"]["value"], rel=1e-6)
-    assert p["harvested_power_W"]["high"] == pytest.approx(b["harvested_power_W"]["high"], rel=0.02)
+    assert p["harvested_power_W"]["high"] == pytest.approx(b["harvested_power_W"]["high"], rel=1e-6)
+    assert p["eta_g"]["high"] == pytest.approx(b["eta_g"]["high"], rel=1e-6)
     assert p["harvested_power_W"]["high"] != p["harvested_power_W"]["value"]
     assert set(p["axles"]) == {"front", "rear"} and len(p["corners"]) == 4
