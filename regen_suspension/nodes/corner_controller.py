@@ -320,6 +320,10 @@ class CornerControllerNode(Node):
         values = list(self._state_values(out))
         ix = self._state_index
         values[ix["fault_flags"]] = int(out.fault_flags)
+        # the damper force of the state is the step-mean force F̄ the corner computed, not the
+        # reply's linearisation F_k = F̄ - s·(v̄ - v_k) at the excitation's velocity (hundreds of N
+        # apart while the stroke accelerates, and far more where the slope is steep)
+        values[ix["force"]] = out.force_mean
         values[ix["step"]] = int(out.step)
         ns = self.get_clock().now().nanoseconds
         # raw CDR (nodes/_cdr.py): filling and serializing the 70-field message object costs ~60 µs

@@ -558,7 +558,7 @@ class RoadVehicleNode(Node):
                 exc.road_m,
                 exc.stroke_m,
                 exc.stroke_velocity_mps,
-                out.force,
+                self.plant.applied_force_N,  # step-mean applied, not the replies' linearisation at v_k
                 v.k_s * exc.stroke_m,
                 exc.tyre_force_N - v.k_u * v.delta0,
             )

@@ -552,6 +552,7 @@ class VehiclePlant:
         self.to_load = False
         self.battery_full_events = 0
         self.last: StepOutcome | None = None
+        self._last_exc: Any = None  # the excitation of the step last integrated
 
     @property
     def done(self) -> bool:
@@ -579,6 +580,21 @@ class VehiclePlant:
             self.cfg.speed_mps,
         )
 
+    @property
+    def applied_force_N(self) -> FloatArray:
+        """The damper forces the vehicle applied over the last step, as step means [N].
+
+        The replies' linearisation at the step-mean stroke velocity the vehicle realised,
+        ``F_k + s·(v̄ − v_k)`` with ``v̄ = (x_{k+1} − x_k)/dt`` (what the damper work is
+        booked with); zeros before the first step.
+        """
+        if self._last_exc is None or self.last is None:
+            return np.zeros(self.n_corners)
+        x0, v0 = self._last_exc.stroke_m, self._last_exc.stroke_velocity_mps
+        x1 = self.vehicle.corner_kinematics(self.state, self.road[self.k]).stroke_m
+        v_mean = (x1 - x0) / self.dt
+        return np.asarray(self.last.force + self.last.slope * (v_mean - v0), dtype=float)
+
     def close_step(self, coord: LockstepCoordinator, now_s: float | None = None) -> StepOutcome:
         """Close the coordinator's open step; missing corners get the fail-safe damping."""
         exc = self.exc
@@ -604,6 +620,7 @@ class VehiclePlant:
         self.recorder.record(exc, out.force, out.power_damper, p_dc, out.substituted, p_load)
         self.battery.step(float(p_bus.sum()), self.dt)
         self.last = out
+        self._last_exc = exc
         self.k = k + 1
 
     def summary(self) -> Summary:

@@ -93,8 +93,9 @@ def record_road_run(
 
     def on_step(exc: Any, out: Any) -> None:
         k = plant.k
-        rec["v"][k] = exc.stroke_velocity_mps
-        rec["f"][k] = out.force
+        # the corners' step means (v̄, F̄): the reply's force is a linearisation at v_k
+        rec["v"][k] = [u.out.stroke_velocity_mean if u.out is not None else math.nan for u in units]
+        rec["f"][k] = [u.out.force_mean if u.out is not None else math.nan for u in units]
         rec["a"][k] = exc.body_accel_mps2
         for i, u in enumerate(units):
             o = u.out

@@ -13,7 +13,7 @@ float64 dt                 # last lockstep step length [s]
 # Kinematics and force
 float64 stroke             # [m], + extension
 float64 stroke_velocity    # [m/s], + extension
-float64 force              # damper force at the piston [N], + resists extension
+float64 force              # step-mean damper force at the piston over the step [N], + resists extension
 float64 force_slope        # dF/dv [N*s/m]
 float64 force_friction     # piston friction F_f = c_p*v + F_st*sign(v) (Eq. 2.14) [N]
 

@@ -21,7 +21,7 @@ float64[4] hub_acceleration # [m/s^2]
 float64[4] road_height      # road under each tyre [m]
 float64[4] stroke           # damper stroke [m], + extension
 float64[4] stroke_velocity  # [m/s], + extension
-float64[4] damper_force     # [N], + resists extension
+float64[4] damper_force     # step-mean damper force applied over the last step [N], + resists extension
 float64[4] spring_force     # dynamic spring force [N], + resists extension
 float64[4] tyre_force       # dynamic tyre force over static [N], + pushing up; static + dynamic >= 0
 bool[4] tyre_contact        # false while the tyre is off the road

@@ -202,3 +202,38 @@ def test_simulate_takes_the_speed_from_the_road_file(tmp_path: Path) -> None:
     p = _cli("simulate", "--road-file", str(road), "--speed", "35", "--out", str(tmp_path / "s.csv"))
     assert p.returncode == 2 and "--speed" in p.stderr and "80" in p.stderr and p.stderr.count("\n") == 1, p.stderr
     assert not (tmp_path / "s.csv").exists()
+
+
+def test_applied_force_is_the_replies_linearisation_at_the_realised_step_mean_velocity() -> None:
+    """``VehiclePlant.applied_force_N`` (what /vehicle/state reports as damper force): F_k + s·(v̄ − v_k)
+    with v̄ from the strokes the vehicle reached, close to the corners' step-mean force and far from
+    the reply's intercept F_k while the stroke accelerates."""
+    from regen_suspension.plant.lockstep import LockstepCoordinator
+    from regen_suspension.plant.run import VehiclePlant, build_units
+
+    cfg = RunConfig(duration_s=0.6)
+    plant = VehiclePlant(cfg, eager_failsafe=False)
+    units = build_units(cfg)
+    coord = LockstepCoordinator(len(units), 10.0)
+    assert not plant.applied_force_N.any()  # nothing applied before the first step
+    rows = []
+    while not plant.done:
+        e = plant.excitation()
+        coord.begin(e.step, 0.0)
+        for i, u in enumerate(units):
+            coord.offer(
+                i,
+                u.step(
+                    e.step, e.dt_s, e.stroke_m[i], e.stroke_velocity_mps[i], e.hub_accel_mps2[i], e.body_accel_mps2[i]
+                ),
+            )
+        out = plant.close_step(coord)
+        x0, v0 = np.array(e.stroke_m), np.array(e.stroke_velocity_mps)
+        plant.advance(out)
+        x1 = plant.vehicle.corner_kinematics(plant.state, plant.road[plant.k]).stroke_m
+        applied = plant.applied_force_N
+        np.testing.assert_allclose(applied, out.force + out.slope * ((x1 - x0) / plant.dt - v0), rtol=1e-12, atol=1e-9)
+        rows.append((applied, out.force, [u.out.force_mean if u.out is not None else np.nan for u in units]))
+    applied, intercept, mean = (np.array([r[j] for r in rows[50:]]) for j in range(3))
+    # (the trial means are at the predicted v̄, 1-2 % off the realised one: 16 N against 51 N here)
+    assert np.median(np.abs(applied - mean)) < 0.5 * np.median(np.abs(applied - intercept))

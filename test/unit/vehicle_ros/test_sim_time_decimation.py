@@ -88,3 +88,37 @@ def test_corner_state_and_diagnostics_by_decimation_on_sim_time(corner_node: Any
     assert [d.header.stamp.sec for d in diags] == [1, 2]
     # the node clock is sim time (set where something is stamped)
     assert node.get_clock().now().nanoseconds == 2_200_000_000
+
+
+def test_corner_state_reports_the_step_mean_force_and_diagnostics_the_loss_split(corner_node: Any) -> None:
+    """``state.force`` is the corner's step-mean force F̄, not the reply's linearisation at v_k."""
+    import math
+
+    from regen_suspension.nodes._cdr import CornerStateCodec, decode_damper_force, encode_excitation
+    from regen_suspension.studies.uncertainty import LOSS_SPLIT_KEYS
+
+    node = corner_node
+    states: list[bytes] = []
+    diags: list[Any] = []
+    node.pub_state.publish = states.append
+    node.pub_diag.publish = diags.append
+    dt = 0.002
+    for k in range(505):  # a 1.5 Hz sine of 0.3 m/s: up to 2.8 m/s² of stroke acceleration
+        t = k * dt
+        ns = round(t * 1e9)
+        v = 0.3 * math.sin(2 * math.pi * 1.5 * t)
+        a = 0.3 * 2 * math.pi * 1.5 * math.cos(2 * math.pi * 1.5 * t)
+        x = -0.3 / (2 * math.pi * 1.5) * math.cos(2 * math.pi * 1.5 * t)
+        raw = encode_excitation(ns // 1_000_000_000, ns % 1_000_000_000, "fl", 0, k, (dt, x, v, -a, 0.0, 0.0, 13.9))
+        reply = node.lockstep(raw)
+        assert reply is not None and decode_damper_force(reply)[4] == k
+        if k == 504:  # the step ending at 1.01 s: the last state published is of this step
+            out = node.unit.out
+    codec = CornerStateCodec()
+    values = codec.decode(states[-1])[6]
+    assert values[codec.names.index("force")] == out.force_mean
+    assert abs(out.force - out.force_mean) > 10.0  # the linearisation at v_k is another number
+    kv = {x.key: x.value for x in diags[-1].status[0].values}
+    assert all(k in kv for k in LOSS_SPLIT_KEYS), kv
+    assert float(kv["loss_split_time_s"]) == pytest.approx(1.0, abs=dt)
+    assert float(kv["loss_split_switching_J"]) > 0.0
