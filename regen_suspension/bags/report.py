@@ -115,37 +115,62 @@ def _plots(res: AnalysisResult, out: Path, emap: dict[str, Any] | None = None) -
     pts = [(c, s) for c, s in res.series.items() if "force" in s and "stroke_velocity" in s]
     if pts:
         fig, ax = plt.subplots(figsize=(7, 5))
-        all_v, all_f, all_e = [], [], []
+        all_v, all_f, all_pg, all_pd = [], [], [], []
         for _c, s in pts:
             v = np.interp(s["force"].t, s["stroke_velocity"].t, s["stroke_velocity"].v)
             f = s["force"].v
-            e = np.interp(s["force"].t, s["eta_t"].t, s["eta_t"].v) if "eta_t" in s else np.full(f.shape, np.nan)
+            nan = np.full(f.shape, np.nan)
+            have = "power_regen" in s and "power_suspension" in s
             all_v.append(np.abs(v))
             all_f.append(np.abs(f))
-            all_e.append(e)
+            all_pg.append(np.interp(s["force"].t, s["power_regen"].t, s["power_regen"].v) if have else nan)
+            all_pd.append(np.interp(s["force"].t, s["power_suspension"].t, s["power_suspension"].v) if have else nan)
         v = np.concatenate(all_v)
         f = np.concatenate(all_f)
-        e = np.concatenate(all_e)
+        p_g = np.concatenate(all_pg)
+        p_d = np.concatenate(all_pd)
         if emap is not None:
-            z = np.ma.masked_invalid(emap["eta_t_percent"].T)
-            cs = ax.contourf(emap["speeds_mps"], emap["forces_N"], z, levels=np.arange(0, 55, 5), cmap="viridis")
+            levels = np.arange(-20, 61, 5)
+            cs: Any
+            lines: Any
+            if "triangulation" in emap:  # the map where the bench has points, without staircase edges
+                tri, zt = emap["triangulation"], emap["eta_t_percent_tri"]
+                cs = ax.tricontourf(tri, np.clip(zt, -20, 60), levels=levels, cmap="viridis")
+                lines = ax.tricontour(tri, zt, levels=np.arange(0, 61, 10), colors="k", linewidths=0.6)
+            else:
+                z = np.ma.masked_invalid(np.clip(emap["eta_t_percent"], -20, 60).T)
+                cs = ax.contourf(emap["speeds_mps"], emap["forces_N"], z, levels=levels, cmap="viridis")
+                lines = ax.contour(
+                    emap["speeds_mps"], emap["forces_N"], z, levels=np.arange(0, 61, 10), colors="k", linewidths=0.6
+                )
+            ax.clabel(lines, fmt="%g %%", fontsize=7)
             fig.colorbar(cs, ax=ax, label=f"η_t [%] (model, {emap['calibration']} static bench §6.1)")
-        elif np.isfinite(e).any():
-            vb = np.linspace(0, np.nanpercentile(v, 99.5) + 1e-9, 30)
-            fb = np.linspace(0, np.nanpercentile(f, 99.5) + 1e-9, 30)
-            ok = np.isfinite(e)
-            s_sum, _, _ = np.histogram2d(v[ok], f[ok], [vb, fb], weights=e[ok])
+        elif np.isfinite(p_d).any():
+            # per bin the energy ratio sum(P_dc)/sum(P_d) (a mean of instantaneous ratios blows up
+            # where the damper power passes zero); bins with fewer than 4 samples or little damper
+            # power are left empty
+            vb = np.linspace(0, np.nanpercentile(v, 99.9) * 1.05 + 1e-9, 25)
+            fb = np.linspace(0, np.nanpercentile(f, 99.9) * 1.05 + 1e-9, 25)
+            ok = np.isfinite(p_g) & np.isfinite(p_d)
+            e_g, _, _ = np.histogram2d(v[ok], f[ok], [vb, fb], weights=p_g[ok])
+            e_d, _, _ = np.histogram2d(v[ok], f[ok], [vb, fb], weights=p_d[ok])
             cnt, _, _ = np.histogram2d(v[ok], f[ok], [vb, fb])
             with np.errstate(invalid="ignore", divide="ignore"):
-                mean = np.where(cnt > 3, s_sum / cnt, np.nan)
-            top = max(50.0, float(np.nanmax(100 * mean))) if np.isfinite(mean).any() else 50.0
-            mesh = ax.pcolormesh(vb, fb, 100 * mean.T, cmap="viridis", shading="flat", alpha=0.85, vmin=0.0, vmax=top)
-            fig.colorbar(mesh, ax=ax, label="η_t [%] (binned from the bag)")
+                mean = np.where((cnt > 3) & (e_d > 1.0 * cnt), e_g / e_d, np.nan)
+            mesh = ax.pcolormesh(vb, fb, 100 * mean.T, cmap="viridis", shading="flat", alpha=0.85, vmin=0.0, vmax=60.0)
+            fig.colorbar(mesh, ax=ax, label="η_g per bin [%] = ΣP_dc / ΣP_d of its samples (from the bag)")
         step = max(1, v.size // 8000)
-        ax.scatter(v[::step], f[::step], s=1, c="k", alpha=0.25, label="operating points")
+        # limits from the bulk of the points: one outlier must not squash the plot
+        v_top = float(np.nanpercentile(v, 99.9)) * 1.05 if v.size else 0.5
+        f_top = float(np.nanpercentile(f, 99.9)) * 1.05 if f.size else 500.0
+        outside = int(np.sum((v > v_top) | (f > f_top)))
+        label = f"operating points ({len(pts)} corners)" + (f"; {outside} beyond the axes" if outside else "")
+        ax.scatter(v[::step], f[::step], s=1, c="k", alpha=0.25, label=label)
+        ax.set_xlim(0.0, max(v_top, 1e-3))
+        ax.set_ylim(0.0, max(f_top, 1.0))
         ax.set_xlabel("|piston speed| [m/s]")
         ax.set_ylabel("|damper force| [N]")
-        ax.set_title("Operating points on the force–speed plane")
+        ax.set_title(f"Operating points on the force–speed plane ({', '.join(c.upper() for c, _ in pts)})")
         ax.legend(fontsize=8, loc="upper left")
         fig.tight_layout()
         fig.savefig(out / "operating_points.png", dpi=90)

@@ -39,7 +39,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         choices=("prototype", "design", "bag"),
         default="prototype",
         help="background of the operating-point plot: the modelled η_t map of a calibration (static bench, "
-        "~2 s) or the η_t recorded in the bag (default prototype)",
+        "~2 s) or, with 'bag', the bag's own η_g per force-speed bin (sum of DC power over sum of damper power "
+        "of the samples in the bin; default prototype)",
     )
     p.set_defaults(func=run)
 

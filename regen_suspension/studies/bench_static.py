@@ -435,7 +435,8 @@ def efficiency_map(
 
     By default 0.1-0.8 m/s and the calibration's force range; ``speed_max_mps`` and
     ``force_max_N`` widen it to cover a set of operating points (from 0.02 m/s then).
-    Returns ``{"speeds_mps", "forces_N", "eta_t_percent" (n_speed, n_force), "calibration"}``.
+    Returns ``{"speeds_mps", "forces_N", "eta_t_percent" (n_speed, n_force), "calibration",
+    "triangulation", "eta_t_percent_tri"}`` (the last two: :func:`map_triangulation` of the map).
     """
     if speed_max_mps is None and force_max_N is None:
         r = run_static_bench(calibration, speeds_mps=np.linspace(0.1, 0.8, 8), n_ceq=12, force_step_N=50.0)
@@ -453,7 +454,16 @@ def efficiency_map(
     eta = np.asarray(r.maps["eta_t"], dtype=float)
     if np.nanmax(eta) <= 1.0:
         eta = 100.0 * eta
-    return {"speeds_mps": r.speeds_mps, "forces_N": r.forces_N, "eta_t_percent": eta, "calibration": calibration}
+    tri, eta_tri = map_triangulation(r.speeds_mps, r.forces_N, eta)
+    return {
+        "speeds_mps": r.speeds_mps,
+        "forces_N": r.forces_N,
+        "eta_t_percent": eta,
+        "calibration": calibration,
+        # the map's finite cells as triangles (tricontourf: no staircase edges where the map ends)
+        "triangulation": tri,
+        "eta_t_percent_tri": eta_tri,
+    }
 
 
 def fit_inverter_loss(
