@@ -11,9 +11,11 @@
   sim time. The wall time of 60 s of sim time at 2 ms is scaled from the measured
   span (the cost per step does not change along a run). Target: <= 60 s.
 
-One core: numpy's elementwise kernels are single-threaded; the vehicle's small
-matrix products run under ``single_threaded_blas``. The machine is shared, so each
-side is timed a few times and the fastest run counts.
+One core: the corner's numba kernels are single-threaded (no ``parallel``); the
+vehicle's small matrix products run under ``single_threaded_blas``. The kernels are
+compiled (or loaded from numba's on-disk cache) before the timed span: the corner
+benchmark's warm-up steps and the full-car run's first steps. The machine is shared,
+so each side is timed a few times and the fastest run counts.
 """
 
 from __future__ import annotations

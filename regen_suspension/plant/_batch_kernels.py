@@ -12,16 +12,18 @@ operations in the same order, the branches as plain ``if``s, so a lane equals th
 corner to rounding (the C library's ``exp``/``pow``/``tanh``, Python's complex division and
 ``cmath.exp``; the complex square root follows ``cmath.sqrt``). Lanes never read each other.
 
-* :func:`step_lanes`: the whole step of every lane (cylinder, implicit-midpoint rotor, Hall
+:func:`run_lanes` is the one kernel, in three modes:
+
+* ``STEP``: the whole step of every lane (cylinder, implicit-midpoint rotor, Hall
   estimator by events, averaged current loop, node loss split, pressures and force,
   energies, efficiencies, the thermal accumulators, state machine and flags), except that a
   lane whose bridge is off with its diode bridge conducting stops after the drive's Hall
   update and is marked in ``need``, and a lane whose thermal step is due is marked in
   ``due`` (its state-machine check waits for the new temperatures).
-* :func:`finish_lanes`: the rest of the step of the marked diode lanes once the caller has
-  put the diode bridge's averages (the lane's own :meth:`Drive._diode`) into ``sc``.
-* :func:`state_machine_lanes`: the measured conditions of Table 5.1 (overcurrent,
-  overtemperature, DC overvoltage), the FAULT transition and the flags of the given lanes.
+* ``FINISH``: the rest of the step of the marked diode lanes once the caller has put the
+  diode bridge's averages (the lane's own :meth:`Drive._diode`) into ``sc``.
+* ``STATE_MACHINE``: the measured conditions of Table 5.1 (overcurrent, overtemperature,
+  DC overvoltage), the FAULT transition and the flags of the given lanes.
 
 Compiled with ``cache=True`` (no ``fastmath``: it would reorder the arithmetic); where no
 cache directory is writable the kernels compile in memory instead (:func:`_jit`).
@@ -38,6 +40,7 @@ import numba
 import numpy as np
 
 __all__ = [
+    "FINISH",
     "NOB",
     "NOF",
     "NOI",
@@ -54,18 +57,23 @@ __all__ = [
     "SC_NAMES",
     "SF_NAMES",
     "SI_NAMES",
-    "finish_lanes",
-    "state_machine_lanes",
-    "step_lanes",
+    "STATE_MACHINE",
+    "STEP",
+    "run_lanes",
 ]
 
 
-def _jit(f: Callable[..., Any]) -> Any:
+def _jit(f: Callable[..., Any], **options: Any) -> Any:
     """``numba.njit(cache=True)``; in-memory compilation where no cache directory is writable."""
     try:
-        return numba.njit(cache=True)(f)
+        return numba.njit(cache=True, **options)(f)
     except RuntimeError:  # "cannot cache function ...: no locator available"
-        return numba.njit(f)
+        return numba.njit(**options)(f)
+
+
+def _inline(f: Callable[..., Any]) -> Any:
+    """:func:`_jit` inlined into its caller at numba's IR level (see :func:`run_lanes`)."""
+    return _jit(f, inline="always")
 
 
 _SECTOR = math.pi / 3.0
@@ -87,6 +95,7 @@ PF_NAMES: tuple[str, ...] = (
     "k_lin", "law_coef", "law_sky", "law_gnd", "load_R", "V_0",
     "h_T", "h_alpha", "h_lnb", "h_ept", "h_wmin",
     "phif", "h_bLn",
+    "t_x0_0", "t_x0_1", "t_x0_2", "t_x0_3", "t_x0_4", "t_iw0", "t_iw1", "t_iw2", "t_iw3", "t_iw4",
 )  # fmt: skip
 (
     F_A_P, F_A_R, F_A_A, F_V_G, F_P_VAP, F_F_STATIC, F_J, F_T_ST, F_W_S, F_C_M, F_C_2, F_F_C, F_F_ST, F_F_VS,
@@ -100,18 +109,18 @@ PF_NAMES: tuple[str, ...] = (
     F_K_LIN, F_LAW_COEF, F_LAW_SKY, F_LAW_GND, F_LOAD_R, F_V_0,
     F_H_T, F_H_ALPHA, F_H_LNB, F_H_EPT, F_H_WMIN,
     F_PHIF, F_H_BLN,
-) = range(len(PF_NAMES))  # fmt: skip
+) = range(len(PF_NAMES) - 10)  # fmt: skip
+F_T_X0, F_T_IW = len(PF_NAMES) - 10, len(PF_NAMES) - 5  # + table number: first knot, buckets per unit of x
 NPF = len(PF_NAMES)
 
 #: int parameters per lane, columns of ``pi`` (t_*: offset and size of the lane's table in xe/ye/se)
 PI_NAMES: tuple[str, ...] = (
     "pp", "law", "stage", "ctrl_from_bus", "ctrl_bus", "h_tout", "h_cmin_inf", "h_cmin", "n_s",
-    "t_node", "n_node", "t_refill", "n_refill", "t_fw", "n_fw", "t_bv", "n_bv", "t_pv", "n_pv",
+    "t_off0", "t_off1", "t_off2", "t_off3", "t_off4", "t_n0", "t_n1", "t_n2", "t_n3", "t_n4",
+    "t_b0", "t_b1", "t_b2", "t_b3", "t_b4", "t_nb0", "t_nb1", "t_nb2", "t_nb3", "t_nb4",
 )  # fmt: skip
-(
-    I_PP, I_LAW, I_STAGE, I_CTRL_FROM_BUS, I_CTRL_BUS, I_H_TOUT, I_H_CMIN_INF, I_H_CMIN, I_N_S,
-    I_T_NODE, I_N_NODE, I_T_REFILL, I_N_REFILL, I_T_FW, I_N_FW, I_T_BV, I_N_BV, I_T_PV, I_N_PV,
-) = range(len(PI_NAMES))  # fmt: skip
+(I_PP, I_LAW, I_STAGE, I_CTRL_FROM_BUS, I_CTRL_BUS, I_H_TOUT, I_H_CMIN_INF, I_H_CMIN, I_N_S) = range(9)
+I_T_OFF, I_T_N, I_T_B, I_T_NB = 9, 14, 19, 24  # + table number: padded offset, knots, bucket offset, buckets
 NPI = len(PI_NAMES)
 
 #: float state per lane, columns of ``sf``
@@ -133,6 +142,10 @@ NSF = len(SF_NAMES)
 SI_NAMES: tuple[str, ...] = ("k", "ctrl_active", "h_k", "h_count", "h_edges", "sm_state")
 (J_K, J_CTRL_ACTIVE, J_H_K, J_H_COUNT, J_H_EDGES, J_SM) = range(len(SI_NAMES))
 NSI = len(SI_NAMES)
+
+#: the lanes' tables (number + the I_T_* / F_T_* columns)
+(T_NODE, T_REFILL, T_FW, T_BV, T_PV) = range(5)
+NTAB = 5
 
 #: table-walk hints per lane (the knot interval of the query site's last lookup)
 (H_NODE0, H_NODE1, H_NODE2, H_REFILL, H_FW, H_BV, H_PV) = range(7)
@@ -191,37 +204,43 @@ _OVP_BIT = 1 << 6  # FaultCode.OVERPRESSURE
 
 
 # ---------------------------------------------------------------------------------- tables
-@_jit
-def _lookup(xe: Any, ye: Any, se: Any, off: int, n: int, hint: Any, j: int, c: int, xq: float) -> tuple[float, float]:
+@_inline
+def _lookup(
+    xe: Any, ye: Any, se: Any, bk: Any, off: int, n: int, boff: int, x0: float, iw: float, nb: int, hint: Any,
+    j: int, c: int, xq: float,
+) -> tuple[float, float]:  # fmt: skip
     """``MonotoneTable.eval_slope(xq)`` of the lane's table at ``off`` (n knots): value and slope.
 
-    The padded knots ``xe[off] = -inf``, ``xe[off + 1 …]`` the knots, ``xe[off + n + 1] = +inf``;
-    the interval ``xe[i] <= xq < xe[i + 1]`` (what ``bisect_right`` locates) is walked from the
-    query site's last one (``hint[j, c]``), or bisected after a few moves. The linear piece is
-    the knot interval clipped to the first/last one (linear extrapolation).
+    The padded knots ``xe[off] = -inf``, ``xe[off + 1 …]`` the knots, ``xe[off + n + 1] = +inf``.
+    The interval ``xe[i] <= xq < xe[i + 1]`` (what ``bisect_right`` locates) is the query site's
+    last one (``hint[j, c]``) when it still brackets ``xq``; otherwise it is bisected between the
+    bounds of ``xq``'s bucket: ``nb`` uniform buckets from ``x0`` (``iw`` = buckets per unit of x),
+    ``bk[boff + b]`` the last knot at or below bucket b's lower edge. The linear piece is the
+    interval clipped to the first/last one (linear extrapolation).
     """
     i = hint[j, c]
-    moves = 0
-    while True:
-        if xe[i + 1] <= xq:
-            i += 1
-        elif xe[i] > xq:
-            i -= 1
-        else:
-            break
-        moves += 1
-        if moves > _WALK:
-            lo = off
-            hi = off + n + 1
-            while hi - lo > 1:
-                mid = (lo + hi) >> 1
-                if xe[mid] <= xq:
-                    lo = mid
-                else:
-                    hi = mid
-            i = lo
-            break
-    hint[j, c] = i
+    if not (xe[i] <= xq and xq < xe[i + 1]):
+        t = (xq - x0) * iw
+        if not t >= 0.0:  # also NaN
+            t = 0.0
+        elif t > nb - 1:
+            t = nb - 1
+        b = int(t)
+        lo = bk[boff + b]
+        hi = bk[boff + b + 1] + 1
+        # the buckets' edges are rounded: widen to an exact bracket xe[lo] <= xq < xe[hi]
+        while lo > off and xe[lo] > xq:
+            lo -= 1
+        while hi < off + n + 1 and xe[hi] <= xq:
+            hi += 1
+        while hi - lo > 1:
+            mid = (lo + hi) >> 1
+            if xe[mid] <= xq:
+                lo = mid
+            else:
+                hi = mid
+        i = lo
+        hint[j, c] = i
     k = i - off - 1
     if k < 0:
         k = 0
@@ -232,10 +251,21 @@ def _lookup(xe: Any, ye: Any, se: Any, off: int, n: int, hint: Any, j: int, c: i
     return ye[k] + s * (xq - xe[k]), s
 
 
-@_jit
+@_inline
+def _table(
+    tab: int, xe: Any, ye: Any, se: Any, bk: Any, pf: Any, pi: Any, hint: Any, j: int, c: int, xq: float
+) -> tuple[float, float]:
+    """:func:`_lookup` of the lane's table number ``tab`` (T_NODE … T_PV)."""
+    return _lookup(
+        xe, ye, se, bk, pi[j, I_T_OFF + tab], pi[j, I_T_N + tab], pi[j, I_T_B + tab], pf[j, F_T_X0 + tab],
+        pf[j, F_T_IW + tab], pi[j, I_T_NB + tab], hint, j, c, xq,
+    )  # fmt: skip
+
+
+@_inline
 def _valve(
-    xe: Any, ye: Any, se: Any, off: int, n: int, hint: Any, j: int, c: int, q: float, q_max: float, dp_max: float,
-    slope0: float,
+    tab: int, xe: Any, ye: Any, se: Any, bk: Any, pf: Any, pi: Any, hint: Any, j: int, c: int, q: float,
+    q_max: float, dp_max: float, slope0: float,
 ) -> tuple[float, float]:  # fmt: skip
     """``ValveAssembly.drop_and_slope(q)``: drop [Pa] and slope of a check valve with its port at flow q."""
     if q <= 0.0:
@@ -243,10 +273,10 @@ def _valve(
     if q > q_max:
         r = q / q_max
         return dp_max * r * r, 2.0 * dp_max * r / q_max
-    return _lookup(xe, ye, se, off, n, hint, j, c, q)
+    return _table(tab, xe, ye, se, bk, pf, pi, hint, j, c, q)
 
 
-@_jit
+@_inline
 def _pressure(pf: Any, j: int, v_gas: float) -> float:
     """``Accumulator.pressure``: Eq. 2.10, P = P0·(V0/V)^γ = c/V^γ (V floored at 1e-3·V0) [Pa]."""
     v0 = 1e-3 * pf[j, F_ACC_V0]
@@ -279,7 +309,7 @@ def _hold(s: float, w: float, n: int, alpha: float, lnb: float) -> tuple[float, 
     return w + d * bL, n * w + d * (1.0 - bL) * (1.0 - alpha) / alpha
 
 
-@_jit
+@_inline
 def _no_edge(j: int, s: float, n: int, pf: Any, pi: Any, sf: Any, si: Any) -> tuple[float, float]:
     """``HallEstimator._no_edge``: n samples without an edge → (filter state, Σ of the states).
 
@@ -341,7 +371,7 @@ def _no_edge(j: int, s: float, n: int, pf: Any, pi: Any, sf: Any, si: Any) -> tu
     return s, total
 
 
-@_jit
+@_inline
 def _hall_advance(j: int, theta0: float, dtheta: float, n: int, pf: Any, pi: Any, sf: Any, si: Any) -> float:
     """``HallEstimator.advance``: n samples at θ_e = θ0 + m·dθ by events → mean filtered speed.
 
@@ -443,7 +473,7 @@ def _linear1(i0: complex, i_ss: complex, lam: complex, h: float) -> tuple[comple
     return i_ss + d * e, i_ss + d * ph, i_ss + d * eh, mean_i2, ph
 
 
-@_jit
+@_inline
 def _reference(j: int, wf: float, zs: float, zu: float, pf: Any, pi: Any) -> tuple[float, float, bool, float, float]:
     """``reference_current`` of the non-linear laws → (i_d, i_q, limited, di_d/dΩ, di_q/dΩ).
 
@@ -488,7 +518,7 @@ def _reference(j: int, wf: float, zs: float, zu: float, pf: Any, pi: Any) -> tup
     return i_d, i_q, False, dd, dq
 
 
-@_jit
+@_inline
 def _drive(
     j: int, w: float, h: float, bridge: bool, zs: float, zu: float, pf: Any, pi: Any, sf: Any, si: Any, sc: Any
 ) -> bool:
@@ -680,10 +710,10 @@ def _drive(
 
 
 # ---------------------------------------------------------------------------------- corner
-@_jit
+@_inline
 def _lane_first(
     j: int, v: float, dt: float, zs: float, zu: float, pf: Any, pi: Any, sf: Any, si: Any, hint: Any, xe: Any,
-    ye: Any, se: Any, sc: Any,
+    ye: Any, se: Any, bk: Any, sc: Any,
 ) -> bool:  # fmt: skip
     """``Corner._advance`` up to the drive: the cylinder (``Corner._cylinder``), the accumulator at the
     step midpoint and the rotor predictor, then :func:`_drive` at the predicted speed. True: the lane
@@ -697,13 +727,9 @@ def _lane_first(
     # Corner._cylinder: phase-averaged cylinder over the step, cavitation aware
     if v >= 0.0:
         d = A_p * v
-        q_max = (
-            _lookup(xe, ye, se, pi[j, I_T_REFILL], pi[j, I_N_REFILL], hint, j, H_REFILL, p_a0 - p_vap)[0]
-            if p_a0 > p_vap
-            else 0.0
-        )
+        q_max = _table(T_REFILL, xe, ye, se, bk, pf, pi, hint, j, H_REFILL, p_a0 - p_vap)[0] if p_a0 > p_vap else 0.0
         dp_bv, s_bv = _valve(
-            xe, ye, se, pi[j, I_T_BV], pi[j, I_N_BV], hint, j, H_BV, d, pf[j, F_BV_QMAX], pf[j, F_BV_DPMAX],
+            T_BV, xe, ye, se, bk, pf, pi, hint, j, H_BV, d, pf[j, F_BV_QMAX], pf[j, F_BV_DPMAX],
             pf[j, F_BV_SLOPE0],
         )  # fmt: skip
         q_in = A_a * v
@@ -730,9 +756,7 @@ def _lane_first(
         u = -v
         if v_cav > 0.0:
             q_max = (
-                _lookup(xe, ye, se, pi[j, I_T_REFILL], pi[j, I_N_REFILL], hint, j, H_REFILL, p_a0 - p_vap)[0]
-                if p_a0 > p_vap
-                else 0.0
+                _table(T_REFILL, xe, ye, se, bk, pf, pi, hint, j, H_REFILL, p_a0 - p_vap)[0] if p_a0 > p_vap else 0.0
             )
             rate = -(A_r * u + q_max)
             f_cav = min(1.0, v_cav / (-rate * dt))
@@ -742,7 +766,7 @@ def _lane_first(
             rate = 0.0
         d = A_p * u
         dp_pv, s_pv = _valve(
-            xe, ye, se, pi[j, I_T_PV], pi[j, I_N_PV], hint, j, H_PV, d, pf[j, F_PV_QMAX], pf[j, F_PV_DPMAX],
+            T_PV, xe, ye, se, bk, pf, pi, hint, j, H_PV, d, pf[j, F_PV_QMAX], pf[j, F_PV_DPMAX],
             pf[j, F_PV_SLOPE0],
         )  # fmt: skip
         f_n = 1.0 - f_cav
@@ -775,7 +799,7 @@ def _lane_first(
     c_2 = pf[j, F_C_2]
     omega0 = sf[j, S_OMEGA]
     wm = omega0
-    dp, dH = _lookup(xe, ye, se, pi[j, I_T_NODE], pi[j, I_N_NODE], hint, j, H_NODE0, q_in - V_g * wm)
+    dp, dH = _table(T_NODE, xe, ye, se, bk, pf, pi, hint, j, H_NODE0, q_in - V_g * wm)
     th = math.tanh(wm / w_s)
     g = -V_g * dp + sf[j, S_T_PRED] + t_st * th + c_m * wm + c_2 * wm * wm
     dg = a + V_g * V_g * dH + sf[j, S_K_PRED] + t_st / w_s * (1.0 - th * th) + c_m + 2.0 * c_2 * wm
@@ -787,10 +811,10 @@ def _lane_first(
     return _drive(j, wm, dt, si[j, J_SM] == 2, zs, zu, pf, pi, sf, si, sc)
 
 
-@_jit
+@_inline
 def _lane_second(
     j: int, x: float, v: float, v_exc: float, dt: float, pf: Any, pi: Any, sf: Any, si: Any, hint: Any, xe: Any,
-    ye: Any, se: Any, sc: Any, of: Any, ob: Any, oi: Any,
+    ye: Any, se: Any, bk: Any, sc: Any, of: Any, ob: Any, oi: Any,
 ) -> bool:  # fmt: skip
     """The rest of ``Corner._advance`` after the drive: ``Drive._finish``, the rotor corrector, the node
     loss split, pressures and force, volumes, powers, energies, efficiencies and the thermal
@@ -848,21 +872,19 @@ def _lane_second(
     c_m = pf[j, F_C_M]
     c_2 = pf[j, F_C_2]
     q_in = sc[j, C_Q_IN]
-    t_node = pi[j, I_T_NODE]
-    n_node = pi[j, I_N_NODE]
     wm = w
-    dp, dH = _lookup(xe, ye, se, t_node, n_node, hint, j, H_NODE1, q_in - V_g * wm)
+    dp, dH = _table(T_NODE, xe, ye, se, bk, pf, pi, hint, j, H_NODE1, q_in - V_g * wm)
     th = math.tanh(wm / w_s)
     g = a * (wm - omega0) - V_g * dp + t_m + t_st * th + c_m * wm + c_2 * wm * abs(wm)
     dg = a + V_g * V_g * dH + t_st / w_s * (1.0 - th * th) + c_m + 2.0 * c_2 * abs(wm) + k_m
     wm -= g / dg
     omega1 = 2.0 * wm - omega0
-    dp, dH = _lookup(xe, ye, se, t_node, n_node, hint, j, H_NODE2, q_in - V_g * wm)
+    dp, dH = _table(T_NODE, xe, ye, se, bk, pf, pi, hint, j, H_NODE2, q_in - V_g * wm)
     if omega1 < 0.0:
         # the rotor stops within the step: Coulomb friction holds it (pump turns one way)
         omega1 = 0.0
         wm = 0.5 * omega0
-        dp, dH = _lookup(xe, ye, se, t_node, n_node, hint, j, H_NODE2, q_in - V_g * wm)
+        dp, dH = _table(T_NODE, xe, ye, se, bk, pf, pi, hint, j, H_NODE2, q_in - V_g * wm)
         t_loss = V_g * dp - t_m + a * omega0 * 0.5 if wm > 0.0 else 0.0
     else:
         # the loss torque that closes the discrete rotor balance
@@ -893,7 +915,7 @@ def _lane_second(
             q_rv = cd * area * pf[j, F_RV_S2R] * dp_g / (dp_g * dp_g + dp_cr * dp_cr) ** 0.25
     q_fw = 0.0
     if dp_g < 0.0 and -dp_g > 0.0:
-        q_fw = _lookup(xe, ye, se, pi[j, I_T_FW], pi[j, I_N_FW], hint, j, H_FW, -dp_g)[0]
+        q_fw = _table(T_FW, xe, ye, se, bk, pf, pi, hint, j, H_FW, -dp_g)[0]
     l_rv = q_rv * dp_g
     l_fw = -q_fw * dp_g
     l_leak = l_node - l_rv - l_fw
@@ -1049,7 +1071,7 @@ def _lane_second(
     return acc0 >= pf[j, F_TH_UPD]
 
 
-@_jit
+@_inline
 def _lane_sm(j: int, pf: Any, sf: Any, si: Any, sc: Any, meas: Any, of: Any, ob: Any, oi: Any) -> None:
     """The measured conditions of Table 5.1 and the FAULT transition (S3 on any), the fault flags
     (measured, cavitation, relief valve open) and the temperatures of the lane."""
@@ -1076,53 +1098,47 @@ def _lane_sm(j: int, pf: Any, sf: Any, si: Any, sc: Any, meas: Any, of: Any, ob:
     of[O_T_HOUSE, j] = sf[j, S_T_HOUSE]
 
 
+#: what :func:`run_lanes` does
+STEP, FINISH, STATE_MACHINE = 0, 1, 2
+
+
 @_jit
-def step_lanes(
-    x: Any, v: Any, v_exc: Any, zs: Any, zu: Any, dt: float, pf: Any, pi: Any, sf: Any, si: Any, hint: Any,
-    xe: Any, ye: Any, se: Any, sc: Any, meas: Any, of: Any, ob: Any, oi: Any, need: Any, due: Any,
+def run_lanes(
+    mode: int, lanes: Any, x: Any, v: Any, v_exc: Any, zs: Any, zu: Any, dt: float, pf: Any, pi: Any, sf: Any,
+    si: Any, hint: Any, xe: Any, ye: Any, se: Any, bk: Any, sc: Any, meas: Any, of: Any, ob: Any, oi: Any,
+    need: Any, due: Any,
 ) -> tuple[int, int]:  # fmt: skip
-    """One step of every lane (``x``: stroke, ``v``: step-mean and ``v_exc``: excitation stroke
-    velocity, ``zs``/``zu``: body and hub velocities of the semi-active laws) → (lanes waiting for
-    their diode bridge, lanes whose thermal step is due); see the module docstring."""
+    """The kernel: ``STEP`` one step of every lane (``x``: stroke, ``v``: step-mean and ``v_exc``:
+    excitation stroke velocity, ``zs``/``zu``: body and hub velocities of the semi-active laws;
+    ``lanes`` unused); ``FINISH`` the rest of the step of ``lanes`` (their diode bridge's averages
+    in ``sc``); ``STATE_MACHINE`` :func:`_lane_sm` of ``lanes`` (after their thermal step).
+    Returns (lanes waiting for their diode bridge, lanes whose thermal step is due).
+
+    One function with every helper inlined (``inline="always"``): a call between compiled
+    functions increments and decrements the reference count of each array argument, atomically,
+    and that cost more than the physics.
+    """
     n_need = 0
     n_due = 0
-    for j in range(x.shape[0]):
-        if _lane_first(j, v[j], dt, zs[j], zu[j], pf, pi, sf, si, hint, xe, ye, se, sc):
-            need[j] = True
-            n_need += 1
+    n = x.shape[0] if mode == STEP else lanes.shape[0]
+    for q in range(n):
+        j = q if mode == STEP else lanes[q]
+        if mode == STATE_MACHINE:
+            _lane_sm(j, pf, sf, si, sc, meas, of, ob, oi)
             continue
-        need[j] = False
-        d = _lane_second(j, x[j], v[j], v_exc[j], dt, pf, pi, sf, si, hint, xe, ye, se, sc, of, ob, oi)
+        if mode == STEP:
+            if _lane_first(j, v[j], dt, zs[j], zu[j], pf, pi, sf, si, hint, xe, ye, se, bk, sc):
+                need[j] = True
+                n_need += 1
+                continue
+            need[j] = False
+        d = _lane_second(j, x[j], v[j], v_exc[j], dt, pf, pi, sf, si, hint, xe, ye, se, bk, sc, of, ob, oi)
         due[j] = d
         if d:
             n_due += 1
         else:
             _lane_sm(j, pf, sf, si, sc, meas, of, ob, oi)
     return n_need, n_due
-
-
-@_jit
-def finish_lanes(
-    lanes: Any, x: Any, v: Any, v_exc: Any, dt: float, pf: Any, pi: Any, sf: Any, si: Any, hint: Any, xe: Any,
-    ye: Any, se: Any, sc: Any, meas: Any, of: Any, ob: Any, oi: Any, due: Any,
-) -> int:  # fmt: skip
-    """The rest of the step of ``lanes`` (their diode bridge's averages in ``sc``) → lanes due a thermal step."""
-    n_due = 0
-    for j in lanes:
-        d = _lane_second(j, x[j], v[j], v_exc[j], dt, pf, pi, sf, si, hint, xe, ye, se, sc, of, ob, oi)
-        due[j] = d
-        if d:
-            n_due += 1
-        else:
-            _lane_sm(j, pf, sf, si, sc, meas, of, ob, oi)
-    return n_due
-
-
-@_jit
-def state_machine_lanes(lanes: Any, pf: Any, sf: Any, si: Any, sc: Any, meas: Any, of: Any, ob: Any, oi: Any) -> None:
-    """:func:`_lane_sm` of ``lanes`` (after their thermal step)."""
-    for j in lanes:
-        _lane_sm(j, pf, sf, si, sc, meas, of, ob, oi)
 
 
 def _check() -> None:

@@ -84,31 +84,41 @@ def _sm(c: Corner) -> Any:
 
 class _Tables:
     """The lanes' :class:`MonotoneTable` s concatenated for the kernels: each distinct table once,
-    padded with ∓inf knots (values and slopes 0) so that a walk never leaves it."""
+    padded with ∓inf knots (values and slopes 0), with a bucket index for :func:`_batch_kernels._lookup`
+    (2n uniform buckets over the knots' span, each the last knot at or below its lower edge)."""
 
     def __init__(self) -> None:
         self._xs: list[FloatArray] = []
         self._ys: list[FloatArray] = []
         self._ss: list[FloatArray] = []
-        self._at: dict[int, tuple[int, int]] = {}
+        self._bs: list[IntArray] = []
+        self._at: dict[int, tuple[int, int, int, float, float, int]] = {}
         self._size = 0
+        self._bsize = 0
 
-    def add(self, t: MonotoneTable) -> tuple[int, int]:
-        """(offset of the padding knot in front of ``t``, number of knots)."""
+    def add(self, t: MonotoneTable) -> tuple[int, int, int, float, float, int]:
+        """(offset of the padding knot in front of ``t``, knots, bucket offset, first knot, buckets per
+        unit of x, buckets)."""
         got = self._at.get(id(t))
         if got is None:
             x = _arr(t.x)
             n = x.size
+            off = self._size
             self._xs.append(np.concatenate(([-np.inf], x, [np.inf])))
             self._ys.append(np.concatenate(([0.0], _arr(t.y), [0.0])))
             self._ss.append(np.concatenate(([0.0], _arr(t._s), [0.0, 0.0])))
-            got = (self._size, n)
+            nb = max(2 * n, 16)
+            iw = nb / (x[-1] - x[0])
+            edges = x[0] + np.arange(nb + 1) / iw
+            self._bs.append(off + np.searchsorted(x, edges, side="right").astype(np.int64))
+            got = (off, n, self._bsize, float(x[0]), float(iw), nb)
             self._at[id(t)] = got
             self._size += n + 2
+            self._bsize += nb + 1
         return got
 
-    def arrays(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        return np.concatenate(self._xs), np.concatenate(self._ys), np.concatenate(self._ss)
+    def arrays(self) -> tuple[FloatArray, FloatArray, FloatArray, IntArray]:
+        return np.concatenate(self._xs), np.concatenate(self._ys), np.concatenate(self._ss), np.concatenate(self._bs)
 
 
 class BatchCorner:
@@ -230,17 +240,21 @@ class BatchCorner:
         iput("h_cmin", lambda c: math.floor(hall(c)._c_min) if hall(c)._c_min < 1e18 else 0)
         # tables (each distinct one once)
         tabs = _Tables()
-        for name, get in (
-            ("node", lambda c: c.circuit._node),
-            ("refill", lambda c: c._base_refill),
-            ("fw", lambda c: c.circuit._freewheel_flow),
-            ("bv", lambda c: c.circuit.base_valve._table),
-            ("pv", lambda c: c.circuit.piston_valve._table),
+        for tab, get in (
+            (K.T_NODE, lambda c: c.circuit._node),
+            (K.T_REFILL, lambda c: c._base_refill),
+            (K.T_FW, lambda c: c.circuit._freewheel_flow),
+            (K.T_BV, lambda c: c.circuit.base_valve._table),
+            (K.T_PV, lambda c: c.circuit.piston_valve._table),
         ):
             at = [tabs.add(get(c)) for c in cs]
-            pi[:, icol[f"t_{name}"]] = [a[0] for a in at]
-            pi[:, icol[f"n_{name}"]] = [a[1] for a in at]
-        self._xe, self._ye, self._se = tabs.arrays()
+            pi[:, K.I_T_OFF + tab] = [a[0] for a in at]
+            pi[:, K.I_T_N + tab] = [a[1] for a in at]
+            pi[:, K.I_T_B + tab] = [a[2] for a in at]
+            pf[:, K.F_T_X0 + tab] = [a[3] for a in at]
+            pf[:, K.F_T_IW + tab] = [a[4] for a in at]
+            pi[:, K.I_T_NB + tab] = [a[5] for a in at]
+        self._xe, self._ye, self._se, self._bk = tabs.arrays()
         self.pf, self.pi = pf, pi
         self._col, self._icol = col, icol
         # thermal groups (same parameters: same stepping matrices)
@@ -334,7 +348,7 @@ class BatchCorner:
         self.sf, self.si = sf, si
         self.rise = np.array([c.thermal._rise for c in cs], dtype=np.float64)  # type: ignore[union-attr]
         # the tables' walk hints: each query site's last knot interval (not state: any start gives the same)
-        hint_tables = [K.I_T_NODE] * 3 + [K.I_T_REFILL, K.I_T_FW, K.I_T_BV, K.I_T_PV]  # in H_* order
+        hint_tables = [K.I_T_OFF + t for t in (K.T_NODE,) * 3 + (K.T_REFILL, K.T_FW, K.T_BV, K.T_PV)]  # H_* order
         self._hint = np.ascontiguousarray(self.pi[:, hint_tables] + 1)
         # state machine: injected conditions (remaining s, one-step), measured
         self.inj_on = np.zeros((B, _N_CODES), dtype=bool)
@@ -362,6 +376,7 @@ class BatchCorner:
         self._need = np.zeros(B, dtype=bool)
         self._due = np.zeros(B, dtype=bool)
         self._zeros = np.zeros(B)
+        self._no_lanes = np.zeros(0, dtype=np.int64)
 
     @property
     def sm_state(self) -> IntArray:
@@ -440,7 +455,7 @@ class BatchCorner:
 
     # ------------------------------------------------------------------ coupling correction
     #: everything a step changes (Corner.correct restores the same from its snapshot)
-    _STATE: tuple[str, ...] = ("sf", "si", "rise", "inj_on", "inj_rem", "inj_one", "meas", "_any_inj")
+    _STATE: tuple[str, ...] = ("sf", "si", "rise", "meas", "inj_on", "inj_rem", "inj_one", "_any_inj")
 
     def step_corrected(
         self,
@@ -453,7 +468,8 @@ class BatchCorner:
     ) -> dict[str, Any]:
         """:meth:`step`, keeping a snapshot of the state before it so that :meth:`correct` can redo it."""
         snap = {}
-        for n in self._STATE:
+        # the injected conditions change in a step only when some are on (a new one drops the snapshot)
+        for n in self._STATE if self._any_inj else self._STATE[:4]:
             v = getattr(self, n)
             snap[n] = v.copy() if isinstance(v, np.ndarray) else v
         out = self.step(
@@ -496,16 +512,18 @@ class BatchCorner:
         ob = np.empty((K.NOB, B), dtype=np.bool_)
         pf, pi, sf, si, sc = self.pf, self.pi, self.sf, self.si, self._sc
         need, due = self._need, self._due
-        xe, ye, se, hint, meas = self._xe, self._ye, self._se, self._hint, self.meas
-        n_need, n_due = K.step_lanes(x, v, v_exc, zs, zu, dt, pf, pi, sf, si, hint, xe, ye, se, sc, meas, of, ob, oi, need, due)  # fmt: skip
+        xe, ye, se, bk, hint, meas = self._xe, self._ye, self._se, self._bk, self._hint, self.meas
+        no = self._no_lanes
+        args = (x, v, v_exc, zs, zu, dt, pf, pi, sf, si, hint, xe, ye, se, bk, sc, meas, of, ob, oi, need, due)
+        n_need, n_due = K.run_lanes(K.STEP, no, *args)
         if n_need:
             lanes = np.flatnonzero(need)
             self._diode(lanes, dt)
-            n_due += K.finish_lanes(lanes, x, v, v_exc, dt, pf, pi, sf, si, hint, xe, ye, se, sc, meas, of, ob, oi, due)  # fmt: skip
+            n_due += K.run_lanes(K.FINISH, lanes, *args)[1]
         if n_due:
             lanes = np.flatnonzero(due)
             self._thermal_update(lanes)
-            K.state_machine_lanes(lanes, pf, sf, si, sc, meas, of, ob, oi)
+            K.run_lanes(K.STATE_MACHINE, lanes, *args)
         if self._any_inj or self._meas_other:
             self._faults(dt, oi)
         out: dict[str, Any] = {}
