@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -223,7 +224,7 @@ class AxleEcuNode(Node):
         self._fault_flags = [0, 0]
         self.forwarded = 0
 
-        for ch in self.channels:
+        self._state_subs = [
             self.create_subscription(
                 CornerState,
                 topics.in_namespace(prefix, topics.corner_topic(ch.corner, topics.CORNER_STATE)),
@@ -231,6 +232,8 @@ class AxleEcuNode(Node):
                 10,
                 raw=True,
             )
+            for ch in self.channels
+        ]
         self.create_subscription(
             BatteryState, topics.in_namespace(prefix, topics.VEHICLE_BATTERY), self._on_battery, 10
         )
@@ -410,6 +413,21 @@ class AxleEcuNode(Node):
         self._advance_time(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
         # FULL: the vehicle plant routes the DC power to the dissipative load; switch the relays
         self.set_dissipative(msg.power_supply_status == BatteryState.POWER_SUPPLY_STATUS_FULL)
+
+    def use_local_states(self) -> dict[str, Callable[[bytes], None]]:
+        """``--single-process``: the corner nodes of this process hand their states by direct calls.
+
+        The state subscriptions go; returns, per corner name, the reader to give that
+        corner (:meth:`CornerControllerNode.add_local_state_reader`): the same CDR bytes
+        into the same handler.
+        """
+        for sub in self._state_subs:
+            self.destroy_subscription(sub)
+        self._state_subs = []
+        def reader(ch: _Channel) -> Callable[[bytes], None]:
+            return lambda raw: self._on_state(ch, raw)
+
+        return {ch.corner: reader(ch) for ch in self.channels}
 
     def _on_state(self, ch: _Channel, raw: bytes) -> None:
         ch.update(raw)

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import operator
 import sys
+from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -120,6 +121,8 @@ class CornerControllerNode(Node):
 
         self.pub_force = self.create_publisher(DamperForce, topics.DAMPER_FORCE, reliable_qos())
         self.pub_state = self.create_publisher(CornerState, topics.CORNER_STATE, reliable_qos())
+        self._state_out: Any = self.pub_state
+        self._state_sinks: list[Callable[[bytes], None]] = []  # in-process readers (--single-process)
         prefix = self.vehicle_prefix
         self.pub_fault = self.create_publisher(Fault, topics.in_namespace(prefix, topics.FAULTS), fault_qos())
         self.pub_diag = self.create_publisher(
@@ -190,6 +193,16 @@ class CornerControllerNode(Node):
             self.destroy_subscription(self._exc_sub)
             self._exc_sub = None
         self._force_out = ListenedPublisher(self.pub_force)
+
+    def add_local_state_reader(self, reader: Callable[[bytes], None]) -> None:
+        """``--single-process``: hand each ``state`` (CDR bytes) to ``reader`` by a direct call.
+
+        ``state`` is still published, for whoever else subscribes (skipped while nobody
+        does, :class:`~regen_suspension.nodes._runtime.ListenedPublisher`).
+        """
+        self._state_sinks.append(reader)
+        if not isinstance(self._state_out, ListenedPublisher):
+            self._state_out = ListenedPublisher(self.pub_state)
 
     def _on_excitation(self, raw: bytes) -> None:
         self.lockstep(raw)
@@ -327,17 +340,18 @@ class CornerControllerNode(Node):
         values[ix["step"]] = int(out.step)
         ns = self.get_clock().now().nanoseconds
         # raw CDR (nodes/_cdr.py): filling and serializing the 70-field message object costs ~60 µs
-        self.pub_state.publish(
-            self._state_codec.encode(
-                ns // 1_000_000_000,
-                ns % 1_000_000_000,
-                self.corner_name,
-                self.corner_id,
-                int(out.control_state),
-                self.unit.mode,
-                values,
-            )
+        data = self._state_codec.encode(
+            ns // 1_000_000_000,
+            ns % 1_000_000_000,
+            self.corner_name,
+            self.corner_id,
+            int(out.control_state),
+            self.unit.mode,
+            values,
         )
+        self._state_out.publish(data)
+        for sink in self._state_sinks:
+            sink(data)
 
     def _publish_diagnostics(self) -> None:
         state = int(self.corner.state)

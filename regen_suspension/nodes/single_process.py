@@ -7,8 +7,10 @@ separate processes. The lockstep runs in-process: the road_vehicle hands each
 step's excitation bytes to the four corner nodes by direct calls and takes their
 DamperForce bytes back (``RoadVehicleNode.use_local_corners``), one executor
 task per step; both are still published on their topics for
-any other subscriber. Everything else (states, power, battery, faults,
-diagnostics, services, parameters) travels over DDS as between processes. No
+any other subscriber. The axle ECUs take their corners' states the same way
+(``AxleEcuNode.use_local_states``; ``state`` is still published for anyone else).
+Everything else (power, battery, faults, diagnostics, services, parameters)
+travels over DDS as between processes. No
 node subscribes to ``/clock``: the corners and ECUs take sim time from the
 lockstep messages (``_runtime.drop_clock_subscription``).
 """
@@ -67,6 +69,12 @@ def _link_lockstep(nodes: list[Node]) -> None:
     corners = sorted((n for n in nodes if hasattr(n, "lockstep")), key=lambda n: int(getattr(n, "corner_id", 0)))
     if vehicle is not None and len(corners) == 4:
         vehicle.use_local_corners(corners)
+    # the axle ECUs read their corners' states (100 Hz) by direct calls too
+    by_name = {str(getattr(c, "corner_name", "")): c for c in corners}
+    for ecu in (n for n in nodes if hasattr(n, "use_local_states")):
+        readers = ecu.use_local_states()
+        for name, reader in readers.items():
+            by_name[name].add_local_state_reader(reader)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,4 +1,4 @@
-"""A 20 s ``up --bag``: the axle ECUs' energies equal the sums of their corners (issue 9, item 6).
+"""A 20 s ``up --bag`` (distributed and ``--single-process``): the axle ECUs' energies equal the sums of their corners (issue 9, item 6).
 
 ``/front/power`` and ``/rear/power`` carry the ECU's energy book; the corners' own
 ``CornerState.energy_dc`` is the reference. ``analyze``'s axle table must equal the
@@ -21,9 +21,12 @@ CLI = str(Path(sys.executable).parent / "regen-suspension")
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
-def test_axle_energies_equal_the_sums_of_their_corners(procs: Processes, tmp_path: Path) -> None:
+@pytest.mark.parametrize("mode", [[], ["--single-process"]], ids=["distributed", "single_process"])
+def test_axle_energies_equal_the_sums_of_their_corners(procs: Processes, tmp_path: Path, mode: list[str]) -> None:
+    # single process: the ECUs read their corners' states by direct calls, not over DDS
     bag = tmp_path / "run"
-    up = procs.start([CLI, "up", "--duration", "20", "--bag", str(bag), "--json", str(tmp_path / "up.json"), "--quiet"])
+    argv = [CLI, "up", *mode, "--duration", "20", "--bag", str(bag), "--json", str(tmp_path / "up.json"), "--quiet"]
+    up = procs.start(argv)
     _, err = up.communicate(timeout=300)
     assert up.returncode == 0, err[-2000:]
     with Bag(bag) as b:
