@@ -1,14 +1,15 @@
 """Per-lane compiled kernels of :class:`~regen_suspension.plant.batch_corner.BatchCorner` (numba).
 
-Each kernel is a loop ``for j in range(B)`` (or over a list of lanes) over plain arrays:
-per-lane parameters ``pf`` (float64, ``(B, NPF)``) and ``pi`` (int64, ``(B, NPI)``), state
-``sf`` (float64, ``(B, NSF)``) and ``si`` (int64, ``(B, NSI)``), the hydraulic tables
-``xe``/``ye``/``se`` (all lanes' knots, values and slopes concatenated, each table padded
-with ∓inf), a per-lane scratch row ``sc`` (the quantities a step hands from the drive to
-the rest of the corner) and the step's outputs ``of`` (float64, ``(NOF, B)``), ``oi`` (int64,
-``(NOI, B)``) and ``ob`` (bool, ``(NOB, B)``), one row per :class:`CornerOutput` field. Inside,
-the arithmetic is that of the scalar fast corner, written once more on scalars: the same
-operations in the same order, the branches as plain ``if``s, so a lane equals the scalar
+The kernel is a loop ``for j in range(B)`` over plain arrays: a float row per lane ``fa``
+(float64, ``(B, NFA)``: the parameters ``F_*``, the state ``S_*`` and a scratch part ``C_*``,
+what a step hands from the drive to the rest of the corner), an int row per lane ``ia``
+(int64, ``(B, NIA)``: parameters ``I_*``, state ``J_*``, table hints ``H_*``), the hydraulic
+tables ``tf`` (``(3, n)``: all lanes' knots, values and slopes concatenated, each table padded
+with ∓inf) with their bucket index ``bk``, and the step's outputs ``of`` (float64, ``(NOF, B)``),
+``oi`` (int64, ``(NOI, B)``) and ``ob`` (bool, ``(NOB, B)``), one row per :class:`CornerOutput`
+field. Few arrays on purpose: every array a compiled function takes costs two atomic reference
+count operations per call. Inside, the arithmetic is that of the scalar fast corner, written
+once more on scalars: the same operations in the same order, the branches as plain ``if``s, so a lane equals the scalar
 corner to rounding (the C library's ``exp``/``pow``/``tanh``, Python's complex division and
 ``cmath.exp``; the complex square root follows ``cmath.sqrt``). Lanes never read each other.
 
@@ -41,6 +42,8 @@ import numpy as np
 
 __all__ = [
     "FINISH",
+    "NFA",
+    "NIA",
     "NOB",
     "NOF",
     "NOI",
@@ -66,9 +69,9 @@ __all__ = [
 def _jit(f: Callable[..., Any], **options: Any) -> Any:
     """``numba.njit(cache=True)``; in-memory compilation where no cache directory is writable."""
     try:
-        return numba.njit(cache=True, **options)(f)
+        return numba.njit(cache=True, _nrt=False, **options)(f)
     except RuntimeError:  # "cannot cache function ...: no locator available"
-        return numba.njit(**options)(f)
+        return numba.njit(_nrt=False, **options)(f)
 
 
 def _inline(f: Callable[..., Any]) -> Any:
@@ -135,12 +138,12 @@ SF_NAMES: tuple[str, ...] = (
     S_R, S_I_RE, S_I_IM, S_THETA, S_INTEG_RE, S_INTEG_IM,
     S_H_P, S_H_RAW, S_H_S, S_H_ANG, S_H_THP,
     S_TH_ACC0, S_TH_ACC1, S_TH_ACC2, S_T_W, S_T_MAG, S_T_HOUSE, S_R_TEMP,
-) = range(len(SF_NAMES))  # fmt: skip
+) = range(NPF, NPF + len(SF_NAMES))  # fmt: skip
 NSF = len(SF_NAMES)
 
 #: int state per lane, columns of ``si``
 SI_NAMES: tuple[str, ...] = ("k", "ctrl_active", "h_k", "h_count", "h_edges", "sm_state")
-(J_K, J_CTRL_ACTIVE, J_H_K, J_H_COUNT, J_H_EDGES, J_SM) = range(len(SI_NAMES))
+(J_K, J_CTRL_ACTIVE, J_H_K, J_H_COUNT, J_H_EDGES, J_SM) = range(NPI, NPI + len(SI_NAMES))
 NSI = len(SI_NAMES)
 
 #: the lanes' tables (number + the I_T_* / F_T_* columns)
@@ -148,8 +151,10 @@ NSI = len(SI_NAMES)
 NTAB = 5
 
 #: table-walk hints per lane (the knot interval of the query site's last lookup)
-(H_NODE0, H_NODE1, H_NODE2, H_REFILL, H_FW, H_BV, H_PV) = range(7)
+(H_NODE0, H_NODE1, H_NODE2, H_REFILL, H_FW, H_BV, H_PV) = range(NPI + NSI, NPI + NSI + 7)
 NHINT = 7
+#: the int row of a lane in ``ia``: parameters, state, table hints
+NIA = NPI + NSI + NHINT
 
 #: the scratch row: what the first half of a step hands to the second
 SC_NAMES: tuple[str, ...] = (
@@ -163,8 +168,10 @@ SC_NAMES: tuple[str, ...] = (
     C_W_E, C_E, C_I0_RE, C_I0_IM, C_I1_RE, C_I1_IM, C_IAVG_RE, C_IAVG_IM, C_MI2, C_UAVG_RE, C_UAVG_IM,
     C_UREF_RE, C_UREF_IM, C_IR_RE, C_IR_IM, C_DIA_RE, C_DIA_IM, C_P_COND, C_P_SW, C_P_CTRL, C_P_LOAD, C_I_PK,
     C_VL, C_CL, C_WF_END,
-) = range(len(SC_NAMES))  # fmt: skip
+) = range(NPF + NSF, NPF + NSF + len(SC_NAMES))  # fmt: skip
 NSC = len(SC_NAMES)
+#: the float row of a lane in ``fa``: parameters, state, scratch
+NFA = NPF + NSF + NSC
 
 #: the outputs: float rows of ``of``, int rows of ``oi``, bool rows of ``ob``
 OUT_INT: tuple[str, ...] = ("control_state", "step", "fault_flags")
@@ -206,20 +213,19 @@ _OVP_BIT = 1 << 6  # FaultCode.OVERPRESSURE
 # ---------------------------------------------------------------------------------- tables
 @_inline
 def _lookup(
-    xe: Any, ye: Any, se: Any, bk: Any, off: int, n: int, boff: int, x0: float, iw: float, nb: int, hint: Any,
-    j: int, c: int, xq: float,
+    tf: Any, bk: Any, off: int, n: int, boff: int, x0: float, iw: float, nb: int, ia: Any, j: int, c: int, xq: float
 ) -> tuple[float, float]:  # fmt: skip
     """``MonotoneTable.eval_slope(xq)`` of the lane's table at ``off`` (n knots): value and slope.
 
-    The padded knots ``xe[off] = -inf``, ``xe[off + 1 …]`` the knots, ``xe[off + n + 1] = +inf``.
-    The interval ``xe[i] <= xq < xe[i + 1]`` (what ``bisect_right`` locates) is the query site's
-    last one (``hint[j, c]``) when it still brackets ``xq``; otherwise it is bisected between the
+    The padded knots ``tf[0, off] = -inf``, ``tf[0, off + 1 …]`` the knots, ``tf[0, off + n + 1] = +inf``.
+    The interval ``tf[0, i] <= xq < tf[0, i + 1]`` (what ``bisect_right`` locates) is the query site's
+    last one (``ia[j, c]``) when it still brackets ``xq``; otherwise it is bisected between the
     bounds of ``xq``'s bucket: ``nb`` uniform buckets from ``x0`` (``iw`` = buckets per unit of x),
     ``bk[boff + b]`` the last knot at or below bucket b's lower edge. The linear piece is the
     interval clipped to the first/last one (linear extrapolation).
     """
-    i = hint[j, c]
-    if not (xe[i] <= xq and xq < xe[i + 1]):
+    i = ia[j, c]
+    if not (tf[0, i] <= xq and xq < tf[0, i + 1]):
         t = (xq - x0) * iw
         if not t >= 0.0:  # also NaN
             t = 0.0
@@ -228,43 +234,41 @@ def _lookup(
         b = int(t)
         lo = bk[boff + b]
         hi = bk[boff + b + 1] + 1
-        # the buckets' edges are rounded: widen to an exact bracket xe[lo] <= xq < xe[hi]
-        while lo > off and xe[lo] > xq:
+        # the buckets' edges are rounded: widen to an exact bracket tf[0, lo] <= xq < tf[0, hi]
+        while lo > off and tf[0, lo] > xq:
             lo -= 1
-        while hi < off + n + 1 and xe[hi] <= xq:
+        while hi < off + n + 1 and tf[0, hi] <= xq:
             hi += 1
         while hi - lo > 1:
             mid = (lo + hi) >> 1
-            if xe[mid] <= xq:
+            if tf[0, mid] <= xq:
                 lo = mid
             else:
                 hi = mid
         i = lo
-        hint[j, c] = i
+        ia[j, c] = i
     k = i - off - 1
     if k < 0:
         k = 0
     elif k > n - 2:
         k = n - 2
     k += off + 1
-    s = se[k]
-    return ye[k] + s * (xq - xe[k]), s
+    s = tf[2, k]
+    return tf[1, k] + s * (xq - tf[0, k]), s
 
 
 @_inline
-def _table(
-    tab: int, xe: Any, ye: Any, se: Any, bk: Any, pf: Any, pi: Any, hint: Any, j: int, c: int, xq: float
-) -> tuple[float, float]:
+def _table(tab: int, tf: Any, bk: Any, fa: Any, ia: Any, j: int, c: int, xq: float) -> tuple[float, float]:
     """:func:`_lookup` of the lane's table number ``tab`` (T_NODE … T_PV)."""
     return _lookup(
-        xe, ye, se, bk, pi[j, I_T_OFF + tab], pi[j, I_T_N + tab], pi[j, I_T_B + tab], pf[j, F_T_X0 + tab],
-        pf[j, F_T_IW + tab], pi[j, I_T_NB + tab], hint, j, c, xq,
+        tf, bk, ia[j, I_T_OFF + tab], ia[j, I_T_N + tab], ia[j, I_T_B + tab], fa[j, F_T_X0 + tab],
+        fa[j, F_T_IW + tab], ia[j, I_T_NB + tab], ia, j, c, xq,
     )  # fmt: skip
 
 
 @_inline
 def _valve(
-    tab: int, xe: Any, ye: Any, se: Any, bk: Any, pf: Any, pi: Any, hint: Any, j: int, c: int, q: float,
+    tab: int, tf: Any, bk: Any, fa: Any, ia: Any, j: int, c: int, q: float,
     q_max: float, dp_max: float, slope0: float,
 ) -> tuple[float, float]:  # fmt: skip
     """``ValveAssembly.drop_and_slope(q)``: drop [Pa] and slope of a check valve with its port at flow q."""
@@ -273,15 +277,15 @@ def _valve(
     if q > q_max:
         r = q / q_max
         return dp_max * r * r, 2.0 * dp_max * r / q_max
-    return _table(tab, xe, ye, se, bk, pf, pi, hint, j, c, q)
+    return _table(tab, tf, bk, fa, ia, j, c, q)
 
 
 @_inline
-def _pressure(pf: Any, j: int, v_gas: float) -> float:
+def _pressure(fa: Any, j: int, v_gas: float) -> float:
     """``Accumulator.pressure``: Eq. 2.10, P = P0·(V0/V)^γ = c/V^γ (V floored at 1e-3·V0) [Pa]."""
-    v0 = 1e-3 * pf[j, F_ACC_V0]
+    v0 = 1e-3 * fa[j, F_ACC_V0]
     v = v_gas if v_gas > v0 else v0
-    return pf[j, F_ACC_C] / v ** pf[j, F_ACC_G]
+    return fa[j, F_ACC_C] / v ** fa[j, F_ACC_G]
 
 
 @_jit
@@ -310,47 +314,47 @@ def _hold(s: float, w: float, n: int, alpha: float, lnb: float) -> tuple[float, 
 
 
 @_inline
-def _no_edge(j: int, s: float, n: int, pf: Any, pi: Any, sf: Any, si: Any) -> tuple[float, float]:
+def _no_edge(j: int, s: float, n: int, fa: Any, ia: Any) -> tuple[float, float]:
     """``HallEstimator._no_edge``: n samples without an edge → (filter state, Σ of the states).
 
     The captured speed is held while count·T·Ω <= the edge angle, then the estimate decays as
     E/(count·T) (in chunks at their midpoint value) down to the minimum speed, and is zero
     after the timeout.
     """
-    alpha = pf[j, F_H_ALPHA]
-    lnb = pf[j, F_H_LNB]
-    ept = pf[j, F_H_EPT]
-    w_min = pf[j, F_H_WMIN]
-    t_out = pi[j, I_H_TOUT]
-    c0 = si[j, J_H_COUNT]
+    alpha = fa[j, F_H_ALPHA]
+    lnb = fa[j, F_H_LNB]
+    ept = fa[j, F_H_EPT]
+    w_min = fa[j, F_H_WMIN]
+    t_out = ia[j, I_H_TOUT]
+    c0 = ia[j, J_H_COUNT]
     c1 = c0 + n
-    si[j, J_H_COUNT] = c1
-    P = sf[j, S_H_P]
-    if not (si[j, J_H_EDGES] > 1 and P > 0.0):
+    ia[j, J_H_COUNT] = c1
+    P = fa[j, S_H_P]
+    if not (ia[j, J_H_EDGES] > 1 and P > 0.0):
         w = P if P >= w_min else 0.0
-        sf[j, S_H_RAW] = w
+        fa[j, S_H_RAW] = w
         return _hold(s, w, n, alpha, lnb)
     total = 0.0
     q = ept / P
     c_h = t_out if q >= t_out else math.floor(q)
-    lim = (si[j, J_H_K] + 1) * _SECTOR
+    lim = (ia[j, J_H_K] + 1) * _SECTOR
     if c0 < c_h:
         nh = (c1 if c1 < c_h else c_h) - c0
         w = P if P >= w_min else 0.0
         s, tot = _hold(s, w, nh, alpha, lnb)
         total += tot
-        a = sf[j, S_H_ANG] + pi[j, I_PP] * P * pf[j, F_H_T] * nh
-        sf[j, S_H_ANG] = a if a < lim else lim
-        sf[j, S_H_RAW] = w
+        a = fa[j, S_H_ANG] + ia[j, I_PP] * P * fa[j, F_H_T] * nh
+        fa[j, S_H_ANG] = a if a < lim else lim
+        fa[j, S_H_RAW] = w
         c0 += nh
     if c0 < c1:
         # past the expected edge the angle waits at the next edge
-        sf[j, S_H_ANG] = lim
+        fa[j, S_H_ANG] = lim
     c_d = c1
     if t_out < c_d:
         c_d = t_out
-    if pi[j, I_H_CMIN_INF] == 0 and pi[j, I_H_CMIN] < c_d:
-        c_d = pi[j, I_H_CMIN]
+    if ia[j, I_H_CMIN_INF] == 0 and ia[j, I_H_CMIN] < c_d:
+        c_d = ia[j, I_H_CMIN]
     while c0 < c_d:
         width = c0 >> 3
         if width < 4:
@@ -360,19 +364,19 @@ def _no_edge(j: int, s: float, n: int, pf: Any, pi: Any, sf: Any, si: Any) -> tu
         w = ept / (c0 + 0.5 * (width + 1))
         s, tot = _hold(s, w, width, alpha, lnb)
         total += tot
-        sf[j, S_H_RAW] = w
+        fa[j, S_H_RAW] = w
         c0 += width
     if c0 < c1:
         if c1 > t_out:
-            sf[j, S_H_P] = 0.0
+            fa[j, S_H_P] = 0.0
         s, tot = _hold(s, 0.0, c1 - c0, alpha, lnb)
         total += tot
-        sf[j, S_H_RAW] = 0.0
+        fa[j, S_H_RAW] = 0.0
     return s, total
 
 
 @_inline
-def _hall_advance(j: int, theta0: float, dtheta: float, n: int, pf: Any, pi: Any, sf: Any, si: Any) -> float:
+def _hall_advance(j: int, theta0: float, dtheta: float, n: int, fa: Any, ia: Any) -> float:
     """``HallEstimator.advance``: n samples at θ_e = θ0 + m·dθ by events → mean filtered speed.
 
     Jumps from Hall edge to Hall edge (the edge sample from the linear angle); at an edge the
@@ -380,29 +384,29 @@ def _hall_advance(j: int, theta0: float, dtheta: float, n: int, pf: Any, pi: Any
     the rotation since the edge (Eq. 5.23); between edges :func:`_no_edge`.
     """
     S = _SECTOR
-    k = si[j, J_H_K]
-    s = sf[j, S_H_S]
-    P = sf[j, S_H_P]
-    c1 = si[j, J_H_COUNT] + n
-    alpha = pf[j, F_H_ALPHA]
-    ept = pf[j, F_H_EPT]
+    k = ia[j, J_H_K]
+    s = fa[j, S_H_S]
+    P = fa[j, S_H_P]
+    c1 = ia[j, J_H_COUNT] + n
+    alpha = fa[j, F_H_ALPHA]
+    ept = fa[j, F_H_EPT]
     lim = (k + 1) * S
     if (
         (dtheta <= 0.0 or theta0 + (n - 1) * dtheta < lim)
-        and si[j, J_H_EDGES] > 1
-        and P >= pf[j, F_H_WMIN]
+        and ia[j, J_H_EDGES] > 1
+        and P >= fa[j, F_H_WMIN]
         and c1 * P <= ept
-        and c1 <= pi[j, I_H_TOUT]
+        and c1 <= ia[j, I_H_TOUT]
     ):
         # the common step: no edge, the captured speed held throughout
-        si[j, J_H_COUNT] = c1
-        bL = pf[j, F_H_BLN]  # exp(n·ln β), computed once per step length
+        ia[j, J_H_COUNT] = c1
+        bL = fa[j, F_H_BLN]  # exp(n·ln β), computed once per step length
         d = s - P
-        sf[j, S_H_S] = P + d * bL
-        sf[j, S_H_RAW] = P
-        a = sf[j, S_H_ANG] + pi[j, I_PP] * P * pf[j, F_H_T] * n
-        sf[j, S_H_ANG] = a if a < lim else lim
-        sf[j, S_H_THP] = theta0 + (n - 1) * dtheta
+        fa[j, S_H_S] = P + d * bL
+        fa[j, S_H_RAW] = P
+        a = fa[j, S_H_ANG] + ia[j, I_PP] * P * fa[j, F_H_T] * n
+        fa[j, S_H_ANG] = a if a < lim else lim
+        fa[j, S_H_THP] = theta0 + (n - 1) * dtheta
         return P + d * (1.0 - bL) * (1.0 - alpha) / (alpha * n)
     total = 0.0
     m = 0
@@ -423,35 +427,35 @@ def _hall_advance(j: int, theta0: float, dtheta: float, n: int, pf: Any, pi: Any
             me = n
         last = me if me < n else n
         if last > m:
-            s, tot = _no_edge(j, s, last - m, pf, pi, sf, si)
+            s, tot = _no_edge(j, s, last - m, fa, ia)
             total += tot
         if me >= n:
             break
         kk = math.floor((theta0 + me * dtheta) / S)
-        count = si[j, J_H_COUNT] + 1
-        if si[j, J_H_EDGES] > 0:
+        count = ia[j, J_H_COUNT] + 1
+        if ia[j, J_H_EDGES] > 0:
             # Eq. 5.22: Omega = theta f_sw / count
-            sf[j, S_H_P] = (kk - k) * ept / count
-        si[j, J_H_EDGES] += 1
-        si[j, J_H_K] = k = kk
-        si[j, J_H_COUNT] = 0
-        w = sf[j, S_H_P]
+            fa[j, S_H_P] = (kk - k) * ept / count
+        ia[j, J_H_EDGES] += 1
+        ia[j, J_H_K] = k = kk
+        ia[j, J_H_COUNT] = 0
+        w = fa[j, S_H_P]
         # edge capture: the rotation since the edge at the captured speed
         ang = k * S
         th = theta0 + me * dtheta
-        th_prev = theta0 + (me - 1) * dtheta if me > 0 else sf[j, S_H_THP]
-        if si[j, J_H_EDGES] > 1 and th > th_prev:
+        th_prev = theta0 + (me - 1) * dtheta if me > 0 else fa[j, S_H_THP]
+        if ia[j, J_H_EDGES] > 1 and th > th_prev:
             f = (th - k * S) / (th - th_prev)
-            ang += pi[j, I_PP] * w * (f if f < 1.0 else 1.0) * pf[j, F_H_T]
-        sf[j, S_H_ANG] = ang
-        if w < pf[j, F_H_WMIN]:
+            ang += ia[j, I_PP] * w * (f if f < 1.0 else 1.0) * fa[j, F_H_T]
+        fa[j, S_H_ANG] = ang
+        if w < fa[j, F_H_WMIN]:
             w = 0.0
-        sf[j, S_H_RAW] = w
+        fa[j, S_H_RAW] = w
         s += alpha * (w - s)
         total += s
         m = me + 1
-    sf[j, S_H_S] = s
-    sf[j, S_H_THP] = theta0 + (n - 1) * dtheta
+    fa[j, S_H_S] = s
+    fa[j, S_H_THP] = theta0 + (n - 1) * dtheta
     return total / n
 
 
@@ -474,7 +478,7 @@ def _linear1(i0: complex, i_ss: complex, lam: complex, h: float) -> tuple[comple
 
 
 @_inline
-def _reference(j: int, wf: float, zs: float, zu: float, pf: Any, pi: Any) -> tuple[float, float, bool, float, float]:
+def _reference(j: int, wf: float, zs: float, zu: float, fa: Any, ia: Any) -> tuple[float, float, bool, float, float]:
     """``reference_current`` of the non-linear laws → (i_d, i_q, limited, di_d/dΩ, di_q/dΩ).
 
     Short circuit: the zero vector, i = j K_e Ω/(R_t + j p Ω L) (slope by a difference);
@@ -486,12 +490,12 @@ def _reference(j: int, wf: float, zs: float, zu: float, pf: Any, pi: Any) -> tup
     i_q = 0.0
     dd = 0.0
     dq = 0.0
-    law = pi[j, I_LAW]
+    law = ia[j, I_LAW]
     if law == 6:
-        R_t = pf[j, F_R_NOM] + pf[j, F_R_C]
-        pp = pi[j, I_PP]
-        L = pf[j, F_L]
-        K_e = pf[j, F_K_E]
+        R_t = fa[j, F_R_NOM] + fa[j, F_R_C]
+        pp = ia[j, I_PP]
+        L = fa[j, F_L]
+        K_e = fa[j, F_K_E]
         X = pp * w * L
         den = R_t * R_t + X * X
         E = K_e * w
@@ -503,14 +507,14 @@ def _reference(j: int, wf: float, zs: float, zu: float, pf: Any, pi: Any) -> tup
         dd, dq = (E2 * X2 / den2 - i_d) / h, (E2 * R_t / den2 - i_q) / h
     else:
         v_rel = zs - zu
-        floor = pf[j, F_LAW_COEF] * abs(v_rel)
+        floor = fa[j, F_LAW_COEF] * abs(v_rel)
         if law == 3:
-            F = pf[j, F_LAW_SKY] * abs(zs) if zs * v_rel > 0.0 else 0.0
+            F = fa[j, F_LAW_SKY] * abs(zs) if zs * v_rel > 0.0 else 0.0
         else:
-            F = pf[j, F_LAW_GND] * abs(zu) if -zu * v_rel > 0.0 else 0.0
+            F = fa[j, F_LAW_GND] * abs(zu) if -zu * v_rel > 0.0 else 0.0
         F = F if F > floor else floor
-        i_q = F * pf[j, F_TAU] / pf[j, F_K_T]
-    I_max = pf[j, F_I_MAX]
+        i_q = F * fa[j, F_TAU] / fa[j, F_K_T]
+    I_max = fa[j, F_I_MAX]
     mag2 = i_d * i_d + i_q * i_q
     if mag2 > I_max * I_max:
         s = I_max / math.sqrt(mag2)
@@ -519,9 +523,7 @@ def _reference(j: int, wf: float, zs: float, zu: float, pf: Any, pi: Any) -> tup
 
 
 @_inline
-def _drive(
-    j: int, w: float, h: float, bridge: bool, zs: float, zu: float, pf: Any, pi: Any, sf: Any, si: Any, sc: Any
-) -> bool:
+def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: Any, ia: Any) -> bool:
     """``FastDrive._step_impl`` at speed w over h into the scratch row; True: the diode bridge conducts
     (the caller steps it on the lane's own drive, ``Drive._diode``).
 
@@ -531,22 +533,22 @@ def _drive(
     means of i, u and |i|²; on the voltage limit the terminal voltage held on the limit
     (one-state system, anti-windup); with it off the shunt stage (v = R_ext i) or the diodes.
     """
-    L = pf[j, F_L]
-    K_e = pf[j, F_K_E]
-    pp = pi[j, I_PP]
+    L = fa[j, F_L]
+    K_e = fa[j, F_K_E]
+    pp = ia[j, I_PP]
     w_e = pp * w
     E = K_e * w
     jE = 1j * E
-    n_s = pi[j, I_N_S]
-    wf_avg = _hall_advance(j, sf[j, S_THETA], pp * w * h / n_s, n_s, pf, pi, sf, si)
-    sc[j, C_WF_END] = sf[j, S_H_S]
+    n_s = ia[j, I_N_S]
+    wf_avg = _hall_advance(j, fa[j, S_THETA], pp * w * h / n_s, n_s, fa, ia)
+    fa[j, C_WF_END] = fa[j, S_H_S]
     # slope of the step-mean estimate: the 50 Hz filter's share of a speed change within the step
-    dwf = (1.0 - pf[j, F_PHIF]) if w >= pf[j, F_W_MIN] else 0.0
-    i0 = complex(sf[j, S_I_RE], sf[j, S_I_IM])
-    sc[j, C_W_E] = w_e
-    sc[j, C_E] = E
-    sc[j, C_I0_RE] = i0.real
-    sc[j, C_I0_IM] = i0.imag
+    dwf = (1.0 - fa[j, F_PHIF]) if w >= fa[j, F_W_MIN] else 0.0
+    i0 = complex(fa[j, S_I_RE], fa[j, S_I_IM])
+    fa[j, C_W_E] = w_e
+    fa[j, C_E] = E
+    fa[j, C_I0_RE] = i0.real
+    fa[j, C_I0_IM] = i0.imag
     vl = False
     cl = False
     ir = 0j
@@ -555,10 +557,10 @@ def _drive(
     p_sw = 0.0
     p_ctrl = 0.0
     p_load = 0.0
-    stage = pi[j, I_STAGE]
+    stage = ia[j, I_STAGE]
     if stage == 0 and bridge:
-        k_lin = pf[j, F_K_LIN]
-        I_max = pf[j, F_I_MAX]
+        k_lin = fa[j, F_K_LIN]
+        I_max = fa[j, F_I_MAX]
         if k_lin >= 0.0:
             i_qr = k_lin * wf_avg
             if i_qr > I_max:
@@ -569,23 +571,23 @@ def _drive(
                 ir = complex(0.0, i_qr)
                 dir_dw = complex(0.0, k_lin * dwf)
         else:
-            i_dr, i_qr, cl, dd, dq = _reference(j, wf_avg, zs, zu, pf, pi)
+            i_dr, i_qr, cl, dd, dq = _reference(j, wf_avg, zs, zu, fa, ia)
             ir = complex(i_dr, i_qr)
             dir_dw = complex(dd, dq) * dwf
-        R_c = pf[j, F_R_C]
-        R_t = sf[j, S_R] + R_c
+        R_c = fa[j, F_R_C]
+        R_t = fa[j, S_R] + R_c
         Z = complex(R_t, w_e * L)
         u_ss = jE - Z * ir
-        K_p = pf[j, F_K_P]
-        K_i = pf[j, F_K_I]
+        K_p = fa[j, F_K_P]
+        K_i = fa[j, F_K_I]
         x_ss = -u_ss
-        if si[j, J_CTRL_ACTIVE] == 0:
+        if ia[j, J_CTRL_ACTIVE] == 0:
             # bumpless start: the integrator holds the present current (x = −v − K_p e)
             x0 = -(jE - Z * i0) - K_p * (ir - i0)
         else:
-            x0 = complex(sf[j, S_INTEG_RE], sf[j, S_INTEG_IM])
-        si[j, J_CTRL_ACTIVE] = 1
-        V_lim = pf[j, F_V_LIM]
+            x0 = complex(fa[j, S_INTEG_RE], fa[j, S_INTEG_IM])
+        ia[j, J_CTRL_ACTIVE] = 1
+        V_lim = fa[j, F_V_LIM]
         if abs(u_ss) <= V_lim:
             a11 = -(Z + K_p) / L
             a12 = 1.0 / L
@@ -644,20 +646,20 @@ def _drive(
             # anti-windup: the integrator held on the limit
             integ = -u - K_p * (ir - i1)
             di_avg = (1.0 - m_avg) * (1j * K_e / Z)
-        sf[j, S_INTEG_RE] = integ.real
-        sf[j, S_INTEG_IM] = integ.imag
+        fa[j, S_INTEG_RE] = integ.real
+        fa[j, S_INTEG_IM] = integ.imag
         a0, am, a1 = abs(i0), abs(i_mid), abs(i1)
         mean_abs = (a0 + 4.0 * am + a1) / 6.0
         i_pk = max(a0, am, a1)
         p_cond = 1.5 * R_c * mean_i2
-        p_sw = pf[j, F_K_SW] * mean_abs
-        p_ctrl = pf[j, F_P_CTRL]
+        p_sw = fa[j, F_K_SW] * mean_abs
+        p_ctrl = fa[j, F_P_CTRL]
     else:
-        si[j, J_CTRL_ACTIVE] = 0
+        ia[j, J_CTRL_ACTIVE] = 0
         if stage == 2:
             # Eq. 2.2-2.3: v = R_ext i
-            load_R = pf[j, F_LOAD_R]
-            Z = complex(sf[j, S_R] + load_R, w_e * L)
+            load_R = fa[j, F_LOAD_R]
+            Z = complex(fa[j, S_R] + load_R, w_e * L)
             i_ss = jE / Z
             i1, i_avg, i_mid, mean_i2, m_avg = _linear1(i0, i_ss, -Z / L, h)
             u_avg = load_R * i_avg
@@ -668,16 +670,16 @@ def _drive(
         else:
             if stage == 0:
                 # the inverter's control electronics stay supplied with the bridge off
-                p_ctrl = pf[j, F_P_CTRL]
-            sc[j, C_P_CTRL] = p_ctrl
-            sc[j, C_P_SW] = 0.0
-            sc[j, C_VL] = 0.0
-            sc[j, C_CL] = 0.0
-            sc[j, C_IR_RE] = 0.0
-            sc[j, C_IR_IM] = 0.0
-            sc[j, C_UREF_RE] = 0.0
-            sc[j, C_UREF_IM] = 0.0
-            if not (i0 == 0j and E <= pf[j, F_V_0]):
+                p_ctrl = fa[j, F_P_CTRL]
+            fa[j, C_P_CTRL] = p_ctrl
+            fa[j, C_P_SW] = 0.0
+            fa[j, C_VL] = 0.0
+            fa[j, C_CL] = 0.0
+            fa[j, C_IR_RE] = 0.0
+            fa[j, C_IR_IM] = 0.0
+            fa[j, C_UREF_RE] = 0.0
+            fa[j, C_UREF_IM] = 0.0
+            if not (i0 == 0j and E <= fa[j, F_V_0]):
                 return True
             # no current and the back-EMF below the diodes' voltage: they block (Drive._diode's first exit)
             i1 = 0j
@@ -686,51 +688,50 @@ def _drive(
             di_avg = 0j
             i_pk = 0.0
             p_cond = 0.0
-    sc[j, C_I1_RE] = i1.real
-    sc[j, C_I1_IM] = i1.imag
-    sc[j, C_IAVG_RE] = i_avg.real
-    sc[j, C_IAVG_IM] = i_avg.imag
-    sc[j, C_MI2] = mean_i2
-    sc[j, C_UAVG_RE] = u_avg.real
-    sc[j, C_UAVG_IM] = u_avg.imag
-    sc[j, C_UREF_RE] = u_ref.real
-    sc[j, C_UREF_IM] = u_ref.imag
-    sc[j, C_IR_RE] = ir.real
-    sc[j, C_IR_IM] = ir.imag
-    sc[j, C_DIA_RE] = di_avg.real
-    sc[j, C_DIA_IM] = di_avg.imag
-    sc[j, C_P_COND] = p_cond
-    sc[j, C_P_SW] = p_sw
-    sc[j, C_P_CTRL] = p_ctrl
-    sc[j, C_P_LOAD] = p_load
-    sc[j, C_I_PK] = i_pk
-    sc[j, C_VL] = 1.0 if vl else 0.0
-    sc[j, C_CL] = 1.0 if cl else 0.0
+    fa[j, C_I1_RE] = i1.real
+    fa[j, C_I1_IM] = i1.imag
+    fa[j, C_IAVG_RE] = i_avg.real
+    fa[j, C_IAVG_IM] = i_avg.imag
+    fa[j, C_MI2] = mean_i2
+    fa[j, C_UAVG_RE] = u_avg.real
+    fa[j, C_UAVG_IM] = u_avg.imag
+    fa[j, C_UREF_RE] = u_ref.real
+    fa[j, C_UREF_IM] = u_ref.imag
+    fa[j, C_IR_RE] = ir.real
+    fa[j, C_IR_IM] = ir.imag
+    fa[j, C_DIA_RE] = di_avg.real
+    fa[j, C_DIA_IM] = di_avg.imag
+    fa[j, C_P_COND] = p_cond
+    fa[j, C_P_SW] = p_sw
+    fa[j, C_P_CTRL] = p_ctrl
+    fa[j, C_P_LOAD] = p_load
+    fa[j, C_I_PK] = i_pk
+    fa[j, C_VL] = 1.0 if vl else 0.0
+    fa[j, C_CL] = 1.0 if cl else 0.0
     return False
 
 
 # ---------------------------------------------------------------------------------- corner
 @_inline
 def _lane_first(
-    j: int, v: float, dt: float, zs: float, zu: float, pf: Any, pi: Any, sf: Any, si: Any, hint: Any, xe: Any,
-    ye: Any, se: Any, bk: Any, sc: Any,
+    j: int, v: float, dt: float, zs: float, zu: float, fa: Any, ia: Any, tf: Any, bk: Any
 ) -> bool:  # fmt: skip
     """``Corner._advance`` up to the drive: the cylinder (``Corner._cylinder``), the accumulator at the
     step midpoint and the rotor predictor, then :func:`_drive` at the predicted speed. True: the lane
     waits for its diode bridge."""
-    p_vap = pf[j, F_P_VAP]
-    A_p = pf[j, F_A_P]
-    A_r = pf[j, F_A_R]
-    A_a = pf[j, F_A_A]
-    v_cav = sf[j, S_V_CAV]
-    p_a0 = _pressure(pf, j, sf[j, S_V_GAS])
+    p_vap = fa[j, F_P_VAP]
+    A_p = fa[j, F_A_P]
+    A_r = fa[j, F_A_R]
+    A_a = fa[j, F_A_A]
+    v_cav = fa[j, S_V_CAV]
+    p_a0 = _pressure(fa, j, fa[j, S_V_GAS])
     # Corner._cylinder: phase-averaged cylinder over the step, cavitation aware
     if v >= 0.0:
         d = A_p * v
-        q_max = _table(T_REFILL, xe, ye, se, bk, pf, pi, hint, j, H_REFILL, p_a0 - p_vap)[0] if p_a0 > p_vap else 0.0
+        q_max = _table(T_REFILL, tf, bk, fa, ia, j, H_REFILL, p_a0 - p_vap)[0] if p_a0 > p_vap else 0.0
         dp_bv, s_bv = _valve(
-            T_BV, xe, ye, se, bk, pf, pi, hint, j, H_BV, d, pf[j, F_BV_QMAX], pf[j, F_BV_DPMAX],
-            pf[j, F_BV_SLOPE0],
+            T_BV, tf, bk, fa, ia, j, H_BV, d, fa[j, F_BV_QMAX], fa[j, F_BV_DPMAX],
+            fa[j, F_BV_SLOPE0],
         )  # fmt: skip
         q_in = A_a * v
         f_n = 1.0
@@ -755,9 +756,7 @@ def _lane_first(
     else:
         u = -v
         if v_cav > 0.0:
-            q_max = (
-                _table(T_REFILL, xe, ye, se, bk, pf, pi, hint, j, H_REFILL, p_a0 - p_vap)[0] if p_a0 > p_vap else 0.0
-            )
+            q_max = _table(T_REFILL, tf, bk, fa, ia, j, H_REFILL, p_a0 - p_vap)[0] if p_a0 > p_vap else 0.0
             rate = -(A_r * u + q_max)
             f_cav = min(1.0, v_cav / (-rate * dt))
         else:
@@ -766,8 +765,8 @@ def _lane_first(
             rate = 0.0
         d = A_p * u
         dp_pv, s_pv = _valve(
-            T_PV, xe, ye, se, bk, pf, pi, hint, j, H_PV, d, pf[j, F_PV_QMAX], pf[j, F_PV_DPMAX],
-            pf[j, F_PV_SLOPE0],
+            T_PV, tf, bk, fa, ia, j, H_PV, d, fa[j, F_PV_QMAX], fa[j, F_PV_DPMAX],
+            fa[j, F_PV_SLOPE0],
         )  # fmt: skip
         f_n = 1.0 - f_cav
         # pc here is the valve drop above P_r for the normal part (completed after the rotor)
@@ -779,82 +778,82 @@ def _lane_first(
         dv_cav = f_cav * rate * dt
         s_val = f_n * A_p**2 * s_pv
     # accumulator at the step midpoint (the reservoir gains q_in, loses the base refill q_b)
-    p_a = _pressure(pf, j, sf[j, S_V_GAS] + 0.5 * (q_b - q_in) * dt)
-    sc[j, C_Q_IN] = q_in
-    sc[j, C_F_N] = f_n
-    sc[j, C_PC_X] = pc_x
-    sc[j, C_F_VOID] = f_void
-    sc[j, C_Q_B] = q_b
-    sc[j, C_LOSS_V] = loss
-    sc[j, C_DV_CAV] = dv_cav
-    sc[j, C_S_VAL] = s_val
-    sc[j, C_P_A] = p_a
+    p_a = _pressure(fa, j, fa[j, S_V_GAS] + 0.5 * (q_b - q_in) * dt)
+    fa[j, C_Q_IN] = q_in
+    fa[j, C_F_N] = f_n
+    fa[j, C_PC_X] = pc_x
+    fa[j, C_F_VOID] = f_void
+    fa[j, C_Q_B] = q_b
+    fa[j, C_LOSS_V] = loss
+    fa[j, C_DV_CAV] = dv_cav
+    fa[j, C_S_VAL] = s_val
+    fa[j, C_P_A] = p_a
     # Corner._rotor_fast, predictor: one Newton iteration from Ω_0 with the drive torque linearised
     # about its last evaluation, ΔP_g = H(q_in − V_g·Ω); T_loss = T_st·tanh(Ω/ω_s) + c_m·Ω + c_2·Ω|Ω|
-    V_g = pf[j, F_V_G]
-    a = 2.0 * pf[j, F_J] / dt
-    t_st = pf[j, F_T_ST]
-    w_s = pf[j, F_W_S]
-    c_m = pf[j, F_C_M]
-    c_2 = pf[j, F_C_2]
-    omega0 = sf[j, S_OMEGA]
+    V_g = fa[j, F_V_G]
+    a = 2.0 * fa[j, F_J] / dt
+    t_st = fa[j, F_T_ST]
+    w_s = fa[j, F_W_S]
+    c_m = fa[j, F_C_M]
+    c_2 = fa[j, F_C_2]
+    omega0 = fa[j, S_OMEGA]
     wm = omega0
-    dp, dH = _table(T_NODE, xe, ye, se, bk, pf, pi, hint, j, H_NODE0, q_in - V_g * wm)
+    dp, dH = _table(T_NODE, tf, bk, fa, ia, j, H_NODE0, q_in - V_g * wm)
     th = math.tanh(wm / w_s)
-    g = -V_g * dp + sf[j, S_T_PRED] + t_st * th + c_m * wm + c_2 * wm * wm
-    dg = a + V_g * V_g * dH + sf[j, S_K_PRED] + t_st / w_s * (1.0 - th * th) + c_m + 2.0 * c_2 * wm
+    g = -V_g * dp + fa[j, S_T_PRED] + t_st * th + c_m * wm + c_2 * wm * wm
+    dg = a + V_g * V_g * dH + fa[j, S_K_PRED] + t_st / w_s * (1.0 - th * th) + c_m + 2.0 * c_2 * wm
     wm -= g / dg
     if wm < 0.0:
         wm = 0.0
-    sc[j, C_WM] = wm
-    sc[j, C_OMEGA0] = omega0
-    return _drive(j, wm, dt, si[j, J_SM] == 2, zs, zu, pf, pi, sf, si, sc)
+    fa[j, C_WM] = wm
+    fa[j, C_OMEGA0] = omega0
+    return _drive(j, wm, dt, ia[j, J_SM] == 2, zs, zu, fa, ia)
 
 
 @_inline
 def _lane_second(
-    j: int, x: float, v: float, v_exc: float, dt: float, pf: Any, pi: Any, sf: Any, si: Any, hint: Any, xe: Any,
-    ye: Any, se: Any, bk: Any, sc: Any, of: Any, ob: Any, oi: Any,
+    j: int, x: float, v: float, v_exc: float, dt: float, fa: Any, ia: Any, tf: Any, bk: Any, of: Any, ob: Any,
+    oi: Any,
 ) -> bool:  # fmt: skip
     """The rest of ``Corner._advance`` after the drive: ``Drive._finish``, the rotor corrector, the node
     loss split, pressures and force, volumes, powers, energies, efficiencies and the thermal
     accumulators; the outputs of the lane. True: the lane's thermal step is due."""
     h = dt
-    w = sc[j, C_WM]
-    omega0 = sc[j, C_OMEGA0]
-    L = pf[j, F_L]
-    K_e = pf[j, F_K_E]
-    pp = pi[j, I_PP]
-    i0 = complex(sc[j, C_I0_RE], sc[j, C_I0_IM])
-    i1 = complex(sc[j, C_I1_RE], sc[j, C_I1_IM])
-    i_avg_re = sc[j, C_IAVG_RE]
-    i_avg_im = sc[j, C_IAVG_IM]
-    mean_i2 = sc[j, C_MI2]
-    p_cond = sc[j, C_P_COND]
-    p_sw = sc[j, C_P_SW]
-    p_ctrl = sc[j, C_P_CTRL]
-    p_load = sc[j, C_P_LOAD]
+    w = fa[j, C_WM]
+    omega0 = fa[j, C_OMEGA0]
+    L = fa[j, F_L]
+    K_e = fa[j, F_K_E]
+    pp = ia[j, I_PP]
+    i0 = complex(fa[j, C_I0_RE], fa[j, C_I0_IM])
+    i1 = complex(fa[j, C_I1_RE], fa[j, C_I1_IM])
+    i_avg_re = fa[j, C_IAVG_RE]
+    i_avg_im = fa[j, C_IAVG_IM]
+    mean_i2 = fa[j, C_MI2]
+    p_cond = fa[j, C_P_COND]
+    p_sw = fa[j, C_P_SW]
+    p_ctrl = fa[j, C_P_CTRL]
+    p_load = fa[j, C_P_LOAD]
     # Drive._finish: advance the angle (rewound by whole turns past 1e6 rad, the estimator with it)
-    sf[j, S_I_RE] = i1.real
-    sf[j, S_I_IM] = i1.imag
-    theta = sf[j, S_THETA] + pp * w * h
+    fa[j, S_I_RE] = i1.real
+    fa[j, S_I_IM] = i1.imag
+    theta = fa[j, S_THETA] + pp * w * h
     if theta > 1e6:
         turns = math.floor(theta / _TWO_PI)
         theta -= turns * _TWO_PI
-        si[j, J_H_K] -= 6 * turns
-        sf[j, S_H_ANG] -= turns * _TWO_PI
-        sf[j, S_H_THP] -= turns * _TWO_PI
-    sf[j, S_THETA] = theta
+        ia[j, J_H_K] -= 6 * turns
+        fa[j, S_H_ANG] -= turns * _TWO_PI
+        fa[j, S_H_THP] -= turns * _TWO_PI
+    fa[j, S_THETA] = theta
     # T_m = 3/2 K_e i_q, P_cu = 3/2 R mean|i|², the terminal power by the balance of the exact solution
     t_m = 1.5 * K_e * i_avg_im
-    k_m = 1.5 * K_e * sc[j, C_DIA_IM]
+    k_m = 1.5 * K_e * fa[j, C_DIA_IM]
     p_em_d = t_m * w
-    p_cu = 1.5 * sf[j, S_R] * mean_i2
+    p_cu = 1.5 * fa[j, S_R] * mean_i2
     e_l0 = 0.75 * L * (i0.real**2 + i0.imag**2)
     e_l1 = 0.75 * L * (i1.real**2 + i1.imag**2)
     p_mag = (e_l1 - e_l0) / h
     p_term = p_em_d - p_cu - p_mag
-    stage = pi[j, I_STAGE]
+    stage = ia[j, I_STAGE]
     if stage == 2:
         p_load = p_term  # = 3/2 R_ext mean|i|^2
         p_dc = 0.0
@@ -862,130 +861,130 @@ def _lane_second(
         p_load = p_term - p_cond
         p_dc = 0.0
     else:
-        p_dc = p_term - p_cond - p_sw - (p_ctrl if pi[j, I_CTRL_BUS] != 0 else 0.0)
-    V_dc = pf[j, F_V_DC]
+        p_dc = p_term - p_cond - p_sw - (p_ctrl if ia[j, I_CTRL_BUS] != 0 else 0.0)
+    V_dc = fa[j, F_V_DC]
     # Corner._rotor_fast, corrector: the drive's torque over the step (one Newton iteration)
-    V_g = pf[j, F_V_G]
-    a = 2.0 * pf[j, F_J] / dt
-    t_st = pf[j, F_T_ST]
-    w_s = pf[j, F_W_S]
-    c_m = pf[j, F_C_M]
-    c_2 = pf[j, F_C_2]
-    q_in = sc[j, C_Q_IN]
+    V_g = fa[j, F_V_G]
+    a = 2.0 * fa[j, F_J] / dt
+    t_st = fa[j, F_T_ST]
+    w_s = fa[j, F_W_S]
+    c_m = fa[j, F_C_M]
+    c_2 = fa[j, F_C_2]
+    q_in = fa[j, C_Q_IN]
     wm = w
-    dp, dH = _table(T_NODE, xe, ye, se, bk, pf, pi, hint, j, H_NODE1, q_in - V_g * wm)
+    dp, dH = _table(T_NODE, tf, bk, fa, ia, j, H_NODE1, q_in - V_g * wm)
     th = math.tanh(wm / w_s)
     g = a * (wm - omega0) - V_g * dp + t_m + t_st * th + c_m * wm + c_2 * wm * abs(wm)
     dg = a + V_g * V_g * dH + t_st / w_s * (1.0 - th * th) + c_m + 2.0 * c_2 * abs(wm) + k_m
     wm -= g / dg
     omega1 = 2.0 * wm - omega0
-    dp, dH = _table(T_NODE, xe, ye, se, bk, pf, pi, hint, j, H_NODE2, q_in - V_g * wm)
+    dp, dH = _table(T_NODE, tf, bk, fa, ia, j, H_NODE2, q_in - V_g * wm)
     if omega1 < 0.0:
         # the rotor stops within the step: Coulomb friction holds it (pump turns one way)
         omega1 = 0.0
         wm = 0.5 * omega0
-        dp, dH = _table(T_NODE, xe, ye, se, bk, pf, pi, hint, j, H_NODE2, q_in - V_g * wm)
+        dp, dH = _table(T_NODE, tf, bk, fa, ia, j, H_NODE2, q_in - V_g * wm)
         t_loss = V_g * dp - t_m + a * omega0 * 0.5 if wm > 0.0 else 0.0
     else:
         # the loss torque that closes the discrete rotor balance
         t_loss = V_g * dp - t_m - a * (wm - omega0)
-    sf[j, S_T_PRED] = t_m
-    sf[j, S_K_PRED] = k_m
+    fa[j, S_T_PRED] = t_m
+    fa[j, S_K_PRED] = k_m
     slope_omega = V_g * dH / dg  # dΩ_m/dq_in
     omega_m = wm
     dp_g = dp
     p_mech = V_g * dp * wm
     l_node = (q_in - V_g * wm) * dp
     l_torque = t_loss * wm
-    sf[j, S_OMEGA] = omega1
+    fa[j, S_OMEGA] = omega1
     # split of the pump-inlet node loss (leakage / relief / freewheel) at the mean ΔP_g
     q_rv = 0.0
-    if dp_g > pf[j, F_RV_DP]:
+    if dp_g > fa[j, F_RV_DP]:
         # relief valve: the area law of Fig. 2.4, Eq. 2.11-2.13
-        if dp_g <= pf[j, F_RV_CRACK]:
-            area = pf[j, F_RV_LEAK]
-        elif dp_g >= pf[j, F_RV_FULL]:
-            area = pf[j, F_RV_OPEN]
+        if dp_g <= fa[j, F_RV_CRACK]:
+            area = fa[j, F_RV_LEAK]
+        elif dp_g >= fa[j, F_RV_FULL]:
+            area = fa[j, F_RV_OPEN]
         else:
-            area = pf[j, F_RV_LEAK] + pf[j, F_RV_SLOPE] * (dp_g - pf[j, F_RV_CRACK])
+            area = fa[j, F_RV_LEAK] + fa[j, F_RV_SLOPE] * (dp_g - fa[j, F_RV_CRACK])
         if area > 0.0:
-            cd = pf[j, F_RV_CD]
+            cd = fa[j, F_RV_CD]
             d_h = math.sqrt(4.0 * area / math.pi)
-            dp_cr = pf[j, F_RV_RHO] / 2.0 * (pf[j, F_RV_RE_NU] / (cd * d_h)) ** 2
-            q_rv = cd * area * pf[j, F_RV_S2R] * dp_g / (dp_g * dp_g + dp_cr * dp_cr) ** 0.25
+            dp_cr = fa[j, F_RV_RHO] / 2.0 * (fa[j, F_RV_RE_NU] / (cd * d_h)) ** 2
+            q_rv = cd * area * fa[j, F_RV_S2R] * dp_g / (dp_g * dp_g + dp_cr * dp_cr) ** 0.25
     q_fw = 0.0
     if dp_g < 0.0 and -dp_g > 0.0:
-        q_fw = _table(T_FW, xe, ye, se, bk, pf, pi, hint, j, H_FW, -dp_g)[0]
+        q_fw = _table(T_FW, tf, bk, fa, ia, j, H_FW, -dp_g)[0]
     l_rv = q_rv * dp_g
     l_fw = -q_fw * dp_g
     l_leak = l_node - l_rv - l_fw
     if dp_g > 1.0 or dp_g < -1.0:
         q_leak = l_leak / dp_g
     else:
-        q_leak = pf[j, F_LEAK_A] * dp_g + pf[j, F_LEAK_B] * dp_g * abs(dp_g)
-    p_a = sc[j, C_P_A]
+        q_leak = fa[j, F_LEAK_A] * dp_g + fa[j, F_LEAK_B] * dp_g * abs(dp_g)
+    p_a = fa[j, C_P_A]
     p_h = p_a + dp_g
-    A_a = pf[j, F_A_A]
-    A_p = pf[j, F_A_P]
-    A_r = pf[j, F_A_R]
-    p_vap = pf[j, F_P_VAP]
-    f_n = sc[j, C_F_N]
-    f_void = sc[j, C_F_VOID]
-    pc_x = sc[j, C_PC_X]
+    A_a = fa[j, F_A_A]
+    A_p = fa[j, F_A_P]
+    A_r = fa[j, F_A_R]
+    p_vap = fa[j, F_P_VAP]
+    f_n = fa[j, C_F_N]
+    f_void = fa[j, C_F_VOID]
+    pc_x = fa[j, C_PC_X]
     # cylinder pressures and force (absolute, then relative to the static gas force)
     if v >= 0.0:
         p_r = p_h
         p_c = pc_x
-        slope = A_a * A_a * dH * (1.0 - V_g * slope_omega) + sc[j, C_S_VAL]
+        slope = A_a * A_a * dH * (1.0 - V_g * slope_omega) + fa[j, C_S_VAL]
     else:
         p_r = f_n * p_h + f_void * p_vap
         p_c = f_n * (p_h + pc_x) + f_void * p_vap
-        slope = f_n * A_r * A_r * dH * (1.0 - V_g * slope_omega) + sc[j, C_S_VAL]
-    f_rep = p_r * A_a - p_c * A_p + _P_ATM * A_r - pf[j, F_F_STATIC]
+        slope = f_n * A_r * A_r * dH * (1.0 - V_g * slope_omega) + fa[j, C_S_VAL]
+    f_rep = p_r * A_a - p_c * A_p + _P_ATM * A_r - fa[j, F_F_STATIC]
     # Eq. 2.14 with the sign smoothed
-    f_vs = pf[j, F_F_VS]
+    f_vs = fa[j, F_F_VS]
     thf = math.tanh(v / f_vs)
-    f_fric = pf[j, F_F_C] * v + pf[j, F_F_ST] * thf
-    slope += pf[j, F_F_C] + pf[j, F_F_ST] / f_vs * (1.0 - thf * thf)
+    f_fric = fa[j, F_F_C] * v + fa[j, F_F_ST] * thf
+    slope += fa[j, F_F_C] + fa[j, F_F_ST] / f_vs * (1.0 - thf * thf)
     force = f_rep + f_fric
     # volumes
-    dv_cav = sc[j, C_DV_CAV]
-    v_cav = sf[j, S_V_CAV] + dv_cav
+    dv_cav = fa[j, C_DV_CAV]
+    v_cav = fa[j, S_V_CAV] + dv_cav
     v_cav = v_cav if v_cav > 0.0 else 0.0
-    sf[j, S_V_CAV] = v_cav
-    vg = sf[j, S_V_GAS] + (sc[j, C_Q_B] - q_in) * dt
-    sf[j, S_V_GAS] = vg
-    s_int = sf[j, S_STROKE_INT] + v * dt
-    sf[j, S_STROKE_INT] = s_int
+    fa[j, S_V_CAV] = v_cav
+    vg = fa[j, S_V_GAS] + (fa[j, C_Q_B] - q_in) * dt
+    fa[j, S_V_GAS] = vg
+    s_int = fa[j, S_STROKE_INT] + v * dt
+    fa[j, S_STROKE_INT] = s_int
     # powers (step means)
     p_damper = force * v
     p_hyd = dp_g * q_in
     p_fric = f_fric * v
     p_em = t_m * omega_m
-    loss_el = p_cu + p_cond + p_sw + p_load + (p_ctrl if pi[j, I_CTRL_FROM_BUS] != 0 else 0.0)
-    loss_valves = sc[j, C_LOSS_V]
+    loss_el = p_cu + p_cond + p_sw + p_load + (p_ctrl if ia[j, I_CTRL_FROM_BUS] != 0 else 0.0)
+    loss_valves = fa[j, C_LOSS_V]
     losses = loss_valves + p_fric + l_node + l_torque + loss_el
     # energies
-    e_mech = sf[j, S_E_MECH] + p_damper * dt
-    e_hyd = sf[j, S_E_HYD] + p_hyd * dt
-    e_dc = sf[j, S_E_DC] + p_dc * dt
-    e_loss = sf[j, S_E_LOSS] + losses * dt
-    e_load = sf[j, S_E_LOAD] + p_load * dt
-    sf[j, S_E_MECH] = e_mech
-    sf[j, S_E_HYD] = e_hyd
-    sf[j, S_E_DC] = e_dc
-    sf[j, S_E_LOSS] = e_loss
-    sf[j, S_E_LOAD] = e_load
-    k = si[j, J_K] + 1
-    si[j, J_K] = k
-    e_stored = 0.5 * pf[j, F_J] * omega1 * omega1 - pf[j, F_E_KIN] + e_l1 - pf[j, F_E_MAG0] + pf[j, F_E_OIL]
+    e_mech = fa[j, S_E_MECH] + p_damper * dt
+    e_hyd = fa[j, S_E_HYD] + p_hyd * dt
+    e_dc = fa[j, S_E_DC] + p_dc * dt
+    e_loss = fa[j, S_E_LOSS] + losses * dt
+    e_load = fa[j, S_E_LOAD] + p_load * dt
+    fa[j, S_E_MECH] = e_mech
+    fa[j, S_E_HYD] = e_hyd
+    fa[j, S_E_DC] = e_dc
+    fa[j, S_E_LOSS] = e_loss
+    fa[j, S_E_LOAD] = e_load
+    k = ia[j, J_K] + 1
+    ia[j, J_K] = k
+    e_stored = 0.5 * fa[j, F_J] * omega1 * omega1 - fa[j, F_E_KIN] + e_l1 - fa[j, F_E_MAG0] + fa[j, F_E_OIL]
     # Accumulator.stored_work: −∫(P − P_atm) dV from V0, P·V^γ = const (Eq. 2.10)
-    g1 = 1.0 - pf[j, F_ACC_G]
-    w_gas = -pf[j, F_ACC_C] * (vg**g1 - pf[j, F_ACC_V0G1]) / g1
+    g1 = 1.0 - fa[j, F_ACC_G]
+    w_gas = -fa[j, F_ACC_C] * (vg**g1 - fa[j, F_ACC_V0G1]) / g1
     e_stored += (
-        (w_gas + _P_ATM * (vg - pf[j, F_ACC_V0]))
-        - pf[j, F_E_GAS0]
-        + (pf[j, F_ACC_P0] - _P_ATM) * A_r * s_int
+        (w_gas + _P_ATM * (vg - fa[j, F_ACC_V0]))
+        - fa[j, F_E_GAS0]
+        + (fa[j, F_ACC_P0] - _P_ATM) * A_r * s_int
         + (_P_ATM - p_vap) * v_cav
     )
     residual = e_mech - e_dc - e_loss - e_stored
@@ -994,10 +993,10 @@ def _lane_second(
     t_h = V_g * dp_g
     pq = dp_g * q_g
     # thermal: mean losses over thermal_update_s
-    acc0 = sf[j, S_TH_ACC0] + dt
-    sf[j, S_TH_ACC0] = acc0
-    sf[j, S_TH_ACC1] += (p_cu + pf[j, F_TH_K0] * omega_m + pf[j, F_TH_K1] * omega_m * omega_m) * dt
-    sf[j, S_TH_ACC2] += pf[j, F_TH_K2] * omega_m * omega_m * dt
+    acc0 = fa[j, S_TH_ACC0] + dt
+    fa[j, S_TH_ACC0] = acc0
+    fa[j, S_TH_ACC1] += (p_cu + fa[j, F_TH_K0] * omega_m + fa[j, F_TH_K1] * omega_m * omega_m) * dt
+    fa[j, S_TH_ACC2] += fa[j, F_TH_K2] * omega_m * omega_m * dt
     oi[OI_STEP, j] = k
     of[O_DT, j] = dt
     of[O_STROKE, j] = x
@@ -1017,22 +1016,22 @@ def _lane_second(
     ob[OB_RELIEF, j] = q_rv > 0.0
     ob[OB_OVERRUN, j] = dp_g < 0.0 and omega_m > 0.0
     ob[OB_REGEN, j] = p_term >= -1e-9 * (abs(p_em_d) + 1.0)
-    ob[OB_VL, j] = sc[j, C_VL] != 0.0
-    ob[OB_CL, j] = sc[j, C_CL] != 0.0
+    ob[OB_VL, j] = fa[j, C_VL] != 0.0
+    ob[OB_CL, j] = fa[j, C_CL] != 0.0
     of[O_OMEGA, j] = omega1
-    of[O_SPEED_EST, j] = sc[j, C_WF_END]
+    of[O_SPEED_EST, j] = fa[j, C_WF_END]
     of[O_THETA, j] = theta % _TWO_PI
     of[O_T_H, j] = t_h
     of[O_T_M, j] = t_m
     of[O_T_LOSS, j] = t_loss
     of[O_I_D, j] = i_avg_re
     of[O_I_Q, j] = i_avg_im
-    of[O_I_D_REF, j] = sc[j, C_IR_RE]
-    of[O_I_Q_REF, j] = sc[j, C_IR_IM]
-    of[O_V_D, j] = sc[j, C_UAVG_RE]
-    of[O_V_Q, j] = sc[j, C_UAVG_IM]
-    of[O_V_D_REF, j] = sc[j, C_UREF_RE]
-    of[O_V_Q_REF, j] = sc[j, C_UREF_IM]
+    of[O_I_D_REF, j] = fa[j, C_IR_RE]
+    of[O_I_Q_REF, j] = fa[j, C_IR_IM]
+    of[O_V_D, j] = fa[j, C_UAVG_RE]
+    of[O_V_Q, j] = fa[j, C_UAVG_IM]
+    of[O_V_D_REF, j] = fa[j, C_UREF_RE]
+    of[O_V_Q_REF, j] = fa[j, C_UREF_IM]
     of[O_V_DC, j] = V_dc
     of[O_I_DC, j] = p_dc / V_dc
     of[O_P_DAMPER, j] = p_damper
@@ -1068,34 +1067,34 @@ def _lane_second(
     of[O_E_HYD, j] = e_hyd
     of[O_FORCE_MEAN, j] = force
     of[O_V_MEAN, j] = v
-    return acc0 >= pf[j, F_TH_UPD]
+    return acc0 >= fa[j, F_TH_UPD]
 
 
 @_inline
-def _lane_sm(j: int, pf: Any, sf: Any, si: Any, sc: Any, meas: Any, of: Any, ob: Any, oi: Any) -> None:
+def _lane_sm(j: int, fa: Any, ia: Any, meas: Any, of: Any, ob: Any, oi: Any) -> None:
     """The measured conditions of Table 5.1 and the FAULT transition (S3 on any), the fault flags
     (measured, cavitation, relief valve open) and the temperatures of the lane."""
-    t_w = sf[j, S_T_W]
-    t_mag = sf[j, S_T_MAG]
-    oc = abs(sc[j, C_I_PK]) > pf[j, F_I_TRIP]
-    ot = t_w > pf[j, F_TW_TRIP] or t_mag > pf[j, F_TM_TRIP]
-    ov = pf[j, F_V_DC] > pf[j, F_V_TRIP]
+    t_w = fa[j, S_T_W]
+    t_mag = fa[j, S_T_MAG]
+    oc = abs(fa[j, C_I_PK]) > fa[j, F_I_TRIP]
+    ot = t_w > fa[j, F_TW_TRIP] or t_mag > fa[j, F_TM_TRIP]
+    ov = fa[j, F_V_DC] > fa[j, F_V_TRIP]
     meas[j, 0] = oc
     meas[j, 1] = ot
     meas[j, 2] = ov
     flags = 0
     if oc or ot or ov:
-        si[j, J_SM] = 3
+        ia[j, J_SM] = 3
         flags = (1 if oc else 0) | (2 if ot else 0) | (4 if ov else 0)
     if ob[OB_CAV, j]:
         flags |= _CAV_BIT
     if ob[OB_RELIEF, j]:
         flags |= _OVP_BIT
     oi[OI_FLAGS, j] = flags
-    oi[OI_STATE, j] = si[j, J_SM]
+    oi[OI_STATE, j] = ia[j, J_SM]
     of[O_T_W, j] = t_w
     of[O_T_MAG, j] = t_mag
-    of[O_T_HOUSE, j] = sf[j, S_T_HOUSE]
+    of[O_T_HOUSE, j] = fa[j, S_T_HOUSE]
 
 
 #: what :func:`run_lanes` does
@@ -1104,8 +1103,8 @@ STEP, FINISH, STATE_MACHINE = 0, 1, 2
 
 @_jit
 def run_lanes(
-    mode: int, lanes: Any, x: Any, v: Any, v_exc: Any, zs: Any, zu: Any, dt: float, pf: Any, pi: Any, sf: Any,
-    si: Any, hint: Any, xe: Any, ye: Any, se: Any, bk: Any, sc: Any, meas: Any, of: Any, ob: Any, oi: Any,
+    mode: int, lanes: Any, x: Any, v: Any, v_exc: Any, zs: Any, zu: Any, dt: float, fa: Any, ia: Any, tf: Any,
+    bk: Any, meas: Any, of: Any, ob: Any, oi: Any,
     need: Any, due: Any,
 ) -> tuple[int, int]:  # fmt: skip
     """The kernel: ``STEP`` one step of every lane (``x``: stroke, ``v``: step-mean and ``v_exc``:
@@ -1124,20 +1123,20 @@ def run_lanes(
     for q in range(n):
         j = q if mode == STEP else lanes[q]
         if mode == STATE_MACHINE:
-            _lane_sm(j, pf, sf, si, sc, meas, of, ob, oi)
+            _lane_sm(j, fa, ia, meas, of, ob, oi)
             continue
         if mode == STEP:
-            if _lane_first(j, v[j], dt, zs[j], zu[j], pf, pi, sf, si, hint, xe, ye, se, bk, sc):
+            if _lane_first(j, v[j], dt, zs[j], zu[j], fa, ia, tf, bk):
                 need[j] = True
                 n_need += 1
                 continue
             need[j] = False
-        d = _lane_second(j, x[j], v[j], v_exc[j], dt, pf, pi, sf, si, hint, xe, ye, se, bk, sc, of, ob, oi)
+        d = _lane_second(j, x[j], v[j], v_exc[j], dt, fa, ia, tf, bk, of, ob, oi)
         due[j] = d
         if d:
             n_due += 1
         else:
-            _lane_sm(j, pf, sf, si, sc, meas, of, ob, oi)
+            _lane_sm(j, fa, ia, meas, of, ob, oi)
     return n_need, n_due
 
 

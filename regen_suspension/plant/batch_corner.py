@@ -153,11 +153,12 @@ class BatchCorner:
 
     # ------------------------------------------------------------------ parameters
     def _params(self) -> None:
-        """The kernels' parameter rows ``pf``/``pi`` and tables, from the scalar corners."""
+        """The kernels' lane rows ``fa`` (float: parameters, then state and scratch) and ``ia`` (int:
+        parameters, then state and table hints), and the tables, from the scalar corners."""
         cs = self.corners
         B = self.B
-        pf = np.zeros((B, K.NPF))
-        pi = np.zeros((B, K.NPI), dtype=np.int64)
+        self.fa = pf = np.zeros((B, K.NFA))
+        self.ia = pi = np.zeros((B, K.NIA), dtype=np.int64)
         col = {n: i for i, n in enumerate(K.PF_NAMES)}
         icol = {n: i for i, n in enumerate(K.PI_NAMES)}
 
@@ -254,8 +255,8 @@ class BatchCorner:
             pf[:, K.F_T_X0 + tab] = [a[3] for a in at]
             pf[:, K.F_T_IW + tab] = [a[4] for a in at]
             pi[:, K.I_T_NB + tab] = [a[5] for a in at]
-        self._xe, self._ye, self._se, self._bk = tabs.arrays()
-        self.pf, self.pi = pf, pi
+        xe, ye, se, self._bk = tabs.arrays()
+        self._tf = np.ascontiguousarray(np.stack([xe, ye, se]))
         self._col, self._icol = col, icol
         # thermal groups (same parameters: same stepping matrices)
         th_key: dict[Any, int] = {}
@@ -278,7 +279,7 @@ class BatchCorner:
     def _settings(self) -> None:
         """Law, power stage and their gains of each lane, from the scalar drives."""
         drv = [c.drive for c in self.corners]
-        pf, pi, col, icol = self.pf, self.pi, self._col, self._icol
+        pf, pi, col, icol = self.fa, self.ia, self._col, self._icol
         self.law = np.array([LAW_CODES[d.law.mode] for d in drv], dtype=np.int64)
         self.stage = np.array([_STAGE_CODES[d.power_stage.value] for d in drv], dtype=np.int64)
         pi[:, icol["law"]] = self.law
@@ -298,19 +299,18 @@ class BatchCorner:
         (FastDrive._update_filter) and its decay over the samples, exp(n·ln β)."""
         self._dt_cache = h
         n_s = [max(round(h * f), 1) for f in self._f_s.tolist()]
-        lnb = self.pf[:, self._col["h_lnb"]].tolist()
-        self.pi[:, self._icol["n_s"]] = n_s
-        self.pf[:, self._col["phif"]] = [(1.0 - math.exp(-h / t)) * t / h for t in self._tau_f.tolist()]
-        self.pf[:, self._col["h_bLn"]] = [math.exp(n * b) for n, b in zip(n_s, lnb, strict=True)]
+        lnb = self.fa[:, K.F_H_LNB].tolist()
+        self.ia[:, K.I_N_S] = n_s
+        self.fa[:, K.F_PHIF] = [(1.0 - math.exp(-h / t)) * t / h for t in self._tau_f.tolist()]
+        self.fa[:, K.F_H_BLN] = [math.exp(n * b) for n, b in zip(n_s, lnb, strict=True)]
 
     # ------------------------------------------------------------------ state
     def _load_state(self) -> None:
         cs = self.corners
         B = self.B
-        sf = np.zeros((B, K.NSF))
-        si = np.zeros((B, K.NSI), dtype=np.int64)
-        col = {n: i for i, n in enumerate(K.SF_NAMES)}
-        icol = {n: i for i, n in enumerate(K.SI_NAMES)}
+        sf, si = self.fa, self.ia
+        col = {n: K.NPF + i for i, n in enumerate(K.SF_NAMES)}
+        icol = {n: K.NPI + i for i, n in enumerate(K.SI_NAMES)}
 
         def put(name: str, f: Any) -> None:
             sf[:, col[name]] = [f(c) for c in cs]
@@ -345,11 +345,10 @@ class BatchCorner:
         put("h_ang", lambda c: hall(c).angle_cumulative)
         put("h_thp", lambda c: hall(c)._theta_prev)
         iput("sm_state", lambda c: int(_sm(c)._state))
-        self.sf, self.si = sf, si
         self.rise = np.array([c.thermal._rise for c in cs], dtype=np.float64)  # type: ignore[union-attr]
         # the tables' walk hints: each query site's last knot interval (not state: any start gives the same)
         hint_tables = [K.I_T_OFF + t for t in (K.T_NODE,) * 3 + (K.T_REFILL, K.T_FW, K.T_BV, K.T_PV)]  # H_* order
-        self._hint = np.ascontiguousarray(self.pi[:, hint_tables] + 1)
+        self.ia[:, K.H_NODE0 : K.H_NODE0 + K.NHINT] = self.ia[:, hint_tables] + 1
         # state machine: injected conditions (remaining s, one-step), measured
         self.inj_on = np.zeros((B, _N_CODES), dtype=bool)
         self.inj_rem = np.zeros((B, _N_CODES))
@@ -372,7 +371,6 @@ class BatchCorner:
         self._snap: dict[str, Any] | None = None
         self._last_args: tuple[Any, ...] = ()
         self._trial_args: tuple[Any, ...] = ()
-        self._sc = np.zeros((B, K.NSC))
         self._need = np.zeros(B, dtype=bool)
         self._due = np.zeros(B, dtype=bool)
         self._zeros = np.zeros(B)
@@ -381,12 +379,12 @@ class BatchCorner:
     @property
     def sm_state(self) -> IntArray:
         """The state of every lane (1 READY, 2 EXECUTING, 3 FAULT); a view of the kernel state."""
-        return self.si[:, K.J_SM]
+        return self.ia[:, K.J_SM]
 
     @property
     def omega(self) -> FloatArray:
         """Rotor speed of every lane [rad/s] (a view of the kernel state)."""
-        return self.sf[:, K.S_OMEGA]
+        return self.fa[:, K.S_OMEGA]
 
     # ------------------------------------------------------------------ control
     @property
@@ -455,7 +453,9 @@ class BatchCorner:
 
     # ------------------------------------------------------------------ coupling correction
     #: everything a step changes (Corner.correct restores the same from its snapshot)
-    _STATE: tuple[str, ...] = ("sf", "si", "rise", "meas", "inj_on", "inj_rem", "inj_one", "_any_inj")
+    _STATE: tuple[str, ...] = ("rise", "meas", "inj_on", "inj_rem", "inj_one", "_any_inj")
+    _SF = slice(K.NPF, K.NPF + K.NSF)  # the state columns of fa and ia
+    _SI = slice(K.NPI, K.NPI + K.NSI)
 
     def step_corrected(
         self,
@@ -467,9 +467,9 @@ class BatchCorner:
         stroke_acceleration_mps2: Any = None,
     ) -> dict[str, Any]:
         """:meth:`step`, keeping a snapshot of the state before it so that :meth:`correct` can redo it."""
-        snap = {}
+        snap = {"fa": self.fa[:, self._SF].copy(), "ia": self.ia[:, self._SI].copy()}
         # the injected conditions change in a step only when some are on (a new one drops the snapshot)
-        for n in self._STATE if self._any_inj else self._STATE[:4]:
+        for n in self._STATE if self._any_inj else self._STATE[:2]:
             v = getattr(self, n)
             snap[n] = v.copy() if isinstance(v, np.ndarray) else v
         out = self.step(
@@ -492,6 +492,8 @@ class BatchCorner:
         vbar = _lane_array(stroke_velocity_mean_mps, self.B)
         if not np.isfinite(vbar).all():
             raise ValueError("stroke_velocity_mean_mps: must be finite")
+        self.fa[:, self._SF] = snap.pop("fa")
+        self.ia[:, self._SI] = snap.pop("ia")
         for n, v in snap.items():
             setattr(self, n, v)
         self._snap = None
@@ -503,18 +505,16 @@ class BatchCorner:
         if dt != self._dt_cache:
             self._set_dt(dt)
         if zs is None or zu is None:
-            if bool(np.any(self.needs_aux & (self.si[:, K.J_SM] == 2))):
+            if bool(np.any(self.needs_aux & (self.ia[:, K.J_SM] == 2))):
                 raise ValueError("body_velocity_mps/hub_velocity_mps: skyhook and groundhook need them")
             zs = zu = self._zeros
         B = self.B
         of = np.empty((K.NOF, B))
         oi = np.empty((K.NOI, B), dtype=np.int64)
         ob = np.empty((K.NOB, B), dtype=np.bool_)
-        pf, pi, sf, si, sc = self.pf, self.pi, self.sf, self.si, self._sc
         need, due = self._need, self._due
-        xe, ye, se, bk, hint, meas = self._xe, self._ye, self._se, self._bk, self._hint, self.meas
         no = self._no_lanes
-        args = (x, v, v_exc, zs, zu, dt, pf, pi, sf, si, hint, xe, ye, se, bk, sc, meas, of, ob, oi, need, due)
+        args = (x, v, v_exc, zs, zu, dt, self.fa, self.ia, self._tf, self._bk, self.meas, of, ob, oi, need, due)
         n_need, n_due = K.run_lanes(K.STEP, no, *args)
         if n_need:
             lanes = np.flatnonzero(need)
@@ -539,7 +539,7 @@ class BatchCorner:
         if self._any_inj:
             self._tick_corner_faults(dt)
             active |= self.inj_on[:, sm_cols].any(axis=1)
-        st = self.si[:, K.J_SM]
+        st = self.ia[:, K.J_SM]
         st[active] = 3
         on = self.meas
         if self._any_inj:
@@ -550,7 +550,7 @@ class BatchCorner:
 
     def _diode(self, lanes: IntArray, h: float) -> None:
         """The bridge-off diode bridge of ``lanes`` on each lane's own drive (``Drive._diode``) into the scratch rows."""
-        sc, sf = self._sc, self.sf
+        sc = sf = self.fa
         for j in lanes.tolist():
             d: Any = self.corners[j].drive
             R_eq, V_0 = d._R_eq, d._V_0
@@ -575,7 +575,7 @@ class BatchCorner:
 
     def _thermal_update(self, lanes: IntArray) -> None:
         """The thermal step of ``lanes`` (mean losses over the accumulated time) and R(T) of their windings."""
-        sf = self.sf
+        sf = self.fa
         a0, a1, a2 = K.S_TH_ACC0, K.S_TH_ACC1, K.S_TH_ACC2
         for g, net in enumerate(self._th_nets):
             sel = lanes[self._th_group[lanes] == g]
