@@ -10,7 +10,9 @@ user expects:
   node and appears in no given file, passed last: the last section applied wins.
 * A ``--params-file`` that does not exist or is not a YAML mapping is refused with
   one line naming the file (relative paths are taken from the current directory;
-  ``regen-suspension config path nodes`` prints the installed ``nodes.yaml``).
+  ``regen-suspension config path nodes`` prints the installed ``nodes.yaml``), and so
+  is one with a section or parameter no vehicle node declares (rcl would ignore a
+  misspelt name and run with the default), with a did-you-mean, as ``up --config``.
 """
 
 from __future__ import annotations
@@ -44,7 +46,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--params-file config/nodes.yaml -p damping.ceq:=30.0. A -p value wins over every --params-file, "
         "whatever the order (in plain rcl a file's node section would override it). A --params-file must "
         "exist (relative paths from the current directory; the installed one: "
-        "'regen-suspension config path nodes'). Stops on Ctrl-C/SIGTERM.",
+        "'regen-suspension config path nodes') and name only sections and parameters the vehicle's nodes "
+        "declare (a misspelt name is refused, not ignored). Stops on Ctrl-C/SIGTERM.",
     )
     p.add_argument("node", choices=sorted(NODES), metavar="NODE", help=f"one of: {', '.join(sorted(NODES))}")
     p.add_argument("node_args", nargs=argparse.REMAINDER, help="arguments for the node (--ros-args ...)")
@@ -67,6 +70,10 @@ def _check_params_file(path: str) -> set[str]:
         raise UserError(f"--params-file {path}: {exc}") from None
     if not isinstance(data, dict):
         raise UserError(f"--params-file {path}: not a parameter file (a mapping of node names to ros__parameters)")
+    from regen_suspension.commands._params import check_params_file
+
+    # rcl ignores a value for a parameter no node declares: a typo would run with the default
+    check_params_file(data, f"--params-file {path}")
     return {str(k) for k in data}
 
 

@@ -150,24 +150,26 @@ def test_run_makes_p_win_over_every_params_file(tmp_path: Path) -> None:
     from regen_suspension.commands.run import prepare_ros_args
 
     f = tmp_path / "f.yaml"
+    a, b, c = "damping.ceq", "damping.coefficient", "damping.shunt_resistance"
     f.write_text(
-        "/**:\n  ros__parameters: {a: 1.0}\n/**/corner_controller:\n  ros__parameters: {b: 1.0}\n"
-        "/fl/corner_controller:\n  ros__parameters: {c: 1.0}\n/**/**:\n  ros__parameters: {}\n"
+        f"/**:\n  ros__parameters: {{{a}: 1.0}}\n/**/corner_controller:\n  ros__parameters: {{{b}: 1.0}}\n"
+        f"/fl/corner_controller:\n  ros__parameters: {{{c}: 1.0}}\n/**/**:\n  ros__parameters: {{}}\n"
     )
-    args = ["--ros-args", "-r", "__ns:=/fl", "-p", "a:=2.0", "--params-file", str(f), "-p", "b:=2.0", "-p", "c:=2.0"]
+    args = ["--ros-args", "-r", "__ns:=/fl", "-p", f"{a}:=2.0", "--params-file", str(f), "-p", f"{b}:=2.0"]
+    args += ["-p", f"{c}:=2.0"]
     new, extra = prepare_ros_args(args, tmp_path)
     assert extra is not None and new[:5] == ["--ros-args", "-r", "__ns:=/fl", "--params-file", str(f)]
     assert new[-3:] == ["--ros-args", "--params-file", str(extra)]
     import yaml
 
-    assert yaml.safe_load(extra.read_text()) == {"/**/**/**": {"ros__parameters": {"a": 2.0, "b": 2.0, "c": 2.0}}}
+    assert yaml.safe_load(extra.read_text()) == {"/**/**/**": {"ros__parameters": {a: 2.0, b: 2.0, c: 2.0}}}
     assert prepare_ros_args(["--ros-args", "-p", "a:=1"], tmp_path) == (["--ros-args", "-p", "a:=1"], None)
     # what rclpy makes of it: -p wins over the file's /**, /**/corner_controller and /fl/corner_controller
     script = (
         "import sys, rclpy; from rclpy.node import Node\n"
         "rclpy.init(args=sys.argv)\n"
         "n = Node('corner_controller', namespace='fl')\n"
-        "print([n.declare_parameter(k, 0.0).value for k in 'abc'])\n"
+        f"print([n.declare_parameter(k, 0.0).value for k in {[a, b, c]!r}])\n"
         "rclpy.shutdown()\n"
     )
     env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": "101"}
@@ -175,6 +177,21 @@ def test_run_makes_p_win_over_every_params_file(tmp_path: Path) -> None:
     assert r.returncode == 0 and r.stdout.strip() == "[2.0, 2.0, 2.0]", (r.stdout, r.stderr)
     r = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, env=env, timeout=60)
     assert r.stdout.strip() == "[1.0, 1.0, 1.0]", r.stdout  # plain rcl: the file wins
+
+
+def test_run_refuses_a_params_file_with_an_unknown_parameter(tmp_path: Path) -> None:
+    """rcl would ignore the misspelt value and run with the default: run refuses it, naming it."""
+    typo = tmp_path / "typo.yaml"
+    typo.write_text("/fl/corner_controller:\n  ros__parameters:\n    dampin.ceq: 30.0\n")
+    r = subprocess.run(
+        [*CLI, "run", "corner_controller", "--ros-args", "--params-file", str(typo)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=60,
+    )
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "typo.yaml" in r.stderr and "'dampin.ceq'" in r.stderr and "did you mean 'damping.ceq'" in r.stderr
 
 
 def test_run_refuses_a_missing_params_file_in_one_line(tmp_path: Path) -> None:
