@@ -66,20 +66,24 @@ def _bare_physics_rtf(duration_s: float) -> float:
 )
 def vehicle_batch(quick: bool) -> Measurement:
     from regen_suspension.plant.run import run_batch, run_config_from_params
+    from regen_suspension.studies.uncertainty import run_batch_with_band
 
     duration = 4.0 if quick else 20.0
-    best = ref = 0.0
+    best = ref = scalar = 0.0
     for _ in range(_REPEATS):
-        s = run_batch(run_config_from_params("nodes", {"duration": duration}))
+        # what up --batch runs: the batched loop with the compiled corner kernel (and the band)
+        s = run_batch_with_band(run_config_from_params("nodes", {"duration": duration}))
         best = max(best, float(s.extra["real_time_factor"]))
         ref = max(ref, _bare_physics_rtf(duration))
+        r = run_batch(run_config_from_params("nodes", {"duration": duration}))  # the nodes' loop, no ROS
+        scalar = max(scalar, float(r.extra["real_time_factor"]))
     return Measurement(
         value=best,
         reference=ref,
         unit="x real time",
-        reference_name="bare physics of the same run (vehicle lockstep calls + 4 bare corrected corners)",
+        reference_name="bare physics of the same run (vehicle lockstep calls + 4 bare corrected scalar corners)",
         extra_checks=[Check("batch real-time factor (full car, 4 fast corners)", best, ">=", 10.0)],
-        details={"sim_time_s": duration},
+        details={"sim_time_s": duration, "run_batch_scalar_loop_rtf": scalar},
     )
 
 

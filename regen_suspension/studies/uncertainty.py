@@ -132,6 +132,15 @@ class LossSplitMeter:
                 self.e_speed_J[i] += self.k_omega * abs(o.pump_speed) * dt_s
         self.time_s += dt_s
 
+    def record_arrays(
+        self, control_state: Any, current_q: Any, current_d: Any, power_switching_W: Any, pump_speed: Any, dt_s: float
+    ) -> None:
+        """:meth:`record` of one step from arrays of every corner (a batched run's outputs)."""
+        on = (np.asarray(control_state) == _RUNNING) & ((np.asarray(current_q) != 0.0) | (np.asarray(current_d) != 0.0))
+        self.e_switching_J += np.where(on, np.asarray(power_switching_W, dtype=float) * dt_s, 0.0)
+        self.e_speed_J += np.where(on, self.k_omega * np.abs(np.asarray(pump_speed, dtype=float)) * dt_s, 0.0)
+        self.time_s += dt_s
+
     def alternative_power_W(self, mean_power_dc_W: Sequence[float]) -> list[float]:
         """Per corner the mean DC power booked with the speed-end loss [W]."""
         T = self.time_s
@@ -176,7 +185,15 @@ def band_document(
 
 
 def run_batch_with_band(cfg: Any, progress: Callable[[float], None] | None = None) -> Any:
-    """:func:`regen_suspension.plant.run.run_batch` with the loss-split band in ``summary.extra["uncertainty"]``."""
+    """The batch run of ``cfg`` with the loss-split band in ``summary.extra["uncertainty"]``.
+
+    The fast corner runs through the batched run loop
+    (:func:`regen_suspension.plant.batch_run.run_batched`, one car: the compiled corner
+    kernel, equal to :func:`regen_suspension.plant.run.run_batch` to 1e-9, tested); the
+    detailed corner through :func:`~regen_suspension.plant.run.run_batch` itself.
+    """
+    if cfg.fidelity == "fast":
+        return _run_batched_with_band(cfg, progress)
     from regen_suspension.plant.run import VehiclePlant, build_units, run_plant
 
     plant = VehiclePlant(cfg, eager_failsafe=False)
@@ -189,4 +206,26 @@ def run_batch_with_band(cfg: Any, progress: Callable[[float], None] | None = Non
 
     summary = run_plant(plant, units, progress, on_step=on_step)
     summary.extra["uncertainty"] = summary_band(summary, meter)
+    return summary
+
+
+def _run_batched_with_band(cfg: Any, progress: Callable[[float], None] | None) -> Any:
+    from regen_suspension.plant.batch_run import run_batched
+
+    meter: LossSplitMeter | None = None
+    dt = cfg.dt_s
+
+    def on_step(st: Any) -> None:
+        nonlocal meter
+        c = st.corner
+        if meter is None:
+            meter = LossSplitMeter(len(c["control_state"]), cfg.calibration)
+        meter.record_arrays(
+            c["control_state"], c["current_q"], c["current_d"], c["power_loss_inverter_switching"], c["pump_speed"], dt
+        )
+
+    summary = run_batched([cfg], on_step=on_step, progress=progress)[0]
+    summary.extra["loop"] = "batched (plant.batch_run, compiled fast-corner kernel)"
+    if meter is not None:
+        summary.extra["uncertainty"] = summary_band(summary, meter)
     return summary

@@ -63,10 +63,23 @@ def test_speed_end_booking_equals_a_corner_built_with_the_speed_end() -> None:
 
 
 def test_batch_run_with_band_is_the_batch_run_plus_its_band() -> None:
+    """up --batch's run: the fast corner through the batched loop (compiled kernel), the same numbers
+    as the scalar loop of the nodes (run_batch) and the same band as the scalar loop's meter."""
+    from regen_suspension.plant.run import VehiclePlant, build_units, run_plant
+    from regen_suspension.studies.uncertainty import summary_band
+
     cfg = run_config_from_params("nodes", {"duration": 1.0})
     plain = run_batch(cfg)
     s = run_batch_with_band(cfg)
-    np.testing.assert_allclose(s.physics_vector(), plain.physics_vector(), rtol=1e-12)
+    assert "batched" in s.extra["loop"]
+    np.testing.assert_allclose(s.physics_vector(), plain.physics_vector(), rtol=1e-8)
+    plant, units = VehiclePlant(cfg, eager_failsafe=False), build_units(cfg)
+    meter = LossSplitMeter(4, cfg.calibration)
+    ref = run_plant(plant, units, on_step=lambda _e, _o: meter.record((u.out for u in units), plant.dt))
+    ref_band = summary_band(ref, meter)
+    for key in ("harvested_power_W", "eta_g"):
+        for end in ("value", "low", "high"):
+            assert s.extra["uncertainty"][key][end] == pytest.approx(ref_band[key][end], rel=1e-8), (key, end)
     u = s.extra["uncertainty"]
     p = u["harvested_power_W"]
     assert p["value"] == pytest.approx(sum(s.mean_power_dc_W))
