@@ -7,10 +7,9 @@ what a step hands from the drive to the rest of the corner), an int row per lane
 tables ``tf`` (``(3, n)``: all lanes' knots, values and slopes concatenated, each table padded
 with ∓inf) with their bucket index ``bk``, and the step's outputs ``of`` (float64, ``(NOF, B)``),
 ``oi`` (int64, ``(NOI, B)``) and ``ob`` (bool, ``(NOB, B)``), one row per :class:`CornerOutput`
-field. Few arrays on purpose: every array a compiled function takes costs two atomic reference
-count operations per call. Inside, the arithmetic is that of the scalar fast corner, written
-once more on scalars: the same operations in the same order, the branches as plain ``if``s, so a lane equals the scalar
-corner to rounding (the C library's ``exp``/``pow``/``tanh``, Python's complex division and
+field. Inside, the arithmetic is that of the scalar fast corner, written once more on scalars:
+the same operations in the same order, the branches as plain ``if``s, so a lane equals the
+scalar corner to rounding (the C library's ``exp``/``pow``/``tanh``, Python's complex division and
 ``cmath.exp``; the complex square root follows ``cmath.sqrt``). Lanes never read each other.
 
 :func:`run_lanes` is the one kernel, in three modes:
@@ -67,11 +66,14 @@ __all__ = [
 
 
 def _jit(f: Callable[..., Any], **options: Any) -> Any:
-    """``numba.njit(cache=True)``; in-memory compilation where no cache directory is writable."""
+    """``numba.njit(cache=True)`` without numba's reference counting (``_nrt=False``: the kernel
+    allocates nothing, and a compiled function taking arrays would otherwise pay two atomic
+    operations per array per call); compiled in memory where no cache directory is writable."""
+    njit: Any = numba.njit
     try:
-        return numba.njit(cache=True, _nrt=False, **options)(f)
+        return njit(cache=True, _nrt=False, error_model="numpy", **options)(f)
     except RuntimeError:  # "cannot cache function ...: no locator available"
-        return numba.njit(_nrt=False, **options)(f)
+        return njit(_nrt=False, error_model="numpy", **options)(f)
 
 
 def _inline(f: Callable[..., Any]) -> Any:
@@ -286,6 +288,13 @@ def _pressure(fa: Any, j: int, v_gas: float) -> float:
     v0 = 1e-3 * fa[j, F_ACC_V0]
     v = v_gas if v_gas > v0 else v0
     return fa[j, F_ACC_C] / v ** fa[j, F_ACC_G]
+
+
+@_jit
+def _cdivr(z: complex, r: float) -> complex:
+    """z / r for a real r, part by part: what CPython's complex / float gives for finite values
+    (the complex algorithm with a zero imaginary part), without its branches and third division."""
+    return complex(z.real / r, z.imag / r)
 
 
 @_jit
@@ -589,7 +598,7 @@ def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: A
         ia[j, J_CTRL_ACTIVE] = 1
         V_lim = fa[j, F_V_LIM]
         if abs(u_ss) <= V_lim:
-            a11 = -(Z + K_p) / L
+            a11 = _cdivr(-(Z + K_p), L)
             a12 = 1.0 / L
             a21 = -K_i
             disc = _csqrt(a11 * a11 - 4.0 * K_i / L)
@@ -640,7 +649,7 @@ def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: A
             vl = True
             u = u_ss * (V_lim / abs(u_ss))
             i_ss = (jE - u) / Z
-            i1, i_avg, i_mid, mean_i2, m_avg = _linear1(i0, i_ss, -Z / L, h)
+            i1, i_avg, i_mid, mean_i2, m_avg = _linear1(i0, i_ss, _cdivr(-Z, L), h)
             u_avg = u
             u_ref = u_ss
             # anti-windup: the integrator held on the limit
@@ -661,7 +670,7 @@ def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: A
             load_R = fa[j, F_LOAD_R]
             Z = complex(fa[j, S_R] + load_R, w_e * L)
             i_ss = jE / Z
-            i1, i_avg, i_mid, mean_i2, m_avg = _linear1(i0, i_ss, -Z / L, h)
+            i1, i_avg, i_mid, mean_i2, m_avg = _linear1(i0, i_ss, _cdivr(-Z, L), h)
             u_avg = load_R * i_avg
             p_load = 1.5 * load_R * mean_i2
             p_cond = 0.0
@@ -1113,9 +1122,7 @@ def run_lanes(
     in ``sc``); ``STATE_MACHINE`` :func:`_lane_sm` of ``lanes`` (after their thermal step).
     Returns (lanes waiting for their diode bridge, lanes whose thermal step is due).
 
-    One function with every helper inlined (``inline="always"``): a call between compiled
-    functions increments and decrements the reference count of each array argument, atomically,
-    and that cost more than the physics.
+    One function with every helper inlined (``inline="always"``), for LLVM to optimise as a whole.
     """
     n_need = 0
     n_due = 0
