@@ -43,7 +43,11 @@ def register(study_sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
         "--scheduler", default=None, metavar="ADDRESS", help="an existing Dask cluster, e.g. tcp://10.0.0.5:8786"
     )
     p.add_argument(
-        "--chunk", type=positive_int, default=None, metavar="N", help="variants per chunk (default: spec, else 4)"
+        "--chunk",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="variants per chunk (default: the spec's chunk, else about 16 chunks of 4 to 64 variants)",
     )
     p.add_argument("--no-plots", action="store_true", help="skip the plots (results and summary only)")
     p.add_argument("--quiet", action="store_true", help="no progress line")

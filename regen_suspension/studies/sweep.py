@@ -43,13 +43,27 @@ __all__ = [
     "SweepResult",
     "chunk_path",
     "chunks_of",
+    "default_chunk",
     "prepare_out",
     "read_results",
     "run_sweep",
     "settings_of",
 ]
 
-DEFAULT_CHUNK = 4
+DEFAULT_CHUNK = 4  # the smallest default chunk [variants]
+_MAX_DEFAULT_CHUNK = 64
+
+
+def default_chunk(n_variants: int) -> int:
+    """Variants per chunk when neither ``--chunk`` nor the spec says: about 16 chunks, 4 to 64 variants each.
+
+    Enough chunks to keep the workers of a cluster busy and resume at a fine grain,
+    and batches large enough that the batched corner's per-step overhead is shared
+    (a chunk of the fast corner is one batched run).
+    """
+    return min(_MAX_DEFAULT_CHUNK, max(DEFAULT_CHUNK, -(-int(n_variants) // 16)))
+
+
 MANIFEST = "sweep.json"
 RESULTS = "results.parquet"
 
@@ -123,7 +137,7 @@ def prepare_out(spec: SweepSpec, out: Path, chunk: int | None) -> int:
         if chunk is not None and chunk != used:
             raise UserError(f"--chunk: {out} was started with --chunk {used}; resume with that (or omit --chunk)")
         return used
-    size = chunk or spec.chunk or DEFAULT_CHUNK
+    size = chunk or spec.chunk or default_chunk(len(spec.variants))
     try:
         (out / "chunks").mkdir(parents=True, exist_ok=True)
         tmp = out / f".{MANIFEST}.tmp"
@@ -211,7 +225,7 @@ def run_sweep(
     scheduler
         Address of an existing Dask scheduler (instead of ``workers``).
     chunk
-        Variants per chunk (default: the spec's ``chunk``, else :data:`DEFAULT_CHUNK`;
+        Variants per chunk (default: the spec's ``chunk``, else :func:`default_chunk`;
         a resumed sweep keeps its first chunk size).
     progress
         ``progress(sim_seconds_done, text)`` as chunks (in-process: variants) finish.

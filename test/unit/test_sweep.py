@@ -152,3 +152,9 @@ def test_pareto_front_and_compromise() -> None:
     assert pareto_front(gain, cost) == [4, 0, 3, 2]
     pts = [{"harvested_power_W": g, "comfort_aw_rms_mps2": c} for g, c in zip(gain, cost, strict=True)]
     assert best_compromise(pts) == 3
+
+
+def test_default_chunk_gives_about_16_chunks_of_4_to_64_variants() -> None:
+    from regen_suspension.studies.sweep import default_chunk
+
+    assert [default_chunk(n) for n in (1, 16, 64, 65, 200, 1000, 100_000)] == [4, 4, 4, 5, 13, 63, 64]
