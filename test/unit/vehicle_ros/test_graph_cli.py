@@ -179,17 +179,17 @@ def test_run_makes_p_win_over_every_params_file(tmp_path: Path) -> None:
     assert r.stdout.strip() == "[1.0, 1.0, 1.0]", r.stdout  # plain rcl: the file wins
 
 
+def _run_node_with_params_file(node: str, path: str) -> subprocess.CompletedProcess[str]:
+    """``regen-suspension run NODE --ros-args --params-file PATH`` from the repository."""
+    cmd = [*CLI, "run", node, "--ros-args", "--params-file", path]
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=60)
+
+
 def test_run_refuses_a_params_file_with_an_unknown_parameter(tmp_path: Path) -> None:
     """rcl would ignore the misspelt value and run with the default: run refuses it, naming it."""
     typo = tmp_path / "typo.yaml"
     typo.write_text("/fl/corner_controller:\n  ros__parameters:\n    dampin.ceq: 30.0\n")
-    r = subprocess.run(
-        [*CLI, "run", "corner_controller", "--ros-args", "--params-file", str(typo)],
-        capture_output=True,
-        text=True,
-        cwd=REPO,
-        timeout=60,
-    )
+    r = _run_node_with_params_file("corner_controller", str(typo))
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     assert "typo.yaml" in r.stderr and "'dampin.ceq'" in r.stderr and "did you mean 'damping.ceq'" in r.stderr
 
@@ -207,13 +207,7 @@ def test_run_refuses_a_missing_params_file_in_one_line(tmp_path: Path) -> None:
     assert "--params-file config/nodes.yaml: no such file" in r.stderr and "config path nodes" in r.stderr
     bad = tmp_path / "bad.yaml"
     bad.write_text("- a\n- b\n")
-    r = subprocess.run(
-        [*CLI, "run", "road_vehicle", "--ros-args", "--params-file", str(bad)],
-        capture_output=True,
-        text=True,
-        cwd=REPO,
-        timeout=60,
-    )
+    r = _run_node_with_params_file("road_vehicle", str(bad))
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "bad.yaml" in r.stderr, r.stderr
 
 
