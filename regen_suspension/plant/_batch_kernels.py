@@ -5,9 +5,9 @@ The kernel is a loop ``for j in range(B)`` over plain arrays: a float row per la
 what a step hands from the drive to the rest of the corner), an int row per lane ``ia``
 (int64, ``(B, NIA)``: parameters ``I_*``, state ``J_*``, table hints ``H_*``), the hydraulic
 tables ``tf`` (``(3, n)``: all lanes' knots, values and slopes concatenated, each table padded
-with ∓inf) with their bucket index ``bk``, and the step's outputs ``of`` (float64, ``(NOF, B)``),
-``oi`` (int64, ``(NOI, B)``) and ``ob`` (bool, ``(NOB, B)``), one row per :class:`CornerOutput`
-field. Inside, the arithmetic is that of the scalar fast corner, written once more on scalars:
+with ∓inf) with their bucket index ``bk``, and the step's outputs ``of`` (float64, ``(B, NOF)``),
+``oi`` (int64, ``(B, NOI)``) and ``ob`` (bool, ``(B, NOB)``), a row per lane, a column per
+:class:`CornerOutput` field (a lane writes a few adjacent cache lines). Inside, the arithmetic is that of the scalar fast corner, written once more on scalars:
 the same operations in the same order, the branches as plain ``if``s, so a lane equals the
 scalar corner to rounding (the C library's ``exp``/``pow``/``tanh``, Python's complex division and
 ``cmath.exp``; the complex square root follows ``cmath.sqrt``). Lanes never read each other.
@@ -1006,76 +1006,76 @@ def _lane_second(
     fa[j, S_TH_ACC0] = acc0
     fa[j, S_TH_ACC1] += (p_cu + fa[j, F_TH_K0] * omega_m + fa[j, F_TH_K1] * omega_m * omega_m) * dt
     fa[j, S_TH_ACC2] += fa[j, F_TH_K2] * omega_m * omega_m * dt
-    oi[OI_STEP, j] = k
-    of[O_DT, j] = dt
-    of[O_STROKE, j] = x
-    of[O_STROKE_V, j] = v_exc
+    oi[j, OI_STEP] = k
+    of[j, O_DT] = dt
+    of[j, O_STROKE] = x
+    of[j, O_STROKE_V] = v_exc
     # the reply: the step's force linearised about the excitation's velocity, F̄ + s·(v_k − v̄)
-    of[O_FORCE, j] = force + slope * (v_exc - v)
-    of[O_SLOPE, j] = slope
-    of[O_F_FRIC, j] = f_fric
-    of[O_P_R, j] = p_r
-    of[O_P_C, j] = p_c
-    of[O_P_A, j] = p_a
-    of[O_DP_G, j] = dp_g
-    of[O_Q_G, j] = q_g
-    of[O_Q_LEAK, j] = q_leak
-    of[O_V_GAS, j] = vg
-    ob[OB_CAV, j] = v_cav > 0.0 or f_void > 0.0 or dv_cav > 0.0 or p_r < p_vap
-    ob[OB_RELIEF, j] = q_rv > 0.0
-    ob[OB_OVERRUN, j] = dp_g < 0.0 and omega_m > 0.0
-    ob[OB_REGEN, j] = p_term >= -1e-9 * (abs(p_em_d) + 1.0)
-    ob[OB_VL, j] = fa[j, C_VL] != 0.0
-    ob[OB_CL, j] = fa[j, C_CL] != 0.0
-    of[O_OMEGA, j] = omega1
-    of[O_SPEED_EST, j] = fa[j, C_WF_END]
-    of[O_THETA, j] = theta % _TWO_PI
-    of[O_T_H, j] = t_h
-    of[O_T_M, j] = t_m
-    of[O_T_LOSS, j] = t_loss
-    of[O_I_D, j] = i_avg_re
-    of[O_I_Q, j] = i_avg_im
-    of[O_I_D_REF, j] = fa[j, C_IR_RE]
-    of[O_I_Q_REF, j] = fa[j, C_IR_IM]
-    of[O_V_D, j] = fa[j, C_UAVG_RE]
-    of[O_V_Q, j] = fa[j, C_UAVG_IM]
-    of[O_V_D_REF, j] = fa[j, C_UREF_RE]
-    of[O_V_Q_REF, j] = fa[j, C_UREF_IM]
-    of[O_V_DC, j] = V_dc
-    of[O_I_DC, j] = p_dc / V_dc
-    of[O_P_DAMPER, j] = p_damper
-    of[O_P_HYD, j] = p_hyd
-    of[O_P_MECH, j] = p_mech
-    of[O_P_EM, j] = p_em
-    of[O_P_DC, j] = p_dc
-    of[O_L_VALVES, j] = loss_valves
-    of[O_L_FRIC, j] = p_fric
-    of[O_L_LEAK, j] = l_leak
-    of[O_L_TORQUE, j] = l_torque
-    of[O_P_CU, j] = p_cu
-    of[O_P_COND, j] = p_cond
-    of[O_P_SW, j] = p_sw
-    of[O_P_CTRL, j] = p_ctrl
-    of[O_P_LOAD, j] = p_load
-    of[O_ETA_V, j] = V_g * omega_m / q_g if q_g > 1e-9 else _NAN
-    of[O_ETA_HM, j] = t_m / t_h if t_h > 1e-6 else _NAN
-    of[O_ETA_E, j] = p_dc / p_em if p_em > 1e-6 else _NAN
-    of[O_ETA_T, j] = p_dc / pq if pq > 1e-6 else _NAN
-    of[O_E_DAMPER, j] = e_mech
-    of[O_E_DC, j] = e_dc
-    of[O_E_LOSS, j] = e_loss
-    of[O_E_LOAD, j] = e_load
-    of[O_Q_RV, j] = q_rv
-    of[O_Q_FW, j] = q_fw
-    of[O_V_CAV, j] = v_cav
-    of[O_L_RV, j] = l_rv
-    of[O_L_FW, j] = l_fw
-    of[O_E_MECH, j] = e_mech
-    of[O_E_STORED, j] = e_stored
-    of[O_RESIDUAL, j] = residual
-    of[O_E_HYD, j] = e_hyd
-    of[O_FORCE_MEAN, j] = force
-    of[O_V_MEAN, j] = v
+    of[j, O_FORCE] = force + slope * (v_exc - v)
+    of[j, O_SLOPE] = slope
+    of[j, O_F_FRIC] = f_fric
+    of[j, O_P_R] = p_r
+    of[j, O_P_C] = p_c
+    of[j, O_P_A] = p_a
+    of[j, O_DP_G] = dp_g
+    of[j, O_Q_G] = q_g
+    of[j, O_Q_LEAK] = q_leak
+    of[j, O_V_GAS] = vg
+    ob[j, OB_CAV] = v_cav > 0.0 or f_void > 0.0 or dv_cav > 0.0 or p_r < p_vap
+    ob[j, OB_RELIEF] = q_rv > 0.0
+    ob[j, OB_OVERRUN] = dp_g < 0.0 and omega_m > 0.0
+    ob[j, OB_REGEN] = p_term >= -1e-9 * (abs(p_em_d) + 1.0)
+    ob[j, OB_VL] = fa[j, C_VL] != 0.0
+    ob[j, OB_CL] = fa[j, C_CL] != 0.0
+    of[j, O_OMEGA] = omega1
+    of[j, O_SPEED_EST] = fa[j, C_WF_END]
+    of[j, O_THETA] = theta % _TWO_PI
+    of[j, O_T_H] = t_h
+    of[j, O_T_M] = t_m
+    of[j, O_T_LOSS] = t_loss
+    of[j, O_I_D] = i_avg_re
+    of[j, O_I_Q] = i_avg_im
+    of[j, O_I_D_REF] = fa[j, C_IR_RE]
+    of[j, O_I_Q_REF] = fa[j, C_IR_IM]
+    of[j, O_V_D] = fa[j, C_UAVG_RE]
+    of[j, O_V_Q] = fa[j, C_UAVG_IM]
+    of[j, O_V_D_REF] = fa[j, C_UREF_RE]
+    of[j, O_V_Q_REF] = fa[j, C_UREF_IM]
+    of[j, O_V_DC] = V_dc
+    of[j, O_I_DC] = p_dc / V_dc
+    of[j, O_P_DAMPER] = p_damper
+    of[j, O_P_HYD] = p_hyd
+    of[j, O_P_MECH] = p_mech
+    of[j, O_P_EM] = p_em
+    of[j, O_P_DC] = p_dc
+    of[j, O_L_VALVES] = loss_valves
+    of[j, O_L_FRIC] = p_fric
+    of[j, O_L_LEAK] = l_leak
+    of[j, O_L_TORQUE] = l_torque
+    of[j, O_P_CU] = p_cu
+    of[j, O_P_COND] = p_cond
+    of[j, O_P_SW] = p_sw
+    of[j, O_P_CTRL] = p_ctrl
+    of[j, O_P_LOAD] = p_load
+    of[j, O_ETA_V] = V_g * omega_m / q_g if q_g > 1e-9 else _NAN
+    of[j, O_ETA_HM] = t_m / t_h if t_h > 1e-6 else _NAN
+    of[j, O_ETA_E] = p_dc / p_em if p_em > 1e-6 else _NAN
+    of[j, O_ETA_T] = p_dc / pq if pq > 1e-6 else _NAN
+    of[j, O_E_DAMPER] = e_mech
+    of[j, O_E_DC] = e_dc
+    of[j, O_E_LOSS] = e_loss
+    of[j, O_E_LOAD] = e_load
+    of[j, O_Q_RV] = q_rv
+    of[j, O_Q_FW] = q_fw
+    of[j, O_V_CAV] = v_cav
+    of[j, O_L_RV] = l_rv
+    of[j, O_L_FW] = l_fw
+    of[j, O_E_MECH] = e_mech
+    of[j, O_E_STORED] = e_stored
+    of[j, O_RESIDUAL] = residual
+    of[j, O_E_HYD] = e_hyd
+    of[j, O_FORCE_MEAN] = force
+    of[j, O_V_MEAN] = v
     return acc0 >= fa[j, F_TH_UPD]
 
 
@@ -1095,15 +1095,15 @@ def _lane_sm(j: int, fa: Any, ia: Any, meas: Any, of: Any, ob: Any, oi: Any) -> 
     if oc or ot or ov:
         ia[j, J_SM] = 3
         flags = (1 if oc else 0) | (2 if ot else 0) | (4 if ov else 0)
-    if ob[OB_CAV, j]:
+    if ob[j, OB_CAV]:
         flags |= _CAV_BIT
-    if ob[OB_RELIEF, j]:
+    if ob[j, OB_RELIEF]:
         flags |= _OVP_BIT
-    oi[OI_FLAGS, j] = flags
-    oi[OI_STATE, j] = ia[j, J_SM]
-    of[O_T_W, j] = t_w
-    of[O_T_MAG, j] = t_mag
-    of[O_T_HOUSE, j] = fa[j, S_T_HOUSE]
+    oi[j, OI_FLAGS] = flags
+    oi[j, OI_STATE] = ia[j, J_SM]
+    of[j, O_T_W] = t_w
+    of[j, O_T_MAG] = t_mag
+    of[j, O_T_HOUSE] = fa[j, S_T_HOUSE]
 
 
 #: what :func:`run_lanes` does

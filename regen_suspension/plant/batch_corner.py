@@ -509,9 +509,9 @@ class BatchCorner:
                 raise ValueError("body_velocity_mps/hub_velocity_mps: skyhook and groundhook need them")
             zs = zu = self._zeros
         B = self.B
-        of = np.empty((K.NOF, B))
-        oi = np.empty((K.NOI, B), dtype=np.int64)
-        ob = np.empty((K.NOB, B), dtype=np.bool_)
+        of = np.empty((B, K.NOF))
+        oi = np.empty((B, K.NOI), dtype=np.int64)
+        ob = np.empty((B, K.NOB), dtype=np.bool_)
         need, due = self._need, self._due
         no = self._no_lanes
         args = (x, v, v_exc, zs, zu, dt, self.fa, self.ia, self._tf, self._bk, self.meas, of, ob, oi, need, due)
@@ -528,7 +528,7 @@ class BatchCorner:
             self._faults(dt, oi)
         out: dict[str, Any] = {}
         for name, kind, row in _OUT_ROWS:
-            out[name] = of[row] if kind == 0 else (oi[row] if kind == 1 else ob[row])
+            out[name] = of[:, row] if kind == 0 else (oi[:, row] if kind == 1 else ob[:, row])
         return out
 
     def _faults(self, dt: float, oi: IntArray) -> None:
@@ -545,8 +545,8 @@ class BatchCorner:
         if self._any_inj:
             self._age_sm_faults(dt)
             on = self.inj_on | self.meas
-        oi[K.OI_FLAGS] |= on.astype(np.int64) @ _BITS
-        oi[K.OI_STATE] = st
+        oi[:, K.OI_FLAGS] |= on.astype(np.int64) @ _BITS
+        oi[:, K.OI_STATE] = st
 
     def _diode(self, lanes: IntArray, h: float) -> None:
         """The bridge-off diode bridge of ``lanes`` on each lane's own drive (``Drive._diode``) into the scratch rows."""
