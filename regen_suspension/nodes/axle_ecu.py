@@ -424,6 +424,7 @@ class AxleEcuNode(Node):
         for sub in self._state_subs:
             self.destroy_subscription(sub)
         self._state_subs = []
+
         def reader(ch: _Channel) -> Callable[[bytes], None]:
             return lambda raw: self._on_state(ch, raw)
 
