@@ -99,7 +99,7 @@ PF_NAMES: tuple[str, ...] = (
     "K_e", "R_c", "L", "V_dc", "V_lim", "I_max", "K_p", "K_i", "k_sw", "P_ctrl", "w_min", "R_nom", "K_t", "tau",
     "k_lin", "law_coef", "law_sky", "law_gnd", "load_R", "V_0",
     "h_T", "h_alpha", "h_lnb", "h_ept", "h_wmin",
-    "phif", "h_bLn",
+    "phif", "h_bLn", "a_rot", "vg2", "tst_ws", "fst_fvs", "inv_L", "ki4_L",
     "t_x0_0", "t_x0_1", "t_x0_2", "t_x0_3", "t_x0_4", "t_iw0", "t_iw1", "t_iw2", "t_iw3", "t_iw4",
 )  # fmt: skip
 (
@@ -113,7 +113,7 @@ PF_NAMES: tuple[str, ...] = (
     F_K_E, F_R_C, F_L, F_V_DC, F_V_LIM, F_I_MAX, F_K_P, F_K_I, F_K_SW, F_P_CTRL, F_W_MIN, F_R_NOM, F_K_T, F_TAU,
     F_K_LIN, F_LAW_COEF, F_LAW_SKY, F_LAW_GND, F_LOAD_R, F_V_0,
     F_H_T, F_H_ALPHA, F_H_LNB, F_H_EPT, F_H_WMIN,
-    F_PHIF, F_H_BLN,
+    F_PHIF, F_H_BLN, F_A_ROT, F_VG2, F_TST_WS, F_FST_FVS, F_INV_L, F_KI4_L,
 ) = range(len(PF_NAMES) - 10)  # fmt: skip
 F_T_X0, F_T_IW = len(PF_NAMES) - 10, len(PF_NAMES) - 5  # + table number: first knot, buckets per unit of x
 NPF = len(PF_NAMES)
@@ -599,9 +599,9 @@ def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: A
         V_lim = fa[j, F_V_LIM]
         if abs(u_ss) <= V_lim:
             a11 = _cdivr(-(Z + K_p), L)
-            a12 = 1.0 / L
+            a12 = fa[j, F_INV_L]  # 1/L
             a21 = -K_i
-            disc = _csqrt(a11 * a11 - 4.0 * K_i / L)
+            disc = _csqrt(a11 * a11 - fa[j, F_KI4_L])  # 4 K_i/L
             l1 = 0.5 * (a11 + disc)
             l2 = 0.5 * (a11 - disc)
             dl = l1 - l2
@@ -800,7 +800,7 @@ def _lane_first(
     # Corner._rotor_fast, predictor: one Newton iteration from Ω_0 with the drive torque linearised
     # about its last evaluation, ΔP_g = H(q_in − V_g·Ω); T_loss = T_st·tanh(Ω/ω_s) + c_m·Ω + c_2·Ω|Ω|
     V_g = fa[j, F_V_G]
-    a = 2.0 * fa[j, F_J] / dt
+    a = fa[j, F_A_ROT]  # 2 J/dt
     t_st = fa[j, F_T_ST]
     w_s = fa[j, F_W_S]
     c_m = fa[j, F_C_M]
@@ -810,7 +810,7 @@ def _lane_first(
     dp, dH = _table(T_NODE, tf, bk, fa, ia, j, H_NODE0, q_in - V_g * wm)
     th = math.tanh(wm / w_s)
     g = -V_g * dp + fa[j, S_T_PRED] + t_st * th + c_m * wm + c_2 * wm * wm
-    dg = a + V_g * V_g * dH + fa[j, S_K_PRED] + t_st / w_s * (1.0 - th * th) + c_m + 2.0 * c_2 * wm
+    dg = a + fa[j, F_VG2] * dH + fa[j, S_K_PRED] + fa[j, F_TST_WS] * (1.0 - th * th) + c_m + 2.0 * c_2 * wm
     wm -= g / dg
     if wm < 0.0:
         wm = 0.0
@@ -874,7 +874,7 @@ def _lane_second(
     V_dc = fa[j, F_V_DC]
     # Corner._rotor_fast, corrector: the drive's torque over the step (one Newton iteration)
     V_g = fa[j, F_V_G]
-    a = 2.0 * fa[j, F_J] / dt
+    a = fa[j, F_A_ROT]  # 2 J/dt
     t_st = fa[j, F_T_ST]
     w_s = fa[j, F_W_S]
     c_m = fa[j, F_C_M]
@@ -884,7 +884,7 @@ def _lane_second(
     dp, dH = _table(T_NODE, tf, bk, fa, ia, j, H_NODE1, q_in - V_g * wm)
     th = math.tanh(wm / w_s)
     g = a * (wm - omega0) - V_g * dp + t_m + t_st * th + c_m * wm + c_2 * wm * abs(wm)
-    dg = a + V_g * V_g * dH + t_st / w_s * (1.0 - th * th) + c_m + 2.0 * c_2 * abs(wm) + k_m
+    dg = a + fa[j, F_VG2] * dH + fa[j, F_TST_WS] * (1.0 - th * th) + c_m + 2.0 * c_2 * abs(wm) + k_m
     wm -= g / dg
     omega1 = 2.0 * wm - omega0
     dp, dH = _table(T_NODE, tf, bk, fa, ia, j, H_NODE2, q_in - V_g * wm)
@@ -954,7 +954,7 @@ def _lane_second(
     f_vs = fa[j, F_F_VS]
     thf = math.tanh(v / f_vs)
     f_fric = fa[j, F_F_C] * v + fa[j, F_F_ST] * thf
-    slope += fa[j, F_F_C] + fa[j, F_F_ST] / f_vs * (1.0 - thf * thf)
+    slope += fa[j, F_F_C] + fa[j, F_FST_FVS] * (1.0 - thf * thf)
     force = f_rep + f_fric
     # volumes
     dv_cav = fa[j, C_DV_CAV]

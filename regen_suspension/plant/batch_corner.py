@@ -224,6 +224,12 @@ class BatchCorner:
             ("w_min", "_w_min"),
         ):  # fmt: skip
             put(name, lambda c, a=attr: getattr(c.drive, a))
+        # constant quotients and products of the step, computed as the step computes them
+        pf[:, K.F_VG2] = pf[:, K.F_V_G] * pf[:, K.F_V_G]
+        pf[:, K.F_TST_WS] = pf[:, K.F_T_ST] / pf[:, K.F_W_S]
+        pf[:, K.F_FST_FVS] = pf[:, K.F_F_ST] / pf[:, K.F_F_VS]
+        pf[:, K.F_INV_L] = 1.0 / pf[:, K.F_L]
+        pf[:, K.F_KI4_L] = 4.0 * pf[:, K.F_K_I] / pf[:, K.F_L]
         put("R_nom", lambda c: c.drive.params.phase_resistance_ohm)
         put("K_t", lambda c: c.drive.params.torque_constant_Nm_per_A)
         put("tau", lambda c: c.drive.params.transmission_ratio_m_per_rad)
@@ -303,6 +309,7 @@ class BatchCorner:
         self.ia[:, K.I_N_S] = n_s
         self.fa[:, K.F_PHIF] = [(1.0 - math.exp(-h / t)) * t / h for t in self._tau_f.tolist()]
         self.fa[:, K.F_H_BLN] = [math.exp(n * b) for n, b in zip(n_s, lnb, strict=True)]
+        self.fa[:, K.F_A_ROT] = 2.0 * self.fa[:, K.F_J] / h
 
     # ------------------------------------------------------------------ state
     def _load_state(self) -> None:
