@@ -26,13 +26,17 @@ equal those of the scalar corner (tested to 1e-12 relative over road runs with
 every damping law and with an injected fault).
 
 Technique (docs/batch.md): a compiled per-lane kernel (numba,
-:mod:`regen_suspension.plant._batch_kernels`): the parameters and state of every lane
-are rows of a few plain arrays, and one kernel call steps every lane with the scalar
-corner's arithmetic and branches. Three rare paths stay in Python on the lanes that
+:func:`regen_suspension.plant._batch_kernels.run_lanes`, ``cache=True``, no
+``fastmath``): the parameters, state and scratch of every lane are one row of a float
+and one row of an int array, and one kernel call steps every lane with the scalar
+corner's arithmetic and branches (the tables through a per-site hint and a bucket
+index, exact). The first call in a process compiles it (≈ 25 s), or loads it from
+numba's on-disk cache (≈ 0.2 s). Three rare paths stay in Python on the lanes that
 take them, on the lane's own scalar objects, so that they are not written twice: the
 bridge-off diode bridge (:meth:`Drive._diode`, a PWM-period loop with an exact
-turn-off), the thermal stepping matrices (:meth:`ThermalNetwork._discrete`) with the
-winding resistance (:meth:`MachineParams.phase_resistance_at`), and the injected faults.
+turn-off; the kernel then finishes those lanes), the thermal stepping matrices
+(:meth:`ThermalNetwork._discrete`) with the winding resistance
+(:meth:`MachineParams.phase_resistance_at`), and the injected faults.
 """
 
 from __future__ import annotations
