@@ -8,8 +8,10 @@
 * ``plant.batch_full_car``: :func:`~regen_suspension.plant.batch_run.run_batched` with
   1,000 full cars (four fast corners each, every car its own road seed and c_eq)
   against :func:`~regen_suspension.plant.run.run_batch` of one car, over the same
-  sim time. The wall time of 60 s of sim time at 2 ms is scaled from the measured
-  span (the cost per step does not change along a run). Target: <= 60 s.
+  sim time. The wall time of 60 s of sim time at 2 ms is scaled from the steps timed
+  after a warm-up past the recorder's first block (the cost per step does not change
+  along a run; the warm-up's one-time excess, first touches of the buffers and the
+  ISO filter's design, is counted once with the set-up). Target: <= 60 s.
 
 One core: the corner's numba kernels are single-threaded (no ``parallel``); the
 vehicle's small matrix products run under ``single_threaded_blas``. The kernels are
@@ -144,11 +146,15 @@ def batch_full_car_wall(quick: bool) -> Measurement:
     from regen_suspension.plant.run import RoadBlocks, build_vehicle, build_vehicle_road, run_batch
 
     n_cars = 1000
-    span = 0.2 if quick else 1.0
-    warm = 10  # steps before the loop is timed (the first steps locate every lane's table intervals)
+    span = 0.2 if quick else 1.5
+    # steps before the loop is timed: past the recorder's first block of 256 steps (its buffers'
+    # first touch, page by page, and the ISO 2631 filter's design are one-time costs: they go to
+    # the set-up below, the excess of those steps over the timed per-step cost)
+    warm = 10 if quick else 270
 
     def timed_run(cfgs: list[Any]) -> tuple[float, float, int]:
-        """(set-up s until the first step, loop s per step after the warm-up, steps timed)."""
+        """(set-up s: until the first step plus the warm-up's one-time excess, loop s per step after
+        the warm-up, steps timed)."""
         marks: dict[str, float] = {}
         t0 = time.perf_counter()
 
@@ -162,7 +168,9 @@ def batch_full_car_wall(quick: bool) -> Measurement:
 
         run_batched(cfgs, on_step=on_step)
         n = int(marks["k"]) - warm
-        return marks["first"] - t0, (marks["last"] - marks["warm"]) / n, n
+        per_step = (marks["last"] - marks["warm"]) / n
+        excess = max(0.0, (marks["warm"] - marks["first"]) - warm * per_step)
+        return marks["first"] - t0 + excess, per_step, n
 
     def best_of(f: Any) -> float:
         best = math.inf
