@@ -122,10 +122,11 @@ NPF = len(PF_NAMES)
 PI_NAMES: tuple[str, ...] = (
     "pp", "law", "stage", "ctrl_from_bus", "ctrl_bus", "h_tout", "h_cmin_inf", "h_cmin", "n_s",
     "t_off0", "t_off1", "t_off2", "t_off3", "t_off4", "t_n0", "t_n1", "t_n2", "t_n3", "t_n4",
-    "t_b0", "t_b1", "t_b2", "t_b3", "t_b4", "t_nb0", "t_nb1", "t_nb2", "t_nb3", "t_nb4",
+    "t_b0", "t_b1", "t_b2", "t_b3", "t_b4", "t_nb0", "t_nb1", "t_nb2", "t_nb3", "t_nb4", "bt_off",
 )  # fmt: skip
 (I_PP, I_LAW, I_STAGE, I_CTRL_FROM_BUS, I_CTRL_BUS, I_H_TOUT, I_H_CMIN_INF, I_H_CMIN, I_N_S) = range(9)
 I_T_OFF, I_T_N, I_T_B, I_T_NB = 9, 14, 19, 24  # + table number: padded offset, knots, bucket offset, buckets
+I_BT_OFF = 29  # where β^n (n = 0 … samples a step) of the lane's speed filter starts in tf[0]
 NPI = len(PI_NAMES)
 
 #: float state per lane, columns of ``sf``
@@ -314,16 +315,16 @@ def _csqrt(z: complex) -> complex:
 
 # ---------------------------------------------------------------------------------- Hall estimator
 @_jit
-def _hold(s: float, w: float, n: int, alpha: float, lnb: float) -> tuple[float, float]:
+def _hold(s: float, w: float, n: int, alpha: float, bL: float) -> tuple[float, float]:
     """The 50 Hz filter over n samples of constant raw speed w: s_n = w + (s − w)·β^n and
-    Σ s_i = n·w + (s − w)·β(1 − β^n)/α (β = 1 − α) → (end state, sum)."""
-    bL = math.exp(n * lnb)
+    Σ s_i = n·w + (s − w)·β(1 − β^n)/α (β = 1 − α) → (end state, sum); ``bL`` = β^n =
+    exp(n·ln β), tabulated per step length (the number ``HallEstimator._hold`` computes)."""
     d = s - w
     return w + d * bL, n * w + d * (1.0 - bL) * (1.0 - alpha) / alpha
 
 
 @_inline
-def _no_edge(j: int, s: float, n: int, fa: Any, ia: Any) -> tuple[float, float]:
+def _no_edge(j: int, s: float, n: int, fa: Any, ia: Any, tf: Any) -> tuple[float, float]:
     """``HallEstimator._no_edge``: n samples without an edge → (filter state, Σ of the states).
 
     The captured speed is held while count·T·Ω <= the edge angle, then the estimate decays as
@@ -331,7 +332,7 @@ def _no_edge(j: int, s: float, n: int, fa: Any, ia: Any) -> tuple[float, float]:
     after the timeout.
     """
     alpha = fa[j, F_H_ALPHA]
-    lnb = fa[j, F_H_LNB]
+    bt = ia[j, I_BT_OFF]
     ept = fa[j, F_H_EPT]
     w_min = fa[j, F_H_WMIN]
     t_out = ia[j, I_H_TOUT]
@@ -342,7 +343,7 @@ def _no_edge(j: int, s: float, n: int, fa: Any, ia: Any) -> tuple[float, float]:
     if not (ia[j, J_H_EDGES] > 1 and P > 0.0):
         w = P if P >= w_min else 0.0
         fa[j, S_H_RAW] = w
-        return _hold(s, w, n, alpha, lnb)
+        return _hold(s, w, n, alpha, tf[0, bt + n])
     total = 0.0
     q = ept / P
     c_h = t_out if q >= t_out else math.floor(q)
@@ -350,7 +351,7 @@ def _no_edge(j: int, s: float, n: int, fa: Any, ia: Any) -> tuple[float, float]:
     if c0 < c_h:
         nh = (c1 if c1 < c_h else c_h) - c0
         w = P if P >= w_min else 0.0
-        s, tot = _hold(s, w, nh, alpha, lnb)
+        s, tot = _hold(s, w, nh, alpha, tf[0, bt + nh])
         total += tot
         a = fa[j, S_H_ANG] + ia[j, I_PP] * P * fa[j, F_H_T] * nh
         fa[j, S_H_ANG] = a if a < lim else lim
@@ -371,21 +372,21 @@ def _no_edge(j: int, s: float, n: int, fa: Any, ia: Any) -> tuple[float, float]:
         if c0 + width > c_d:
             width = c_d - c0
         w = ept / (c0 + 0.5 * (width + 1))
-        s, tot = _hold(s, w, width, alpha, lnb)
+        s, tot = _hold(s, w, width, alpha, tf[0, bt + width])
         total += tot
         fa[j, S_H_RAW] = w
         c0 += width
     if c0 < c1:
         if c1 > t_out:
             fa[j, S_H_P] = 0.0
-        s, tot = _hold(s, 0.0, c1 - c0, alpha, lnb)
+        s, tot = _hold(s, 0.0, c1 - c0, alpha, tf[0, bt + c1 - c0])
         total += tot
         fa[j, S_H_RAW] = 0.0
     return s, total
 
 
 @_inline
-def _hall_advance(j: int, theta0: float, dtheta: float, n: int, fa: Any, ia: Any) -> float:
+def _hall_advance(j: int, theta0: float, dtheta: float, n: int, fa: Any, ia: Any, tf: Any) -> float:
     """``HallEstimator.advance``: n samples at θ_e = θ0 + m·dθ by events → mean filtered speed.
 
     Jumps from Hall edge to Hall edge (the edge sample from the linear angle); at an edge the
@@ -436,7 +437,7 @@ def _hall_advance(j: int, theta0: float, dtheta: float, n: int, fa: Any, ia: Any
             me = n
         last = me if me < n else n
         if last > m:
-            s, tot = _no_edge(j, s, last - m, fa, ia)
+            s, tot = _no_edge(j, s, last - m, fa, ia, tf)
             total += tot
         if me >= n:
             break
@@ -532,7 +533,7 @@ def _reference(j: int, wf: float, zs: float, zu: float, fa: Any, ia: Any) -> tup
 
 
 @_inline
-def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: Any, ia: Any) -> bool:
+def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: Any, ia: Any, tf: Any) -> bool:
     """``FastDrive._step_impl`` at speed w over h into the scratch row; True: the diode bridge conducts
     (the caller steps it on the lane's own drive, ``Drive._diode``).
 
@@ -549,7 +550,7 @@ def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: A
     E = K_e * w
     jE = 1j * E
     n_s = ia[j, I_N_S]
-    wf_avg = _hall_advance(j, fa[j, S_THETA], pp * w * h / n_s, n_s, fa, ia)
+    wf_avg = _hall_advance(j, fa[j, S_THETA], pp * w * h / n_s, n_s, fa, ia, tf)
     fa[j, C_WF_END] = fa[j, S_H_S]
     # slope of the step-mean estimate: the 50 Hz filter's share of a speed change within the step
     dwf = (1.0 - fa[j, F_PHIF]) if w >= fa[j, F_W_MIN] else 0.0
@@ -816,7 +817,7 @@ def _lane_first(
         wm = 0.0
     fa[j, C_WM] = wm
     fa[j, C_OMEGA0] = omega0
-    return _drive(j, wm, dt, ia[j, J_SM] == 2, zs, zu, fa, ia)
+    return _drive(j, wm, dt, ia[j, J_SM] == 2, zs, zu, fa, ia, tf)
 
 
 @_inline

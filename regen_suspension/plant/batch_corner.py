@@ -266,7 +266,8 @@ class BatchCorner:
             pf[:, K.F_T_IW + tab] = [a[4] for a in at]
             pi[:, K.I_T_NB + tab] = [a[5] for a in at]
         xe, ye, se, self._bk = tabs.arrays()
-        self._tf = np.ascontiguousarray(np.stack([xe, ye, se]))
+        self._tf_tables = np.stack([xe, ye, se])
+        self._tf = self._tf_tables
         self._col, self._icol = col, icol
         # thermal groups (same parameters: same stepping matrices)
         th_key: dict[Any, int] = {}
@@ -314,6 +315,22 @@ class BatchCorner:
         self.fa[:, K.F_PHIF] = [(1.0 - math.exp(-h / t)) * t / h for t in self._tau_f.tolist()]
         self.fa[:, K.F_H_BLN] = [math.exp(n * b) for n, b in zip(n_s, lnb, strict=True)]
         self.fa[:, K.F_A_ROT] = 2.0 * self.fa[:, K.F_J] / h
+        # β^n = exp(n·ln β) of the speed filter for n = 0 … samples a step, after the tables in tf[0]
+        pairs: dict[tuple[int, float], int] = {}
+        rows: list[FloatArray] = []
+        at = self._tf_tables.shape[1]
+        offs = []
+        for n, b in zip(n_s, lnb, strict=True):
+            key = (n, b)
+            if key not in pairs:
+                pairs[key] = at
+                rows.append(_arr([math.exp(m * b) for m in range(n + 1)]))
+                at += n + 1
+            offs.append(pairs[key])
+        self.ia[:, K.I_BT_OFF] = offs
+        ext = np.zeros((3, at - self._tf_tables.shape[1]))
+        ext[0] = np.concatenate(rows)
+        self._tf = np.ascontiguousarray(np.concatenate([self._tf_tables, ext], axis=1))
 
     # ------------------------------------------------------------------ state
     def _load_state(self) -> None:
