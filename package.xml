@@ -18,7 +18,7 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <!-- Python libraries, by rosdep key (rosdistro's python.yaml; the three rosdistro lacks are
+  <!-- Python libraries, by rosdep key (rosdistro's python.yaml; the four rosdistro lacks are
        defined in rosdep/regen_suspension.yaml: add it to rosdep's sources, README.md) -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
@@ -28,6 +28,7 @@
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
   <exec_depend>python3-pyarrow-pip</exec_depend>
+  <exec_depend>python3-numba-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -30,6 +30,7 @@ INSTALL_REQUIRES = [
     "lz4",
     "rosbags",
     "pyarrow",
+    "numba",
 ]
 # Optional: `study sweep --workers N` / `--scheduler` (a Dask cluster and its dashboard).
 EXTRAS_REQUIRE = {"sweep": ["dask[distributed]", "bokeh"]}

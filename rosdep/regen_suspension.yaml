@@ -20,3 +20,13 @@ python3-pyarrow-pip:
   fedora:
     pip:
       packages: [pyarrow]
+python3-numba-pip:
+  debian:
+    pip:
+      packages: [numba]
+  ubuntu:
+    pip:
+      packages: [numba]
+  fedora:
+    pip:
+      packages: [numba]

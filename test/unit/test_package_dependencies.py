@@ -37,6 +37,7 @@ IMPORTS: dict[str, tuple[str, str | None, bool]] = {
     "lz4": ("python3-lz4", "lz4", False),
     "rosbags": ("python3-rosbags-pip", "rosbags", False),
     "pyarrow": ("python3-pyarrow-pip", "pyarrow", False),
+    "numba": ("python3-numba-pip", "numba", False),  # the batched corner's compiled kernel
     "distributed": ("", "dask[distributed]", True),  # study sweep --workers only
 }
 
