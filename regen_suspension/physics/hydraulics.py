@@ -47,6 +47,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 __all__ = [
+    "CAVITY_RESIDUE_M3",
     "P_ATM_PA",
     "Accumulator",
     "CheckValve",
@@ -66,6 +67,9 @@ __all__ = [
 ]
 
 P_ATM_PA = 101325.0  # standard atmosphere [Pa]
+#: a cavity volume at or below this is a rounding residue of the refill balance, not a cavity [m³]
+#: (a cube of 0.1 mm; road cavities are ~1e-7 m³): the corner keeps 0 and raises no CAVITATION
+CAVITY_RESIDUE_M3 = 1e-15
 
 
 def check_param(

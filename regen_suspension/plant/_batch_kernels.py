@@ -39,6 +39,8 @@ from typing import Any
 import numba
 import numpy as np
 
+from regen_suspension.physics.hydraulics import CAVITY_RESIDUE_M3
+
 __all__ = [
     "FINISH",
     "NFA",
@@ -882,10 +884,10 @@ def _lane_second(
     c_2 = fa[j, F_C_2]
     q_in = fa[j, C_Q_IN]
     wm = w
-    dp, dH = _table(T_NODE, tf, bk, fa, ia, j, H_NODE1, q_in - V_g * wm)
+    dp, dH_c = _table(T_NODE, tf, bk, fa, ia, j, H_NODE1, q_in - V_g * wm)
     th = math.tanh(wm / w_s)
     g = a * (wm - omega0) - V_g * dp + t_m + t_st * th + c_m * wm + c_2 * wm * abs(wm)
-    dg = a + fa[j, F_VG2] * dH + fa[j, F_TST_WS] * (1.0 - th * th) + c_m + 2.0 * c_2 * abs(wm) + k_m
+    dg = a + fa[j, F_VG2] * dH_c + fa[j, F_TST_WS] * (1.0 - th * th) + c_m + 2.0 * c_2 * abs(wm) + k_m
     wm -= g / dg
     omega1 = 2.0 * wm - omega0
     dp, dH = _table(T_NODE, tf, bk, fa, ia, j, H_NODE2, q_in - V_g * wm)
@@ -900,7 +902,8 @@ def _lane_second(
         t_loss = V_g * dp - t_m - a * (wm - omega0)
     fa[j, S_T_PRED] = t_m
     fa[j, S_K_PRED] = k_m
-    slope_omega = V_g * dH / dg  # dΩ_m/dq_in
+    # dΩ_m/dq_in with the final Ω_m's node slope in numerator and denominator (Corner._rotor_fast)
+    slope_omega = V_g * dH / (dg + fa[j, F_VG2] * (dH - dH_c))
     omega_m = wm
     dp_g = dp
     p_mech = V_g * dp * wm
@@ -960,7 +963,7 @@ def _lane_second(
     # volumes
     dv_cav = fa[j, C_DV_CAV]
     v_cav = fa[j, S_V_CAV] + dv_cav
-    v_cav = v_cav if v_cav > 0.0 else 0.0
+    v_cav = v_cav if v_cav > CAVITY_RESIDUE_M3 else 0.0
     fa[j, S_V_CAV] = v_cav
     vg = fa[j, S_V_GAS] + (fa[j, C_Q_B] - q_in) * dt
     fa[j, S_V_GAS] = vg
@@ -1022,7 +1025,7 @@ def _lane_second(
     of[j, O_Q_G] = q_g
     of[j, O_Q_LEAK] = q_leak
     of[j, O_V_GAS] = vg
-    ob[j, OB_CAV] = v_cav > 0.0 or f_void > 0.0 or dv_cav > 0.0 or p_r < p_vap
+    ob[j, OB_CAV] = v_cav > 0.0 or f_void > 0.0 or dv_cav > CAVITY_RESIDUE_M3 or p_r < p_vap
     ob[j, OB_RELIEF] = q_rv > 0.0
     ob[j, OB_OVERRUN] = dp_g < 0.0 and omega_m > 0.0
     ob[j, OB_REGEN] = p_term >= -1e-9 * (abs(p_em_d) + 1.0)

@@ -93,6 +93,7 @@ from regen_suspension.config import load_calibration
 from regen_suspension.errors import ConfigError
 from regen_suspension.faults import FAULT_CODES, STATE_MACHINE_FAULTS, FaultCode, fault_code
 from regen_suspension.physics.hydraulics import (
+    CAVITY_RESIDUE_M3,
     P_ATM_PA,
     CircuitParams,
     MonotoneTable,
@@ -840,7 +841,7 @@ class Corner:
         # volumes
         if not bench:
             v_cav = self.v_cav + dv_cav
-            self.v_cav = v_cav if v_cav > 0.0 else 0.0
+            self.v_cav = v_cav if v_cav > CAVITY_RESIDUE_M3 else 0.0
             self.v_gas += (q_b - q_out) * dt
             self.stroke_integral += v * dt
         # powers (step means)
@@ -919,7 +920,7 @@ class Corner:
             state = sm._state
         else:
             state = self.state
-        cav = (not bench) and (self.v_cav > 0.0 or f_void > 0.0 or dv_cav > 0.0 or p_r < self.p_vap)
+        cav = (not bench) and (self.v_cav > 0.0 or f_void > 0.0 or dv_cav > CAVITY_RESIDUE_M3 or p_r < self.p_vap)
         if cav:
             flags |= _CAVITATION_BIT
         if q_rv > 0.0:
@@ -1035,10 +1036,10 @@ class Corner:
         k_m = dout.dtorque_domega
         w_eval = wm
         # corrector: the drive's torque over the step (one Newton iteration)
-        dp, dH = node(q_in - V_g * wm)
+        dp, dH_c = node(q_in - V_g * wm)
         th = tanh(wm / w_s)
         g = a * (wm - omega0) - V_g * dp + t_m + t_st * th + c_m * wm + c_2 * wm * abs(wm)
-        dg = a + vg2 * dH + t_st / w_s * (1.0 - th * th) + c_m + 2.0 * c_2 * abs(wm) + k_m
+        dg = a + vg2 * dH_c + t_st / w_s * (1.0 - th * th) + c_m + 2.0 * c_2 * abs(wm) + k_m
         wm -= g / dg
         omega1 = 2.0 * wm - omega0
         dp, dH = node(q_in - V_g * wm)
@@ -1052,7 +1053,11 @@ class Corner:
             # the loss torque that closes the discrete rotor balance (equal to T_loss(Ω_m) to Newton accuracy)
             tls = V_g * dp - t_m - a * (wm - omega0)
         self._t_pred, self._k_pred = t_m, k_m
-        slope_omega = V_g * dH / dg  # dΩ_m/dq_in
+        # dΩ_m/dq_in of the discrete rotor balance, with the node slope of the final Ω_m in the
+        # numerator and the denominator: 0 <= V_g·slope_omega < 1, so the force slope stays
+        # positive where H' jumps between the corrector's point and the final one (at a check
+        # or relief valve the stale H' gave -1e7 N·s/m and a -290 kN reply once a road run)
+        slope_omega = V_g * dH / (dg + vg2 * (dH - dH_c))
         return _RotorStep(
             omega1,
             wm,

@@ -237,3 +237,22 @@ def test_applied_force_is_the_replies_linearisation_at_the_realised_step_mean_ve
     applied, intercept, mean = (np.array([r[j] for r in rows[50:]]) for j in range(3))
     # (the trial means are at the predicted v̄, 1-2 % off the realised one: 16 N against 51 N here)
     assert np.median(np.abs(applied - mean)) < 0.5 * np.median(np.abs(applied - intercept))
+
+
+def test_force_slope_stays_positive_through_valve_and_rotor_transitions() -> None:
+    """The fast rotor's dΩ/dq uses the final Ω_m's node slope in numerator and denominator: at a
+    check-valve/rotor transition the stale slope once gave s = -1e7 N·s/m and a -290 kN reply
+    (default full car, ISO C 50 km/h, FL at 1.628 s)."""
+    from regen_suspension.plant.run import VehiclePlant, build_units, run_plant
+
+    cfg = RunConfig(duration_s=1.7)
+    plant, units = VehiclePlant(cfg, eager_failsafe=False), build_units(cfg)
+    slopes, forces = [], []
+
+    def on_step(_exc: object, out: object) -> None:
+        slopes.append(np.asarray(out.slope).copy())  # type: ignore[attr-defined]
+        forces.append(np.asarray(out.force).copy())  # type: ignore[attr-defined]
+
+    run_plant(plant, units, on_step=on_step)
+    assert np.min(slopes) > 0.0, np.min(slopes)
+    assert np.max(np.abs(forces)) < 10_000.0, np.max(np.abs(forces))
