@@ -104,7 +104,17 @@ install_pkg() {
 }
 step package "$(hash_of "$ROOT/setup.py" "$ROOT/setup.cfg" "$ROOT/package.xml" "$ROOT/requirements/lock.txt")" install_pkg
 
-# 6. Debian's chromium for the dashboard's browser test (Playwright drives it; its own browser
+# 6. The batched corner's numba kernel, compiled once into its on-disk cache (~25 s; numba
+#    recompiles when plant/_batch_kernels.py changes), so no run or test pays it later.
+warm_kernels() {
+  "$PY" -c 'from regen_suspension.plant.batch_run import run_batched
+from regen_suspension.plant.run import RunConfig
+run_batched([RunConfig(duration_s=0.01)])
+print("batched corner kernel compiled")'
+}
+step kernels "$(hash_of "$ROOT/regen_suspension/plant/_batch_kernels.py" "$ROOT/requirements/lock.txt")" warm_kernels
+
+# 7. Debian's chromium for the dashboard's browser test (Playwright drives it; its own browser
 #    download is not used). Skipped when present; needs root (or sudo) to install.
 install_browser() {
   local sudo=""
