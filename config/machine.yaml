@@ -93,13 +93,13 @@ common:
     # Table 4.2 worst case settles at winding 137.7 C and magnet 123.5 C from 50 C. Data: the
     # plant's corner (fast) in the front quarter car, ISO C, 120 km/h, 30 s, seed 1, drive in the
     # short_circuit law, R(137.7 C) = 29.25 mOhm + R_cond 4.7 mOhm in the current path: copper
-    # 45.04 W + iron 0.46 W in the winding node, magnet 0.015 W (damping capped by the 60 bar
+    # 44.98 W + iron 0.46 W in the winding node, magnet 0.015 W (damping capped by the 60 bar
     # relief: P_d 167 W, v 0.219 m/s RMS; with the corner's coupling correction). Chosen: housing 110 C  # assumed,
     # winding-magnet (oil-filled air gap) 0.5 W/K  # assumed.
-    conductance_winding_housing_W_per_K: 1.3863
+    conductance_winding_housing_W_per_K: 1.3839
     conductance_winding_magnet_W_per_K: 0.5
     conductance_magnet_housing_W_per_K: 0.5270
-    conductance_housing_ambient_W_per_K: 0.7586
+    conductance_housing_ambient_W_per_K: 0.7575
     # Iron (stator, Bertotti-type) and magnet eddy losses vs electrical frequency f = p*Omega/2pi:
     #   P_fe = k_h f + k_e f^2 (in the winding/stator node), P_pm = k_pm f^2 (magnet node)
     iron_hysteresis_W_per_Hz: 5.0e-3    # assumed (≈ 5 W at 1 kHz)
