@@ -21,6 +21,7 @@ __all__ = [
     "CLOCK",
     "CORNERS",
     "CORNER_COMMAND",
+    "CORNER_HARDWARE_ID",
     "CORNER_INJECT_FAULT",
     "CORNER_STATE",
     "DAMPER_FORCE",
@@ -83,6 +84,9 @@ def corner_topic(corner: str, name: str) -> str:
         raise ValueError(f"unknown corner {corner!r}; expected one of {', '.join(CORNERS)}")
     return f"/{corner}/{name}"
 
+
+# /diagnostics hardware_id of a corner controller: CORNER_HARDWARE_ID + corner name ("regen_damper_fl")
+CORNER_HARDWARE_ID = "regen_damper_"
 
 # TCP port of the road-test console (the dashboard node's default ``port``)
 DASHBOARD_PORT = 8048

@@ -130,19 +130,10 @@ def _plots(res: AnalysisResult, out: Path, emap: dict[str, Any] | None = None) -
         p_g = np.concatenate(all_pg)
         p_d = np.concatenate(all_pd)
         if emap is not None:
-            levels = np.arange(-20, 61, 5)
-            cs: Any
-            lines: Any
-            if "triangulation" in emap:  # the map where the bench has points, without staircase edges
-                tri, zt = emap["triangulation"], emap["eta_t_percent_tri"]
-                cs = ax.tricontourf(tri, np.clip(zt, -20, 60), levels=levels, cmap="viridis")
-                lines = ax.tricontour(tri, zt, levels=np.arange(0, 61, 10), colors="k", linewidths=0.6)
-            else:
-                z = np.ma.masked_invalid(np.clip(emap["eta_t_percent"], -20, 60).T)
-                cs = ax.contourf(emap["speeds_mps"], emap["forces_N"], z, levels=levels, cmap="viridis")
-                lines = ax.contour(
-                    emap["speeds_mps"], emap["forces_N"], z, levels=np.arange(0, 61, 10), colors="k", linewidths=0.6
-                )
+            # the map where the bench has points, triangulated (no staircase edges where it ends)
+            tri, zt = emap["triangulation"], emap["eta_t_percent_tri"]
+            cs = ax.tricontourf(tri, np.clip(zt, -20, 60), levels=np.arange(-20, 61, 5), cmap="viridis")
+            lines = ax.tricontour(tri, zt, levels=np.arange(0, 61, 10), colors="k", linewidths=0.6)
             ax.clabel(lines, fmt="%g %%", fontsize=7)
             fig.colorbar(cs, ax=ax, label=f"η_t [%] (model, {emap['calibration']} static bench §6.1)")
         elif np.isfinite(p_d).any():

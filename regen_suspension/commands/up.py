@@ -329,7 +329,7 @@ class _Monitor:
         from regen_suspension.studies.uncertainty import LOSS_SPLIT_KEYS
 
         for st in m.status:
-            corner = st.hardware_id.removeprefix("regen_damper_")
+            corner = st.hardware_id.removeprefix(topics.CORNER_HARDWARE_ID)
             kv = {x.key: x.value for x in st.values}
             if corner != st.hardware_id and all(k in kv for k in LOSS_SPLIT_KEYS):
                 e_sw, e_speed, t = (float(kv[k]) for k in LOSS_SPLIT_KEYS)

@@ -379,7 +379,7 @@ class CornerControllerNode(Node):
         kv[LOSS_SPLIT_KEYS[0]] = f"{ls.e_switching_J[0]:.17g}"
         kv[LOSS_SPLIT_KEYS[1]] = f"{ls.e_speed_J[0]:.17g}"
         kv[LOSS_SPLIT_KEYS[2]] = f"{ls.time_s:.17g}"
-        arr = diagnostic_array(self, f"regen_damper_{self.corner_name}", level, message, kv)
+        arr = diagnostic_array(self, f"{topics.CORNER_HARDWARE_ID}{self.corner_name}", level, message, kv)
         arr.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(arr)
 
