@@ -109,7 +109,7 @@ def loss_split_deltas(bag: object, mapping: object, skip_s: float = 0.0) -> dict
     """
     from regen_suspension.bags.analysis import Signal, TopicMapping, _load
     from regen_suspension.bags.reader import BagError
-    from regen_suspension.studies.uncertainty import band_from_samples, speed_loss_W_per_radps
+    from regen_suspension.studies.uncertainty import band_from_samples, conducting_mask, speed_loss_W_per_radps
 
     assert isinstance(mapping, TopicMapping)
     k = speed_loss_W_per_radps("prototype")  # loss_split is common to both calibrations (one power stage)
@@ -134,7 +134,7 @@ def loss_split_deltas(bag: object, mapping: object, skip_s: float = 0.0) -> dict
         if set(s) != set(fields):
             continue
         keep = s["p_sw"].t >= skip_s
-        on = (s["state"].v[keep] == 2) & ((s["i_q"].v[keep] != 0.0) | (s["i_d"].v[keep] != 0.0))
+        on = conducting_mask(s["state"].v[keep], s["i_q"].v[keep], s["i_d"].v[keep])
         out[c] = band_from_samples(s["p_sw"].v[keep], s["w"].v[keep], on, k)
     return out
 

@@ -35,6 +35,7 @@ __all__ = [
     "band_from_alternative",
     "band_from_samples",
     "conducting",
+    "conducting_mask",
     "run_batch_with_band",
     "speed_loss_W_per_radps",
     "summary_band",
@@ -102,6 +103,11 @@ def band_from_samples(
     return float(np.mean(np.where(on, p - k_omega_W_per_radps * np.abs(w), 0.0)))
 
 
+def conducting_mask(control_state: Any, current_q: Any, current_d: Any) -> Any:
+    """:func:`conducting` on arrays (a batched run's outputs, a bag's corner states)."""
+    return (np.asarray(control_state) == _RUNNING) & ((np.asarray(current_q) != 0.0) | (np.asarray(current_d) != 0.0))
+
+
 def conducting(out: Any) -> bool:
     """The bridge conducts current at this corner output (S2 RUNNING, non-zero dq current)."""
     return bool(int(out.control_state) == _RUNNING and (out.current_q != 0.0 or out.current_d != 0.0))
@@ -136,7 +142,7 @@ class LossSplitMeter:
         self, control_state: Any, current_q: Any, current_d: Any, power_switching_W: Any, pump_speed: Any, dt_s: float
     ) -> None:
         """:meth:`record` of one step from arrays of every corner (a batched run's outputs)."""
-        on = (np.asarray(control_state) == _RUNNING) & ((np.asarray(current_q) != 0.0) | (np.asarray(current_d) != 0.0))
+        on = conducting_mask(control_state, current_q, current_d)
         self.e_switching_J += np.where(on, np.asarray(power_switching_W, dtype=float) * dt_s, 0.0)
         self.e_speed_J += np.where(on, self.k_omega * np.abs(np.asarray(pump_speed, dtype=float)) * dt_s, 0.0)
         self.time_s += dt_s
