@@ -69,7 +69,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     q.add_argument("topic", metavar="TOPIC")
     q.add_argument("msg_type", nargs="?", metavar="MSG_TYPE", help="pkg/msg/Type (default: from the graph)")
     q.add_argument("--field", metavar="a.b", help="print only this field (dotted path; array indices as numbers)")
-    q.add_argument("--once", action="store_true", help="print one message and exit")
+    q.add_argument(
+        "--once",
+        action="store_true",
+        help="print one message and exit (exit 2 if none comes within --timeout after discovery)",
+    )
     q.add_argument("--csv", action="store_true", help="one comma-separated row per message")
     common(q)
     q.set_defaults(func=run_echo)
@@ -206,6 +210,7 @@ def run_echo(args: argparse.Namespace) -> int:
         subscription_qos,
         temporary_node,
     )
+    from regen_suspension.errors import UserError
 
     topic = _topic_name(args.topic)
     path = field_path(args.field) if args.field is not None else None
@@ -235,7 +240,12 @@ def run_echo(args: argparse.Namespace) -> int:
                 state["done"] = True
 
         node.create_subscription(cls, topic, on_msg, qos)
-        _spin(node, lambda: state["done"])
+        # --once gives up --timeout after discovery (a publisher that stopped publishing must not
+        # keep it waiting for ever); without --once it echoes until Ctrl-C, as ros2 topic echo does
+        until = time.monotonic() + args.timeout if args.once else None
+        _spin(node, lambda: state["done"], until)
+        if args.once and not state["done"]:
+            raise UserError(f"topic {topic}: no message within --timeout {args.timeout:g} s")
     return 0
 
 

@@ -40,7 +40,7 @@ class Bringup:
                 *CLI,
                 "up",
                 "--duration",
-                "30",
+                "45",  # at pace 1: the batched verbs (6 at a time on 2 loaded cores) all run while it steps
                 "--pace",
                 "1",
                 "--quiet",
@@ -65,7 +65,7 @@ class Bringup:
         )
 
     def start_batch(self) -> None:
-        """Every verb that only reads the graph, at once while the vehicle runs (the run lasts 30 s of sim)."""
+        """Every verb that only reads the graph, at once while the vehicle runs (the run lasts 45 s of sim)."""
         d = self.run_dir / "params"
         d.mkdir()
         # a read-only parameter: loading it is refused by the node, nothing changes
@@ -299,6 +299,6 @@ def test_up_ends_when_the_road_vehicle_exits_after_its_run(car: Bringup) -> None
     assert car.up.returncode == 0, err[-3000:]
     summary = json.loads((car.run_dir / "up.json").read_text())
     extra = summary["extra"]
-    assert extra["complete"] and extra["clean_shutdown"] and summary["steps"] == 15000, extra
+    assert extra["complete"] and extra["clean_shutdown"] and summary["steps"] == 22500, extra
     log = (car.run_dir / "road_vehicle.log").read_text()
     assert "run complete" in log and "exiting" in log, log[-2000:]
