@@ -23,12 +23,19 @@ def test_a_killed_bag_logger_makes_up_fail_and_the_summary_says_so(procs: Proces
         [CLI, "up", "--duration", "12", "--pace", "1", "--bag", str(tmp_path / "bag"), "--json", str(out), "--quiet"]
     )
     logger = None
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 90
     while logger is None and time.monotonic() < deadline:
         time.sleep(0.5)
         logger = next((c for c in child_pids(up.pid) if "bag_logger" in process_cmdline(c)), None)
     assert logger is not None, "no bag_logger child found"
-    time.sleep(4.0)  # recording is under way
+    # recording is under way once the logger has written its first chunk (1 MiB of messages: the car
+    # steps); a fixed sleep killed it before the first step on a loaded machine (then up's error is
+    # "before the first step", exit 2)
+    while time.monotonic() < deadline and not any(
+        f.stat().st_size > 100_000 for f in (tmp_path / "bag").glob("*.mcap")
+    ):
+        time.sleep(0.2)
+    time.sleep(1.0)
     os.kill(logger, signal.SIGKILL)
     _, err = up.communicate(timeout=120)
     assert up.returncode == 1, err[-2000:]
