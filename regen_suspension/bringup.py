@@ -24,6 +24,7 @@ __all__ = [
     "bag_logger_available",
     "check_namespace",
     "namespaced_params",
+    "namespaced_params_file",
     "render_launch_file",
     "ros_args",
     "vehicle_nodes",
@@ -162,14 +163,39 @@ LAUNCH_ARGUMENTS: tuple[tuple[str, str, str], ...] = (
 )
 
 
+def namespaced_params_file(params_file: str, prefix: str, directory: str | None = None) -> str:
+    """Write ``params_file`` with its node sections under the vehicle namespace ``prefix``
+    (:func:`namespaced_params`) to ``directory`` (a new temporary directory if None); its path.
+
+    Used by ``up --namespace`` and by the launch file's ``namespace`` argument, so both start the
+    nodes of a namespaced vehicle with the same parameters.
+    """
+    import tempfile
+    from pathlib import Path
+
+    import yaml
+
+    from regen_suspension.config import load_yaml
+
+    prefix = check_namespace(prefix)
+    moved = namespaced_params(load_yaml(params_file), prefix)
+    out_dir = Path(directory) if directory else Path(tempfile.mkdtemp(prefix="regen-params-"))
+    out = out_dir / "params.yaml"
+    tmp = out.with_suffix(".yaml.tmp")
+    tmp.write_text(yaml.safe_dump(moved))
+    tmp.replace(out)
+    return str(out)
+
+
 def render_launch_file() -> str:
     """Text of ``launch/vehicle.launch.py`` for ROS installs with launch_ros.
 
     The same nodes as ``up`` (:data:`NODE_TABLE`), the same overriding arguments
-    (:data:`LAUNCH_ARGUMENTS`, plus ``bag`` and ``params_file``) and the same start-up
-    gates (``startup_battery_subscribers`` = the axle ECUs, ``startup_subscribers`` = 2 with
-    the bag logger, ``summary_path``); the launch shuts down when ``road_vehicle`` exits
-    after its run (``exit_on_complete``).
+    (:data:`LAUNCH_ARGUMENTS`, plus ``bag``, ``params_file`` and ``namespace``) and the same
+    start-up gates (``startup_battery_subscribers`` = the axle ECUs, ``startup_subscribers`` = 2
+    with the bag logger, ``summary_path``); the launch shuts down when ``road_vehicle`` exits
+    after its run (``exit_on_complete``). ``namespace:=car1`` brings the car up under ``/car1``
+    as ``up --namespace car1`` does (:func:`namespaced_params_file`).
     """
     rv = next(n for n in NODE_TABLE if n.name == topics.NODE_ROAD_VEHICLE)
     args = ", ".join(a for a, _, _ in LAUNCH_ARGUMENTS)
@@ -180,7 +206,8 @@ def render_launch_file() -> str:
         "regen-suspension up uses (test/unit/vehicle_ros checks this file). Arguments, as up's options:",
         f"{args} (empty: the value of params_file), bag (true starts the",
         "bag logger), params_file (default: the installed config/nodes.yaml), summary_path (run summary",
-        "JSON). The start-up gates are up's; the launch shuts down when road_vehicle exits after its run.",
+        "JSON), namespace (empty: the root; car1 brings the whole car up under /car1, as up --namespace).",
+        "The start-up gates are up's; the launch shuts down when road_vehicle exits after its run.",
         '"""',
         "",
         "import os",
@@ -201,6 +228,11 @@ def render_launch_file() -> str:
         "ROAD_VEHICLE_ARGUMENTS = (",
         *(f'    ("{a}", "{n}", "{t}"),' for a, n, t in LAUNCH_ARGUMENTS),
         ")",
+        "# (executable, name, namespace under the vehicle's, started only with bag:=true): up's node table",
+        "NODES = (",
+        *(f'    ("{n.executable}", "{n.name}", "{n.namespace}", {n.optional}),' for n in NODE_TABLE),
+        ")",
+        f'ROAD_VEHICLE = "{rv.name}"',
         "",
         "",
         "def road_vehicle_overrides(config):",
@@ -222,39 +254,47 @@ def render_launch_file() -> str:
         "    return values",
         "",
         "",
-        "def road_vehicle(context):",
-        '    """The time master with the arguments given; its exit (after the run) shuts the launch down."""',
+        "def vehicle(context):",
+        '    """The nodes under the namespace given; road_vehicle\'s exit (after the run) shuts the launch down."""',
         "    config = context.launch_configurations",
-        "    node = Node(",
-        "        package=PACKAGE,",
-        f'        executable="{rv.executable}",',
-        f'        name="{rv.name}",',
-        f'        namespace="{rv.namespace}",',
-        '        parameters=[config["params_file"], SIM_TIME, road_vehicle_overrides(config)],',
-        '        output="screen",',
-        "    )",
-        '    on_exit = OnProcessExit(target_action=node, on_exit=[Shutdown(reason="road_vehicle finished its run")])',
-        "    return [node, RegisterEventHandler(on_exit)]",
+        '    params, prefix = config["params_file"], config.get("namespace", "").strip().strip("/")',
+        "    if prefix:",
+        "        # the parameter file's node sections moved under the vehicle namespace, as up --namespace",
+        "        from regen_suspension.bringup import namespaced_params_file",
+        "",
+        "        params = namespaced_params_file(params, prefix)",
+        '    bag = IfCondition(LaunchConfiguration("bag"))',
+        "    actions = []",
+        "    for executable, name, namespace, optional in NODES:",
+        "        is_rv = name == ROAD_VEHICLE",
+        "        node = Node(",
+        "            package=PACKAGE,",
+        "            executable=executable,",
+        "            name=name,",
+        '            namespace="/".join(p for p in (prefix, namespace) if p),',
+        "            parameters=[params, SIM_TIME, road_vehicle_overrides(config)] if is_rv else [params, SIM_TIME],",
+        '            output="screen",',
+        '            **({"condition": bag} if optional else {}),',
+        "        )",
+        "        actions.append(node)",
+        "        if is_rv:",
+        '            done = OnProcessExit(target_action=node, on_exit=[Shutdown(reason="road_vehicle finished its run")])',
+        "            actions.append(RegisterEventHandler(done))",
+        "    return actions",
         "",
         "",
         "def generate_launch_description():",
         f'    default_params = os.path.join(get_package_share_directory(PACKAGE), "config", "{DEFAULT_PARAMS_FILE}")',
-        '    params = LaunchConfiguration("params_file")',
         "    return LaunchDescription(",
         "        [",
         '            DeclareLaunchArgument("params_file", default_value=default_params),',
         '            DeclareLaunchArgument("bag", default_value="false"),',
         '            DeclareLaunchArgument("summary_path", default_value="vehicle_summary.json"),',
+        '            DeclareLaunchArgument("namespace", default_value=""),',
         '            *(DeclareLaunchArgument(arg, default_value="") for arg, _, _ in ROAD_VEHICLE_ARGUMENTS),',
+        "            OpaqueFunction(function=vehicle),",
+        "        ]",
+        "    )",
+        "",
     ]
-    for n in NODE_TABLE:
-        if n is rv:
-            lines.append("            OpaqueFunction(function=road_vehicle),")
-            continue
-        cond = ', condition=IfCondition(LaunchConfiguration("bag"))' if n.optional else ""
-        lines.append(
-            f'            Node(package=PACKAGE, executable="{n.executable}", name="{n.name}", '
-            f'namespace="{n.namespace}", parameters=[params, SIM_TIME], output="screen"{cond}),'
-        )
-    lines += ["        ]", "    )", ""]
     return "\n".join(lines)

@@ -485,11 +485,9 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     over_path.write_text(yaml.safe_dump(_overrides(args, summary_path, bag_dir, prefix)))
     if prefix:
         # the parameter file's node sections under the vehicle namespace (wildcard sections stay)
-        from regen_suspension.bringup import namespaced_params
+        from regen_suspension.bringup import namespaced_params_file
 
-        moved = run_dir / "params.yaml"
-        moved.write_text(yaml.safe_dump(namespaced_params(params, prefix)))
-        params_file = str(moved)
+        params_file = namespaced_params_file(params_file, prefix, str(run_dir))
     files = [params_file, str(over_path)]
     env = ros_child_env(domain_id)
     procs = VehicleProcesses(env, run_dir)

@@ -12,20 +12,16 @@ REPO = Path(__file__).resolve().parents[3]
 
 
 def _launch_nodes() -> list[dict[str, object]]:
+    """The launch file's node table (its ``NODES`` literal)."""
     tree = ast.parse((REPO / "launch" / "vehicle.launch.py").read_text())
-    nodes = []
-    for call in ast.walk(tree):
-        if isinstance(call, ast.Call) and getattr(call.func, "id", None) == "Node":
-            kw = {k.arg: k.value for k in call.keywords}
-            nodes.append(
-                {
-                    "executable": ast.literal_eval(kw["executable"]),
-                    "name": ast.literal_eval(kw["name"]),
-                    "namespace": ast.literal_eval(kw["namespace"]),
-                    "conditional": "condition" in kw,
-                }
-            )
-    return nodes
+    table = next(
+        a.value
+        for a in tree.body
+        if isinstance(a, ast.Assign) and any(getattr(t, "id", None) == "NODES" for t in a.targets)
+    )
+    return [
+        {"executable": e, "name": n, "namespace": ns, "conditional": opt} for e, n, ns, opt in ast.literal_eval(table)
+    ]
 
 
 def test_node_table_is_the_architecture_graph() -> None:
@@ -59,8 +55,7 @@ def test_launch_file_matches_the_node_table() -> None:
         {"executable": n.executable, "name": n.name, "namespace": n.namespace, "conditional": n.optional}
         for n in bringup.NODE_TABLE
     ]
-    # road_vehicle is built in its own function (arguments, shutdown on exit): compare as sets of nodes
-    assert sorted(got, key=str) == sorted(want, key=str)
+    assert got == want
     # and it is what the generator writes (modulo formatting)
     assert ast.dump(ast.parse(bringup.render_launch_file())) == ast.dump(
         ast.parse((REPO / "launch" / "vehicle.launch.py").read_text())

@@ -7,6 +7,7 @@ were given; what it builds is compared with ``up``'s node table and overrides.
 
 from __future__ import annotations
 
+import re
 import sys
 import types
 from pathlib import Path
@@ -112,33 +113,75 @@ def test_launch_arguments_are_ups_options(launch_module: tuple[types.ModuleType,
     assert all(declared[a] == "" for a in up._RV_OPTIONS)  # empty: the parameter file decides, as up without the flag
 
 
+def _started(module: types.ModuleType, classes: dict[str, Any], **config: str) -> list[Any]:
+    """What the launch description's one OpaqueFunction starts for these launch arguments."""
+    actions = module.generate_launch_description().args[0]
+    assert not [a for a in actions if isinstance(a, classes["Node"])]  # every node is built by the function
+    (opaque,) = [a for a in actions if isinstance(a, classes["OpaqueFunction"])]
+    started: list[Any] = opaque.kwargs["function"](_context(**config))
+    return started
+
+
+def _fqn(n: Any) -> str:
+    ns = n.kwargs["namespace"]
+    return f"/{ns}/{n.kwargs['name']}" if ns else f"/{n.kwargs['name']}"
+
+
+@pytest.mark.parametrize("prefix", ["", "car1", "fleet/car2"])
 def test_launch_nodes_are_ups_node_table_and_end_with_road_vehicle(
-    launch_module: tuple[types.ModuleType, dict[str, Any]],
+    launch_module: tuple[types.ModuleType, dict[str, Any]], prefix: str
 ) -> None:
     module, classes = launch_module
-    actions = module.generate_launch_description().args[0]
-    nodes = [a for a in actions if isinstance(a, classes["Node"])]
-    opaque = [a for a in actions if isinstance(a, classes["OpaqueFunction"])]
-    assert len(opaque) == 1
-    started = opaque[0].kwargs["function"](_context(bag="false", summary_path="s.json"))
-    rv, handler = started
-    assert isinstance(rv, classes["Node"]) and isinstance(handler, classes["RegisterEventHandler"])
+    from regen_suspension.config import find_config
+
+    config = {"params_file": str(find_config(bringup.DEFAULT_PARAMS_FILE))} if prefix else {}
+    started = _started(
+        module, classes, bag="false", summary_path="s.json", namespace=f"/{prefix}" if prefix else "", **config
+    )
+    nodes = [a for a in started if isinstance(a, classes["Node"])]
+    (handler,) = [a for a in started if isinstance(a, classes["RegisterEventHandler"])]
     on_exit = handler.args[0]
-    assert isinstance(on_exit, classes["OnProcessExit"]) and on_exit.kwargs["target_action"] is rv
+    rv = on_exit.kwargs["target_action"]
+    assert isinstance(on_exit, classes["OnProcessExit"]) and rv.kwargs["name"] == "road_vehicle"
     assert [type(a).__name__ for a in on_exit.kwargs["on_exit"]] == ["Shutdown"]
 
-    def fqn(n: Any) -> str:
-        ns = n.kwargs["namespace"]
-        return f"/{ns}/{n.kwargs['name']}" if ns else f"/{n.kwargs['name']}"
-
-    launched = {fqn(n): n for n in [*nodes, rv]}
-    table = {n.fqn: n for n in bringup.vehicle_nodes(bag=True)}
+    launched = {_fqn(n): n for n in nodes}
+    table = {n.fqn: n for n in bringup.vehicle_nodes(bag=True, prefix=prefix)}
     assert set(launched) == set(table)
     for name, spec in table.items():
         n = launched[name]
         assert n.kwargs["executable"] == spec.executable and n.kwargs["package"] == bringup.PACKAGE
         assert ("condition" in n.kwargs) == spec.optional, name
-    assert rv.kwargs["parameters"][0] == "/opt/share/regen_suspension/config/nodes.yaml"
+    files = {n.kwargs["parameters"][0] for n in nodes}
+    assert len(files) == 1  # one parameter file for every node
+    if not prefix:
+        assert files == {"/opt/share/regen_suspension/config/nodes.yaml"}
+
+
+def test_a_namespaced_launch_moves_the_parameter_files_node_sections_as_up_does(
+    launch_module: tuple[types.ModuleType, dict[str, Any]], tmp_path: Path
+) -> None:
+    from regen_suspension.config import find_config, load_yaml
+
+    module, classes = launch_module
+    installed = find_config(bringup.DEFAULT_PARAMS_FILE)
+    started = _started(module, classes, params_file=str(installed), namespace="car1")
+    (moved,) = {n.kwargs["parameters"][0] for n in started if isinstance(n, classes["Node"])}
+    got = load_yaml(moved)
+    assert got == bringup.namespaced_params(load_yaml(installed), "car1")
+    assert "/car1/road_vehicle" in got and "/car1/bag_logger" in got and "/**/corner_controller" in got
+    assert all(k.startswith(("/car1/", "/**")) for k in got)
+    # the same file up --namespace writes into its run directory
+    assert load_yaml(bringup.namespaced_params_file(str(installed), "car1", str(tmp_path))) == got
+
+
+@pytest.mark.parametrize("bad", ["1car", "car1/fl", "a b"])
+def test_a_bad_launch_namespace_is_refused_naming_it(
+    launch_module: tuple[types.ModuleType, dict[str, Any]], bad: str
+) -> None:
+    module, classes = launch_module
+    with pytest.raises(ValueError, match=re.escape(bad)):
+        _started(module, classes, namespace=bad)
 
 
 @pytest.mark.parametrize(
