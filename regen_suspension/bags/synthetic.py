@@ -23,6 +23,7 @@ from regen_suspension import topics as T
 from regen_suspension.bags.cdr import BatchEncoder
 from regen_suspension.bags.msgdefs import message_definition, parse_definition
 from regen_suspension.bags.writer import BagWriter
+from regen_suspension.physics.machine import load_machine_params
 
 __all__ = ["SyntheticRun", "simulate_corners", "write_synthetic_bag"]
 
@@ -178,6 +179,8 @@ def write_synthetic_bag(
     n = sim["t"].shape[0]
     w = BagWriter(Path(path), custom_data={"synthetic": f"G_r={G_r:.6g} speed={run.speed_mps:.6g} m/s"})
     corner_ids = {c: i for i, c in enumerate(T.CORNERS)}
+    # pump speed Ω = |v|/τ of the prototype's kinematics (machine.yaml)
+    tau = load_machine_params("prototype").transmission_ratio_m_per_rad
     mps = "regen_suspension_msgs/msg/"
     states = {
         c: _Topic(
@@ -293,7 +296,7 @@ def write_synthetic_bag(
                     "power_dc": sim["power_dc"][idx, j],
                     "dc_bus_voltage": 48.0,
                     "dc_bus_current": sim["power_dc"][idx, j] / 48.0,
-                    "pump_speed": np.abs(sim["stroke_velocity"][idx, j]) / 1.1937e-3,
+                    "pump_speed": np.abs(sim["stroke_velocity"][idx, j]) / tau,
                     "eta_t": run.eta_regen,
                     "energy_damper": e_d[idx, j],
                     "energy_dc": e_dc[idx, j],
