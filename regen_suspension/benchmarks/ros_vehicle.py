@@ -11,6 +11,12 @@ Targets on the 2-core machines (issue 14, docs/performance.md): distributed
 (seven node processes) >= 3x real time and >= 0.3 of the batch run's real-time
 factor, ``--single-process`` >= 8x and >= 0.7 of the batch run; total resident
 memory of the bring-up < 1 GB; no deadline miss in either.
+
+Two more of the issue's targets: ``ros.vehicle_bag`` (``up --bag``, lossless, no more
+than 15 % slower than the same run without the bag, measured in the same call: ratio
+>= 0.85, 0 dropped messages) and ``ros.vehicle_paced_under_load`` (``up --pace 1``
+with two CPU hogs, one per core: 0 deadline misses and 0 fail-safe steps over 60 s;
+its real-time factor against the pace is reported).
 """
 
 from __future__ import annotations
@@ -22,14 +28,21 @@ from typing import Any
 
 from regen_suspension.benchmarks.harness import Check, Measurement, benchmark
 
-__all__ = ["vehicle_distributed", "vehicle_single_process"]
+__all__ = ["vehicle_bag", "vehicle_distributed", "vehicle_paced_under_load", "vehicle_single_process"]
 
 
-def _up(duration_s: float, single_process: bool) -> dict[str, Any]:
+def _up(duration_s: float, single_process: bool, bag: bool = False, pace: float = 0.0) -> dict[str, Any]:
     from regen_suspension.commands.up import UpOptions, run_up
 
     with tempfile.TemporaryDirectory(prefix="regen-bench-up-") as d:
-        opts = UpOptions(duration=duration_s, pace=0.0, single_process=single_process, log_dir=d, quiet=True)
+        opts = UpOptions(
+            duration=duration_s,
+            pace=pace,
+            single_process=single_process,
+            log_dir=d,
+            quiet=True,
+            bag=f"{d}/bag" if bag else None,
+        )
         with redirect_stdout(io.StringIO()):
             return run_up(opts, progress=False)
 
@@ -89,3 +102,60 @@ def vehicle_distributed(quick: bool) -> Measurement:
 )
 def vehicle_single_process(quick: bool) -> Measurement:
     return _measure(quick, single_process=True, target=8.0)
+
+
+@benchmark(
+    "ros.vehicle_bag",
+    description="real-time factor of up --bag (7 node processes + the bag logger, lossless back-pressure) vs the same "
+    "run without the bag (target ratio >= 0.85: no more than 15 % slower; 0 dropped messages)",
+    target_ratio=0.85,
+)
+def vehicle_bag(quick: bool) -> Measurement:
+    duration = 6.0 if quick else 20.0
+    with_bag = _up(duration, single_process=False, bag=True)
+    without = _up(duration, single_process=False)
+    drops = with_bag["extra"].get("dropped_messages") or {}
+    dropped = float(sum(int(n) for n in drops.values())) if isinstance(drops, dict) else float("nan")
+    return Measurement(
+        value=float(with_bag["extra"]["real_time_factor"]),
+        reference=float(without["extra"]["real_time_factor"]),
+        unit="x real time",
+        reference_name="the same up run without --bag",
+        extra_checks=[Check("dropped messages in the bag", dropped, "<=", 0.0)],
+        details={"sim_time_s": duration, "dropped_messages": drops},
+    )
+
+
+@benchmark(
+    "ros.vehicle_paced_under_load",
+    description="up --pace 1 (7 node processes) next to two CPU hogs: deadline misses and fail-safe steps (target 0); "
+    "real-time factor vs the pace",
+)
+def vehicle_paced_under_load(quick: bool) -> Measurement:
+    import subprocess
+    import sys
+
+    duration = 10.0 if quick else 60.0
+    hogs = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(2)]
+    try:
+        summary = _up(duration, single_process=False, pace=1.0)
+    finally:
+        for h in hogs:
+            h.kill()
+        for h in hogs:
+            h.wait()
+    extra = summary["extra"]
+    return Measurement(
+        value=float(extra["real_time_factor"]),
+        reference=1.0,
+        unit="x real time",
+        reference_name="the pace asked for (1x)",
+        extra_checks=[
+            Check("deadline misses", float(extra.get("deadline_misses", 0)), "<=", 0.0),
+            Check("fail-safe steps", float(sum(summary["failsafe_steps"])), "<=", 0.0),
+        ],
+        details={
+            "sim_time_s": duration,
+            "worst_step_wall_ms": 1e3 * float(extra.get("worst_step_wall_s", float("nan"))),
+        },
+    )
