@@ -23,7 +23,7 @@ from typing import Any
 
 from regen_suspension.benchmarks.harness import Check, Measurement, benchmark
 
-__all__ = ["dask_scaling", "projected_wall_s"]
+__all__ = ["dask_scaling", "projected_wall_s", "worker_memory"]
 
 _REPEATS = 2
 
@@ -168,4 +168,57 @@ def dask_scaling(quick: bool) -> Measurement:
             "parallel_efficiency": eff,
             "projected_100k_full_car_10s_64_cores_chunk16_h": proj / 3600.0,
         },
+    )
+
+
+_MEMORY_CHILD = r"""
+import json, resource, sys, tempfile
+from regen_suspension.studies.sweep import run_sweep
+from regen_suspension.studies.sweep_spec import parse_spec
+
+n_chunks, chunk, duration = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+spec = parse_spec({
+    "model": "full", "duration_s": duration, "settle_s": 0.5, "calibration": "prototype",
+    "factors": {"law": ["constant_ceq:5"], "seed": list(range(1, n_chunks * chunk + 1))},
+})
+with tempfile.TemporaryDirectory(prefix="sweep-mem-") as tmp:
+    run_sweep(spec, tmp, chunk=chunk)
+print(json.dumps({"peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+"""
+
+
+def _sweep_peak_mib(n_chunks: int, chunk: int, duration_s: float) -> float:
+    """Peak resident memory [MiB] of a fresh process that runs an in-process full-car sweep of
+    ``n_chunks`` chunks of ``chunk`` variants (what one worker does with its chunks)."""
+    import json
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-c", _MEMORY_CHILD, str(n_chunks), str(chunk), str(duration_s)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return float(json.loads(r.stdout.strip().splitlines()[-1])["peak_rss_MiB"])
+
+
+@benchmark(
+    "sweep.worker_memory",
+    description="peak RSS of one sweep worker (in-process full-car sweep, chunks of 64 variants of 10 s): 4 chunks "
+    "vs 1 chunk (summaries only: memory must not grow with the number of variants; peak < 2 GB)",
+    target_ratio=0.9,
+)
+def worker_memory(quick: bool) -> Measurement:
+    chunk, duration = (16, 2.0) if quick else (64, 10.0)
+    one = _sweep_peak_mib(1, chunk, duration)
+    four = _sweep_peak_mib(4, chunk, duration)
+    return Measurement(
+        value=four,
+        reference=one,
+        unit="MiB peak RSS",
+        reference_name=f"the same worker with 1 chunk of {chunk}",
+        higher_is_better=False,
+        extra_checks=[Check("peak RSS of a worker [MiB]", four, "<=", 2048.0)],
+        details={"chunk": chunk, "duration_s": duration, "peak_1_chunk_MiB": one, "peak_4_chunks_MiB": four},
     )
