@@ -107,7 +107,7 @@ def vehicle_single_process(quick: bool) -> Measurement:
 @benchmark(
     "ros.vehicle_bag",
     description="real-time factor of up --bag (7 node processes + the bag logger, lossless back-pressure) vs the same "
-    "run without the bag (target ratio >= 0.85: no more than 15 % slower; 0 dropped messages)",
+    "run without the bag: no more than 15 % slower, 0 dropped messages",
     target_ratio=0.85,
 )
 def vehicle_bag(quick: bool) -> Measurement:
