@@ -24,7 +24,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 import yaml
 
@@ -32,6 +31,7 @@ from regen_suspension import topics as T
 from regen_suspension.bags.drops import dropped_messages
 from regen_suspension.bags.reader import Bag
 from test.conftest import Processes, child_pids
+from test.graph.bag_checks import assert_bag_holds_every_message
 
 CLI = str(Path(sys.executable).parent / "regen-suspension")
 VENV_BIN = Path(sys.executable).parent
@@ -71,21 +71,7 @@ def test_up_bag_waits_for_a_frozen_logger_and_loses_nothing(procs: Processes, tm
     steps = s["steps"]
     assert extra["complete"] and steps == 3000
     assert extra["recorder_wait_s"] > 2.0, extra["recorder_wait_s"]  # it did wait for the frozen logger
-    drops = extra["dropped_messages"]
-    with Bag(bag) as b:
-        assert drops == dropped_messages(b)
-        assert set(drops) == set(b.topics) and not any(drops.values()), drops
-        count = {name: t.count for name, t in b.topics.items()}
-        # what the publishers sent, from the steps: one excitation and one reply per corner and step,
-        # /clock t_0..t_N, the 100 Hz states and the 10 Hz battery on sim time
-        for c in T.CORNERS:
-            for name in (T.EXCITATION, T.DAMPER_FORCE):
-                got = b.read_fields(T.corner_topic(c, name), ["step"])["step"]
-                assert np.array_equal(np.sort(got), np.arange(steps)), (c, name)
-            assert count[T.corner_topic(c, T.CORNER_STATE)] == steps // 5
-        assert count[T.CLOCK] == steps + 1
-        assert count[T.VEHICLE_STATE] == steps // 5
-        assert count[T.VEHICLE_BATTERY] == steps // 50
+    assert_bag_holds_every_message(bag, s)
 
 
 def test_outside_up_losses_are_reported_exactly(procs: Processes, tmp_path: Path) -> None:

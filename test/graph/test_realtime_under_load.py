@@ -4,7 +4,9 @@ The hogs (``while 1: pass``, one per core of the 2-core machines) are started an
 killed by the test. The run must close every step with the corners' own replies:
 zero deadline misses, zero fail-safe substitutions, no NODE_LOST; ``up`` reports
 the misses and the worst step in its summary and JSON. 30 s of sim time at pace 1
-(the issue's 60 s run is the same check, twice as long).
+(the issue's 60 s run is the same check, twice as long; ``benchmark
+ros.vehicle_paced_under_load`` runs it). The run records a bag: recording under the
+two hogs loses nothing either (every message of every topic, counted from the steps).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import pytest
 
 from regen_suspension.ros_env import ros_child_env
 from test.conftest import REPO
+from test.graph.bag_checks import assert_bag_holds_every_message
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 CLI = [sys.executable, "-m", "regen_suspension.cli"]
@@ -27,11 +30,24 @@ CLI = [sys.executable, "-m", "regen_suspension.cli"]
 def test_pace_1_with_two_cpu_hogs_misses_no_deadline(ros_domain: int, tmp_path: Path) -> None:
     env = ros_child_env(ros_domain)
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
-    out = tmp_path / "run.json"
+    out, bag = tmp_path / "run.json", tmp_path / "bag"
     hogs = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(2)]
     try:
         p = subprocess.run(
-            [*CLI, "up", "--json", str(out), "--domain-id", str(ros_domain), "--pace", "1", "--duration", "30"],
+            [
+                *CLI,
+                "up",
+                "--json",
+                str(out),
+                "--domain-id",
+                str(ros_domain),
+                "--pace",
+                "1",
+                "--duration",
+                "30",
+                "--bag",
+                str(bag),
+            ],
             env=env,
             cwd=str(REPO),
             capture_output=True,
@@ -58,3 +74,4 @@ def test_pace_1_with_two_cpu_hogs_misses_no_deadline(ros_domain: int, tmp_path: 
     assert "NODE_LOST" not in (s.get("faults") or {}), report
     # the summary names both
     assert "lockstep: 0 deadline misses, worst step" in p.stdout, p.stdout[-2000:]
+    assert_bag_holds_every_message(bag, s)
