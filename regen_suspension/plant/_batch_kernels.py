@@ -48,6 +48,7 @@ __all__ = [
     "NOB",
     "NOF",
     "NOI",
+    "NO_SNAPSHOT",
     "NPF",
     "NPI",
     "NSC",
@@ -58,12 +59,17 @@ __all__ = [
     "OUT_INT",
     "PF_NAMES",
     "PI_NAMES",
+    "RESTORE",
+    "SAVE",
     "SC_NAMES",
     "SF_NAMES",
     "SI_NAMES",
     "STATE_MACHINE",
     "STEP",
+    "battery_step",
     "run_lanes",
+    "vehicle_advance",
+    "vehicle_excitation",
 ]
 
 
@@ -1114,17 +1120,25 @@ def _lane_sm(j: int, fa: Any, ia: Any, meas: Any, of: Any, ob: Any, oi: Any) -> 
 STEP, FINISH, STATE_MACHINE = 0, 1, 2
 
 
+#: what :func:`run_lanes` does with a lane's state (float ``S_*``, int ``J_*``) before a ``STEP``
+NO_SNAPSHOT, SAVE, RESTORE = 0, 1, 2
+
+
 @_jit
 def run_lanes(
     mode: int, lanes: Any, x: Any, v: Any, v_exc: Any, zs: Any, zu: Any, dt: float, fa: Any, ia: Any, tf: Any,
     bk: Any, meas: Any, of: Any, ob: Any, oi: Any,
-    need: Any, due: Any,
+    need: Any, due: Any, snap: int, sf: Any, si: Any,
 ) -> tuple[int, int]:  # fmt: skip
     """The kernel: ``STEP`` one step of every lane (``x``: stroke, ``v``: step-mean and ``v_exc``:
     excitation stroke velocity, ``zs``/``zu``: body and hub velocities of the semi-active laws;
     ``lanes`` unused); ``FINISH`` the rest of the step of ``lanes`` (their diode bridge's averages
     in ``sc``); ``STATE_MACHINE`` :func:`_lane_sm` of ``lanes`` (after their thermal step).
     Returns (lanes waiting for their diode bridge, lanes whose thermal step is due).
+
+    ``snap`` (``STEP`` only): ``SAVE`` copies each lane's state into its rows of ``sf``/``si``
+    (``(B, NSF)``, ``(B, NSI)``) before stepping it, ``RESTORE`` copies them back first (the coupling
+    correction's snapshot, taken while the lane's row is in the cache).
 
     One function with every helper inlined (``inline="always"``), for LLVM to optimise as a whole.
     """
@@ -1137,6 +1151,16 @@ def run_lanes(
             _lane_sm(j, fa, ia, meas, of, ob, oi)
             continue
         if mode == STEP:
+            if snap == SAVE:
+                for c in range(NSF):
+                    sf[j, c] = fa[j, NPF + c]
+                for c in range(NSI):
+                    si[j, c] = ia[j, NPI + c]
+            elif snap == RESTORE:
+                for c in range(NSF):
+                    fa[j, NPF + c] = sf[j, c]
+                for c in range(NSI):
+                    ia[j, NPI + c] = si[j, c]
             if _lane_first(j, v[j], dt, zs[j], zu[j], fa, ia, tf, bk):
                 need[j] = True
                 n_need += 1
@@ -1149,6 +1173,200 @@ def run_lanes(
         else:
             _lane_sm(j, fa, ia, meas, of, ob, oi)
     return n_need, n_due
+
+
+# ---------------------------------------------------------------------------------- vehicle
+@_jit
+def vehicle_excitation(
+    x: Any, fN: Any, r: Any, lanes: Any, Cpos: Any, acc_q: Any, acc_F: Any, acc_T: Any, hub_map: Any,
+    body_map: Any, delta0: Any, k_u: Any, wk: Any,
+    stroke: Any, stroke_v: Any, a_body: Any, a_hub: Any, z_hub: Any, road: Any,
+) -> None:  # fmt: skip
+    """``LinearVehicle.corner_kinematics`` of every car g (state ``x[g]``, force ``fN[g]``, road ``r[g]``)
+    into the lane arrays (car g's corner c is lane ``lanes[g·m + c]``): stroke and its velocity
+    (G q, G q̇), body and hub accelerations (the rows of q̈), hub height, road height."""
+    G, m = r.shape
+    nd = Cpos.shape[0]
+    for g in range(G):
+        # q̈ = q·acc_q + F·acc_F + (k_u·max(δ0 + r − z_u, 0) − k_u·δ0)·acc_T   (M q̈ = −K q − Gᵀ F + Hᵀ F_tyre)
+        for i in range(nd):
+            wk[i] = 0.0
+        for k in range(nd):
+            qk = x[g, k]
+            for i in range(nd):
+                wk[i] += qk * acc_q[k, i]
+        for c in range(m):
+            ln = lanes[g * m + c]
+            s = 0.0
+            sv = 0.0
+            zh = 0.0
+            for k in range(nd):
+                s += x[g, k] * Cpos[k, c]
+                sv += x[g, nd + k] * Cpos[k, c]
+                zh += x[g, k] * Cpos[k, 2 * m + c]
+            defl = delta0[c] + r[g, c] - zh
+            tyre = k_u[c] * (defl if defl > 0.0 else 0.0)
+            td = tyre - k_u[c] * delta0[c]
+            f = fN[g, c]
+            for i in range(nd):
+                wk[i] += f * acc_F[c, i] + td * acc_T[c, i]
+            stroke[ln] = s
+            stroke_v[ln] = sv
+            z_hub[ln] = zh
+            road[ln] = r[g, c]
+        for c in range(m):
+            ln = lanes[g * m + c]
+            ah = 0.0
+            ab = 0.0
+            for i in range(nd):
+                ah += wk[i] * hub_map[c, i]
+                ab += wk[i] * body_map[c, i]
+            a_hub[ln] = ah
+            a_body[ln] = ab
+
+
+@_jit
+def vehicle_advance(
+    x: Any, fN: Any, r0: Any, r1: Any, lanes: Any, force: Any, slope: Any, dt: float, S3: Any, c_ref: Any,
+    delta0: Any, Phi_T: Any, Gr0_T: Any, Gr1_T: Any, gamma_R: Any, gamma_air: Any, Nm: Any, N_diag: Any,
+    N_diagonal: Any, wk: Any,
+) -> int:  # fmt: skip
+    """``LinearVehicle.advance`` of every car g in place (``x[g]``, ``fN[g]``), its damper force and
+    slope ``force``/``slope`` from the lane arrays; returns the cars with a tyre out of contact."""
+    G, m = r0.shape
+    n = x.shape[1]
+    full = (1 << m) - 1
+    # scratch: y (3m) | x_free (n) | rhs (m) | R (m) | A (m·m) | d (m) | b (m)
+    oy, ox, orh, oR, oA, od = 0, 3 * m, 3 * m + n, 4 * m + n, 5 * m + n, 5 * m + n + m * m
+    n_air = 0
+    for g in range(G):
+        # [stroke, stroke velocity, z_u] = x·S3 at step k
+        for c in range(3 * m):
+            acc = 0.0
+            for i in range(n):
+                acc += x[g, i] * S3[i, c]
+            wk[oy + c] = acc
+        # contact over the step if the tyre is compressed at its start: pattern Σ contact_c·2^c
+        code = 0
+        for c in range(m):
+            if (delta0[c] + r0[g, c] - wk[oy + 2 * m + c]) > 0.0:
+                code |= 1 << c
+        if code != full:
+            n_air += 1
+        # x_free = Φ x_k + Γ_r0 r_k + Γ_r1 r_{k+1} (+ Γ_air out of contact)
+        for jj in range(n):
+            acc = 0.0
+            for i in range(n):
+                acc += x[g, i] * Phi_T[code, i, jj]
+            a2 = 0.0
+            for c in range(m):
+                a2 += r0[g, c] * Gr0_T[code, c, jj]
+            a3 = 0.0
+            for c in range(m):
+                a3 += r1[g, c] * Gr1_T[code, c, jj]
+            v = acc + a2 + a3
+            if code != full:
+                v = v + gamma_air[code, jj]
+            wk[ox + jj] = v
+        # R = b + d·(v̄ − v_k), v̄ = v̄_free + R·N, b = F − c_ref·v_k, d = dF/dv − c_ref
+        #   →  R·(I − N·diag(d)) = b + d·(v̄_free − v_k)
+        for c in range(m):
+            ln = lanes[g * m + c]
+            v0 = wk[oy + m + c]
+            b = force[ln] - c_ref[c] * v0
+            d = slope[ln] - c_ref[c]
+            acc = 0.0
+            for i in range(n):
+                acc += wk[ox + i] * S3[i, c]
+            vbar_free = (acc - wk[oy + c]) / dt
+            wk[orh + c] = b + d * (vbar_free - v0)
+            wk[od + c] = d
+        if N_diagonal[code]:
+            # decoupled corners: scalar solves
+            for c in range(m):
+                wk[oR + c] = wk[orh + c] / (1.0 - wk[od + c] * N_diag[code, c])
+        else:
+            # (I − N·diag(d))ᵀ R = rhs by Gaussian elimination with partial pivoting
+            for i in range(m):
+                for jj in range(m):
+                    wk[oA + i * m + jj] = (1.0 if i == jj else 0.0) - Nm[code, jj, i] * wk[od + i]
+                wk[oR + i] = wk[orh + i]
+            for p in range(m):
+                piv = p
+                big = abs(wk[oA + p * m + p])
+                for i in range(p + 1, m):
+                    a = abs(wk[oA + i * m + p])
+                    if a > big:
+                        big = a
+                        piv = i
+                if piv != p:
+                    for jj in range(m):
+                        t = wk[oA + p * m + jj]
+                        wk[oA + p * m + jj] = wk[oA + piv * m + jj]
+                        wk[oA + piv * m + jj] = t
+                    t = wk[oR + p]
+                    wk[oR + p] = wk[oR + piv]
+                    wk[oR + piv] = t
+                for i in range(p + 1, m):
+                    f = wk[oA + i * m + p] / wk[oA + p * m + p]
+                    if f != 0.0:
+                        for jj in range(p + 1, m):
+                            wk[oA + i * m + jj] -= f * wk[oA + p * m + jj]
+                        wk[oR + i] -= f * wk[oR + p]
+            for i in range(m - 1, -1, -1):
+                acc = wk[oR + i]
+                for jj in range(i + 1, m):
+                    acc -= wk[oA + i * m + jj] * wk[oR + jj]
+                wk[oR + i] = acc / wk[oA + i * m + i]
+        # x_{k+1} = x_free + R·Γ_R; the force acting at the end of the step: c_ref·v_{k+1} + R
+        for jj in range(n):
+            acc = 0.0
+            for c in range(m):
+                acc += wk[oR + c] * gamma_R[code, c, jj]
+            x[g, jj] = wk[ox + jj] + acc
+        for c in range(m):
+            acc = 0.0
+            for i in range(n):
+                acc += x[g, i] * S3[i, m + c]
+            fN[g, c] = c_ref[c] * acc + wk[oR + c]
+    return n_air
+
+
+# ---------------------------------------------------------------------------------- battery
+@_jit
+def battery_step(
+    power_in: Any, dt: float, soc: Any, energy: Any, full: Any, V_nom: Any, span: Any, R: Any, aux: Any,
+    full_soc: Any, resume_soc: Any, q_As: Any,
+) -> None:  # fmt: skip
+    """``Battery.step`` of every variant in place (SOC, energy taken in, the full flag with its
+    hysteresis): the equations of :mod:`regen_suspension.physics.battery`, in the same order."""
+    for j in range(power_in.shape[0]):
+        P = power_in[j] - aux[j]
+        if soc[j] >= 1.0 and P > 0.0:
+            P = 0.0
+        # V_oc = V_nom + span·(SOC − 0.5)
+        V_oc = V_nom[j] + span[j] * (soc[j] - 0.5)
+        r = R[j]
+        if r > 0.0:
+            # P = (V_oc + R·I)·I  →  I = (−V_oc + sqrt(V_oc² + 4·R·P)) / (2R)
+            disc = V_oc * V_oc + 4.0 * r * P
+            if disc < 0.0:
+                disc = 0.0
+            current = (-V_oc + math.sqrt(disc)) / (2.0 * r)
+        else:
+            current = P / V_oc
+        # dSOC/dt = I / Q, clipped to [0, 1]
+        s = soc[j] + current * dt / q_As[j]
+        if s < 0.0:
+            s = 0.0
+        if s > 1.0:
+            s = 1.0
+        soc[j] = s
+        energy[j] = energy[j] + P * dt
+        if s >= full_soc[j]:
+            full[j] = True
+        elif s <= resume_soc[j]:
+            full[j] = False
 
 
 def _check() -> None:

@@ -42,7 +42,7 @@ turn-off; the kernel then finishes those lanes), the thermal stepping matrices
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -53,7 +53,7 @@ from regen_suspension.physics.hydraulics import MonotoneTable
 from regen_suspension.plant import _batch_kernels as K
 from regen_suspension.plant.corner import Corner, corner_output_fields
 
-__all__ = ["LAW_CODES", "OUTPUT_FIELDS", "BatchCorner"]
+__all__ = ["LAW_CODES", "OUTPUT_FIELDS", "BatchCorner", "CornerOutputs"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -303,6 +303,7 @@ class BatchCorner:
         pf[:, col["load_R"]] = [d._load_R for d in drv]
         pf[:, col["V_0"]] = [d._V_0 for d in drv]
         self.needs_aux = np.isin(self.law, (3, 4)) & (self.stage == 0)
+        self._any_aux = bool(self.needs_aux.any())
         self.damping_modes = [c._damping_mode for c in self.corners]
 
     def _set_dt(self, h: float) -> None:
@@ -397,6 +398,9 @@ class BatchCorner:
         # measured conditions the kernel does not evaluate (it sets overcurrent, temperature, voltage)
         self._meas_other = bool(self.meas[:, 3:].any())
         self._snap: dict[str, Any] | None = None
+        # the kernel state of every lane before the last step_corrected (the kernel writes it)
+        self._sf_snap = np.zeros((B, K.NSF))
+        self._si_snap = np.zeros((B, K.NSI), dtype=np.int64)
         self._last_args: tuple[Any, ...] = ()
         self._trial_args: tuple[Any, ...] = ()
         self._need = np.zeros(B, dtype=bool)
@@ -462,8 +466,17 @@ class BatchCorner:
         body_velocity_mps: Any = None,
         hub_velocity_mps: Any = None,
         stroke_acceleration_mps2: Any = None,
-    ) -> dict[str, Any]:
+    ) -> CornerOutputs:
         """Advance every lane by ``dt_s`` (as :meth:`Corner.step`); arrays of B values in and out."""
+        return self._step(
+            stroke_m, stroke_velocity_mps, dt_s, body_velocity_mps, hub_velocity_mps, stroke_acceleration_mps2,
+            K.NO_SNAPSHOT,
+        )  # fmt: skip
+
+    def _step(
+        self, stroke_m: Any, stroke_velocity_mps: Any, dt_s: float, body_velocity_mps: Any, hub_velocity_mps: Any,
+        stroke_acceleration_mps2: Any, snap: int,
+    ) -> CornerOutputs:  # fmt: skip
         B = self.B
         x = _lane_array(stroke_m, B)
         v_exc = _lane_array(stroke_velocity_mps, B)
@@ -477,13 +490,12 @@ class BatchCorner:
         zu = None if hub_velocity_mps is None else _lane_array(hub_velocity_mps, B)
         # v(t) = v_k + a_k·(t − t_k): the midpoint rule sees the step-mean velocity v̄ = v_k + a_k·dt/2
         v = v_exc + 0.5 * (0.0 if a_s is None else a_s) * dt
-        return self._advance(x, v, dt, v_exc, zs, zu)
+        return self._advance(x, v, dt, v_exc, zs, zu, snap)
 
     # ------------------------------------------------------------------ coupling correction
-    #: everything a step changes (Corner.correct restores the same from its snapshot)
+    #: everything a step changes besides the kernel state (Corner.correct restores the same from its
+    #: snapshot; the kernel saves and restores the state columns of fa and ia itself, lane by lane)
     _STATE: tuple[str, ...] = ("rise", "meas", "inj_on", "inj_rem", "inj_one", "_any_inj")
-    _SF = slice(K.NPF, K.NPF + K.NSF)  # the state columns of fa and ia
-    _SI = slice(K.NPI, K.NPI + K.NSI)
 
     def step_corrected(
         self,
@@ -493,15 +505,22 @@ class BatchCorner:
         body_velocity_mps: Any = None,
         hub_velocity_mps: Any = None,
         stroke_acceleration_mps2: Any = None,
-    ) -> dict[str, Any]:
+    ) -> CornerOutputs:
         """:meth:`step`, keeping a snapshot of the state before it so that :meth:`correct` can redo it."""
-        snap = {"fa": self.fa[:, self._SF].copy(), "ia": self.ia[:, self._SI].copy()}
+        snap: dict[str, Any] = {}
         # the injected conditions change in a step only when some are on (a new one drops the snapshot)
         for n in self._STATE if self._any_inj else self._STATE[:2]:
             v = getattr(self, n)
             snap[n] = v.copy() if isinstance(v, np.ndarray) else v
-        out = self.step(
-            stroke_m, stroke_velocity_mps, dt_s, body_velocity_mps, hub_velocity_mps, stroke_acceleration_mps2
+        self._snap = None  # the kernel overwrites the saved state: a failed step leaves nothing to correct
+        out = self._step(
+            stroke_m,
+            stroke_velocity_mps,
+            dt_s,
+            body_velocity_mps,
+            hub_velocity_mps,
+            stroke_acceleration_mps2,
+            K.SAVE,
         )
         self._snap = snap
         self._trial_args = self._last_args
@@ -512,7 +531,7 @@ class BatchCorner:
         """A :meth:`step_corrected` was taken and nothing changed the lanes since."""
         return self._snap is not None
 
-    def correct(self, stroke_velocity_mean_mps: Any) -> dict[str, Any]:
+    def correct(self, stroke_velocity_mean_mps: Any) -> CornerOutputs:
         """:meth:`Corner.correct` of every lane: redo the last step with the realised step-mean velocity."""
         snap = self._snap
         if snap is None:
@@ -520,20 +539,20 @@ class BatchCorner:
         vbar = _lane_array(stroke_velocity_mean_mps, self.B)
         if not np.isfinite(vbar).all():
             raise ValueError("stroke_velocity_mean_mps: must be finite")
-        self.fa[:, self._SF] = snap.pop("fa")
-        self.ia[:, self._SI] = snap.pop("ia")
         for n, v in snap.items():
             setattr(self, n, v)
         self._snap = None
         x, _v, dt, v_exc, zs, zu = self._trial_args
-        return self._advance(x, vbar, dt, v_exc, zs, zu)
+        return self._advance(x, vbar, dt, v_exc, zs, zu, K.RESTORE)  # the kernel restores the state first
 
-    def _advance(self, x: FloatArray, v: FloatArray, dt: float, v_exc: FloatArray, zs: Any, zu: Any) -> dict[str, Any]:
+    def _advance(
+        self, x: FloatArray, v: FloatArray, dt: float, v_exc: FloatArray, zs: Any, zu: Any, snap: int
+    ) -> CornerOutputs:
         self._last_args = (x, v, dt, v_exc, zs, zu)
         if dt != self._dt_cache:
             self._set_dt(dt)
         if zs is None or zu is None:
-            if bool(np.any(self.needs_aux & (self.ia[:, K.J_SM] == 2))):
+            if self._any_aux and bool(np.any(self.needs_aux & (self.ia[:, K.J_SM] == 2))):
                 raise ValueError("body_velocity_mps/hub_velocity_mps: skyhook and groundhook need them")
             zs = zu = self._zeros
         B = self.B
@@ -543,21 +562,18 @@ class BatchCorner:
         need, due = self._need, self._due
         no = self._no_lanes
         args = (x, v, v_exc, zs, zu, dt, self.fa, self.ia, self._tf, self._bk, self.meas, of, ob, oi, need, due)
-        n_need, n_due = K.run_lanes(K.STEP, no, *args)
+        n_need, n_due = K.run_lanes(K.STEP, no, *args, snap, self._sf_snap, self._si_snap)
         if n_need:
             lanes = np.flatnonzero(need)
             self._diode(lanes, dt)
-            n_due += K.run_lanes(K.FINISH, lanes, *args)[1]
+            n_due += K.run_lanes(K.FINISH, lanes, *args, K.NO_SNAPSHOT, self._sf_snap, self._si_snap)[1]
         if n_due:
             lanes = np.flatnonzero(due)
             self._thermal_update(lanes)
-            K.run_lanes(K.STATE_MACHINE, lanes, *args)
+            K.run_lanes(K.STATE_MACHINE, lanes, *args, K.NO_SNAPSHOT, self._sf_snap, self._si_snap)
         if self._any_inj or self._meas_other:
             self._faults(dt, oi)
-        out: dict[str, Any] = {}
-        for name, kind, row in _OUT_ROWS:
-            out[name] = of[:, row] if kind == 0 else (oi[:, row] if kind == 1 else ob[:, row])
-        return out
+        return CornerOutputs(of, oi, ob)
 
     def _faults(self, dt: float, oi: IntArray) -> None:
         """The injected faults (the corner's own tick first, then the state machine's) and the
@@ -664,11 +680,35 @@ def _lane_array(a: Any, B: int) -> FloatArray:
     return np.ascontiguousarray(out)
 
 
-#: (output name, 0 float / 1 int / 2 bool, row of the kernels' output arrays), in OUTPUT_FIELDS order
-_OUT_ROWS: tuple[tuple[str, int, int], ...] = tuple(
-    (f, 0, K.OUT_FLOAT.index(f))
+#: output name -> (0 float / 1 int / 2 bool, column of the kernels' output arrays), in OUTPUT_FIELDS order
+_OUT_AT: dict[str, tuple[int, int]] = {
+    f: (0, K.OUT_FLOAT.index(f))
     if f in K.OUT_FLOAT
-    else ((f, 1, K.OUT_INT.index(f)) if f in K.OUT_INT else (f, 2, K.OUT_BOOL.index(f)))
+    else ((1, K.OUT_INT.index(f)) if f in K.OUT_INT else (2, K.OUT_BOOL.index(f)))
     for f in OUTPUT_FIELDS
-)
-assert len(_OUT_ROWS) == len(K.OUT_FLOAT) + len(K.OUT_INT) + len(K.OUT_BOOL)
+}
+assert len(_OUT_AT) == len(K.OUT_FLOAT) + len(K.OUT_INT) + len(K.OUT_BOOL)
+
+
+class CornerOutputs(Mapping[str, Any]):
+    """A step's outputs of every lane, by :class:`CornerOutput` field name: ``out["force"]`` is
+    the column of the kernels' output rows (a view, made when asked: a step hands over its three
+    output arrays, not ~75 views of them)."""
+
+    __slots__ = ("_arrays",)
+
+    def __init__(self, of: FloatArray, oi: IntArray, ob: BoolArray) -> None:
+        self._arrays: tuple[Any, Any, Any] = (of, oi, ob)
+
+    def __getitem__(self, name: str) -> Any:
+        kind, col = _OUT_AT[name]
+        return self._arrays[kind][:, col]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(OUTPUT_FIELDS)
+
+    def __len__(self) -> int:
+        return len(OUTPUT_FIELDS)
+
+    def __contains__(self, name: object) -> bool:
+        return name in _OUT_AT

@@ -34,7 +34,8 @@ from numpy.typing import NDArray
 
 from regen_suspension.faults import FAULT_NAMES
 from regen_suspension.physics._blas import single_threaded_blas
-from regen_suspension.plant.batch_corner import BatchCorner
+from regen_suspension.plant import _batch_kernels as K
+from regen_suspension.plant.batch_corner import BatchCorner, CornerOutputs
 from regen_suspension.plant.corner import Corner
 from regen_suspension.plant.corner_unit import VELOCITY_LEAK_S, damping_command_kwargs
 from regen_suspension.plant.run import (
@@ -86,15 +87,21 @@ class BatchStep:
     body_accel_mps2: FloatArray
     z_hub_m: FloatArray
     road_m: FloatArray
-    corner: dict[str, Any]  # BatchCorner.step output (the step as integrated with the predicted velocity)
+    corner: CornerOutputs  # BatchCorner.step output (the step as integrated with the predicted velocity)
     power_damper: FloatArray  # the reply's damper power (with the previous step's correction) [W]
     power_dc: FloatArray  # the reply's DC power (with the previous step's correction) [W]
 
 
 class _Group:
-    """Variants sharing one vehicle model: their batched state and roads."""
+    """Variants sharing one vehicle model: their states, roads and the model's arrays for the
+    compiled vehicle step (:func:`~regen_suspension.plant._batch_kernels.vehicle_excitation`,
+    :func:`~regen_suspension.plant._batch_kernels.vehicle_advance`: ``corner_kinematics`` and
+    ``advance`` of :class:`~regen_suspension.physics.vehicle.LinearVehicle` car by car, each car's
+    numbers independent of the others; pinned to the numpy model in test_batch_run.py)."""
 
-    def __init__(self, vehicle: Any, members: list[int], variants: Sequence[CarVariant], n_steps: int) -> None:
+    def __init__(
+        self, vehicle: Any, members: list[int], variants: Sequence[CarVariant], n_steps: int, dt: float
+    ) -> None:
         self.vehicle = vehicle
         self.members = members
         self.roads: list[RoadBlocks] = []
@@ -102,25 +109,48 @@ class _Group:
             v = variants[j]
             src = v.road if v.road is not None else build_vehicle_road(v.cfg, vehicle)
             self.roads.append(RoadBlocks(np.asarray(src, dtype=float) if v.road is not None else src))
-        self.nc = int(vehicle.n_corners)
+        self.nc = m = int(vehicle.n_corners)
         self._blk = np.zeros((0, len(members), self.nc))
         self._k0 = 0
-        # every car is stepped as two identical rows: the matrix products then take the same BLAS
-        # path (gemm) whatever the batch holds, so a variant's numbers do not depend on the others
-        self.state = vehicle.initial_state(self.rows2(0), (2 * len(members),))
+        # static equilibrium car by car, as VehiclePlant starts one car (a matrix product over
+        # several rows would take another BLAS path than the single row's)
+        r0 = self.row(0)
+        self.x = np.ascontiguousarray(np.stack([vehicle.initial_state(r0[i]).x for i in range(len(members))]))
+        self.force = np.zeros((len(members), self.nc))
+        #: the corner lanes of the members, car by car (lane = variant·n_corners + corner)
+        self.lanes = (np.asarray(members, dtype=np.int64)[:, None] * m + np.arange(m)).reshape(-1)
+        c = np.ascontiguousarray
+        self._kin = tuple(
+            c(a, dtype=np.float64)
+            for a in (
+                vehicle._C_pos, vehicle._acc_q, vehicle._acc_F, vehicle._acc_T, vehicle.hub_map, vehicle.body_map,
+                vehicle.delta0, vehicle.k_u,
+            )
+        )  # fmt: skip
+        D = vehicle.discrete(dt)
+        codes = range(1 << m)
 
-    def rows2(self, k: int) -> FloatArray:
-        """:meth:`row` with every car's row twice."""
-        return np.repeat(self.row(k), 2, axis=0)
+        def stack(d: dict[int, Any]) -> FloatArray:
+            return c(np.stack([d[code] for code in codes]), dtype=np.float64)
 
-    def excitation(self, k: int) -> Any:
-        """The cars' corner excitation at step k (of the doubled rows)."""
-        return self.vehicle.corner_kinematics(self.state, self.rows2(k))
+        self._adv = (
+            c(vehicle._S3, dtype=np.float64), c(vehicle.reference_damping, dtype=np.float64),
+            c(vehicle.delta0, dtype=np.float64), stack(D.Phi_T), stack(D.Gr0_T), stack(D.Gr1_T),
+            stack(D.gamma_R), stack(D.gamma_air), stack(D.N), stack(D.N_diag),
+            np.array([D.N_diagonal[code] for code in codes], dtype=np.bool_),
+        )  # fmt: skip
+        self._wk = np.zeros(8 * vehicle.n_states + 8 * m + m * m + 8)
 
-    def advance(self, k: int, force: FloatArray, slope: FloatArray, dt: float) -> None:
-        """Integrate step k with the cars' forces and slopes ``(n_members, n_corners)``."""
-        self.state = self.vehicle.advance(
-            self.state, self.rows2(k), self.rows2(k + 1), np.repeat(force, 2, axis=0), np.repeat(slope, 2, axis=0), dt
+    def excitation(self, k: int, out: tuple[FloatArray, ...]) -> None:
+        """Step k's corner excitation of the members into the lane arrays ``out``: stroke, stroke
+        velocity, body and hub accelerations, hub height, road height."""
+        K.vehicle_excitation(self.x, self.force, self.row(k), self.lanes, *self._kin, self._wk, *out)
+
+    def advance(self, k: int, force: FloatArray, slope: FloatArray, dt: float) -> int:
+        """Integrate step k with the corners' forces and slopes (lane arrays); returns the cars with
+        a tyre out of contact over the step."""
+        return K.vehicle_advance(
+            self.x, self.force, self.row(k), self.row(k + 1), self.lanes, force, slope, dt, *self._adv, self._wk
         )
 
     def row(self, k: int) -> FloatArray:
@@ -139,13 +169,14 @@ class _Group:
                 else:
                     rb[k]  # the same block RoadBlocks computes (the same numbers as VehicleRoad.heights)
                     rows.append(rb._blk)
-            self._blk = np.stack(rows, axis=1)
+            self._blk = np.ascontiguousarray(np.stack(rows, axis=1), dtype=np.float64)
             j = 0
-        return np.asarray(self._blk[j])
+        return self._blk[j]
 
 
 class _Battery:
-    """:class:`~regen_suspension.physics.battery.Battery` of every variant on arrays (same equations)."""
+    """:class:`~regen_suspension.physics.battery.Battery` of every variant on arrays (same equations,
+    compiled: :func:`~regen_suspension.plant._batch_kernels.battery_step`)."""
 
     def __init__(self, params: Sequence[Any]) -> None:
         def a(name: str) -> FloatArray:
@@ -156,22 +187,14 @@ class _Battery:
         self.q_As = a("capacity_Ah") * 3600.0
         self.soc = a("initial_soc")
         self.energy_in_J = np.zeros(len(params))
-        self.full = self.soc >= self.full_soc
+        self.full = np.asarray(self.soc >= self.full_soc, dtype=np.bool_)
 
     def step(self, power_in_W: FloatArray, dt_s: float) -> None:
-        P = power_in_W - self.aux
-        P = np.where((self.soc >= 1.0) & (P > 0.0), 0.0, P)
-        # V_oc = V_nom + span·(SOC − 0.5)
-        V_oc = self.V_nom + self.span * (self.soc - 0.5)
-        R = self.R
-        # P = (V_oc + R·I)·I  →  I = (−V_oc + sqrt(V_oc² + 4·R·P)) / (2R)
-        disc = V_oc * V_oc + 4.0 * R * P
-        with np.errstate(divide="ignore", invalid="ignore"):
-            I = np.where(R > 0.0, (-V_oc + np.sqrt(np.maximum(disc, 0.0))) / (2.0 * R), P / V_oc)
-        # dSOC/dt = I / Q
-        self.soc = np.minimum(1.0, np.maximum(0.0, self.soc + I * dt_s / self.q_As))
-        self.energy_in_J = self.energy_in_J + P * dt_s
-        self.full = np.where(self.soc >= self.full_soc, True, np.where(self.soc <= self.resume_soc, False, self.full))
+        """One step of every variant with its bus power ``power_in_W`` [W] (in place)."""
+        K.battery_step(
+            np.ascontiguousarray(power_in_W, dtype=np.float64), float(dt_s), self.soc, self.energy_in_J, self.full,
+            self.V_nom, self.span, self.R, self.aux, self.full_soc, self.resume_soc, self.q_As,
+        )  # fmt: skip
 
 
 def _set_up_copy(base: Corner) -> Corner:
@@ -241,12 +264,13 @@ def run_batched(
         if key not in vehicles:
             vehicles[key] = v.vehicle if v.vehicle is not None else build_vehicle(v.cfg)
         keys.append(key)
-    groups = [_Group(veh, [j for j, k in enumerate(keys) if k == key], vs, n) for key, veh in vehicles.items()]
+    groups = [_Group(veh, [j for j, k in enumerate(keys) if k == key], vs, n, dt) for key, veh in vehicles.items()]
     nc = {g.nc for g in groups}
     if len(nc) != 1:
         raise ValueError("variants: a batch needs vehicles with the same number of corners")
     n_c = nc.pop()
     N = len(vs)
+    L = N * n_c  # lanes
     # lanes: variant j, corner i -> j·n_c + i; corners built once per distinct set-up
     templates: list[Corner] = []
     bases: dict[tuple[str, str], Corner] = {}
@@ -282,10 +306,6 @@ def run_batched(
                 if f.corner != name:  # as CornerUnit picks its entries
                     continue
                 sched.setdefault(f.first_step(dt), []).append((j * n_c + i, f.code, f.duration_s))
-    # lanes in the order of the groups' excitations (the vehicle state is per group)
-    lanes_of = np.concatenate([(np.asarray(g.members)[:, None] * n_c + np.arange(n_c)).reshape(-1) for g in groups])
-    inv = np.empty_like(lanes_of)
-    inv[lanes_of] = np.arange(lanes_of.size)
     battery = _Battery([v.cfg.battery for v in vs])
     dissipative = np.array([v.cfg.dissipative_on_full for v in vs])
     to_load_prev = np.zeros(N, dtype=bool)
@@ -308,7 +328,7 @@ def run_batched(
     vb = np.zeros(N * n_c)
     vh = np.zeros(N * n_c)
     prev: tuple[FloatArray, FloatArray] | None = None
-    trial: dict[str, Any] | None = None
+    trial: CornerOutputs | None = None
     x_prev = zero = np.zeros(N * n_c)
     flags_prev = np.zeros(N * n_c, dtype=np.int64)
     faults: list[dict[str, int]] = [{} for _ in range(N)]
@@ -318,13 +338,11 @@ def run_batched(
     # one BLAS thread: a sweep runs one batch per worker process on each core
     with single_threaded_blas():
         for k in range(n):
-            excs = [g.excitation(k) for g in groups]
-
-            def cat(name: str, excs: list[Any] = excs) -> FloatArray:
-                a = np.concatenate([np.asarray(getattr(e, name))[::2].reshape(-1) for e in excs])
-                return np.asarray(a[inv])
-
-            x, xv, a_b, a_h = cat("stroke_m"), cat("stroke_velocity_mps"), cat("body_accel_mps2"), cat("hub_accel_mps2")
+            # the excitation of every lane (each group writes its cars' lanes)
+            exc = tuple(np.empty(L) for _ in range(6))
+            for g in groups:
+                g.excitation(k, exc)
+            x, xv, a_b, a_h, z_hub, road_m = exc
             # CouplingCorrector.close: redo step k-1 with the realised mean velocity (x_k − x_{k−1})/dt
             if trial is not None and corners.can_correct:
                 vbar = (x - x_prev) / dt
@@ -356,12 +374,10 @@ def run_batched(
             # the reply (CoupledReply): the previous step's impulse defect and energy corrections added
             force, slope = out["force"] + eps, out["force_slope"]
             p_d, p_dc = out["power_damper"] + d_e_pd / dt, out["power_dc"] + d_e_pdc / dt
-            z_hub, road_m = cat("z_hub_m"), cat("road_m")
             if on_step is not None:
                 on_step(BatchStep(k, x, a_b, z_hub, road_m, out, p_d, p_dc))
             for g in groups:
-                lanes = lanes_of_group(g, n_c)
-                g.advance(k, force[lanes].reshape(-1, n_c), slope[lanes].reshape(-1, n_c), dt)
+                g.advance(k, force, slope, dt)
             # §2.1.2: a full battery takes no charge, the generated DC power goes to the dissipative load
             to_load = dissipative & battery.full
             full_events += to_load & ~to_load_prev
@@ -387,8 +403,7 @@ def run_batched(
     summaries = []
     for j in range(N):
         g = next(g for g in groups if j in g.members)
-        m = g.members.index(j)
-        final = np.asarray(g.state.x)[2 * m]
+        final = g.x[g.members.index(j)].copy()
         s = summarize(_slice_recorder(rec, slice(j * n_c, (j + 1) * n_c), g.vehicle), g.vehicle, dt, final)
         s.battery_soc = float(battery.soc[j])
         s.battery_energy_in_J = float(battery.energy_in_J[j])
@@ -400,15 +415,6 @@ def run_batched(
         s.extra["real_time_factor"] = n * dt / wall if wall > 0 else float("nan")
         summaries.append(s)
     return summaries
-
-
-def lanes_of_group(g: _Group, n_c: int) -> NDArray[np.int64]:
-    """The corner lanes of a group's variants, in the group's order."""
-    cached: NDArray[np.int64] | None = getattr(g, "_lanes", None)
-    if cached is None:
-        cached = (np.asarray(g.members)[:, None] * n_c + np.arange(n_c)).reshape(-1)
-        g._lanes = cached  # type: ignore[attr-defined]
-    return cached
 
 
 @dataclass

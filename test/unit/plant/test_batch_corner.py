@@ -12,13 +12,14 @@ residue (< 1e-18 m³: numpy's and libm's ``pow``/``exp`` differ in the last bit)
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 import pytest
 
 from regen_suspension.faults import FaultCode
-from regen_suspension.plant.batch_corner import OUTPUT_FIELDS, BatchCorner
+from regen_suspension.plant.batch_corner import OUTPUT_FIELDS, BatchCorner, CornerOutputs
 from test.unit.plant.batch_helpers import DT, LAWS, make_corner, road_run
 
 _EXACT = {
@@ -35,7 +36,7 @@ _CAV_BIT = 1 << FaultCode.CAVITATION
 _N = 1000
 
 
-def _compare(ref: list[Any], got: list[dict[str, Any]], lane: int = 0) -> None:
+def _compare(ref: list[Any], got: Sequence[Mapping[str, Any]], lane: int = 0) -> None:
     s = {f: np.array([float(getattr(o, f)) for o in ref]) for f in OUTPUT_FIELDS}
     b = {f: np.array([float(r[f][lane]) for r in got]) for f in OUTPUT_FIELDS}
     residue = (s["cavity_volume"] < 1e-18) & (b["cavity_volume"] < 1e-18)
@@ -62,7 +63,7 @@ def _compare(ref: list[Any], got: list[dict[str, Any]], lane: int = 0) -> None:
 
 def _replay(
     batch: BatchCorner, exc: list[dict[str, Any]], faults: dict[int, tuple[str, float]] | None = None
-) -> list[dict[str, Any]]:
+) -> list[CornerOutputs]:
     out = []
     for k, e in enumerate(exc):
         if faults and k in faults:
@@ -179,8 +180,8 @@ def test_lanes_are_bit_identical_alone_and_in_a_batch() -> None:
     alone = [BatchCorner.from_corners([templates[t]]) for t in lanes]
     # lanes 1 and 9 trip (overcurrent: S3, the body diodes), lane 4 has a corner fault
     faults = {60: [(1, "OVERCURRENT", 0.02), (4, "EXCITATION_TIMEOUT", 0.05)], 150: [(9, "OVERCURRENT", 0.0)]}
-    got: list[dict[str, Any]] = []
-    ref: list[list[dict[str, Any]]] = [[] for _ in lanes]
+    got: list[CornerOutputs] = []
+    ref: list[list[CornerOutputs]] = [[] for _ in lanes]
     for k in range(n - 1):
         for lane, code, dur in faults.get(k, []):
             batch.inject_fault(lane, code, dur)
