@@ -87,7 +87,7 @@ import copy
 import enum
 import math
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 from regen_suspension.config import load_calibration
 from regen_suspension.errors import ConfigError
@@ -113,6 +113,7 @@ __all__ = [
     "Corner",
     "CornerConfig",
     "CornerOutput",
+    "CorrectableCorner",
     "CoupledReply",
     "CouplingCorrector",
     "DamperAdapter",
@@ -1223,6 +1224,28 @@ class CoupledReply(NamedTuple):
     power_dc: float  #: this step's DC power plus the last step's correction [W]
 
 
+class CorrectableCorner(Protocol):
+    """What :class:`CouplingCorrector` steps: :class:`Corner` or the kernel-backed
+    :class:`~regen_suspension.plant.kernel_corner.KernelCorner`."""
+
+    def step(
+        self,
+        stroke_m: float,
+        stroke_velocity_mps: float,
+        dt_s: float,
+        body_velocity_mps: float | None = None,
+        hub_velocity_mps: float | None = None,
+        stroke_acceleration_mps2: float = 0.0,
+    ) -> CornerOutput: ...
+
+    def enable_correction(self, on: bool = True) -> None: ...
+
+    @property
+    def can_correct(self) -> bool: ...
+
+    def correct(self, stroke_velocity_mean_mps: float) -> CornerOutput: ...
+
+
 class CouplingCorrector:
     """Steps a corner coupled to a vehicle and corrects each step with the motion realised.
 
@@ -1236,7 +1259,7 @@ class CouplingCorrector:
     the corrected energies (the last step of a run stays uncorrected).
     """
 
-    def __init__(self, corner: Corner) -> None:
+    def __init__(self, corner: CorrectableCorner) -> None:
         self.corner = corner
         corner.enable_correction()
         self._x = math.nan
