@@ -314,11 +314,32 @@ def _csqrt(z: complex) -> complex:
     if x == 0.0 and y == 0.0:
         return complex(0.0, y)
     ax = abs(x) / 8.0
-    s = 2.0 * math.sqrt(ax + math.hypot(ax, abs(y) / 8.0))
+    ay = abs(y) / 8.0
+    # hypot(ax, ay) as sqrt(ax² + ay²) (a rounding apart; the 1/8 scaling keeps the squares in range)
+    s = 2.0 * math.sqrt(ax + math.sqrt(ax * ax + ay * ay))
     d = abs(y) / (2.0 * s)
     if x >= 0.0:
         return complex(s, math.copysign(d, y))
     return complex(d, math.copysign(s, y))
+
+
+@_inline
+def _cabs(z: complex) -> float:
+    """|z| as sqrt(re² + im²): within a rounding of ``abs`` (``hypot``), for the currents' amplitudes."""
+    return math.sqrt(z.real * z.real + z.imag * z.imag)
+
+
+@_inline
+def _cexp(z: complex) -> tuple[complex, float]:
+    """``cmath.exp(z)`` as numba computes it (e^x·(cos y + j sin y)) and its modulus e^x."""
+    x = z.real
+    y = z.imag
+    if math.isfinite(x) and math.isfinite(y):
+        c = math.cos(y)
+        s = math.sin(y)
+        r = math.exp(x)
+        return complex(r * c, r * s), r
+    return cmath.exp(z), math.exp(x)
 
 
 # ---------------------------------------------------------------------------------- Hall estimator
@@ -606,7 +627,8 @@ def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: A
             x0 = complex(fa[j, S_INTEG_RE], fa[j, S_INTEG_IM])
         ia[j, J_CTRL_ACTIVE] = 1
         V_lim = fa[j, F_V_LIM]
-        if abs(u_ss) <= V_lim:
+        # |u_ss| <= V_lim on the squares (no hypot on the common path)
+        if u_ss.real * u_ss.real + u_ss.imag * u_ss.imag <= V_lim * V_lim:
             a11 = _cdivr(-(Z + K_p), L)
             a12 = fa[j, F_INV_L]  # 1/L
             a21 = -K_i
@@ -618,12 +640,14 @@ def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: A
             d1 = x0 - x_ss
             g0 = a11 * d0 + a12 * d1
             g1 = a21 * d0
-            al1 = (g0 - l2 * d0) / dl
-            al2 = -(g0 - l1 * d0) / dl
-            be1 = (g1 - l2 * d1) / dl
-            be2 = -(g1 - l1 * d1) / dl
-            e1h = cmath.exp(0.5 * l1 * h)
-            e2h = cmath.exp(0.5 * l2 * h)
+            # one complex division for the six quotients by λ₁ − λ₂ (a rounding apart)
+            inv_dl = 1.0 / dl
+            al1 = (g0 - l2 * d0) * inv_dl
+            al2 = -(g0 - l1 * d0) * inv_dl
+            be1 = (g1 - l2 * d1) * inv_dl
+            be2 = -(g1 - l1 * d1) * inv_dl
+            e1h, m1 = _cexp(0.5 * l1 * h)
+            e2h, m2 = _cexp(0.5 * l2 * h)
             e1 = e1h * e1h
             e2 = e2h * e2h
             ph1 = (e1 - 1.0) / (l1 * h)
@@ -633,17 +657,19 @@ def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: A
             i_mid = ir + al1 * e1h + al2 * e2h
             i_avg = ir + al1 * ph1 + al2 * ph2
             x_avg = x_ss + be1 * ph1 + be2 * ph2
-            # exact mean of |i|^2 over the step
+            # exact mean of |i|^2 over the step; e^{2 Re(λ) h} = |e^{λh/2}|⁴ (a few roundings apart)
             r1 = 2.0 * l1.real * h
             r2 = 2.0 * l2.real * h
+            m1 *= m1
+            m2 *= m2
             m12 = (l1 + l2.conjugate()) * h
             a1r, a1i, a2r, a2i = al1.real, al1.imag, al2.real, al2.imag
             mean_i2 = (
                 ir.real * ir.real
                 + ir.imag * ir.imag
                 + 2.0 * (ir.conjugate() * (i_avg - ir)).real
-                + (a1r * a1r + a1i * a1i) * (math.exp(r1) - 1.0) / r1
-                + (a2r * a2r + a2i * a2i) * (math.exp(r2) - 1.0) / r2
+                + (a1r * a1r + a1i * a1i) * (m1 * m1 - 1.0) / r1
+                + (a2r * a2r + a2i * a2i) * (m2 * m2 - 1.0) / r2
                 + 2.0 * (al1 * al2.conjugate() * ((e1 * e2.conjugate() - 1.0) / m12)).real
             )
             u_avg = -(K_p * (ir - i_avg) + x_avg)
@@ -653,7 +679,7 @@ def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: A
             dd0 = dir_dw
             dd1 = Z * dir_dw + 1j * pp * L * ir - 1j * K_e
             gg0 = a11 * dd0 + a12 * dd1
-            di_avg = dir_dw - ((gg0 - l2 * dd0) / dl * ph1 - (gg0 - l1 * dd0) / dl * ph2)
+            di_avg = dir_dw - ((gg0 - l2 * dd0) * inv_dl * ph1 - (gg0 - l1 * dd0) * inv_dl * ph2)
         else:
             vl = True
             u = u_ss * (V_lim / abs(u_ss))
@@ -666,7 +692,7 @@ def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: A
             di_avg = (1.0 - m_avg) * (1j * K_e / Z)
         fa[j, S_INTEG_RE] = integ.real
         fa[j, S_INTEG_IM] = integ.imag
-        a0, am, a1 = abs(i0), abs(i_mid), abs(i1)
+        a0, am, a1 = _cabs(i0), _cabs(i_mid), _cabs(i1)
         mean_abs = (a0 + 4.0 * am + a1) / 6.0
         i_pk = max(a0, am, a1)
         p_cond = 1.5 * R_c * mean_i2
@@ -684,7 +710,7 @@ def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: A
             p_load = 1.5 * load_R * mean_i2
             p_cond = 0.0
             di_avg = (1.0 - m_avg) * (1j * K_e / Z)
-            i_pk = max(abs(i0), abs(i_mid), abs(i1))
+            i_pk = max(_cabs(i0), _cabs(i_mid), _cabs(i1))
         else:
             if stage == 0:
                 # the inverter's control electronics stay supplied with the bridge off
