@@ -28,6 +28,7 @@ __all__ = [
     "ReplyFields",
     "decode_damper_force",
     "decode_excitation",
+    "encode_axle_power",
     "encode_damper_force",
     "encode_excitation",
     "encode_vehicle_state",
@@ -123,6 +124,32 @@ def encode_vehicle_state(
     """
     return _ENCAPSULATION + _VEHICLE_STATE.pack(
         sec, nanosec, 1, b"\0", step, *scalars, *arrays, *flags, real_time_factor
+    )
+
+
+@lru_cache(maxsize=8)
+def _axle_power_struct(n: int) -> struct.Struct:
+    # stamp, frame_id (length, n bytes incl. NUL), axle, left.id, right.id, pad to 8, 9 float64,
+    # state_left, state_right, dissipative_load, pad to 4, fault_flags_left/right
+    end = 12 + n + 3
+    return struct.Struct(f"<iII{n}sBBB{(-end) % 8}x9dBB?xII")
+
+
+def encode_axle_power(
+    sec: int,
+    nanosec: int,
+    frame_id: str,
+    ids: tuple[int, int, int],
+    values: tuple[float, ...],
+    states: tuple[int, int],
+    dissipative_load: bool,
+    fault_flags: tuple[int, int],
+) -> bytes:
+    """AxlePower bytes (``ids`` = axle, left corner id, right corner id; ``values`` = the nine float64
+    fields in message order, power_left ... eta_g; ``states`` = state_left, state_right)."""
+    fid = frame_id.encode() + b"\0"
+    return _ENCAPSULATION + _axle_power_struct(len(fid)).pack(
+        sec, nanosec, len(fid), fid, *ids, *values, *states, dissipative_load, *fault_flags
     )
 
 

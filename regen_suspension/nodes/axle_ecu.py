@@ -52,7 +52,7 @@ from sensor_msgs.msg import BatteryState
 
 from regen_suspension import topics
 from regen_suspension.bringup import NODE_TABLE
-from regen_suspension.nodes._cdr import CornerStateCodec
+from regen_suspension.nodes._cdr import CornerStateCodec, encode_axle_power
 from regen_suspension.nodes._runtime import (
     ParamSpec,
     declare_all,
@@ -68,7 +68,7 @@ from regen_suspension.nodes._runtime import (
 from regen_suspension.nodes._tables import CORNER_PARAMETERS
 from regen_suspension.plant.axle import ChannelEnergy
 from regen_suspension.plant.corner_unit import check_damping
-from regen_suspension_msgs.msg import AxlePower, ControlState, CornerId, CornerState, Fault
+from regen_suspension_msgs.msg import AxlePower, CornerId, CornerState, Fault
 from regen_suspension_msgs.srv import CornerCommand
 
 __all__ = ["ECU_PARAMETERS", "AxleEcuNode", "main"]
@@ -250,10 +250,12 @@ class AxleEcuNode(Node):
         self._diag_due_ns = self._diag_period_ns
         self._clock = self.get_clock()
         drop_clock_subscription(self)
-        self._power = AxlePower()
-        self._power.axle = AxlePower.FRONT if ns == "front" else AxlePower.REAR
-        self._power.left = CornerId(id=self.channels[0].id)
-        self._power.right = CornerId(id=self.channels[1].id)
+        # AxlePower's axle, left and right corner ids
+        self._power_ids = (
+            AxlePower.FRONT if ns == "front" else AxlePower.REAR,
+            int(self.channels[0].id),
+            int(self.channels[1].id),
+        )
 
     # -- per-channel damping -----------------------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -453,30 +455,41 @@ class AxleEcuNode(Node):
 
     # -- outputs ---------------------------------------------------------------------------
     def _publish_power(self, t_ns: int) -> None:
-        now = Time(nanoseconds=t_ns)
         t = t_ns * 1e-9
         t_prev, self._t_power = self._t_power, t
         (dl, ddl), (dr, ddr) = (ch.book.take_window() for ch in self.channels)
         if t_prev is None or t <= t_prev:
             return
         dt = t - t_prev
-        m = self._power
-        m.header.stamp = now.to_msg()
-        m.header.frame_id = self.axle
         left, right = self.channels
-        m.power_left, m.power_right = dl / dt, dr / dt
-        m.power_sum = m.power_left + m.power_right
-        m.energy_left, m.energy_right = left.book.energy_dc_J, right.book.energy_dc_J
-        m.energy_sum = m.energy_left + m.energy_right
-        m.power_damper_sum = (ddl + ddr) / dt
-        m.energy_damper_sum = left.book.energy_damper_J + right.book.energy_damper_J
-        m.eta_g = m.energy_sum / m.energy_damper_sum if m.energy_damper_sum > 0 else math.nan
-        for attr, ch in (("left", left), ("right", right)):
-            st = ch.state
-            setattr(m, f"state_{attr}", ControlState(value=st.control_state if st is not None else 0))
-            setattr(m, f"fault_flags_{attr}", int(st.fault_flags) if st is not None else 0)
-        m.dissipative_load = self.dissipative
-        self.pub_power.publish(m)
+        p_left, p_right = dl / dt, dr / dt
+        e_left, e_right = left.book.energy_dc_J, right.book.energy_dc_J
+        e_sum = e_left + e_right
+        e_damper = left.book.energy_damper_J + right.book.energy_damper_J
+        values = (
+            p_left,
+            p_right,
+            p_left + p_right,
+            e_left,
+            e_right,
+            e_sum,
+            (ddl + ddr) / dt,
+            e_damper,
+            e_sum / e_damper if e_damper > 0 else math.nan,
+        )
+        sl, sr = left.state, right.state
+        # raw CDR (nodes/_cdr.py): the message object with its nested ControlState/CornerId costs more
+        data = encode_axle_power(
+            t_ns // 1_000_000_000,
+            t_ns % 1_000_000_000,
+            self.axle,
+            self._power_ids,
+            values,
+            (sl.control_state if sl is not None else 0, sr.control_state if sr is not None else 0),
+            self.dissipative,
+            (int(sl.fault_flags) if sl is not None else 0, int(sr.fault_flags) if sr is not None else 0),
+        )
+        self.pub_power.publish(data)
 
     def _publish_diagnostics(self, t_ns: int) -> None:
         t = t_ns * 1e-9

@@ -8,11 +8,12 @@ from rclpy.serialization import deserialize_message, serialize_message
 from regen_suspension.nodes._cdr import (
     decode_damper_force,
     decode_excitation,
+    encode_axle_power,
     encode_damper_force,
     encode_excitation,
     encode_vehicle_state,
 )
-from regen_suspension_msgs.msg import CornerExcitation, DamperForce, VehicleState
+from regen_suspension_msgs.msg import AxlePower, ControlState, CornerExcitation, CornerId, DamperForce, VehicleState
 
 
 @pytest.mark.parametrize("frame_id", ["fl", "rr", "", "a_longer_frame"])
@@ -111,3 +112,35 @@ def test_vehicle_state_matches_rclpy() -> None:
     mine = encode_vehicle_state(3, 250_000_000, 1625, scalars, arrays, flags, 2.75)
     assert deserialize_message(mine, VehicleState) == m
     assert len(mine) == len(serialize_message(m))  # same layout (rclpy leaves its padding bytes unset)
+
+
+_AP_VALUES = (
+    "power_left",
+    "power_right",
+    "power_sum",
+    "energy_left",
+    "energy_right",
+    "energy_sum",
+    "power_damper_sum",
+    "energy_damper_sum",
+    "eta_g",
+)
+
+
+@pytest.mark.parametrize(("frame_id", "axle", "ids"), [("front", 0, (0, 1)), ("rear", 1, (2, 3)), ("", 1, (3, 255))])
+@pytest.mark.parametrize("dissipative", [False, True])
+def test_axle_power_matches_rclpy(frame_id: str, axle: int, ids: tuple[int, int], dissipative: bool) -> None:
+    m = AxlePower()
+    m.header.stamp.sec, m.header.stamp.nanosec = 12, 980_000_000
+    m.header.frame_id = frame_id
+    m.axle = axle
+    m.left, m.right = CornerId(id=ids[0]), CornerId(id=ids[1])
+    values = tuple(1.5 * i - 2.25 for i in range(len(_AP_VALUES)))
+    for name, v in zip(_AP_VALUES, values, strict=True):
+        setattr(m, name, v)
+    m.state_left, m.state_right = ControlState(value=2), ControlState(value=3)
+    m.dissipative_load = dissipative
+    m.fault_flags_left, m.fault_flags_right = 0, (1 << 7) | (1 << 2)
+    mine = encode_axle_power(12, 980_000_000, frame_id, (axle, *ids), values, (2, 3), dissipative, (0, 132))
+    assert deserialize_message(mine, AxlePower) == m
+    assert len(mine) == len(serialize_message(m))
