@@ -13,8 +13,8 @@
   along a run; the warm-up's one-time excess, first touches of the buffers and the
   ISO filter's design, is counted once with the set-up). Target: <= 60 s.
 
-One core: the corner's numba kernels are single-threaded (no ``parallel``); the
-vehicle's small matrix products run under ``single_threaded_blas``. The kernels are
+One core: the corner's and the vehicle's numba kernels are single-threaded (no
+``parallel``); what numpy does runs under ``single_threaded_blas``. The kernels are
 compiled (or loaded from numba's on-disk cache) before the timed span: the corner
 benchmark's warm-up steps and the full-car run's first steps. The machine is shared,
 so each side is timed a few times and the fastest run counts.

@@ -330,16 +330,22 @@ def _cabs(z: complex) -> float:
 
 
 @_inline
-def _cexp(z: complex) -> tuple[complex, float]:
-    """``cmath.exp(z)`` as numba computes it (e^x·(cos y + j sin y)) and its modulus e^x."""
-    x = z.real
-    y = z.imag
-    if math.isfinite(x) and math.isfinite(y):
-        c = math.cos(y)
-        s = math.sin(y)
-        r = math.exp(x)
-        return complex(r * c, r * s), r
-    return cmath.exp(z), math.exp(x)
+def _cexp2(z1: complex, z2: complex) -> tuple[complex, float, complex, float]:
+    """``cmath.exp`` of z1 and z2 as numba computes it (e^x·(cos y + j sin y)) with their moduli
+    e^x; for finite arguments in one straight run (each cos/sin pair becomes one ``sincos``)."""
+    x1 = z1.real
+    y1 = z1.imag
+    x2 = z2.real
+    y2 = z2.imag
+    if math.isfinite(x1) and math.isfinite(y1) and math.isfinite(x2) and math.isfinite(y2):
+        c1 = math.cos(y1)
+        s1 = math.sin(y1)
+        c2 = math.cos(y2)
+        s2 = math.sin(y2)
+        r1 = math.exp(x1)
+        r2 = math.exp(x2)
+        return complex(r1 * c1, r1 * s1), r1, complex(r2 * c2, r2 * s2), r2
+    return cmath.exp(z1), math.exp(x1), cmath.exp(z2), math.exp(x2)
 
 
 # ---------------------------------------------------------------------------------- Hall estimator
@@ -646,8 +652,7 @@ def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: A
             al2 = -(g0 - l1 * d0) * inv_dl
             be1 = (g1 - l2 * d1) * inv_dl
             be2 = -(g1 - l1 * d1) * inv_dl
-            e1h, m1 = _cexp(0.5 * l1 * h)
-            e2h, m2 = _cexp(0.5 * l2 * h)
+            e1h, m1, e2h, m2 = _cexp2(0.5 * l1 * h, 0.5 * l2 * h)
             e1 = e1h * e1h
             e2 = e2h * e2h
             ph1 = (e1 - 1.0) / (l1 * h)

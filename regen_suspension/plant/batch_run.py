@@ -3,9 +3,10 @@
 :func:`run_batched` is :func:`~regen_suspension.plant.run.run_batch` for N
 :class:`~regen_suspension.plant.run.RunConfig` at once: every variant has its own road
 (class, speed, seed), calibration, damping law and values (per corner), power stage,
-battery and fault schedule; cars of the same vehicle file share one batched vehicle
-model (:meth:`LinearVehicle.advance` with a batch dimension), the 4N corners are one
-:class:`~regen_suspension.plant.batch_corner.BatchCorner`. Per step it does what
+battery and fault schedule; cars of the same vehicle file share one vehicle model,
+stepped car by car by compiled kernels (``corner_kinematics`` and
+:meth:`LinearVehicle.advance`: a car's numbers do not depend on the batch), the 4N
+corners are one :class:`~regen_suspension.plant.batch_corner.BatchCorner`. Per step it does what
 :class:`~regen_suspension.plant.run.VehiclePlant` and the
 :class:`~regen_suspension.plant.corner_unit.CornerUnit` do for one car (excitation,
 velocity observer of the semi-active laws, fault schedule, corners, vehicle
