@@ -3,7 +3,9 @@
 :class:`CornerUnit` is the one implementation of a corner's per-step behaviour,
 used by the ``corner_controller`` node (which only moves messages), by the
 batch run loop (:func:`regen_suspension.plant.run.run_batch`, ``up --batch``)
-and by studies. Around :class:`~regen_suspension.plant.corner.Corner` it adds
+and by studies. Around :class:`~regen_suspension.plant.corner.Corner` (for the fast
+fidelity its kernel-backed drop-in :class:`~regen_suspension.plant.kernel_corner.KernelCorner`,
+≈ 14 µs a coupled step instead of ≈ 95 µs) it adds
 
 * the damping parameters as on the ROS graph (``damping.mode``, ``damping.ceq``,
   ...), validated by :class:`~regen_suspension.control.laws.DampingCommand`; a
@@ -33,6 +35,7 @@ from regen_suspension.control.laws import DAMPING_MODES, DampingCommand
 from regen_suspension.control.state_machine import ControlState
 from regen_suspension.faults import FAULT_CODES, FAULT_NAMES, STATE_MACHINE_FAULTS
 from regen_suspension.plant.corner import Corner, CornerOutput, CouplingCorrector
+from regen_suspension.plant.kernel_corner import KernelCorner
 from regen_suspension.plant.lockstep import CornerReply
 
 __all__ = [
@@ -253,7 +256,9 @@ class CornerUnit:
     Parameters
     ----------
     corner
-        The corner model.
+        The corner model: for the fast fidelity the kernel-backed
+        :class:`~regen_suspension.plant.kernel_corner.KernelCorner` (what :meth:`from_settings`
+        builds), else the scalar :class:`~regen_suspension.plant.corner.Corner`.
     damping
         Damping parameters as on the ROS graph (``damping.mode`` plus values).
     schedule
@@ -264,7 +269,7 @@ class CornerUnit:
 
     def __init__(
         self,
-        corner: Corner,
+        corner: Corner | KernelCorner,
         damping: Mapping[str, Any],
         schedule: Sequence[ScheduledFault] = (),
         name: str = "",
@@ -294,8 +299,14 @@ class CornerUnit:
         schedule: Sequence[ScheduledFault] = (),
         name: str = "",
     ) -> CornerUnit:
-        """A unit set up as a ``corner_controller`` sets itself up at start."""
-        corner = Corner.from_config(calibration=calibration, fidelity=fidelity)
+        """A unit set up as a ``corner_controller`` sets itself up at start.
+
+        The fast fidelity steps a :class:`~regen_suspension.plant.kernel_corner.KernelCorner`
+        (the compiled kernel, equal to the scalar fast corner to 1e-12), the detailed one the
+        scalar :class:`~regen_suspension.plant.corner.Corner`.
+        """
+        scalar = Corner.from_config(calibration=calibration, fidelity=fidelity)
+        corner: Corner | KernelCorner = KernelCorner(scalar) if fidelity == "fast" else scalar
         unit = cls(corner, {**DAMPING_DEFAULTS, **(damping or {})}, schedule, name)
         if enable:
             corner.command("enable")

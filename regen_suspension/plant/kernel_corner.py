@@ -54,6 +54,7 @@ from regen_suspension.plant.corner import Corner, CornerOutput, corner_output_fi
 
 __all__ = ["KernelCorner"]
 
+_DEFAULT_DT = 0.002  # [s] the step the kernel constants are first set up for (redone for another dt)
 _SM_CODES = frozenset(int(c) for c in STATE_MACHINE_FAULTS)
 _N_FLOAT, _N_INT = K.NOF, K.NOI
 # CornerOutput(*_PICK(floats + ints + bools + [damping_mode])): each field from its kernel output column
@@ -136,6 +137,8 @@ class KernelCorner:
         self._time_s = float(corner.time_s)
         self._dirty = False
         self._reloaded()
+        # the compiled kernel now (numba's on-disk cache, ≈ 0.2 s once a process), not at the first step
+        self._bind_dt(_DEFAULT_DT)
 
     # -- binding to the one-lane batch -------------------------------------------------------------
     def _reloaded(self) -> None:

@@ -27,6 +27,7 @@ from regen_suspension.faults import FaultCode
 from regen_suspension.physics.road import VehicleRoad
 from regen_suspension.physics.vehicle import VehicleStepper, load_quarter_car
 from regen_suspension.plant.corner import Corner, CornerOutput, CouplingCorrector, corner_output_fields
+from regen_suspension.plant.corner_unit import CornerUnit
 from regen_suspension.plant.kernel_corner import KernelCorner
 from test.unit.plant.batch_helpers import DT, LAWS, make_corner
 
@@ -318,3 +319,18 @@ def test_the_diode_bridge_path_runs_and_matches(monkeypatch: pytest.MonkeyPatch)
     check_runs(a, b)
     assert calls["n"] > 50
     assert max(o.power_load for o in a.trial) > 1.0
+
+
+def test_corner_unit_steps_the_kernel_corner_for_the_fast_fidelity() -> None:
+    fast = CornerUnit.from_settings(fidelity="fast", name="fl")
+    assert isinstance(fast.corner, KernelCorner)
+    assert fast.corner.state is ControlState.EXECUTING
+    detailed = CornerUnit.from_settings(fidelity="detailed", name="fl")
+    assert type(detailed.corner) is Corner
+    # the unit's fault detail comes from the scalar state machine, synced
+    fast.step(0, DT, 0.01, 0.2, 0.0, 0.0)
+    fast.corner.inject_fault(int(FaultCode.OVERCURRENT), 0.01, 66.0)
+    fast.step(1, DT, 0.0104, 0.2, 0.0, 0.0)
+    sm: Any = fast.corner.scalar.state_machine
+    assert fast.fault_detail(int(FaultCode.OVERCURRENT)) == (66.0, sm.overcurrent_A)
+    assert fast.out is not None and fast.out.control_state == 3
