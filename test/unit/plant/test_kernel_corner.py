@@ -174,7 +174,8 @@ def test_coupled_road_run_equals_the_scalar_corner(case: int) -> None:
 
 def test_the_control_plane_acts_as_on_the_scalar_corner() -> None:
     # a live damping change, enable / idle / reset and their refusals, an injected fault with a value
-    # (FAULT, refused reset while present, accepted after), a corner fault, the power stages, invalid requests
+    # (FAULT, refused reset while present, accepted after), a corner fault, the power stages, invalid requests,
+    # the energies zeroed and the corner reset (the kernel's parameters reloaded)
     oc = int(FaultCode.OVERCURRENT)
     actions: dict[int, list[Action]] = {
         100: [lambda c: c.set_damping("skyhook", skyhook_gain_Nspm=2500.0, coefficient_Nspm=300.0)],
@@ -199,6 +200,8 @@ def test_the_control_plane_acts_as_on_the_scalar_corner() -> None:
         ],
         700: [lambda c: c.inject_fault("OVERCURRENT", 0.0)],  # one step only
         720: [lambda c: c.command("reset"), lambda c: c.command("enable"), lambda c: c.state_machine.fault_value(oc)],
+        780: [lambda c: c.reset_energies()],
+        850: [lambda c: c.reset(), lambda c: c.command("enable")],
     }
     ref, kc = _pair("prototype", "constant_ceq", {"ceq_mA_per_rpm": 6.0}, None)
     a, b = coupled_run(ref, kc, 900, actions=actions)
@@ -210,6 +213,7 @@ def test_the_control_plane_acts_as_on_the_scalar_corner() -> None:
     assert ("ValueError", "command: must be enable, idle or reset, got 'start'") in a.results
     sm: Any = ref.state_machine
     assert (77.0, sm.overcurrent_A) in a.results  # the injected value, the scalar's threshold
+    assert a.trial[800].energy_dc < a.trial[779].energy_dc and a.trial[850].step == 1
 
 
 def test_a_missing_velocity_is_refused_as_on_the_scalar_corner() -> None:
