@@ -70,7 +70,7 @@ _PICK = itemgetter(
         for f in corner_output_fields()
     )
 )
-# the conditions the kernel measures (bits of fault_flags 0..2) and where their trip value is
+# the conditions the kernel measures (their bits of fault_flags) and the output columns of their trip values
 _MEASURED_BITS = (1 << FaultKind.OVERCURRENT) | (1 << FaultKind.OVERTEMPERATURE) | (1 << FaultKind.DC_OVERVOLTAGE)
 _O_T_W, _O_T_MAG, _O_V_DC = K.O_T_W, K.O_T_MAG, K.O_V_DC
 _FLAGS_AT = _N_FLOAT + K.OI_FLAGS  # of the combined output list
@@ -94,8 +94,9 @@ def _compiled(*args: Any) -> Any:
     """
     d = K.run_lanes
     try:
-        d.compile(tuple(d.typeof_pyval(a) for a in args))
-        return d.overloads[tuple(d.typeof_pyval(a) for a in args)].entry_point
+        sig = tuple(d.typeof_pyval(a) for a in args)
+        d.compile(sig)
+        return d.overloads[sig].entry_point
     except (AttributeError, KeyError, TypeError):  # a plain Python function (numba disabled)
         return d
 
