@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 from regen_suspension.faults import FAULT_NAMES
 from regen_suspension.physics._blas import single_threaded_blas
+from regen_suspension.physics.vehicle import LinearVehicle
 from regen_suspension.plant import _batch_kernels as K
 from regen_suspension.plant.batch_corner import BatchCorner, CornerOutputs
 from regen_suspension.plant.corner import Corner
@@ -62,7 +63,8 @@ class CarVariant:
     """One variant of a batched run: its config and, optionally, another vehicle and road.
 
     ``vehicle``/``road`` as for :class:`~regen_suspension.plant.run.VehiclePlant`
-    (e.g. a quarter car and its wheel heights ``(n_steps + 1, 1)``); ``corner_names``
+    (e.g. a quarter car and its wheel heights ``(n_steps + 1, 1)``; the vehicle a
+    :class:`~regen_suspension.physics.vehicle.LinearVehicle`); ``corner_names``
     names the corners of such a vehicle (damping overrides and fault schedule).
     ``power_stage``/``load_resistance_ohm`` select a passive stage for every corner.
     """
@@ -103,6 +105,8 @@ class _Group:
     def __init__(
         self, vehicle: Any, members: list[int], variants: Sequence[CarVariant], n_steps: int, dt: float
     ) -> None:
+        if not isinstance(vehicle, LinearVehicle):
+            raise TypeError(f"vehicle: the batched loop steps a LinearVehicle (FullCar, QuarterCar), got {vehicle!r}")
         self.vehicle = vehicle
         self.members = members
         self.roads: list[RoadBlocks] = []
