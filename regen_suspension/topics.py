@@ -17,6 +17,7 @@ from __future__ import annotations
 __all__ = [
     "AXLES",
     "AXLE_CORNERS",
+    "AXLE_HARDWARE_ID",
     "AXLE_POWER",
     "CLOCK",
     "CORNERS",
@@ -36,6 +37,7 @@ __all__ = [
     "RECORDED",
     "RECORDED_BY_LOGGER",
     "VEHICLE_BATTERY",
+    "VEHICLE_HARDWARE_ID",
     "VEHICLE_STATE",
     "corner_topic",
     "in_namespace",
@@ -87,6 +89,9 @@ def corner_topic(corner: str, name: str) -> str:
 
 # /diagnostics hardware_id of a corner controller: CORNER_HARDWARE_ID + corner name ("regen_damper_fl")
 CORNER_HARDWARE_ID = "regen_damper_"
+# ... of an axle ECU: AXLE_HARDWARE_ID + axle name ("axle_ecu_front"), and of the road vehicle
+AXLE_HARDWARE_ID = "axle_ecu_"
+VEHICLE_HARDWARE_ID = "vehicle"
 
 # TCP port of the road-test console (the dashboard node's default ``port``)
 DASHBOARD_PORT = 8048

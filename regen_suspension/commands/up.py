@@ -289,7 +289,7 @@ class _Monitor:
 
         from regen_suspension import topics
         from regen_suspension.nodes._runtime import fault_qos
-        from regen_suspension_msgs.msg import AxlePower, Fault, VehicleState
+        from regen_suspension_msgs.msg import Fault, VehicleState
 
         self.rclpy = rclpy
         self.context = rclpy.Context()
@@ -299,17 +299,20 @@ class _Monitor:
 
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        # progress from the nodes' /diagnostics (1 Hz of sim time): a subscriber to the 100 Hz
+        # /vehicle/state or the 50 Hz axle powers in this process made every one of those
+        # publications a cross-process delivery (single process: -30 % real time). /vehicle/state
+        # is read only until its first message, which says the vehicle has stepped.
+        self.started = False
         self.sim_time = 0.0
         self.rtf = float("nan")
         self.power = {a: float("nan") for a in topics.AXLES}
         self.faults: dict[str, int] = {}
         self.fault_log: list[str] = []
         ns = f"/{prefix}" if prefix else ""
-        self.node.create_subscription(VehicleState, topics.in_namespace(ns, topics.VEHICLE_STATE), self._on_state, 10)
-        for a in topics.AXLES:
-            self.node.create_subscription(
-                AxlePower, f"{ns}/{a}/{topics.AXLE_POWER}", lambda m, a=a: self._on_power(a, m), 10
-            )
+        self._start_sub: Any = self.node.create_subscription(
+            VehicleState, topics.in_namespace(ns, topics.VEHICLE_STATE), self._on_first_state, 1
+        )
         self.node.create_subscription(Fault, topics.in_namespace(ns, topics.FAULTS), self._on_fault, fault_qos())
         # the loss-split band of a run without a bag: each corner node reports its meter's energies
         # (booked every step, as run_batch_with_band does) in its 1 Hz /diagnostics
@@ -318,19 +321,25 @@ class _Monitor:
             DiagnosticArray, topics.in_namespace(ns, topics.DIAGNOSTICS), self._on_diagnostics, 50
         )
 
-    def _on_state(self, m: Any) -> None:
-        self.sim_time = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
-        self.rtf = m.real_time_factor
-
-    def _on_power(self, axle: str, m: Any) -> None:
-        self.power[axle] = m.power_sum
+    def _on_first_state(self, m: Any) -> None:
+        self.started = True
+        self.sim_time = max(self.sim_time, m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
 
     def _on_diagnostics(self, m: Any) -> None:
         from regen_suspension.studies.uncertainty import LOSS_SPLIT_KEYS
 
         for st in m.status:
-            corner = st.hardware_id.removeprefix(topics.CORNER_HARDWARE_ID)
             kv = {x.key: x.value for x in st.values}
+            if st.hardware_id == topics.VEHICLE_HARDWARE_ID:
+                self.started = True
+                self.sim_time = max(self.sim_time, _number(kv.get("sim_time_s")))
+                self.rtf = _number(kv.get("real_time_factor"))
+                continue
+            axle = st.hardware_id.removeprefix(topics.AXLE_HARDWARE_ID)
+            if axle in self.power:
+                self.power[axle] = _number(kv.get("power_sum_W"))
+                continue
+            corner = st.hardware_id.removeprefix(topics.CORNER_HARDWARE_ID)
             if corner != st.hardware_id and all(k in kv for k in LOSS_SPLIT_KEYS):
                 e_sw, e_speed, t = (float(kv[k]) for k in LOSS_SPLIT_KEYS)
                 self.loss_split[corner] = (e_sw, e_speed, t)
@@ -346,11 +355,22 @@ class _Monitor:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=max(0.0, min(0.1, end - time.monotonic())))
+            if self.started and self._start_sub is not None:
+                self.node.destroy_subscription(self._start_sub)  # it has said what it had to say
+                self._start_sub = None
 
     def close(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()
         self.rclpy.try_shutdown(context=self.context)
+
+
+def _number(text: str | None) -> float:
+    """A /diagnostics value as a float (NaN if missing or not a number)."""
+    try:
+        return float(text) if text is not None else math.nan
+    except ValueError:
+        return math.nan
 
 
 def _check_json_path(path: str | None) -> None:
@@ -553,7 +573,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
                     reported.add(p.label)
                     dead_nodes.append({"node": p.label, "exit_status": p.popen.returncode, "log_tail": p.log_tail(8)})
                     text = f"{p.label} exited with status {p.popen.returncode}"
-                    if p.label in ("road_vehicle", "vehicle") or monitor.sim_time == 0.0:
+                    if p.label in ("road_vehicle", "vehicle") or not monitor.started:
                         # the time master, or anything before the first step (a bad parameter file)
                         error = f"{text}:\n{p.log_tail()}"
                     else:  # the vehicle carries on with fail-safe damping for it

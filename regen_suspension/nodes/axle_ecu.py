@@ -248,6 +248,7 @@ class AxleEcuNode(Node):
         self._diag_period_ns = max(1, round(1e9 / self.params["diagnostics_rate_hz"]))
         self._power_due_ns = self._power_period_ns
         self._diag_due_ns = self._diag_period_ns
+        self._diag_window = (0.0, 0.0)  # (axle energy_dc [J], time [s]) of the windows since the diagnostics
         self._clock = self.get_clock()
         drop_clock_subscription(self)
         # AxlePower's axle, left and right corner ids
@@ -461,6 +462,8 @@ class AxleEcuNode(Node):
         if t_prev is None or t <= t_prev:
             return
         dt = t - t_prev
+        e_win, t_win = self._diag_window
+        self._diag_window = (e_win + dl + dr, t_win + dt)
         left, right = self.channels
         p_left, p_right = dl / dt, dr / dt
         e_left, e_right = left.book.energy_dc_J, right.book.energy_dc_J
@@ -503,6 +506,11 @@ class AxleEcuNode(Node):
         else:
             level, message = DiagnosticStatus.OK, "both channels running"
         kv: dict[str, str] = {"dissipative_load": str(self.dissipative), "forwarded_changes": str(self.forwarded)}
+        # the axle's mean DC power over the power windows closed since the last diagnostics
+        # (the mean of their power_sum weighted by their lengths; what up's progress line shows)
+        e_win, t_win = self._diag_window
+        self._diag_window = (0.0, 0.0)
+        kv["power_sum_W"] = f"{e_win / t_win:.4f}" if t_win > 0.0 else "nan"
         for ch in self.channels:
             s = ch.state
             kv[f"{ch.corner}.control_state"] = str(s.control_state) if s is not None else "unknown"
@@ -511,7 +519,7 @@ class AxleEcuNode(Node):
             if s is not None:
                 kv[f"{ch.corner}.pump_speed_rpm"] = f"{s.pump_speed * 60.0 / (2.0 * math.pi):.0f}"
                 kv[f"{ch.corner}.current_q_ref_A"] = f"{s.current_q_ref:.2f}"
-        arr = diagnostic_array(self, f"axle_ecu_{self.axle}", level, message, kv)
+        arr = diagnostic_array(self, f"{topics.AXLE_HARDWARE_ID}{self.axle}", level, message, kv)
         arr.header.stamp = Time(nanoseconds=t_ns).to_msg()
         self.pub_diag.publish(arr)
 

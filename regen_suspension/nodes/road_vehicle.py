@@ -613,7 +613,7 @@ class RoadVehicleNode(Node):
             "deadline_misses": str(self.deadline_misses),
             "worst_step_wall_ms": f"{1e3 * self.worst_step_wall_s:.2f}",
         }
-        arr = diagnostic_array(self, "vehicle", level, message, kv)
+        arr = diagnostic_array(self, topics.VEHICLE_HARDWARE_ID, level, message, kv)
         _stamp(arr.header.stamp, self.plant.time_s)
         self.pub_diag.publish(arr)
 

@@ -2,15 +2,19 @@
 
 ``/front/power`` and ``/rear/power`` carry the ECU's energy book; the corners' own
 ``CornerState.energy_dc`` is the reference. ``analyze``'s axle table must equal the
-sum of its corners too. In its own module so that no other bring-up competes for the CPU.
+sum of its corners too; each ECU's 1 Hz ``/diagnostics`` ``power_sum_W`` (what ``up``'s
+progress line shows) is the mean of its axle power over the second before. In its own module
+so that no other bring-up competes for the CPU.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from regen_suspension import topics as T
@@ -40,6 +44,7 @@ def test_axle_energies_equal_the_sums_of_their_corners(procs: Processes, tmp_pat
             # the ECU's last window closes at most one power period (20 ms) before the corners' last state
             assert power["energy_sum"][-1] == pytest.approx(corners_dc, rel=5e-3, abs=0.05), axle
             assert power["energy_damper_sum"][-1] == pytest.approx(corners_d, rel=5e-3), axle
+    _check_diagnostics_power(bag)
     r = procs.start([CLI, "analyze", str(bag), "--out", str(tmp_path / "a"), "--json", str(tmp_path / "a.json")])
     _, err = r.communicate(timeout=180)
     assert r.returncode == 0, err
@@ -49,3 +54,36 @@ def test_axle_energies_equal_the_sums_of_their_corners(procs: Processes, tmp_pat
         for key in ("power_regen_mean_W", "power_suspension_mean_W"):
             total = sum(doc["corners"][c][key] for c in members)
             assert doc["axles"][axle][key] == pytest.approx(total, rel=5e-3, abs=0.05), (axle, key)
+
+
+def _check_diagnostics_power(bag: Path) -> None:
+    """Each ECU's ``power_sum_W`` is the mean ``power_sum`` of the AxlePower windows it closed since its
+    previous diagnostics (windows of equal length: their plain mean)."""
+    from rosbags.highlevel import AnyReader
+
+    reported: dict[str, list[tuple[float, float]]] = {a: [] for a in T.AXLES}
+    with AnyReader([bag]) as r:
+        conns = [c for c in r.connections if c.topic == T.DIAGNOSTICS]
+        for c, _, raw in r.messages(connections=conns):
+            m = r.deserialize(raw, c.msgtype)
+            for st in m.status:
+                axle = st.hardware_id.removeprefix(T.AXLE_HARDWARE_ID)
+                if axle in reported:
+                    kv = {x.key: x.value for x in st.values}
+                    t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                    reported[axle].append((t, float(kv["power_sum_W"])))
+    with Bag(bag) as b:
+        for axle, rows in reported.items():
+            assert len(rows) >= 15, (axle, rows)
+            power = b.read_fields(f"/{axle}/{T.AXLE_POWER}", ["header.stamp.sec", "header.stamp.nanosec", "power_sum"])
+            t_p = power["header.stamp.sec"] + 1e-9 * power["header.stamp.nanosec"]
+            period = float(np.median(np.diff(t_p)))  # the power windows' length (20 ms)
+            for (t0, _), (t1, p1) in itertools.pairwise(rows):
+                # a window waits for both channels, so the one ending at a diagnostics instant may
+                # close just before or just after it: either side of each boundary
+                means = []
+                for lo in (t0 - period, t0):
+                    for hi in (t1 - period, t1):
+                        inside = (t_p > lo + 1e-9) & (t_p <= hi + 1e-9)
+                        means.append(float(power["power_sum"][inside].mean()))
+                assert any(p1 == pytest.approx(m, rel=1e-3, abs=1e-3) for m in means), (axle, t1, p1, means)
