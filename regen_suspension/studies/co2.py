@@ -71,7 +71,10 @@ def model_eta_g_with_band(
         "quarter", "front", CornerDamper("prototype", "fast", law), road, duration_s, cfg.dt_s
     )
     lo, hi = corner_summary(summary, vehicle)["eta_g_band"]
-    return {"value": float(summary.total_eta_g), "low": float(lo), "high": float(hi)}
+    value = float(summary.total_eta_g)
+    # the band spans the value and its alternative; the value is the run's energy ratio, the band's
+    # ends the ratio of mean powers, which can differ from it in the last bit
+    return {"value": value, "low": min(float(lo), value), "high": max(float(hi), value)}
 
 
 def co2_table(
