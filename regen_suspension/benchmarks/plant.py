@@ -8,10 +8,12 @@
   and keeps >= 80 % of the bare physics' speed.
 * ``plant.corner_unit``: a fast corner stepped through its
   :class:`~regen_suspension.plant.corner_unit.CornerUnit` (what the node runs per
-  excitation) against the same corner stepped bare through its coupling corrector
-  (prediction + correction, the scheme of plant.corner): the plant must not make the
-  node's per-step cost worse (ratio >= 0.9; the unit adds the velocity observer,
-  the fault schedule check and the reply record).
+  excitation: the kernel-backed corner with the coupling correction, the velocity
+  observer, the fault schedule check and the reply record) against what the node ran
+  per excitation before the plant layer: one bare scalar
+  :class:`~regen_suspension.plant.corner.Corner` step, uncorrected. Issue 9: the plant
+  must not make the node's per-step cost worse (ratio >= 0.9). The scalar corner stepped
+  through its coupling corrector (two integrations a step) is reported beside it.
 
 The machine is shared, so each side is timed several times and the fastest run counts.
 """
@@ -87,14 +89,19 @@ def vehicle_batch(quick: bool) -> Measurement:
     )
 
 
-def _unit_step_rate(n: int, with_unit: bool) -> float:
-    from regen_suspension.plant.corner import CouplingCorrector
+def _unit_step_rate(n: int, how: str) -> float:
+    """Steps/s of ``how``: ``unit`` (CornerUnit), ``scalar`` (bare Corner.step), ``scalar_coupled``
+    (a scalar Corner through its CouplingCorrector); the same excitation, the fastest of a few runs."""
+    from regen_suspension.plant.corner import Corner, CouplingCorrector
     from regen_suspension.plant.corner_unit import CornerUnit
 
     best = math.inf
     for _ in range(_REPEATS):
         unit = CornerUnit.from_settings(damping={"damping.mode": "constant_ceq", "damping.ceq": 5.0}, name="fl")
-        bare = CouplingCorrector(unit.corner)
+        scalar = Corner.from_config("prototype", "fast")
+        scalar.set_damping("constant_ceq", ceq_mA_per_rpm=5.0)
+        scalar.command("enable")
+        coupled = CouplingCorrector(scalar) if how == "scalar_coupled" else None
         dt = 0.002
         t0 = time.perf_counter()
         for k in range(n):
@@ -103,25 +110,30 @@ def _unit_step_rate(n: int, with_unit: bool) -> float:
             x = 0.012 * math.sin(w1 * t) + 0.005 * math.sin(w2 * t)
             v = 0.012 * w1 * math.cos(w1 * t) + 0.005 * w2 * math.cos(w2 * t)
             a = -0.012 * w1 * w1 * math.sin(w1 * t) - 0.005 * w2 * w2 * math.sin(w2 * t)
-            if with_unit:
+            if how == "unit":
                 unit.step(k, dt, x, v, 0.0, a)
+            elif coupled is not None:
+                coupled.step(x, v, dt, None, None, a)
             else:
-                bare.step(x, v, dt, None, None, a)
+                scalar.step(x, v, dt)
         best = min(best, time.perf_counter() - t0)
     return n / best
 
 
 @benchmark(
     "plant.corner_unit",
-    description="a fast corner stepped through its CornerUnit (what corner_controller runs) vs the bare corner: "
-    "steps/s (target ratio >= 0.9)",
+    description="a fast corner stepped through its CornerUnit (what corner_controller runs: kernel corner, coupling "
+    "correction, observer, reply) vs the node's corner step before the plant layer (one bare scalar Corner.step): "
+    "steps/s",
     target_ratio=0.9,
 )
 def corner_unit_step(quick: bool) -> Measurement:
     n = 2000 if quick else 10000
+    coupled = _unit_step_rate(n, "scalar_coupled")
     return Measurement(
-        value=_unit_step_rate(n, True),
-        reference=_unit_step_rate(n, False),
+        value=_unit_step_rate(n, "unit"),
+        reference=_unit_step_rate(n, "scalar"),
         unit="steps/s",
-        reference_name="the same corner stepped bare through its CouplingCorrector",
+        reference_name="one bare scalar Corner.step a step (the node before the plant layer)",
+        details={"scalar_corner_coupled_steps_per_s": coupled},
     )

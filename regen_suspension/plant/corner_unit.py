@@ -29,14 +29,16 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from regen_suspension.control.laws import DAMPING_MODES, DampingCommand
 from regen_suspension.control.state_machine import ControlState
 from regen_suspension.faults import FAULT_CODES, FAULT_NAMES, STATE_MACHINE_FAULTS
 from regen_suspension.plant.corner import Corner, CornerOutput, CouplingCorrector
-from regen_suspension.plant.kernel_corner import KernelCorner
 from regen_suspension.plant.lockstep import CornerReply
+
+if TYPE_CHECKING:  # the kernel (numba, ≈ 0.35 s to import) only where a fast corner is built
+    from regen_suspension.plant.kernel_corner import KernelCorner
 
 __all__ = [
     "DAMPING_DEFAULTS",
@@ -306,7 +308,11 @@ class CornerUnit:
         scalar :class:`~regen_suspension.plant.corner.Corner`.
         """
         scalar = Corner.from_config(calibration=calibration, fidelity=fidelity)
-        corner: Corner | KernelCorner = KernelCorner(scalar) if fidelity == "fast" else scalar
+        corner: Corner | KernelCorner = scalar
+        if fidelity == "fast":
+            from regen_suspension.plant.kernel_corner import KernelCorner
+
+            corner = KernelCorner(scalar)
         unit = cls(corner, {**DAMPING_DEFAULTS, **(damping or {})}, schedule, name)
         if enable:
             corner.command("enable")

@@ -40,7 +40,12 @@ helpers and the scalar corner.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import math
+import os
+import tempfile
+from collections.abc import Iterator
 from operator import itemgetter
 from typing import Any
 
@@ -95,10 +100,30 @@ def _compiled(*args: Any) -> Any:
     d = K.run_lanes
     try:
         sig = tuple(d.typeof_pyval(a) for a in args)
-        d.compile(sig)
+        if sig not in d.overloads:
+            with _compile_lock():
+                d.compile(sig)  # numba's on-disk cache first: another process may just have written it
         return d.overloads[sig].entry_point
     except (AttributeError, KeyError, TypeError):  # a plain Python function (numba disabled)
         return d
+
+
+@contextlib.contextmanager
+def _compile_lock() -> Iterator[None]:
+    """One process of this user at a time compiles (or loads) the kernel: four corner nodes started
+    together on a cold cache (a fresh colcon install) compile it once, not four times in parallel
+    (≈ 25 s each on a shared core), and the others then load what the first one cached."""
+    path = os.path.join(tempfile.gettempdir(), f"regen_suspension-kernel-{os.getuid()}.lock")
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+    except OSError:  # no writable temporary directory: compile without the lock
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
 
 
 class KernelCorner:
