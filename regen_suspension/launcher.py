@@ -146,15 +146,24 @@ class VehicleProcesses:
         return None
 
     def resident_memory_bytes(self) -> int:
-        """Sum of the children's resident set sizes (VmRSS) [bytes]."""
+        """Sum of the children's resident set sizes (VmRSS) [bytes]: shared libraries count once
+        per process (numba's LLVM, ≈ 115 MB, in each corner node)."""
+        return self._sum_kib("status", "VmRSS:") * 1024
+
+    def proportional_memory_bytes(self) -> int:
+        """Sum of the children's proportional set sizes (Pss: each shared page divided among the
+        processes that map it) [bytes]: the memory the node processes take together."""
+        return self._sum_kib("smaps_rollup", "Pss:") * 1024
+
+    def _sum_kib(self, proc_file: str, key: str) -> int:
         total = 0
         for p in self.procs:
             if not p.alive():
                 continue
             try:
-                for line in Path(f"/proc/{p.pid}/status").read_text().splitlines():
-                    if line.startswith("VmRSS:"):
-                        total += int(line.split()[1]) * 1024
+                for line in Path(f"/proc/{p.pid}/{proc_file}").read_text().splitlines():
+                    if line.startswith(key):
+                        total += int(line.split()[1])
                         break
             except OSError:
                 continue

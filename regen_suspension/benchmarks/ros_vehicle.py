@@ -60,13 +60,15 @@ def _measure(quick: bool, single_process: bool, target: float) -> Measurement:
     extra = summary["extra"]
     rtf = float(extra["real_time_factor"])
     rss_mib = float(extra.get("resident_memory_bytes", 0)) / 2**20
+    pss_mib = float(extra.get("proportional_memory_bytes", 0)) / 2**20
     ref = _batch_rtf(duration)
     checks = [
         Check("real-time factor", rtf, ">=", target),
         Check("deadline misses", float(extra.get("deadline_misses", 0)), "<=", 0.0),
     ]
     if not single_process:
-        checks.append(Check("resident memory of the 7 node processes [MiB]", rss_mib, "<=", 1024.0))
+        # PSS: the sum of RSS counts each shared library (numba's LLVM in every corner) once per process
+        checks.append(Check("memory of the 7 node processes, PSS [MiB]", pss_mib, "<=", 1024.0))
     return Measurement(
         value=rtf,
         reference=ref,
@@ -78,6 +80,7 @@ def _measure(quick: bool, single_process: bool, target: float) -> Measurement:
             "steps": summary["steps"],
             "wall_time_s": extra.get("wall_time_s"),
             "resident_memory_MiB": rss_mib,
+            "proportional_memory_MiB": pss_mib,
             "failsafe_steps": summary["failsafe_steps"],
             "deadline_misses": extra.get("deadline_misses"),
             "worst_step_wall_ms": 1e3 * float(extra.get("worst_step_wall_s", float("nan"))),

@@ -599,6 +599,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
         # a second Ctrl-C while stopping must not leave children behind: keep our handler
         wall = time.monotonic() - t0
         rss = procs.resident_memory_bytes()
+        pss = procs.proportional_memory_bytes()
         # the bag logger last, once every publisher is gone: it writes what is still on its way
         logger = [p for p in procs.procs if p.label == topics.NODE_BAG_LOGGER]
         clean = procs.stop([p for p in procs.procs if p not in logger])
@@ -629,6 +630,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
             "single_process": bool(args.single_process),
             "bringup_wall_time_s": wall,
             "resident_memory_bytes": rss,
+            "proportional_memory_bytes": pss,
             "clean_shutdown": clean,
             "log_dir": str(run_dir),
             "bag": bag_dir,
@@ -786,5 +788,8 @@ def format_summary(s: dict[str, Any]) -> str:
             + (f"; the vehicle waited {waited:.2f} s wall for the logger" if waited else "")
         )
     if extra.get("resident_memory_bytes"):
-        lines.append(f"resident memory of the node processes: {extra['resident_memory_bytes'] / 2**20:.0f} MiB")
+        lines.append(
+            f"memory of the node processes: {extra.get('proportional_memory_bytes', 0) / 2**20:.0f} MiB "
+            f"(PSS; RSS summed {extra['resident_memory_bytes'] / 2**20:.0f} MiB, shared libraries once per process)"
+        )
     return "\n".join(lines)
