@@ -117,6 +117,7 @@ __all__ = [
     "CoupledReply",
     "CouplingCorrector",
     "DamperAdapter",
+    "checked_step_inputs",
     "load_corner_config",
 ]
 
@@ -127,6 +128,25 @@ _SM_FAULTS = frozenset(int(c) for c in STATE_MACHINE_FAULTS)  # trip the bridge
 _CAVITATION_BIT = 1 << FaultCode.CAVITATION
 _OVERPRESSURE_BIT = 1 << FaultCode.OVERPRESSURE
 _FORCES_OFF = frozenset((int(FaultCode.OVERCURRENT), int(FaultCode.OVERTEMPERATURE)))
+
+
+def checked_step_inputs(
+    stroke_m: float, stroke_velocity_mps: float, stroke_acceleration_mps2: float, dt_s: float
+) -> tuple[float, float, float, float]:
+    """A step's excitation as floats ``(x, v, a, dt)``; ValueError naming the argument if it is not
+    finite or ``dt_s`` is outside (0, 1) s (:meth:`Corner.step` and the kernel-backed corner's)."""
+    x = float(stroke_m)
+    v = float(stroke_velocity_mps)
+    a = float(stroke_acceleration_mps2)
+    dt = float(dt_s)
+    if not (dt > 0.0 and dt < 1.0):
+        raise ValueError(f"dt_s: must be in (0, 1) s, got {dt_s!r}")
+    if not (math.isfinite(x) and math.isfinite(v) and math.isfinite(a)):
+        raise ValueError(
+            "stroke_m/stroke_velocity_mps/stroke_acceleration_mps2: must be finite, got "
+            f"{stroke_m!r}, {stroke_velocity_mps!r}, {stroke_acceleration_mps2!r}"
+        )
+    return x, v, a, dt
 
 
 @dataclass(slots=True)
@@ -628,17 +648,7 @@ class Corner:
             linearised about the excitation's velocity (see the module docstring,
             "Coupling"); ``force_mean``/``stroke_velocity_mean`` are the step means.
         """
-        x = float(stroke_m)
-        v = float(stroke_velocity_mps)
-        a = float(stroke_acceleration_mps2)
-        dt = float(dt_s)
-        if not (dt > 0.0 and dt < 1.0):
-            raise ValueError(f"dt_s: must be in (0, 1) s, got {dt_s!r}")
-        if not (math.isfinite(x) and math.isfinite(v) and math.isfinite(a)):
-            raise ValueError(
-                "stroke_m/stroke_velocity_mps/stroke_acceleration_mps2: must be finite, got "
-                f"{stroke_m!r}, {stroke_velocity_mps!r}, {stroke_acceleration_mps2!r}"
-            )
+        x, v, a, dt = checked_step_inputs(stroke_m, stroke_velocity_mps, stroke_acceleration_mps2, dt_s)
         aux = None
         if body_velocity_mps is not None or hub_velocity_mps is not None:
             aux = (body_velocity_mps or 0.0, hub_velocity_mps or 0.0)

@@ -55,7 +55,7 @@ from regen_suspension.control.state_machine import ControlState, FaultKind
 from regen_suspension.faults import STATE_MACHINE_FAULTS
 from regen_suspension.plant import _batch_kernels as K
 from regen_suspension.plant.batch_corner import BatchCorner
-from regen_suspension.plant.corner import Corner, CornerOutput, corner_output_fields
+from regen_suspension.plant.corner import Corner, CornerOutput, checked_step_inputs, corner_output_fields
 
 __all__ = ["KernelCorner"]
 
@@ -206,17 +206,7 @@ class KernelCorner:
         ``stroke_m`` [m], ``stroke_velocity_mps`` [m/s], ``stroke_acceleration_mps2`` [m/s²]
         (+ extension), ``body_velocity_mps``/``hub_velocity_mps`` [m/s] for the semi-active laws.
         """
-        x = float(stroke_m)
-        v = float(stroke_velocity_mps)
-        a = float(stroke_acceleration_mps2)
-        dt = float(dt_s)
-        if not (dt > 0.0 and dt < 1.0):
-            raise ValueError(f"dt_s: must be in (0, 1) s, got {dt_s!r}")
-        if not (math.isfinite(x) and math.isfinite(v) and math.isfinite(a)):
-            raise ValueError(
-                "stroke_m/stroke_velocity_mps/stroke_acceleration_mps2: must be finite, got "
-                f"{stroke_m!r}, {stroke_velocity_mps!r}, {stroke_acceleration_mps2!r}"
-            )
+        x, v, a, dt = checked_step_inputs(stroke_m, stroke_velocity_mps, stroke_acceleration_mps2, dt_s)
         if body_velocity_mps is None and hub_velocity_mps is None:
             if self._needs_aux and self._bc.ia[0, K.J_SM] == 2:
                 raise ValueError(
