@@ -6,11 +6,28 @@ from typing import Any
 
 import numpy as np
 
+from regen_suspension.faults import FaultCode
 from regen_suspension.physics.road import VehicleRoad
 from regen_suspension.physics.vehicle import VehicleStepper, load_quarter_car
 from regen_suspension.plant.corner import Corner
 
 DT = 0.002
+
+#: CornerOutput fields compared exactly (states, counters, flags) rather than to 1e-12
+EXACT_FIELDS = frozenset(
+    {
+        "control_state",
+        "step",
+        "dt",
+        "relief_valve_open",
+        "rotor_overrun",
+        "voltage_limited",
+        "current_limited",
+        "regenerative",
+    }
+)
+#: the cavitation flag, compared apart where a cavity is a rounding residue (CAVITY_RESIDUE_M3)
+CAV_BIT = 1 << FaultCode.CAVITATION
 
 #: (damping mode, values) of every law, power stage None = inverter
 LAWS: tuple[tuple[str, dict[str, float], str | None], ...] = (

@@ -20,19 +20,10 @@ import pytest
 
 from regen_suspension.faults import FaultCode
 from regen_suspension.plant.batch_corner import OUTPUT_FIELDS, BatchCorner, CornerOutputs
-from test.unit.plant.batch_helpers import DT, LAWS, make_corner, road_run
+from test.unit.plant.batch_helpers import CAV_BIT, DT, EXACT_FIELDS, LAWS, make_corner, road_run
 
-_EXACT = {
-    "control_state",
-    "step",
-    "dt",
-    "relief_valve_open",
-    "rotor_overrun",
-    "voltage_limited",
-    "current_limited",
-    "regenerative",
-}
-_CAV_BIT = 1 << FaultCode.CAVITATION
+_EXACT = EXACT_FIELDS
+_CAV_BIT = CAV_BIT
 _N = 1000
 
 

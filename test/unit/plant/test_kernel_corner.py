@@ -29,21 +29,11 @@ from regen_suspension.physics.vehicle import VehicleStepper, load_quarter_car
 from regen_suspension.plant.corner import Corner, CornerOutput, CouplingCorrector, corner_output_fields
 from regen_suspension.plant.corner_unit import CornerUnit
 from regen_suspension.plant.kernel_corner import KernelCorner
-from test.unit.plant.batch_helpers import DT, LAWS, make_corner
+from test.unit.plant.batch_helpers import CAV_BIT, DT, EXACT_FIELDS, LAWS, make_corner
 
 _FIELDS = corner_output_fields()
-_EXACT = {
-    "control_state",
-    "damping_mode",
-    "step",
-    "dt",
-    "relief_valve_open",
-    "rotor_overrun",
-    "voltage_limited",
-    "current_limited",
-    "regenerative",
-}
-_CAV_BIT = 1 << FaultCode.CAVITATION
+_EXACT = EXACT_FIELDS | {"damping_mode"}
+_CAV_BIT = CAV_BIT
 _REPLY = ("force", "slope", "power_damper", "power_dc")
 
 #: an action between steps, applied to the scalar and to the kernel corner alike; its result is compared
