@@ -73,7 +73,7 @@ def _measure(quick: bool, single_process: bool, target: float) -> Measurement:
         value=rtf,
         reference=ref,
         unit="x real time",
-        reference_name="batch library (physics.vehicle.simulate + 4 corners, one process)",
+        reference_name="run_batch of the same config (the nodes' own loop and CornerUnits, one process, no ROS)",
         extra_checks=checks,
         details={
             "sim_time_s": summary["sim_time_s"],
