@@ -11,6 +11,8 @@ it (exact for one publisher, a close estimate for several).
 from __future__ import annotations
 
 import bisect
+import operator
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import yaml
@@ -81,3 +83,29 @@ class SequenceGapCounter:
         if gap > 0:
             self.lost += gap
         return max(gap, 0)
+
+    def update_many(self, seqs: Sequence[int | None], publishers: int = 1) -> int:
+        """:meth:`update` for each number in ``seqs`` in order; returns how many were newly found missing.
+
+        The common case — one known stream, one publisher, the block continuing it in
+        increasing order — is counted from the block's ends: (last - head) - len(block)
+        numbers are missing, exactly what the per-message updates find. Anything else
+        (several publishers, a restart, a missing number) goes message by message.
+        """
+        n = len(seqs)
+        if n == 0:
+            return 0
+        heads = self._heads
+        first, last = seqs[0], seqs[-1]
+        if publishers <= 1 and len(heads) == 1 and first is not None and last is not None and heads[0] < first:
+            try:
+                increasing = n == 1 or all(map(operator.lt, seqs[:-1], seqs[1:]))  # type: ignore[arg-type]
+            except TypeError:  # a None inside
+                increasing = False
+            if increasing:
+                gap = last - heads[0] - n
+                heads[0] = last
+                self.received += n
+                self.lost += gap
+                return gap
+        return sum(self.update(s, publishers) for s in seqs)

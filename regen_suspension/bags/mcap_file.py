@@ -26,7 +26,7 @@ import struct
 import sys
 import zlib
 from array import array
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
@@ -249,6 +249,48 @@ class McapWriter:
             self._chunk_start = log_time
         if log_time > self._chunk_end:
             self._chunk_end = log_time
+        if len(chunk) >= self.chunk_size:
+            self._flush_chunk()
+
+    def write_batch(
+        self,
+        channel_id: int,
+        log_times: Sequence[int],
+        payloads: Sequence[bytes | bytearray | memoryview],
+        publish_times: Sequence[int] | None = None,
+    ) -> None:
+        """Append several serialized messages of one channel (what a recorder took in one pass).
+
+        The same records as that many :meth:`write` calls (one chunk-size check for the block,
+        so a chunk may exceed ``chunk_size`` by one block); a publish time of 0 is the log time.
+        """
+        n = len(log_times)
+        if n == 0:
+            return
+        if len(payloads) != n or (publish_times is not None and len(publish_times) != n):
+            raise ValueError("write_batch: log_times, payloads and publish_times differ in length")
+        chunk = self._chunk
+        seq = self._seq[channel_id]
+        idx = self._chunk_index.get(channel_id)
+        if idx is None:
+            idx = self._chunk_index[channel_id] = array("Q")
+        put = idx.append
+        pack = _MSG_HEAD.pack
+        pts = publish_times if publish_times is not None else log_times
+        for lt, pt, data in zip(log_times, pts, payloads, strict=True):
+            seq += 1
+            put(lt)
+            put(len(chunk))
+            chunk += pack(OP_MESSAGE, 22 + len(data), channel_id, seq & 0xFFFFFFFF, lt, pt or lt)
+            chunk += data
+        self._seq[channel_id] = seq
+        self._counts[channel_id] += n
+        self.message_count += n
+        lo, hi = min(log_times), max(log_times)
+        if lo < self._chunk_start:
+            self._chunk_start = lo
+        if hi > self._chunk_end:
+            self._chunk_end = hi
         if len(chunk) >= self.chunk_size:
             self._flush_chunk()
 

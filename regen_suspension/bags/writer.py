@@ -132,12 +132,22 @@ def bag_metadata(
     }
 
 
+# libyaml's emitter when PyYAML has it (the same YAML, ~10x faster than the pure-Python one: a
+# recorder rewrites metadata.yaml every few seconds while it records)
+_DUMPER: Any = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
+
+def _yaml_text(data: Any) -> str:
+    return str(yaml.dump(data, Dumper=_DUMPER, default_flow_style=False, sort_keys=False))
+
+
 def write_metadata_yaml(directory: str | os.PathLike[str], info: Mapping[str, Any]) -> None:
     """Write ``metadata.yaml`` atomically (temp file, then rename)."""
     d = Path(directory)
     tmp = d / "metadata.yaml.tmp"
+    text = _yaml_text({"rosbag2_bagfile_information": dict(info)})
     with open(tmp, "w", encoding="utf-8") as f:
-        yaml.safe_dump({"rosbag2_bagfile_information": dict(info)}, f, default_flow_style=False, sort_keys=False)
+        f.write(text)
     os.replace(tmp, d / "metadata.yaml")
 
 
@@ -214,7 +224,7 @@ class BagWriter:
         if w is None:
             return
         info = bag_metadata(list(self.topics.values()), self.files, custom_data=self.custom_data)
-        w.add_metadata("rosbag2", {"serialized_metadata": yaml.safe_dump(info, sort_keys=False)})
+        w.add_metadata("rosbag2", {"serialized_metadata": _yaml_text(info)})
         w.close()
         self._writer = None
 
@@ -305,6 +315,41 @@ class BagWriter:
             f.start = log_time_ns
         if log_time_ns > f.end:
             f.end = log_time_ns
+
+    def write_batch(
+        self,
+        topic: str,
+        log_times_ns: Sequence[int],
+        payloads: Sequence[bytes | bytearray | memoryview],
+        publish_times_ns: Sequence[int] | None = None,
+    ) -> None:
+        """Append several serialized messages of one topic (a recorder's take of one pass).
+
+        The same records as one :meth:`write` per message; a split by size or duration
+        happens before the block (a file may run one block past ``max_bytes`` or
+        ``max_duration_s``).
+        """
+        n = len(log_times_ns)
+        if n == 0:
+            return
+        rec = self.topics[topic]
+        f = self.files[-1]
+        if f.count and (
+            (self.max_bytes and self._writer is not None and self._writer.bytes_written >= self.max_bytes)
+            or (self.max_duration_ns and log_times_ns[0] - f.start >= self.max_duration_ns)
+        ):
+            self.split()
+            f = self.files[-1]
+        cid = rec.channel_id if rec.channel_id is not None else self._channel(rec)
+        assert self._writer is not None
+        self._writer.write_batch(cid, log_times_ns, payloads, publish_times_ns)
+        rec.count += n
+        f.count += n
+        lo, hi = min(log_times_ns), max(log_times_ns)
+        if lo < f.start:
+            f.start = lo
+        if hi > f.end:
+            f.end = hi
 
     def write_many(self, topic: str, log_times_ns: Any, payloads: Any) -> None:
         """Append a block of messages of one topic: ``payloads`` is an ``(n, L)`` uint8 matrix."""

@@ -39,7 +39,7 @@ import math
 import struct
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import rclpy
@@ -48,6 +48,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from regen_suspension import topics
@@ -60,6 +61,7 @@ from regen_suspension.topics import NODE_BAG_LOGGER
 __all__ = [
     "BAG_LOGGER_PARAMETERS",
     "FASTDDS_PROFILE",
+    "POLL_PERIOD_S",
     "BagLoggerNode",
     "main",
     "qos_to_dict",
@@ -189,6 +191,10 @@ class _Sink:
         self.publisher_count: Callable[[], int] = lambda: 1
         self.publishers = 1  # refreshed by the discovery timer
         self.count = 0
+        self.is_clock = topic == node.clock_topic
+        # set once subscribed: the subscription's take (rclpy's ``handle.take_message``) and message type
+        self.take: Callable[[Any, bool], Any] | None = None
+        self.msg_type: Any = None
 
     def __call__(self, *args: Any) -> None:
         data, info = args[0] if len(args) == 1 else args
@@ -205,8 +211,43 @@ class _Sink:
             self.node.fail(exc)
             return
         self.count += 1
-        if self.topic == self.node.clock_topic:
+        if self.is_clock:
             self.node.recorded_clock(data)
+
+    def drain(self, limit: int) -> int:
+        """Take what the subscription holds (at most ``limit``) and write it as one block; returns how many."""
+        take, msg_type = self.take, self.msg_type
+        if take is None:
+            return 0
+        r = take(msg_type, True)
+        if r is None:
+            return 0
+        taken = []
+        while r is not None:
+            taken.append(r)
+            if len(taken) >= limit:
+                break
+            r = take(msg_type, True)
+        writer = self.node.writer
+        if writer is None:
+            return 0
+        now = time.time_ns()
+        datas = [d for d, _ in taken]
+        infos = [i for _, i in taken]
+        log_times = [i.get("received_timestamp") or now for i in infos]
+        pub_times = [i.get("source_timestamp") or 0 for i in infos]
+        lost = self.gaps.update_many([i.get("publication_sequence_number") for i in infos], self.publishers)
+        if lost:
+            writer.note_dropped(self.topic, lost)
+        try:
+            writer.write_batch(self.topic, log_times, datas, pub_times)
+        except OSError as exc:
+            self.node.fail(exc)
+            return 0
+        self.count += len(datas)
+        if self.is_clock:
+            self.node.recorded_clocks(datas)
+        return len(datas)
 
 
 _MIN_PERIOD_S = 0.01  # shorter timer periods only burn CPU (a 0 period would be a busy loop)
@@ -236,10 +277,22 @@ def _check_range(name: str, value: float, lo: float, hi: float, *, zero_ok: bool
         raise UserError(f"parameter {name}: must be in [{lo:g}, {hi:g}]{extra}, got {value!r}")
 
 
+#: wall period of the pass that takes every recorded subscription's messages [s]
+POLL_PERIOD_S = 0.005
+
+
 class BagLoggerNode(Node):
-    """Records every (or every configured) topic to an MCAP bag directory."""
+    """Records every (or every configured) topic to an MCAP bag directory.
+
+    The recorded topics' subscriptions are not dispatched by the executor one message
+    at a time: a steady timer (:data:`POLL_PERIOD_S`) takes what each one holds and
+    writes it as one block (:meth:`drain`), ``/clock`` last, then acknowledges the
+    recorded sim time on ``~/recorded``. The subscriptions stay this node's (the graph
+    shows them as before); :attr:`subscriptions` only hides them from executors.
+    """
 
     def __init__(self, **kwargs: Any) -> None:
+        self._polled: set[int] = set()  # id() of the recorded subscriptions, taken by drain()
         super().__init__(NODE_BAG_LOGGER, **kwargs)
 
         def param(name: str, default: Any, text: str) -> Any:
@@ -284,6 +337,7 @@ class BagLoggerNode(Node):
         )
         self.error: str | None = None
         self.sinks: dict[str, _Sink] = {}
+        self._drain_order: list[_Sink] = []  # /clock last: its ack follows the other topics' messages
         self._skipped: set[str] = set()
         self._reported_drops = 0
         self._t0 = time.monotonic()
@@ -308,23 +362,56 @@ class BagLoggerNode(Node):
         # fire before the first /clock, and the vehicle sends none before the logger has subscribed
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(period, self.discover, clock=steady)
+        self.create_timer(POLL_PERIOD_S, self.drain, clock=steady)
         if status > 0:
             self.create_timer(status, self.status, clock=steady)
         self.discover()
         self.get_logger().info(f"recording to {self.output}")
         print(f"bag_logger: recording to {self.output}", flush=True)
 
+    @property
+    def subscriptions(self) -> Iterator[Subscription]:
+        """This node's subscriptions an executor dispatches: all but the recorded topics' (see :meth:`drain`)."""
+        polled = self._polled
+        return (sub for sub in super().subscriptions if id(sub) not in polled)
+
+    # -- recording ---------------------------------------------------------------
+    def drain(self) -> int:
+        """Take and write every message the recorded subscriptions hold; returns how many.
+
+        One pass per :data:`POLL_PERIOD_S` (and a last one in :meth:`finish`): each
+        subscription's messages as one block (at most ``queue_depth`` of a topic a pass),
+        ``/clock`` last, then ``~/recorded`` if the recorded sim time advanced ``ack_period_s``.
+        """
+        n = 0
+        depth = self.depth
+        for sink in self._drain_order:
+            if self.writer is None:
+                break
+            n += sink.drain(depth)
+        if self._recorded_ns - self._acked_ns >= self.ack_period_ns:
+            self.ack()
+        return n
+
     # -- back-pressure -----------------------------------------------------------
     def recorded_clock(self, data: bytes) -> None:
         """A /clock message is in the bag: publish ``~/recorded`` once it advanced ``ack_period_s``."""
-        if len(data) < 12:
-            return
-        # CDR: 4-byte encapsulation header, then builtin_interfaces/Time (int32 sec, uint32 nanosec)
-        sec, nsec = struct.unpack_from("<iI" if data[1] else ">iI", data, 4)
-        ns = sec * 1_000_000_000 + nsec
-        self._recorded_ns = max(self._recorded_ns, ns)
+        self.recorded_clocks((data,))
         if self._recorded_ns - self._acked_ns >= self.ack_period_ns:
             self.ack()
+
+    def recorded_clocks(self, datas: Sequence[bytes]) -> None:
+        """These /clock messages are in the bag: the latest recorded sim time (acknowledged by :meth:`drain`)."""
+        latest = self._recorded_ns
+        for data in datas:
+            if len(data) < 12:
+                continue
+            # CDR: 4-byte encapsulation header, then builtin_interfaces/Time (int32 sec, uint32 nanosec)
+            sec, nsec = struct.unpack_from("<iI" if data[1] else ">iI", data, 4)
+            ns = sec * 1_000_000_000 + nsec
+            if ns > latest:
+                latest = ns
+        self._recorded_ns = latest
 
     def ack(self) -> None:
         """Publish the latest recorded /clock on ``~/recorded`` (also at the end: nothing left waiting)."""
@@ -394,9 +481,13 @@ class BagLoggerNode(Node):
             self.writer.add_topic(topic, typename, offered or None, definition=definition)
             sink = _Sink(self, topic)
             sub = self.create_subscription(msg_type, topic, sink, qos, raw=True)
+            self._polled.add(id(sub))
+            sink.take = sub.handle.take_message
+            sink.msg_type = msg_type
             sink.publisher_count = sub.get_publisher_count
             sink.publishers = max(1, sub.get_publisher_count())
             self.sinks[topic] = sink
+            self._drain_order = sorted(self.sinks.values(), key=lambda k: k.is_clock)
             self.get_logger().debug(f"recording {topic} ({typename})")
 
     def status(self) -> None:
@@ -430,7 +521,15 @@ class BagLoggerNode(Node):
         rclpy.try_shutdown(context=self.context)
 
     def finish(self) -> dict[str, Any]:
-        """Finalise the bag (idempotent); returns its metadata."""
+        """Record what the subscriptions still hold, finalise the bag (idempotent); returns its metadata."""
+        if self.writer is not None and self.context.ok():
+            try:
+                self.drain()
+            except Exception as exc:  # a subscription whose context went away: the bag is closed anyway
+                from regen_suspension.nodes._runtime import is_shutdown_error
+
+                if not is_shutdown_error(exc):
+                    raise
         writer, self.writer = self.writer, None
         if writer is None:
             return {}
@@ -451,20 +550,34 @@ class BagLoggerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Console script ``bag_logger``: record until SIGINT/SIGTERM."""
+    """Console script ``bag_logger``: record until SIGINT/SIGTERM.
+
+    The signals only end the loop (rclpy's own handler would shut the context down at
+    once): :meth:`BagLoggerNode.finish` then takes what the subscriptions still hold
+    before it closes the bag.
+    """
+    import signal
+
     from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.task import Future
 
     use_logger_dds_profile()
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: stop.append(signum))
     node: BagLoggerNode | None = None
     try:
         node = BagLoggerNode()
         executor = EventsExecutor()
         executor.add_node(node)
+        never = Future()
         try:
-            # EventsExecutor.spin() of rclpy 7.1 does not return on shutdown: poll instead.
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=0.2)
+            # EventsExecutor.spin() of rclpy 7.1 does not return on shutdown: spin in slices
+            # (the callbacks run inside, none returns to this loop) and look at the flags between
+            while not stop and rclpy.ok():
+                executor.spin_until_future_complete(never, timeout_sec=0.1)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
     except UserError as exc:

@@ -138,3 +138,39 @@ def test_disk_full_while_recording_stops_with_one_error(
     assert node.writer is None and node.error is not None and "No space left" in node.error
     node.finish()
     node.destroy_node()
+
+
+def test_disk_full_in_a_recording_pass_stops_with_one_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The same through the per-pass path (drain): the block write fails, recording stops.
+
+    Its own context: the failure shuts the node's context down (the module's is gone after the test above).
+    """
+    import errno
+
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from regen_suspension.bags.writer import BagWriter
+    from regen_suspension.nodes.bag_logger import BagLoggerNode, _Sink
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ctx = rclpy.Context()
+    rclpy.init(args=[], context=ctx)
+    node = BagLoggerNode(context=ctx, parameter_overrides=[Parameter("output", value=str(tmp_path / "bag"))])
+    assert node.writer is not None
+    node.writer.add_topic("/a", "std_msgs/msg/String")
+    held = [(b"\x00\x01\x00\x00\x01\x00\x00\x00\x00", {"received_timestamp": i + 1}) for i in range(3)]
+
+    def full(self: BagWriter, *a: object, **k: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(BagWriter, "write_batch", full)
+    sink = _Sink(node, "/a")
+    sink.take = lambda _type, _raw: held.pop(0) if held else None
+    node.sinks["/a"] = sink
+    node._drain_order = [sink]
+    node.drain()
+    assert node.writer is None and node.error is not None and "No space left" in node.error
+    node.finish()
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)

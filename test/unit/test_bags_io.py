@@ -162,6 +162,68 @@ def test_sequence_gap_counter() -> None:
     assert g3.lost == 0
 
 
+def test_update_many_counts_what_the_per_message_updates_count() -> None:
+    """The recorder's per-pass accounting (fast path for one stream, else message by message)."""
+    rng = np.random.default_rng(3)
+    cases: list[tuple[list[int | None], int]] = [
+        ([1, 2, 3, 5, 6, 9, 10, 11, 14], 1),  # gaps, one publisher
+        ([1, 1, 2, 2, 3, 5, 4, 6, 6], 2),  # two publishers interleaved
+        ([1, 2, 40, 3, 41, 42, 4], 2),  # a second publisher that matched late
+        ([5, 6, 7, 1, 2, 3, 9], 1),  # a restarted publisher
+        ([None, None, 3, 4, None, 8], 1),  # an rmw without sequence numbers, then with
+        ([7, 7, 8, 10], 1),  # a repeated number
+    ]
+    for _ in range(30):
+        seqs = np.cumsum(rng.integers(1, 4, size=int(rng.integers(5, 200)))).tolist()
+        cases.append((seqs, 1))
+    for seqs, pubs in cases:
+        ref = SequenceGapCounter()
+        found = [ref.update(s, pubs) for s in seqs]
+        for cut in (1, 2, 3, 7, len(seqs)):
+            g = SequenceGapCounter()
+            got = [g.update_many(seqs[i : i + cut], pubs) for i in range(0, len(seqs), cut)]
+            assert g.lost == ref.lost and g.received == ref.received, (seqs, cut)
+            assert sum(got) == sum(found), (seqs, cut)
+
+
+def test_write_batch_records_what_single_writes_record(tmp_path: Path) -> None:
+    """The logger's block writes: same messages, log and publish times, sequence numbers and
+    per-topic counts as one write() per message, in a file mcap and rosbags read."""
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    msgs = _messages(40)
+    bags = {}
+    for how in ("single", "batch"):
+        w = BagWriter(tmp_path / how, chunk_size=4096)
+        for topic, t in TYPES.items():
+            w.add_topic(topic, t)
+        for block in range(0, 40, 7):
+            for k, topic in enumerate(TYPES):
+                idx = range(block, min(block + 7, 40))
+                lt = [1_000_000_000 + i * 10_000_000 + k for i in idx]
+                pt = [0 if i % 3 == 0 else t - 500 for i, t in zip(idx, lt, strict=True)]
+                data = [msgs[topic][i] for i in idx]
+                if how == "single":
+                    for a, d, b in zip(lt, data, pt, strict=True):
+                        w.write(topic, a, d, b)
+                else:
+                    w.write_batch(topic, lt, data, pt)
+        w.close()
+        with open(tmp_path / how / f"{how}_0.mcap", "rb") as f:
+            rows = sorted(
+                (c.topic, m.log_time, m.publish_time, m.sequence, bytes(m.data))
+                for _, c, m in make_reader(f).iter_messages()
+            )
+        with AnyReader([tmp_path / how]) as r:
+            n_rosbags = sum(1 for _ in r.messages())
+        meta = Bag(tmp_path / how).metadata_yaml()
+        assert meta is not None
+        bags[how] = (rows, n_rosbags, [t["message_count"] for t in meta["topics_with_message_count"]])
+    assert bags["batch"] == bags["single"]
+    assert len(bags["batch"][0]) == 40 * len(TYPES) == bags["batch"][1]
+
+
 def test_truncated_bag_is_refused_then_recovered(tmp_path: Path) -> None:
     _write(tmp_path / "t", n=300)
     mcap = tmp_path / "t" / "t_0.mcap"
