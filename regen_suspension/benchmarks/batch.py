@@ -185,16 +185,28 @@ def batch_full_car_wall(quick: bool) -> Measurement:
         setup_short = min(r[0] for r in runs)
         per_step = min(r[1] for r in runs)
         steps = runs[0][2]
-        # the roads of a 60-s run: their set-up, and the wheel-height blocks (RoadBlocks.BLOCK steps
-        # each) after the first one, which the timed span does not reach
+        # the roads of a 60-s run: their set-up, and the wheel-height blocks (RoadBlocks.BLOCK + 1 steps
+        # each) after the first one, which the timed span does not reach: read in order on new roads
+        # (a road's stream caches what it generated: a second read of the same block is nearly free)
         veh = build_vehicle(_cars(1, 60.0)[0])
         road60 = best_of(lambda: [build_vehicle_road(c, veh) for c in _cars(5, 60.0)]) / 5
         road_short = best_of(lambda: [build_vehicle_road(c, veh) for c in _cars(5, span)]) / 5
-        roads = [build_vehicle_road(c, veh) for c in _cars(5, 60.0)]
-        block = best_of(lambda: [RoadBlocks(r)[RoadBlocks.BLOCK + 1] for r in roads]) / 5
         n60 = round(60.0 / _DT)
         extra_blocks = -(-(n60 + 1) // (RoadBlocks.BLOCK + 1)) - 1
-        setup = setup_short + n_cars * (road60 - road_short + extra_blocks * block)
+
+        def later_blocks() -> float:
+            """Seconds per car of the blocks after the first of a 60-s road."""
+            rbs = [RoadBlocks(build_vehicle_road(c, veh)) for c in _cars(5, 60.0)]
+            for rb in rbs:
+                rb[0]  # the first block is in the measured set-up
+            t0 = time.perf_counter()
+            for rb in rbs:
+                for b in range(1, extra_blocks + 1):
+                    rb[b * (RoadBlocks.BLOCK + 1)]
+            return (time.perf_counter() - t0) / 5
+
+        blocks = min(later_blocks() for _ in range(_REPEATS))
+        setup = setup_short + n_cars * (road60 - road_short + blocks)
         wall = setup + n60 * per_step
         one = best_of(lambda: run_batch(_cars(1, span)[0]))
     ref = one / span * 60.0 * n_cars
@@ -212,7 +224,7 @@ def batch_full_car_wall(quick: bool) -> Measurement:
             "loop_s_for_60s": n60 * per_step,
             "setup_s_incl_60s_roads": setup,
             "road_60s_per_car_s": road60,
-            "road_block_per_car_s": block,
+            "road_later_blocks_per_car_s": blocks,
             "road_blocks_after_the_first": extra_blocks,
             "measured_span_s": span,
         },

@@ -67,6 +67,7 @@ __all__ = [
     "STATE_MACHINE",
     "STEP",
     "battery_step",
+    "coupled_reply",
     "run_lanes",
     "vehicle_advance",
     "vehicle_excitation",
@@ -172,13 +173,13 @@ SC_NAMES: tuple[str, ...] = (
     "q_in", "f_n", "pc_x", "f_void", "q_b", "loss_valves", "dv_cav", "s_valves", "p_a", "wm", "omega0", "dg0",
     "w_e", "E", "i0_re", "i0_im", "i1_re", "i1_im", "iavg_re", "iavg_im", "mean_i2", "uavg_re", "uavg_im",
     "uref_re", "uref_im", "ir_re", "ir_im", "dia_re", "dia_im", "p_cond", "p_sw", "p_ctrl", "p_load", "i_pk",
-    "vl", "cl", "wf_end",
+    "vl", "cl", "wf_end", "p_a0", "th0",
 )  # fmt: skip
 (
     C_Q_IN, C_F_N, C_PC_X, C_F_VOID, C_Q_B, C_LOSS_V, C_DV_CAV, C_S_VAL, C_P_A, C_WM, C_OMEGA0, C_DG0,
     C_W_E, C_E, C_I0_RE, C_I0_IM, C_I1_RE, C_I1_IM, C_IAVG_RE, C_IAVG_IM, C_MI2, C_UAVG_RE, C_UAVG_IM,
     C_UREF_RE, C_UREF_IM, C_IR_RE, C_IR_IM, C_DIA_RE, C_DIA_IM, C_P_COND, C_P_SW, C_P_CTRL, C_P_LOAD, C_I_PK,
-    C_VL, C_CL, C_WF_END,
+    C_VL, C_CL, C_WF_END, C_PA0, C_TH0,
 ) = range(NPF + NSF, NPF + NSF + len(SC_NAMES))  # fmt: skip
 NSC = len(SC_NAMES)
 #: the float row of a lane in ``fa``: parameters, state, scratch
@@ -217,6 +218,9 @@ OUT_FLOAT: tuple[str, ...] = (
 ) = range(len(OUT_FLOAT))  # fmt: skip
 NOF = len(OUT_FLOAT)
 
+#: what :func:`run_lanes` does with a lane's state (float ``S_*``, int ``J_*``) before a ``STEP``
+NO_SNAPSHOT, SAVE, RESTORE = 0, 1, 2
+
 _CAV_BIT = 1 << 7  # FaultCode.CAVITATION
 _OVP_BIT = 1 << 6  # FaultCode.OVERPRESSURE
 
@@ -224,18 +228,26 @@ _OVP_BIT = 1 << 6  # FaultCode.OVERPRESSURE
 # ---------------------------------------------------------------------------------- tables
 @_inline
 def _lookup(
-    tf: Any, bk: Any, off: int, n: int, boff: int, x0: float, iw: float, nb: int, ia: Any, j: int, c: int, xq: float
+    tf: Any, bk: Any, off: int, n: int, boff: int, x0: float, iw: float, nb: int, ia: Any, j: int, c: int,
+    c2: int, xq: float,
 ) -> tuple[float, float]:  # fmt: skip
     """``MonotoneTable.eval_slope(xq)`` of the lane's table at ``off`` (n knots): value and slope.
 
     The padded knots ``tf[0, off] = -inf``, ``tf[0, off + 1 …]`` the knots, ``tf[0, off + n + 1] = +inf``.
     The interval ``tf[0, i] <= xq < tf[0, i + 1]`` (what ``bisect_right`` locates) is the query site's
-    last one (``ia[j, c]``) when it still brackets ``xq``; otherwise it is bisected between the
+    last one (``ia[j, c]``) when it still brackets ``xq``, else the last one of the related site
+    ``c2`` of the same table (``c2 == c``: none); otherwise it is bisected between the
     bounds of ``xq``'s bucket: ``nb`` uniform buckets from ``x0`` (``iw`` = buckets per unit of x),
     ``bk[boff + b]`` the last knot at or below bucket b's lower edge. The linear piece is the
-    interval clipped to the first/last one (linear extrapolation).
+    interval clipped to the first/last one (linear extrapolation). The hints change the time only:
+    any bracketing interval is the one ``bisect_right`` gives.
     """
     i = ia[j, c]
+    if not (tf[0, i] <= xq and xq < tf[0, i + 1]) and c2 != c:
+        i2 = ia[j, c2]
+        if tf[0, i2] <= xq and xq < tf[0, i2 + 1]:
+            i = i2
+            ia[j, c] = i
     if not (tf[0, i] <= xq and xq < tf[0, i + 1]):
         t = (xq - x0) * iw
         if not t >= 0.0:  # also NaN
@@ -273,7 +285,19 @@ def _table(tab: int, tf: Any, bk: Any, fa: Any, ia: Any, j: int, c: int, xq: flo
     """:func:`_lookup` of the lane's table number ``tab`` (T_NODE … T_PV)."""
     return _lookup(
         tf, bk, ia[j, I_T_OFF + tab], ia[j, I_T_N + tab], ia[j, I_T_B + tab], fa[j, F_T_X0 + tab],
-        fa[j, F_T_IW + tab], ia[j, I_T_NB + tab], ia, j, c, xq,
+        fa[j, F_T_IW + tab], ia[j, I_T_NB + tab], ia, j, c, c, xq,
+    )  # fmt: skip
+
+
+@_inline
+def _node(tf: Any, bk: Any, fa: Any, ia: Any, j: int, c: int, c2: int, xq: float) -> tuple[float, float]:
+    """:func:`_lookup` of the node table ``H(q)`` at query site ``c``, the interval of site ``c2`` its second
+    hint (the rotor's three queries of a step lie close together: the predictor's, the corrector's,
+    the final speed's)."""
+    tab = T_NODE
+    return _lookup(
+        tf, bk, ia[j, I_T_OFF + tab], ia[j, I_T_N + tab], ia[j, I_T_B + tab], fa[j, F_T_X0 + tab],
+        fa[j, F_T_IW + tab], ia[j, I_T_NB + tab], ia, j, c, c2, xq,
     )  # fmt: skip
 
 
@@ -763,17 +787,25 @@ def _drive(j: int, w: float, h: float, bridge: bool, zs: float, zu: float, fa: A
 # ---------------------------------------------------------------------------------- corner
 @_inline
 def _lane_first(
-    j: int, v: float, dt: float, zs: float, zu: float, fa: Any, ia: Any, tf: Any, bk: Any
+    j: int, v: float, dt: float, zs: float, zu: float, fa: Any, ia: Any, tf: Any, bk: Any, snap: int
 ) -> bool:  # fmt: skip
     """``Corner._advance`` up to the drive: the cylinder (``Corner._cylinder``), the accumulator at the
     step midpoint and the rotor predictor, then :func:`_drive` at the predicted speed. True: the lane
-    waits for its diode bridge."""
+    waits for its diode bridge.
+
+    The accumulator pressure at the step start and the predictor's tanh(Ω_0/ω_s) depend on the state
+    only: ``SAVE`` keeps them in the scratch row, ``RESTORE`` (the same state, restored) reuses them."""
     p_vap = fa[j, F_P_VAP]
     A_p = fa[j, F_A_P]
     A_r = fa[j, F_A_R]
     A_a = fa[j, F_A_A]
     v_cav = fa[j, S_V_CAV]
-    p_a0 = _pressure(fa, j, fa[j, S_V_GAS])
+    if snap == RESTORE:
+        p_a0 = fa[j, C_PA0]
+    else:
+        p_a0 = _pressure(fa, j, fa[j, S_V_GAS])
+        if snap == SAVE:
+            fa[j, C_PA0] = p_a0
     # Corner._cylinder: phase-averaged cylinder over the step, cavitation aware
     if v >= 0.0:
         d = A_p * v
@@ -847,8 +879,13 @@ def _lane_first(
     c_2 = fa[j, F_C_2]
     omega0 = fa[j, S_OMEGA]
     wm = omega0
-    dp, dH = _table(T_NODE, tf, bk, fa, ia, j, H_NODE0, q_in - V_g * wm)
-    th = math.tanh(wm / w_s)
+    dp, dH = _node(tf, bk, fa, ia, j, H_NODE0, H_NODE2, q_in - V_g * wm)
+    if snap == RESTORE:
+        th = fa[j, C_TH0]
+    else:
+        th = math.tanh(wm / w_s)
+        if snap == SAVE:
+            fa[j, C_TH0] = th
     g = -V_g * dp + fa[j, S_T_PRED] + t_st * th + c_m * wm + c_2 * wm * wm
     dg = a + fa[j, F_VG2] * dH + fa[j, S_K_PRED] + fa[j, F_TST_WS] * (1.0 - th * th) + c_m + 2.0 * c_2 * wm
     wm -= g / dg
@@ -921,18 +958,18 @@ def _lane_second(
     c_2 = fa[j, F_C_2]
     q_in = fa[j, C_Q_IN]
     wm = w
-    dp, dH_c = _table(T_NODE, tf, bk, fa, ia, j, H_NODE1, q_in - V_g * wm)
+    dp, dH_c = _node(tf, bk, fa, ia, j, H_NODE1, H_NODE0, q_in - V_g * wm)
     th = math.tanh(wm / w_s)
     g = a * (wm - omega0) - V_g * dp + t_m + t_st * th + c_m * wm + c_2 * wm * abs(wm)
     dg = a + fa[j, F_VG2] * dH_c + fa[j, F_TST_WS] * (1.0 - th * th) + c_m + 2.0 * c_2 * abs(wm) + k_m
     wm -= g / dg
     omega1 = 2.0 * wm - omega0
-    dp, dH = _table(T_NODE, tf, bk, fa, ia, j, H_NODE2, q_in - V_g * wm)
+    dp, dH = _node(tf, bk, fa, ia, j, H_NODE2, H_NODE1, q_in - V_g * wm)
     if omega1 < 0.0:
         # the rotor stops within the step: Coulomb friction holds it (pump turns one way)
         omega1 = 0.0
         wm = 0.5 * omega0
-        dp, dH = _table(T_NODE, tf, bk, fa, ia, j, H_NODE2, q_in - V_g * wm)
+        dp, dH = _node(tf, bk, fa, ia, j, H_NODE2, H_NODE1, q_in - V_g * wm)
         t_loss = V_g * dp - t_m + a * omega0 * 0.5 if wm > 0.0 else 0.0
     else:
         # the loss torque that closes the discrete rotor balance
@@ -1151,10 +1188,6 @@ def _lane_sm(j: int, fa: Any, ia: Any, meas: Any, of: Any, ob: Any, oi: Any) -> 
 STEP, FINISH, STATE_MACHINE = 0, 1, 2
 
 
-#: what :func:`run_lanes` does with a lane's state (float ``S_*``, int ``J_*``) before a ``STEP``
-NO_SNAPSHOT, SAVE, RESTORE = 0, 1, 2
-
-
 @_jit
 def run_lanes(
     mode: int, lanes: Any, x: Any, v: Any, v_exc: Any, zs: Any, zu: Any, dt: float, fa: Any, ia: Any, tf: Any,
@@ -1192,7 +1225,7 @@ def run_lanes(
                     fa[j, NPF + c] = sf[j, c]
                 for c in range(NSI):
                     ia[j, NPI + c] = si[j, c]
-            if _lane_first(j, v[j], dt, zs[j], zu[j], fa, ia, tf, bk):
+            if _lane_first(j, v[j], dt, zs[j], zu[j], fa, ia, tf, bk, snap):
                 need[j] = True
                 n_need += 1
                 continue
@@ -1204,6 +1237,26 @@ def run_lanes(
         else:
             _lane_sm(j, fa, ia, meas, of, ob, oi)
     return n_need, n_due
+
+
+# ---------------------------------------------------------------------------------- coupling reply
+@_jit
+def coupled_reply(
+    out: Any, trial: Any, fixed: Any, vbar: Any, dt: float, force: Any, slope: Any, p_damper: Any, p_dc: Any
+) -> None:  # fmt: skip
+    """``CoupledReply`` of every lane from the float output rows (``of``) of the step just taken
+    (``out``), of the step before as first integrated (``trial``) and as corrected with the realised
+    mean velocity ``vbar`` (``fixed``): the force with the impulse defect
+    ε = F̄_fixed − (F_trial + s_trial·(v̄ − v_trial)), the slope, and the damper and DC powers with the
+    energy corrections ΔE/dt, ΔE = (P_fixed − P_trial)·dt (``CouplingCorrector``'s operations, in order)."""
+    for j in range(out.shape[0]):
+        eps = fixed[j, O_FORCE_MEAN] - (trial[j, O_FORCE] + trial[j, O_SLOPE] * (vbar[j] - trial[j, O_STROKE_V]))
+        d_pd = (fixed[j, O_P_DAMPER] - trial[j, O_P_DAMPER]) * dt
+        d_pdc = (fixed[j, O_P_DC] - trial[j, O_P_DC]) * dt
+        force[j] = out[j, O_FORCE] + eps
+        slope[j] = out[j, O_SLOPE]
+        p_damper[j] = out[j, O_P_DAMPER] + d_pd / dt
+        p_dc[j] = out[j, O_P_DC] + d_pdc / dt
 
 
 # ---------------------------------------------------------------------------------- vehicle

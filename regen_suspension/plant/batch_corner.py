@@ -407,6 +407,20 @@ class BatchCorner:
         self._due = np.zeros(B, dtype=bool)
         self._zeros = np.zeros(B)
         self._no_lanes = np.zeros(0, dtype=np.int64)
+        self._ring: list[tuple[FloatArray, IntArray, BoolArray]] = []
+        self._ring_at = 0
+
+    def reuse_outputs(self, n: int) -> None:
+        """Write the outputs of the steps into a ring of ``n`` preallocated arrays instead of new ones:
+        a step's :class:`CornerOutputs` then holds until ``n`` more steps (or corrections) were taken
+        (the batched run loop keeps three: the step before, its correction and the new step). ``0``: a
+        new set of arrays every step (the default)."""
+        B = self.B
+        self._ring = [
+            (np.empty((B, K.NOF)), np.empty((B, K.NOI), dtype=np.int64), np.empty((B, K.NOB), dtype=np.bool_))
+            for _ in range(int(n))
+        ]
+        self._ring_at = 0
 
     @property
     def sm_state(self) -> IntArray:
@@ -556,9 +570,14 @@ class BatchCorner:
                 raise ValueError("body_velocity_mps/hub_velocity_mps: skyhook and groundhook need them")
             zs = zu = self._zeros
         B = self.B
-        of = np.empty((B, K.NOF))
-        oi = np.empty((B, K.NOI), dtype=np.int64)
-        ob = np.empty((B, K.NOB), dtype=np.bool_)
+        if self._ring:
+            # preallocated (reuse_outputs): no new pages to fault in every step
+            of, oi, ob = self._ring[self._ring_at]
+            self._ring_at = (self._ring_at + 1) % len(self._ring)
+        else:
+            of = np.empty((B, K.NOF))
+            oi = np.empty((B, K.NOI), dtype=np.int64)
+            ob = np.empty((B, K.NOB), dtype=np.bool_)
         need, due = self._need, self._due
         no = self._no_lanes
         args = (x, v, v_exc, zs, zu, dt, self.fa, self.ia, self._tf, self._bk, self.meas, of, ob, oi, need, due)
@@ -699,6 +718,12 @@ class CornerOutputs(Mapping[str, Any]):
 
     def __init__(self, of: FloatArray, oi: IntArray, ob: BoolArray) -> None:
         self._arrays: tuple[Any, Any, Any] = (of, oi, ob)
+
+    @property
+    def rows(self) -> FloatArray:
+        """The float output rows ``(B, len(OUT_FLOAT))`` (a column per float field, as the kernel writes them)."""
+        of: FloatArray = self._arrays[0]
+        return of
 
     def __getitem__(self, name: str) -> Any:
         kind, col = _OUT_AT[name]

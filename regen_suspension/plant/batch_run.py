@@ -159,24 +159,32 @@ class _Group:
         )
 
     def row(self, k: int) -> FloatArray:
-        """Wheel heights of step k, ``(n_members, n_corners)`` (blocks of RoadBlocks.BLOCK steps)."""
+        """Wheel heights of step k, ``(n_members, n_corners)``: sub-blocks of up to :data:`_SUB_BLOCK` steps
+        gathered from each road's :class:`RoadBlocks` block (``RoadBlocks.BLOCK`` steps, the numbers of
+        ``VehicleRoad.heights`` whatever the block origin), so that the gathered rows stay a few MB."""
         j = k - self._k0
         if not 0 <= j < self._blk.shape[0]:
-            n = RoadBlocks.BLOCK
+            n = _SUB_BLOCK
             self._k0 = k
-            rows = []
+            parts = []
             for rb in self.roads:
                 if rb._array is not None:
-                    a = rb._array[k : k + n + 1]
-                    if a.shape[0] < n + 1:
-                        a = np.concatenate([a, np.repeat(a[-1:], n + 1 - a.shape[0], axis=0)])
-                    rows.append(a)
+                    a = rb._array[k : k + n]
+                    if a.shape[0] < n:
+                        a = np.concatenate([a, np.repeat(a[-1:], n - a.shape[0], axis=0)])
+                    parts.append(a)
                 else:
-                    rb[k]  # the same block RoadBlocks computes (the same numbers as VehicleRoad.heights)
-                    rows.append(rb._blk)
-            self._blk = np.ascontiguousarray(np.stack(rows, axis=1), dtype=np.float64)
+                    rb[k]  # the road's block holding step k (computed from k if it does not)
+                    j0 = k - rb._k0
+                    parts.append(rb._blk[j0 : j0 + n])
+            m = min(a.shape[0] for a in parts)
+            self._blk = np.ascontiguousarray(np.stack([a[:m] for a in parts], axis=1), dtype=np.float64)
             j = 0
         return self._blk[j]
+
+
+#: steps of wheel heights gathered at a time for a group's cars (1,000 cars: 8 MB)
+_SUB_BLOCK = 256
 
 
 class _Battery:
@@ -301,6 +309,8 @@ def run_batched(
             lane_t.append(tkeys[key2])
             semi.append(damping["damping.mode"] in ("skyhook", "groundhook"))
     corners = BatchCorner.from_corners(templates, lane_t)
+    # the outputs live in three preallocated sets: the step before (trial), its correction, the new step
+    corners.reuse_outputs(3)
     semi_any = any(semi)
     # fault schedules: (first step, lane, code, duration)
     sched: dict[int, list[tuple[int, int, float]]] = {}
@@ -334,7 +344,12 @@ def run_batched(
     vh = np.zeros(N * n_c)
     prev: tuple[FloatArray, FloatArray] | None = None
     trial: CornerOutputs | None = None
-    x_prev = zero = np.zeros(N * n_c)
+    fixed: CornerOutputs | None = None
+    prev_trial: CornerOutputs | None = None
+    vbar = zero = np.zeros(N * n_c)
+    x_prev = zero
+    # the reply (force, slope, damper and DC power), two sets: the recorder and the hook see one step's
+    reply = [tuple(np.empty(N * n_c) for _ in range(4)) for _ in range(2)]
     flags_prev = np.zeros(N * n_c, dtype=np.int64)
     faults: list[dict[str, int]] = [{} for _ in range(N)]
     no_sub = np.zeros(N * n_c, dtype=bool)
@@ -352,11 +367,8 @@ def run_batched(
             if trial is not None and corners.can_correct:
                 vbar = (x - x_prev) / dt
                 fixed = corners.correct(vbar)
-                eps = fixed["force_mean"] - (trial["force"] + trial["force_slope"] * (vbar - trial["stroke_velocity"]))
-                d_e_pd = (fixed["power_damper"] - trial["power_damper"]) * dt
-                d_e_pdc = (fixed["power_dc"] - trial["power_dc"]) * dt
             else:
-                eps = d_e_pd = d_e_pdc = zero
+                fixed = None
             for lane, code, dur in sched.get(k, ()):
                 corners.inject_fault(lane, code, dur)
             if prev is not None:
@@ -365,6 +377,7 @@ def run_batched(
                 vh = (vh + 0.5 * (prev[1] + a_h) * dt) * leak
             prev = (a_b, a_h)
             out = corners.step_corrected(x, xv, dt, vb if semi_any else None, vh if semi_any else None, a_b - a_h)
+            prev_trial = trial
             trial, x_prev = out, x
             f = out["fault_flags"]
             new = f & ~flags_prev
@@ -377,8 +390,12 @@ def run_batched(
                             d[name] = d.get(name, 0) + 1
             flags_prev = f
             # the reply (CoupledReply): the previous step's impulse defect and energy corrections added
-            force, slope = out["force"] + eps, out["force_slope"]
-            p_d, p_dc = out["power_damper"] + d_e_pd / dt, out["power_dc"] + d_e_pdc / dt
+            if fixed is not None and prev_trial is not None:
+                force, slope, p_d, p_dc = reply[k % 2]
+                K.coupled_reply(out.rows, prev_trial.rows, fixed.rows, vbar, dt, force, slope, p_d, p_dc)
+            else:
+                force, slope = out["force"] + zero, out["force_slope"]
+                p_d, p_dc = out["power_damper"] + zero / dt, out["power_dc"] + zero / dt
             if on_step is not None:
                 on_step(BatchStep(k, x, a_b, z_hub, road_m, out, p_d, p_dc))
             for g in groups:
@@ -400,7 +417,7 @@ def run_batched(
                     None if p_load is None else np.append(p_load, 0.0),
                 )
             else:
-                rec.record(_Exc(a_b, z_hub, road_m), force, p_d, p_dc, no_sub, p_load)
+                rec.record(_Exc(a_b, z_hub, road_m), force, p_d, p_dc, None, p_load)
             battery.step(p_bus.reshape(N, n_c).sum(axis=1), dt)
             if progress is not None and (k + 1) % every == 0:
                 progress((k + 1) * dt)
