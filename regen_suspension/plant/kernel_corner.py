@@ -101,16 +101,33 @@ def _compiled(*args: Any) -> Any:
     try:
         sig = tuple(d.typeof_pyval(a) for a in args)
         if sig not in d.overloads:
-            with _compile_lock():
-                d.compile(sig)  # numba's on-disk cache first: another process may just have written it
+            if _on_disk(d, sig):
+                d.compile(sig)  # a load: numba writes its cache files whole (temporary name, then rename)
+            else:
+                with _compile_lock():
+                    d.compile(sig)  # numba's on-disk cache first: another process may just have written it
         return d.overloads[sig].entry_point
     except (AttributeError, KeyError, TypeError):  # a plain Python function (numba disabled)
         return d
 
 
+def _on_disk(d: Any, sig: tuple[Any, ...]) -> bool:
+    """Whether numba's on-disk cache holds this overload already (then loading it needs no lock: four
+    corner nodes starting together load it side by side instead of one after the other).
+
+    Reads the cache index the way the dispatcher does (``Cache._index_key``, numba 0.6x); any
+    surprise in numba's internals answers False, i.e. the locked path."""
+    try:
+        cache = d._cache
+        key = cache._index_key(sig, d.targetctx.codegen())
+        return key in cache._cache_file._load_index()
+    except (AttributeError, TypeError, ValueError, OSError, EOFError):
+        return False
+
+
 @contextlib.contextmanager
 def _compile_lock() -> Iterator[None]:
-    """One process of this user at a time compiles (or loads) the kernel: four corner nodes started
+    """One process of this user at a time compiles the kernel (on a cache miss): four corner nodes started
     together on a cold cache (a fresh colcon install) compile it once, not four times in parallel
     (≈ 25 s each on a shared core), and the others then load what the first one cached."""
     path = os.path.join(tempfile.gettempdir(), f"regen_suspension-kernel-{os.getuid()}.lock")
