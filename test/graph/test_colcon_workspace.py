@@ -63,6 +63,12 @@ def test_colcon_builds_both_packages(tmp_path: Path, ros_env: dict[str, str]) ->
 
     install = ws / "install"
     scripts = install / "regen_suspension" / "lib" / "regen_suspension"
+    # The corner's compiled kernel: a fresh install compiles it on its first start (~40 s of CPU, the
+    # same compile tools/setup.sh does for the repository). The test seeds the install with the
+    # repository's cache instead: same source bytes and mtime (tar and setuptools keep them), so numba
+    # takes it as fresh, and the check after the run (the index untouched) shows it was used.
+    installed_plant = next(install.glob("regen_suspension/lib/python3*/site-packages/regen_suspension/plant"))
+    seeded = _seed_kernel_cache(REPO / "regen_suspension" / "plant", installed_plant)
     assert (scripts / "regen-suspension").exists(), f"console scripts not in {scripts}"
     index = install / "regen_suspension" / "share" / "ament_index" / "resource_index" / "packages"
     assert (index / "regen_suspension").exists()
@@ -93,3 +99,21 @@ def test_colcon_builds_both_packages(tmp_path: Path, ros_env: dict[str, str]) ->
     assert "corner fl: prototype" in r.stdout + r.stderr  # the controller's start-up line
     summary = json.loads((tmp_path / "up.json").read_text())
     assert summary["extra"]["complete"] and summary["steps"] == 1000
+    # the installed corners loaded the seeded kernel (a stale cache would have been compiled and rewritten)
+    assert seeded and all(p.stat().st_mtime_ns == t for p, t in seeded.items()), "the seeded kernel was recompiled"
+
+
+def _seed_kernel_cache(src: Path, dst: Path) -> dict[Path, int]:
+    """Copy the kernel module's numba cache (``__pycache__/_batch_kernels.*.nbi|nbc``) from ``src`` to
+    ``dst``; returns the copied index files with their mtimes (ns)."""
+    import shutil
+
+    assert (src / "_batch_kernels.py").read_bytes() == (dst / "_batch_kernels.py").read_bytes()
+    assert int((src / "_batch_kernels.py").stat().st_mtime) == int((dst / "_batch_kernels.py").stat().st_mtime)
+    (dst / "__pycache__").mkdir(exist_ok=True)
+    out: dict[Path, int] = {}
+    for f in (src / "__pycache__").glob("_batch_kernels.*.nb[ic]"):
+        shutil.copy2(f, dst / "__pycache__" / f.name)
+        if f.suffix == ".nbi":
+            out[dst / "__pycache__" / f.name] = (dst / "__pycache__" / f.name).stat().st_mtime_ns
+    return out
