@@ -108,6 +108,11 @@ def _seed_kernel_cache(src: Path, dst: Path) -> dict[Path, int]:
     ``dst``; returns the copied index files with their mtimes (ns)."""
     import shutil
 
+    # make sure the repository's own cache is current (a no-op when it is: tools/setup.sh compiled it)
+    warm = (
+        "from regen_suspension.plant.batch_run import run_batched\nfrom regen_suspension.plant.run import RunConfig\n"
+    )
+    subprocess.run([sys.executable, "-c", warm + "run_batched([RunConfig(duration_s=0.01)])"], cwd=REPO, check=True)
     assert (src / "_batch_kernels.py").read_bytes() == (dst / "_batch_kernels.py").read_bytes()
     assert int((src / "_batch_kernels.py").stat().st_mtime) == int((dst / "_batch_kernels.py").stat().st_mtime)
     (dst / "__pycache__").mkdir(exist_ok=True)
