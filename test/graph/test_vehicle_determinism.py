@@ -59,40 +59,6 @@ def test_distributed_run_equals_the_batch_library(ros_domain: int, tmp_path: Pat
     assert math.isfinite(dist["total_eta_g"])
 
 
-def test_full_battery_switches_the_corners_to_the_dissipative_load(ros_domain: int, tmp_path: Path) -> None:
-    """§2.1.2: with the battery full, both ECUs divert their corners' power to the dissipative load."""
-    import yaml
-
-    from regen_suspension.config import load_yaml
-
-    params = load_yaml(REPO / "config" / "nodes.yaml")
-    params["/road_vehicle"]["ros__parameters"]["battery.initial_soc"] = 0.995
-    cfg = tmp_path / "full_battery.yaml"
-    cfg.write_text(yaml.safe_dump(params))
-    # 8 s: long enough that a slow DDS match of a /faults writer still lands in the log
-    s = _up(ros_domain, tmp_path, "--config", str(cfg), "--duration", "8")
-    log = s["extra"]["fault_log"]
-    raised = [ln for ln in log if "RAISED BATTERY_FULL" in ln]
-    assert any("front" in ln for ln in raised) and any("rear" in ln for ln in raised), log
-    # the plant routes every corner's generated DC power to the load from step 0 (battery full)
-    assert sum(s["energy_load_J"]) > 1.0, s["energy_load_J"]
-    for e_dc, e_load in zip(s["energy_dc_J"], s["energy_load_J"], strict=True):
-        assert e_load >= e_dc - 1e-9  # only what the inverters drew stays on the bus
-    # no charge accepted: SOC can only fall (the inverters still draw their losses from the bus)
-    assert 0.99 < s["battery_soc"] <= 0.995 + 1e-9
-
-
-def test_single_process_run_equals_the_batch_library_too(ros_domain: int, tmp_path: Path) -> None:
-    """Same physics whatever the process layout: all nodes on one executor = batch."""
-    from regen_suspension.plant.run import Summary, run_batch, run_config_from_params
-
-    s = _up(ros_domain, tmp_path, "--single-process", "--duration", "3", "--deadline", "20")
-    assert s["extra"]["single_process"] and s["extra"]["clean_shutdown"]
-    d = Summary(**{k: v for k, v in s.items() if k in Summary.__dataclass_fields__}).physics_vector()
-    b = run_batch(run_config_from_params("nodes", {"duration": 3.0})).physics_vector()
-    np.testing.assert_allclose(d, b, rtol=1e-6, atol=1e-12)
-
-
 # Every damping law, a fault injected at a sim time and a full battery: three runs cover them.
 _CASES: dict[str, dict[str, Any]] = {
     "laws_a": {
@@ -140,7 +106,8 @@ def test_up_single_process_and_batch_agree_for_every_law_fault_and_full_battery(
     from regen_suspension.plant.run import Summary
 
     cfg, extra = _case_file(tmp_path, case)
-    common = ["--config", str(cfg), "--duration", "3", *extra]
+    # full battery: 8 s, long enough that a slow DDS match of a /faults writer still lands in the log
+    common = ["--config", str(cfg), "--duration", "8" if case == "full_battery" else "3", *extra]
     dist = _up(ros_domain, tmp_path, *common, "--deadline", "20")
     single = _up(ros_domain, tmp_path, *common, "--deadline", "20", "--single-process")
     batch = _up(ros_domain, tmp_path, *common, "--batch")
@@ -157,7 +124,16 @@ def test_up_single_process_and_batch_agree_for_every_law_fault_and_full_battery(
         assert batch["faults"].get("OVERCURRENT", 0) >= 1
         assert dist["faults"].get("OVERCURRENT", 0) >= 1
     if case == "full_battery":
-        assert sum(batch["energy_load_J"]) > 1.0 and batch["battery_soc"] <= 0.995 + 1e-12
+        # §2.1.2: with the battery full, both ECUs divert their corners' power to the dissipative load
+        raised = [ln for ln in dist["extra"]["fault_log"] if "RAISED BATTERY_FULL" in ln]
+        assert any("front" in ln for ln in raised) and any("rear" in ln for ln in raised), dist["extra"]
+        for run in (dist, batch):
+            # the plant routes every corner's generated DC power to the load from step 0 (battery full)
+            assert sum(run["energy_load_J"]) > 1.0, run["energy_load_J"]
+            for e_dc, e_load in zip(run["energy_dc_J"], run["energy_load_J"], strict=True):
+                assert e_load >= e_dc - 1e-9  # only what the inverters drew stays on the bus
+            # no charge accepted: SOC can only fall (the inverters still draw their losses from the bus)
+            assert 0.99 < run["battery_soc"] <= 0.995 + 1e-9
 
 
 def test_pace_holds_the_requested_real_time_factor(ros_domain: int, tmp_path: Path) -> None:
