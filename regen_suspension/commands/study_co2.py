@@ -18,6 +18,20 @@ def _eta_g_arg(text: str) -> float | str:
     return value
 
 
+def _classes_arg(text: str) -> tuple[str, ...]:
+    """``C,E,H`` -> ``("C", "E", "H")``: ISO 8608 class letters, checked against ``config/road.yaml``."""
+    from regen_suspension.physics.road import iso_classes
+
+    known = iso_classes()
+    names = tuple(dict.fromkeys(n.strip().upper() for n in text.split(",") if n.strip()))
+    if not names:
+        raise argparse.ArgumentTypeError("give at least one ISO 8608 class, e.g. C,E")
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown road class {', '.join(unknown)} (known: {', '.join(known)})")
+    return names
+
+
 def register(study_sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = study_sub.add_parser(
         "co2",
@@ -39,6 +53,13 @@ def register(study_sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
         help="skip the check where Eq. 2.43 holds (quarter cars, 120 s per class: the wheels must stay on the road)",
     )
 
+    p.add_argument(
+        "--classes",
+        type=_classes_arg,
+        default=None,
+        metavar="A,B,...",
+        help="only these ISO 8608 road classes, comma-separated (default: all, A-H)",
+    )
     p.add_argument("--json", default=None, metavar="FILE", help="write the rows as JSON")
     p.set_defaults(func=run)
 
@@ -50,7 +71,9 @@ def run(args: argparse.Namespace) -> int:
     from regen_suspension.studies.co2 import co2_table
 
     model = args.eta_g == "model"
-    rows = co2_table(None if model else args.eta_g, check_range=not args.no_range_check, eta_g_model=model)
+    rows = co2_table(
+        None if model else args.eta_g, classes=args.classes, check_range=not args.no_range_check, eta_g_model=model
+    )
     head = f"{'class':<6}{'G_r [m/cycle]':>15}{'S_CO2 [g/km]':>14}{'thesis':>9}"
     if model:
         head += f"{'eta_g model':>13}{'band':>13}{'S_CO2 model':>13}"

@@ -30,12 +30,18 @@ def test_classes_where_the_wheels_lift_off_are_flagged_and_the_model_eta_g_is_of
 
 def test_study_co2_prints_the_flag(tmp_path: Path, capsys: object) -> None:
     js = tmp_path / "co2.json"
-    assert main(["study", "co2", "--eta-g", "0.5", "--json", str(js)]) == 0
+    # three classes (the range check simulates 120 s of quarter cars per class)
+    assert main(["study", "co2", "--eta-g", "0.5", "--classes", "c,E,H", "--json", str(js)]) == 0
     out = capsys.readouterr().out  # type: ignore[attr-defined]
     assert "OUTSIDE Eq. 2.43" in out
     rows = {r["road_class"]: r for r in json.loads(js.read_text())["rows"]}
     assert rows["C"]["in_range"] and not rows["E"]["in_range"] and not rows["H"]["in_range"]
-    assert rows["C"]["eta_g"] == 0.5
+    assert rows["C"]["eta_g"] == 0.5 and sorted(rows) == ["C", "E", "H"]
     with pytest.raises(SystemExit) as exc:  # argparse: one line naming --eta-g, exit 2
         main(["study", "co2", "--eta-g", "1.5"])
     assert exc.value.code == 2
+    with pytest.raises(SystemExit) as exc:
+        main(["study", "co2", "--classes", "C,Z"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err  # type: ignore[attr-defined]
+    assert "--classes" in err and "unknown road class Z" in err, err
