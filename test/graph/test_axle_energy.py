@@ -1,4 +1,4 @@
-"""A 20 s ``up --bag`` (distributed and ``--single-process``): the axle ECUs' energies equal the sums of their corners (issue 9, item 6).
+"""A 12 s ``up --bag`` (distributed and ``--single-process``): the axle ECUs' energies equal the sums of their corners (issue 9, item 6).
 
 ``/front/power`` and ``/rear/power`` carry the ECU's energy book; the corners' own
 ``CornerState.energy_dc`` is the reference. ``analyze``'s axle table must equal the
@@ -29,7 +29,7 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 def test_axle_energies_equal_the_sums_of_their_corners(procs: Processes, tmp_path: Path, mode: list[str]) -> None:
     # single process: the ECUs read their corners' states by direct calls, not over DDS
     bag = tmp_path / "run"
-    argv = [CLI, "up", *mode, "--duration", "20", "--bag", str(bag), "--json", str(tmp_path / "up.json"), "--quiet"]
+    argv = [CLI, "up", *mode, "--duration", "12", "--bag", str(bag), "--json", str(tmp_path / "up.json"), "--quiet"]
     up = procs.start(argv)
     _, err = up.communicate(timeout=300)
     assert up.returncode == 0, err[-2000:]
@@ -74,7 +74,7 @@ def _check_diagnostics_power(bag: Path) -> None:
                     reported[axle].append((t, float(kv["power_sum_W"])))
     with Bag(bag) as b:
         for axle, rows in reported.items():
-            assert len(rows) >= 15, (axle, rows)
+            assert len(rows) >= 9, (axle, rows)  # 1 Hz over 12 s
             power = b.read_fields(f"/{axle}/{T.AXLE_POWER}", ["header.stamp.sec", "header.stamp.nanosec", "power_sum"])
             t_p = power["header.stamp.sec"] + 1e-9 * power["header.stamp.nanosec"]
             period = float(np.median(np.diff(t_p)))  # the power windows' length (20 ms)

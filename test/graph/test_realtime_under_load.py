@@ -3,8 +3,8 @@
 The hogs (``while 1: pass``, one per core of the 2-core machines) are started and
 killed by the test. The run must close every step with the corners' own replies:
 zero deadline misses, zero fail-safe substitutions, no NODE_LOST; ``up`` reports
-the misses and the worst step in its summary and JSON. 30 s of sim time at pace 1
-(the issue's 60 s run is the same check, twice as long; ``benchmark
+the misses and the worst step in its summary and JSON. 20 s of sim time at pace 1
+(the issue's 60 s run is the same check, three times as long; ``benchmark
 ros.vehicle_paced_under_load`` runs it). The run records a bag: recording under the
 two hogs loses nothing either (every message of every topic, counted from the steps).
 """
@@ -44,7 +44,7 @@ def test_pace_1_with_two_cpu_hogs_misses_no_deadline(ros_domain: int, tmp_path: 
                 "--pace",
                 "1",
                 "--duration",
-                "30",
+                "20",
                 "--bag",
                 str(bag),
             ],
