@@ -241,6 +241,17 @@ class ListenedPublisher:
         if self._live:
             self.pub.publish(data)
 
+    def ready(self) -> bool:
+        """Count one publication as :meth:`publish` does; True if it is to be written (``pub.publish``).
+
+        For callers that build the message only when someone listens.
+        """
+        self._countdown -= 1
+        if self._countdown <= 0:
+            self._countdown = self._every
+            self._live = self.pub.get_subscription_count() > 0
+        return self._live
+
     def get_subscription_count(self) -> int:
         return int(self.pub.get_subscription_count())
 

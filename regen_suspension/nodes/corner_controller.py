@@ -60,6 +60,7 @@ from regen_suspension.plant.corner_unit import (
     check_damping,
     parse_fault_schedule,
 )
+from regen_suspension.plant.lockstep import CornerReply
 from regen_suspension.studies.uncertainty import LOSS_SPLIT_KEYS, LossSplitMeter
 from regen_suspension_msgs.msg import ControlState, CornerExcitation, CornerId, CornerState, DamperForce, Fault
 from regen_suspension_msgs.srv import CornerCommand, InjectFault
@@ -72,6 +73,7 @@ _DAMPING_NAMES = ("damping.mode", *DAMPING_PARAMETERS)
 _INJECTABLE = tuple(getattr(Fault, name) for name in INJECTABLE_FAULTS)
 _COMMANDS = {CornerCommand.Request.ENABLE: "enable", CornerCommand.Request.FORCE_IDLE: "idle"}
 _COMMANDS[CornerCommand.Request.FAULT_RESET] = "reset"
+_RUNNING = int(ControlState.EXECUTING)  # S2: the bridge may conduct (studies.uncertainty.conducting)
 
 
 def _fault_text(code: int) -> str:
@@ -109,7 +111,11 @@ class CornerControllerNode(Node):
             ns,
         )
         self.corner = self.unit.corner
-        self._loss_split = LossSplitMeter(1, self.params["calibration"])
+        # the loss-split band's energies, booked every step on floats (studies.uncertainty.LossSplitMeter)
+        self._ls_k_omega = LossSplitMeter(1, self.params["calibration"]).k_omega
+        self._ls_switching_J = 0.0
+        self._ls_speed_J = 0.0
+        self._ls_time_s = 0.0
         self.unit.dissipative = bool(self.params["dissipative_load"])
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
@@ -213,17 +219,10 @@ class CornerControllerNode(Node):
         None while a NODE_STALL holds the replies back.
         """
         sec, nsec, _fid, _cid, step, dt, stroke, velocity, hub_a, body_a, _road, _speed = decode_excitation(raw)
-        t = sec + 1e-9 * nsec
-        self.sim_time_s = t
-        if self.stall_until_s >= 0.0:
-            if t < self.stall_until_s:
-                self._decimate(sec * 1_000_000_000 + nsec + round(dt * 1e9))  # a stalled corner still reports
-                return None
-            self.stall_until_s = -1.0
-            self._sync_clock(sec * 1_000_000_000 + nsec)
-            self._set_fault(Fault.EXCITATION_TIMEOUT, False, 0.0, 0.0, "stall over: answering again")
-        r = self.unit.step(step, dt, stroke, velocity, hub_a, body_a)
-        self._loss_split.record((self.unit.out,), dt)  # as run_batch_with_band records it
+        self.sim_time_s = sec + 1e-9 * nsec
+        if self.stall_until_s >= 0.0 and self._stalled(sec, nsec, dt):
+            return None
+        r = self._step_unit(step, dt, stroke, velocity, hub_a, body_a)
         reply = encode_damper_force(
             sec,
             nsec,
@@ -237,15 +236,85 @@ class CornerControllerNode(Node):
             r.control_state,
             r.failsafe,
         )
-        self._force_out.publish(reply)
-        flags = self.unit.out.fault_flags if self.unit.out is not None else 0
+        self._force_out.publish(reply)  # first: over DDS the vehicle goes on while this corner reports
+        self._after_step(sec, nsec, dt)
+        return reply
+
+    def lockstep_values(
+        self,
+        sec: int,
+        nsec: int,
+        step: int,
+        dt: float,
+        stroke: float,
+        velocity: float,
+        hub_a: float,
+        body_a: float,
+    ) -> CornerReply | None:
+        """:meth:`lockstep` on the excitation's values (``--single-process``: no CDR in between).
+
+        The same step as from the excitation bytes (the CDR round trip of a float64 is exact);
+        returns the reply as the coordinator takes it, and publishes ``damper_force`` only while
+        someone subscribes (:class:`~regen_suspension.nodes._runtime.ListenedPublisher`, set by
+        :meth:`use_local_lockstep`). None while a NODE_STALL holds the replies back.
+        """
+        self.sim_time_s = sec + 1e-9 * nsec
+        if self.stall_until_s >= 0.0 and self._stalled(sec, nsec, dt):
+            return None
+        r = self._step_unit(step, dt, stroke, velocity, hub_a, body_a)
+        out = self._force_out
+        if out.ready():
+            out.pub.publish(
+                encode_damper_force(
+                    sec,
+                    nsec,
+                    self.corner_name,
+                    self.corner_id,
+                    step,
+                    r.force,
+                    r.slope,
+                    r.power_damper,
+                    r.power_dc,
+                    r.control_state,
+                    r.failsafe,
+                )
+            )
+        self._after_step(sec, nsec, dt)
+        return r
+
+    def _stalled(self, sec: int, nsec: int, dt: float) -> bool:
+        """A NODE_STALL holds the reply of the step at ``sec``/``nsec`` back (it still reports)."""
+        if self.sim_time_s < self.stall_until_s:
+            self._decimate(sec * 1_000_000_000 + nsec + round(dt * 1e9))  # a stalled corner still reports
+            return True
+        self.stall_until_s = -1.0
+        self._sync_clock(sec * 1_000_000_000 + nsec)
+        self._set_fault(Fault.EXCITATION_TIMEOUT, False, 0.0, 0.0, "stall over: answering again")
+        return False
+
+    def _step_unit(
+        self, step: int, dt: float, stroke: float, velocity: float, hub_a: float, body_a: float
+    ) -> CornerReply:
+        r = self.unit.step(step, dt, stroke, velocity, hub_a, body_a)
+        # the loss-split band's energies (studies.uncertainty.LossSplitMeter.record, as run_batch_with_band
+        # books them), on floats: the meter's arrays are written at the diagnostics
+        o = self.unit.out
+        if o is not None and o.control_state == _RUNNING and (o.current_q != 0.0 or o.current_d != 0.0):
+            self._ls_switching_J += o.power_loss_inverter_switching * dt
+            self._ls_speed_J += self._ls_k_omega * abs(o.pump_speed) * dt
+        self._ls_time_s += dt
+        return r
+
+    def _after_step(self, sec: int, nsec: int, dt: float) -> None:
+        """After the reply: fault changes, then ``state`` / ``/diagnostics`` when due."""
+        o = self.unit.out
+        flags = o.fault_flags if o is not None else 0
         if flags != self._fault_flags:
             self._sync_clock(sec * 1_000_000_000 + nsec)
             self._publish_fault_changes(flags)
         end_ns = sec * 1_000_000_000 + nsec + round(dt * 1e9)
         if end_ns >= self._state_due_ns or end_ns >= self._diag_due_ns:
             self._decimate(end_ns)
-        return reply
 
     def _sync_clock(self, t_ns: int) -> None:
         """The node clock (sim time) at ``t_ns``; set where something is stamped, not every step."""
@@ -256,7 +325,7 @@ class CornerControllerNode(Node):
         if end_ns >= self._state_due_ns:
             self._state_due_ns += self._state_period_ns * ((end_ns - self._state_due_ns) // self._state_period_ns + 1)
             self._sync_clock(end_ns)
-            self._publish_state()
+            self._publish_state(end_ns)
         if end_ns >= self._diag_due_ns:
             self._diag_due_ns += self._diag_period_ns * ((end_ns - self._diag_due_ns) // self._diag_period_ns + 1)
             self._sync_clock(end_ns)
@@ -326,7 +395,8 @@ class CornerControllerNode(Node):
         return resp
 
     # -- periodic publications ---------------------------------------------------------------
-    def _publish_state(self) -> None:
+    def _publish_state(self, ns: int) -> None:
+        """``state`` stamped ``ns`` [ns] (the sim time the node clock was just set to)."""
         out = self.unit.reported()
         if out is None:
             return
@@ -338,7 +408,8 @@ class CornerControllerNode(Node):
         # apart while the stroke accelerates, and far more where the slope is steep)
         values[ix["force"]] = out.force_mean
         values[ix["step"]] = int(out.step)
-        ns = self.get_clock().now().nanoseconds
+        if not self._clock.ros_time_is_active:  # use_sim_time off: stamped with the node's own clock
+            ns = self._clock.now().nanoseconds
         # raw CDR (nodes/_cdr.py): filling and serializing the 70-field message object costs ~60 µs
         data = self._state_codec.encode(
             ns // 1_000_000_000,
@@ -375,10 +446,9 @@ class CornerControllerNode(Node):
             kv["temperature_winding_degC"] = f"{out.temperature_winding:.1f}"
             kv["energy_dc_J"] = f"{out.energy_dc:.3f}"
         # the loss-split band's two energies (studies.uncertainty), so a run without a bag has its band
-        ls = self._loss_split
-        kv[LOSS_SPLIT_KEYS[0]] = f"{ls.e_switching_J[0]:.17g}"
-        kv[LOSS_SPLIT_KEYS[1]] = f"{ls.e_speed_J[0]:.17g}"
-        kv[LOSS_SPLIT_KEYS[2]] = f"{ls.time_s:.17g}"
+        kv[LOSS_SPLIT_KEYS[0]] = f"{self._ls_switching_J:.17g}"
+        kv[LOSS_SPLIT_KEYS[1]] = f"{self._ls_speed_J:.17g}"
+        kv[LOSS_SPLIT_KEYS[2]] = f"{self._ls_time_s:.17g}"
         arr = diagnostic_array(self, f"{topics.CORNER_HARDWARE_ID}{self.corner_name}", level, message, kv)
         arr.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(arr)

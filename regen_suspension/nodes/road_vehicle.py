@@ -186,7 +186,7 @@ class RoadVehicleNode(Node):
         self.worst_step_wall_s = 0.0
         self.worst_step = -1
         self._local: list[Any] | None = None  # --single-process: corner nodes stepped by direct calls
-        self._local_exc: list[bytes] = []
+        self._local_exc: tuple[Any, ...] | None = None
         self._failsafe_now = np.zeros(4, dtype=bool)
         self._every_state = max(1, round(1.0 / (p["state_rate_hz"] * self.dt)))
         self._every_batt = max(1, round(1.0 / (p["battery_rate_hz"] * self.dt)))
@@ -374,8 +374,10 @@ class RoadVehicleNode(Node):
         return self.wall_start + self.plant.k * self.dt / pace if pace > 0 else 0.0
 
     def _publish_clock(self) -> None:
-        _stamp(self._clock_msg.clock, self.plant.time_s)
-        self._clock_out.publish(self._clock_msg)
+        out = self._clock_out
+        if out.ready():  # the message is filled only while someone listens
+            _stamp(self._clock_msg.clock, self.plant.time_s)
+            out.pub.publish(self._clock_msg)
 
     def _publish_step(self, now: float, first: bool = False) -> None:
         self._publish_due = False
@@ -388,13 +390,15 @@ class RoadVehicleNode(Node):
         dt, speed = e.dt_s, e.speed_mps
         s, v, ha, ba, rd = e.stroke_m, e.stroke_velocity_mps, e.hub_accel_mps2, e.body_accel_mps2, e.road_m
         if self._local is not None:
-            # a new list: _local_step() may still be handing the previous one to a late corner
-            self._local_exc = [
-                encode_excitation(sec, nsec, name, i, k, (dt, s[i], v[i], ha[i], ba[i], rd[i], speed))
-                for i, name in enumerate(topics.CORNERS)
-            ]
-            for out, raw in zip(self.pub_exc, self._local_exc, strict=True):
-                out.publish(raw)
+            # the values themselves (a new tuple: _local_step() may still be handing the previous one to
+            # a late corner); the excitation bytes only for another subscriber (a probe, a bag)
+            self._local_exc = (sec, nsec, k, dt, s, v, ha, ba)
+            for i, name in enumerate(topics.CORNERS):
+                out = self.pub_exc[i]
+                if out.ready():
+                    out.pub.publish(
+                        encode_excitation(sec, nsec, name, i, k, (dt, s[i], v[i], ha[i], ba[i], rd[i], speed))
+                    )
             # one executor event per step (~13 µs), queued behind the states, services and
             # parameter changes already waiting: the graph interleaves with the lockstep
             self.executor.create_task(self._local_step)
@@ -407,11 +411,12 @@ class RoadVehicleNode(Node):
     def use_local_corners(self, corners: list[Any]) -> None:
         """``--single-process``: step these corner nodes (index = corner id) by direct calls.
 
-        Each needs ``lockstep(excitation_bytes) -> damper_force_bytes | None`` and
-        ``use_local_lockstep()``. The excitations and replies are the same CDR bytes,
-        handed over in corner order (as the coordinator indexes them in every mode),
-        and still published on their topics for any other subscriber (skipped
-        while there is none); each step is one executor task (:meth:`_local_step`).
+        Each needs ``lockstep_values(sec, nsec, step, dt, stroke, velocity, hub_a, body_a) ->
+        CornerReply | None`` (what ``lockstep(excitation_bytes)`` computes, without the CDR in
+        between) and ``use_local_lockstep()``. The excitations and replies are handed over in
+        corner order (as the coordinator indexes them in every mode) and still published on
+        their topics, as the same CDR bytes, for any other subscriber (skipped while there is
+        none); each step is one executor task (:meth:`_local_step`).
         """
         if len(corners) != len(topics.CORNERS):
             raise ValueError(f"corners: expected {len(topics.CORNERS)}, got {len(corners)}")
@@ -424,23 +429,27 @@ class RoadVehicleNode(Node):
         self.pub_exc = [ListenedPublisher(p) for p in self.pub_exc]
 
     def _local_step(self) -> None:
-        """Hand the open step's excitations to the in-process corners, offer their replies in corner order."""
-        local, excs = self._local, self._local_exc
-        self._local_exc = []
-        if local is None or not excs:
+        """Hand the open step's excitation to the in-process corners, offer their replies in corner order."""
+        local, exc = self._local, self._local_exc
+        self._local_exc = None
+        if local is None or exc is None:
             return
+        sec, nsec, k, dt, s, v, ha, ba = exc
         for i, corner in enumerate(local):
-            reply = corner.lockstep(excs[i])
+            reply = corner.lockstep_values(sec, nsec, k, dt, s[i], v[i], ha[i], ba[i])
             if reply is not None:
-                self._on_reply(i, reply)  # the last one closes the step and queues the next
+                self._offer(i, reply)  # the last one closes the step and queues the next
 
     def _on_reply(self, corner: int, raw: bytes) -> None:
+        _s, _ns, _fid, _cid, step, force, slope, p_d, p_dc, cs, failsafe = decode_damper_force(raw)
+        self._offer(corner, CornerReply(step, force, slope, p_d, p_dc, cs, failsafe))
+
+    def _offer(self, corner: int, reply: CornerReply) -> None:
         if not self.started or self.finished:
             return
-        _s, _ns, _fid, _cid, step, force, slope, p_d, p_dc, cs, failsafe = decode_damper_force(raw)
-        reply = CornerReply(step, force, slope, p_d, p_dc, cs, failsafe)
-        self.coord.offer(corner, reply)
-        if self.coord.complete():
+        coord = self.coord
+        coord.offer(corner, reply)
+        if coord.complete():
             self._advance(time.monotonic())
 
     def _advance(self, now: float) -> None:

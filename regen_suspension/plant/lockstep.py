@@ -140,6 +140,7 @@ class LockstepCoordinator:
         self._replies: list[CornerReply | None] = [None] * self.n
         self._events: list[LinkEvent] = []
         self._is_open = False
+        self._waiting = 0  # online corners that have not answered the open step
         self._step_deadline_s = self.deadline_s
         self.stale_replies = 0
         self.duplicate_replies = 0
@@ -178,6 +179,7 @@ class LockstepCoordinator:
                 if self.links[i] is LinkState.LOST:
                     self.links[i] = LinkState.ONLINE
                     self._events.append(LinkEvent(i, self.step, lost=False))
+        self._waiting = sum(1 for link in self.links if link is LinkState.ONLINE)
         self._is_open = True
 
     def offer(self, corner: int, reply: CornerReply) -> str:
@@ -201,11 +203,13 @@ class LockstepCoordinator:
             self.links[corner] = LinkState.ONLINE
             self._rejoin_next[corner] = False
             self._events.append(LinkEvent(corner, self.step, lost=False))
+        else:
+            self._waiting -= 1
         return "accepted"
 
     def complete(self) -> bool:
         """Every online corner has answered the open step."""
-        return self._is_open and not self.missing()
+        return self._is_open and self._waiting == 0
 
     def expired(self, now_s: float) -> bool:
         """The deadline of the open step has passed with online corners still missing."""

@@ -1,0 +1,69 @@
+"""The in-process lockstep of ``--single-process`` (docs/performance.md, change 10).
+
+``CornerControllerNode.lockstep_values`` (the excitation's values, no CDR) steps the corner
+exactly as ``lockstep`` (the excitation bytes) does and returns the reply the bytes carry;
+``damper_force`` is written only while someone subscribes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+
+@pytest.fixture()
+def two_corners(ros_domain: int) -> Iterator[tuple[Any, Any]]:
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from regen_suspension.nodes.corner_controller import CornerControllerNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    over = [Parameter("use_sim_time", value=True)]
+    a = CornerControllerNode(namespace="fl", context=ctx, parameter_overrides=over)
+    b = CornerControllerNode(namespace="fl", context=ctx, parameter_overrides=over)
+    try:
+        yield a, b
+    finally:
+        a.destroy_node()
+        b.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_lockstep_values_equal_the_excitation_bytes(two_corners: tuple[Any, Any]) -> None:
+    from regen_suspension.nodes._cdr import CornerStateCodec, decode_damper_force, encode_excitation
+    from regen_suspension.plant.lockstep import CornerReply
+
+    by_bytes, by_values = two_corners
+    by_values.use_local_lockstep()
+    written: list[bytes] = []
+    by_values.pub_force.publish = written.append
+    by_values._force_out.pub.get_subscription_count = lambda: 0  # nobody listens: nothing is encoded
+    states: dict[int, list[bytes]] = {0: [], 1: []}
+    by_bytes.pub_state.publish = states[0].append
+    by_values.pub_state.publish = states[1].append
+    by_bytes.pub_diag.publish = lambda _m: None
+    by_values.pub_diag.publish = lambda _m: None
+    dt = 0.002
+    for k in range(600):
+        t = k * dt
+        ns = round(t * 1e9)
+        sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
+        v = 0.3 * math.sin(2 * math.pi * 1.5 * t)
+        a = 0.3 * 2 * math.pi * 1.5 * math.cos(2 * math.pi * 1.5 * t)
+        x = -0.3 / (2 * math.pi * 1.5) * math.cos(2 * math.pi * 1.5 * t)
+        raw = by_bytes.lockstep(encode_excitation(sec, nsec, "fl", 0, k, (dt, x, v, -a, 0.1 * a, 0.0, 13.9)))
+        reply = by_values.lockstep_values(sec, nsec, k, dt, x, v, -a, 0.1 * a)
+        assert raw is not None and reply is not None
+        _s, _n, _f, _c, step, force, slope, p_d, p_dc, cs, failsafe = decode_damper_force(raw)
+        assert reply == CornerReply(step, force, slope, p_d, p_dc, cs, failsafe)
+    assert written == []
+    assert states[0] == states[1] and len(states[0]) == 120
+    assert by_values.sim_time_s == by_bytes.sim_time_s
+    assert by_values._ls_switching_J == by_bytes._ls_switching_J > 0.0
+    codec = CornerStateCodec()
+    assert codec.decode(states[1][-1])[:2] == (1, 200_000_000)  # stamped on the 10 ms multiple
