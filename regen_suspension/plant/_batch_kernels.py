@@ -60,6 +60,7 @@ __all__ = [
     "PF_NAMES",
     "PI_NAMES",
     "RESTORE",
+    "RESTORE_REPLY",
     "SAVE",
     "SC_NAMES",
     "SF_NAMES",
@@ -219,7 +220,8 @@ OUT_FLOAT: tuple[str, ...] = (
 NOF = len(OUT_FLOAT)
 
 #: what :func:`run_lanes` does with a lane's state (float ``S_*``, int ``J_*``) before a ``STEP``
-NO_SNAPSHOT, SAVE, RESTORE = 0, 1, 2
+#: (``RESTORE_REPLY``: ``RESTORE``, and of the outputs only what the coupled reply reads, see :func:`_lane_second`)
+NO_SNAPSHOT, SAVE, RESTORE, RESTORE_REPLY = 0, 1, 2, 3
 
 _CAV_BIT = 1 << 7  # FaultCode.CAVITATION
 _OVP_BIT = 1 << 6  # FaultCode.OVERPRESSURE
@@ -794,13 +796,14 @@ def _lane_first(
     waits for its diode bridge.
 
     The accumulator pressure at the step start and the predictor's tanh(Ω_0/ω_s) depend on the state
-    only: ``SAVE`` keeps them in the scratch row, ``RESTORE`` (the same state, restored) reuses them."""
+    only: ``SAVE`` keeps them in the scratch row, ``RESTORE``/``RESTORE_REPLY`` (the same state,
+    restored) reuse them."""
     p_vap = fa[j, F_P_VAP]
     A_p = fa[j, F_A_P]
     A_r = fa[j, F_A_R]
     A_a = fa[j, F_A_A]
     v_cav = fa[j, S_V_CAV]
-    if snap == RESTORE:
+    if snap >= RESTORE:
         p_a0 = fa[j, C_PA0]
     else:
         p_a0 = _pressure(fa, j, fa[j, S_V_GAS])
@@ -880,7 +883,7 @@ def _lane_first(
     omega0 = fa[j, S_OMEGA]
     wm = omega0
     dp, dH = _node(tf, bk, fa, ia, j, H_NODE0, H_NODE2, q_in - V_g * wm)
-    if snap == RESTORE:
+    if snap >= RESTORE:
         th = fa[j, C_TH0]
     else:
         th = math.tanh(wm / w_s)
@@ -899,11 +902,14 @@ def _lane_first(
 @_inline
 def _lane_second(
     j: int, x: float, v: float, v_exc: float, dt: float, fa: Any, ia: Any, tf: Any, bk: Any, of: Any, ob: Any,
-    oi: Any,
+    oi: Any, lean: bool,
 ) -> bool:  # fmt: skip
     """The rest of ``Corner._advance`` after the drive: ``Drive._finish``, the rotor corrector, the node
     loss split, pressures and force, volumes, powers, energies, efficiencies and the thermal
-    accumulators; the outputs of the lane. True: the lane's thermal step is due."""
+    accumulators; the outputs of the lane. True: the lane's thermal step is due.
+
+    ``lean``: the state as always, of the outputs only the step means of force, damper and DC power
+    and the step number (the other float and bool columns keep what they held)."""
     h = dt
     w = fa[j, C_WM]
     omega0 = fa[j, C_OMEGA0]
@@ -984,31 +990,6 @@ def _lane_second(
     l_node = (q_in - V_g * wm) * dp
     l_torque = t_loss * wm
     fa[j, S_OMEGA] = omega1
-    # split of the pump-inlet node loss (leakage / relief / freewheel) at the mean ΔP_g
-    q_rv = 0.0
-    if dp_g > fa[j, F_RV_DP]:
-        # relief valve: the area law of Fig. 2.4, Eq. 2.11-2.13
-        if dp_g <= fa[j, F_RV_CRACK]:
-            area = fa[j, F_RV_LEAK]
-        elif dp_g >= fa[j, F_RV_FULL]:
-            area = fa[j, F_RV_OPEN]
-        else:
-            area = fa[j, F_RV_LEAK] + fa[j, F_RV_SLOPE] * (dp_g - fa[j, F_RV_CRACK])
-        if area > 0.0:
-            cd = fa[j, F_RV_CD]
-            d_h = math.sqrt(4.0 * area / math.pi)
-            dp_cr = fa[j, F_RV_RHO] / 2.0 * (fa[j, F_RV_RE_NU] / (cd * d_h)) ** 2
-            q_rv = cd * area * fa[j, F_RV_S2R] * dp_g / (dp_g * dp_g + dp_cr * dp_cr) ** 0.25
-    q_fw = 0.0
-    if dp_g < 0.0 and -dp_g > 0.0:
-        q_fw = _table(T_FW, tf, bk, fa, ia, j, H_FW, -dp_g)[0]
-    l_rv = q_rv * dp_g
-    l_fw = -q_fw * dp_g
-    l_leak = l_node - l_rv - l_fw
-    if dp_g > 1.0 or dp_g < -1.0:
-        q_leak = l_leak / dp_g
-    else:
-        q_leak = fa[j, F_LEAK_A] * dp_g + fa[j, F_LEAK_B] * dp_g * abs(dp_g)
     p_a = fa[j, C_P_A]
     p_h = p_a + dp_g
     A_a = fa[j, F_A_A]
@@ -1064,6 +1045,44 @@ def _lane_second(
     fa[j, S_E_LOAD] = e_load
     k = ia[j, J_K] + 1
     ia[j, J_K] = k
+    # thermal: mean losses over thermal_update_s
+    acc0 = fa[j, S_TH_ACC0] + dt
+    fa[j, S_TH_ACC0] = acc0
+    fa[j, S_TH_ACC1] += (p_cu + fa[j, F_TH_K0] * omega_m + fa[j, F_TH_K1] * omega_m * omega_m) * dt
+    fa[j, S_TH_ACC2] += fa[j, F_TH_K2] * omega_m * omega_m * dt
+    oi[j, OI_STEP] = k
+    if lean:
+        # the correction of the batched loop: the coupled reply reads these (coupled_reply), the rest is
+        # what only the outputs need (the node loss split, the stored energy, the efficiencies)
+        of[j, O_FORCE_MEAN] = force
+        of[j, O_P_DAMPER] = p_damper
+        of[j, O_P_DC] = p_dc
+        return acc0 >= fa[j, F_TH_UPD]
+    # split of the pump-inlet node loss (leakage / relief / freewheel) at the mean ΔP_g
+    q_rv = 0.0
+    if dp_g > fa[j, F_RV_DP]:
+        # relief valve: the area law of Fig. 2.4, Eq. 2.11-2.13
+        if dp_g <= fa[j, F_RV_CRACK]:
+            area = fa[j, F_RV_LEAK]
+        elif dp_g >= fa[j, F_RV_FULL]:
+            area = fa[j, F_RV_OPEN]
+        else:
+            area = fa[j, F_RV_LEAK] + fa[j, F_RV_SLOPE] * (dp_g - fa[j, F_RV_CRACK])
+        if area > 0.0:
+            cd = fa[j, F_RV_CD]
+            d_h = math.sqrt(4.0 * area / math.pi)
+            dp_cr = fa[j, F_RV_RHO] / 2.0 * (fa[j, F_RV_RE_NU] / (cd * d_h)) ** 2
+            q_rv = cd * area * fa[j, F_RV_S2R] * dp_g / (dp_g * dp_g + dp_cr * dp_cr) ** 0.25
+    q_fw = 0.0
+    if dp_g < 0.0 and -dp_g > 0.0:
+        q_fw = _table(T_FW, tf, bk, fa, ia, j, H_FW, -dp_g)[0]
+    l_rv = q_rv * dp_g
+    l_fw = -q_fw * dp_g
+    l_leak = l_node - l_rv - l_fw
+    if dp_g > 1.0 or dp_g < -1.0:
+        q_leak = l_leak / dp_g
+    else:
+        q_leak = fa[j, F_LEAK_A] * dp_g + fa[j, F_LEAK_B] * dp_g * abs(dp_g)
     e_stored = 0.5 * fa[j, F_J] * omega1 * omega1 - fa[j, F_E_KIN] + e_l1 - fa[j, F_E_MAG0] + fa[j, F_E_OIL]
     # Accumulator.stored_work: −∫(P − P_atm) dV from V0, P·V^γ = const (Eq. 2.10)
     g1 = 1.0 - fa[j, F_ACC_G]
@@ -1079,12 +1098,6 @@ def _lane_second(
     q_g = V_g * omega_m + q_leak
     t_h = V_g * dp_g
     pq = dp_g * q_g
-    # thermal: mean losses over thermal_update_s
-    acc0 = fa[j, S_TH_ACC0] + dt
-    fa[j, S_TH_ACC0] = acc0
-    fa[j, S_TH_ACC1] += (p_cu + fa[j, F_TH_K0] * omega_m + fa[j, F_TH_K1] * omega_m * omega_m) * dt
-    fa[j, S_TH_ACC2] += fa[j, F_TH_K2] * omega_m * omega_m * dt
-    oi[j, OI_STEP] = k
     of[j, O_DT] = dt
     of[j, O_STROKE] = x
     of[j, O_STROKE_V] = v_exc
@@ -1202,12 +1215,15 @@ def run_lanes(
 
     ``snap`` (``STEP`` only): ``SAVE`` copies each lane's state into its rows of ``sf``/``si``
     (``(B, NSF)``, ``(B, NSI)``) before stepping it, ``RESTORE`` copies them back first (the coupling
-    correction's snapshot, taken while the lane's row is in the cache).
+    correction's snapshot, taken while the lane's row is in the cache); ``RESTORE_REPLY`` restores as
+    ``RESTORE`` and writes of the outputs only what :func:`coupled_reply` reads of a correction (also in
+    ``FINISH``: the lanes' rest of that step).
 
     One function with every helper inlined (``inline="always"``), for LLVM to optimise as a whole.
     """
     n_need = 0
     n_due = 0
+    lean = snap == RESTORE_REPLY
     n = x.shape[0] if mode == STEP else lanes.shape[0]
     for q in range(n):
         j = q if mode == STEP else lanes[q]
@@ -1220,7 +1236,7 @@ def run_lanes(
                     sf[j, c] = fa[j, NPF + c]
                 for c in range(NSI):
                     si[j, c] = ia[j, NPI + c]
-            elif snap == RESTORE:
+            elif snap >= RESTORE:
                 for c in range(NSF):
                     fa[j, NPF + c] = sf[j, c]
                 for c in range(NSI):
@@ -1230,7 +1246,7 @@ def run_lanes(
                 n_need += 1
                 continue
             need[j] = False
-        d = _lane_second(j, x[j], v[j], v_exc[j], dt, fa, ia, tf, bk, of, ob, oi)
+        d = _lane_second(j, x[j], v[j], v_exc[j], dt, fa, ia, tf, bk, of, ob, oi, lean)
         due[j] = d
         if d:
             n_due += 1

@@ -545,8 +545,13 @@ class BatchCorner:
         """A :meth:`step_corrected` was taken and nothing changed the lanes since."""
         return self._snap is not None
 
-    def correct(self, stroke_velocity_mean_mps: Any) -> CornerOutputs:
-        """:meth:`Corner.correct` of every lane: redo the last step with the realised step-mean velocity."""
+    def correct(self, stroke_velocity_mean_mps: Any, *, reply_only: bool = False) -> CornerOutputs:
+        """:meth:`Corner.correct` of every lane: redo the last step with the realised step-mean velocity.
+
+        ``reply_only``: the state as always, but of the outputs only ``force_mean``, ``power_damper``,
+        ``power_dc`` and ``step`` are written (what the coupled reply reads of a correction; the other
+        fields hold stale numbers): the node loss split, the stored energy, the efficiencies and the
+        angle's wrap are not computed (the batched run loop's correction)."""
         snap = self._snap
         if snap is None:
             raise RuntimeError("correct: no step to correct (step_corrected() first)")
@@ -557,7 +562,8 @@ class BatchCorner:
             setattr(self, n, v)
         self._snap = None
         x, _v, dt, v_exc, zs, zu = self._trial_args
-        return self._advance(x, vbar, dt, v_exc, zs, zu, K.RESTORE)  # the kernel restores the state first
+        snap_mode = K.RESTORE_REPLY if reply_only else K.RESTORE
+        return self._advance(x, vbar, dt, v_exc, zs, zu, snap_mode)  # the kernel restores the state first
 
     def _advance(
         self, x: FloatArray, v: FloatArray, dt: float, v_exc: FloatArray, zs: Any, zu: Any, snap: int
@@ -585,7 +591,9 @@ class BatchCorner:
         if n_need:
             lanes = np.flatnonzero(need)
             self._diode(lanes, dt)
-            n_due += K.run_lanes(K.FINISH, lanes, *args, K.NO_SNAPSHOT, self._sf_snap, self._si_snap)[1]
+            # (RESTORE_REPLY: the lean outputs in FINISH too; the state was restored in STEP)
+            fin = K.RESTORE_REPLY if snap == K.RESTORE_REPLY else K.NO_SNAPSHOT
+            n_due += K.run_lanes(K.FINISH, lanes, *args, fin, self._sf_snap, self._si_snap)[1]
         if n_due:
             lanes = np.flatnonzero(due)
             self._thermal_update(lanes)

@@ -366,7 +366,7 @@ def run_batched(
             # CouplingCorrector.close: redo step k-1 with the realised mean velocity (x_k − x_{k−1})/dt
             if trial is not None and corners.can_correct:
                 vbar = (x - x_prev) / dt
-                fixed = corners.correct(vbar)
+                fixed = corners.correct(vbar, reply_only=True)  # coupled_reply reads force_mean, powers
             else:
                 fixed = None
             for lane, code, dur in sched.get(k, ()):
