@@ -371,8 +371,9 @@ def run_batched(
                 fixed = None
             for lane, code, dur in sched.get(k, ()):
                 corners.inject_fault(lane, code, dur)
-            if prev is not None:
-                # VelocityObserver: v_k = (v_{k-1} + (a_{k-1} + a_k)/2 · dt) · exp(-dt/τ)
+            if prev is not None and semi_any:
+                # VelocityObserver: v_k = (v_{k-1} + (a_{k-1} + a_k)/2 · dt) · exp(-dt/τ) (only the
+                # semi-active laws read it)
                 vb = (vb + 0.5 * (prev[0] + a_b) * dt) * leak
                 vh = (vh + 0.5 * (prev[1] + a_h) * dt) * leak
             prev = (a_b, a_h)
@@ -404,8 +405,7 @@ def run_batched(
             to_load = dissipative & battery.full
             full_events += to_load & ~to_load_prev
             to_load_prev = to_load
-            to_load_l = np.repeat(to_load, n_c)
-            p_load = np.where(to_load_l, np.maximum(p_dc, 0.0), 0.0) if to_load.any() else None
+            p_load = np.where(np.repeat(to_load, n_c), np.maximum(p_dc, 0.0), 0.0) if to_load.any() else None
             p_bus = p_dc - p_load if p_load is not None else p_dc
             if pad:
                 rec.record(
