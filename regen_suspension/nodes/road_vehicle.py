@@ -142,6 +142,10 @@ ROAD_VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("battery.auxiliary_load", _B.auxiliary_load_W, "constant 48 V consumers", "W", 0.0, 1e6, read_only=True),
 )
 _SPECS = {s.name: s for s in ROAD_VEHICLE_PARAMETERS}
+# --single-process: steps one executor task runs at most, and its wall time [s] (then the
+# executor's other events: the ECUs' battery messages, services, parameters, the tick timer)
+LOCAL_SLICE_STEPS = 16
+LOCAL_SLICE_S = 0.002
 
 
 def _stamp(msg_stamp: Any, t_s: float) -> None:
@@ -187,6 +191,8 @@ class RoadVehicleNode(Node):
         self.worst_step = -1
         self._local: list[Any] | None = None  # --single-process: corner nodes stepped by direct calls
         self._local_exc: tuple[Any, ...] | None = None
+        self._in_local_step = False  # _local_step() is running (the next step joins its slice)
+        self._local_next = False
         self._failsafe_now = np.zeros(4, dtype=bool)
         self._every_state = max(1, round(1.0 / (p["state_rate_hz"] * self.dt)))
         self._every_batt = max(1, round(1.0 / (p["battery_rate_hz"] * self.dt)))
@@ -399,9 +405,12 @@ class RoadVehicleNode(Node):
                     out.pub.publish(
                         encode_excitation(sec, nsec, name, i, k, (dt, s[i], v[i], ha[i], ba[i], rd[i], speed))
                     )
-            # one executor event per step (~13 µs), queued behind the states, services and
-            # parameter changes already waiting: the graph interleaves with the lockstep
-            self.executor.create_task(self._local_step)
+            if self._in_local_step:
+                self._local_next = True  # the running _local_step() goes on with it
+            else:
+                # one executor event per slice of steps, queued behind the messages, services and
+                # parameter changes already waiting: the graph interleaves with the lockstep
+                self.executor.create_task(self._local_step)
             return
         for i, name in enumerate(topics.CORNERS):
             self.pub_exc[i].publish(
@@ -429,16 +438,41 @@ class RoadVehicleNode(Node):
         self.pub_exc = [ListenedPublisher(p) for p in self.pub_exc]
 
     def _local_step(self) -> None:
-        """Hand the open step's excitation to the in-process corners, offer their replies in corner order."""
-        local, exc = self._local, self._local_exc
-        self._local_exc = None
-        if local is None or exc is None:
+        """Run the in-process lockstep for a slice of steps (one executor task).
+
+        Each step hands the open step's excitation to the in-process corners and offers their
+        replies in corner order; the last reply closes the step, whose next one this loop runs
+        too, up to :data:`LOCAL_SLICE_STEPS` steps or :data:`LOCAL_SLICE_S` of wall time, then
+        it queues itself again behind whatever else waits on the executor. A step that stays open
+        (a stalled corner: the tick timer closes it at the deadline), a pace or the bag logger's
+        back-pressure end the slice.
+        """
+        if self._in_local_step:  # pragma: no cover - the executor runs one callback at a time
             return
-        sec, nsec, k, dt, s, v, ha, ba = exc
-        for i, corner in enumerate(local):
-            reply = corner.lockstep_values(sec, nsec, k, dt, s[i], v[i], ha[i], ba[i])
-            if reply is not None:
-                self._offer(i, reply)  # the last one closes the step and queues the next
+        local = self._local
+        if local is None:
+            return
+        self._in_local_step = True
+        try:
+            t_end = time.monotonic() + LOCAL_SLICE_S
+            for _ in range(LOCAL_SLICE_STEPS):
+                exc = self._local_exc
+                self._local_exc = None
+                if exc is None:
+                    return
+                self._local_next = False
+                sec, nsec, k, dt, s, v, ha, ba = exc
+                for i, corner in enumerate(local):
+                    reply = corner.lockstep_values(sec, nsec, k, dt, s[i], v[i], ha[i], ba[i])
+                    if reply is not None:
+                        self._offer(i, reply)  # the last one closes the step and opens the next
+                if not self._local_next or time.monotonic() >= t_end:
+                    break
+        finally:
+            self._in_local_step = False
+        if self._local_next:
+            self._local_next = False
+            self.executor.create_task(self._local_step)
 
     def _on_reply(self, corner: int, raw: bytes) -> None:
         _s, _ns, _fid, _cid, step, force, slope, p_d, p_dc, cs, failsafe = decode_damper_force(raw)
