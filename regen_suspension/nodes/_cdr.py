@@ -19,8 +19,11 @@ messages.
 
 from __future__ import annotations
 
+import operator
 import struct
+from collections.abc import Callable, Sequence
 from functools import lru_cache
+from typing import Any
 
 __all__ = [
     "CornerStateCodec",
@@ -173,10 +176,11 @@ class CornerStateCodec:
             raise RuntimeError(f"CornerState layout changed: {head}")
         self.names = tuple(n for n, _ in fields[4:])
         self.kinds = tuple(_PRIMITIVES[t] for _, t in fields[4:])
-        self._cache: dict[tuple[int, int], struct.Struct] = {}
+        self._cache: dict[tuple[int, int, frozenset[str] | None], struct.Struct] = {}
 
-    def _struct(self, n_frame: int, n_mode: int) -> struct.Struct:
-        key = (n_frame, n_mode)
+    def _struct(self, n_frame: int, n_mode: int, keep: frozenset[str] | None = None) -> struct.Struct:
+        """The layout for these string lengths; fields not in ``keep`` (if given) are skipped as padding."""
+        key = (n_frame, n_mode, keep)
         st = self._cache.get(key)
         if st is not None:
             return st
@@ -201,8 +205,8 @@ class CornerStateCodec:
         add("I", 4)
         parts.append(f"{n_mode}s")
         off += n_mode
-        for code, size in self.kinds:
-            add(code, size)
+        for name, (code, size) in zip(self.names, self.kinds, strict=True):
+            add(code if keep is None or name in keep else f"{size}x", size)
         st = struct.Struct("".join(parts))
         self._cache[key] = st
         return st
@@ -221,6 +225,35 @@ class CornerStateCodec:
         mode = damping_mode.encode() + b"\0"
         st = self._struct(len(fid), len(mode))
         return _ENCAPSULATION + st.pack(sec, nanosec, len(fid), fid, corner, control_state, len(mode), mode, *values)
+
+    def picker(self, names: Sequence[str]) -> Callable[[bytes], tuple[int, int, int, tuple[Any, ...]]]:
+        """A decoder of only ``names``: ``buf -> (sec, nanosec, control_state, values in names order)``.
+
+        The other fields are skipped (a reader of a few of the 70 fields, the axle ECU).
+        """
+        keep = frozenset(names)
+        unknown = keep.difference(self.names)
+        if unknown:
+            raise KeyError(f"CornerState has no field {sorted(unknown)[0]!r}")
+        in_order = [n for n in self.names if n in keep]
+        reorder = operator.itemgetter(*(in_order.index(n) for n in names))
+        one = len(names) == 1
+        cache: dict[tuple[int, int], struct.Struct] = {}
+        unpack_from = struct.unpack_from
+
+        def decode(buf: bytes) -> tuple[int, int, int, tuple[Any, ...]]:
+            (n_frame,) = unpack_from("<I", buf, 12)
+            o = 12 + n_frame + 2  # payload offset of the damping_mode length, before alignment
+            o += (-o) % 4
+            (n_mode,) = unpack_from("<I", buf, 4 + o)
+            st = cache.get((n_frame, n_mode))
+            if st is None:
+                st = cache[(n_frame, n_mode)] = self._struct(n_frame, n_mode, keep)
+            vals = st.unpack_from(buf, 4)
+            picked = vals[8:]
+            return vals[0], vals[1], vals[5], ((reorder(picked),) if one else reorder(picked))
+
+        return decode
 
     def decode(self, buf: bytes) -> tuple[int, int, str, int, int, str, tuple[float | int | bool, ...]]:
         (n_frame,) = struct.unpack_from("<I", buf, 12)

@@ -347,8 +347,8 @@ def spin_nodes(nodes: Sequence[Node], on_exit: Callable[[], None] | None = None)
     spin_once = executor.spin_once
     try:
         while not _stop_requested and rclpy.ok():
-            # rclpy.ok() costs as much as a small callback: check it every 64 events
-            for _ in range(64):
+            # rclpy.ok() costs as much as a small callback: check it every 256 events
+            for _ in range(256):
                 spin_once(timeout_sec=0.1)
                 if _stop_requested:
                     break

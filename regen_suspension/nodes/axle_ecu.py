@@ -128,7 +128,8 @@ class _Mirror:
 
 
 _CODEC = CornerStateCodec()
-_IX = {n: i for i, n in enumerate(_CODEC.names)}
+# the six CornerState fields the ECU reads (the other 64 are skipped when decoding)
+_READ = _CODEC.picker(("step", "energy_dc", "energy_damper", "fault_flags", "pump_speed", "current_q_ref"))
 
 
 class _Channel:
@@ -144,11 +145,9 @@ class _Channel:
 
     def update(self, raw: bytes) -> None:
         # raw CDR decoded with struct (nodes/_cdr.py): no 70-field message object per sample
-        sec, nsec, _fid, _cid, cs, _mode, v = _CODEC.decode(raw)
-        self.book.update(int(v[_IX["step"]]), float(v[_IX["energy_dc"]]), float(v[_IX["energy_damper"]]))
-        self.state = _Mirror(
-            cs, int(v[_IX["fault_flags"]]), float(v[_IX["pump_speed"]]), float(v[_IX["current_q_ref"]])
-        )
+        sec, nsec, cs, (step, e_dc, e_damper, flags, pump_speed, i_q_ref) = _READ(raw)
+        self.book.update(int(step), float(e_dc), float(e_damper))
+        self.state = _Mirror(cs, int(flags), float(pump_speed), float(i_q_ref))
         self.t_state = sec + 1e-9 * nsec
         self.t_ns = sec * 1_000_000_000 + nsec
 

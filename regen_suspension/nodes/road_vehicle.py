@@ -225,6 +225,8 @@ class RoadVehicleNode(Node):
         self.pub_state = self.create_publisher(
             VehicleState, topics.in_namespace(ns, topics.VEHICLE_STATE), reliable_qos()
         )
+        # built and written only while someone subscribes (looked up every 10 messages, 0.1 s of sim time)
+        self._state_out = ListenedPublisher(self.pub_state, every=10)
         # back-pressure of the bag logger (module docstring): its latest recorded /clock
         self._recorded_s = 0.0
         self._recorder_seen = False
@@ -505,7 +507,7 @@ class RoadVehicleNode(Node):
             self._link_fault(ev.corner, ev.lost, ev.waited_s)
         self._failsafe_now = out.substituted
         k = self.plant.k
-        if k % self._every_state == 0:
+        if k % self._every_state == 0 and self._state_out.ready():
             self._publish_vehicle_state(exc, out)
         if k % self._every_batt == 0:
             self._publish_battery()

@@ -179,7 +179,7 @@ class LockstepCoordinator:
                 if self.links[i] is LinkState.LOST:
                     self.links[i] = LinkState.ONLINE
                     self._events.append(LinkEvent(i, self.step, lost=False))
-        self._waiting = sum(1 for link in self.links if link is LinkState.ONLINE)
+        self._waiting = self.links.count(LinkState.ONLINE)
         self._is_open = True
 
     def offer(self, corner: int, reply: CornerReply) -> str:
