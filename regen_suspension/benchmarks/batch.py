@@ -17,12 +17,15 @@ One core: the corner's and the vehicle's numba kernels are single-threaded (no
 ``parallel``); what numpy does runs under ``single_threaded_blas``. The kernels are
 compiled (or loaded from numba's on-disk cache) before the timed span: the corner
 benchmark's warm-up steps and the full-car run's first steps. The machine is shared,
-so each side is timed a few times and the fastest run counts.
+so each side is timed a few times and the fastest run counts; the details add the main thread's CPU
+time over the same spans (``time.thread_time``: what a loaded machine's wall time hides) and the load
+average at the start.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import time
 from typing import Any
 
@@ -63,25 +66,26 @@ def _corners() -> list[Any]:
     return out
 
 
-def _batch_rate(B: int, n_steps: int) -> float:
+def _batch_rate(B: int, n_steps: int) -> tuple[float, float]:
     from regen_suspension.physics._blas import single_threaded_blas
     from regen_suspension.plant.batch_corner import BatchCorner
 
     rng = np.random.default_rng(1)
     phase, amp = rng.uniform(0.0, 2.0 * math.pi, B), rng.uniform(0.5, 1.5, B)
     exc = [_excitation(k, phase, amp) for k in range(n_steps + 20)]
-    best = math.inf
+    best = best_cpu = math.inf
     with single_threaded_blas():
         for _ in range(_REPEATS):
             batch = BatchCorner.from_corners(_corners(), (np.arange(B) % 2).tolist())
             for k in range(20):  # warm-up: the first steps locate every lane's table intervals
                 batch.step(exc[k][0], exc[k][1], _DT, stroke_acceleration_mps2=exc[k][2])
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             for k in range(20, n_steps + 20):
                 x, v, a = exc[k]
                 batch.step(x, v, _DT, stroke_acceleration_mps2=a)
             best = min(best, time.perf_counter() - t0)
-    return B * n_steps / best
+            best_cpu = min(best_cpu, time.thread_time() - c0)
+    return B * n_steps / best, B * n_steps / best_cpu
 
 
 def _scalar_rate(n_steps: int) -> float:
@@ -106,7 +110,8 @@ def _scalar_rate(n_steps: int) -> float:
 def batch_corner_rate(quick: bool) -> Measurement:
     B = 10_000
     n = 30 if quick else 150
-    rate = _batch_rate(B, n)
+    load = os.getloadavg()[0]
+    rate, rate_cpu = _batch_rate(B, n)
     ref = _scalar_rate(2000 if quick else 10000)
     return Measurement(
         value=rate,
@@ -114,7 +119,7 @@ def batch_corner_rate(quick: bool) -> Measurement:
         unit="corner-steps/s",
         reference_name="scalar Corner.step (fast), same excitation",
         extra_checks=[Check("batched corner-steps/s (B = 10,000)", rate, ">=", 2.0e6)],
-        details={"lanes": B, "steps": n},
+        details={"lanes": B, "steps": n, "corner_steps_per_cpu_s": rate_cpu, "load_average_1min": load},
     )
 
 
@@ -152,9 +157,9 @@ def batch_full_car_wall(quick: bool) -> Measurement:
     # the set-up below, the excess of those steps over the timed per-step cost)
     warm = 10 if quick else 270
 
-    def timed_run(cfgs: list[Any]) -> tuple[float, float, int]:
+    def timed_run(cfgs: list[Any]) -> tuple[float, float, int, float]:
         """(set-up s: until the first step plus the warm-up's one-time excess, loop s per step after
-        the warm-up, steps timed)."""
+        the warm-up, steps timed, main-thread CPU s per step over the same steps)."""
         marks: dict[str, float] = {}
         t0 = time.perf_counter()
 
@@ -163,14 +168,16 @@ def batch_full_car_wall(quick: bool) -> Measurement:
                 marks["first"] = time.perf_counter()
             if st.k == warm:
                 marks["warm"] = time.perf_counter()
+                marks["warm_cpu"] = time.thread_time()
             marks["last"] = time.perf_counter()
+            marks["last_cpu"] = time.thread_time()
             marks["k"] = st.k
 
         run_batched(cfgs, on_step=on_step)
         n = int(marks["k"]) - warm
         per_step = (marks["last"] - marks["warm"]) / n
         excess = max(0.0, (marks["warm"] - marks["first"]) - warm * per_step)
-        return marks["first"] - t0 + excess, per_step, n
+        return marks["first"] - t0 + excess, per_step, n, (marks["last_cpu"] - marks["warm_cpu"]) / n
 
     def best_of(f: Any) -> float:
         best = math.inf
@@ -180,10 +187,12 @@ def batch_full_car_wall(quick: bool) -> Measurement:
             best = min(best, time.perf_counter() - t0)
         return best
 
+    load = os.getloadavg()[0]
     with single_threaded_blas():
         runs = [timed_run(_cars(n_cars, span)) for _ in range(_REPEATS)]
         setup_short = min(r[0] for r in runs)
         per_step = min(r[1] for r in runs)
+        cpu_per_step = min(r[3] for r in runs)
         steps = runs[0][2]
         # the roads of a 60-s run: their set-up, and the wheel-height blocks (RoadBlocks.BLOCK + 1 steps
         # each) after the first one, which the timed span does not reach: read in order on new roads
@@ -220,6 +229,8 @@ def batch_full_car_wall(quick: bool) -> Measurement:
         details={
             "cars": n_cars,
             "loop_s_per_step": per_step,
+            "loop_cpu_s_per_step": cpu_per_step,
+            "load_average_1min": load,
             "steps_timed": steps,
             "loop_s_for_60s": n60 * per_step,
             "setup_s_incl_60s_roads": setup,
