@@ -8,7 +8,8 @@
   ``ExternalShutdownException`` and a publisher may raise
   ``RCLError: publisher's context is invalid`` (both handled). The
   EventsExecutor's ``spin()`` of rclpy 7.1 does not return on shutdown, so it
-  is polled with ``spin_once``.
+  spins in slices (``spin_until_future_complete`` of a future that never
+  completes, :data:`SPIN_SLICE_S`), the flags looked at between them.
 """
 
 from __future__ import annotations
@@ -25,12 +26,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.task import Future
 
 from regen_suspension.errors import UserError
 
 __all__ = [
     "PUBLISH_DEPTH",
     "SERVICE_DEPTH",
+    "SPIN_SLICE_S",
     "ListenedPublisher",
     "ParamSpec",
     "declare_all",
@@ -314,6 +317,8 @@ def make_executor() -> Any:
 
 
 _stop_requested: list[int] = []
+# wall time the executor spins before spin_nodes looks at the stop flag again [s]
+SPIN_SLICE_S = 0.1
 
 
 def _request_stop(signum: int, frame: Any) -> None:
@@ -344,14 +349,13 @@ def spin_nodes(nodes: Sequence[Node], on_exit: Callable[[], None] | None = None)
     executor = make_executor()
     for n in nodes:
         executor.add_node(n)
-    spin_once = executor.spin_once
+    # spin in slices of 0.1 s: the events are dispatched inside the executor without a return to
+    # Python per event (≈ 2 µs each); the stop flag and rclpy.ok() are looked at between slices
+    never = Future()
+    spin = executor.spin_until_future_complete
     try:
         while not _stop_requested and rclpy.ok():
-            # rclpy.ok() costs as much as a small callback: check it every 256 events
-            for _ in range(256):
-                spin_once(timeout_sec=0.1)
-                if _stop_requested:
-                    break
+            spin(never, timeout_sec=SPIN_SLICE_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:
