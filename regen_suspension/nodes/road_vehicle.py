@@ -8,7 +8,8 @@ the four ``<corner>/damper_force`` replies for step k with
 :class:`regen_suspension.plant.lockstep.LockstepCoordinator`, advances the car
 with their forces and slopes dF/dv (implicit coupling, call (c)) and publishes
 ``/clock`` = t_{k+1}. A corner that misses its wall-clock deadline is replaced
-by fail-safe loss damping (a corner model with the bridge off) and a
+by fail-safe loss damping (a corner model with the bridge off; the first ``STARTUP_STEPS`` = 10
+steps of a run allow max(deadline, 5 s), the first round trips of a fresh graph) and a
 ``NODE_LOST`` fault is raised on ``/faults``; it rejoins when it answers again.
 
 Pacing: ``pace`` = 0 runs as fast as the corners answer (default), ``pace`` > 0
@@ -145,6 +146,8 @@ _SPECS = {s.name: s for s in ROAD_VEHICLE_PARAMETERS}
 # --single-process: steps one executor task runs at most, and its wall time [s] (then the
 # executor's other events: the ECUs' battery messages, services, parameters, the tick timer)
 LOCAL_SLICE_STEPS = 16
+# steps at the start of a run whose deadline is max(deadline, 5 s) (_publish_step)
+STARTUP_STEPS = 10
 LOCAL_SLICE_S = 0.002
 
 
@@ -391,7 +394,10 @@ class RoadVehicleNode(Node):
         self._publish_due = False
         e = self.plant.excitation()
         k = e.step
-        deadline = max(self.params["deadline"], 5.0) if first else None
+        # the first steps of a run wait for max(deadline, 5 s): DDS matches each direction, and each
+        # message type is written and read, for the first time (a loaded machine took 0.3-0.8 s at
+        # step 1: a fail-safe substitution there changed the run's physics)
+        deadline = max(self.params["deadline"], 5.0) if first or k < STARTUP_STEPS else None
         self.coord.begin(k, now, deadline)
         ns = round(e.t_s * 1e9)
         sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
