@@ -223,19 +223,7 @@ class CornerControllerNode(Node):
         if self.stall_until_s >= 0.0 and self._stalled(sec, nsec, dt):
             return None
         r = self._step_unit(step, dt, stroke, velocity, hub_a, body_a)
-        reply = encode_damper_force(
-            sec,
-            nsec,
-            self.corner_name,
-            self.corner_id,
-            step,
-            r.force,
-            r.slope,
-            r.power_damper,
-            r.power_dc,
-            r.control_state,
-            r.failsafe,
-        )
+        reply = self._reply_cdr(sec, nsec, r)
         self._force_out.publish(reply)  # first: over DDS the vehicle goes on while this corner reports
         self._after_step(sec, nsec, dt)
         return reply
@@ -264,23 +252,25 @@ class CornerControllerNode(Node):
         r = self._step_unit(step, dt, stroke, velocity, hub_a, body_a)
         out = self._force_out
         if out.ready():
-            out.pub.publish(
-                encode_damper_force(
-                    sec,
-                    nsec,
-                    self.corner_name,
-                    self.corner_id,
-                    step,
-                    r.force,
-                    r.slope,
-                    r.power_damper,
-                    r.power_dc,
-                    r.control_state,
-                    r.failsafe,
-                )
-            )
+            out.pub.publish(self._reply_cdr(sec, nsec, r))
         self._after_step(sec, nsec, dt)
         return r
+
+    def _reply_cdr(self, sec: int, nsec: int, r: CornerReply) -> bytes:
+        """``damper_force`` of the step ``r`` answers, as raw CDR."""
+        return encode_damper_force(
+            sec,
+            nsec,
+            self.corner_name,
+            self.corner_id,
+            r.step,
+            r.force,
+            r.slope,
+            r.power_damper,
+            r.power_dc,
+            r.control_state,
+            r.failsafe,
+        )
 
     def _stalled(self, sec: int, nsec: int, dt: float) -> bool:
         """A NODE_STALL holds the reply of the step at ``sec``/``nsec`` back (it still reports)."""
