@@ -166,6 +166,9 @@ class BagWriter:
         Uncompressed chunk size [bytes]; a killed writer loses at most one chunk.
     compression
         ``"zstd"`` (default) or ``""``.
+    zstd_level
+        zstd compression level of the chunks (the recorder uses 1: a third less CPU per
+        chunk than 3, files ~2 % larger; any level reads the same).
     """
 
     def __init__(
@@ -176,6 +179,7 @@ class BagWriter:
         max_duration_s: float = 0.0,
         chunk_size: int = 1 << 20,
         compression: str = "zstd",
+        zstd_level: int = 3,
         custom_data: Mapping[str, str] | None = None,
     ) -> None:
         self.directory = Path(directory)
@@ -190,6 +194,7 @@ class BagWriter:
         self.max_duration_ns = int(max_duration_s * 1e9)
         self.chunk_size = chunk_size
         self.compression = compression
+        self.zstd_level = int(zstd_level)
         self.custom_data = dict(custom_data or {})
         self.topics: dict[str, TopicRecord] = {}
         self.files: list[_FileRecord] = []
@@ -211,7 +216,9 @@ class BagWriter:
     # -- files ---------------------------------------------------------------
     def _open_next(self) -> None:
         name = f"{self.directory.name}_{len(self.files)}.mcap"
-        self._writer = McapWriter(self.directory / name, chunk_size=self.chunk_size, compression=self.compression)
+        self._writer = McapWriter(
+            self.directory / name, chunk_size=self.chunk_size, compression=self.compression, zstd_level=self.zstd_level
+        )
         self.files.append(_FileRecord(name))
         self._schema_ids = {}
         for t in self.topics.values():
