@@ -61,6 +61,8 @@ from regen_suspension.topics import NODE_BAG_LOGGER
 __all__ = [
     "BAG_LOGGER_PARAMETERS",
     "FASTDDS_PROFILE",
+    "PASS_SIM_S",
+    "POLL_PERIOD_MAX_S",
     "POLL_PERIOD_S",
     "ZSTD_LEVEL",
     "BagLoggerNode",
@@ -282,17 +284,22 @@ def _check_range(name: str, value: float, lo: float, hi: float, *, zero_ok: bool
 #: instead of ~3.2 ms at 3 (ratio 1.80 instead of 1.84)
 ZSTD_LEVEL = 1
 
-#: wall period of the pass that takes every recorded subscription's messages [s]
+#: wall period of the timer that may start a pass taking every recorded subscription's messages [s]
 POLL_PERIOD_S = 0.005
+#: longest wall time between two passes [s] (the subscriptions hold 1000 messages a topic)
+POLL_PERIOD_MAX_S = 0.02
+#: sim time a pass aims to cover at the speed the recorded /clock advances [s]: a fifth of
+#: ``up``'s ``recorder_window`` (0.1 s), two ``ack_period_s``
+PASS_SIM_S = 0.02
 
 
 class BagLoggerNode(Node):
     """Records every (or every configured) topic to an MCAP bag directory.
 
     The recorded topics' subscriptions are not dispatched by the executor one message
-    at a time: a steady timer (:data:`POLL_PERIOD_S`) takes what each one holds and
-    writes it as one block (:meth:`drain`), ``/clock`` last, then acknowledges the
-    recorded sim time on ``~/recorded``. The subscriptions stay this node's (the graph
+    at a time: a steady timer (:data:`POLL_PERIOD_S`, passes paced by :meth:`poll`) takes
+    what each one holds and writes it as one block (:meth:`drain`), ``/clock`` last, then
+    acknowledges the recorded sim time on ``~/recorded``. The subscriptions stay this node's (the graph
     shows them as before); :attr:`subscriptions` only hides them from executors.
     """
 
@@ -353,6 +360,10 @@ class BagLoggerNode(Node):
         self.recorded_topic = self.resolve_topic_name(f"~/{topics.RECORDED}")
         self._recorded_ns = -1
         self._acked_ns = -(2**62)
+        # pass pacing (:meth:`poll`): the wall time of the next pass, the last pass and its recorded /clock
+        self._next_pass_ns = 0
+        self._pass_wall_ns = time.monotonic_ns()
+        self._pass_recorded_ns = -1
         self._ack_msg = ClockMsg()
         self.pub_recorded = self.create_publisher(
             ClockMsg,
@@ -368,7 +379,7 @@ class BagLoggerNode(Node):
         # fire before the first /clock, and the vehicle sends none before the logger has subscribed
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(period, self.discover, clock=steady)
-        self.create_timer(POLL_PERIOD_S, self.drain, clock=steady)
+        self.create_timer(POLL_PERIOD_S, self.poll, clock=steady)
         if status > 0:
             self.create_timer(status, self.status, clock=steady)
         self.discover()
@@ -382,10 +393,35 @@ class BagLoggerNode(Node):
         return (sub for sub in super().subscriptions if id(sub) not in polled)
 
     # -- recording ---------------------------------------------------------------
+    def poll(self) -> int:
+        """The timer's call (every :data:`POLL_PERIOD_S`): a :meth:`drain` pass when one is due; returns how many.
+
+        Passes are paced by the speed of the recorded ``/clock``: each covers about
+        :data:`PASS_SIM_S` of sim time (every timer call above ~2.9x real time, every second
+        one from ~1.3x, every fourth at real time and below), at most :data:`POLL_PERIOD_MAX_S`
+        apart (also without ``/clock``). At 2.7x real time a pass then takes ~13 steps'
+        messages instead of ~7: fewer takes that find nothing, fewer acks (at most one a
+        pass), less overhead per pass; the vehicle, at most ``recorder_window`` (0.1 s sim)
+        ahead, does not wait for passes that cover 0.02-0.03 s.
+        """
+        now = time.monotonic_ns()
+        if now < self._next_pass_ns:
+            return 0
+        n = self.drain()
+        interval = POLL_PERIOD_MAX_S
+        recorded, wall = self._recorded_ns, now - self._pass_wall_ns
+        if self._pass_recorded_ns >= 0 and recorded > self._pass_recorded_ns and wall > 0:
+            rate = (recorded - self._pass_recorded_ns) / wall  # sim s per wall s since the last pass
+            interval = min(POLL_PERIOD_MAX_S, PASS_SIM_S / rate)
+        self._pass_recorded_ns, self._pass_wall_ns = recorded, now
+        # the timer runs every POLL_PERIOD_S: a pass due within half of it runs at the next call
+        self._next_pass_ns = now + round(interval * 1e9) - round(POLL_PERIOD_S * 0.5e9)
+        return n
+
     def drain(self) -> int:
         """Take and write every message the recorded subscriptions hold; returns how many.
 
-        One pass per :data:`POLL_PERIOD_S` (and a last one in :meth:`finish`): each
+        One pass when :meth:`poll` finds one due (and a last one in :meth:`finish`): each
         subscription's messages as one block (at most ``queue_depth`` of a topic a pass),
         ``/clock`` last, then ``~/recorded`` if the recorded sim time advanced ``ack_period_s``.
         """
