@@ -719,6 +719,7 @@ def _thesis_line(cfg: dict[str, Any], damper_power_W: float, eta_g: float, comfo
 def format_summary(s: dict[str, Any]) -> str:
     """The summary as a readable table."""
     from regen_suspension import topics
+    from regen_suspension.plant.lockstep import STARTUP_STEPS
 
     extra = s.get("extra", {})
     cfg = extra.get("config", {})
@@ -770,7 +771,8 @@ def format_summary(s: dict[str, Any]) -> str:
     if "deadline_misses" in extra:
         lines.append(
             f"lockstep: {extra['deadline_misses']} deadline misses, worst step "
-            f"{1e3 * extra.get('worst_step_wall_s', math.nan):.2f} ms wall (step {extra.get('worst_step')})"
+            f"{1e3 * extra.get('worst_step_wall_s', math.nan):.2f} ms wall (step {extra.get('worst_step')}; "
+            f"the {STARTUP_STEPS} start-up steps not counted)"
         )
     if extra.get("bag"):
         drops = extra.get("dropped_messages")

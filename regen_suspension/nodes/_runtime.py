@@ -221,27 +221,26 @@ def drop_clock_subscription(node: Node) -> None:
 class ListenedPublisher:
     """A publisher's ``publish`` that skips the write while the topic has no subscriber.
 
-    The subscriber count is looked up every ``every`` publications (a lookup costs
-    about as much as a publish to nobody, 4–8 µs): a subscriber that joins gets the
-    messages from at most ``every`` publications after its match on. For the
-    per-step topics whose regular reader is gone (``/clock`` without sim-time
-    nodes, the lockstep topics of ``--single-process``).
+    The subscriber count is looked up at each of the first ``startup`` publications (a run's
+    start, while the bag logger and other readers still match: each gets every message from
+    its match on, as from a plain publisher), then every ``every`` publications (a lookup
+    costs about as much as a publish to nobody, 4–8 µs): a subscriber that joins later gets
+    the messages from at most ``every`` publications after its match on. For the per-step
+    topics whose regular reader is gone (``/clock`` without sim-time nodes, the lockstep
+    topics of ``--single-process``).
     """
 
-    __slots__ = ("_countdown", "_every", "_live", "pub")
+    __slots__ = ("_countdown", "_every", "_live", "_startup", "pub")
 
-    def __init__(self, pub: Any, every: int = 50) -> None:
+    def __init__(self, pub: Any, every: int = 50, startup: int = 500) -> None:
         self.pub = pub
         self._every = int(every)
+        self._startup = int(startup)
         self._countdown = 0
         self._live = True
 
     def publish(self, data: Any) -> None:
-        self._countdown -= 1
-        if self._countdown <= 0:
-            self._countdown = self._every
-            self._live = self.pub.get_subscription_count() > 0
-        if self._live:
+        if self.ready():
             self.pub.publish(data)
 
     def ready(self) -> bool:
@@ -251,7 +250,11 @@ class ListenedPublisher:
         """
         self._countdown -= 1
         if self._countdown <= 0:
-            self._countdown = self._every
+            if self._startup > 0:
+                self._startup -= 1
+                self._countdown = 1
+            else:
+                self._countdown = self._every
             self._live = self.pub.get_subscription_count() > 0
         return self._live
 
@@ -330,7 +333,7 @@ def init_ros(args: list[str] | None) -> None:
 
     rclpy's own handler shuts the context down at once (a callback running at that
     moment then fails with ``publisher's context is invalid``); here the signal only
-    sets a flag that :func:`spin_nodes` checks between callbacks, so nodes finish
+    sets a flag that :func:`spin_nodes` checks between its 0.1 s slices of spinning, so nodes finish
     the callback in progress, run their ``finish()`` and are destroyed cleanly.
     """
     from rclpy.signals import SignalHandlerOptions

@@ -189,9 +189,9 @@ class CornerControllerNode(Node):
 
     # -- lockstep --------------------------------------------------------------------------
     def use_local_lockstep(self) -> None:
-        """``--single-process``: the road_vehicle of this process calls :meth:`lockstep` directly.
+        """``--single-process``: the road_vehicle of this process calls :meth:`lockstep_values` directly.
 
-        The excitation subscription goes (the same bytes arrive by the call) and
+        The excitation subscription goes (the same values arrive by the call) and
         ``damper_force`` is still published, for whoever else subscribes
         (skipped while nobody does, :class:`~regen_suspension.nodes._runtime.ListenedPublisher`).
         """

@@ -8,8 +8,8 @@ the four ``<corner>/damper_force`` replies for step k with
 :class:`regen_suspension.plant.lockstep.LockstepCoordinator`, advances the car
 with their forces and slopes dF/dv (implicit coupling, call (c)) and publishes
 ``/clock`` = t_{k+1}. A corner that misses its wall-clock deadline is replaced
-by fail-safe loss damping (a corner model with the bridge off; the first ``STARTUP_STEPS`` = 10
-steps of a run allow max(deadline, 5 s), the first round trips of a fresh graph) and a
+by fail-safe loss damping (a corner model with the bridge off; the first 10 steps of a run
+allow max(deadline, 5 s), the first round trips of a fresh graph: ``plant.lockstep.STARTUP_STEPS``) and a
 ``NODE_LOST`` fault is raised on ``/faults``; it rejoins when it answers again.
 
 Pacing: ``pace`` = 0 runs as fast as the corners answer (default), ``pace`` > 0
@@ -61,11 +61,11 @@ from regen_suspension.nodes._runtime import (
 )
 from regen_suspension.physics.battery import BatteryParams
 from regen_suspension.plant.corner import CALIBRATIONS
-from regen_suspension.plant.lockstep import CornerReply, LockstepCoordinator
+from regen_suspension.plant.lockstep import STARTUP_STEPS, CornerReply, LockstepCoordinator
 from regen_suspension.plant.run import ROAD_CLASSES, VehiclePlant, run_config_from_values
 from regen_suspension_msgs.msg import CornerExcitation, CornerId, DamperForce, Fault, VehicleState
 
-__all__ = ["ROAD_VEHICLE_PARAMETERS", "RoadVehicleNode", "main"]
+__all__ = ["LOCAL_SLICE_S", "LOCAL_SLICE_STEPS", "ROAD_VEHICLE_PARAMETERS", "RoadVehicleNode", "main"]
 
 _B = BatteryParams()
 ROAD_VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
@@ -146,8 +146,6 @@ _SPECS = {s.name: s for s in ROAD_VEHICLE_PARAMETERS}
 # --single-process: steps one executor task runs at most, and its wall time [s] (then the
 # executor's other events: the ECUs' battery messages, services, parameters, the tick timer)
 LOCAL_SLICE_STEPS = 16
-# steps at the start of a run whose deadline is max(deadline, 5 s) (_publish_step)
-STARTUP_STEPS = 10
 LOCAL_SLICE_S = 0.002
 
 
@@ -229,7 +227,7 @@ class RoadVehicleNode(Node):
             VehicleState, topics.in_namespace(ns, topics.VEHICLE_STATE), reliable_qos()
         )
         # built and written only while someone subscribes (looked up every 10 messages, 0.1 s of sim time)
-        self._state_out = ListenedPublisher(self.pub_state, every=10)
+        self._state_out = ListenedPublisher(self.pub_state, every=10, startup=100)  # 100 Hz: 1 s of sim
         # back-pressure of the bag logger (module docstring): its latest recorded /clock
         self._recorded_s = 0.0
         self._recorder_seen = False
@@ -336,7 +334,7 @@ class RoadVehicleNode(Node):
             self.wall_start = now
             self._rtf_mark = (now, 0)
             self._publish_clock()
-            self._publish_step(now, first=True)
+            self._publish_step(now)
             return
         if self.coord.open and self.coord.expired(now):
             self.deadline_misses += 1
@@ -390,15 +388,11 @@ class RoadVehicleNode(Node):
             _stamp(self._clock_msg.clock, self.plant.time_s)
             out.pub.publish(self._clock_msg)
 
-    def _publish_step(self, now: float, first: bool = False) -> None:
+    def _publish_step(self, now: float) -> None:
         self._publish_due = False
         e = self.plant.excitation()
         k = e.step
-        # the first steps of a run wait for max(deadline, 5 s): DDS matches each direction, and each
-        # message type is written and read, for the first time (a loaded machine took 0.3-0.8 s at
-        # step 1: a fail-safe substitution there changed the run's physics)
-        deadline = max(self.params["deadline"], 5.0) if first or k < STARTUP_STEPS else None
-        self.coord.begin(k, now, deadline)
+        self.coord.begin(k, now)  # the first STARTUP_STEPS wait at least STARTUP_DEADLINE_S
         ns = round(e.t_s * 1e9)
         sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
         dt, speed = e.dt_s, e.speed_mps
@@ -433,7 +427,7 @@ class RoadVehicleNode(Node):
         between) and ``use_local_lockstep()``. The excitations and replies are handed over in
         corner order (as the coordinator indexes them in every mode) and still published on
         their topics, as the same CDR bytes, for any other subscriber (skipped while there is
-        none); each step is one executor task (:meth:`_local_step`).
+        none); one executor task runs a slice of steps (:meth:`_local_step`).
         """
         if len(corners) != len(topics.CORNERS):
             raise ValueError(f"corners: expected {len(topics.CORNERS)}, got {len(corners)}")
@@ -499,7 +493,7 @@ class RoadVehicleNode(Node):
         out = self.plant.close_step(self.coord, now)
         self.plant.advance(out)
         step_wall = time.monotonic() - self.coord.started_s
-        if step_wall > self.worst_step_wall_s:
+        if step_wall > self.worst_step_wall_s and out.step >= STARTUP_STEPS:  # after the start-up steps
             self.worst_step_wall_s, self.worst_step = step_wall, out.step
         done = self.plant.done
         paced = self.params["pace"] > 0 and now < self._due_at()
@@ -571,9 +565,9 @@ class RoadVehicleNode(Node):
         f.severity = Fault.SEVERITY_ERROR if lost else Fault.SEVERITY_INFO
         f.active = lost
         f.value = waited_s
-        f.threshold = self.coord.deadline_s
+        f.threshold = self.coord.step_deadline_s
         f.message = (
-            f"{name}: no damper_force within {self.coord.deadline_s:g} s, fail-safe loss damping"
+            f"{name}: no damper_force within {self.coord.step_deadline_s:g} s, fail-safe loss damping"
             if lost
             else f"{name}: answering again, rejoined the lockstep"
         )

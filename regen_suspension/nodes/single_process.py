@@ -4,10 +4,10 @@ The nodes are the same classes the separate processes run, created from the
 node table of :mod:`regen_suspension.bringup` with their namespaces; parameter
 files given with ``--ros-args --params-file`` apply by node name as they do for
 separate processes. The lockstep runs in-process: the road_vehicle hands each
-step's excitation bytes to the four corner nodes by direct calls and takes their
-DamperForce bytes back (``RoadVehicleNode.use_local_corners``), one executor
-task per step; both are still published on their topics for
-any other subscriber. The axle ECUs take their corners' states the same way
+step's excitation values to the four corner nodes by direct calls and takes their
+replies back (``RoadVehicleNode.use_local_corners``, ``CornerControllerNode.lockstep_values``),
+one executor task per slice of up to 16 steps or 2 ms of wall time; excitation and
+damper_force are still published on their topics (as CDR) while anyone subscribes. The axle ECUs take their corners' states the same way
 (``AxleEcuNode.use_local_states``; ``state`` is still published for anyone else).
 Everything else (power, battery, faults, diagnostics, services, parameters)
 travels over DDS as between processes. No

@@ -36,6 +36,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "STARTUP_DEADLINE_S",
+    "STARTUP_STEPS",
     "CornerReply",
     "FailsafeDamper",
     "LinkEvent",
@@ -44,6 +46,12 @@ __all__ = [
     "ScalarDamper",
     "StepOutcome",
 ]
+
+# The first steps of a run wait for max(deadline, STARTUP_DEADLINE_S): DDS matches each direction,
+# and each message type is written and read, for the first time (a loaded machine took 0.3-0.8 s
+# at step 1; a fail-safe substitution there changed the run's physics).
+STARTUP_STEPS = 10
+STARTUP_DEADLINE_S = 5.0
 
 FloatArray = NDArray[np.float64]
 
@@ -163,7 +171,8 @@ class LockstepCoordinator:
     def begin(self, step: int, now_s: float, deadline_s: float | None = None) -> None:
         """Open ``step`` at wall time ``now_s`` [s]; corners flagged to rejoin go online.
 
-        ``deadline_s`` overrides the deadline for this step only (e.g. a longer first step).
+        ``deadline_s`` overrides the deadline for this step only; steps below
+        :data:`STARTUP_STEPS` wait at least :data:`STARTUP_DEADLINE_S` (:attr:`step_deadline_s`).
         """
         if self._is_open:
             raise RuntimeError(f"step {self.step} is still open")
@@ -171,7 +180,8 @@ class LockstepCoordinator:
             raise ValueError(f"step: must increase, got {step} after {self.step}")
         self.step = int(step)
         self.started_s = float(now_s)
-        self._step_deadline_s = self.deadline_s if deadline_s is None else float(deadline_s)
+        base = self.deadline_s if deadline_s is None else float(deadline_s)
+        self._step_deadline_s = max(base, STARTUP_DEADLINE_S) if step < STARTUP_STEPS else base
         self._replies = [None] * self.n
         for i in range(self.n):
             if self._rejoin_next[i]:
@@ -206,6 +216,11 @@ class LockstepCoordinator:
         else:
             self._waiting -= 1
         return "accepted"
+
+    @property
+    def step_deadline_s(self) -> float:
+        """The deadline of the open (or last) step [s wall]."""
+        return self._step_deadline_s
 
     def complete(self) -> bool:
         """Every online corner has answered the open step."""

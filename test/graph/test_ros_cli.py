@@ -229,7 +229,7 @@ def test_topic_hz_on_sim_and_wall_time(car: Bringup) -> None:
     assert rate_sim == pytest.approx(100.0, rel=0.1), r.stdout  # 100 Hz of sim time, whatever the machine's load
     # pace 1: slower when the machine cannot keep up, and a window after a stall runs faster while the
     # pacer catches up with its schedule (134 Hz seen at load 8)
-    assert 20.0 < rate_wall < 250.0, r.stdout
+    assert 20.0 < rate_wall < 180.0, r.stdout
     assert "window: " in r.stdout and any(ln.startswith("\tmin: ") for ln in lines)
 
 

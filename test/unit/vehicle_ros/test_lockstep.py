@@ -7,7 +7,13 @@ import random
 import numpy as np
 import pytest
 
-from regen_suspension.plant.lockstep import CornerReply, LockstepCoordinator, ScalarDamper
+from regen_suspension.plant.lockstep import (
+    STARTUP_DEADLINE_S,
+    STARTUP_STEPS,
+    CornerReply,
+    LockstepCoordinator,
+    ScalarDamper,
+)
 
 
 class Linear:
@@ -64,16 +70,21 @@ def test_stale_and_duplicate_replies_do_not_count() -> None:
     assert c.offer(0, reply(6, 0)) == "stale"
     assert c.offer(0, reply(5, 0)) == "accepted"
     assert c.offer(0, reply(5, 0)) == "duplicate"
-    assert c.missing() == [1, 2, 3]
+    assert c.missing() == [1, 2, 3] and not c.complete()  # a duplicate is not a second corner's answer
     assert c.offer(9, reply(5, 0)) == "ignored"
+    for i in (1, 2):
+        assert c.offer(i, reply(5, i)) == "accepted"
+        assert not c.complete()
+    assert c.offer(3, reply(5, 3)) == "accepted" and c.complete()
 
 
 def test_deadline_substitutes_failsafe_and_raises_node_lost_then_rejoins() -> None:
     fs = [Linear(500.0) for _ in range(4)]
+    k0 = STARTUP_STEPS  # past the start-up steps (their deadline is at least STARTUP_DEADLINE_S)
     c = LockstepCoordinator(4, deadline_s=0.5)
-    c.begin(0, 0.0)
+    c.begin(k0 + 0, 0.0)
     for i in (0, 1, 3):
-        c.offer(i, reply(0, i))
+        c.offer(i, reply(k0 + 0, i))
     assert not c.complete()
     assert not c.expired(0.49)
     assert c.expired(0.5)
@@ -84,25 +95,25 @@ def test_deadline_substitutes_failsafe_and_raises_node_lost_then_rejoins() -> No
     assert [(e.corner, e.lost) for e in out.events] == [(2, True)]
     assert out.events[0].waited_s == pytest.approx(0.5)
     # lost: no longer waited for
-    c.begin(1, 1.0)
+    c.begin(k0 + 1, 1.0)
     for i in (0, 1, 3):
-        c.offer(i, reply(1, i))
+        c.offer(i, reply(k0 + 1, i))
     assert c.complete()
     out = c.finish(X, V, 0.002, fs)
     assert out.substituted[2] and out.events == []
     # a late reply for an old step shows it is alive: waited for again from the next step
-    c.begin(2, 2.0)
-    assert c.offer(2, reply(1, 2)) == "stale"
+    c.begin(k0 + 2, 2.0)
+    assert c.offer(2, reply(k0 + 1, 2)) == "stale"
     for i in (0, 1, 3):
-        c.offer(i, reply(2, i))
+        c.offer(i, reply(k0 + 2, i))
     out = c.finish(X, V, 0.002, fs)
     assert out.substituted[2]
-    c.begin(3, 3.0)
+    c.begin(k0 + 3, 3.0)
     assert c.online(2)
     for i in (0, 1, 3):
-        c.offer(i, reply(3, i))
+        c.offer(i, reply(k0 + 3, i))
     assert not c.complete(), "a rejoined corner is waited for again"
-    c.offer(2, reply(3, 2))
+    c.offer(2, reply(k0 + 3, 2))
     out = c.finish(X, V, 0.002, fs)
     assert not out.substituted.any()
     assert [(e.corner, e.lost) for e in out.events] == [(2, False)]
@@ -117,6 +128,25 @@ def test_lost_corner_answering_the_open_step_rejoins_at_once() -> None:
     out = c.finish(X, V, 0.002, [Linear(1.0)] * 4)
     assert not out.substituted.any()
     assert [(e.corner, e.lost) for e in out.events] == [(2, False)]
+
+
+def test_the_start_up_steps_wait_longer() -> None:
+    """Steps 0 .. STARTUP_STEPS - 1 wait at least STARTUP_DEADLINE_S (a fresh graph's first round
+    trips), the steps after them the configured deadline; a longer configured deadline stays."""
+    fs = [Linear(1.0)] * 4
+    c = LockstepCoordinator(4, deadline_s=0.5)
+    for k in range(STARTUP_STEPS + 2):
+        c.begin(k, 100.0 * k)
+        want = STARTUP_DEADLINE_S if k < STARTUP_STEPS else 0.5
+        assert c.step_deadline_s == want, k
+        assert not c.expired(100.0 * k + want - 1e-6) and c.expired(100.0 * k + want), k
+        out = c.finish(X, V, 0.002, fs, now_s=100.0 * k + want)
+        assert [e.corner for e in out.events if e.lost] == [0, 1, 2, 3], k  # nobody answered
+        for i in range(4):  # late answers: waited for again from the next step
+            c.offer(i, reply(k, i))
+    long = LockstepCoordinator(4, deadline_s=20.0)
+    long.begin(STARTUP_STEPS - 1, 0.0)
+    assert long.step_deadline_s == 20.0
 
 
 def test_first_step_deadline_override_and_protocol_errors() -> None:

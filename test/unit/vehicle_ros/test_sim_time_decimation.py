@@ -33,14 +33,22 @@ class _FakePub:
 
 def test_listened_publisher_skips_while_nobody_listens_and_rechecks() -> None:
     pub = _FakePub(0)
-    lp = ListenedPublisher(pub, every=10)
-    for i in range(25):
+    lp = ListenedPublisher(pub, every=10, startup=5)
+    for i in range(3):
         lp.publish(i)
-    assert pub.sent == [] and pub.lookups == 3  # looked up at 0, 10, 20
-    pub.count = 1  # a subscriber matches: served from the next lookup on
-    for i in range(25, 40):
+    assert pub.sent == [] and pub.lookups == 3  # at the start: a lookup per publication
+    pub.count = 1  # a reader matching at the start gets every message from its match on
+    lp.publish(3)
+    assert pub.sent == [3]
+    pub.count = 0
+    for i in range(4, 30):
         lp.publish(i)
-    assert pub.sent == list(range(30, 40)), pub.sent
+    # looked up at 4 (the last start-up one), then every 10: at 5, 15, 25
+    assert pub.sent == [3] and pub.lookups == 8, (pub.sent, pub.lookups)
+    pub.count = 1  # a subscriber matches later: served from the next lookup on
+    for i in range(30, 40):
+        lp.publish(i)
+    assert pub.sent == [3, *range(35, 40)], pub.sent
     assert lp.get_subscription_count() == 1
 
 
