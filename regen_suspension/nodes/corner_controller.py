@@ -61,7 +61,7 @@ from regen_suspension.plant.corner_unit import (
     parse_fault_schedule,
 )
 from regen_suspension.plant.lockstep import CornerReply
-from regen_suspension.studies.uncertainty import LOSS_SPLIT_KEYS, LossSplitMeter
+from regen_suspension.studies.uncertainty import LOSS_SPLIT_KEYS, loss_split_step, speed_loss_W_per_radps
 from regen_suspension_msgs.msg import ControlState, CornerExcitation, CornerId, CornerState, DamperForce, Fault
 from regen_suspension_msgs.srv import CornerCommand, InjectFault
 
@@ -73,7 +73,6 @@ _DAMPING_NAMES = ("damping.mode", *DAMPING_PARAMETERS)
 _INJECTABLE = tuple(getattr(Fault, name) for name in INJECTABLE_FAULTS)
 _COMMANDS = {CornerCommand.Request.ENABLE: "enable", CornerCommand.Request.FORCE_IDLE: "idle"}
 _COMMANDS[CornerCommand.Request.FAULT_RESET] = "reset"
-_RUNNING = int(ControlState.EXECUTING)  # S2: the bridge may conduct (studies.uncertainty.conducting)
 
 
 def _fault_text(code: int) -> str:
@@ -112,7 +111,7 @@ class CornerControllerNode(Node):
         )
         self.corner = self.unit.corner
         # the loss-split band's energies, booked every step on floats (studies.uncertainty.LossSplitMeter)
-        self._ls_k_omega = LossSplitMeter(1, self.params["calibration"]).k_omega
+        self._ls_k_omega = speed_loss_W_per_radps(self.params["calibration"])
         self._ls_switching_J = 0.0
         self._ls_speed_J = 0.0
         self._ls_time_s = 0.0
@@ -286,12 +285,10 @@ class CornerControllerNode(Node):
         self, step: int, dt: float, stroke: float, velocity: float, hub_a: float, body_a: float
     ) -> CornerReply:
         r = self.unit.step(step, dt, stroke, velocity, hub_a, body_a)
-        # the loss-split band's energies (studies.uncertainty.LossSplitMeter.record, as run_batch_with_band
-        # books them), on floats: the meter's arrays are written at the diagnostics
-        o = self.unit.out
-        if o is not None and o.control_state == _RUNNING and (o.current_q != 0.0 or o.current_d != 0.0):
-            self._ls_switching_J += o.power_loss_inverter_switching * dt
-            self._ls_speed_J += self._ls_k_omega * abs(o.pump_speed) * dt
+        # the loss-split band's energies, as LossSplitMeter.record books them (run_batch_with_band)
+        sw, sp = loss_split_step(self.unit.out, self._ls_k_omega, dt)
+        self._ls_switching_J += sw
+        self._ls_speed_J += sp
         self._ls_time_s += dt
         return r
 

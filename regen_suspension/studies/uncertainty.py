@@ -36,6 +36,7 @@ __all__ = [
     "band_from_samples",
     "conducting",
     "conducting_mask",
+    "loss_split_step",
     "run_batch_with_band",
     "speed_loss_W_per_radps",
     "summary_band",
@@ -113,6 +114,17 @@ def conducting(out: Any) -> bool:
     return bool(int(out.control_state) == _RUNNING and (out.current_q != 0.0 or out.current_d != 0.0))
 
 
+def loss_split_step(out: Any, k_omega_W_per_radps: float, dt_s: float) -> tuple[float, float]:
+    """(switching, speed-end) energy [J] one corner output books over a step of ``dt_s``.
+
+    What :class:`LossSplitMeter` adds per corner and a ``corner_controller`` adds every step:
+    ``P_sw·dt`` and ``k_Ω·|Ω|·dt`` while the bridge conducts (:func:`conducting`), else nothing.
+    """
+    if out is not None and conducting(out):
+        return out.power_loss_inverter_switching * dt_s, k_omega_W_per_radps * abs(out.pump_speed) * dt_s
+    return 0.0, 0.0
+
+
 class LossSplitMeter:
     """Energy booked as switching loss, and as the speed-end loss, per corner of a run.
 
@@ -133,9 +145,9 @@ class LossSplitMeter:
     def record(self, outputs: Iterable[Any], dt_s: float) -> None:
         """Add one step of the corners' outputs (None for a corner that has none)."""
         for i, o in enumerate(outputs):
-            if o is not None and conducting(o):
-                self.e_switching_J[i] += o.power_loss_inverter_switching * dt_s
-                self.e_speed_J[i] += self.k_omega * abs(o.pump_speed) * dt_s
+            sw, sp = loss_split_step(o, self.k_omega, dt_s)
+            self.e_switching_J[i] += sw
+            self.e_speed_J[i] += sp
         self.time_s += dt_s
 
     def record_arrays(

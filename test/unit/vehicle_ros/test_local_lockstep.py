@@ -48,6 +48,9 @@ def test_lockstep_values_equal_the_excitation_bytes(two_corners: tuple[Any, Any]
     by_values.pub_state.publish = states[1].append
     by_bytes.pub_diag.publish = lambda _m: None
     by_values.pub_diag.publish = lambda _m: None
+    from regen_suspension.studies.uncertainty import LossSplitMeter
+
+    meter = LossSplitMeter(1, "prototype")  # what run_batch_with_band books, beside the node's floats
     dt = 0.002
     for k in range(600):
         t = k * dt
@@ -61,9 +64,12 @@ def test_lockstep_values_equal_the_excitation_bytes(two_corners: tuple[Any, Any]
         assert raw is not None and reply is not None
         _s, _n, _f, _c, step, force, slope, p_d, p_dc, cs, failsafe = decode_damper_force(raw)
         assert reply == CornerReply(step, force, slope, p_d, p_dc, cs, failsafe)
+        meter.record((by_bytes.unit.out,), dt)
     assert written == []
     assert states[0] == states[1] and len(states[0]) == 120
     assert by_values.sim_time_s == by_bytes.sim_time_s
     assert by_values._ls_switching_J == by_bytes._ls_switching_J > 0.0
+    assert (by_bytes._ls_switching_J, by_bytes._ls_speed_J) == (meter.e_switching_J[0], meter.e_speed_J[0])
+    assert by_bytes._ls_speed_J > 0.0 and by_bytes._ls_time_s == pytest.approx(meter.time_s, rel=1e-15)
     codec = CornerStateCodec()
     assert codec.decode(states[1][-1])[:2] == (1, 200_000_000)  # stamped on the 10 ms multiple
