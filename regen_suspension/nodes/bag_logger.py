@@ -364,6 +364,7 @@ class BagLoggerNode(Node):
         self._next_pass_ns = 0
         self._pass_wall_ns = time.monotonic_ns()
         self._pass_recorded_ns = -1
+        self._pass_rate = 0.0
         self._ack_msg = ClockMsg()
         self.pub_recorded = self.create_publisher(
             ClockMsg,
@@ -399,7 +400,8 @@ class BagLoggerNode(Node):
         Passes are paced by the speed of the recorded ``/clock``: each covers about
         :data:`PASS_SIM_S` of sim time (every timer call above ~2.9x real time, every second
         one from ~1.3x, every fourth at real time and below), at most :data:`POLL_PERIOD_MAX_S`
-        apart (also without ``/clock``). At 2.7x real time a pass then takes ~13 steps'
+        apart (also without ``/clock``); a pass that finds the clock slower halves the speed
+        used at most, so one slow moment does not hold a fast vehicle. At 2.7x real time a pass then takes ~13 steps'
         messages instead of ~7: fewer takes that find nothing, fewer acks (at most one a
         pass), less overhead per pass; the vehicle, at most ``recorder_window`` (0.1 s sim)
         ahead, does not wait for passes that cover 0.02-0.03 s.
@@ -408,11 +410,17 @@ class BagLoggerNode(Node):
         if now < self._next_pass_ns:
             return 0
         n = self.drain()
-        interval = POLL_PERIOD_MAX_S
         recorded, wall = self._recorded_ns, now - self._pass_wall_ns
+        # the speed of the recorded /clock (sim s per wall s); one slow pass (a vehicle held or
+        # busy for a moment) halves it at most, so that the next passes do not fall far behind
+        rate = 0.5 * self._pass_rate
         if self._pass_recorded_ns >= 0 and recorded > self._pass_recorded_ns and wall > 0:
-            rate = (recorded - self._pass_recorded_ns) / wall  # sim s per wall s since the last pass
+            rate = max(rate, (recorded - self._pass_recorded_ns) / wall)
+        self._pass_rate = rate
+        if rate > 0.0:
             interval = min(POLL_PERIOD_MAX_S, PASS_SIM_S / rate)
+        else:  # no speed known yet: as often as the timer runs once /clock is recorded (a run starting)
+            interval = POLL_PERIOD_S if recorded >= 0 else POLL_PERIOD_MAX_S
         self._pass_recorded_ns, self._pass_wall_ns = recorded, now
         # the timer runs every POLL_PERIOD_S: a pass due within half of it runs at the next call
         self._next_pass_ns = now + round(interval * 1e9) - round(POLL_PERIOD_S * 0.5e9)

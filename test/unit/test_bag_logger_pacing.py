@@ -9,8 +9,8 @@ import pytest
 
 
 def test_passes_follow_the_recorded_clock(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """At real time every fourth timer call runs a pass, at 5x and more every call, without /clock at most
-    POLL_PERIOD_MAX_S apart; finish() drains whatever a skipped call left."""
+    """At real time every fourth timer call runs a pass, at 5x and more every call, without /clock
+    POLL_PERIOD_MAX_S apart; a slow moment halves the speed used at most."""
     import rclpy
     from rclpy.parameter import Parameter
 
@@ -30,7 +30,8 @@ def test_passes_follow_the_recorded_clock(tmp_path: Path, monkeypatch: pytest.Mo
 
         def drain() -> int:
             passes.append(clock["wall_ns"])
-            node._recorded_ns = clock["sim_ns"]  # what the pass wrote of /clock
+            if clock["sim_ns"]:
+                node._recorded_ns = clock["sim_ns"]  # what the pass wrote of /clock
             return 1
 
         monkeypatch.setattr(node, "drain", drain)
@@ -49,7 +50,10 @@ def test_passes_follow_the_recorded_clock(tmp_path: Path, monkeypatch: pytest.Mo
         assert set(run(40, 1.0)[2:]) == {4 * tick}  # a pass covers PASS_SIM_S = 0.02 s sim
         assert set(run(40, 2.0)[2:]) == {2 * tick}
         assert set(run(40, 6.0)[2:]) == {tick}  # every timer call, as fast as before
-        # a stalled vehicle that resumes: the next pass is at most POLL_PERIOD_MAX_S away
+        # a vehicle held for a moment: one slow pass halves the speed used, the next is 1-2 calls away
+        stalled = run(3, 0.0)
+        assert stalled and max(stalled) <= 2 * tick, stalled
+        # stalled for long: the passes stay at most POLL_PERIOD_MAX_S apart, and follow it when it resumes
         assert max(run(40, 0.0)) <= round(bl.POLL_PERIOD_MAX_S * 1e9)
         assert set(run(40, 6.0)[2:]) == {tick}
     finally:
