@@ -50,6 +50,7 @@ __all__ = [
     "service_qos",
     "spin_nodes",
     "stamp_to_s",
+    "stop_requested",
 ]
 
 
@@ -326,6 +327,13 @@ SPIN_SLICE_S = 0.1
 
 def _request_stop(signum: int, frame: Any) -> None:
     _stop_requested.append(signum)
+
+
+def stop_requested() -> bool:
+    """SIGINT/SIGTERM arrived (:func:`init_ros`): a task that queues itself again must not, so that
+    the executor runs dry and :func:`spin_nodes` sees the flag (a busy EventsExecutor slice does not
+    return at its timeout while tasks keep coming)."""
+    return bool(_stop_requested)
 
 
 def init_ros(args: list[str] | None) -> None:

@@ -58,6 +58,7 @@ from regen_suspension.nodes._runtime import (
     main_for,
     reject,
     reliable_qos,
+    stop_requested,
 )
 from regen_suspension.physics.battery import BatteryParams
 from regen_suspension.plant.corner import CALIBRATIONS
@@ -409,7 +410,7 @@ class RoadVehicleNode(Node):
                     )
             if self._in_local_step:
                 self._local_next = True  # the running _local_step() goes on with it
-            else:
+            elif not stop_requested():
                 # one executor event per slice of steps, queued behind the messages, services and
                 # parameter changes already waiting: the graph interleaves with the lockstep
                 self.executor.create_task(self._local_step)
@@ -474,7 +475,8 @@ class RoadVehicleNode(Node):
             self._in_local_step = False
         if self._local_next:
             self._local_next = False
-            self.executor.create_task(self._local_step)
+            if not stop_requested():  # SIGINT: let the executor run dry, spin_nodes then stops
+                self.executor.create_task(self._local_step)
 
     def _on_reply(self, corner: int, raw: bytes) -> None:
         _s, _ns, _fid, _cid, step, force, slope, p_d, p_dc, cs, failsafe = decode_damper_force(raw)

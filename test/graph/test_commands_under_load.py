@@ -8,7 +8,9 @@ got 24-31 (each client receives every reply on the service's reply topic and its
 queue of 10 overflows). Both queues are deep now (``service_qos``). And a
 forwarded ``fl.command`` through the ECU must come back with the corner's verdict
 even when the ECU and the corner share one executor (``up --single-process``): the
-ECU's answer is sent when the corner's arrives, it never waits in a callback.
+ECU's answer is sent when the corner's arrives, it never waits in a callback. Then a
+NODE_STALL of fl: the in-process lockstep's step waits for its deadline, fl gets fail-safe
+damping while it stalls and rejoins.
 """
 
 from __future__ import annotations
@@ -63,9 +65,12 @@ def _cli(procs: Processes, *args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([CLI, *args], env=procs.env, capture_output=True, text=True, timeout=60)
 
 
-def test_concurrent_commands_and_forwarded_verdicts_on_a_running_vehicle(procs: Processes) -> None:
+def test_concurrent_commands_and_forwarded_verdicts_on_a_running_vehicle(procs: Processes, tmp_path: Path) -> None:
     domain = procs.env["ROS_DOMAIN_ID"]  # this test's claimed domain
-    up = procs.start([CLI, "up", "--single-process", "--duration", "3600", "--domain-id", domain, "--quiet"])
+    summary = tmp_path / "up.json"
+    up = procs.start(
+        [CLI, "up", "--single-process", "--duration", "3600", "--domain-id", domain, "--quiet", "--json", str(summary)]
+    )
     end = time.monotonic() + 60
     r = _cli(procs, "param", "get", "fl", "damping.ceq")
     while r.returncode != 0 and time.monotonic() < end:
@@ -93,5 +98,15 @@ def test_concurrent_commands_and_forwarded_verdicts_on_a_running_vehicle(procs: 
     assert ok.returncode == 0, (ok.stdout, ok.stderr)
     assert "21.5" in _cli(procs, "param", "get", "fl", "damping.ceq").stdout
 
+    # a stalled corner (NODE_STALL: no replies for 0.5 s of sim) in the in-process lockstep's slices:
+    # the step waits for its deadline, the corner gets fail-safe damping while it stalls and rejoins
+    stall = _cli(procs, "command", "fl", "inject", "node_stall", "--duration", "0.5")
+    assert stall.returncode == 0, (stall.stdout, stall.stderr)
+    time.sleep(3.0)
     up.send_signal(signal.SIGINT)
     up.communicate(timeout=60)
+    s = json.loads(summary.read_text())
+    fs = s["failsafe_steps"]
+    assert 245 <= fs[0] <= 256 and fs[1:] == [0, 0, 0], fs  # 0.5 s / 2 ms = 250 steps while stalled, then back
+    assert s["extra"]["deadline_misses"] >= 1 and s["extra"]["node_lost_events"] >= 1, s["extra"]
+    assert s["extra"]["clean_shutdown"] and s["steps"] > fs[0] + 1000, s["steps"]
