@@ -89,3 +89,14 @@ def road_run(
         outs.append(out)
         st.step(np.array([out.force]), np.array([out.force_slope]), h[k + 1])
     return exc_log, outs
+
+
+def law_runs(n_steps: int, seed0: int) -> tuple[list[list[dict[str, Any]]], list[Corner]]:
+    """Every law of :data:`LAWS` (calibrations alternating design / prototype): its recorded road run
+    of ``n_steps`` (excitations, seed ``seed0 + j``) and a fresh corner configured alike."""
+    runs, templates = [], []
+    for j, (mode, values, stage) in enumerate(LAWS):
+        cal = ("design", "prototype")[j % 2]
+        runs.append(road_run(make_corner(cal, mode, values, stage), n_steps, seed=seed0 + j, semi_active=True)[0])
+        templates.append(make_corner(cal, mode, values, stage))
+    return runs, templates

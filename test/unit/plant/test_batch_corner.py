@@ -20,7 +20,7 @@ import pytest
 
 from regen_suspension.faults import FaultCode
 from regen_suspension.plant.batch_corner import OUTPUT_FIELDS, BatchCorner, CornerOutputs
-from test.unit.plant.batch_helpers import CAV_BIT, DT, EXACT_FIELDS, LAWS, make_corner, road_run
+from test.unit.plant.batch_helpers import CAV_BIT, DT, EXACT_FIELDS, LAWS, law_runs, make_corner, road_run
 
 _EXACT = EXACT_FIELDS
 _CAV_BIT = CAV_BIT
@@ -161,11 +161,7 @@ def test_lanes_are_bit_identical_alone_and_in_a_batch() -> None:
     # a lane's numbers do not depend on what else the batch holds (the kernels' per-lane state,
     # scratch rows and table hints, the diode lanes finished after the others, the thermal steps)
     n = 300
-    runs, templates = [], []
-    for j, (mode, values, stage) in enumerate(LAWS):
-        cal = ("design", "prototype")[j % 2]
-        runs.append(road_run(make_corner(cal, mode, values, stage), n, seed=30 + j, semi_active=True)[0])
-        templates.append(make_corner(cal, mode, values, stage))
+    runs, templates = law_runs(n, 30)
     lanes = [0, 3, 8, 1, 7, 4, 2, 6, 5, 0, 8]
     batch = BatchCorner.from_corners(templates, lanes)
     alone = [BatchCorner.from_corners([templates[t]]) for t in lanes]

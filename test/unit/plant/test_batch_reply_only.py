@@ -11,16 +11,12 @@ import numpy as np
 
 from regen_suspension.plant import _batch_kernels as K
 from regen_suspension.plant.batch_corner import OUTPUT_FIELDS, BatchCorner
-from test.unit.plant.batch_helpers import DT, LAWS, make_corner, road_run
+from test.unit.plant.batch_helpers import DT, law_runs
 
 
 def test_reply_only_correction_keeps_the_state_and_the_reply_fields() -> None:
     n = 260  # past a thermal step (thermal_update_s) and the faults below
-    runs, templates = [], []
-    for j, (mode, values, stage) in enumerate(LAWS):
-        cal = ("design", "prototype")[j % 2]
-        runs.append(road_run(make_corner(cal, mode, values, stage), n, seed=50 + j, semi_active=True)[0])
-        templates.append(make_corner(cal, mode, values, stage))
+    runs, templates = law_runs(n, 50)
     lanes = [0, 3, 8, 1, 7, 4, 2, 6, 5, 0, 8]
     full = BatchCorner.from_corners(templates, lanes)
     lean = BatchCorner.from_corners(templates, lanes)
