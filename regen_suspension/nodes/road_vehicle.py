@@ -337,7 +337,15 @@ class RoadVehicleNode(Node):
             self._publish_clock()
             self._publish_step(now)
             return
-        if self.coord.open and self.coord.expired(now):
+        if self.coord.open and self.coord.complete():
+            # no corner online (none came up within startup_timeout, or every one lost): no reply will
+            # close the step, the tick closes up to LOCAL_SLICE_STEPS of them (fail-safe damping for all)
+            for _ in range(LOCAL_SLICE_STEPS):
+                self._advance(now)
+                if self.finished or not (self.coord.open and self.coord.complete()):
+                    break
+                now = time.monotonic()
+        elif self.coord.open and self.coord.expired(now):
             self.deadline_misses += 1
             self._advance(now)
         elif self._publish_due and now >= self._due_at() and not self._recorder_behind(now):
