@@ -60,6 +60,7 @@ def road_vehicle_overrides(config):
         # ... and for the bag logger on every excitation topic, so the bag starts at step 0;
         # it never runs further ahead of what the logger wrote than this (back-pressure)
         values["startup_subscribers"] = 2
+        values["startup_battery_subscribers"] += 1  # the logger records the battery from step 0 too
         values["recorder_window"] = 0.1
     return values
 

@@ -192,8 +192,8 @@ def render_launch_file() -> str:
 
     The same nodes as ``up`` (:data:`NODE_TABLE`), the same overriding arguments
     (:data:`LAUNCH_ARGUMENTS`, plus ``bag``, ``params_file`` and ``namespace``) and the same
-    start-up gates (``startup_battery_subscribers`` = the axle ECUs, ``startup_subscribers`` = 2
-    with the bag logger, ``summary_path``); the launch shuts down when ``road_vehicle`` exits
+    start-up gates (``startup_battery_subscribers`` = the axle ECUs, and the bag logger with it,
+    ``startup_subscribers`` = 2 with the bag logger, ``summary_path``; ``up`` adds its own monitor); the launch shuts down when ``road_vehicle`` exits
     after its run (``exit_on_complete``). ``namespace:=car1`` brings the car up under ``/car1``
     as ``up --namespace car1`` does (:func:`namespaced_params_file`).
     """
@@ -250,6 +250,7 @@ def render_launch_file() -> str:
         "        # ... and for the bag logger on every excitation topic, so the bag starts at step 0;",
         "        # it never runs further ahead of what the logger wrote than this (back-pressure)",
         '        values["startup_subscribers"] = 2',
+        '        values["startup_battery_subscribers"] += 1  # the logger records the battery from step 0 too',
         f'        values["recorder_window"] = {RECORDER_WINDOW_S!r}',
         "    return values",
         "",

@@ -217,16 +217,22 @@ def _road_vehicle_values(args: UpOptions, params: dict[str, Any]) -> dict[str, A
     return values
 
 
-def _overrides(args: UpOptions, summary_path: Path, bag_dir: str | None, prefix: str = "") -> dict[str, Any]:
+def _overrides(
+    args: UpOptions, summary_path: Path, bag_dir: str | None, prefix: str = "", monitor: bool = True
+) -> dict[str, Any]:
     """The parameter file ``up`` writes after the user's: start-up gates, options, output paths
-    (node sections under the vehicle namespace ``prefix``)."""
+    (node sections under the vehicle namespace ``prefix``; ``monitor``: up's own monitor subscribes to the
+    battery, a launch file has none)."""
     rv: dict[str, Any] = {"summary_path": str(summary_path)}
     for opt, name in _RV_OPTIONS.items():
         v = getattr(args, opt, None)
         if v is not None:
             rv[name] = float(v) if name in ("speed_kmh", "duration", "pace", "deadline") else v
-    # the first step also waits for both axle ECUs to subscribe to the battery
-    rv["startup_battery_subscribers"] = len(topics.AXLES)
+    # the first step also waits for both axle ECUs, up's own monitor and the bag logger to subscribe to
+    # the battery (a count the first of them could fill for another: every one of them must hear it from
+    # step 0); the monitor, created before the nodes, is discovered by them only at its next periodic DDS
+    # announcement (up to ~3 s later): a fast run was over before it heard a corner
+    rv["startup_battery_subscribers"] = len(topics.AXLES) + (1 if monitor else 0) + (1 if bag_dir else 0)
     root = f"/{prefix}" if prefix else ""
     over: dict[str, Any] = {
         # the lockstep runs on sim time whatever a partial parameter file says (without it an in-process
@@ -286,9 +292,10 @@ class _Monitor:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.signals import SignalHandlerOptions
+        from sensor_msgs.msg import BatteryState
 
         from regen_suspension import topics
-        from regen_suspension.nodes._runtime import fault_qos
+        from regen_suspension.nodes._runtime import diagnostics_qos, fault_qos
         from regen_suspension_msgs.msg import Fault, VehicleState
 
         self.rclpy = rclpy
@@ -314,12 +321,21 @@ class _Monitor:
             VehicleState, topics.in_namespace(ns, topics.VEHICLE_STATE), self._on_first_state, 1
         )
         self.node.create_subscription(Fault, topics.in_namespace(ns, topics.FAULTS), self._on_fault, fault_qos())
+        # the vehicle's start gate counts this subscription (startup_battery_subscribers, _overrides): the
+        # first step waits until the nodes have discovered this monitor, so it hears every /diagnostics
+        self.battery_soc = float("nan")
+        self.node.create_subscription(
+            BatteryState, topics.in_namespace(ns, topics.VEHICLE_BATTERY), self._on_battery, 10
+        )
         # the loss-split band of a run without a bag: each corner node reports its meter's energies
         # (booked every step, as run_batch_with_band does) in its 1 Hz /diagnostics
         self.loss_split: dict[str, tuple[float, float, float]] = {}
         self.node.create_subscription(
-            DiagnosticArray, topics.in_namespace(ns, topics.DIAGNOSTICS), self._on_diagnostics, 50
+            DiagnosticArray, topics.in_namespace(ns, topics.DIAGNOSTICS), self._on_diagnostics, diagnostics_qos(50)
         )
+
+    def _on_battery(self, m: Any) -> None:
+        self.battery_soc = float(m.percentage)
 
     def _on_first_state(self, m: Any) -> None:
         self.started = True
@@ -589,7 +605,9 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
             bar.update(monitor.sim_time)
         if not bag_dir:  # the corners' last /diagnostics (the band's energies) may still be on the way
             t_end = math.floor(float(rv["duration"]) + 1e-9)
-            deadline = time.monotonic() + 1.0
+            # (transient-local: a monitor the nodes discover late still gets them, within their next
+            # periodic DDS announcement, ~3 s)
+            deadline = time.monotonic() + 4.0
             while time.monotonic() < deadline and any(
                 monitor.loss_split.get(c, (0.0, 0.0, 0.0))[2] < t_end - 1e-6 for c in topics.CORNERS
             ):

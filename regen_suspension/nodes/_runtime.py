@@ -39,6 +39,7 @@ __all__ = [
     "declare_all",
     "defer_responses",
     "diagnostic_array",
+    "diagnostics_qos",
     "drop_clock_subscription",
     "fault_qos",
     "init_ros",
@@ -295,6 +296,16 @@ def fault_qos() -> Any:
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def diagnostics_qos(depth: int = 10) -> Any:
+    """QoS of the nodes' ``/diagnostics``: reliable and transient-local (``depth`` 10: 10 s of sim at
+    1 Hz), so that a subscriber discovered late (``up``'s monitor, created before the nodes, is
+    found by them only at its next periodic DDS announcement) still gets each node's last reports,
+    the corners' loss-split energies among them. A volatile subscriber matches it as before."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def reject(reason: str) -> SetParametersResult:

@@ -58,6 +58,7 @@ from regen_suspension.nodes._runtime import (
     declare_all,
     defer_responses,
     diagnostic_array,
+    diagnostics_qos,
     drop_clock_subscription,
     fault_qos,
     main_for,
@@ -239,7 +240,7 @@ class AxleEcuNode(Node):
         self.pub_power = self.create_publisher(AxlePower, topics.AXLE_POWER, reliable_qos())
         self.pub_fault = self.create_publisher(Fault, topics.in_namespace(prefix, topics.FAULTS), fault_qos())
         self.pub_diag = self.create_publisher(
-            DiagnosticArray, topics.in_namespace(prefix, topics.DIAGNOSTICS), reliable_qos()
+            DiagnosticArray, topics.in_namespace(prefix, topics.DIAGNOSTICS), diagnostics_qos()
         )
         # power and diagnostics on the sim time of the received stamps (no timers, no /clock)
         self._now_ns = 0

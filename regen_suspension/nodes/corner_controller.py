@@ -45,6 +45,7 @@ from regen_suspension.nodes._runtime import (
     ListenedPublisher,
     declare_all,
     diagnostic_array,
+    diagnostics_qos,
     drop_clock_subscription,
     fault_qos,
     main_for,
@@ -131,7 +132,7 @@ class CornerControllerNode(Node):
         prefix = self.vehicle_prefix
         self.pub_fault = self.create_publisher(Fault, topics.in_namespace(prefix, topics.FAULTS), fault_qos())
         self.pub_diag = self.create_publisher(
-            DiagnosticArray, topics.in_namespace(prefix, topics.DIAGNOSTICS), reliable_qos()
+            DiagnosticArray, topics.in_namespace(prefix, topics.DIAGNOSTICS), diagnostics_qos()
         )
         # raw: the per-step lockstep messages are coded with struct (nodes/_cdr.py), no message objects
         self._exc_sub: Any = self.create_subscription(

@@ -54,6 +54,7 @@ from regen_suspension.nodes._runtime import (
     ParamSpec,
     declare_all,
     diagnostic_array,
+    diagnostics_qos,
     fault_qos,
     main_for,
     reject,
@@ -255,7 +256,7 @@ class RoadVehicleNode(Node):
         )
         self.pub_fault = self.create_publisher(Fault, topics.in_namespace(ns, topics.FAULTS), fault_qos())
         self.pub_diag = self.create_publisher(
-            DiagnosticArray, topics.in_namespace(ns, topics.DIAGNOSTICS), reliable_qos()
+            DiagnosticArray, topics.in_namespace(ns, topics.DIAGNOSTICS), diagnostics_qos()
         )
         self._clock_msg = ClockMsg()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)

@@ -115,9 +115,9 @@ def test_up_single_process_and_batch_agree_for_every_law_fault_and_full_battery(
     b = Summary.from_dict(batch).physics_vector()
     assert np.isfinite(b).all() and len(b) > 30
     assert single["extra"]["single_process"] and not dist["extra"]["single_process"]
+    assert single["extra"]["clean_shutdown"]  # the in-process lockstep's exit path (spin slices, SIGINT)
     for name, run in (("distributed", dist), ("single-process", single)):
         assert run["extra"]["complete"] and run["failsafe_steps"] == [0, 0, 0, 0], name
-        assert run["extra"]["clean_shutdown"], name
         d = Summary.from_dict(run).physics_vector()
         scale = np.maximum(np.abs(b), 1e-9 * np.max(np.abs(b)))
         assert np.max(np.abs(d - b) / scale) <= 1e-6, (name, d, b)

@@ -203,7 +203,8 @@ def test_road_vehicle_gets_the_values_and_gates_up_sets(
 
     module, _classes = launch_module
     summary = Path("/tmp/run/summary.json")
-    want = _overrides(UpOptions(**options, bag="b" if bag else None), summary, "b" if bag else None)
+    # the same gates as up, less the subscriber up adds itself (its monitor): a launch has none
+    want = _overrides(UpOptions(**options, bag="b" if bag else None), summary, "b" if bag else None, monitor=False)
     got = module.road_vehicle_overrides(
         {**config, "bag": "true" if bag else "false", "summary_path": str(summary), "params_file": "x.yaml"}
     )
