@@ -14,6 +14,7 @@ from regen_suspension.errors import UserError
 __all__ = [
     "CLI_NODE_PREFIX",
     "RateWindow",
+    "ask",
     "check_field",
     "csv_values",
     "domain_text",
@@ -89,6 +90,24 @@ def wait_future(node: Any, future: Any, timeout_s: float, what: str) -> Any:
         ex.remove_node(node)
         ex.shutdown()
     return future.result()
+
+
+def ask(node: Any, request: Callable[[], Any], timeout_s: float, what: str, resend_s: float = 3.0) -> Any:
+    """:func:`wait_future` for a read-only query, sent again every ``resend_s`` without an answer.
+
+    ``request()`` sends the query and returns its future. A reply can be lost when the service's
+    reply writer has not matched this client's reader yet (seen once in a CI run: ``param dump``
+    waited 30 s while the same query from another client was answered); asking again is safe for
+    queries (list / get / describe parameters and their types). UserError after ``timeout_s``.
+    """
+    end = time.monotonic() + timeout_s
+    while True:
+        left = end - time.monotonic()
+        try:
+            return wait_future(node, request(), max(0.0, min(resend_s, left)), what)
+        except UserError:
+            if time.monotonic() >= end:
+                raise UserError(f"{what}: no answer within {timeout_s:g} s") from None
 
 
 def wait_ready(node: Any, ready: Any, timeout_s: float, what: str) -> None:

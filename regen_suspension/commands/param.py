@@ -89,7 +89,14 @@ def run(args: argparse.Namespace) -> int:
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
 
-    from regen_suspension.commands._graph import CLI_NODE_PREFIX, resolve_node, temporary_node, wait_future, wait_ready
+    from regen_suspension.commands._graph import (
+        CLI_NODE_PREFIX,
+        ask,
+        resolve_node,
+        temporary_node,
+        wait_future,
+        wait_ready,
+    )
     from regen_suspension.errors import UserError
 
     fqn = resolve_node(args.node)
@@ -116,20 +123,20 @@ def run(args: argparse.Namespace) -> int:
         if load_plan is not None:
             return _load(node, client, fqn, load_plan, args)
         if args.action == "list":
-            res = wait_future(node, client.list_parameters(), args.timeout, "list_parameters")
+            res = ask(node, client.list_parameters, args.timeout, "list_parameters")
             for name in sorted(res.result.names):
                 print(name)
             return 0
         if args.action == "get":
-            res = wait_future(node, client.get_parameters([args.name]), args.timeout, "get_parameters")
-            types = wait_future(node, client.get_parameter_types([args.name]), args.timeout, "get_parameter_types")
+            res = ask(node, lambda: client.get_parameters([args.name]), args.timeout, "get_parameters")
+            types = ask(node, lambda: client.get_parameter_types([args.name]), args.timeout, "get_parameter_types")
             if not res.values or types.types[0] == 0:
                 raise UserError(f"{fqn} has no parameter {args.name!r}")
             print(f"{args.name}: {_value_of(res.values[0])!r} ({_TYPE_NAMES.get(types.types[0], '?')})")
             return 0
         if args.action == "describe":
-            res = wait_future(node, client.describe_parameters([args.name]), args.timeout, "describe_parameters")
-            types = wait_future(node, client.get_parameter_types([args.name]), args.timeout, "get_parameter_types")
+            res = ask(node, lambda: client.describe_parameters([args.name]), args.timeout, "describe_parameters")
+            types = ask(node, lambda: client.get_parameter_types([args.name]), args.timeout, "get_parameter_types")
             if not res.descriptors or types.types[0] == 0:
                 raise UserError(f"{fqn} has no parameter {args.name!r}")
             d = res.descriptors[0]
@@ -145,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"  Read only: {d.read_only}")
             return 0
         value = parse_value(args.value)
-        types = wait_future(node, client.get_parameter_types([args.name]), args.timeout, "get_parameter_types")
+        types = ask(node, lambda: client.get_parameter_types([args.name]), args.timeout, "get_parameter_types")
         if types.types and types.types[0] == 3 and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if types.types and types.types[0] == 4 and not isinstance(value, str):
@@ -161,12 +168,12 @@ def run(args: argparse.Namespace) -> int:
 
 def _current(node: Any, client: Any, names: list[str], timeout_s: float) -> tuple[list[Any], list[int]]:
     """Values (Python) and type codes of ``names`` (type 0 = not declared)."""
-    from regen_suspension.commands._graph import wait_future
+    from regen_suspension.commands._graph import ask
 
     if not names:
         return [], []
-    res = wait_future(node, client.get_parameters(names), timeout_s, "get_parameters")
-    types = wait_future(node, client.get_parameter_types(names), timeout_s, "get_parameter_types")
+    res = ask(node, lambda: client.get_parameters(names), timeout_s, "get_parameters")
+    types = ask(node, lambda: client.get_parameter_types(names), timeout_s, "get_parameter_types")
     return [_value_of(v) for v in res.values], list(types.types)
 
 
@@ -190,9 +197,9 @@ def dump_document(fqn: str, values: dict[str, Any]) -> str:
 
 
 def _dump(node: Any, client: Any, fqn: str, args: argparse.Namespace) -> int:
-    from regen_suspension.commands._graph import wait_future
+    from regen_suspension.commands._graph import ask
 
-    res = wait_future(node, client.list_parameters(), args.timeout, "list_parameters")
+    res = ask(node, client.list_parameters, args.timeout, "list_parameters")
     names = sorted(res.result.names)
     values, _types = _current(node, client, names, args.timeout)
     text = dump_document(fqn, dict(zip(names, values, strict=True)))
