@@ -323,19 +323,14 @@ class _Monitor:
         self.node.create_subscription(Fault, topics.in_namespace(ns, topics.FAULTS), self._on_fault, fault_qos())
         # the vehicle's start gate counts this subscription (startup_battery_subscribers, _overrides): the
         # first step waits until the nodes have discovered this monitor, so it hears every /diagnostics
-        self.battery_soc = float("nan")
-        self.node.create_subscription(
-            BatteryState, topics.in_namespace(ns, topics.VEHICLE_BATTERY), self._on_battery, 10
-        )
+        # (its messages are not needed: the summary has the battery)
+        self.node.create_subscription(BatteryState, topics.in_namespace(ns, topics.VEHICLE_BATTERY), lambda _m: None, 1)
         # the loss-split band of a run without a bag: each corner node reports its meter's energies
         # (booked every step, as run_batch_with_band does) in its 1 Hz /diagnostics
         self.loss_split: dict[str, tuple[float, float, float]] = {}
         self.node.create_subscription(
             DiagnosticArray, topics.in_namespace(ns, topics.DIAGNOSTICS), self._on_diagnostics, diagnostics_qos(50)
         )
-
-    def _on_battery(self, m: Any) -> None:
-        self.battery_soc = float(m.percentage)
 
     def _on_first_state(self, m: Any) -> None:
         self.started = True
