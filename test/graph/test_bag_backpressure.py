@@ -24,6 +24,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -37,6 +38,13 @@ CLI = str(Path(sys.executable).parent / "regen-suspension")
 VENV_BIN = Path(sys.executable).parent
 PEERS = Path(__file__).parent / "bag_peers"
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+#: bag size [bytes] that says the first full chunk is on disk (the logger is frozen then)
+FIRST_CHUNK_BYTES = 300_000
+#: how long the logger is frozen [s]
+FREEZE_S = 3.0
+#: margin [ns] for the vehicle to run into the recorder window (0.1 s sim, ~40 ms wall) and stop
+RECORDER_REACT_NS = 500_000_000
 
 
 def _logger_of(up: subprocess.Popen[str]) -> int:
@@ -57,12 +65,15 @@ def test_up_bag_waits_for_a_frozen_logger_and_loses_nothing(procs: Processes, tm
     up = procs.start([CLI, "up", "--duration", "6", "--bag", str(bag), "--json", str(out), "--quiet"])
     logger = _logger_of(up)
     deadline = time.monotonic() + 60
-    # frozen once the first 1 MiB chunk is on disk (~2 s of the 6 s run)
-    while sum(f.stat().st_size for f in bag.glob("*.mcap")) < 100_000 and time.monotonic() < deadline:
-        time.sleep(0.05)
+    # frozen once the first full chunk (1 MiB, ~700 kB compressed, ~1.5 s of sim) is on disk: the
+    # definitions and the start-up's parameter events and logs flushed before the run are < 100 kB
+    while sum(f.stat().st_size for f in bag.glob("*.mcap")) < FIRST_CHUNK_BYTES and time.monotonic() < deadline:
+        time.sleep(0.02)
+    stop_ns = time.time_ns()
     os.kill(logger, signal.SIGSTOP)
-    time.sleep(3.0)
+    time.sleep(FREEZE_S)
     os.kill(logger, signal.SIGCONT)
+    cont_ns = time.time_ns()
     text, err = up.communicate(timeout=300)
     assert up.returncode == 0, err[-3000:]
     assert "dropped messages: none on" in text
@@ -70,8 +81,19 @@ def test_up_bag_waits_for_a_frozen_logger_and_loses_nothing(procs: Processes, tm
     extra = s["extra"]
     steps = s["steps"]
     assert extra["complete"] and steps == 3000
-    assert extra["recorder_wait_s"] > 2.0, extra["recorder_wait_s"]  # it did wait for the frozen logger
     assert_bag_holds_every_message(bag, s)
+    # the vehicle's /clock (publish times, wall clock) around the freeze: it is inside the run, and the
+    # vehicle stopped publishing within the recorder window (0.1 s sim) of it until the logger went on
+    with Bag(bag) as b:
+        published = np.array(sorted(pt for _, _, pt, _ in b.messages([T.CLOCK])), dtype=np.int64)
+    before, after = int((published < stop_ns).sum()), int((published > cont_ns).sum())
+    where = f"{before} /clock messages before the freeze, {after} after it; up's log: {err[-1500:]}"
+    assert before > 1 and after > 1, f"the freeze missed the run: {where}"
+    inside = published[(published > stop_ns + RECORDER_REACT_NS) & (published < cont_ns)]
+    assert inside.size == 0, f"{inside.size} steps published while the logger was frozen: {where}"
+    # and the summary books the wait (the freeze less the window, plus the logger's catch-up)
+    wait = extra["recorder_wait_s"]
+    assert wait > FREEZE_S - 1.0, f"recorder_wait_s {wait} for a {FREEZE_S} s freeze: {where}"
 
 
 def test_outside_up_losses_are_reported_exactly(procs: Processes, tmp_path: Path) -> None:
