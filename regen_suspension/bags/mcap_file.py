@@ -234,23 +234,14 @@ class McapWriter:
         """Append one serialized message (bytes as received, not re-encoded)."""
         chunk = self._chunk
         seq = self._seq[channel_id] = self._seq[channel_id] + 1
-        idx = self._chunk_index.get(channel_id)
-        if idx is None:
-            idx = self._chunk_index[channel_id] = array("Q")
+        idx = self._index_of(channel_id)
         idx.append(log_time)
         idx.append(len(chunk))
         chunk += _MSG_HEAD.pack(
             OP_MESSAGE, 22 + len(data), channel_id, seq & 0xFFFFFFFF, log_time, publish_time or log_time
         )
         chunk += data
-        self._counts[channel_id] += 1
-        self.message_count += 1
-        if log_time < self._chunk_start:
-            self._chunk_start = log_time
-        if log_time > self._chunk_end:
-            self._chunk_end = log_time
-        if len(chunk) >= self.chunk_size:
-            self._flush_chunk()
+        self._close_block(channel_id, 1, log_time, log_time)
 
     def write_batch(
         self,
@@ -271,10 +262,7 @@ class McapWriter:
             raise ValueError("write_batch: log_times, payloads and publish_times differ in length")
         chunk = self._chunk
         seq = self._seq[channel_id]
-        idx = self._chunk_index.get(channel_id)
-        if idx is None:
-            idx = self._chunk_index[channel_id] = array("Q")
-        put = idx.append
+        put = self._index_of(channel_id).append
         pack = _MSG_HEAD.pack
         pts = publish_times if publish_times is not None else log_times
         for lt, pt, data in zip(log_times, pts, payloads, strict=True):
@@ -284,14 +272,24 @@ class McapWriter:
             chunk += pack(OP_MESSAGE, 22 + len(data), channel_id, seq & 0xFFFFFFFF, lt, pt or lt)
             chunk += data
         self._seq[channel_id] = seq
+        self._close_block(channel_id, n, min(log_times), max(log_times))
+
+    def _index_of(self, channel_id: int) -> array[int]:
+        """The open chunk's message index of a channel (log time, offset pairs)."""
+        idx = self._chunk_index.get(channel_id)
+        if idx is None:
+            idx = self._chunk_index[channel_id] = array("Q")
+        return idx
+
+    def _close_block(self, channel_id: int, n: int, lo: int, hi: int) -> None:
+        """Book ``n`` messages appended to the open chunk with log times in ``[lo, hi]``; close a full chunk."""
         self._counts[channel_id] += n
         self.message_count += n
-        lo, hi = min(log_times), max(log_times)
         if lo < self._chunk_start:
             self._chunk_start = lo
         if hi > self._chunk_end:
             self._chunk_end = hi
-        if len(chunk) >= self.chunk_size:
+        if len(self._chunk) >= self.chunk_size:
             self._flush_chunk()
 
     def write_many(self, channel_id: int, log_times: np.ndarray, payloads: np.ndarray) -> None:
@@ -320,19 +318,11 @@ class McapWriter:
             rec[:, :_MSG_OVERHEAD] = head.view(np.uint8).reshape(k, _MSG_OVERHEAD)
             rec[:, _MSG_OVERHEAD:] = payloads[i : i + k]
             offsets = len(self._chunk) + np.arange(k, dtype=np.uint64) * rec_len
-            idx = self._chunk_index.get(channel_id)
-            if idx is None:
-                idx = self._chunk_index[channel_id] = array("Q")
-            idx.frombytes(np.column_stack([lt, offsets]).astype("<u8").tobytes())
+            self._index_of(channel_id).frombytes(np.column_stack([lt, offsets]).astype("<u8").tobytes())
             self._chunk += rec.tobytes()
             self._seq[channel_id] = seq0 + k
-            self._counts[channel_id] += k
-            self.message_count += k
-            self._chunk_start = min(self._chunk_start, int(lt.min()))
-            self._chunk_end = max(self._chunk_end, int(lt.max()))
             i += k
-            if len(self._chunk) >= self.chunk_size:
-                self._flush_chunk()
+            self._close_block(channel_id, k, int(lt.min()), int(lt.max()))
 
     @property
     def bytes_written(self) -> int:

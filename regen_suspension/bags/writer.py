@@ -19,7 +19,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import yaml
 
@@ -149,6 +149,25 @@ def write_metadata_yaml(directory: str | os.PathLike[str], info: Mapping[str, An
     with open(tmp, "w", encoding="utf-8") as f:
         f.write(text)
     os.replace(tmp, d / "metadata.yaml")
+
+
+class _Target(NamedTuple):
+    """Where a block of one topic's messages goes: its record, file, channel and MCAP writer."""
+
+    rec: TopicRecord
+    file: _FileRecord
+    channel_id: int
+    writer: McapWriter
+
+    def book(self, n: int, lo: int, hi: int) -> None:
+        """Count ``n`` messages with log times in ``[lo, hi]`` [ns] for the topic and the file."""
+        self.rec.count += n
+        f = self.file
+        f.count += n
+        if lo < f.start:
+            f.start = lo
+        if hi > f.end:
+            f.end = hi
 
 
 class BagWriter:
@@ -305,23 +324,9 @@ class BagWriter:
         self, topic: str, log_time_ns: int, data: bytes | bytearray | memoryview, publish_time_ns: int = 0
     ) -> None:
         """Append one serialized message of a declared topic."""
-        rec = self.topics[topic]
-        f = self.files[-1]
-        if f.count and (
-            (self.max_bytes and self._writer is not None and self._writer.bytes_written >= self.max_bytes)
-            or (self.max_duration_ns and log_time_ns - f.start >= self.max_duration_ns)
-        ):
-            self.split()
-            f = self.files[-1]
-        cid = rec.channel_id if rec.channel_id is not None else self._channel(rec)
-        assert self._writer is not None
-        self._writer.write(cid, log_time_ns, data, publish_time_ns)
-        rec.count += 1
-        f.count += 1
-        if log_time_ns < f.start:
-            f.start = log_time_ns
-        if log_time_ns > f.end:
-            f.end = log_time_ns
+        t = self._target(topic, log_time_ns)
+        t.writer.write(t.channel_id, log_time_ns, data, publish_time_ns)
+        t.book(1, log_time_ns, log_time_ns)
 
     def write_batch(
         self,
@@ -339,47 +344,35 @@ class BagWriter:
         n = len(log_times_ns)
         if n == 0:
             return
-        rec = self.topics[topic]
-        f = self.files[-1]
-        if f.count and (
-            (self.max_bytes and self._writer is not None and self._writer.bytes_written >= self.max_bytes)
-            or (self.max_duration_ns and log_times_ns[0] - f.start >= self.max_duration_ns)
-        ):
-            self.split()
-            f = self.files[-1]
-        cid = rec.channel_id if rec.channel_id is not None else self._channel(rec)
-        assert self._writer is not None
-        self._writer.write_batch(cid, log_times_ns, payloads, publish_times_ns)
-        rec.count += n
-        f.count += n
-        lo, hi = min(log_times_ns), max(log_times_ns)
-        if lo < f.start:
-            f.start = lo
-        if hi > f.end:
-            f.end = hi
+        t = self._target(topic, log_times_ns[0])
+        t.writer.write_batch(t.channel_id, log_times_ns, payloads, publish_times_ns)
+        t.book(n, min(log_times_ns), max(log_times_ns))
 
     def write_many(self, topic: str, log_times_ns: Any, payloads: Any) -> None:
         """Append a block of messages of one topic: ``payloads`` is an ``(n, L)`` uint8 matrix."""
         import numpy as np
 
-        rec = self.topics[topic]
         lt = np.asarray(log_times_ns, dtype=np.int64)
         if lt.size == 0:
             return
+        t = self._target(topic, int(lt[0]))
+        t.writer.write_many(t.channel_id, lt, payloads)
+        t.book(int(lt.size), int(lt.min()), int(lt.max()))
+
+    def _target(self, topic: str, first_log_time_ns: int) -> _Target:
+        """The topic's record, the file a block starting at ``first_log_time_ns`` goes to (split
+        first when the current one is full by size or duration) and the topic's channel there."""
+        rec = self.topics[topic]
         f = self.files[-1]
         if f.count and (
             (self.max_bytes and self._writer is not None and self._writer.bytes_written >= self.max_bytes)
-            or (self.max_duration_ns and int(lt[0]) - f.start >= self.max_duration_ns)
+            or (self.max_duration_ns and first_log_time_ns - f.start >= self.max_duration_ns)
         ):
             self.split()
             f = self.files[-1]
         cid = rec.channel_id if rec.channel_id is not None else self._channel(rec)
         assert self._writer is not None
-        self._writer.write_many(cid, lt, payloads)
-        rec.count += int(lt.size)
-        f.count += int(lt.size)
-        f.start = min(f.start, int(lt.min()))
-        f.end = max(f.end, int(lt.max()))
+        return _Target(rec, f, cid, self._writer)
 
     def note_dropped(self, topic: str, n: int) -> None:
         """Count ``n`` messages of ``topic`` known lost before they reached the writer."""

@@ -147,19 +147,25 @@ def domain_text() -> str:
     return f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0 (unset)')}"
 
 
-def settle(snapshot: Callable[[], Any], timeout_s: float, quiet_s: float = 1.0, min_s: float = 1.0) -> Any:
+def settle(
+    snapshot: Callable[[], Any], timeout_s: float, quiet_s: float = 1.0, min_s: float = 1.0, empty_settles: bool = True
+) -> Any:
     """Poll ``snapshot()`` until it has not changed for ``quiet_s`` (after at least ``min_s``); the last value.
 
     Stops at ``timeout_s`` in any case. Discovery needs no spinning (the RMW fills the
     graph cache in its own threads); on a loaded machine the nodes of a graph arrive
     over a second or two, so a graph that stays the same for ``quiet_s`` is taken as discovered.
+    With ``empty_settles`` False an empty snapshot is never taken as settled: nothing
+    found yet is waited out to ``timeout_s`` (a loaded machine can take longer than
+    ``min_s`` to discover the first participant).
     """
     start = time.monotonic()
     last = snapshot()
     since = start
     while True:
         now = time.monotonic()
-        if now - start >= timeout_s or (now - since >= quiet_s and now - start >= min_s):
+        quiet = now - since >= quiet_s and now - start >= min_s and (empty_settles or bool(last))
+        if now - start >= timeout_s or quiet:
             return last
         time.sleep(0.05)
         cur = snapshot()

@@ -25,7 +25,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         type=positive_float,
         default=5.0,
         metavar="S",
-        help="longest wait for discovery to settle (no change for 1.5 s) [s] (default 5)",
+        help="longest wait for discovery to settle (no change for 1.5 s; an empty graph is waited out) [s] (default 5)",
     )
     q.set_defaults(func=run_list)
     q = verbs.add_parser(
@@ -49,7 +49,14 @@ def run_list(args: argparse.Namespace) -> int:
     from regen_suspension.commands._graph import CLI_NODE_PREFIX, graph_nodes, settle, temporary_node
 
     with temporary_node(CLI_NODE_PREFIX) as node:
-        names = settle(lambda: graph_nodes(node, include_hidden=args.all), args.spin_time, quiet_s=1.5, min_s=2.0)
+        # nothing found is no answer yet: an empty graph is reported only after --spin-time
+        names = settle(
+            lambda: graph_nodes(node, include_hidden=args.all),
+            args.spin_time,
+            quiet_s=1.5,
+            min_s=2.0,
+            empty_settles=False,
+        )
     if args.count_nodes:
         print(len(names))
         return 0

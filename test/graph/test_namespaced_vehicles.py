@@ -54,8 +54,9 @@ def test_two_namespaced_cars_share_a_graph_without_crosstalk(procs: Processes, t
             assert n.split("/")[1] in CARS, f"{n} is not under a car's namespace"
         assert f"/carA/{T.NODE_BAG_LOGGER}" in nodes
     else:
-        # in the full suite `node list` sometimes sees nothing before both runs end (not understood yet,
-        # see the closing note); the names are still checked through carA's bag and both summaries below
+        # in the full suite `node list` sometimes saw nothing before both runs ended: it took an empty graph
+        # as settled after 2 s while discovery was slow (it now waits its --spin-time for a first node);
+        # the names are still checked through carA's bag and both summaries below
         warnings.warn("node list saw no node while the cars ran", stacklevel=1)
     summaries = {}
     for car, p in runs.items():
