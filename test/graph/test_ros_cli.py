@@ -164,12 +164,22 @@ def test_topic_list_and_info(car: Bringup) -> None:
         ("topic", "info", "/no/such/topic", "--timeout", "1"),
     )
     assert typed.returncode == 0, typed.stderr
+    expected = ("/clock", "/fl/excitation", "/rr/damper_force", "/front/power", "/vehicle/state", "/rosout")
+    expected_typed = (
+        "/vehicle/battery [sensor_msgs/msg/BatteryState]",
+        "/fl/state [regen_suspension_msgs/msg/CornerState]",
+    )
+    # discovery on a loaded machine may need a second look (there is no daemon caching the graph): a
+    # list that stayed the same for 1.5 s while the other CLIs of the batch started can still be partial
+    if not set(expected_typed) <= set(typed.stdout.splitlines()) or not all(
+        t in [ln.split(" ")[0] for ln in typed.stdout.splitlines()] for t in expected
+    ):
+        typed = car.cli("topic", "list", "-t")
     names = [ln.split(" ")[0] for ln in typed.stdout.splitlines()]
-    for t in ("/clock", "/fl/excitation", "/rr/damper_force", "/front/power", "/vehicle/state", "/rosout"):
+    for t in expected:
         assert t in names, typed.stdout
-    assert "/vehicle/battery [sensor_msgs/msg/BatteryState]" in typed.stdout.splitlines(), typed.stdout
-    assert "/fl/state [regen_suspension_msgs/msg/CornerState]" in typed.stdout.splitlines()
-    # discovery on a loaded machine may need a second look (there is no daemon caching the graph)
+    for t in expected_typed:
+        assert t in typed.stdout.splitlines(), typed.stdout
     if "Publisher count: 1\nSubscription count: 1" not in info.stdout:
         info = car.cli("topic", "info", "/fl/excitation", "--timeout", "30")
     if verbose.stdout.count("Endpoint type: SUBSCRIPTION") < 2 or "Publisher count: 1" not in verbose.stdout:
