@@ -30,6 +30,8 @@ from regen_suspension.bringup import NodeSpec, ros_args
 __all__ = ["NodeProcess", "VehicleProcesses", "die_with_parent"]
 
 _PR_SET_PDEATHSIG = 1
+#: wall time a stuck node gets to write its thread stacks (SIGUSR1) before SIGKILL [s]
+STACK_DUMP_S = 1.0
 
 
 def _load_prctl() -> object | None:
@@ -197,6 +199,9 @@ class VehicleProcesses:
         clean = not left
         if left:
             self.killed += [p.label for p in left]
+            # where they hang, into their logs (nodes/_runtime.init_ros: faulthandler on SIGUSR1)
+            self._signal(left, signal.SIGUSR1)
+            self._wait(left, STACK_DUMP_S)
             self._signal(left, signal.SIGKILL)
             self._wait(left, 5.0)
         # a process group may hold grandchildren; make sure nothing of ours is left
@@ -206,6 +211,7 @@ class VehicleProcesses:
             except (ProcessLookupError, PermissionError):
                 continue
             self._signal([p], signal.SIGKILL)
+            self.killed.append(f"{p.label} (a process left in its group)")
             clean = False
         for p in targets:
             if p.log is not None:

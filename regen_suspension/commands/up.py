@@ -645,6 +645,8 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
             "resident_memory_bytes": rss,
             "proportional_memory_bytes": pss,
             "clean_shutdown": clean,
+            # the nodes that ignored SIGINT and SIGTERM (killed), or left a process in their group
+            "killed_nodes": list(procs.killed),
             "log_dir": str(run_dir),
             "bag": bag_dir,
             "fault_log": monitor.fault_log if monitor else [],

@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import math
 import signal
 import sys
@@ -364,6 +365,7 @@ def init_ros(args: list[str] | None) -> None:
     _stop_requested.clear()
     signal.signal(signal.SIGINT, _request_stop)
     signal.signal(signal.SIGTERM, _request_stop)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
 
 
 def spin_nodes(nodes: Sequence[Node], on_exit: Callable[[], None] | None = None) -> None:

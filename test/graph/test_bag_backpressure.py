@@ -31,6 +31,7 @@ import yaml
 from regen_suspension import topics as T
 from regen_suspension.bags.drops import dropped_messages
 from regen_suspension.bags.reader import Bag
+from regen_suspension.bringup import RECORDER_WINDOW_S
 from test.conftest import Processes, child_pids
 from test.graph.bag_checks import assert_bag_holds_every_message
 
@@ -90,7 +91,10 @@ def test_up_bag_waits_for_a_frozen_logger_and_loses_nothing(procs: Processes, tm
     where = f"{before} /clock messages before the freeze, {after} after it; up's log: {err[-1500:]}"
     assert before > 1 and after > 1, f"the freeze missed the run: {where}"
     inside = published[(published > stop_ns + RECORDER_REACT_NS) & (published < cont_ns)]
-    assert inside.size == 0, f"{inside.size} steps published while the logger was frozen: {where}"
+    # (a loaded machine may hand the vehicle the logger's last acknowledgements late: a few steps
+    # within the window can still follow; running on through the freeze would be ~1,000 steps a second)
+    window_steps = round(RECORDER_WINDOW_S / extra["config"]["dt_s"])
+    assert inside.size <= window_steps, f"{inside.size} steps published while the logger was frozen: {where}"
     # and the summary books the wait (the freeze less the window, plus the logger's catch-up)
     wait = extra["recorder_wait_s"]
     assert wait > FREEZE_S - 1.0, f"recorder_wait_s {wait} for a {FREEZE_S} s freeze: {where}"

@@ -311,6 +311,9 @@ def test_up_ends_when_the_road_vehicle_exits_after_its_run(car: Bringup) -> None
     assert car.up.returncode == 0, err[-3000:]
     summary = json.loads((car.run_dir / "up.json").read_text())
     extra = summary["extra"]
-    assert extra["complete"] and extra["clean_shutdown"] and summary["steps"] == 22500, extra
+    assert extra["complete"] and summary["steps"] == 22500, extra
+    # a node that had to be killed left its thread stacks in its log (launcher: SIGUSR1 first)
+    stuck = {n: (car.run_dir / f"{n.split(' ')[0]}.log").read_text()[-4000:] for n in extra["killed_nodes"]}
+    assert extra["clean_shutdown"], (extra["killed_nodes"], stuck)
     log = (car.run_dir / "road_vehicle.log").read_text()
     assert "run complete" in log and "exiting" in log, log[-2000:]

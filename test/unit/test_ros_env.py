@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from regen_suspension.ros_env import claim_domain_id, ros_child_env
@@ -108,3 +109,33 @@ def _alive(pid: int) -> bool:
             return f.read().rsplit(")", 1)[1].split()[0] != "Z"
     except OSError:
         return False
+
+
+def test_a_node_stuck_past_sigint_and_sigterm_leaves_its_stacks_in_its_log(tmp_path: Path) -> None:
+    """``VehicleProcesses.stop``: a node whose main thread never returns to the spin loop (here a sleep
+    in a callback-like loop that only sets the stop flag) gets SIGUSR1 before SIGKILL, and
+    ``init_ros``'s faulthandler writes where every thread was into the node's log."""
+    from regen_suspension.launcher import VehicleProcesses
+    from regen_suspension.ros_env import ros_child_env
+
+    stuck = (
+        "import time\n"
+        "from regen_suspension.nodes._runtime import init_ros\n"
+        "init_ros([])\n"
+        "print('READY', flush=True)\n"
+        "def stuck_in_a_callback():\n"
+        "    while True:\n"
+        "        time.sleep(0.05)\n"
+        "stuck_in_a_callback()\n"
+    )
+    vp = VehicleProcesses(ros_child_env(None), tmp_path)
+    p = vp.start("stuck", [sys.executable, "-c", stuck])
+    log = tmp_path / "stuck.log"
+    deadline = time.monotonic() + 60
+    while b"READY" not in log.read_bytes() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert b"READY" in log.read_bytes(), log.read_text()
+    assert vp.stop(sigint_s=0.5, sigterm_s=0.5) is False
+    assert vp.killed == ["stuck"] and not p.alive()
+    text = log.read_text()
+    assert "Current thread" in text and "in stuck_in_a_callback" in text, text
