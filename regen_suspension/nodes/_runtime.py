@@ -33,6 +33,7 @@ from regen_suspension.errors import UserError
 
 __all__ = [
     "PUBLISH_DEPTH",
+    "RELEASE_SPIN_S",
     "SERVICE_DEPTH",
     "SPIN_SLICE_S",
     "ListenedPublisher",
@@ -48,6 +49,7 @@ __all__ = [
     "main_for",
     "make_executor",
     "reject",
+    "release_executor",
     "reliable_qos",
     "service_qos",
     "spin_nodes",
@@ -396,10 +398,37 @@ def spin_nodes(nodes: Sequence[Node], on_exit: Callable[[], None] | None = None)
                 except Exception as exc:  # pragma: no cover - best effort at exit
                     if not is_shutdown_error(exc):
                         print(f"{n.get_name()}: error at shutdown: {exc}", file=sys.stderr)
+        release_executor(executor, nodes)
         for n in nodes:
-            executor.remove_node(n)
             n.destroy_node()
         rclpy.try_shutdown()
+
+
+#: wall time the executor gets to drop the entities of removed nodes at shutdown [s]
+RELEASE_SPIN_S = 0.05
+
+
+def release_executor(executor: Any, nodes: Sequence[Node]) -> None:
+    """Take ``nodes`` off ``executor`` and shut it down while the nodes' entities still exist.
+
+    The EventsExecutor drops the subscriptions, timers and QoS event handlers of a removed node
+    only when it next spins; one destroyed with them still tracked releases them from its
+    destructor, after ``destroy_node``, and a corner was seen hanging there at exit, in a QoS
+    event handler's ``__exit__`` under the executor's destruction, killed after SIGTERM (about
+    one distributed run in 30 under a CPU hog; its faulthandler stack in the log). Spinning once
+    after the removal lets the executor unregister everything from live entities; it then holds
+    nothing when it is shut down and destroyed.
+    """
+    for n in nodes:
+        executor.remove_node(n)
+    try:
+        executor.spin_once(timeout_sec=RELEASE_SPIN_S)
+    except ExternalShutdownException:
+        pass  # the context is already shut down: the update ran, the spin only reports it
+    except Exception as exc:
+        if not is_shutdown_error(exc):
+            raise
+    executor.shutdown()
 
 
 def main_for(factory: Callable[[], Node], prog: str, args: list[str] | None = None) -> int:

@@ -606,18 +606,23 @@ def main(args: list[str] | None = None) -> int:
     once): :meth:`BagLoggerNode.finish` then takes what the subscriptions still hold
     before it closes the bag.
     """
+    import faulthandler
     import signal
 
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
     from rclpy.task import Future
 
+    from regen_suspension.nodes._runtime import release_executor
+
     use_logger_dds_profile()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, _frame: stop.append(signum))
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # the stacks into the log (as init_ros)
     node: BagLoggerNode | None = None
+    executor: Any = None
     try:
         node = BagLoggerNode()
         executor = EventsExecutor()
@@ -636,6 +641,8 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             node.finish()
+            if executor is not None:
+                release_executor(executor, [node])
             node.destroy_node()
         rclpy.try_shutdown()
     if node is not None and node.error:

@@ -105,6 +105,7 @@ def test_param_values_parse_like_ros2_param_set() -> None:
 
 
 def test_launcher_escalates_sigint_sigterm_sigkill(tmp_path: Path) -> None:
+    """SIGINT, SIGTERM, then (after SIGUSR1, the stack dump: ignored here) SIGKILL."""
     from regen_suspension.launcher import VehicleProcesses
 
     procs = VehicleProcesses({"PATH": "/usr/bin:/bin"}, tmp_path)
@@ -115,7 +116,8 @@ def test_launcher_escalates_sigint_sigterm_sigkill(tmp_path: Path) -> None:
             sys.executable,
             "-c",
             "import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
-            "signal.signal(signal.SIGTERM, signal.SIG_IGN); print('ready', flush=True); time.sleep(60)",
+            "signal.signal(signal.SIGTERM, signal.SIG_IGN); signal.signal(signal.SIGUSR1, signal.SIG_IGN); "
+            "print('ready', flush=True); time.sleep(60)",
         ],
     )
     end = time.monotonic() + 10
