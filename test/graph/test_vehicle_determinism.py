@@ -115,7 +115,10 @@ def test_up_single_process_and_batch_agree_for_every_law_fault_and_full_battery(
     b = Summary.from_dict(batch).physics_vector()
     assert np.isfinite(b).all() and len(b) > 30
     assert single["extra"]["single_process"] and not dist["extra"]["single_process"]
-    assert single["extra"]["clean_shutdown"]  # the in-process lockstep's exit path (spin slices, SIGINT)
+    # the in-process lockstep's exit path (spin slices, SIGINT) and the distributed one (release_executor:
+    # a corner once hung at exit here before it; a killed node names itself and logs its stacks)
+    for name, run in (("distributed", dist), ("single-process", single)):
+        assert run["extra"]["clean_shutdown"], (name, run["extra"]["killed_nodes"], run["extra"]["log_dir"])
     for name, run in (("distributed", dist), ("single-process", single)):
         assert run["extra"]["complete"] and run["failsafe_steps"] == [0, 0, 0, 0], name
         d = Summary.from_dict(run).physics_vector()
