@@ -237,9 +237,13 @@ def test_topic_hz_on_sim_and_wall_time(car: Bringup) -> None:
     rate_sim = float(sim[-1].split(":")[-1])
     rate_wall = float(wall[-1].split(":")[-1])
     assert rate_sim == pytest.approx(100.0, rel=0.1), r.stdout  # 100 Hz of sim time, whatever the machine's load
-    # pace 1: slower when the machine cannot keep up, and a window after a stall runs faster while the
-    # pacer catches up with its schedule (134 Hz seen at load 8)
-    assert 20.0 < rate_wall < 180.0, r.stdout
+    # the wall-time line is measured on arrival, not on the stamps: real intervals jitter (the sim-time
+    # line's std dev is 0). Its rate has no tight bound at pace 1: slower when the machine cannot keep
+    # up, faster while the pacer catches up after a stall (134 Hz at load 8, 182 Hz in a loaded suite),
+    # at most the graph's top speed (~4x real time: 400 Hz)
+    assert 20.0 < rate_wall < 500.0, r.stdout
+    wall_sd = [float(ln.split("std dev: ")[1].split("s")[0]) for ln in lines if "std dev" in ln][1::2]
+    assert wall_sd and all(sd > 0.0 for sd in wall_sd), r.stdout
     assert "window: " in r.stdout and any(ln.startswith("\tmin: ") for ln in lines)
 
 

@@ -402,6 +402,8 @@ def scenario_watch(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
     """Print LOST/REJOINED lines as NODE_LOST faults for ``corner`` come and go; stop after rejoin."""
     cid = topics.CORNERS.index(args["corner"])
     p.wait_sim(0.5)
+    # a loss and rejoin before this (a slow start on a loaded machine) is not the one the test makes
+    t_running = p.sim_time
     print("RUNNING", flush=True)
     seen: dict[str, dict[str, Any] | None] = {"lost": None, "rejoined": None}
     failsafe_while_lost: list[bool] = []
@@ -411,7 +413,7 @@ def scenario_watch(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
     while time.monotonic() < end:
         p.ex.spin_once(timeout_sec=0.05)
         for f in p.faults[n:]:
-            if f["code"] == Fault.NODE_LOST and f["corner"] == cid:
+            if f["code"] == Fault.NODE_LOST and f["corner"] == cid and f["stamp"] >= t_running:
                 if f["active"] and seen["lost"] is None:
                     seen["lost"] = f
                     t_lost = p.sim_time
