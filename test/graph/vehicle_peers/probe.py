@@ -412,15 +412,20 @@ def scenario_watch(p: Probe, args: dict[str, Any]) -> dict[str, Any]:
     n = 0
     while time.monotonic() < end:
         p.ex.spin_once(timeout_sec=0.05)
+        fresh = None  # a loss raised in this batch, reported once the batch is read
         for f in p.faults[n:]:
             if f["code"] == Fault.NODE_LOST and f["corner"] == cid and f["stamp"] >= t_running:
-                if f["active"] and seen["lost"] is None:
-                    seen["lost"] = f
-                    t_lost = p.sim_time
-                    print("LOST", flush=True)
+                if f["active"] and seen["lost"] is None and fresh is None:
+                    fresh = f
+                elif not f["active"] and fresh is not None:
+                    fresh = None  # raised and cleared in one batch: a deadline blip, not the kill
                 elif not f["active"] and seen["lost"] is not None and seen["rejoined"] is None:
                     seen["rejoined"] = f
                     print("REJOINED", flush=True)
+        if fresh is not None:
+            seen["lost"] = fresh
+            t_lost = p.sim_time
+            print("LOST", flush=True)
         n = len(p.faults)
         if seen["lost"] is not None and seen["rejoined"] is None and p.vstate is not None:
             failsafe_while_lost.append(bool(p.vstate.corner_failsafe[cid]))
