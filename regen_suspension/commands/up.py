@@ -38,6 +38,10 @@ from regen_suspension.faults import FAULT_NAMES
 __all__ = ["UpOptions", "add_up_arguments", "format_summary", "register", "run", "run_up"]
 
 ROAD_CLASSES = ("A", "B", "C", "D", "E", "F", "G", "H")
+#: wall time ``up`` waits after a run for the corners' last /diagnostics (the loss-split band's
+#: energies) [s]: transient-local, so a monitor the nodes discover late still gets them, within
+#: their next periodic DDS announcement (~3 s) plus a margin
+LAST_DIAGNOSTICS_WAIT_S = 4.0
 
 
 @dataclass
@@ -600,9 +604,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
             bar.update(monitor.sim_time)
         if not bag_dir:  # the corners' last /diagnostics (the band's energies) may still be on the way
             t_end = math.floor(float(rv["duration"]) + 1e-9)
-            # (transient-local: a monitor the nodes discover late still gets them, within their next
-            # periodic DDS announcement, ~3 s)
-            deadline = time.monotonic() + 4.0
+            deadline = time.monotonic() + LAST_DIAGNOSTICS_WAIT_S
             while time.monotonic() < deadline and any(
                 monitor.loss_split.get(c, (0.0, 0.0, 0.0))[2] < t_end - 1e-6 for c in topics.CORNERS
             ):

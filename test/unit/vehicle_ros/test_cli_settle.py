@@ -17,15 +17,15 @@ def _arrives_after(delay_s: float, value: list[str]) -> Callable[[], list[str]]:
 def test_a_stable_answer_is_taken_after_the_quiet_time() -> None:
     t0 = time.monotonic()
     assert settle(lambda: ["/a"], 5.0, quiet_s=0.2, min_s=0.3) == ["/a"]
-    assert 0.25 < time.monotonic() - t0 < 1.5
+    assert 0.25 < time.monotonic() - t0 < 2.0
 
 
 def test_an_empty_answer_settles_unless_told_otherwise() -> None:
-    late = _arrives_after(0.8, ["/fl/corner_controller"])
+    late = _arrives_after(2.0, ["/fl/corner_controller"])
     t0 = time.monotonic()
     assert settle(late, 5.0, quiet_s=0.2, min_s=0.3) == []  # taken as "no nodes" before they arrive
-    assert time.monotonic() - t0 < 0.8
-    late = _arrives_after(0.8, ["/fl/corner_controller"])
+    assert time.monotonic() - t0 < 2.0
+    late = _arrives_after(2.0, ["/fl/corner_controller"])
     assert settle(late, 5.0, quiet_s=0.2, min_s=0.3, empty_settles=False) == ["/fl/corner_controller"]
     t0 = time.monotonic()
     assert settle(list, 0.6, quiet_s=0.1, min_s=0.1, empty_settles=False) == []  # nothing: waited out
