@@ -54,6 +54,7 @@ from regen_suspension import topics
 from regen_suspension.bringup import NODE_TABLE
 from regen_suspension.nodes._cdr import CornerStateCodec, encode_axle_power
 from regen_suspension.nodes._runtime import (
+    ListenedPublisher,
     ParamSpec,
     declare_all,
     defer_responses,
@@ -238,6 +239,9 @@ class AxleEcuNode(Node):
             BatteryState, topics.in_namespace(prefix, topics.VEHICLE_BATTERY), self._on_battery, 10
         )
         self.pub_power = self.create_publisher(AxlePower, topics.AXLE_POWER, reliable_qos())
+        # written only while someone subscribes (a write to nobody still costs a DDS publish, ≈ 1.3 % of
+        # --single-process); a late subscriber gets the messages from at most 10 (0.2 s of sim) after its match
+        self._power_out = ListenedPublisher(self.pub_power, every=10)
         self.pub_fault = self.create_publisher(Fault, topics.in_namespace(prefix, topics.FAULTS), fault_qos())
         self.pub_diag = self.create_publisher(
             DiagnosticArray, topics.in_namespace(prefix, topics.DIAGNOSTICS), diagnostics_qos()
@@ -480,6 +484,9 @@ class AxleEcuNode(Node):
             e_damper,
             e_sum / e_damper if e_damper > 0 else math.nan,
         )
+        out = self._power_out
+        if not out.ready():
+            return
         sl, sr = left.state, right.state
         # raw CDR (nodes/_cdr.py): the message object with its nested ControlState/CornerId costs more
         data = encode_axle_power(
@@ -492,7 +499,7 @@ class AxleEcuNode(Node):
             self.dissipative,
             (int(sl.fault_flags) if sl is not None else 0, int(sr.fault_flags) if sr is not None else 0),
         )
-        self.pub_power.publish(data)
+        out.pub.publish(data)
 
     def _publish_diagnostics(self, t_ns: int) -> None:
         t = t_ns * 1e-9
