@@ -17,18 +17,30 @@ than 15 % slower than the same run without the bag, measured in the same call: r
 >= 0.85, 0 dropped messages) and ``ros.vehicle_paced_under_load`` (``up --pace 1``
 with two CPU hogs, one per core: 0 deadline misses and 0 fail-safe steps over 60 s;
 its real-time factor against the pace is reported).
+
+The three ratio benchmarks alternate the run and its reference (:data:`PAIRS` pairs, one with
+``--quick``) and report the median of each: on a shared 2-core machine one run moves by
+±10-15 % against the next, a single pair's ratio by as much, and the median of alternated pairs
+is neither the luckiest nor the unluckiest minute. Every pair's numbers are in the JSON
+(``details["pairs"]``); the absolute checks take the worst run (most deadline misses, most memory,
+most dropped messages).
 """
 
 from __future__ import annotations
 
 import io
+import statistics
 import tempfile
+from collections.abc import Callable
 from contextlib import redirect_stdout
 from typing import Any
 
 from regen_suspension.benchmarks.harness import Check, Measurement, benchmark
 
-__all__ = ["vehicle_bag", "vehicle_distributed", "vehicle_paced_under_load", "vehicle_single_process"]
+__all__ = ["PAIRS", "vehicle_bag", "vehicle_distributed", "vehicle_paced_under_load", "vehicle_single_process"]
+
+#: alternated (run, reference) pairs of the ratio benchmarks without ``--quick``
+PAIRS = 3
 
 
 def _up(duration_s: float, single_process: bool, bag: bool = False, pace: float = 0.0) -> dict[str, Any]:
@@ -54,21 +66,34 @@ def _batch_rtf(duration_s: float) -> float:
     return float(s.extra["real_time_factor"])
 
 
+def _alternated(
+    n: int, run: Callable[[], dict[str, Any]], reference: Callable[[], float]
+) -> list[tuple[dict[str, Any], float]]:
+    """``n`` (run summary, reference real-time factor) pairs, run and reference alternating."""
+    return [(run(), reference()) for _ in range(n)]
+
+
+def _rtf(summary: dict[str, Any]) -> float:
+    return float(summary["extra"]["real_time_factor"])
+
+
 def _measure(quick: bool, single_process: bool, target: float) -> Measurement:
     duration = 6.0 if quick else 20.0
-    summary = _up(duration, single_process)
-    extra = summary["extra"]
-    rtf = float(extra["real_time_factor"])
-    rss_mib = float(extra.get("resident_memory_bytes", 0)) / 2**20
-    pss_mib = float(extra.get("proportional_memory_bytes", 0)) / 2**20
-    ref = _batch_rtf(duration)
+    pairs = _alternated(1 if quick else PAIRS, lambda: _up(duration, single_process), lambda: _batch_rtf(duration))
+    runs = [p[0] for p in pairs]
+    rtf = statistics.median(_rtf(r) for r in runs)
+    ref = statistics.median(p[1] for p in pairs)
+    rss_mib = max(float(r["extra"].get("resident_memory_bytes", 0)) for r in runs) / 2**20
+    pss_mib = max(float(r["extra"].get("proportional_memory_bytes", 0)) for r in runs) / 2**20
+    misses = max(float(r["extra"].get("deadline_misses", 0)) for r in runs)
     checks = [
         Check("real-time factor", rtf, ">=", target),
-        Check("deadline misses", float(extra.get("deadline_misses", 0)), "<=", 0.0),
+        Check("deadline misses", misses, "<=", 0.0),
     ]
     if not single_process:
         # PSS: the sum of RSS counts each shared library (numba's LLVM in every corner) once per process
         checks.append(Check("memory of the 7 node processes, PSS [MiB]", pss_mib, "<=", 1024.0))
+    summary = runs[0]
     return Measurement(
         value=rtf,
         reference=ref,
@@ -78,13 +103,14 @@ def _measure(quick: bool, single_process: bool, target: float) -> Measurement:
         details={
             "sim_time_s": summary["sim_time_s"],
             "steps": summary["steps"],
-            "wall_time_s": extra.get("wall_time_s"),
+            "pairs": [{"real_time_factor": _rtf(r), "reference_real_time_factor": b} for r, b in pairs],
+            "wall_time_s": [r["extra"].get("wall_time_s") for r in runs],
             "resident_memory_MiB": rss_mib,
             "proportional_memory_MiB": pss_mib,
-            "failsafe_steps": summary["failsafe_steps"],
-            "deadline_misses": extra.get("deadline_misses"),
-            "worst_step_wall_ms": 1e3 * float(extra.get("worst_step_wall_s", float("nan"))),
-            "clean_shutdown": extra.get("clean_shutdown"),
+            "failsafe_steps": [r["failsafe_steps"] for r in runs],
+            "deadline_misses": misses,
+            "worst_step_wall_ms": max(1e3 * float(r["extra"].get("worst_step_wall_s", float("nan"))) for r in runs),
+            "clean_shutdown": all(bool(r["extra"].get("clean_shutdown")) for r in runs),
         },
     )
 
@@ -115,17 +141,24 @@ def vehicle_single_process(quick: bool) -> Measurement:
 )
 def vehicle_bag(quick: bool) -> Measurement:
     duration = 6.0 if quick else 20.0
-    with_bag = _up(duration, single_process=False, bag=True)
-    without = _up(duration, single_process=False)
-    drops = with_bag["extra"].get("dropped_messages") or {}
-    dropped = float(sum(int(n) for n in drops.values())) if isinstance(drops, dict) else float("nan")
+    pairs = _alternated(
+        1 if quick else PAIRS,
+        lambda: _up(duration, single_process=False, bag=True),
+        lambda: _rtf(_up(duration, single_process=False)),
+    )
+    all_drops = [p[0]["extra"].get("dropped_messages") or {} for p in pairs]
+    dropped = max(float(sum(int(n) for n in d.values())) if isinstance(d, dict) else float("nan") for d in all_drops)
     return Measurement(
-        value=float(with_bag["extra"]["real_time_factor"]),
-        reference=float(without["extra"]["real_time_factor"]),
+        value=statistics.median(_rtf(p[0]) for p in pairs),
+        reference=statistics.median(p[1] for p in pairs),
         unit="x real time",
         reference_name="the same up run without --bag",
         extra_checks=[Check("dropped messages in the bag", dropped, "<=", 0.0)],
-        details={"sim_time_s": duration, "dropped_messages": drops},
+        details={
+            "sim_time_s": duration,
+            "pairs": [{"real_time_factor": _rtf(r), "reference_real_time_factor": b} for r, b in pairs],
+            "dropped_messages": all_drops,
+        },
     )
 
 
