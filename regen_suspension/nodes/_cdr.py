@@ -26,6 +26,7 @@ from functools import lru_cache
 from typing import Any
 
 __all__ = [
+    "ECU_STATE_FIELDS",
     "CornerStateCodec",
     "ExcitationFields",
     "ReplyFields",
@@ -157,6 +158,11 @@ def encode_axle_power(
 
 
 _PRIMITIVES = {"double": ("d", 8), "boolean": ("?", 1), "uint64": ("Q", 8), "uint32": ("I", 4), "uint8": ("B", 1)}
+
+
+#: the ``CornerState`` fields an axle ECU reads (``AxleEcuNode``: decoded from the CDR over DDS, or taken
+#: from the corner's output by name in ``--single-process``), each a ``CornerOutput`` attribute of that name
+ECU_STATE_FIELDS: tuple[str, ...] = ("step", "energy_dc", "energy_damper", "fault_flags", "pump_speed", "current_q_ref")
 
 
 class CornerStateCodec:

@@ -52,7 +52,7 @@ from sensor_msgs.msg import BatteryState
 
 from regen_suspension import topics
 from regen_suspension.bringup import NODE_TABLE
-from regen_suspension.nodes._cdr import CornerStateCodec, encode_axle_power
+from regen_suspension.nodes._cdr import ECU_STATE_FIELDS, CornerStateCodec, encode_axle_power
 from regen_suspension.nodes._runtime import (
     ListenedPublisher,
     ParamSpec,
@@ -131,7 +131,11 @@ class _Mirror:
 
 _CODEC = CornerStateCodec()
 # the six CornerState fields the ECU reads (the other 64 are skipped when decoding)
-_READ = _CODEC.picker(("step", "energy_dc", "energy_damper", "fault_flags", "pump_speed", "current_q_ref"))
+_READ = _CODEC.picker(ECU_STATE_FIELDS)
+
+#: ``--single-process``: a corner's state handed over by a direct call, ``(sec, nanosec, control_state,
+#: the ECU_STATE_FIELDS values)``, what ``_READ`` decodes from the CDR
+LocalStateReader = Callable[[int, int, int, tuple[Any, ...]], None]
 
 
 class _Channel:
@@ -147,7 +151,11 @@ class _Channel:
 
     def update(self, raw: bytes) -> None:
         # raw CDR decoded with struct (nodes/_cdr.py): no 70-field message object per sample
-        sec, nsec, cs, (step, e_dc, e_damper, flags, pump_speed, i_q_ref) = _READ(raw)
+        self.update_values(*_READ(raw))
+
+    def update_values(self, sec: int, nsec: int, cs: int, values: tuple[Any, ...]) -> None:
+        """A state's stamp, control state and :data:`ECU_STATE_FIELDS` values (decoded or handed over)."""
+        step, e_dc, e_damper, flags, pump_speed, i_q_ref = values
         self.book.update(int(step), float(e_dc), float(e_damper))
         self.state = _Mirror(cs, int(flags), float(pump_speed), float(i_q_ref))
         self.t_state = sec + 1e-9 * nsec
@@ -421,19 +429,24 @@ class AxleEcuNode(Node):
         # FULL: the vehicle plant routes the DC power to the dissipative load; switch the relays
         self.set_dissipative(msg.power_supply_status == BatteryState.POWER_SUPPLY_STATUS_FULL)
 
-    def use_local_states(self) -> dict[str, Callable[[bytes], None]]:
+    def use_local_states(self) -> dict[str, LocalStateReader]:
         """``--single-process``: the corner nodes of this process hand their states by direct calls.
 
         The state subscriptions go; returns, per corner name, the reader to give that
-        corner (:meth:`CornerControllerNode.add_local_state_reader`): the same CDR bytes
-        into the same handler.
+        corner (:meth:`CornerControllerNode.add_local_state_reader`): the values the CDR
+        would carry (:data:`LocalStateReader`), into the same handler, without the 70-field
+        CDR in between (≈ 9 µs a state, ≈ 4 % of the process).
         """
         for sub in self._state_subs:
             self.destroy_subscription(sub)
         self._state_subs = []
 
-        def reader(ch: _Channel) -> Callable[[bytes], None]:
-            return lambda raw: self._on_state(ch, raw)
+        def reader(ch: _Channel) -> LocalStateReader:
+            def read(sec: int, nsec: int, cs: int, values: tuple[Any, ...]) -> None:
+                ch.update_values(sec, nsec, cs, values)
+                self._advance_time(ch.t_ns)
+
+            return read
 
         return {ch.corner: reader(ch) for ch in self.channels}
 

@@ -40,7 +40,7 @@ from rclpy.time import Time
 
 from regen_suspension import topics
 from regen_suspension.faults import FAULT_NAMES, INJECT_NODE_STALL
-from regen_suspension.nodes._cdr import CornerStateCodec, decode_excitation, encode_damper_force
+from regen_suspension.nodes._cdr import ECU_STATE_FIELDS, CornerStateCodec, decode_excitation, encode_damper_force
 from regen_suspension.nodes._runtime import (
     ListenedPublisher,
     declare_all,
@@ -128,7 +128,8 @@ class CornerControllerNode(Node):
         self.pub_force = self.create_publisher(DamperForce, topics.DAMPER_FORCE, reliable_qos())
         self.pub_state = self.create_publisher(CornerState, topics.CORNER_STATE, reliable_qos())
         self._state_out: Any = self.pub_state
-        self._state_sinks: list[Callable[[bytes], None]] = []  # in-process readers (--single-process)
+        # in-process readers (--single-process): (sec, nanosec, control_state, ECU_STATE_FIELDS values)
+        self._state_sinks: list[Callable[[int, int, int, tuple[Any, ...]], None]] = []
         prefix = self.vehicle_prefix
         self.pub_fault = self.create_publisher(Fault, topics.in_namespace(prefix, topics.FAULTS), fault_qos())
         self.pub_diag = self.create_publisher(
@@ -151,6 +152,7 @@ class CornerControllerNode(Node):
         self._state_codec = CornerStateCodec()
         self._state_values = operator.attrgetter(*self._state_codec.names)
         self._state_index = {n: i for i, n in enumerate(self._state_codec.names)}
+        self._ecu_values = operator.attrgetter(*ECU_STATE_FIELDS)
         self.get_logger().info(
             f"corner {ns}: {self.params['calibration']}/{self.params['fidelity']}, "
             f"damping {self.params['damping.mode']}, state {int(self.corner.state)}"
@@ -200,11 +202,14 @@ class CornerControllerNode(Node):
             self._exc_sub = None
         self._force_out = ListenedPublisher(self.pub_force)
 
-    def add_local_state_reader(self, reader: Callable[[bytes], None]) -> None:
-        """``--single-process``: hand each ``state`` (CDR bytes) to ``reader`` by a direct call.
+    def add_local_state_reader(self, reader: Callable[[int, int, int, tuple[Any, ...]], None]) -> None:
+        """``--single-process``: hand each ``state`` to ``reader`` by a direct call.
 
-        ``state`` is still published, for whoever else subscribes (skipped while nobody
-        does, :class:`~regen_suspension.nodes._runtime.ListenedPublisher`).
+        ``reader(sec, nanosec, control_state, values)`` gets the stamp, the control state and the
+        values of :data:`~regen_suspension.nodes._cdr.ECU_STATE_FIELDS` as the CDR carries them (the
+        same numbers: a float64 and an integer go through CDR unchanged). ``state`` itself is built
+        and published only while someone else subscribes
+        (:class:`~regen_suspension.nodes._runtime.ListenedPublisher`).
         """
         self._state_sinks.append(reader)
         if not isinstance(self._state_out, ListenedPublisher):
@@ -388,6 +393,18 @@ class CornerControllerNode(Node):
         out = self.unit.reported()
         if out is None:
             return
+        if not self._clock.ros_time_is_active:  # use_sim_time off: stamped with the node's own clock
+            ns = self._clock.now().nanoseconds
+        sinks = self._state_sinks
+        if sinks:
+            # the in-process ECUs: the fields they read, straight from the output (the CDR path below
+            # writes step and fault_flags as integers; the reader converts them the same way)
+            sec, nsec, cs = ns // 1_000_000_000, ns % 1_000_000_000, int(out.control_state)
+            picked = self._ecu_values(out)
+            for sink in sinks:
+                sink(sec, nsec, cs, picked)
+            if not self._state_out.ready():
+                return
         values = list(self._state_values(out))
         ix = self._state_index
         values[ix["fault_flags"]] = int(out.fault_flags)
@@ -396,8 +413,6 @@ class CornerControllerNode(Node):
         # apart while the stroke accelerates, and far more where the slope is steep)
         values[ix["force"]] = out.force_mean
         values[ix["step"]] = int(out.step)
-        if not self._clock.ros_time_is_active:  # use_sim_time off: stamped with the node's own clock
-            ns = self._clock.now().nanoseconds
         # raw CDR (nodes/_cdr.py): filling and serializing the 70-field message object costs ~60 µs
         data = self._state_codec.encode(
             ns // 1_000_000_000,
@@ -408,9 +423,10 @@ class CornerControllerNode(Node):
             self.unit.mode,
             values,
         )
-        self._state_out.publish(data)
-        for sink in self._state_sinks:
-            sink(data)
+        if sinks:
+            self._state_out.pub.publish(data)  # ready() counted this one above
+        else:
+            self._state_out.publish(data)
 
     def _publish_diagnostics(self) -> None:
         state = int(self.corner.state)

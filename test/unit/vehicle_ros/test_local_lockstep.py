@@ -73,3 +73,51 @@ def test_lockstep_values_equal_the_excitation_bytes(two_corners: tuple[Any, Any]
     assert by_bytes._ls_speed_J > 0.0 and by_bytes._ls_time_s == pytest.approx(meter.time_s, rel=1e-15)
     codec = CornerStateCodec()
     assert codec.decode(states[1][-1])[:2] == (1, 200_000_000)  # stamped on the 10 ms multiple
+
+
+def test_local_state_reader_gets_what_the_ecu_decodes_from_the_cdr(two_corners: tuple[Any, Any]) -> None:
+    """``--single-process`` hands the ECUs the state's fields by a direct call: the same numbers as the
+    CDR of that state (both corners stepped alike: one publishes CDR, the other feeds a local reader)."""
+    from regen_suspension.nodes._cdr import encode_excitation
+    from regen_suspension.nodes.axle_ecu import _READ, _Channel
+
+    by_cdr, local = two_corners
+    cdr: list[bytes] = []
+    by_cdr.pub_state.publish = cdr.append
+    handed: list[tuple[int, int, int, tuple[Any, ...]]] = []
+    local.add_local_state_reader(lambda sec, nsec, cs, values: handed.append((sec, nsec, cs, values)))
+    local._state_out.pub.get_subscription_count = lambda: 0  # nobody else listens: no CDR is built
+    written: list[bytes] = []
+    local.pub_state.publish = written.append
+    for node in two_corners:
+        node.pub_diag.publish = lambda _m: None
+    dt = 0.002
+    for k in range(600):
+        t = k * dt
+        ns = round(t * 1e9)
+        v = 0.3 * math.sin(2 * math.pi * 1.5 * t)
+        a = 0.3 * 2 * math.pi * 1.5 * math.cos(2 * math.pi * 1.5 * t)
+        x = -0.3 / (2 * math.pi * 1.5) * math.cos(2 * math.pi * 1.5 * t)
+        raw = encode_excitation(ns // 1_000_000_000, ns % 1_000_000_000, "fl", 0, k, (dt, x, v, -a, 0.1 * a, 0.0, 13.9))
+        by_cdr.lockstep(raw)
+        local.lockstep(raw)
+        if k == 300:
+            for node in two_corners:  # a fault on the way: its flags travel both ways alike
+                node.corner.inject_fault(1, 0.2)
+    assert written == [] and len(handed) == len(cdr) == 120
+    decoded = [_READ(b) for b in cdr]
+    assert [(s, n, c) for s, n, c, _v in handed] == [(s, n, c) for s, n, c, _v in decoded]
+    assert any(int(v[3]) for _s, _n, _c, v in decoded), "no fault flag in the run"
+    # what the ECU keeps of each: the same mirror and energy book either way
+    a, b = _Channel("fl"), _Channel("fl")
+    for h, d in zip(handed, decoded, strict=True):
+        a.update_values(*h)
+        b.update_values(*d)
+        assert (a.t_ns, a.book.energy_dc_J, a.book.energy_damper_J) == (
+            b.t_ns,
+            b.book.energy_dc_J,
+            b.book.energy_damper_J,
+        )
+        assert a.state is not None and b.state is not None
+        fields = ("control_state", "fault_flags", "pump_speed", "current_q_ref")
+        assert [getattr(a.state, f) for f in fields] == [getattr(b.state, f) for f in fields]
