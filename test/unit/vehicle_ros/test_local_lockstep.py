@@ -109,15 +109,12 @@ def test_local_state_reader_gets_what_the_ecu_decodes_from_the_cdr(two_corners: 
     assert [(s, n, c) for s, n, c, _v in handed] == [(s, n, c) for s, n, c, _v in decoded]
     assert any(int(v[3]) for _s, _n, _c, v in decoded), "no fault flag in the run"
     # what the ECU keeps of each: the same mirror and energy book either way
-    a, b = _Channel("fl"), _Channel("fl")
+    via_call, via_cdr = _Channel("fl"), _Channel("fl")
+    fields = ("control_state", "fault_flags", "pump_speed", "current_q_ref")
     for h, d in zip(handed, decoded, strict=True):
-        a.update_values(*h)
-        b.update_values(*d)
-        assert (a.t_ns, a.book.energy_dc_J, a.book.energy_damper_J) == (
-            b.t_ns,
-            b.book.energy_dc_J,
-            b.book.energy_damper_J,
-        )
-        assert a.state is not None and b.state is not None
-        fields = ("control_state", "fault_flags", "pump_speed", "current_q_ref")
-        assert [getattr(a.state, f) for f in fields] == [getattr(b.state, f) for f in fields]
+        via_call.update_values(*h)
+        via_cdr.update_values(*d)
+        books = [(c.t_ns, c.book.energy_dc_J, c.book.energy_damper_J) for c in (via_call, via_cdr)]
+        assert books[0] == books[1]
+        assert via_call.state is not None and via_cdr.state is not None
+        assert [getattr(via_call.state, f) for f in fields] == [getattr(via_cdr.state, f) for f in fields]
