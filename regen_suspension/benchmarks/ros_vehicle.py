@@ -22,8 +22,8 @@ The three ratio benchmarks alternate the run and its reference (:data:`PAIRS` pa
 ``--quick``) and report the median of each: on a shared 2-core machine one run moves by
 ±10-15 % against the next, a single pair's ratio by as much, and the median of alternated pairs
 is neither the luckiest nor the unluckiest minute. Every pair's numbers are in the JSON
-(``details["pairs"]``); the absolute checks take the worst run (most deadline misses, most memory,
-most dropped messages).
+(``details["pairs"]``); the absolute checks take the worst run (most deadline misses, most memory;
+the dropped messages of all the bags together).
 """
 
 from __future__ import annotations
@@ -147,13 +147,14 @@ def vehicle_bag(quick: bool) -> Measurement:
         lambda: _rtf(_up(duration, single_process=False)),
     )
     all_drops = [p[0]["extra"].get("dropped_messages") or {} for p in pairs]
-    dropped = max(float(sum(int(n) for n in d.values())) if isinstance(d, dict) else float("nan") for d in all_drops)
+    # every bag lossless: the drops of all runs together (a run that reports none as a mapping fails the check)
+    dropped = sum(float(sum(int(n) for n in d.values())) if isinstance(d, dict) else float("nan") for d in all_drops)
     return Measurement(
         value=statistics.median(_rtf(p[0]) for p in pairs),
         reference=statistics.median(p[1] for p in pairs),
         unit="x real time",
         reference_name="the same up run without --bag",
-        extra_checks=[Check("dropped messages in the bag", dropped, "<=", 0.0)],
+        extra_checks=[Check("dropped messages in the bags", dropped, "<=", 0.0)],
         details={
             "sim_time_s": duration,
             "pairs": [{"real_time_factor": _rtf(r), "reference_real_time_factor": b} for r, b in pairs],

@@ -232,7 +232,8 @@ class ListenedPublisher:
     costs about as much as a publish to nobody, 4–8 µs): a subscriber that joins later gets
     the messages from at most ``every`` publications after its match on. For the per-step
     topics whose regular reader is gone (``/clock`` without sim-time nodes, the lockstep
-    topics of ``--single-process``).
+    topics of ``--single-process``) and the outputs nobody may read (``/vehicle/state``, the
+    ECUs' power, the corners' ``state`` beside their in-process ECUs).
     """
 
     __slots__ = ("_countdown", "_every", "_live", "_startup", "pub")

@@ -247,8 +247,8 @@ class AxleEcuNode(Node):
             BatteryState, topics.in_namespace(prefix, topics.VEHICLE_BATTERY), self._on_battery, 10
         )
         self.pub_power = self.create_publisher(AxlePower, topics.AXLE_POWER, reliable_qos())
-        # written only while someone subscribes (a write to nobody still costs a DDS publish, ≈ 1.3 % of
-        # --single-process); a late subscriber gets the messages from at most 10 (0.2 s of sim) after its match
+        # written only while someone subscribes (a write to nobody still costs a DDS publish: docs/performance.md,
+        # change 14); a late subscriber gets the messages from at most 10 (0.2 s of sim) after its match
         self._power_out = ListenedPublisher(self.pub_power, every=10)
         self.pub_fault = self.create_publisher(Fault, topics.in_namespace(prefix, topics.FAULTS), fault_qos())
         self.pub_diag = self.create_publisher(
@@ -435,7 +435,7 @@ class AxleEcuNode(Node):
         The state subscriptions go; returns, per corner name, the reader to give that
         corner (:meth:`CornerControllerNode.add_local_state_reader`): the values the CDR
         would carry (:data:`LocalStateReader`), into the same handler, without the 70-field
-        CDR in between (≈ 9 µs a state, ≈ 4 % of the process).
+        CDR in between (docs/performance.md, change 15: about 3 % of the run).
         """
         for sub in self._state_subs:
             self.destroy_subscription(sub)
@@ -481,6 +481,9 @@ class AxleEcuNode(Node):
         dt = t - t_prev
         e_win, t_win = self._diag_window
         self._diag_window = (e_win + dl + dr, t_win + dt)
+        out = self._power_out
+        if not out.ready():  # the windows and the book are closed; the message only for a reader
+            return
         left, right = self.channels
         p_left, p_right = dl / dt, dr / dt
         e_left, e_right = left.book.energy_dc_J, right.book.energy_dc_J
@@ -497,9 +500,6 @@ class AxleEcuNode(Node):
             e_damper,
             e_sum / e_damper if e_damper > 0 else math.nan,
         )
-        out = self._power_out
-        if not out.ready():
-            return
         sl, sr = left.state, right.state
         # raw CDR (nodes/_cdr.py): the message object with its nested ControlState/CornerId costs more
         data = encode_axle_power(
