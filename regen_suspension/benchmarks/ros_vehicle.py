@@ -29,10 +29,13 @@ the dropped messages of all the bags together).
 from __future__ import annotations
 
 import io
+import shutil
 import statistics
+import sys
 import tempfile
 from collections.abc import Callable
 from contextlib import redirect_stdout
+from pathlib import Path
 from typing import Any
 
 from regen_suspension.benchmarks.harness import Check, Measurement, benchmark
@@ -56,7 +59,19 @@ def _up(duration_s: float, single_process: bool, bag: bool = False, pace: float 
             bag=f"{d}/bag" if bag else None,
         )
         with redirect_stdout(io.StringIO()):
-            return run_up(opts, progress=False)
+            summary = run_up(opts, progress=False)
+        if summary["extra"].get("killed_nodes"):
+            # a node that ignored SIGINT and SIGTERM left its threads' stacks in its log: keep the logs
+            # (not the bag) past the temporary directory, for the hang to be diagnosed
+            kept = Path(tempfile.mkdtemp(prefix="regen-bench-killed-"))
+            for log in Path(d).glob("*.log"):
+                shutil.copy2(log, kept / log.name)
+            summary["extra"]["log_dir"] = str(kept)
+            print(
+                f"benchmark: up had to kill {', '.join(summary['extra']['killed_nodes'])}; their logs are kept in {kept}",
+                file=sys.stderr,
+            )
+        return summary
 
 
 def _batch_rtf(duration_s: float) -> float:
@@ -71,6 +86,15 @@ def _alternated(
 ) -> list[tuple[dict[str, Any], float]]:
     """``n`` (run summary, reference real-time factor) pairs, run and reference alternating."""
     return [(run(), reference()) for _ in range(n)]
+
+
+def _killed(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The runs that had to kill a node at shutdown: which nodes, and where their logs are kept."""
+    return [
+        {"run": i, "nodes": r["extra"]["killed_nodes"], "logs": r["extra"].get("log_dir")}
+        for i, r in enumerate(runs)
+        if r["extra"].get("killed_nodes")
+    ]
 
 
 def _rtf(summary: dict[str, Any]) -> float:
@@ -111,6 +135,7 @@ def _measure(quick: bool, single_process: bool, target: float) -> Measurement:
             "deadline_misses": misses,
             "worst_step_wall_ms": max(1e3 * float(r["extra"].get("worst_step_wall_s", float("nan"))) for r in runs),
             "clean_shutdown": all(bool(r["extra"].get("clean_shutdown")) for r in runs),
+            "killed_nodes": _killed(runs),
         },
     )
 
@@ -141,11 +166,13 @@ def vehicle_single_process(quick: bool) -> Measurement:
 )
 def vehicle_bag(quick: bool) -> Measurement:
     duration = 6.0 if quick else 20.0
-    pairs = _alternated(
-        1 if quick else PAIRS,
-        lambda: _up(duration, single_process=False, bag=True),
-        lambda: _rtf(_up(duration, single_process=False)),
-    )
+    references: list[dict[str, Any]] = []
+
+    def reference() -> float:
+        references.append(_up(duration, single_process=False))
+        return _rtf(references[-1])
+
+    pairs = _alternated(1 if quick else PAIRS, lambda: _up(duration, single_process=False, bag=True), reference)
     all_drops = [p[0]["extra"].get("dropped_messages") or {} for p in pairs]
     # every bag lossless: the drops of all runs together (a run that reports none as a mapping fails the check)
     dropped = sum(float(sum(int(n) for n in d.values())) if isinstance(d, dict) else float("nan") for d in all_drops)
@@ -159,6 +186,8 @@ def vehicle_bag(quick: bool) -> Measurement:
             "sim_time_s": duration,
             "pairs": [{"real_time_factor": _rtf(r), "reference_real_time_factor": b} for r, b in pairs],
             "dropped_messages": all_drops,
+            "killed_nodes": _killed([p[0] for p in pairs]),
+            "killed_nodes_without_bag": _killed(references),
         },
     )
 

@@ -629,7 +629,8 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
         print(f"regen-suspension up: stopped by {signal.Signals(stop['signal']).name}", file=sys.stderr)
     if not clean:
         print(
-            f"regen-suspension up: had to kill {', '.join(procs.killed) or 'a process group'}; ran fastdds shm clean",
+            f"regen-suspension up: had to kill {', '.join(procs.killed) or 'a process group'}; ran fastdds shm clean; "
+            f"where each hung (its threads' stacks, dumped before the kill) is at the end of its log in {run_dir}",
             file=sys.stderr,
         )
     if not summary_path.exists():

@@ -61,3 +61,15 @@ def test_duplicate_names_rejected(scratch_registry: None) -> None:
 def test_registered_modules_import() -> None:
     reg = harness.load_all()
     assert "interfaces.corner_state_roundtrip" in reg
+
+
+def test_ros_benchmarks_name_the_runs_that_killed_a_node() -> None:
+    """A run whose shutdown had to kill a node is listed with the nodes and where their logs are kept."""
+    from regen_suspension.benchmarks.ros_vehicle import _killed
+
+    runs = [
+        {"extra": {"killed_nodes": [], "log_dir": None}},
+        {"extra": {"killed_nodes": ["front"], "log_dir": "/tmp/kept"}},
+        {"extra": {}},
+    ]
+    assert _killed(runs) == [{"run": 1, "nodes": ["front"], "logs": "/tmp/kept"}]
