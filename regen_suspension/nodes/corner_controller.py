@@ -127,7 +127,9 @@ class CornerControllerNode(Node):
 
         self.pub_force = self.create_publisher(DamperForce, topics.DAMPER_FORCE, reliable_qos())
         self.pub_state = self.create_publisher(CornerState, topics.CORNER_STATE, reliable_qos())
-        self._state_out: Any = self.pub_state
+        # state is built only for a reader (a lookup every publication: a plain publisher's semantics);
+        # with in-process ECUs (add_local_state_reader) the lookups thin out to ListenedPublisher's
+        self._state_out = ListenedPublisher(self.pub_state, every=1, startup=0)
         # in-process readers (--single-process): (sec, nanosec, control_state, ECU_STATE_FIELDS values)
         self._state_sinks: list[Callable[[int, int, int, tuple[Any, ...]], None]] = []
         prefix = self.vehicle_prefix
@@ -212,8 +214,7 @@ class CornerControllerNode(Node):
         (:class:`~regen_suspension.nodes._runtime.ListenedPublisher`).
         """
         self._state_sinks.append(reader)
-        if not isinstance(self._state_out, ListenedPublisher):
-            self._state_out = ListenedPublisher(self.pub_state)
+        self._state_out = ListenedPublisher(self.pub_state)
 
     def _on_excitation(self, raw: bytes) -> None:
         self.lockstep(raw)
@@ -403,8 +404,10 @@ class CornerControllerNode(Node):
             picked = self._ecu_values(out)
             for sink in sinks:
                 sink(sec, nsec, cs, picked)
-            if not self._state_out.ready():
-                return
+        # the message only for a reader in another process or through DDS (counted once a state:
+        # ListenedPublisher.ready, then the plain publish below)
+        if not self._state_out.ready():
+            return
         values = list(self._state_values(out))
         ix = self._state_index
         values[ix["fault_flags"]] = int(out.fault_flags)
@@ -423,10 +426,7 @@ class CornerControllerNode(Node):
             self.unit.mode,
             values,
         )
-        if sinks:
-            self._state_out.pub.publish(data)  # ready() counted this one above
-        else:
-            self._state_out.publish(data)
+        self._state_out.pub.publish(data)
 
     def _publish_diagnostics(self) -> None:
         state = int(self.corner.state)
