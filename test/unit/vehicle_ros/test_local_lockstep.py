@@ -46,6 +46,9 @@ def test_lockstep_values_equal_the_excitation_bytes(two_corners: tuple[Any, Any]
     states: dict[int, list[bytes]] = {0: [], 1: []}
     by_bytes.pub_state.publish = states[0].append
     by_values.pub_state.publish = states[1].append
+    # state is built only for a reader (ListenedPublisher): one listens to each
+    by_bytes.pub_state.get_subscription_count = lambda: 1
+    by_values.pub_state.get_subscription_count = lambda: 1
     by_bytes.pub_diag.publish = lambda _m: None
     by_values.pub_diag.publish = lambda _m: None
     from regen_suspension.studies.uncertainty import LossSplitMeter
@@ -84,6 +87,7 @@ def test_local_state_reader_gets_what_the_ecu_decodes_from_the_cdr(two_corners: 
     by_cdr, local = two_corners
     cdr: list[bytes] = []
     by_cdr.pub_state.publish = cdr.append
+    by_cdr.pub_state.get_subscription_count = lambda: 1  # a reader of the CDR (the distributed ECU)
     handed: list[tuple[int, int, int, tuple[Any, ...]]] = []
     local.add_local_state_reader(lambda sec, nsec, cs, values: handed.append((sec, nsec, cs, values)))
     local._state_out.pub.get_subscription_count = lambda: 0  # nobody else listens: no CDR is built
@@ -118,3 +122,27 @@ def test_local_state_reader_gets_what_the_ecu_decodes_from_the_cdr(two_corners: 
         assert books[0] == books[1]
         assert via_call.state is not None and via_cdr.state is not None
         assert [getattr(via_call.state, f) for f in fields] == [getattr(via_cdr.state, f) for f in fields]
+
+
+def test_state_is_built_for_a_reader_only_and_a_new_reader_gets_the_next_one(two_corners: tuple[Any, Any]) -> None:
+    """The distributed corner looks the readers up at every state (a plain publisher's semantics): no
+    state while nobody listens, and one that starts listening gets the very next state."""
+    from regen_suspension.nodes._cdr import CornerStateCodec, encode_excitation
+
+    node = two_corners[0]
+    got: list[bytes] = []
+    node.pub_state.publish = got.append
+    node.pub_diag.publish = lambda _m: None
+    readers = [0]
+    node.pub_state.get_subscription_count = lambda: readers[0]
+    dt = 0.002
+    for k in range(100):
+        ns = round(k * dt * 1e9)
+        x, v = 0.01 * math.sin(0.05 * k), 0.1 * math.cos(0.05 * k)
+        if k == 52:
+            readers[0] = 1  # the state due at the end of step 54 (110 ms) is the first one published
+        node.lockstep(
+            encode_excitation(ns // 1_000_000_000, ns % 1_000_000_000, "fl", 0, k, (dt, x, v, 0.0, 0.0, 0.0, 13.9))
+        )
+    assert len(got) == 10  # 110, 120, ..., 200 ms
+    assert CornerStateCodec().decode(got[0])[:2] == (0, 110_000_000)

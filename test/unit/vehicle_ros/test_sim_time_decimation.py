@@ -79,6 +79,7 @@ def test_corner_state_and_diagnostics_by_decimation_on_sim_time(corner_node: Any
     states: list[bytes] = []
     diags: list[Any] = []
     node.pub_state.publish = states.append
+    node.pub_state.get_subscription_count = lambda: 1  # a reader (the ECU): state is built for readers only
     node.pub_diag.publish = diags.append
     dt, n_steps = 0.002, 1100  # 2.2 s of sim time
     for k in range(n_steps):
@@ -109,6 +110,7 @@ def test_corner_state_reports_the_step_mean_force_and_diagnostics_the_loss_split
     states: list[bytes] = []
     diags: list[Any] = []
     node.pub_state.publish = states.append
+    node.pub_state.get_subscription_count = lambda: 1  # a reader (the ECU): state is built for readers only
     node.pub_diag.publish = diags.append
     dt = 0.002
     for k in range(505):  # a 1.5 Hz sine of 0.3 m/s: up to 2.8 m/s² of stroke acceleration
