@@ -77,22 +77,26 @@ def _run_ivp(sim_s: float) -> float:
     return sim_s / best
 
 
+def _corner_measurement(fidelity: str, sim_s: float, ivp_max_s: float, min_realtime: float) -> Measurement:
+    """Real-time factor of one corner of ``fidelity`` over ``sim_s`` against ``solve_ivp`` (LSODA)."""
+    rt = _run_corner(fidelity, sim_s)
+    ref = _run_ivp(min(sim_s, ivp_max_s))
+    return Measurement(
+        value=rt,
+        reference=ref,
+        unit="x real time",
+        reference_name="solve_ivp (LSODA)",
+        extra_checks=[Check(f"{fidelity} real-time factor", rt, ">=", min_realtime)],
+    )
+
+
 @benchmark(
     "physics.corner_fast",
     description="one corner, fast mode at 500 Hz: real-time factor vs solve_ivp of the same corner's rotor ODE",
     target_ratio=None,
 )
 def corner_fast_realtime(quick: bool) -> Measurement:
-    sim = 2.0 if quick else 10.0
-    rt = _run_corner("fast", sim)
-    ref = _run_ivp(min(sim, 2.0))
-    return Measurement(
-        value=rt,
-        reference=ref,
-        unit="x real time",
-        reference_name="solve_ivp (LSODA)",
-        extra_checks=[Check("fast real-time factor", rt, ">=", 50.0)],
-    )
+    return _corner_measurement("fast", 2.0 if quick else 10.0, 2.0, 50.0)
 
 
 @benchmark(
@@ -101,13 +105,4 @@ def corner_fast_realtime(quick: bool) -> Measurement:
     target_ratio=None,
 )
 def corner_detailed_realtime(quick: bool) -> Measurement:
-    sim = 0.2 if quick else 1.0
-    rt = _run_corner("detailed", sim)
-    ref = _run_ivp(min(sim, 1.0))
-    return Measurement(
-        value=rt,
-        reference=ref,
-        unit="x real time",
-        reference_name="solve_ivp (LSODA)",
-        extra_checks=[Check("detailed real-time factor", rt, ">=", 1.0)],
-    )
+    return _corner_measurement("detailed", 0.2 if quick else 1.0, 1.0, 1.0)

@@ -91,25 +91,30 @@ def _drive_rate(fidelity: str, seconds: float) -> float:
     return timed_rate(work, seconds)
 
 
-@benchmark(
-    "physics.drive_fast",
-    description="Drive(fast) 500 Hz steps/s vs solve_ivp on the same dq + PI model",
-    target_ratio=20.0,
-)
-def drive_fast(quick: bool) -> Measurement:
+def _drive_measurement(fidelity: str, quick: bool, reference_name: str, min_realtime: float) -> Measurement:
+    """Steps/s of ``Drive(fidelity)`` at 500 Hz against ``solve_ivp``, with a real-time-factor check."""
     seconds = 0.3 if quick else 1.5
-    rate = _drive_rate("fast", seconds)
+    rate = _drive_rate(fidelity, seconds)
     ref = _solve_ivp_rate(seconds)
     realtime = rate * _DT
     return Measurement(
         value=rate,
         reference=ref,
         unit="steps/s",
-        reference_name="solve_ivp RK45 (5 states)",
-        # the corner needs >= 50x real time including hydraulics: leave it most of the budget
-        extra_checks=[Check("fast drive real-time factor", realtime, ">=", 150.0)],
+        reference_name=reference_name,
+        extra_checks=[Check(f"{fidelity} drive real-time factor", realtime, ">=", min_realtime)],
         details={"realtime_factor": realtime, "us_per_step": 1e6 / rate},
     )
+
+
+@benchmark(
+    "physics.drive_fast",
+    description="Drive(fast) 500 Hz steps/s vs solve_ivp on the same dq + PI model",
+    target_ratio=20.0,
+)
+def drive_fast(quick: bool) -> Measurement:
+    # the corner needs >= 50x real time including hydraulics: leave it most of the budget
+    return _drive_measurement("fast", quick, "solve_ivp RK45 (5 states)", 150.0)
 
 
 @benchmark(
@@ -118,15 +123,4 @@ def drive_fast(quick: bool) -> Measurement:
     target_ratio=0.5,
 )
 def drive_detailed(quick: bool) -> Measurement:
-    seconds = 0.3 if quick else 1.5
-    rate = _drive_rate("detailed", seconds)
-    ref = _solve_ivp_rate(seconds)
-    realtime = rate * _DT
-    return Measurement(
-        value=rate,
-        reference=ref,
-        unit="steps/s",
-        reference_name="solve_ivp RK45 (5 states, averaged)",
-        extra_checks=[Check("detailed drive real-time factor", realtime, ">=", 2.0)],
-        details={"realtime_factor": realtime, "us_per_step": 1e6 / rate},
-    )
+    return _drive_measurement("detailed", quick, "solve_ivp RK45 (5 states, averaged)", 2.0)
