@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -67,7 +68,7 @@ def test_ros_benchmarks_name_the_runs_that_killed_a_node() -> None:
     """A run whose shutdown had to kill a node is listed with the nodes and where their logs are kept."""
     from regen_suspension.benchmarks.ros_vehicle import _killed
 
-    runs = [
+    runs: list[dict[str, Any]] = [
         {"extra": {"killed_nodes": [], "log_dir": None}},
         {"extra": {"killed_nodes": ["front"], "log_dir": "/tmp/kept"}},
         {"extra": {}},
