@@ -35,10 +35,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import test.unit.plant.test_coupling as tc
 from regen_suspension.physics.metrics import road_holding, road_holding_rms, weighted_rms
 from regen_suspension.physics.vehicle import load_full_car, load_quarter_car
 from regen_suspension.plant.corner import _restore_snapshot, _take_snapshot
-from test.unit.plant.test_coupling import Run, _corner, _masses, _road, _run
+from test.unit.plant.test_coupling import Run, _masses, _road, _run
 
 
 def _hermite(x0: float, v0: float, x1: float, v1: float, T: float, t: float) -> float:
@@ -57,7 +58,7 @@ def run_interval(dt: float, duration_s: float, n: int, reply: str, path: str, fu
     vehicle = load_full_car() if full else load_quarter_car("front")
     road = _road(dt, duration_s, full)
     m = vehicle.n_corners
-    corners = [_corner() for _ in range(m)]
+    corners = [tc._corner() for _ in range(m)]
     for c in corners:
         c.enable_correction()
     vehicle.discrete(dt)
@@ -141,7 +142,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--full", action="store_true", help="the full car (default: the front quarter car)")
     ap.add_argument("--duration", type=float, default=10.0, metavar="S", help="sim time [s] (default 10)")
+    ap.add_argument(
+        "--ceq", type=float, default=5.0, metavar="MA_PER_RPM", help="c_eq of every corner [mA/rpm] (default 5)"
+    )
+    ap.add_argument("--intervals", default="1,2,3,4", metavar="N,N", help="coupling intervals to run (default 1,2,3,4)")
     args = ap.parse_args()
+    ceq = float(args.ceq)
+    base_corner = tc._corner
+    tc._corner = lambda ceq_mA_per_rpm=ceq: base_corner(ceq_mA_per_rpm)  # the reference runs use it too
     ref = _run(0.00025, args.duration, full=args.full)
 
     def worst(r: Run) -> str:
@@ -155,7 +163,7 @@ def main() -> None:
         )
 
     print(f"{'today, n = 1':32s} {worst(_run(0.002, args.duration, full=args.full))}", flush=True)
-    for n in (1, 2, 3, 4):
+    for n in (int(x) for x in args.intervals.split(",")):
         for reply in ("per-substep", "mean"):
             for path in ("cubic", "true"):
                 try:
