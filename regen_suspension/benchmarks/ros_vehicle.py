@@ -101,6 +101,11 @@ def _rtf(summary: dict[str, Any]) -> float:
     return float(summary["extra"]["real_time_factor"])
 
 
+def _pairs_detail(pairs: list[tuple[dict[str, Any], float]]) -> list[dict[str, float]]:
+    """Every (run, reference) pair's real-time factors, for the JSON details."""
+    return [{"real_time_factor": _rtf(r), "reference_real_time_factor": b} for r, b in pairs]
+
+
 def _measure(quick: bool, single_process: bool, target: float) -> Measurement:
     duration = 6.0 if quick else 20.0
     pairs = _alternated(1 if quick else PAIRS, lambda: _up(duration, single_process), lambda: _batch_rtf(duration))
@@ -127,7 +132,7 @@ def _measure(quick: bool, single_process: bool, target: float) -> Measurement:
         details={
             "sim_time_s": summary["sim_time_s"],
             "steps": summary["steps"],
-            "pairs": [{"real_time_factor": _rtf(r), "reference_real_time_factor": b} for r, b in pairs],
+            "pairs": _pairs_detail(pairs),
             "wall_time_s": [r["extra"].get("wall_time_s") for r in runs],
             "resident_memory_MiB": rss_mib,
             "proportional_memory_MiB": pss_mib,
@@ -184,7 +189,7 @@ def vehicle_bag(quick: bool) -> Measurement:
         extra_checks=[Check("dropped messages in the bags", dropped, "<=", 0.0)],
         details={
             "sim_time_s": duration,
-            "pairs": [{"real_time_factor": _rtf(r), "reference_real_time_factor": b} for r, b in pairs],
+            "pairs": _pairs_detail(pairs),
             "dropped_messages": all_drops,
             "killed_nodes": _killed([p[0] for p in pairs]),
             "killed_nodes_without_bag": _killed(references),

@@ -29,6 +29,7 @@ __all__ = [
     "ECU_STATE_FIELDS",
     "CornerStateCodec",
     "ExcitationFields",
+    "LocalStateReader",
     "ReplyFields",
     "decode_damper_force",
     "decode_excitation",
@@ -163,6 +164,10 @@ _PRIMITIVES = {"double": ("d", 8), "boolean": ("?", 1), "uint64": ("Q", 8), "uin
 #: the ``CornerState`` fields an axle ECU reads (``AxleEcuNode``: decoded from the CDR over DDS, or taken
 #: from the corner's output by name in ``--single-process``), each a ``CornerOutput`` attribute of that name
 ECU_STATE_FIELDS: tuple[str, ...] = ("step", "energy_dc", "energy_damper", "fault_flags", "pump_speed", "current_q_ref")
+
+#: ``--single-process``: a corner's state handed to its ECU by a direct call, ``(sec, nanosec,
+#: control_state, the ECU_STATE_FIELDS values)``: what the ECU's picker decodes from the CDR
+LocalStateReader = Callable[[int, int, int, tuple[Any, ...]], None]
 
 
 class CornerStateCodec:

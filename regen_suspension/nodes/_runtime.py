@@ -233,7 +233,9 @@ class ListenedPublisher:
     the messages from at most ``every`` publications after its match on. For the per-step
     topics whose regular reader is gone (``/clock`` without sim-time nodes, the lockstep
     topics of ``--single-process``) and the outputs nobody may read (``/vehicle/state``, the
-    ECUs' power, the corners' ``state`` beside their in-process ECUs).
+    ECUs' power, the corners' ``state`` beside their in-process ECUs). With ``every=1,
+    startup=0`` every publication looks its readers up: a plain publisher's semantics, for a
+    message that is only built when someone reads it (the corners' ``state`` over DDS).
     """
 
     __slots__ = ("_countdown", "_every", "_live", "_startup", "pub")

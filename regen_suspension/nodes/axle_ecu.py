@@ -33,9 +33,9 @@ corner's reason and the ECU keeps its old value; no answer within
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
-from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -52,7 +52,7 @@ from sensor_msgs.msg import BatteryState
 
 from regen_suspension import topics
 from regen_suspension.bringup import NODE_TABLE
-from regen_suspension.nodes._cdr import ECU_STATE_FIELDS, CornerStateCodec, encode_axle_power
+from regen_suspension.nodes._cdr import ECU_STATE_FIELDS, CornerStateCodec, LocalStateReader, encode_axle_power
 from regen_suspension.nodes._runtime import (
     ListenedPublisher,
     ParamSpec,
@@ -133,10 +133,6 @@ _CODEC = CornerStateCodec()
 # the six CornerState fields the ECU reads (the other 64 are skipped when decoding)
 _READ = _CODEC.picker(ECU_STATE_FIELDS)
 
-#: ``--single-process``: a corner's state handed over by a direct call, ``(sec, nanosec, control_state,
-#: the ECU_STATE_FIELDS values)``, what ``_READ`` decodes from the CDR
-LocalStateReader = Callable[[int, int, int, tuple[Any, ...]], None]
-
 
 class _Channel:
     """What the ECU knows about one of its corners (energies booked by :class:`ChannelEnergy`)."""
@@ -148,10 +144,6 @@ class _Channel:
         self.t_state = -math.inf
         self.t_ns = -1
         self.book = ChannelEnergy()
-
-    def update(self, raw: bytes) -> None:
-        # raw CDR decoded with struct (nodes/_cdr.py): no 70-field message object per sample
-        self.update_values(*_READ(raw))
 
     def update_values(self, sec: int, nsec: int, cs: int, values: tuple[Any, ...]) -> None:
         """A state's stamp, control state and :data:`ECU_STATE_FIELDS` values (decoded or handed over)."""
@@ -441,17 +433,14 @@ class AxleEcuNode(Node):
             self.destroy_subscription(sub)
         self._state_subs = []
 
-        def reader(ch: _Channel) -> LocalStateReader:
-            def read(sec: int, nsec: int, cs: int, values: tuple[Any, ...]) -> None:
-                ch.update_values(sec, nsec, cs, values)
-                self._advance_time(ch.t_ns)
-
-            return read
-
-        return {ch.corner: reader(ch) for ch in self.channels}
+        return {ch.corner: functools.partial(self._on_state_values, ch) for ch in self.channels}
 
     def _on_state(self, ch: _Channel, raw: bytes) -> None:
-        ch.update(raw)
+        self._on_state_values(ch, *_READ(raw))
+
+    def _on_state_values(self, ch: _Channel, sec: int, nsec: int, cs: int, values: tuple[Any, ...]) -> None:
+        """A corner's state, decoded (:meth:`_on_state`) or handed over (``--single-process``)."""
+        ch.update_values(sec, nsec, cs, values)
         self._advance_time(ch.t_ns)
 
     def _advance_time(self, t_ns: int) -> None:

@@ -29,7 +29,6 @@ from __future__ import annotations
 import math
 import operator
 import sys
-from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -40,7 +39,13 @@ from rclpy.time import Time
 
 from regen_suspension import topics
 from regen_suspension.faults import FAULT_NAMES, INJECT_NODE_STALL
-from regen_suspension.nodes._cdr import ECU_STATE_FIELDS, CornerStateCodec, decode_excitation, encode_damper_force
+from regen_suspension.nodes._cdr import (
+    ECU_STATE_FIELDS,
+    CornerStateCodec,
+    LocalStateReader,
+    decode_excitation,
+    encode_damper_force,
+)
 from regen_suspension.nodes._runtime import (
     ListenedPublisher,
     declare_all,
@@ -131,7 +136,7 @@ class CornerControllerNode(Node):
         # with in-process ECUs (add_local_state_reader) the lookups thin out to ListenedPublisher's
         self._state_out = ListenedPublisher(self.pub_state, every=1, startup=0)
         # in-process readers (--single-process): (sec, nanosec, control_state, ECU_STATE_FIELDS values)
-        self._state_sinks: list[Callable[[int, int, int, tuple[Any, ...]], None]] = []
+        self._state_sinks: list[LocalStateReader] = []
         prefix = self.vehicle_prefix
         self.pub_fault = self.create_publisher(Fault, topics.in_namespace(prefix, topics.FAULTS), fault_qos())
         self.pub_diag = self.create_publisher(
@@ -204,7 +209,7 @@ class CornerControllerNode(Node):
             self._exc_sub = None
         self._force_out = ListenedPublisher(self.pub_force)
 
-    def add_local_state_reader(self, reader: Callable[[int, int, int, tuple[Any, ...]], None]) -> None:
+    def add_local_state_reader(self, reader: LocalStateReader) -> None:
         """``--single-process``: hand each ``state`` to ``reader`` by a direct call.
 
         ``reader(sec, nanosec, control_state, values)`` gets the stamp, the control state and the
