@@ -1,7 +1,9 @@
 """A dependency-free progress line on stderr for long CLI runs.
 
 Shows a bar, percentage, rate and ETA on a TTY; on a pipe or file it prints a
-line at most every ``min_interval_s`` seconds (so CI logs stay short).
+line at most every ``min_interval_s`` seconds (so CI logs stay short). The rate and
+the ETA count from the first update that made progress, so a start-up wait (a ROS
+graph coming up, a kernel compiling) does not skew them; until then they show ``--``.
 """
 
 from __future__ import annotations
@@ -47,6 +49,8 @@ class Progress:
         self.min_interval_s = min_interval_s if min_interval_s is not None else (0.1 if self.tty else 10.0)
         self.done = 0.0
         self._t0 = time.monotonic()
+        #: (time, units done) of the first update that made progress: the rate counts from there
+        self._first: tuple[float, float] | None = None
         self._last = -1e9
         self.extra = ""
 
@@ -61,25 +65,41 @@ class Progress:
         self.done = float(done)
         self.extra = extra
         now = time.monotonic()
+        if self._first is None and self.done > 0.0:
+            self._first = (now, self.done)
         if self.enabled and now - self._last >= self.min_interval_s:
             self._last = now
             self._draw(now)
 
     def _draw(self, now: float) -> None:
         frac = min(self.done / self.total, 1.0)
-        elapsed = now - self._t0
-        rate = self.done / elapsed if elapsed > 0 else 0.0
-        eta = (self.total - self.done) / rate if rate > 0 else float("nan")
+        rate = self.rate(now)
+        unit = f"{self.unit}/s" if self.unit else "/s"
+        if rate is None:
+            speed, eta = f"-- {unit}", "ETA   -- s"
+        else:
+            speed, eta = f"{rate:.3g} {unit}", f"ETA {max(self.total - self.done, 0.0) / rate:4.0f} s"
         bar = "#" * int(frac * 24)
-        text = (
-            f"{self.label} [{bar:<24}] {100 * frac:5.1f}% {rate:.3g} {self.unit}/s"
-            f" ETA {eta:4.0f} s {self.extra}".rstrip()
-        )
+        text = f"{self.label} [{bar:<24}] {100 * frac:5.1f}% {speed} {eta} {self.extra}".rstrip()
         if self.tty:
             self.stream.write("\r" + text[:150].ljust(150))
         else:
             self.stream.write(text + "\n")
         self.stream.flush()
+
+    def rate(self, now: float | None = None) -> float | None:
+        """Units per second since the first update that made progress (None until a second one has).
+
+        A run that finished within its first update: the mean rate since the constructor.
+        """
+        now = time.monotonic() if now is None else now
+        if self._first is not None:
+            t1, d1 = self._first
+            if now > t1 and self.done > d1:
+                return (self.done - d1) / (now - t1)
+        if self.done >= self.total and now > self._t0:
+            return self.done / (now - self._t0)
+        return None
 
     def close(self) -> None:
         """Draw the final state and end the line."""

@@ -380,6 +380,11 @@ class _Monitor:
         self.rclpy.try_shutdown(context=self.context)
 
 
+def _shown(x: float, spec: str) -> str:
+    """``x`` formatted for the progress line, ``--`` while it is not known yet (NaN)."""
+    return "--" if math.isnan(x) else format(x, spec)
+
+
 def _number(text: str | None) -> float:
     """A /diagnostics value as a float (NaN if missing or not a number)."""
     try:
@@ -598,8 +603,9 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
                 pw = monitor.power
                 bar.update(
                     monitor.sim_time,
-                    f"| sim {monitor.sim_time:.2f} s, RTF {monitor.rtf:.2f}, "
-                    f"front {pw['front']:.1f} W, rear {pw['rear']:.1f} W, faults {sum(monitor.faults.values())}",
+                    f"| sim {monitor.sim_time:.2f} s, RTF {_shown(monitor.rtf, '.2f')}, "
+                    f"front {_shown(pw['front'], '.1f')} W, rear {_shown(pw['rear'], '.1f')} W, "
+                    f"faults {sum(monitor.faults.values())}",
                 )
             bar.update(monitor.sim_time)
         if not bag_dir:  # the corners' last /diagnostics (the band's energies) may still be on the way
