@@ -31,6 +31,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from regen_suspension.studies.optimum import peak_of
+
 __all__ = ["ShuntStudyResult", "default_resistances", "plot_shunt_study", "run_shunt_study"]
 
 FloatArray = NDArray[np.float64]
@@ -75,21 +77,6 @@ class _HarvestRecorder:
     def harvested_energy(self) -> FloatArray:
         """Load energy of each corner since the settle step [J], shape ``(n,)``."""
         return np.array([c.e_load for c in self.adapter.corners]) - self.e_load0
-
-
-def _parabolic_peak(x: FloatArray, y: FloatArray) -> float:
-    """x of the maximum of y, refined by a parabola through the best sample and its neighbours."""
-    i = int(np.argmax(y))
-    if i == 0 or i == x.size - 1:
-        return float(x[i])
-    x0, x1, x2 = x[i - 1], x[i], x[i + 1]
-    y0, y1, y2 = y[i - 1], y[i], y[i + 1]
-    den = (x0 - x1) * (x0 - x2) * (x1 - x2)
-    a = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
-    b = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
-    if a >= 0.0:
-        return float(x1)
-    return float(min(max(-b / (2.0 * a), x0), x2))
 
 
 def run_shunt_study(
@@ -200,9 +187,8 @@ def run_shunt_study(
                 "road_holding_rms": float(rh[i]),
             }
         )
-    order = np.argsort(rs)
-    lr = np.log(np.asarray(rs, dtype=float)[order])
-    r_opt = math.exp(_parabolic_peak(lr, p_g[order])) if len(rs) >= 3 else float(rs[int(np.argmax(p_g))])
+    # the P_g maximum, refined in log R_ext (the grid is log-spaced)
+    r_opt = peak_of(rs, p_g, log=True)
     i_best = int(np.argmax(p_g))
     eta = np.array([row["eta_g"] for row in rows])
     summary = {

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from regen_suspension.studies.optimum import peak_of
 from regen_suspension.studies.sweep_spec import FACTORS, SweepSpec, Variant
 
 __all__ = [
@@ -30,7 +31,6 @@ __all__ = [
     "best_compromise",
     "design_points",
     "pareto_front",
-    "peak_of",
     "plot_sweep",
     "write_summary",
 ]
@@ -242,26 +242,6 @@ def _line_factor(spec: SweepSpec) -> str | None:
     return numeric[0] if len(numeric) == 1 and len(multi) <= 3 else None
 
 
-def peak_of(x: Sequence[float], y: Sequence[float]) -> float:
-    """x of the maximum of y, refined by a parabola (in log x for a log-spaced grid) through its neighbours."""
-    xa, ya = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    order = np.argsort(xa)
-    xa, ya = xa[order], ya[order]
-    logx = bool(xa[0] > 0 and xa[-1] / xa[0] >= 20)
-    u = np.log(xa) if logx else xa
-    i = int(np.nanargmax(ya))
-    if 0 < i < xa.size - 1:
-        x0, x1, x2 = u[i - 1], u[i], u[i + 1]
-        y0, y1, y2 = ya[i - 1], ya[i], ya[i + 1]
-        den = (x0 - x1) * (x0 - x2) * (x1 - x2)
-        a = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
-        b = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
-        best = float(min(max(-b / (2.0 * a), x0), x2)) if a < 0 else float(x1)
-    else:
-        best = float(u[i])
-    return float(math.exp(best)) if logx else best
-
-
 def _line_groups(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], f: str) -> dict[str, list[Mapping[str, Any]]]:
     rest = [g for g in spec.swept if g != f and g != "seed"]
     groups: dict[str, list[Mapping[str, Any]]] = {}
@@ -283,17 +263,23 @@ def _line_plot(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], f: str, path:
         label = LABELS.get(f, f)
         at = f"P_g max at {label.split(' [')[0].split()[-1]} = {x_opt:.3g} {label.partition('[')[2].rstrip(']')}"
         notes.append(f"{name}: {at}" if name != "all" else at)
+        unit = label.partition("[")[2].rstrip("]")
         for ax, m in zip(axes.flat, shown, strict=True):
-            ax.plot(xs, means[m], "o-", ms=4, label=name if name != "all" else None)
-            ax.axvline(x_opt, color="k", ls="--", lw=0.8)
+            (line,) = ax.plot(xs, means[m], "o-", ms=4, label=name if name != "all" else "sweep (mean over its runs)")
+            ax.axvline(
+                x_opt,
+                color=line.get_color() if name != "all" else "k",
+                ls="--",
+                lw=0.8,
+                label=f"P_g maximum{f' ({name})' if name != 'all' else ''}: {x_opt:.3g} {unit}".rstrip(),
+            )
     logx = min(float(r[f]) for r in rows) > 0 and max(float(r[f]) for r in rows) / min(float(r[f]) for r in rows) >= 20
     for ax, m in zip(axes.flat, shown, strict=True):
         ax.set_ylabel(LABELS[m])
         ax.grid(True, which="both", alpha=0.35)
         if logx:
             ax.set_xscale("log")
-        if ax.get_legend_handles_labels()[1]:
-            ax.legend(fontsize=8)
+        ax.legend(fontsize=8)
     for ax in axes[1]:
         ax.set_xlabel(LABELS.get(f, f))
     head = title if "car" in title else f"{title}: {model}"

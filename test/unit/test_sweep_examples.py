@@ -1,0 +1,60 @@
+"""The example specs of ``config/sweeps/`` (issue 15, item 5) and the optimum they share with the studies.
+
+Validation, not calibration: nothing here is fitted; the sweep and ``study shunt`` are two
+ways of running the same plant, so the R_ext of the harvested-power maximum must agree.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from regen_suspension.config import load_yaml
+from regen_suspension.studies.optimum import peak_of
+from regen_suspension.studies.shunt import run_shunt_study
+from regen_suspension.studies.sweep import read_results, run_sweep
+from regen_suspension.studies.sweep_spec import load_spec, parse_spec
+
+SWEEPS = Path(__file__).resolve().parents[2] / "config" / "sweeps"
+
+
+@pytest.mark.parametrize(
+    ("name", "n_variants", "model"),
+    [("fig2_14_shunt", 21, "quarter"), ("ceq_full_car", 90, "full"), ("laws_full_car", 20, "full")],
+)
+def test_the_example_specs_load_as_documented(name: str, n_variants: int, model: str) -> None:
+    spec = load_spec(str(SWEEPS / f"{name}.yaml"))
+    assert len(spec.variants) == n_variants
+    assert spec.model == model
+
+
+def test_fig_2_14_through_the_sweep_has_the_optimum_of_study_shunt(tmp_path: Path) -> None:
+    """The shipped Fig. 2.14 spec, shortened to 8 s, against ``study shunt`` on the same road."""
+    data = load_yaml(str(SWEEPS / "fig2_14_shunt.yaml"))
+    data["duration_s"] = 8.0
+    spec = parse_spec(data, source="fig2_14_shunt.yaml (8 s)")
+    run_sweep(spec, tmp_path / "sweep")
+    rows = read_results(tmp_path / "sweep" / "results.parquet")
+    r = [row["shunt_resistance_ohm"] for row in rows]
+    p_g = [row["harvested_power_W"] for row in rows]
+    study = run_shunt_study(
+        sorted(r), calibration="design", road_class="C", speed_kmh=35.0, duration_s=8.0, settle_s=3.0, seed=1
+    ).summary
+    r_sweep = peak_of(r, p_g, log=True)
+    assert 0.05 < study["rext_opt_ohm"] < 0.5  # an interior optimum, not an end of the grid
+    assert r_sweep == pytest.approx(study["rext_opt_ohm"], rel=0.02)
+    assert max(p_g) == pytest.approx(study["harvested_power_max_W"], rel=0.02)
+
+
+def test_peak_of_finds_the_vertex_of_a_sampled_parabola() -> None:
+    x = np.geomspace(0.01, 1.0, 21)
+    y = 5.0 - (np.log(x) - math.log(0.17)) ** 2  # a parabola in log x, vertex at 0.17
+    assert peak_of(x, y) == pytest.approx(0.17, rel=1e-9)  # log chosen: x spans 100x
+    lin = np.linspace(0.0, 4.0, 9)
+    assert peak_of(lin, -((lin - 1.3) ** 2)) == pytest.approx(1.3, rel=1e-9)
+    assert peak_of(lin[::-1], -((lin[::-1] - 1.3) ** 2)) == pytest.approx(1.3, rel=1e-9)  # any order
+    assert peak_of(lin, lin) == 4.0  # the maximum at an end of the grid: that sample
+    assert peak_of(lin, np.where(lin == 2.0, 1.0, 0.0) + 0.5 * (lin == 1.5)) <= 2.5  # stays between neighbours
