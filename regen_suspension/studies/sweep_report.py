@@ -191,6 +191,7 @@ def plot_sweep(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], out_dir: str)
         sp = "each point one sample"
     for road, pts in pts_by_road.items():
         fig, axes = plt.subplots(1, 2, figsize=(13, 6.4))
+        labelled: list[tuple[Any, list[Any]]] = []
         g = [p["harvested_power_W"] for p in pts]
         best = best_compromise(pts)
         for ax, cost in zip(axes, ("comfort_aw_rms_mps2", "road_holding_rms"), strict=True):
@@ -206,10 +207,13 @@ def plot_sweep(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], out_dir: str)
             if best is not None and cost == "comfort_aw_rms_mps2":
                 ax.scatter([c[best]], [g[best]], s=260, facecolors="none", edgecolors="red", lw=2, zorder=5,
                            label=f"best compromise: {pts[best]['label']}")  # fmt: skip
-            for i in front[:8] if len(pts) > 12 else range(len(pts)):
+            notes = [
                 ax.annotate(
                     pts[i]["label"], (c[i], g[i]), textcoords="offset points", xytext=(6, 4), fontsize=7, zorder=6
                 )
+                for i in (front[:8] if len(pts) > 12 else range(len(pts)))
+            ]
+            labelled.append((ax, notes))
             ax.set_xlabel(LABELS[cost] + " (lower is better)")
             ax.set_ylabel(LABELS["harvested_power_W"] + " (higher is better)")
             ax.grid(True, alpha=0.35)
@@ -220,6 +224,8 @@ def plot_sweep(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], out_dir: str)
         head = title if "car" in title else f"{title}: {model}"
         fig.suptitle(f"{head}, ISO 8608 class {road}, {sp} ({len(pts)} designs)")
         fig.tight_layout()
+        for ax, notes in labelled:
+            _declutter(fig, ax, notes)
         path = os.path.join(out_dir, f"pareto_{road}.png")
         fig.savefig(path, dpi=100)
         plt.close(fig)
@@ -231,6 +237,36 @@ def plot_sweep(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], out_dir: str)
     if axes_pair is not None:
         paths.append(_heatmap(spec, rows, axes_pair, os.path.join(out_dir, "heatmap.png"), title, model))
     return paths
+
+
+def _declutter(fig: Any, ax: Any, notes: list[Any], tries: int = 20) -> None:
+    """Move point labels that would overlap an earlier one upwards, each with a thin leader to its point.
+
+    Greedy in display space, labels taken from the lowest point up: a label that overlaps one
+    already placed is lifted just above it (at most ``tries`` times).
+    """
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    to_pt = 72.0 / fig.dpi
+    placed: list[Any] = []
+    for note in sorted(notes, key=lambda n: (n.xy[1], n.xy[0])):
+        dx, dy = note.xyann
+        moved = False
+        for _ in range(tries):
+            box = note.get_window_extent(renderer)
+            hit = next((p for p in placed if box.overlaps(p)), None)
+            if hit is None:
+                break
+            dy += (hit.y1 - box.y0) * to_pt + 1.0
+            note.xyann = (dx, dy)
+            moved = True
+        # a leader from the label's corner to its point (its own annotation: the label's box stays the text's)
+        if moved:
+            ax.annotate(
+                "", note.xy, textcoords="offset points", xytext=(dx, dy), zorder=5,
+                arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "0.45", "shrinkA": 0, "shrinkB": 3},
+            )  # fmt: skip
+        placed.append(note.get_window_extent(renderer))
 
 
 def _line_factor(spec: SweepSpec) -> str | None:

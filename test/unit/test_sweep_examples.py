@@ -58,3 +58,28 @@ def test_peak_of_finds_the_vertex_of_a_sampled_parabola() -> None:
     assert peak_of(lin[::-1], -((lin[::-1] - 1.3) ** 2)) == pytest.approx(1.3, rel=1e-9)  # any order
     assert peak_of(lin, lin) == 4.0  # the maximum at an end of the grid: that sample
     assert peak_of(lin, np.where(lin == 2.0, 1.0, 0.0) + 0.5 * (lin == 1.5)) <= 2.5  # stays between neighbours
+
+
+def test_point_labels_of_the_pareto_plots_do_not_overlap() -> None:
+    """Five designs on one point (the laws sweep has near-ties): their labels end up apart."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from regen_suspension.studies.sweep_report import _declutter
+
+    fig, ax = plt.subplots()
+    ax.scatter([1.0, 1.0, 1.0, 1.001, 2.0], [5.0, 5.0, 5.0, 5.001, 1.0])
+    notes = [
+        ax.annotate(f"design {k}", (x, y), textcoords="offset points", xytext=(6, 4), fontsize=7)
+        for k, (x, y) in enumerate([(1.0, 5.0), (1.0, 5.0), (1.0, 5.0), (1.001, 5.001), (2.0, 1.0)])
+    ]
+    _declutter(fig, ax, notes)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    shown = [t for t in ax.texts if t.get_text().startswith("design")]
+    assert sorted(t.get_text() for t in shown) == [f"design {k}" for k in range(5)]
+    boxes = [t.get_window_extent(renderer) for t in shown]
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
+    plt.close(fig)
