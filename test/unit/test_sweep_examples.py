@@ -77,7 +77,7 @@ def test_point_labels_of_the_pareto_plots_do_not_overlap() -> None:
     ]
     _declutter(fig, ax, notes)
     fig.canvas.draw()
-    renderer = fig.canvas.get_renderer()
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]  # Agg's canvas
     shown = [t for t in ax.texts if t.get_text().startswith("design")]
     assert sorted(t.get_text() for t in shown) == [f"design {k}" for k in range(5)]
     boxes = [t.get_window_extent(renderer) for t in shown]
