@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from regen_suspension.physics import metrics
 from regen_suspension.physics.road import TrackProfile, VehicleRoad
 from regen_suspension.physics.vehicle import (
+    CHANNELS,
     Damper,
     LinearDamper,
     LinearVehicle,
@@ -45,21 +46,9 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-# CSV column order (names are contracts; the full car adds _fl, _fr, _rl, _rr)
-CSV_CHANNELS: tuple[str, ...] = (
-    "z_road_m",
-    "z_body_m",
-    "z_hub_m",
-    "v_body_mps",
-    "v_hub_mps",
-    "a_body_mps2",
-    "a_hub_mps2",
-    "stroke_m",
-    "stroke_velocity_mps",
-    "damper_force_N",
-    "damper_power_W",
-    "tyre_force_N",
-)
+# CSV column order (names are contracts; the full car adds _fl, _fr, _rl, _rr): the simulation's
+# channels without the damper slope dF/dv (a coupling quantity, not a measurement)
+CSV_CHANNELS: tuple[str, ...] = tuple(c for c in CHANNELS if c != "damper_slope_Nspm")
 
 
 def parse_damper(spec: str) -> Damper:
