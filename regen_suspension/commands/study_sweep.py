@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from regen_suspension.commands.args import existing_file, positive_int
 
@@ -30,7 +31,9 @@ def register(study_sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
         "Finished chunks are kept in DIR/chunks: run the same command again to resume a killed sweep.",
     )
     p.add_argument("spec", type=existing_file, metavar="SPEC.yaml", help="sweep spec (YAML)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created; resumed if it exists)")
+    p.add_argument(
+        "--out", metavar="DIR", help="output directory (created; resumed if it exists); required unless --dry-run"
+    )
     where = p.add_mutually_exclusive_group()
     where.add_argument(
         "--workers",
@@ -51,19 +54,72 @@ def register(study_sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
     )
     p.add_argument("--no-plots", action="store_true", help="skip the plots (results and summary only)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="check the spec (and --out, if given) and print the plan: factors, variants, sim time, chunks "
+        "(and those already done in --out); runs and writes nothing",
+    )
     p.set_defaults(func=run)
+
+
+def _values_text(values: list[Any]) -> str:
+    """A factor's values for the plan: all of a short list, else the ends."""
+    shown = [f"{v:g}" if isinstance(v, float) else str(v) for v in values]
+    return ", ".join(shown) if len(shown) <= 6 else f"{', '.join(shown[:3])}, ..., {shown[-1]}"
+
+
+def dry_run_text(spec: Any, out: str | None, chunk: int | None) -> str:
+    """The plan of ``study sweep --dry-run`` (nothing runs, nothing is written)."""
+    from pathlib import Path
+
+    from regen_suspension.studies.sweep import chunks_of, plan_out
+
+    plan = plan_out(spec, Path(out), chunk) if out else None
+    size = plan.chunk if plan else chunk or spec.chunk
+    if size is None:
+        from regen_suspension.studies.sweep import default_chunk
+
+        size = default_chunk(len(spec.variants))
+    chunks = chunks_of(spec, size)
+    model = f"{spec.corner} quarter car" if spec.model == "quarter" else "full car"
+    lines = [
+        f"study sweep --dry-run: {spec.source}" + (f" ({spec.title})" if spec.title else ""),
+        f"  model: {model}, {spec.fidelity} corner, dt {spec.dt_s * 1e3:g} ms, settle {spec.settle_s:g} s",
+        f"  sampling: {spec.sampling['method']}; {len(spec.variants)} variants, {spec.sim_seconds():g} s of sim time",
+    ]
+    for name in spec.swept:
+        seen: list[Any] = []
+        for v in spec.variants:
+            if v.values[name] not in seen:
+                seen.append(v.values[name])
+        lines.append(f"  factor {name}: {len(seen)} values ({_values_text(seen)})")
+    done = len(plan.done) if plan else 0
+    where = f"; {done} of them already done in {out} (skipped on a run)" if plan and plan.resumed else ""
+    lines.append(f"  chunks: {len(chunks)} of up to {size} variants{where}")
+    first = spec.variants[0].values
+    fixed = {k: first[k] for k in sorted(first) if k not in spec.swept}
+    lines.append("  the same in every variant: " + ", ".join(f"{k}={fixed[k]}" for k in fixed))
+    lines.append("nothing was run or written")
+    return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
     import sys
     from pathlib import Path
 
+    from regen_suspension.errors import UserError
     from regen_suspension.progress import Progress
     from regen_suspension.studies.sweep import prepare_out, read_results, run_sweep
     from regen_suspension.studies.sweep_report import plot_sweep, write_summary
     from regen_suspension.studies.sweep_spec import load_spec
 
     spec = load_spec(args.spec)  # every problem reported here, before anything runs
+    if args.dry_run:
+        print(dry_run_text(spec, args.out, args.chunk))
+        return 0
+    if args.out is None:
+        raise UserError("--out: the output directory is required (or --dry-run to see the plan)")
     n = len(spec.variants)
     prepare_out(spec, Path(args.out), args.chunk)  # another spec's sweep in --out: refused before anything runs
     print(

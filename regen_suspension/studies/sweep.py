@@ -32,7 +32,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from regen_suspension.errors import UserError
 from regen_suspension.studies.sweep_run import SETTINGS_KEYS, run_chunk
@@ -40,10 +40,12 @@ from regen_suspension.studies.sweep_spec import SweepSpec
 
 __all__ = [
     "DEFAULT_CHUNK",
+    "OutPlan",
     "SweepResult",
     "chunk_path",
     "chunks_of",
     "default_chunk",
+    "plan_out",
     "prepare_out",
     "read_results",
     "run_sweep",
@@ -119,25 +121,52 @@ def read_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     return list(pq.read_table(path).to_pylist())
 
 
-def prepare_out(spec: SweepSpec, out: Path, chunk: int | None) -> int:
-    """Create or check ``out`` (same spec hash as a previous run); the chunk size to use."""
+class OutPlan(NamedTuple):
+    """What ``--out`` holds for a spec: the chunk size to use and the chunks already done."""
+
+    chunk: int
+    resumed: bool
+    done: tuple[int, ...]
+
+
+def plan_out(spec: SweepSpec, out: Path, chunk: int | None) -> OutPlan:
+    """Check ``out`` against ``spec`` without writing anything (what :func:`prepare_out` and a dry run need).
+
+    Raises
+    ------
+    UserError
+        ``out`` holds another spec's sweep, or was started with another ``chunk``.
+    """
     manifest = out / MANIFEST
     digest = spec.digest()
-    if manifest.exists():
-        try:
-            old = json.loads(manifest.read_text())
-        except (OSError, ValueError) as exc:
-            raise UserError(f"--out: {manifest} is unreadable ({exc}); use another directory") from None
-        if old.get("spec_hash") != digest:
-            raise UserError(
-                f"--out: {out} holds a sweep of another spec (hash {old.get('spec_hash')}, this spec {digest}); "
-                "use another directory or delete it"
-            )
-        used = int(old["chunk"])
-        if chunk is not None and chunk != used:
-            raise UserError(f"--chunk: {out} was started with --chunk {used}; resume with that (or omit --chunk)")
-        return used
-    size = chunk or spec.chunk or default_chunk(len(spec.variants))
+    if not manifest.exists():
+        if out.exists() and not out.is_dir():
+            raise UserError(f"--out: {out} is a file, not a directory")
+        return OutPlan(chunk or spec.chunk or default_chunk(len(spec.variants)), False, ())
+    try:
+        old = json.loads(manifest.read_text())
+    except (OSError, ValueError) as exc:
+        raise UserError(f"--out: {manifest} is unreadable ({exc}); use another directory") from None
+    if old.get("spec_hash") != digest:
+        raise UserError(
+            f"--out: {out} holds a sweep of another spec (hash {old.get('spec_hash')}, this spec {digest}); "
+            "use another directory or delete it"
+        )
+    used = int(old["chunk"])
+    if chunk is not None and chunk != used:
+        raise UserError(f"--chunk: {out} was started with --chunk {used}; resume with that (or omit --chunk)")
+    n_chunks = len(chunks_of(spec, used))
+    return OutPlan(used, True, tuple(i for i in range(n_chunks) if chunk_path(out, i).exists()))
+
+
+def prepare_out(spec: SweepSpec, out: Path, chunk: int | None) -> int:
+    """Create or check ``out`` (same spec hash as a previous run); the chunk size to use."""
+    plan = plan_out(spec, out, chunk)
+    if plan.resumed:
+        return plan.chunk
+    manifest = out / MANIFEST
+    digest = spec.digest()
+    size = plan.chunk
     try:
         (out / "chunks").mkdir(parents=True, exist_ok=True)
         tmp = out / f".{MANIFEST}.tmp"

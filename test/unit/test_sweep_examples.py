@@ -11,11 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from regen_suspension.config import load_yaml
 from regen_suspension.studies.optimum import peak_of
 from regen_suspension.studies.shunt import run_shunt_study
-from regen_suspension.studies.sweep import read_results, run_sweep
+from regen_suspension.studies.sweep import chunk_path, prepare_out, read_results, run_sweep
 from regen_suspension.studies.sweep_spec import load_spec, parse_spec
 
 SWEEPS = Path(__file__).resolve().parents[2] / "config" / "sweeps"
@@ -83,3 +84,31 @@ def test_point_labels_of_the_pareto_plots_do_not_overlap() -> None:
     boxes = [t.get_window_extent(renderer) for t in shown]
     assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :])
     plt.close(fig)
+
+
+def test_dry_run_prints_the_plan_and_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from regen_suspension.cli import main
+
+    out = tmp_path / "ceq"
+    assert main(["study", "sweep", str(SWEEPS / "ceq_full_car.yaml"), "--dry-run", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "90 variants, 270 s of sim time" in text, text
+    assert "factor ceq_mA_per_rpm: 5 values (2, 4, 6, 10, 20)" in text, text
+    assert "chunks: 15 of up to 6 variants" in text and "already done" not in text, text
+    assert not out.exists()  # nothing written
+    # a sweep half done: the plan names the chunks a run would skip
+    data = load_yaml(str(SWEEPS / "fig2_14_shunt.yaml"))
+    data["duration_s"], data["settle_s"] = 1.0, 0.2
+    short = tmp_path / "short.yaml"
+    short.write_text(yaml.safe_dump(data))
+    spec = load_spec(str(short))
+    done = tmp_path / "done"
+    size = prepare_out(spec, done, 7)
+    run_sweep(spec, done, chunk=size)
+    chunk_path(done, 1).unlink()  # as if killed before its second chunk was written
+    assert main(["study", "sweep", str(short), "--dry-run", "--out", str(done)]) == 0
+    assert "chunks: 3 of up to 7 variants; 2 of them already done" in capsys.readouterr().out
+    # without --out and without --dry-run: one line naming the option, exit 2
+    assert main(["study", "sweep", str(short)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--out" in err[0], err
