@@ -51,6 +51,7 @@ class Progress:
         self._t0 = time.monotonic()
         #: (time, units done) of the first update that made progress: the rate counts from there
         self._first: tuple[float, float] | None = None
+        self._finished_at: float | None = None
         self._last = -1e9
         self.extra = ""
 
@@ -67,9 +68,21 @@ class Progress:
         now = time.monotonic()
         if self._first is None and self.done > 0.0:
             self._first = (now, self.done)
+        if self.done >= self.total and self._finished_at is None:
+            self._finished_at = now  # the rate of a finished run stops here (not at a later close)
         if self.enabled and now - self._last >= self.min_interval_s:
             self._last = now
             self._draw(now)
+
+    def note(self, text: str) -> None:
+        """A line of its own (a warning, an address) without breaking the bar: on a TTY the bar's
+        line is cleared, the text printed and the bar drawn again below it."""
+        if self.tty and self.enabled and self._last > -1e9:
+            self.stream.write("\r" + " " * 150 + "\r" + text + "\n")
+            self._draw(time.monotonic())
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
 
     def _draw(self, now: float) -> None:
         frac = min(self.done / self.total, 1.0)
@@ -88,11 +101,14 @@ class Progress:
         self.stream.flush()
 
     def rate(self, now: float | None = None) -> float | None:
-        """Units per second since the first update that made progress (None until a second one has).
+        """Units per second from the first update that made progress to now, or to the update that
+        reached the total (None until a second update made progress).
 
         A run that finished within its first update: the mean rate since the constructor.
         """
         now = time.monotonic() if now is None else now
+        if self._finished_at is not None:
+            now = min(now, self._finished_at)
         if self._first is not None:
             t1, d1 = self._first
             if now > t1 and self.done > d1:

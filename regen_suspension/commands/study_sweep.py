@@ -89,10 +89,7 @@ def dry_run_text(spec: Any, out: str | None, chunk: int | None) -> str:
         f"  sampling: {spec.sampling['method']}; {len(spec.variants)} variants, {spec.sim_seconds():g} s of sim time",
     ]
     for name in spec.swept:
-        seen: list[Any] = []
-        for v in spec.variants:
-            if v.values[name] not in seen:
-                seen.append(v.values[name])
+        seen = list(dict.fromkeys(v.values[name] for v in spec.variants))  # in order of first use
         lines.append(f"  factor {name}: {len(seen)} values ({_values_text(seen)})")
     done = len(plan.done) if plan else 0
     where = f"; {done} of them already done in {out} (skipped on a run)" if plan and plan.resumed else ""
@@ -128,10 +125,11 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
 
-    def dashboard(addr: str | None) -> None:
-        print(f"study sweep: Dask dashboard {addr or 'not available'}", file=sys.stderr, flush=True)
-
     with Progress(spec.sim_seconds(), label="study sweep", unit="s sim", enabled=not args.quiet) as bar:
+
+        def dashboard(addr: str | None) -> None:
+            bar.note(f"study sweep: Dask dashboard {addr or 'not available'}")
+
         res = run_sweep(
             spec,
             args.out,

@@ -597,7 +597,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
                         # the time master, or anything before the first step (a bad parameter file)
                         error = f"{text}:\n{p.log_tail()}"
                     else:  # the vehicle carries on with fail-safe damping for it
-                        print(f"\nregen-suspension up: warning: {text}", file=sys.stderr, flush=True)
+                        bar.note(f"regen-suspension up: warning: {text}")
                 if error:
                     break
                 pw = monitor.power

@@ -41,6 +41,7 @@ def test_a_start_up_wait_does_not_skew_the_rate_or_the_eta(clock: _Clock) -> Non
     assert "2 s sim/s ETA   25 s" in last, last
     clock.t += 25.0
     bar.update(60.0)
+    clock.t += 10.0  # closing takes a while (a cluster shutting down): the rate is the run's
     bar.close()
     assert "100.0% 2 s sim/s ETA    0 s" in out.getvalue().splitlines()[-1]
 
@@ -63,3 +64,22 @@ def test_a_pipe_gets_a_line_at_most_every_interval(clock: _Clock) -> None:
     lines = out.getvalue().splitlines()
     assert 4 <= len(lines) <= 7, lines
     assert all("nan" not in line for line in lines)
+
+
+class _Tty(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_a_note_gets_its_own_line_and_the_bar_is_drawn_again(clock: _Clock) -> None:
+    out = _Tty()
+    bar = Progress(10.0, label="sweep", unit="s sim", stream=out, min_interval_s=0.0)
+    bar.update(1.0)
+    bar.note("study sweep: Dask dashboard http://127.0.0.1:8787/status")
+    text = out.getvalue()
+    # the bar's line is blanked, the note ends with a newline, the bar follows on the next line
+    before, _, after = text.rpartition("study sweep: Dask dashboard http://127.0.0.1:8787/status\n")
+    assert before.endswith("\r" + " " * 150 + "\r") and after.lstrip("\r").startswith("sweep ["), repr(text)
+    quiet = io.StringIO()
+    Progress(10.0, enabled=False, stream=quiet).note("an address")
+    assert quiet.getvalue() == "an address\n"  # printed even with the bar off (--quiet)
