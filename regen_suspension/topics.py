@@ -34,6 +34,7 @@ __all__ = [
     "NODE_BAG_LOGGER",
     "NODE_CORNER_CONTROLLER",
     "NODE_ROAD_VEHICLE",
+    "PARAMETER_EVENTS",
     "RECORDED",
     "RECORDED_BY_LOGGER",
     "VEHICLE_BATTERY",
@@ -60,6 +61,8 @@ NODE_BAG_LOGGER = "bag_logger"
 CLOCK = "/clock"
 FAULTS = "/faults"
 DIAGNOSTICS = "/diagnostics"
+#: where every node announces its parameter declarations and changes (rcl_interfaces/ParameterEvent)
+PARAMETER_EVENTS = "/parameter_events"
 VEHICLE_STATE = "/vehicle/state"
 VEHICLE_BATTERY = "/vehicle/battery"
 

@@ -304,6 +304,19 @@ def write_report(
         lines.append("No faults recorded.")
     if "faults" in files:
         lines += ["", "![faults](faults.png)"]
+    if res.parameter_changes:
+        lines += [
+            "",
+            "## Parameters changed during the recording",
+            "",
+            "The statistics above mix the settings before and after these changes (from `/parameter_events`).",
+            "",
+            "| t [s] | node | parameter | new value |",
+            "|---|---|---|---|",
+        ]
+        for ch in res.parameter_changes:
+            value = "(deleted)" if ch["change"] == "deleted" else ch["value"]
+            lines.append(f"| {ch['t_s']:.2f} | {ch['node']} | {ch['parameter']} | {value} |")
     if res.warnings:
         lines += ["", "## Notes", ""] + [f"- {w}" for w in res.warnings]
     report = out / "report.md"

@@ -50,6 +50,9 @@ class SyntheticRun:
         Vehicle step [s] (500 Hz default).
     full
         Also write the per-step topics (/clock, excitation, damper_force) like ``up``.
+    parameter_events
+        ``(t_s, node, parameter, value)`` double parameters set during the run, written to
+        ``/parameter_events`` (after a declaration event of each at t = 0, as a node starting sends).
     """
 
     duration_s: float = 120.0
@@ -63,6 +66,7 @@ class SyntheticRun:
     state_rate_hz: float = 100.0
     axle_rate_hz: float = 50.0
     battery_rate_hz: float = 10.0
+    parameter_events: tuple[tuple[float, str, str, float], ...] = ()
 
 
 def _quarter_car_states(ms: float, mu: float, ks: float, ku: float, c: float, dt: float, z_r: np.ndarray) -> np.ndarray:
@@ -163,6 +167,26 @@ class _Topic:
 def _stamp(t: np.ndarray) -> dict[str, np.ndarray]:
     sec = np.floor(t).astype(np.int64)
     return {"header.stamp.sec": sec, "header.stamp.nanosec": np.round((t - sec) * 1e9).astype(np.int64)}
+
+
+def _write_parameter_events(w: BagWriter, events: tuple[tuple[float, str, str, float], ...]) -> None:
+    """``/parameter_events`` as nodes send them: each parameter declared at t = 0, then the changes."""
+    from rcl_interfaces.msg import Parameter, ParameterEvent, ParameterType, ParameterValue
+    from rclpy.serialization import serialize_message
+
+    def event(t_s: float, node: str, name: str, value: float, new: bool) -> bytes:
+        ev = ParameterEvent(node=node)
+        ev.stamp.sec, ev.stamp.nanosec = int(t_s), round((t_s - int(t_s)) * 1e9)
+        p = Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+        (ev.new_parameters if new else ev.changed_parameters).append(p)
+        return bytes(serialize_message(ev))
+
+    w.add_topic(T.PARAMETER_EVENTS, "rcl_interfaces/msg/ParameterEvent")
+    declared = {(node, name) for _, node, name, _ in events}
+    for node, name in sorted(declared):
+        w.write(T.PARAMETER_EVENTS, _T0_NS, event(0.0, node, name, 0.0, True))
+    for t_s, node, name, value in sorted(events):
+        w.write(T.PARAMETER_EVENTS, _T0_NS + round(t_s * 1e9) + 90_000, event(t_s, node, name, value, False))
 
 
 def write_synthetic_bag(
@@ -378,6 +402,8 @@ def write_synthetic_bag(
                     },
                 )
                 w.write_many(faults.topic, lt(idx) + 700_000, m)
+    if run.parameter_events:
+        _write_parameter_events(w, run.parameter_events)
     w.close()
     k_u = np.array([veh.front.k_u_Npm] * 2 + [veh.rear.k_u_Npm] * 2)
     return {

@@ -94,6 +94,12 @@ def run(args: argparse.Namespace) -> int:
         lo, hi = s["uncertainty"]["harvested_power_band_W"]
         print(f"loss-split band: P_g {lo:.3g}-{hi:.3g} W, η_g {s['uncertainty']['eta_g']['low']:.3g}-", end="")
         print(f"{s['uncertainty']['eta_g']['high']:.3g}")
+    if res.parameter_changes:
+        print(
+            f"note: {len(res.parameter_changes)} parameter change(s) while recording (first: "
+            f"{res.parameter_changes[0]['node']} {res.parameter_changes[0]['parameter']} at "
+            f"{res.parameter_changes[0]['t_s']:.2f} s): the statistics mix the settings, listed in the report"
+        )
     print(f"report: {report} ({time.perf_counter() - t0:.1f} s)")
     if args.json_path:
         print(f"json: {args.json_path}")

@@ -118,7 +118,7 @@ class DashboardNode(Node):
         self.create_subscription(
             Clock, topics.CLOCK, lambda raw: self.state.on_clock(decode_clock(raw)), _best_effort(1), raw=True
         )
-        self.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event, _best_effort(50))
+        self.create_subscription(ParameterEvent, topics.PARAMETER_EVENTS, self._on_parameter_event, _best_effort(50))
 
         host, port = self.params["host"], self.params["port"]
         try:

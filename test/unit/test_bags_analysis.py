@@ -8,10 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from regen_suspension.bags.analysis import analyze_bag, load_mapping
+from regen_suspension.bags.analysis import analyze_bag, default_mapping, load_mapping
 from regen_suspension.bags.cdr import BatchEncoder
 from regen_suspension.bags.msgdefs import message_definition, parse_definition
 from regen_suspension.bags.reader import Bag
+from regen_suspension.bags.report import write_report
 from regen_suspension.bags.synthetic import SyntheticRun, _template, simulate_corners, write_synthetic_bag
 from regen_suspension.bags.writer import BagWriter
 from regen_suspension.cli import main as cli_main
@@ -153,3 +154,57 @@ def test_bad_mapping_and_foreign_bag_are_one_line_errors(
         assert err.count("\n") == 1 and "Traceback" not in err, err
     with pytest.raises(UserError):
         load_mapping(typo)
+
+
+def test_parameter_changes_while_recording_are_listed_and_flagged(tmp_path: Path) -> None:
+    """A damping change mid-run (``param set``) is in /parameter_events: the analysis names it, the
+    report says the statistics mix the settings; the declarations at start-up are not changes."""
+    run = SyntheticRun(
+        duration_s=20.0,
+        seed=5,
+        parameter_events=(
+            (7.5, "/fl/corner_controller", "damping.ceq", 8.0),
+            (12.25, "/rr/corner_controller", "damping.ceq", 3.0),
+        ),
+    )
+    write_synthetic_bag(tmp_path / "bag", run)
+    with Bag(tmp_path / "bag") as bag:
+        res = analyze_bag(bag, default_mapping())
+    doc = res.to_json()
+    changes = doc["parameter_changes"]
+    assert [(c["node"], c["parameter"], c["value"], c["change"]) for c in changes] == [
+        ("/fl/corner_controller", "damping.ceq", 8.0, "changed"),
+        ("/rr/corner_controller", "damping.ceq", 3.0, "changed"),
+    ]
+    # on the signals' time base (header stamps = sim time from 0)
+    assert [c["t_s"] for c in changes] == pytest.approx([7.5, 12.25], abs=0.01)
+    assert any("2 parameter change(s) while recording" in w for w in doc["warnings"]), doc["warnings"]
+    report = write_report(res, tmp_path / "out")
+    text = report.read_text()
+    assert "## Parameters changed during the recording" in text
+    assert "| 7.50 | /fl/corner_controller | damping.ceq | 8.0 |" in text, text
+
+
+def test_a_parameter_event_decodes_whatever_serialized_it_and_a_damaged_one_is_named() -> None:
+    from rcl_interfaces.msg import Parameter, ParameterEvent, ParameterType, ParameterValue
+    from rclpy.serialization import serialize_message
+
+    from regen_suspension.bags.analysis import decode_parameter_event
+
+    ev = ParameterEvent(node="/rr/corner_controller")
+    ev.stamp.sec, ev.stamp.nanosec = 3, 250_000_000
+    ev.new_parameters.append(Parameter(name="declared", value=ParameterValue(type=ParameterType.PARAMETER_BOOL)))
+    for name, value in (
+        ("damping.mode", ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="skyhook")),
+        ("gains", ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[0.5, 2.0])),
+        ("n", ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=-7)),
+    ):
+        ev.changed_parameters.append(Parameter(name=name, value=value))
+    ev.deleted_parameters.append(Parameter(name="old"))
+    data = bytes(serialize_message(ev))
+    stamp, node, changed, deleted = decode_parameter_event(data)
+    assert (stamp, node) == (3_250_000_000, "/rr/corner_controller")
+    assert changed == [("damping.mode", "skyhook"), ("gains", [0.5, 2.0]), ("n", -7)]
+    assert deleted == [("old", None)]
+    with pytest.raises(ValueError, match=r"ends inside the message|runs past the end"):
+        decode_parameter_event(data[:40])
