@@ -59,6 +59,7 @@ def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path) -
     assert r.returncode == 0, err
     doc = json.loads((tmp_path / "a.json").read_text())
     assert doc["road_class"] in "ABCDEFGH" and doc["G_r"] > 0
+    assert doc["parameter_changes"] == []  # nothing was set: the nodes' declarations are not changes
     for i, c in enumerate(T.CORNERS):
         pd = doc["corners"][c]["power_suspension_mean_W"]
         assert pd == pytest.approx(summary["mean_power_damper_W"][i], rel=0.3)

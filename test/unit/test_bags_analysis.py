@@ -208,3 +208,23 @@ def test_a_parameter_event_decodes_whatever_serialized_it_and_a_damaged_one_is_n
     assert deleted == [("old", None)]
     with pytest.raises(ValueError, match=r"ends inside the message|runs past the end"):
         decode_parameter_event(data[:40])
+
+
+#: a /parameter_events message as a running corner published it (rmw_fastrtps), recorded by ``up --bag``
+#: while ``param set fl damping.ceq 8`` ran at 12.55 s of sim time
+_RECORDED_EVENT = bytes.fromhex(
+    "000100000c0000008055c820160000002f666c2f636f726e65725f636f6e74726f6c6c657200000000000000010000000c000000"
+    "64616d70696e672e6365710003007a0000000000000000000000000000002040010000000000f03f000000000000000000000000"
+    "000000000000000000000000"
+)
+
+
+def test_a_recorded_parameter_event_decodes() -> None:
+    from regen_suspension.bags.analysis import decode_parameter_event
+
+    assert decode_parameter_event(_RECORDED_EVENT) == (
+        12_550_000_000,
+        "/fl/corner_controller",
+        [("damping.ceq", 8.0)],
+        [],
+    )
