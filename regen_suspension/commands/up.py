@@ -335,6 +335,36 @@ class _Monitor:
         self.node.create_subscription(
             DiagnosticArray, topics.in_namespace(ns, topics.DIAGNOSTICS), self._on_diagnostics, diagnostics_qos(50)
         )
+        # parameters set while the vehicle runs (a damping change through the parameter services): the
+        # summary says its figures mix the settings. Parameter events are sent only on a change.
+        from rcl_interfaces.msg import ParameterEvent
+        from rclpy.qos import qos_profile_parameter_events
+
+        from regen_suspension.bringup import vehicle_nodes
+
+        self._vehicle_nodes = {n.fqn for n in vehicle_nodes(bag=True, prefix=prefix)}
+        self.parameter_changes: list[dict[str, Any]] = []
+        self.node.create_subscription(
+            ParameterEvent, topics.PARAMETER_EVENTS, self._on_parameter_event, qos_profile_parameter_events
+        )
+
+    def _on_parameter_event(self, ev: Any) -> None:
+        """A vehicle node's parameter set (or deleted) during the run: the summary's figures mix the settings."""
+        from rclpy.parameter import parameter_value_to_python
+
+        # before the first step the nodes configure themselves (the road_vehicle, the time master, turns
+        # its use_sim_time off): not changes of the run
+        if not self.started or ev.node not in self._vehicle_nodes:
+            return
+        t = ev.stamp.sec + 1e-9 * ev.stamp.nanosec  # the node's clock: sim time (wall time: the latest sim time)
+        if t > 1e9:
+            t = self.sim_time
+        for kind, params in (("changed", ev.changed_parameters), ("deleted", ev.deleted_parameters)):
+            for p in params:
+                value = None if kind == "deleted" else parameter_value_to_python(p.value)
+                self.parameter_changes.append(
+                    {"t_s": t, "node": ev.node, "parameter": p.name, "value": value, "change": kind}
+                )
 
     def _on_first_state(self, m: Any) -> None:
         self.started = True
@@ -659,6 +689,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
             "log_dir": str(run_dir),
             "bag": bag_dir,
             "fault_log": monitor.fault_log if monitor else [],
+            "parameter_changes": sorted(monitor.parameter_changes, key=lambda c: c["t_s"]) if monitor else [],
             "dead_nodes": dead_nodes,
         }
     )
@@ -783,6 +814,16 @@ def format_summary(s: dict[str, Any]) -> str:
         lines.append(thesis)
     for d in extra.get("dead_nodes") or []:
         lines.append(f"DIED DURING THE RUN: {d['node']} (exit status {d['exit_status']})")
+    changes = extra.get("parameter_changes") or []
+    if changes:
+        shown = [
+            f"{c['node']} {c['parameter']}"
+            + (" deleted" if c["change"] == "deleted" else f" = {c['value']}")
+            + f" at {c['t_s']:.2f} s"
+            for c in changes[:4]
+        ]
+        more = f", and {len(changes) - 4} more" if len(changes) > 4 else ""
+        lines.append(f"settings changed during the run (the figures mix them): {', '.join(shown)}{more}")
     faults = s.get("faults") or {}
     lines.append("faults: " + (", ".join(f"{k} x{v}" for k, v in sorted(faults.items())) if faults else "none"))
     soc = s.get("battery_soc", math.nan)

@@ -38,6 +38,8 @@ class Vehicle:
         self.run_dir = run_dir
         self.extra: list[subprocess.Popen[str]] = []
         self.sigkilled = False  # a test SIGKILLed a node: its segments need `fastdds shm clean`
+        #: (node, parameter) a test set during the run: the summary must list them (extra.parameter_changes)
+        self.expected_changes: set[tuple[str, str]] = set()
         self.up = subprocess.Popen(
             [
                 *CLI,
@@ -167,6 +169,9 @@ def vehicle(ros_domain: int, tmp_path_factory: pytest.TempPathFactory) -> Iterat
         assert not leaked, f"Fast DDS segments left behind: {sorted(leaked)}"
         summary = json.loads((v.run_dir / "up.json").read_text())
         assert summary["steps"] > 0 and summary["extra"]["clean_shutdown"]
+        got = {(c["node"], c["parameter"]) for c in summary["extra"]["parameter_changes"]}
+        assert v.expected_changes <= got, (v.expected_changes, got)
+        assert not any(p == "use_sim_time" for _, p in got), got  # the nodes' own start-up is not a change
 
 
 def test_every_topic_at_its_rate(vehicle: Vehicle) -> None:
@@ -194,6 +199,10 @@ def test_damping_set_through_parameters_changes_the_force_as_the_physics_predict
     coefficients = [1000.0, 4000.0]
     r = vehicle.probe("damping", coefficients=coefficients, segment_s=0.6)
     assert all(ok for seg in r["segments"] for ok, _ in seg["set"]), r["segments"]
+    vehicle.expected_changes |= {
+        ("/fl/corner_controller", "damping.mode"),
+        ("/fl/corner_controller", "damping.coefficient"),
+    }
     samples = np.array(r["samples"])  # step, segment, stroke, velocity, dt, hub acc, body acc, force, slope
     slopes = []
 
