@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from regen_suspension.commands.args import existing_file, positive_int
+
+if TYPE_CHECKING:
+    from regen_suspension.studies.sweep_spec import SweepSpec
 
 __all__ = ["register", "run"]
 
@@ -69,18 +72,14 @@ def _values_text(values: list[Any]) -> str:
     return ", ".join(shown) if len(shown) <= 6 else f"{', '.join(shown[:3])}, ..., {shown[-1]}"
 
 
-def dry_run_text(spec: Any, out: str | None, chunk: int | None) -> str:
+def dry_run_text(spec: SweepSpec, out: str | None, chunk: int | None) -> str:
     """The plan of ``study sweep --dry-run`` (nothing runs, nothing is written)."""
     from pathlib import Path
 
-    from regen_suspension.studies.sweep import chunks_of, plan_out
+    from regen_suspension.studies.sweep import chunks_of, default_chunk, plan_out
 
     plan = plan_out(spec, Path(out), chunk) if out else None
-    size = plan.chunk if plan else chunk or spec.chunk
-    if size is None:
-        from regen_suspension.studies.sweep import default_chunk
-
-        size = default_chunk(len(spec.variants))
+    size = plan.chunk if plan else (chunk or spec.chunk or default_chunk(len(spec.variants)))
     chunks = chunks_of(spec, size)
     model = f"{spec.corner} quarter car" if spec.model == "quarter" else "full car"
     lines = [

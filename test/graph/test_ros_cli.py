@@ -169,11 +169,13 @@ def test_topic_list_and_info(car: Bringup) -> None:
         "/vehicle/battery [sensor_msgs/msg/BatteryState]",
         "/fl/state [regen_suspension_msgs/msg/CornerState]",
     )
-    # discovery on a loaded machine may need a second look (there is no daemon caching the graph): a
+    # discovery on a loaded machine may need another look (there is no daemon caching the graph): a
     # list that stayed the same for 1.5 s while the other CLIs of the batch started can still be partial
-    if not set(expected_typed) <= set(typed.stdout.splitlines()) or not all(
-        t in [ln.split(" ")[0] for ln in typed.stdout.splitlines()] for t in expected
-    ):
+    # (seen once with the road_vehicle's and the rear ECU's endpoints missing); up to three more
+    for _ in range(3):
+        lines = typed.stdout.splitlines()
+        if set(expected_typed) <= set(lines) and all(t in [ln.split(" ")[0] for ln in lines] for t in expected):
+            break
         typed = car.cli("topic", "list", "-t")
     names = [ln.split(" ")[0] for ln in typed.stdout.splitlines()]
     for t in expected:
