@@ -84,6 +84,7 @@ def bag_info(bag: Bag) -> dict[str, Any]:
     span of ``/clock`` when the bag has one.
     """
     from regen_suspension.bags.drops import dropped_messages
+    from regen_suspension.bags.params import is_sim_stamp, parameter_changes
     from regen_suspension.topics import CLOCK
 
     spans = stamp_spans(bag)
@@ -105,6 +106,19 @@ def bag_info(bag: Bag) -> dict[str, Any]:
         "sim_duration_s": (clock[2] - clock[1]) * 1e-9 if clock and clock[0] == "clock" else None,
         "messages": bag.message_count,
         "dropped_messages": dropped_messages(bag),
+        # parameters set while recording: sim time of the change when the node stamped sim time, else
+        # the wall time since the bag's start
+        "parameter_changes": [
+            {
+                "node": c["node"],
+                "parameter": c["parameter"],
+                "value": c["value"],
+                "change": c["change"],
+                "sim_time_s": c["stamp_ns"] * 1e-9 if is_sim_stamp(c["stamp_ns"]) else None,
+                "wall_offset_s": (c["log_time_ns"] - start) * 1e-9,
+            }
+            for c in parameter_changes(bag, 0, False)
+        ],
         "custom_data": custom,
         "topics": [
             {
@@ -158,6 +172,16 @@ def format_info(info: dict[str, Any]) -> str:
             else "none"
         )
     )
+    changes = info.get("parameter_changes") or []
+    lines.append(f"Parameter changes: {len(changes) or 'none'}" + (" (while recording)" if changes else ""))
+    for c in changes:
+        when = (
+            f"{c['sim_time_s']:.2f} s sim"
+            if c.get("sim_time_s") is not None
+            else f"{c['wall_offset_s']:.2f} s wall after the start"
+        )
+        what = "deleted" if c["change"] == "deleted" else f"= {c['value']}"
+        lines.append(f"  {when}  {c['node']} {c['parameter']} {what}")
     w_name = max([len(t["name"]) for t in info["topics"]] + [5])
     w_type = max([len(t["type"]) for t in info["topics"]] + [4])
     lines.append("Topic information (rate over the messages' own stamps: header/clock = sim time, else publish time;")

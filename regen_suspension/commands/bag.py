@@ -17,7 +17,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "Record them with the bag_logger node or 'regen-suspension up --bag'.",
     )
     bsub = p.add_subparsers(dest="bag_command", metavar="SUBCOMMAND", parser_class=type(p))
-    info = bsub.add_parser("info", help="topics, types, counts, duration and rates of a bag")
+    info = bsub.add_parser(
+        "info", help="topics, types, counts, duration and rates of a bag, drops and parameters changed while recording"
+    )
     info.add_argument("bag", help="bag directory or .mcap file")
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
     info.set_defaults(func=run_info)

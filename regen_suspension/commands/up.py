@@ -356,9 +356,11 @@ class _Monitor:
         # its use_sim_time off): not changes of the run
         if not self.started or ev.node not in self._vehicle_nodes:
             return
-        t = ev.stamp.sec + 1e-9 * ev.stamp.nanosec  # the node's clock: sim time (wall time: the latest sim time)
-        if t > 1e9:
-            t = self.sim_time
+        from regen_suspension.bags.params import is_sim_stamp
+
+        stamp_ns = ev.stamp.sec * 1_000_000_000 + ev.stamp.nanosec
+        # the node's clock: sim time on the bring-up (a node on wall time: the latest sim time seen)
+        t = stamp_ns * 1e-9 if is_sim_stamp(stamp_ns) else self.sim_time
         for kind, params in (("changed", ev.changed_parameters), ("deleted", ev.deleted_parameters)):
             for p in params:
                 value = None if kind == "deleted" else parameter_value_to_python(p.value)

@@ -183,13 +183,22 @@ def test_parameter_changes_while_recording_are_listed_and_flagged(tmp_path: Path
     text = report.read_text()
     assert "## Parameters changed during the recording" in text
     assert "| 7.50 | /fl/corner_controller | damping.ceq | 8.0 |" in text, text
+    # bag info lists them too, on sim time
+    from regen_suspension.bags.export import bag_info, format_info
+
+    with Bag(tmp_path / "bag") as bag:
+        info = bag_info(bag)
+    assert [c["sim_time_s"] for c in info["parameter_changes"]] == pytest.approx([7.5, 12.25])
+    shown = format_info(info)
+    assert "Parameter changes: 2 (while recording)" in shown
+    assert "  7.50 s sim  /fl/corner_controller damping.ceq = 8.0" in shown, shown
 
 
 def test_a_parameter_event_decodes_whatever_serialized_it_and_a_damaged_one_is_named() -> None:
     from rcl_interfaces.msg import Parameter, ParameterEvent, ParameterType, ParameterValue
     from rclpy.serialization import serialize_message
 
-    from regen_suspension.bags.analysis import decode_parameter_event
+    from regen_suspension.bags.params import decode_parameter_event
 
     ev = ParameterEvent(node="/rr/corner_controller")
     ev.stamp.sec, ev.stamp.nanosec = 3, 250_000_000
@@ -220,7 +229,7 @@ _RECORDED_EVENT = bytes.fromhex(
 
 
 def test_a_recorded_parameter_event_decodes() -> None:
-    from regen_suspension.bags.analysis import decode_parameter_event
+    from regen_suspension.bags.params import decode_parameter_event
 
     assert decode_parameter_event(_RECORDED_EVENT) == (
         12_550_000_000,
