@@ -364,6 +364,8 @@ class _Monitor:
         for kind, params in (("changed", ev.changed_parameters), ("deleted", ev.deleted_parameters)):
             for p in params:
                 value = None if kind == "deleted" else parameter_value_to_python(p.value)
+                if isinstance(value, list):  # a byte array holds bytes objects: plain numbers for the JSON
+                    value = [int.from_bytes(x, "little", signed=True) if isinstance(x, bytes) else x for x in value]
                 self.parameter_changes.append(
                     {"t_s": t, "node": ev.node, "parameter": p.name, "value": value, "change": kind}
                 )
