@@ -211,7 +211,7 @@ def plot_sweep(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], out_dir: str)
                 ax.annotate(
                     pts[i]["label"], (c[i], g[i]), textcoords="offset points", xytext=(6, 4), fontsize=7, zorder=6
                 )
-                for i in (front[:8] if len(pts) > 12 else range(len(pts)))
+                for i in (range(len(pts)) if len(pts) <= 12 else _front_labels(front, g))
             ]
             labelled.append((ax, notes))
             ax.set_xlabel(LABELS[cost] + " (lower is better)")
@@ -237,6 +237,16 @@ def plot_sweep(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], out_dir: str)
     if axes_pair is not None:
         paths.append(_heatmap(spec, rows, axes_pair, os.path.join(out_dir, "heatmap.png"), title, model))
     return paths
+
+
+def _front_labels(front: list[int], gain: Sequence[float], most: int = 12) -> list[int]:
+    """The front points a crowded plot labels: all up to ``most``, else evenly spread ones with the
+    highest-gain point always among them."""
+    if len(front) <= most:
+        return list(front)
+    picks = {front[round(k * (len(front) - 1) / (most - 2))] for k in range(most - 1)}
+    picks.add(max(front, key=lambda i: gain[i]))
+    return sorted(picks)
 
 
 def _declutter(fig: Any, ax: Any, notes: list[Any], tries: int = 20) -> None:

@@ -112,3 +112,14 @@ def test_dry_run_prints_the_plan_and_writes_nothing(tmp_path: Path, capsys: pyte
     assert main(["study", "sweep", str(short)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--out" in err[0], err
+
+
+def test_a_crowded_front_labels_its_most_powerful_design() -> None:
+    from regen_suspension.studies.sweep_report import _front_labels
+
+    assert _front_labels([3, 1, 4], [0.0, 1.0, 0.0, 2.0, 5.0]) == [3, 1, 4]  # a short front: all of it
+    front = list(range(0, 60, 2))
+    gain = [-((x - 31) ** 2) for x in range(60)]
+    picked = _front_labels(front, gain)
+    assert len(picked) <= 12 and set(picked) <= set(front)
+    assert max(front, key=lambda i: gain[i]) in picked and picked[0] == 0 and picked[-1] == 58
