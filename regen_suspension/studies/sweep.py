@@ -159,11 +159,11 @@ def plan_out(spec: SweepSpec, out: Path, chunk: int | None) -> OutPlan:
     return OutPlan(used, True, tuple(i for i in range(n_chunks) if chunk_path(out, i).exists()))
 
 
-def prepare_out(spec: SweepSpec, out: Path, chunk: int | None) -> int:
-    """Create or check ``out`` (same spec hash as a previous run); the chunk size to use."""
+def prepare_out(spec: SweepSpec, out: Path, chunk: int | None) -> OutPlan:
+    """Create or check ``out`` (same spec hash as a previous run); the plan (:func:`plan_out`)."""
     plan = plan_out(spec, out, chunk)
     if plan.resumed:
-        return plan.chunk
+        return plan
     manifest = out / MANIFEST
     digest = spec.digest()
     size = plan.chunk
@@ -181,7 +181,7 @@ def prepare_out(spec: SweepSpec, out: Path, chunk: int | None) -> int:
         os.replace(tmp, manifest)
     except OSError as exc:
         raise UserError(f"--out: cannot write to {out}: {exc.strerror}") from None
-    return size
+    return plan
 
 
 def _log(out: Path, text: str) -> None:
@@ -270,9 +270,10 @@ def run_sweep(
     """
     t0 = time.perf_counter()
     outp = Path(out)
-    size = prepare_out(spec, outp, chunk)
+    plan = prepare_out(spec, outp, chunk)
+    size = plan.chunk
     chunks = chunks_of(spec, size)
-    done = [i for i in range(len(chunks)) if chunk_path(outp, i).exists()]
+    done = list(plan.done)
     done_set = set(done)
     pending = [(i, items) for i, items in enumerate(chunks) if i not in done_set]
     res = SweepResult(outp, outp / RESULTS, len(spec.variants), len(chunks), size, skipped=done)

@@ -58,7 +58,9 @@ def test_peak_of_finds_the_vertex_of_a_sampled_parabola() -> None:
     assert peak_of(lin, -((lin - 1.3) ** 2)) == pytest.approx(1.3, rel=1e-9)
     assert peak_of(lin[::-1], -((lin[::-1] - 1.3) ** 2)) == pytest.approx(1.3, rel=1e-9)  # any order
     assert peak_of(lin, lin) == 4.0  # the maximum at an end of the grid: that sample
-    assert peak_of(lin, np.where(lin == 2.0, 1.0, 0.0) + 0.5 * (lin == 1.5)) <= 2.5  # stays between neighbours
+    # a lopsided peak (2.0 best, 1.5 half as high, 2.5 zero): the vertex leans to 1.5 and stays between neighbours
+    skew = peak_of(lin, np.where(lin == 2.0, 1.0, 0.0) + 0.5 * (lin == 1.5))
+    assert 1.5 <= skew < 2.0
 
 
 def test_point_labels_of_the_pareto_plots_do_not_overlap() -> None:
@@ -103,7 +105,7 @@ def test_dry_run_prints_the_plan_and_writes_nothing(tmp_path: Path, capsys: pyte
     short.write_text(yaml.safe_dump(data))
     spec = load_spec(str(short))
     done = tmp_path / "done"
-    size = prepare_out(spec, done, 7)
+    size = prepare_out(spec, done, 7).chunk
     run_sweep(spec, done, chunk=size)
     chunk_path(done, 1).unlink()  # as if killed before its second chunk was written
     assert main(["study", "sweep", str(short), "--dry-run", "--out", str(done)]) == 0
