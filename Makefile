@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 help:
 	@echo "make setup   create/refresh .venv (ROS 2 Jazzy from PyPI, interfaces, package)"
 	@echo "make demo    set up, then run the main job on built-in defaults"
-	@echo "make test    set up, then lint (ruff, mypy) and run the whole test suite"
+	@echo "make test    set up, then lint (ruff, mypy) and run the whole test suite (TEST_WORKERS=auto)"
 	@echo "make bench   set up, then run the benchmarks (bench-results/)"
 
 setup:
@@ -26,11 +26,19 @@ lint: setup
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 
+# The tiers without a DDS graph run on every core (pytest-xdist); the graph tier runs
+# alone after them, one test at a time, as its real-time and rate checks need the machine.
+# Both tiers always run; the target fails if either failed.
+TEST_WORKERS ?= auto
+
 test: lint
-	$(PY) -m pytest -q
+	@rc=0; \
+	$(PY) -m pytest -q -n $(TEST_WORKERS) -m "not graph" || rc=$$?; \
+	$(PY) -m pytest -q -m graph || rc=$$?; \
+	exit $$rc
 
 test-fast: setup
-	$(PY) -m pytest -q -m "not slow and not graph"
+	$(PY) -m pytest -q -n $(TEST_WORKERS) -m "not slow and not graph"
 
 bench: setup
 	$(CLI) benchmark
