@@ -39,7 +39,8 @@ def _published(pub: subprocess.Popen[str]) -> dict[str, int]:
 
 
 def test_every_vehicle_topic_recorded_and_decodes_everywhere(procs: Processes, tmp_path: Path) -> None:
-    from mcap_ros2.reader import read_ros2_messages
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader
 
     bag = tmp_path / "run"
@@ -59,8 +60,9 @@ def test_every_vehicle_topic_recorded_and_decodes_everywhere(procs: Processes, t
     for topic, n in counts.items():
         assert got.get(topic) == n, (topic, got.get(topic), n)
     got2: dict[str, int] = {}
-    for m in read_ros2_messages(str(bag / "run_0.mcap")):
-        got2[m.channel.topic] = got2.get(m.channel.topic, 0) + 1
+    with open(bag / "run_0.mcap", "rb") as f:  # the mcap project's own ROS 2 decoder
+        for _, channel, _, _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            got2[channel.topic] = got2.get(channel.topic, 0) + 1
     assert got2 == got
     with Bag(bag) as b:
         cols = b.read_fields("/fl/excitation", ["step"])

@@ -22,7 +22,8 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
 def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path) -> None:
-    from mcap_ros2.reader import read_ros2_messages
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader
 
     bag = tmp_path / "run"
@@ -41,7 +42,8 @@ def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path) -
             r.deserialize(raw, c.msgtype)
             got[c.topic] = got.get(c.topic, 0) + 1
     assert expected <= set(got), expected - set(got)
-    n2 = sum(1 for _ in read_ros2_messages(str(next(bag.glob("*.mcap")))))
+    with open(next(bag.glob("*.mcap")), "rb") as f:  # the mcap project's own ROS 2 decoder
+        n2 = sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
     assert n2 == sum(got.values())
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     dropped = yaml.safe_load((meta.get("custom_data") or {}).get("dropped_messages", "{}") or "{}")

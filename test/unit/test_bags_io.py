@@ -70,7 +70,8 @@ def _write(path: Path, n: int = 50, **kw: object) -> dict[str, list[bytes]]:
 
 
 def test_bag_opens_in_rosbags_mcap_ros2_and_ours(tmp_path: Path) -> None:
-    from mcap_ros2.reader import read_ros2_messages
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader
 
     bag = tmp_path / "run"
@@ -85,9 +86,10 @@ def test_bag_opens_in_rosbags_mcap_ros2_and_ours(tmp_path: Path) -> None:
         assert all(c.ext.offered_qos_profiles for c in r.connections)
     assert counts == {t: 50 for t in TYPES}
     n = 0
-    for m in read_ros2_messages(str(mcap)):
-        assert m.ros_msg is not None
-        n += 1
+    with open(mcap, "rb") as f:  # the mcap project's own ROS 2 decoder
+        for _, _, _, ros_msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            assert ros_msg is not None
+            n += 1
     assert n == 50 * len(TYPES)
     with Bag(mcap) as b:  # the .mcap alone
         assert {t: i.count for t, i in b.topics.items()} == counts
