@@ -273,6 +273,14 @@ def _bag_drops(bag_dir: str) -> dict[str, int] | None:
         return None
 
 
+def _awaits_last_diagnostics(bag: bool, interrupted: bool, error: str | None) -> bool:
+    """Whether ``up`` waits (up to :data:`LAST_DIAGNOSTICS_WAIT_S`) for the corners' /diagnostics of the
+    run's last whole second: only after a run that ended by itself without a bag (with a bag the band
+    comes from the bag). A run stopped by a signal or an error never sends them (the band then covers
+    the seconds reported): waiting would only hold a Ctrl-C for 4 s."""
+    return not bag and not interrupted and error is None
+
+
 def _band_from_monitor(monitor: _Monitor | None, summary: Mapping[str, Any]) -> dict[str, Any] | None:
     """The loss-split band of a run without a bag, from the energies the corners report in /diagnostics."""
     from regen_suspension.studies.uncertainty import band_document, speed_loss_W_per_radps
@@ -642,7 +650,8 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
                     f"faults {sum(monitor.faults.values())}",
                 )
             bar.update(monitor.sim_time)
-        if not bag_dir:  # the corners' last /diagnostics (the band's energies) may still be on the way
+        if _awaits_last_diagnostics(bool(bag_dir), stop["signal"] is not None, error):
+            # the corners' last /diagnostics (the band's energies) may still be on the way
             t_end = math.floor(float(rv["duration"]) + 1e-9)
             deadline = time.monotonic() + LAST_DIAGNOSTICS_WAIT_S
             while time.monotonic() < deadline and any(
