@@ -170,6 +170,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "Stops after --duration sim seconds or on Ctrl-C and prints energy and mean power per corner "
         "and axle, eta_g, comfort, road holding and faults. While it runs, 'regen-suspension param' and "
         "'regen-suspension command' reach the nodes with the printed ROS_DOMAIN_ID.",
+        epilog="Exit status: 0 the run completed with every node alive; 1 it did not (stopped by Ctrl-C or "
+        "SIGTERM, or a node died: the summary, covering the sim time reached, is still printed and written); "
+        "2 bad input (an option, the --config file) or a vehicle that never wrote a summary (its log is named).",
     )
     add_up_arguments(p)
     p.set_defaults(func=run)
