@@ -88,15 +88,19 @@ def test_colcon_builds_both_packages(tmp_path: Path, ros_env: dict[str, str]) ->
     assert value == "0.0"
     assert version.startswith("regen-suspension ")
 
-    # the installed nodes run: a corner controller (then SIGINT), and the whole vehicle for 2 s
+    # the installed nodes run: a corner controller (SIGINT once it has logged its start-up line, at
+    # most 20 s), and the whole vehicle for 2 s
+    log = tmp_path / "corner.log"
     run = (
         f"source {install}/setup.bash && export AMENT_PREFIX_PATH=$AMENT_PREFIX_PATH:{VENV} && "
-        f"(timeout -s INT 8 {scripts}/corner_controller --ros-args -r __ns:=/fl; true) && "
+        f"{{ {scripts}/corner_controller --ros-args -r __ns:=/fl > {log} 2>&1 & pid=$!; "
+        f"for i in $(seq 200); do grep -q 'corner fl: prototype' {log} && break; sleep 0.1; done; "
+        "kill -INT $pid; wait $pid; true; } && "
         f"{scripts}/regen-suspension up --duration 2 --quiet --json {tmp_path / 'up.json'}"
     )
     r = subprocess.run(["bash", "-c", run], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
-    assert "corner fl: prototype" in r.stdout + r.stderr  # the controller's start-up line
+    assert "corner fl: prototype" in log.read_text()  # the controller's start-up line
     summary = json.loads((tmp_path / "up.json").read_text())
     assert summary["extra"]["complete"] and summary["steps"] == 1000
     # the installed corners loaded the seeded kernel (a stale cache would have been compiled and rewritten)
