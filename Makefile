@@ -32,10 +32,12 @@ lint: setup
 TEST_WORKERS ?= auto
 
 test: lint
-	@rc=0; \
-	$(PY) -m pytest -q -n $(TEST_WORKERS) -m "not graph" || rc=$$?; \
-	$(PY) -m pytest -q -m graph || rc=$$?; \
-	exit $$rc
+	@a=0; b=0; \
+	$(PY) -m pytest -q -n $(TEST_WORKERS) -m "not graph" || a=$$?; \
+	$(PY) -m pytest -q -m graph || b=$$?; \
+	if [ $$a -ne 0 ] || [ $$b -ne 0 ]; then \
+	  echo "make test: FAILED (tiers without a graph: pytest exit $$a; graph tier: pytest exit $$b)"; exit 1; fi; \
+	echo "make test: passed (both pytest passes)"
 
 test-fast: setup
 	$(PY) -m pytest -q -n $(TEST_WORKERS) -m "not slow and not graph"
