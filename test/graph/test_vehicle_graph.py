@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from regen_suspension.commands.up import LAST_DIAGNOSTICS_WAIT_S
 from regen_suspension.ros_env import leaked_shm_segments, ros_child_env, shm_segments_of_process_groups
 from test.conftest import REPO
 
@@ -150,7 +151,9 @@ def vehicle(ros_domain: int, tmp_path_factory: pytest.TempPathFactory) -> Iterat
                     killed.append("restarted corner")
                     os.killpg(p.pid, signal.SIGKILL)
                     p.wait()
-        if v.up.poll() is None:
+        running = v.up.poll() is None
+        t_sigint = time.monotonic()
+        if running:
             os.killpg(v.up.pid, signal.SIGINT)
         try:
             _out, err = v.up.communicate(timeout=40)
@@ -158,12 +161,17 @@ def vehicle(ros_domain: int, tmp_path_factory: pytest.TempPathFactory) -> Iterat
             killed.append("up")
             os.killpg(v.up.pid, signal.SIGKILL)
             _out, err = v.up.communicate()
+        stop_s = time.monotonic() - t_sigint
+        print(f"up ended {stop_s:.2f} s after SIGINT")
         left = v.node_pids(None)
         if v.sigkilled:
             subprocess.run([str(Path(sys.executable).parent / "fastdds"), "shm", "clean"], capture_output=True, env=env)
         time.sleep(0.2)
         leaked = leaked_shm_segments(segments)
         assert not killed, f"had to kill {killed}: {err[-2000:]}"
+        # a Ctrl-C ends up once its nodes have stopped (~2 s): it does not wait for the corners' report of
+        # the run's last second, which a stopped run never sends (that wait alone was LAST_DIAGNOSTICS_WAIT_S)
+        assert not running or stop_s < LAST_DIAGNOSTICS_WAIT_S + 1.0, f"up took {stop_s:.1f} s to end after SIGINT"
         assert not left, f"node processes left behind: {left}"
         assert "had to kill" not in err, err[-2000:]
         assert not leaked, f"Fast DDS segments left behind: {sorted(leaked)}"
