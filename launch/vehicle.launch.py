@@ -57,11 +57,17 @@ def road_vehicle_overrides(config):
         if text:
             values[name] = float(text) if kind == "float" else int(text) if kind == "int" else text.upper()
     if str(config.get("bag", "false")).lower() == "true":
-        # ... and for the bag logger on every excitation topic, so the bag starts at step 0;
-        # it never runs further ahead of what the logger wrote than this (back-pressure)
-        values["startup_subscribers"] = 2
-        values["startup_battery_subscribers"] += 1  # the logger records the battery from step 0 too
-        values["recorder_window"] = 0.1
+        # ... and for the bag logger on the lockstep topics it records (its topics/exclude in
+        # params_file), so the bag starts at step 0; the vehicle never runs further ahead of the
+        # /clock the logger wrote than recorder_window (back-pressure)
+        from regen_suspension.bringup import recording_gates
+        from regen_suspension.config import load_yaml
+
+        prefix = config.get("namespace", "").strip().strip("/")
+        gates = recording_gates(load_yaml(config["params_file"]), prefix)
+        values["startup_subscribers"] = gates.startup_subscribers
+        values["startup_battery_subscribers"] += gates.battery_subscribers
+        values["recorder_window"] = gates.recorder_window_s
     return values
 
 

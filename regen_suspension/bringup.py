@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import importlib.util
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 from regen_suspension import topics
 
@@ -21,10 +22,13 @@ __all__ = [
     "NODE_TABLE",
     "RECORDER_WINDOW_S",
     "NodeSpec",
+    "RecordingGates",
     "bag_logger_available",
     "check_namespace",
+    "logger_parameters",
     "namespaced_params",
     "namespaced_params_file",
+    "recording_gates",
     "render_launch_file",
     "ros_args",
     "vehicle_nodes",
@@ -117,6 +121,76 @@ def vehicle_nodes(bag: bool = False, prefix: str = "") -> list[NodeSpec]:
     ]
 
 
+class RecordingGates(NamedTuple):
+    """What the road vehicle of a bring-up with the bag logger waits for (``up --bag``, ``bag:=true``).
+
+    The logger counts in a gate only on topics it records (its ``topics``, ``exclude`` and
+    ``include_hidden``, :class:`regen_suspension.bags.selection.TopicSelection`): a gate on a topic it
+    leaves out would hold the first step for ``startup_timeout`` and then start the corners as lost.
+    """
+
+    #: /road_vehicle ``startup_subscribers``: 2 when the logger records every excitation (and, with
+    #: in-process corners, every reply) from step 0, else 1
+    startup_subscribers: int
+    #: subscribers of /vehicle/battery the logger adds to ``startup_battery_subscribers`` (0 or 1)
+    battery_subscribers: int
+    #: /road_vehicle ``recorder_window`` [sim s]: :data:`RECORDER_WINDOW_S` when the logger records
+    #: /clock (its acknowledgements count the recorded /clock), else 0 (no back-pressure)
+    recorder_window_s: float
+    #: the vehicle's lockstep topics (/clock, the excitations and replies, the battery) the logger leaves out
+    unrecorded: tuple[str, ...]
+
+    def notes(self) -> list[str]:
+        """One line for each consequence of the topics left out (empty when the logger records them all)."""
+        out = []
+        if self.unrecorded:
+            out.append(f"the bag logger does not record {', '.join(self.unrecorded)} (its topics/exclude)")
+        if self.startup_subscribers < 2:
+            out.append("the first step does not wait for the logger: its recording of the lockstep may start late")
+        if self.recorder_window_s <= 0.0:
+            out.append("no /clock in the bag: the vehicle is not held back for the logger (losses are counted)")
+        return out
+
+
+def logger_parameters(params: Mapping[Any, Any]) -> dict[str, Any]:
+    """The bag logger's values in a ``ros__parameters`` file (its own sections and ``/**``, in file order)."""
+    values: dict[str, Any] = {}
+    for section, body in params.items():
+        node = str(section).rstrip("/").rsplit("/", 1)[-1]
+        inner = body.get("ros__parameters") if isinstance(body, dict) else None
+        if node in ("**", topics.NODE_BAG_LOGGER) and isinstance(inner, dict):
+            values.update(inner)
+    return values
+
+
+def recording_gates(params: Mapping[Any, Any], prefix: str = "", in_process_corners: bool = False) -> RecordingGates:
+    """The gates of a vehicle under ``prefix`` whose bag logger has the values of the parameter file ``params``.
+
+    ``in_process_corners``: ``--single-process``, where the vehicle also waits for the logger on the
+    corners' replies (published only while someone listens). Raises UserError for a ``topics`` or
+    ``exclude`` that is not a list of names.
+    """
+    from regen_suspension.bags.selection import TopicSelection
+
+    ns = f"/{prefix}" if prefix else "/"
+    sel = TopicSelection.from_parameters(logger_parameters(params), ns)
+
+    def name(topic: str) -> str:
+        return topics.in_namespace(ns, topic)
+
+    excitations = [name(topics.corner_topic(c, topics.EXCITATION)) for c in topics.CORNERS]
+    replies = [name(topics.corner_topic(c, topics.DAMPER_FORCE)) for c in topics.CORNERS]
+    clock, battery = name(topics.CLOCK), name(topics.VEHICLE_BATTERY)
+    unrecorded = sel.left_out([clock, *excitations, *replies, battery])
+    gated = excitations + (replies if in_process_corners else [])
+    return RecordingGates(
+        startup_subscribers=1 if any(t in unrecorded for t in gated) else 2,
+        battery_subscribers=0 if battery in unrecorded else 1,
+        recorder_window_s=0.0 if clock in unrecorded else RECORDER_WINDOW_S,
+        unrecorded=unrecorded,
+    )
+
+
 _NAME_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
@@ -193,7 +267,7 @@ def render_launch_file() -> str:
     The same nodes as ``up`` (:data:`NODE_TABLE`), the same overriding arguments
     (:data:`LAUNCH_ARGUMENTS`, plus ``bag``, ``params_file`` and ``namespace``) and the same
     start-up gates (``startup_battery_subscribers`` = the axle ECUs, and the bag logger with it,
-    ``startup_subscribers`` = 2 with the bag logger, ``summary_path``; ``up`` adds its own monitor); the launch shuts down when ``road_vehicle`` exits
+    ``startup_subscribers`` = 2 with a bag logger that records the excitations (:func:`recording_gates`), ``summary_path``; ``up`` adds its own monitor); the launch shuts down when ``road_vehicle`` exits
     after its run (``exit_on_complete``). ``namespace:=car1`` brings the car up under ``/car1``
     as ``up --namespace car1`` does (:func:`namespaced_params_file`).
     """
@@ -247,11 +321,17 @@ def render_launch_file() -> str:
         "        if text:",
         '            values[name] = float(text) if kind == "float" else int(text) if kind == "int" else text.upper()',
         '    if str(config.get("bag", "false")).lower() == "true":',
-        "        # ... and for the bag logger on every excitation topic, so the bag starts at step 0;",
-        "        # it never runs further ahead of what the logger wrote than this (back-pressure)",
-        '        values["startup_subscribers"] = 2',
-        '        values["startup_battery_subscribers"] += 1  # the logger records the battery from step 0 too',
-        f'        values["recorder_window"] = {RECORDER_WINDOW_S!r}',
+        "        # ... and for the bag logger on the lockstep topics it records (its topics/exclude in",
+        "        # params_file), so the bag starts at step 0; the vehicle never runs further ahead of the",
+        "        # /clock the logger wrote than recorder_window (back-pressure)",
+        "        from regen_suspension.bringup import recording_gates",
+        "        from regen_suspension.config import load_yaml",
+        "",
+        '        prefix = config.get("namespace", "").strip().strip("/")',
+        '        gates = recording_gates(load_yaml(config["params_file"]), prefix)',
+        '        values["startup_subscribers"] = gates.startup_subscribers',
+        '        values["startup_battery_subscribers"] += gates.battery_subscribers',
+        '        values["recorder_window"] = gates.recorder_window_s',
         "    return values",
         "",
         "",

@@ -225,11 +225,20 @@ def _road_vehicle_values(args: UpOptions, params: dict[str, Any]) -> dict[str, A
 
 
 def _overrides(
-    args: UpOptions, summary_path: Path, bag_dir: str | None, prefix: str = "", monitor: bool = True
+    args: UpOptions,
+    summary_path: Path,
+    bag_dir: str | None,
+    prefix: str = "",
+    monitor: bool = True,
+    params: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The parameter file ``up`` writes after the user's: start-up gates, options, output paths
     (node sections under the vehicle namespace ``prefix``; ``monitor``: up's own monitor subscribes to the
-    battery, a launch file has none)."""
+    battery, a launch file has none; ``params``: the user's parameter file, whose bag logger section
+    decides which lockstep topics the logger records, :func:`regen_suspension.bringup.recording_gates`)."""
+    from regen_suspension.bringup import recording_gates
+
+    gates = recording_gates(params or {}, prefix, in_process_corners=bool(args.single_process)) if bag_dir else None
     rv: dict[str, Any] = {"summary_path": str(summary_path)}
     for opt, name in _RV_OPTIONS.items():
         v = getattr(args, opt, None)
@@ -239,7 +248,9 @@ def _overrides(
     # the battery (a count the first of them could fill for another: every one of them must hear it from
     # step 0); the monitor, created before the nodes, is discovered by them only at its next periodic DDS
     # announcement (up to ~3 s later): a fast run was over before it heard a corner
-    rv["startup_battery_subscribers"] = len(topics.AXLES) + (1 if monitor else 0) + (1 if bag_dir else 0)
+    rv["startup_battery_subscribers"] = (
+        len(topics.AXLES) + (1 if monitor else 0) + (gates.battery_subscribers if gates else 0)
+    )
     root = f"/{prefix}" if prefix else ""
     over: dict[str, Any] = {
         # the lockstep runs on sim time whatever a partial parameter file says (without it an in-process
@@ -252,14 +263,13 @@ def _overrides(
         over[f"/**/{topics.NODE_CORNER_CONTROLLER}"] = {"ros__parameters": corner}
     if args.dashboard is not None:
         over["/dashboard"] = {"ros__parameters": {"port": args.dashboard}}
-    if bag_dir:
-        from regen_suspension.bringup import RECORDER_WINDOW_S
-
+    if bag_dir and gates:
         over[f"{root}/{topics.NODE_BAG_LOGGER}"] = {"ros__parameters": {"output": bag_dir}}
-        # the first step waits until the logger subscribes too, so the bag starts at step 0
-        rv["startup_subscribers"] = 2
-        # back-pressure: the vehicle never runs more than this far ahead of what the logger wrote
-        rv["recorder_window"] = RECORDER_WINDOW_S
+        # the first step waits until the logger subscribes too (on the lockstep topics it records), so
+        # the bag starts at step 0
+        rv["startup_subscribers"] = gates.startup_subscribers
+        # back-pressure: the vehicle never runs more than this far ahead of the /clock the logger wrote
+        rv["recorder_window"] = gates.recorder_window_s
     return over
 
 
@@ -567,7 +577,13 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     import yaml
 
     over_path = run_dir / "overrides.yaml"
-    over_path.write_text(yaml.safe_dump(_overrides(args, summary_path, bag_dir, prefix)))
+    overrides = _overrides(args, summary_path, bag_dir, prefix, params=params)
+    if bag_dir:
+        from regen_suspension.bringup import recording_gates
+
+        for line in recording_gates(params, prefix, in_process_corners=bool(args.single_process)).notes():
+            print(f"regen-suspension up: --bag: {line}", file=sys.stderr, flush=True)
+    over_path.write_text(yaml.safe_dump(overrides))
     if prefix:
         # the parameter file's node sections under the vehicle namespace (wildcard sections stay)
         from regen_suspension.bringup import namespaced_params_file
@@ -720,7 +736,12 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     if bag_dir and drops is not None:
         from regen_suspension.commands.analyze import summary_band_from_bag
 
-        extra["uncertainty"] = summary_band_from_bag(bag_dir, summary) or {"note": "no corner states in the bag"}
+        # a bag whose topics/exclude leave out the corner states: the band of the /diagnostics up heard
+        extra["uncertainty"] = (
+            summary_band_from_bag(bag_dir, summary)
+            or _band_from_monitor(monitor, summary)
+            or {"note": "no corner states in the bag"}
+        )
     else:
         extra["uncertainty"] = _band_from_monitor(monitor, summary) or {"note": "no corner states received"}
     lost = sum((drops or {}).values())

@@ -54,6 +54,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from regen_suspension import topics
 from regen_suspension.bags.drops import SequenceGapCounter
 from regen_suspension.bags.msgdefs import MessageDefinitionError, import_message_type, message_definition
+from regen_suspension.bags.selection import TopicSelection
 from regen_suspension.bags.writer import INFINITE_DURATION, BagWriter
 from regen_suspension.errors import UserError
 from regen_suspension.topics import NODE_BAG_LOGGER
@@ -318,9 +319,13 @@ class BagLoggerNode(Node):
         self.output = str(param("output", f"rosbag2_{stamp}", "bag directory to create (must not exist)"))
         if not self.output.strip():
             raise UserError("parameter output: must be a directory path, got ''")
-        self.only = set(param("topics", [""], "record only these topics (empty: all)")) - {""}
-        self.exclude = set(param("exclude", [""], "never record these topics")) - {""}
-        self.include_hidden = bool(param("include_hidden", False, "also record hidden topics (/_...)"))
+        only = param("topics", [""], "record only these topics (empty: all)")
+        exclude = param("exclude", [""], "never record these topics")
+        hidden = param("include_hidden", False, "also record hidden topics (/_...)")
+        # one rule with up --bag's start gate and back-pressure (bringup.recording_gates)
+        self.selection = TopicSelection.from_parameters(
+            {"topics": only, "exclude": exclude, "include_hidden": hidden}, self.get_namespace()
+        )
         period = float(param("discovery_period_s", 0.25, "topic discovery period [s]"))
         max_mb = float(param("max_bag_size_mb", 0.0, "split into a new .mcap at this size [MB] (0: never)"))
         max_s = float(param("max_bag_duration_s", 0.0, "split into a new .mcap after this long [s] (0: never)"))
@@ -356,7 +361,6 @@ class BagLoggerNode(Node):
         self._t0 = time.monotonic()
         # back-pressure (module docstring): the latest /clock of this namespace's vehicle written to the bag
         self.clock_topic = topics.in_namespace(self.get_namespace(), topics.CLOCK)
-        self._under = "" if self.get_namespace() == "/" else self.get_namespace().rstrip("/") + "/"
         self.recorded_topic = self.resolve_topic_name(f"~/{topics.RECORDED}")
         self._recorded_ns = -1
         self._acked_ns = -(2**62)
@@ -479,15 +483,11 @@ class BagLoggerNode(Node):
 
     # -- discovery -------------------------------------------------------------
     def _wanted(self, topic: str) -> bool:
-        if topic in self.exclude or topic in self.sinks or topic in self._skipped:
+        if topic in self.sinks or topic in self._skipped:
             return False
         if topic == self.recorded_topic:
             return False  # the logger's own progress, not the graph's data
-        if self._under and not topic.startswith(self._under):
-            return False  # a logger in a namespace records that vehicle only
-        if self.only:
-            return topic in self.only
-        return self.include_hidden or not any(part.startswith("_") for part in topic.split("/"))
+        return self.selection.records(topic)
 
     def _qos_for(self, topic: str) -> tuple[QoSProfile, list[dict[str, Any]]]:
         infos = self.get_publishers_info_by_topic(topic)

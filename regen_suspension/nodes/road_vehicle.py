@@ -83,7 +83,7 @@ ROAD_VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "startup_subscribers",
         1,
-        "subscribers each excitation topic needs before the first step (2 with the bag logger)",
+        "subscribers each excitation topic needs before the first step (2 with a bag logger recording it)",
         "",
         1,
         100,

@@ -99,3 +99,32 @@ def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path) -
     common, i_rec, i_live = np.intersect1d(rec_force["step"], live["step"], return_indices=True)
     assert common.size > 100
     assert not np.allclose(rec_force["force"][i_rec], live["force"][i_live])  # another damping law acted
+
+
+def test_up_bag_recording_a_few_topics_starts_at_once_with_every_corner(procs: Processes, tmp_path: Path) -> None:
+    """A bag logger told to record a few topics (``topics`` in --config) gates nothing it does not record.
+
+    Negative control: before bringup.recording_gates, the vehicle waited for the logger on every
+    excitation and on /vehicle/battery, gates it never opens; it started after ``startup_timeout`` (set
+    to 120 s here) with all four corners counted as lost (fail-safe damping for the whole run).
+    """
+    params = yaml.safe_load((Path(__file__).resolve().parents[2] / "config" / "nodes.yaml").read_text())
+    params["/bag_logger"]["ros__parameters"]["topics"] = [T.VEHICLE_STATE, T.FAULTS]
+    params["/road_vehicle"]["ros__parameters"]["startup_timeout"] = 120.0
+    config = tmp_path / "nodes.yaml"
+    config.write_text(yaml.safe_dump(params))
+    bag, out = tmp_path / "few", tmp_path / "up.json"
+    cmd = [CLI, "up", "--config", str(config), "--duration", "3", "--bag", str(bag), "--json", str(out), "--quiet"]
+    up = procs.start(cmd)
+    _, err = up.communicate(timeout=240)
+    assert up.returncode == 0, err[-2000:]
+    assert "--bag: no /clock in the bag" in err and "does not record /clock" in err
+    summary = json.loads(out.read_text())
+    extra = summary["extra"]
+    assert extra["bringup_wall_time_s"] < 60.0, extra["bringup_wall_time_s"]  # not the 120-s timeout
+    assert summary["faults"] == {} and extra["node_lost_events"] == 0  # every corner in the lockstep
+    assert extra["complete"] and extra["dropped_messages"] == {T.VEHICLE_STATE: 0, T.FAULTS: 0}
+    assert "note" not in extra["uncertainty"], extra["uncertainty"]  # the band from the monitor instead
+    with Bag(bag) as b:
+        assert set(b.topics) == {T.VEHICLE_STATE, T.FAULTS}, b.topics  # what it was told to record
+        assert b.read_fields(T.VEHICLE_STATE, ["header.stamp.sec"])["header.stamp.sec"].size >= 250  # 100 Hz

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
 
 from regen_suspension import bringup
 
@@ -185,30 +186,49 @@ def test_a_bad_launch_namespace_is_refused_naming_it(
 
 
 @pytest.mark.parametrize(
-    ("options", "config", "bag"),
+    ("options", "config", "bag", "logger"),
     [
-        ({}, {}, False),
+        ({}, {}, False, None),
         (
             {"road": "D", "speed": 80.0, "duration": 5.0, "seed": 3, "pace": 1.0, "deadline": 0.2},
             {"road": "d", "speed": "80", "duration": "5", "seed": "3", "pace": "1", "deadline": "0.2"},
             False,
+            None,
         ),
-        ({"duration": 20.0}, {"duration": "20.0"}, True),
+        ({"duration": 20.0}, {"duration": "20.0"}, True, None),
+        # a logger that leaves out lockstep topics: neither gates on them (bringup.recording_gates)
+        ({"duration": 20.0}, {"duration": "20.0"}, True, {"exclude": ["/clock", "/fl/excitation"]}),
+        ({}, {"namespace": "car1"}, True, {"topics": ["/car1/vehicle/state"]}),
     ],
 )
 def test_road_vehicle_gets_the_values_and_gates_up_sets(
-    launch_module: tuple[types.ModuleType, dict[str, Any]], options: dict[str, Any], config: dict[str, str], bag: bool
+    launch_module: tuple[types.ModuleType, dict[str, Any]],
+    options: dict[str, Any],
+    config: dict[str, str],
+    bag: bool,
+    logger: dict[str, Any] | None,
+    tmp_path: Path,
 ) -> None:
     from regen_suspension.commands.up import UpOptions, _overrides
+    from regen_suspension.config import load_yaml
 
     module, _classes = launch_module
     summary = Path("/tmp/run/summary.json")
+    params = load_yaml(REPO / "config" / "nodes.yaml")
+    if logger:
+        params["/bag_logger"]["ros__parameters"].update(logger)
+    params_file = tmp_path / "nodes.yaml"
+    params_file.write_text(yaml.safe_dump(params))
+    prefix = config.get("namespace", "")
     # the same gates as up, less the subscriber up adds itself (its monitor): a launch has none
-    want = _overrides(UpOptions(**options, bag="b" if bag else None), summary, "b" if bag else None, monitor=False)
+    opts = UpOptions(**options, bag="b" if bag else None)
+    want = _overrides(opts, summary, "b" if bag else None, prefix, monitor=False, params=params)
     got = module.road_vehicle_overrides(
-        {**config, "bag": "true" if bag else "false", "summary_path": str(summary), "params_file": "x.yaml"}
+        {**config, "bag": "true" if bag else "false", "summary_path": str(summary), "params_file": str(params_file)}
     )
-    assert got == want["/road_vehicle"]["ros__parameters"]
+    if logger:
+        assert got["startup_subscribers"] == 1 and got["recorder_window"] == 0.0
+    assert got == want[f"/{prefix}/road_vehicle" if prefix else "/road_vehicle"]["ros__parameters"]
     assert {type(v) for k, v in got.items() if k in ("speed_kmh", "duration", "pace")} <= {float}
 
 

@@ -1,0 +1,103 @@
+"""The bag logger's topic selection and the start gates ``up --bag`` derives from it.
+
+A gate on a topic the logger does not record can never open: the vehicle then waited its whole
+``startup_timeout`` (30 s) and started with every corner counted as lost (fail-safe damping).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from regen_suspension import bringup, topics
+from regen_suspension.bags.selection import TopicSelection
+from regen_suspension.commands.up import UpOptions, _overrides
+from regen_suspension.config import load_yaml
+from regen_suspension.errors import UserError
+
+REPO = Path(__file__).resolve().parents[3]
+EXCITATIONS = [topics.corner_topic(c, topics.EXCITATION) for c in topics.CORNERS]
+REPLIES = [topics.corner_topic(c, topics.DAMPER_FORCE) for c in topics.CORNERS]
+
+
+def _logger(**values: object) -> dict[str, object]:
+    return {"/bag_logger": {"ros__parameters": dict(values)}}
+
+
+@pytest.mark.parametrize(
+    ("values", "namespace", "topic", "recorded"),
+    [
+        ({}, "/", "/fl/excitation", True),
+        ({}, "/", "/_hidden/x", False),
+        ({"include_hidden": True}, "/", "/_hidden/x", True),
+        ({"exclude": ["/clock"]}, "/", "/clock", False),
+        ({"exclude": ["/clock"]}, "/", "/fl/excitation", True),
+        ({"topics": ["/vehicle/state"]}, "/", "/vehicle/state", True),
+        ({"topics": ["/vehicle/state"]}, "/", "/clock", False),
+        ({"topics": ["/_h"], "include_hidden": False}, "/", "/_h", True),  # named topics are recorded
+        ({"topics": ["/a"], "exclude": ["/a"]}, "/", "/a", False),  # exclude wins
+        ({}, "/car1", "/car1/clock", True),
+        ({}, "/car1", "/clock", False),  # a logger in a namespace records that vehicle only
+        ({}, "/car1", "/car10/clock", False),
+        ({"topics": [""], "exclude": [""]}, "/", "/clock", True),  # rclpy's typed empty lists
+    ],
+)
+def test_topic_selection(values: dict[str, object], namespace: str, topic: str, recorded: bool) -> None:
+    assert TopicSelection.from_parameters(values, namespace).records(topic) is recorded
+
+
+@pytest.mark.parametrize(
+    ("values", "key"),
+    [({"topics": "/clock"}, "topics"), ({"exclude": [1]}, "exclude"), ({"include_hidden": "yes"}, "include_hidden")],
+)
+def test_a_bad_selection_is_refused_naming_the_parameter(values: dict[str, object], key: str) -> None:
+    with pytest.raises(UserError, match=f"parameter {key}:"):
+        TopicSelection.from_parameters(values)
+
+
+def test_the_shipped_logger_records_every_lockstep_topic_so_every_gate_waits_for_it() -> None:
+    gates = bringup.recording_gates(load_yaml(REPO / "config" / "nodes.yaml"))
+    assert gates == bringup.RecordingGates(2, 1, bringup.RECORDER_WINDOW_S, ())
+    assert gates.notes() == []
+    assert bringup.recording_gates({}, "car1", in_process_corners=True) == gates
+
+
+def test_a_left_out_excitation_opens_the_start_gate_without_the_logger() -> None:
+    gates = bringup.recording_gates(_logger(exclude=["/rr/excitation"]))
+    assert gates.startup_subscribers == 1 and gates.unrecorded == ("/rr/excitation",)
+    assert gates.recorder_window_s == bringup.RECORDER_WINDOW_S and gates.battery_subscribers == 1
+    assert any("/rr/excitation" in n for n in gates.notes()) and any("start late" in n for n in gates.notes())
+
+
+def test_left_out_replies_matter_only_to_in_process_corners() -> None:
+    params = _logger(exclude=REPLIES[:1])
+    assert bringup.recording_gates(params).startup_subscribers == 2  # distributed: counted by publishers
+    assert bringup.recording_gates(params, in_process_corners=True).startup_subscribers == 1
+
+
+def test_no_clock_in_the_bag_means_no_back_pressure() -> None:
+    gates = bringup.recording_gates({"/**": {"ros__parameters": {"exclude": ["/car1/clock"]}}}, "car1")
+    assert gates.recorder_window_s == 0.0 and gates.unrecorded == ("/car1/clock",)
+    assert gates.startup_subscribers == 2
+    assert any("held back" in n for n in gates.notes())
+
+
+def test_a_logger_of_a_few_topics_gates_nothing() -> None:
+    gates = bringup.recording_gates(_logger(topics=["/vehicle/state", "/faults"]))
+    assert gates.startup_subscribers == 1 and gates.battery_subscribers == 0 and gates.recorder_window_s == 0.0
+    assert set(gates.unrecorded) == {topics.CLOCK, topics.VEHICLE_BATTERY, *EXCITATIONS, *REPLIES}
+
+
+def test_up_writes_the_gates_of_the_users_logger_section() -> None:
+    opts = UpOptions(bag="b", duration=1.0)
+    summary = Path("/tmp/run/summary.json")
+    default = _overrides(opts, summary, "b", params=load_yaml(REPO / "config" / "nodes.yaml"))
+    rv = default["/road_vehicle"]["ros__parameters"]
+    assert rv["startup_subscribers"] == 2 and rv["recorder_window"] == bringup.RECORDER_WINDOW_S
+    assert rv["startup_battery_subscribers"] == len(topics.AXLES) + 2  # the ECUs, up's monitor, the logger
+    few = _overrides(opts, summary, "b", params=_logger(topics=["/vehicle/state"]))
+    rv = few["/road_vehicle"]["ros__parameters"]
+    assert rv["startup_subscribers"] == 1 and rv["recorder_window"] == 0.0
+    assert rv["startup_battery_subscribers"] == len(topics.AXLES) + 1
+    assert few["/bag_logger"]["ros__parameters"] == {"output": "b"}
