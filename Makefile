@@ -28,13 +28,14 @@ lint: setup
 
 # The tiers without a DDS graph run on every core (pytest-xdist); the graph tier runs
 # alone after them, one test at a time, as its real-time and rate checks need the machine.
-# Both tiers always run; the target fails if either failed.
+# Both tiers always run; the target fails if either failed. Each lists its ten slowest tests
+# (the graph tier is the suite's long pole: docs/testing.md).
 TEST_WORKERS ?= auto
 
 test: lint
 	@a=0; b=0; \
-	$(PY) -m pytest -q -n $(TEST_WORKERS) -m "not graph" || a=$$?; \
-	$(PY) -m pytest -q -m graph || b=$$?; \
+	$(PY) -m pytest -q --durations=10 -n $(TEST_WORKERS) -m "not graph" || a=$$?; \
+	$(PY) -m pytest -q --durations=10 -m graph || b=$$?; \
 	if [ $$a -ne 0 ] || [ $$b -ne 0 ]; then \
 	  echo "make test: FAILED (tiers without a graph: pytest exit $$a; graph tier: pytest exit $$b)"; exit 1; fi; \
 	echo "make test: passed (both pytest passes)"

@@ -559,6 +559,14 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     rv = _road_vehicle_values(args, params)
     if args.bag and not bag_logger_available():
         raise UserError("--bag: the bag_logger node is not available in this installation")
+    gate_notes: list[str] = []
+    if args.bag:
+        from regen_suspension.bringup import recording_gates
+
+        try:  # the logger's topics/exclude decide what the vehicle waits for (and a bad one stops here)
+            gate_notes = recording_gates(params, prefix, in_process_corners=bool(args.single_process)).notes()
+        except UserError as exc:
+            raise UserError(f"{params_file}: {topics.NODE_BAG_LOGGER}: {exc}") from None
     claim = None
     if args.domain_id is None:
         claim = claim_domain_id(preferred=os.getpid() % 100 + 1)
@@ -578,11 +586,8 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
 
     over_path = run_dir / "overrides.yaml"
     overrides = _overrides(args, summary_path, bag_dir, prefix, params=params)
-    if bag_dir:
-        from regen_suspension.bringup import recording_gates
-
-        for line in recording_gates(params, prefix, in_process_corners=bool(args.single_process)).notes():
-            print(f"regen-suspension up: --bag: {line}", file=sys.stderr, flush=True)
+    for line in gate_notes:
+        print(f"regen-suspension up: --bag: {line}", file=sys.stderr, flush=True)
     over_path.write_text(yaml.safe_dump(overrides))
     if prefix:
         # the parameter file's node sections under the vehicle namespace (wildcard sections stay)

@@ -101,3 +101,18 @@ def test_up_writes_the_gates_of_the_users_logger_section() -> None:
     assert rv["startup_subscribers"] == 1 and rv["recorder_window"] == 0.0
     assert rv["startup_battery_subscribers"] == len(topics.AXLES) + 1
     assert few["/bag_logger"]["ros__parameters"] == {"output": "b"}
+
+
+def test_up_refuses_a_logger_selection_that_is_not_a_list_before_starting_anything(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import yaml
+
+    from regen_suspension.cli import main
+
+    cfg = tmp_path / "nodes.yaml"
+    cfg.write_text(yaml.safe_dump(_logger(topics="/vehicle/state")))
+    assert main(["up", "--bag", str(tmp_path / "bag"), "--config", str(cfg), "--duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(cfg) in err and "bag_logger" in err and "parameter topics" in err, err
+    assert not (tmp_path / "bag").exists()
