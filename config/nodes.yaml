@@ -63,3 +63,6 @@
   ros__parameters:
     use_sim_time: false                 # records on wall time (as `ros2 bag record`); its discovery
                                         # timer must run before sim time starts
+    # A smaller bag (`up --bag` reads these too; docs/bags.md, "A bag of a few topics"):
+    # topics: [/vehicle/state, /faults]  # record only these (default: every topic)
+    # exclude: [/fl/state]               # never these
