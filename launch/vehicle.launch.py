@@ -68,7 +68,19 @@ def road_vehicle_overrides(config):
         values["startup_subscribers"] = gates.startup_subscribers
         values["startup_battery_subscribers"] += gates.battery_subscribers
         values["recorder_window"] = gates.recorder_window_s
+        values["clock_record"] = gates.clock_record
     return values
+
+
+def bag_logger_overrides(config):
+    """/bag_logger values regen-suspension up sets: /clock from the vehicle's records when it records /clock."""
+    if str(config.get("bag", "false")).lower() != "true":
+        return {}
+    from regen_suspension.bringup import recording_gates
+    from regen_suspension.config import load_yaml
+
+    prefix = config.get("namespace", "").strip().strip("/")
+    return {"clock_record": recording_gates(load_yaml(config["params_file"]), prefix).clock_record}
 
 
 def vehicle(context):
@@ -84,12 +96,13 @@ def vehicle(context):
     actions = []
     for executable, name, namespace, optional in NODES:
         is_rv = name == ROAD_VEHICLE
+        overrides = [road_vehicle_overrides(config)] if is_rv else [bag_logger_overrides(config)] if optional else []
         node = Node(
             package=PACKAGE,
             executable=executable,
             name=name,
             namespace="/".join(p for p in (prefix, namespace) if p),
-            parameters=[params, SIM_TIME, road_vehicle_overrides(config)] if is_rv else [params, SIM_TIME],
+            parameters=[params, SIM_TIME, *overrides],
             output="screen",
             **({"condition": bag} if optional else {}),
         )

@@ -140,6 +140,13 @@ class RecordingGates(NamedTuple):
     #: the vehicle's lockstep topics (/clock, the excitations and replies, the battery) the logger leaves out
     unrecorded: tuple[str, ...]
 
+    @property
+    def clock_record(self) -> bool:
+        """``clock_record`` of /road_vehicle and /bag_logger: the logger records /clock from the vehicle's
+        ClockRecords (``topics.CLOCK_RECORD``) instead of a /clock subscription, and the first step waits
+        for it; whenever it records /clock at all."""
+        return self.recorder_window_s > 0.0
+
     def notes(self) -> list[str]:
         """One line for each consequence of the topics left out (empty when the logger records them all)."""
         out = []
@@ -332,7 +339,19 @@ def render_launch_file() -> str:
         '        values["startup_subscribers"] = gates.startup_subscribers',
         '        values["startup_battery_subscribers"] += gates.battery_subscribers',
         '        values["recorder_window"] = gates.recorder_window_s',
+        '        values["clock_record"] = gates.clock_record',
         "    return values",
+        "",
+        "",
+        "def bag_logger_overrides(config):",
+        '    """/bag_logger values regen-suspension up sets: /clock from the vehicle\'s records when it records /clock."""',
+        '    if str(config.get("bag", "false")).lower() != "true":',
+        "        return {}",
+        "    from regen_suspension.bringup import recording_gates",
+        "    from regen_suspension.config import load_yaml",
+        "",
+        '    prefix = config.get("namespace", "").strip().strip("/")',
+        '    return {"clock_record": recording_gates(load_yaml(config["params_file"]), prefix).clock_record}',
         "",
         "",
         "def vehicle(context):",
@@ -348,12 +367,15 @@ def render_launch_file() -> str:
         "    actions = []",
         "    for executable, name, namespace, optional in NODES:",
         "        is_rv = name == ROAD_VEHICLE",
+        "        overrides = (",
+        "            [road_vehicle_overrides(config)] if is_rv else [bag_logger_overrides(config)] if optional else []",
+        "        )",
         "        node = Node(",
         "            package=PACKAGE,",
         "            executable=executable,",
         "            name=name,",
         '            namespace="/".join(p for p in (prefix, namespace) if p),',
-        "            parameters=[params, SIM_TIME, road_vehicle_overrides(config)] if is_rv else [params, SIM_TIME],",
+        "            parameters=[params, SIM_TIME, *overrides],",
         '            output="screen",',
         '            **({"condition": bag} if optional else {}),',
         "        )",

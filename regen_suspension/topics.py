@@ -20,6 +20,8 @@ __all__ = [
     "AXLE_HARDWARE_ID",
     "AXLE_POWER",
     "CLOCK",
+    "CLOCK_RECORD",
+    "CLOCK_RECORD_BY_VEHICLE",
     "CORNERS",
     "CORNER_COMMAND",
     "CORNER_HARDWARE_ID",
@@ -81,6 +83,11 @@ AXLE_POWER = "power"
 # the recorder with ``recorder_window``, subscribes to it by its name relative to the namespace.
 RECORDED = "recorded"
 RECORDED_BY_LOGGER = f"{NODE_BAG_LOGGER}/{RECORDED}"
+# The road vehicle's /clock values for the bag logger of ``up --bag``, a few at a time
+# (regen_suspension_msgs/ClockRecord, hidden): private to the vehicle (``~/_clock_record``); the
+# logger subscribes to it by its name relative to the namespace and writes /clock from it.
+CLOCK_RECORD = "_clock_record"
+CLOCK_RECORD_BY_VEHICLE = f"{NODE_ROAD_VEHICLE}/{CLOCK_RECORD}"
 
 
 def corner_topic(corner: str, name: str) -> str:

@@ -20,7 +20,7 @@ import yaml
 if TYPE_CHECKING:
     from regen_suspension.bags.reader import Bag
 
-__all__ = ["SequenceGapCounter", "dropped_messages"]
+__all__ = ["IndexGapCounter", "SequenceGapCounter", "dropped_messages"]
 
 
 def dropped_messages(bag: Bag) -> dict[str, int] | None:
@@ -109,3 +109,21 @@ class SequenceGapCounter:
                 self.lost += gap
                 return gap
         return sum(self.update(s, publishers) for s in seqs)
+
+
+class IndexGapCounter:
+    """Values lost from a stream of batches that each start at a running index (0, 1, 2, ... per value).
+
+    The road vehicle's ClockRecords for the bag logger number their /clock values so: a record whose
+    ``index`` is beyond the values received so far follows lost ones. A batch seen again (or out of
+    order) loses nothing and adds nothing.
+    """
+
+    def __init__(self) -> None:
+        self.next_index = 0
+
+    def update(self, index: int, count: int) -> int:
+        """A batch of ``count`` values starting at ``index``; returns how many values before it were lost."""
+        lost = max(0, index - self.next_index)
+        self.next_index = max(self.next_index, index + count)
+        return lost

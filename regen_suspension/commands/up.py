@@ -264,7 +264,11 @@ def _overrides(
     if args.dashboard is not None:
         over["/dashboard"] = {"ros__parameters": {"port": args.dashboard}}
     if bag_dir and gates:
-        over[f"{root}/{topics.NODE_BAG_LOGGER}"] = {"ros__parameters": {"output": bag_dir}}
+        # /clock handed to the logger a few values at a time (bringup.RecordingGates.clock_record)
+        over[f"{root}/{topics.NODE_BAG_LOGGER}"] = {
+            "ros__parameters": {"output": bag_dir, "clock_record": gates.clock_record}
+        }
+        rv["clock_record"] = gates.clock_record
         # the first step waits until the logger subscribes too (on the lockstep topics it records), so
         # the bag starts at step 0
         rv["startup_subscribers"] = gates.startup_subscribers

@@ -34,6 +34,7 @@ __all__ = [
     "decode_damper_force",
     "decode_excitation",
     "encode_axle_power",
+    "encode_clock",
     "encode_damper_force",
     "encode_excitation",
     "encode_vehicle_state",
@@ -51,6 +52,15 @@ def _pad_after_string(n: int) -> int:
     # payload offset after sec, nanosec, length (12) + n bytes incl. NUL, + corner byte; align to 8
     end = 12 + n + 1
     return (-end) % 8
+
+
+_CLOCK = struct.Struct("<iI")
+
+
+def encode_clock(ns: int) -> bytes:
+    """The CDR of a ``rosgraph_msgs/Clock`` at ``ns`` nanoseconds (builtin_interfaces/Time: int32 sec,
+    uint32 nanosec), as ``rclpy.serialization`` writes it: the bag logger's /clock from a ClockRecord."""
+    return _ENCAPSULATION + _CLOCK.pack(*divmod(ns, 1_000_000_000))
 
 
 @lru_cache(maxsize=32)

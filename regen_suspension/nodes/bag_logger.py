@@ -17,7 +17,9 @@ it then rides out seconds without CPU instead of milliseconds. Measured at
 Parameters (all read-only after start): ``output`` (bag directory), ``topics``
 (record only these; empty = all), ``exclude`` (never these), ``include_hidden``,
 ``discovery_period_s``, ``max_bag_size_mb``, ``max_bag_duration_s``,
-``chunk_size_kb``, ``queue_depth``, ``status_period_s``, ``ack_period_s``.
+``chunk_size_kb``, ``queue_depth``, ``status_period_s``, ``ack_period_s``, ``clock_record``
+(``up --bag``: /clock from the road vehicle's ClockRecords, a few values a message, instead of a
+/clock subscription; :class:`_ClockRecordSink`).
 
 In a namespace (``-r __ns:=/car1``, ``up --namespace car1``) the logger records only
 the topics under it: one vehicle of a graph that may hold several.
@@ -52,12 +54,14 @@ from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from regen_suspension import topics
-from regen_suspension.bags.drops import SequenceGapCounter
+from regen_suspension.bags.drops import IndexGapCounter, SequenceGapCounter
 from regen_suspension.bags.msgdefs import MessageDefinitionError, import_message_type, message_definition
 from regen_suspension.bags.selection import TopicSelection
 from regen_suspension.bags.writer import INFINITE_DURATION, BagWriter
 from regen_suspension.errors import UserError
+from regen_suspension.nodes._cdr import encode_clock
 from regen_suspension.topics import NODE_BAG_LOGGER
+from regen_suspension_msgs.msg import ClockRecord
 
 __all__ = [
     "BAG_LOGGER_PARAMETERS",
@@ -85,6 +89,7 @@ BAG_LOGGER_PARAMETERS: tuple[str, ...] = (
     "queue_depth",
     "status_period_s",
     "ack_period_s",
+    "clock_record",
 )
 
 # Fast DDS participant profile of the logger process: shared memory with a deep port
@@ -254,6 +259,58 @@ class _Sink:
         return len(datas)
 
 
+class _ClockRecordSink(_Sink):
+    """``/clock`` from the road vehicle's ClockRecords (``clock_record``): each value one /clock message.
+
+    The bytes are those of a /clock publication (:func:`~regen_suspension.nodes._cdr.encode_clock`), the
+    log and publish time the system time at which the vehicle had it due; lost records are counted
+    exactly from the records' running ``index``.
+    """
+
+    def __init__(self, node: BagLoggerNode, topic: str) -> None:
+        super().__init__(node, topic)
+        self.is_clock = True
+        self.index_gaps = IndexGapCounter()
+
+    def __call__(self, *args: Any) -> None:
+        msg, _info = args[0] if len(args) == 1 else args
+        self._write([msg])
+
+    def drain(self, limit: int) -> int:
+        take = self.take
+        if take is None:
+            return 0
+        taken: list[Any] = []
+        while len(taken) < limit:
+            r = take(ClockRecord, False)
+            if r is None:
+                break
+            taken.append(r[0])
+        return self._write(taken) if taken else 0
+
+    def _write(self, records: Sequence[Any]) -> int:
+        writer = self.node.writer
+        if writer is None:
+            return 0
+        datas: list[bytes] = []
+        times: list[int] = []
+        lost = 0
+        for rec in records:
+            lost += self.index_gaps.update(int(rec.index), len(rec.clock_ns))
+            datas += [encode_clock(int(ns)) for ns in rec.clock_ns]
+            times += [int(t) for t in rec.publish_time_ns]
+        if lost:
+            writer.note_dropped(self.topic, lost)
+        try:
+            writer.write_batch(self.topic, times, datas, times)
+        except OSError as exc:
+            self.node.fail(exc)
+            return 0
+        self.count += len(datas)
+        self.node.recorded_clocks(datas)
+        return len(datas)
+
+
 _MIN_PERIOD_S = 0.01  # shorter timer periods only burn CPU (a 0 period would be a busy loop)
 
 
@@ -344,6 +401,9 @@ class BagLoggerNode(Node):
             _check_range("status_period_s", status, _MIN_PERIOD_S, 86400.0, zero_ok=True)
         _check_range("ack_period_s", ack, 1e-6, 3600.0)
         self.ack_period_ns = round(ack * 1e9)
+        self.clock_record = bool(
+            param("clock_record", False, "take /clock from the road vehicle's ~/_clock_record (up --bag sets it)")
+        )
 
         self.writer: BagWriter | None = BagWriter(
             self.output,
@@ -362,6 +422,7 @@ class BagLoggerNode(Node):
         # back-pressure (module docstring): the latest /clock of this namespace's vehicle written to the bag
         self.clock_topic = topics.in_namespace(self.get_namespace(), topics.CLOCK)
         self.recorded_topic = self.resolve_topic_name(f"~/{topics.RECORDED}")
+        self.clock_record_topic = self.resolve_topic_name(topics.CLOCK_RECORD_BY_VEHICLE)
         self._recorded_ns = -1
         self._acked_ns = -(2**62)
         # pass pacing (:meth:`poll`): the wall time of the next pass, the last pass and its recorded /clock
@@ -485,8 +546,8 @@ class BagLoggerNode(Node):
     def _wanted(self, topic: str) -> bool:
         if topic in self.sinks or topic in self._skipped:
             return False
-        if topic == self.recorded_topic:
-            return False  # the logger's own progress, not the graph's data
+        if topic in (self.recorded_topic, self.clock_record_topic):
+            return False  # the logger's own progress and the vehicle's /clock for it, not the graph's data
         return self.selection.records(topic)
 
     def _qos_for(self, topic: str) -> tuple[QoSProfile, list[dict[str, Any]]]:
@@ -528,6 +589,21 @@ class BagLoggerNode(Node):
                 self._skipped.add(topic)
                 continue
             qos, offered = self._qos_for(topic)
+            if self.clock_record and topic == self.clock_topic:
+                # /clock from the road vehicle's records (module docstring): no /clock subscription
+                if self.count_publishers(self.clock_record_topic) == 0:
+                    continue  # come back when the vehicle's record publisher is discovered
+                self.writer.add_topic(topic, typename, offered or None, definition=definition)
+                sink = _ClockRecordSink(self, topic)
+                sub = self.create_subscription(ClockRecord, self.clock_record_topic, sink, qos)
+                self._polled.add(id(sub))
+                sink.take = sub.handle.take_message
+                sink.msg_type = ClockRecord
+                sink.publisher_count = sub.get_publisher_count
+                self.sinks[topic] = sink
+                self._drain_order = sorted(self.sinks.values(), key=lambda k: k.is_clock)
+                self.get_logger().debug(f"recording {topic} from {self.clock_record_topic}")
+                continue
             self.writer.add_topic(topic, typename, offered or None, definition=definition)
             sink = _Sink(self, topic)
             sub = self.create_subscription(msg_type, topic, sink, qos, raw=True)

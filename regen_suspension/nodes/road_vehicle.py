@@ -18,7 +18,10 @@ waits for the bag logger: a step is not started while the sim time is more than
 that window ahead of the last ``/clock`` the logger reports written
 (``bag_logger/recorded``), and the run ends only once the logger has its last
 ``/clock``; a logger that stops answering for ``recorder_timeout`` or leaves the
-graph is no longer waited for (a warning). ``/vehicle/state`` (100 Hz), ``/vehicle/battery``
+graph is no longer waited for (a warning). With ``clock_record`` (``up --bag``) the logger gets the
+``/clock`` values as ClockRecords on ``~/_clock_record``, :data:`CLOCK_RECORD_VALUES` a message and
+at once before any wait and at the end, instead of a ``/clock`` delivery every step; the first step
+also waits for its subscription. ``/vehicle/state`` (100 Hz), ``/vehicle/battery``
 (10 Hz) and ``/diagnostics`` (1 Hz) are decimated by step count (this node owns
 time). At the end of ``duration`` (sim s) it stops stepping and writes the run
 summary (:func:`regen_suspension.plant.run.summarize`) to ``summary_path``
@@ -65,7 +68,7 @@ from regen_suspension.physics.battery import BatteryParams
 from regen_suspension.plant.corner import CALIBRATIONS
 from regen_suspension.plant.lockstep import STARTUP_STEPS, CornerReply, LockstepCoordinator
 from regen_suspension.plant.run import ROAD_CLASSES, VehiclePlant, run_config_from_values
-from regen_suspension_msgs.msg import CornerExcitation, CornerId, DamperForce, Fault, VehicleState
+from regen_suspension_msgs.msg import ClockRecord, CornerExcitation, CornerId, DamperForce, Fault, VehicleState
 
 __all__ = ["LOCAL_SLICE_S", "LOCAL_SLICE_STEPS", "ROAD_VEHICLE_PARAMETERS", "RoadVehicleNode", "main"]
 
@@ -133,6 +136,12 @@ ROAD_VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
         3600.0,
         read_only=True,
     ),
+    ParamSpec(
+        "clock_record",
+        False,
+        "hand /clock to the bag logger a few values at a time on ~/_clock_record (up --bag sets it)",
+        read_only=True,
+    ),
     ParamSpec("exit_on_complete", True, "end the process after a finished run (summary written first)", read_only=True),
     ParamSpec("battery.capacity_ah", _B.capacity_Ah, "48 V battery capacity", "A·h", 0.01, 1e5, read_only=True),
     ParamSpec("battery.initial_soc", _B.initial_soc, "state of charge at start", "-", 0.0, 1.0, read_only=True),
@@ -149,6 +158,12 @@ _SPECS = {s.name: s for s in ROAD_VEHICLE_PARAMETERS}
 # executor's other events: the ECUs' battery messages, services, parameters, the tick timer)
 LOCAL_SLICE_STEPS = 16
 LOCAL_SLICE_S = 0.002
+
+
+#: /clock values a ClockRecord carries at most (20 ms of sim at 2 ms steps; ``recorder_window`` is 0.1 s):
+#: one DDS delivery to the bag logger every 10 steps instead of every step. A record also goes out
+#: whenever the vehicle waits (pace, back-pressure) and at the end of the run.
+CLOCK_RECORD_VALUES = 10
 
 
 def _stamp(msg_stamp: Any, t_s: float) -> None:
@@ -251,6 +266,18 @@ class RoadVehicleNode(Node):
                     durability=DurabilityPolicy.TRANSIENT_LOCAL,
                 ),
             )
+        # /clock for the bag logger of up --bag, a few values a record (topics.CLOCK_RECORD): the logger
+        # then does not subscribe to /clock, which nothing else of the vehicle reads (docs/performance.md)
+        self.pub_clock_record = None
+        self._record_clock_ns: list[int] = []
+        self._record_wall_ns: list[int] = []
+        self._record_index = 0
+        if p["clock_record"]:
+            self.pub_clock_record = self.create_publisher(
+                ClockRecord,
+                f"~/{topics.CLOCK_RECORD}",
+                QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE),
+            )
         self.pub_batt = self.create_publisher(
             BatteryState, topics.in_namespace(ns, topics.VEHICLE_BATTERY), reliable_qos()
         )
@@ -318,6 +345,8 @@ class RoadVehicleNode(Node):
             # The ECUs must hear the battery from step 0 on (a full battery switches
             # their corners to the dissipative load at the first battery message).
             ecus_ready = self.pub_batt.get_subscription_count() >= self.params["startup_battery_subscribers"]
+            if self.pub_clock_record is not None:  # ... and the bag logger its /clock from step 0
+                ecus_ready = ecus_ready and self.pub_clock_record.get_subscription_count() > 0
             if all(present) and ecus_ready:
                 if not hasattr(self, "_all_present_at"):
                     self._all_present_at = now
@@ -392,11 +421,29 @@ class RoadVehicleNode(Node):
         pace = self.params["pace"]
         return self.wall_start + self.plant.k * self.dt / pace if pace > 0 else 0.0
 
-    def _publish_clock(self) -> None:
+    def _publish_clock(self, flush: bool = False) -> None:
+        """/clock = the plant's time, to its readers and (``clock_record``) into the bag logger's record;
+        ``flush``: send the record now (the vehicle is about to wait, or the run ends)."""
         out = self._clock_out
         if out.ready():  # the message is filled only while someone listens
             _stamp(self._clock_msg.clock, self.plant.time_s)
             out.pub.publish(self._clock_msg)
+        if self.pub_clock_record is not None:
+            self._record_clock_ns.append(round(self.plant.time_s * 1e9))  # as _stamp
+            self._record_wall_ns.append(time.time_ns())
+            if flush or len(self._record_clock_ns) >= CLOCK_RECORD_VALUES:
+                self._flush_clock_record()
+
+    def _flush_clock_record(self) -> None:
+        """Send the /clock values not sent yet as one ClockRecord."""
+        if self.pub_clock_record is None or not self._record_clock_ns:
+            return
+        msg = ClockRecord(
+            index=self._record_index, clock_ns=self._record_clock_ns, publish_time_ns=self._record_wall_ns
+        )
+        self.pub_clock_record.publish(msg)
+        self._record_index += len(self._record_clock_ns)
+        self._record_clock_ns, self._record_wall_ns = [], []
 
     def _publish_step(self, now: float) -> None:
         self._publish_due = False
@@ -526,10 +573,10 @@ class RoadVehicleNode(Node):
             self._update_rtf(now)
             self._publish_diagnostics()
         if done:
-            self._publish_clock()
+            self._publish_clock(flush=True)
             self._finish_run()
         elif paced or held:
-            self._publish_clock()
+            self._publish_clock(flush=True)
             self._publish_due = True
 
     def _update_rtf(self, now: float) -> None:
@@ -712,8 +759,15 @@ class RoadVehicleNode(Node):
         tmp.replace(path)
 
     def finish(self) -> None:
-        """At shutdown: the partial summary if the run did not complete."""
+        """At shutdown: the partial summary if the run did not complete (and the last /clock values to the bag)."""
         self.write_summary()
+        try:
+            self._flush_clock_record()
+        except Exception as exc:  # a context already shut down: the values are lost with it
+            from regen_suspension.nodes._runtime import is_shutdown_error
+
+            if not is_shutdown_error(exc):
+                raise
 
 
 def main(args: list[str] | None = None) -> int:

@@ -56,6 +56,13 @@ def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path) -
             gaps = int(s[-1] - s[0] + 1 - s.size)
             assert gaps == dropped.get(topic, 0), (topic, gaps, dropped)  # every loss is reported
             assert gaps <= 0.25 * steps  # losses only under CPU starvation of the shared machine
+        # /clock comes to the logger in the road vehicle's ClockRecords (clock_record): every value of the
+        # run, t_0 .. t_N, once and in log-time order, as the bytes /clock carries
+        clock = b.read_fields(T.CLOCK, ["clock.sec", "clock.nanosec"])
+        clock_ns = clock["clock.sec"].astype(np.int64) * 1_000_000_000 + clock["clock.nanosec"].astype(np.int64)
+        dt_ns = round(summary["extra"]["config"]["dt_s"] * 1e9)
+        assert np.array_equal(clock_ns, np.arange(steps + 1, dtype=np.int64) * dt_ns) or dropped.get(T.CLOCK)
+        assert b.topics[T.CLOCK].type == "rosgraph_msgs/msg/Clock" and "reliable" in b.topics[T.CLOCK].qos
     r = procs.start([CLI, "analyze", str(bag), "--out", str(tmp_path / "a"), "--json", str(tmp_path / "a.json")])
     _, err = r.communicate(timeout=120)
     assert r.returncode == 0, err

@@ -11,7 +11,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
 from regen_suspension.bags.cdr import decode_fields
-from regen_suspension.bags.drops import SequenceGapCounter
+from regen_suspension.bags.drops import IndexGapCounter, SequenceGapCounter
 from regen_suspension.bags.export import bag_info, export_topics
 from regen_suspension.bags.mcap_file import BagFormatError, McapFile
 from regen_suspension.bags.reader import Bag
@@ -162,6 +162,16 @@ def test_sequence_gap_counter() -> None:
     for s, pubs in [(1, 1), (2, 1), (40, 2), (3, 2), (41, 2)]:
         g3.update(s, pubs)
     assert g3.lost == 0
+
+
+def test_index_gap_counter_counts_the_values_of_lost_clock_records() -> None:
+    """The road vehicle's ClockRecords (10 /clock values each, a running index): a lost record is 10 lost values."""
+    g = IndexGapCounter()
+    assert [g.update(i, n) for i, n in [(0, 10), (10, 10), (30, 10), (40, 3)]] == [0, 0, 10, 0]
+    assert g.next_index == 43
+    assert g.update(40, 3) == 0 and g.update(0, 10) == 0  # seen again: nothing lost, nothing added
+    assert g.update(43, 1) == 0 and g.update(50, 0) == 6 and g.next_index == 50
+    assert IndexGapCounter().update(5, 1) == 5  # the first values of the run lost
 
 
 def test_update_many_counts_what_the_per_message_updates_count() -> None:

@@ -9,6 +9,7 @@ from regen_suspension.nodes._cdr import (
     decode_damper_force,
     decode_excitation,
     encode_axle_power,
+    encode_clock,
     encode_damper_force,
     encode_excitation,
     encode_vehicle_state,
@@ -144,3 +145,15 @@ def test_axle_power_matches_rclpy(frame_id: str, axle: int, ids: tuple[int, int]
     mine = encode_axle_power(12, 980_000_000, frame_id, (axle, *ids), values, (2, 3), dissipative, (0, 132))
     assert deserialize_message(mine, AxlePower) == m
     assert len(mine) == len(serialize_message(m))
+
+
+@pytest.mark.parametrize("ns", [0, 2_000_000, 999_999_999, 1_000_000_000, 59_998_000_000, 1_798_155_581_401_093_208])
+def test_clock_matches_rclpy(ns: int) -> None:
+    """The bag logger's /clock from a ClockRecord is the bytes the road vehicle's /clock publisher sends."""
+    from rosgraph_msgs.msg import Clock
+
+    m = Clock()
+    m.clock.sec, m.clock.nanosec = divmod(ns, 1_000_000_000)
+    assert encode_clock(ns) == bytes(serialize_message(m))
+    back = deserialize_message(encode_clock(ns), Clock)
+    assert back.clock.sec * 1_000_000_000 + back.clock.nanosec == ns

@@ -228,6 +228,12 @@ def test_road_vehicle_gets_the_values_and_gates_up_sets(
     )
     if logger:
         assert got["startup_subscribers"] == 1 and got["recorder_window"] == 0.0
+    # the logger's end of the ClockRecord hand-over, as up sets it
+    logger_got = module.bag_logger_overrides(
+        {**config, "bag": "true" if bag else "false", "params_file": str(params_file)}
+    )
+    logger_want = want.get(f"/{prefix}/bag_logger" if prefix else "/bag_logger", {}).get("ros__parameters", {})
+    assert logger_got == {k: v for k, v in logger_want.items() if k != "output"}  # the launch has no output
     assert got == want[f"/{prefix}/road_vehicle" if prefix else "/road_vehicle"]["ros__parameters"]
     assert {type(v) for k, v in got.items() if k in ("speed_kmh", "duration", "pace")} <= {float}
 

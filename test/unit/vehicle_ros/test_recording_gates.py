@@ -59,7 +59,7 @@ def test_a_bad_selection_is_refused_naming_the_parameter(values: dict[str, objec
 def test_the_shipped_logger_records_every_lockstep_topic_so_every_gate_waits_for_it() -> None:
     gates = bringup.recording_gates(load_yaml(REPO / "config" / "nodes.yaml"))
     assert gates == bringup.RecordingGates(2, 1, bringup.RECORDER_WINDOW_S, ())
-    assert gates.notes() == []
+    assert gates.notes() == [] and gates.clock_record  # /clock from the vehicle's ClockRecords
     assert bringup.recording_gates({}, "car1", in_process_corners=True) == gates
 
 
@@ -78,7 +78,7 @@ def test_left_out_replies_matter_only_to_in_process_corners() -> None:
 
 def test_no_clock_in_the_bag_means_no_back_pressure() -> None:
     gates = bringup.recording_gates({"/**": {"ros__parameters": {"exclude": ["/car1/clock"]}}}, "car1")
-    assert gates.recorder_window_s == 0.0 and gates.unrecorded == ("/car1/clock",)
+    assert gates.recorder_window_s == 0.0 and gates.unrecorded == ("/car1/clock",) and not gates.clock_record
     assert gates.startup_subscribers == 2
     assert any("held back" in n for n in gates.notes())
 
@@ -96,11 +96,14 @@ def test_up_writes_the_gates_of_the_users_logger_section() -> None:
     rv = default["/road_vehicle"]["ros__parameters"]
     assert rv["startup_subscribers"] == 2 and rv["recorder_window"] == bringup.RECORDER_WINDOW_S
     assert rv["startup_battery_subscribers"] == len(topics.AXLES) + 2  # the ECUs, up's monitor, the logger
+    # both ends of the ClockRecord hand-over, or neither
+    assert rv["clock_record"] is True and default["/bag_logger"]["ros__parameters"]["clock_record"] is True
     few = _overrides(opts, summary, "b", params=_logger(topics=["/vehicle/state"]))
     rv = few["/road_vehicle"]["ros__parameters"]
     assert rv["startup_subscribers"] == 1 and rv["recorder_window"] == 0.0
     assert rv["startup_battery_subscribers"] == len(topics.AXLES) + 1
-    assert few["/bag_logger"]["ros__parameters"] == {"output": "b"}
+    assert few["/bag_logger"]["ros__parameters"] == {"output": "b", "clock_record": False}
+    assert rv["clock_record"] is False
 
 
 def test_up_refuses_a_logger_selection_that_is_not_a_list_before_starting_anything(
