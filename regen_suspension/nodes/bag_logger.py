@@ -246,6 +246,12 @@ class _Sink:
         log_times = [i.get("received_timestamp") or now for i in infos]
         pub_times = [i.get("source_timestamp") or 0 for i in infos]
         lost = self.gaps.update_many([i.get("publication_sequence_number") for i in infos], self.publishers)
+        return self._commit(writer, datas, log_times, pub_times, lost)
+
+    def _commit(
+        self, writer: BagWriter, datas: list[bytes], log_times: list[int], pub_times: list[int], lost: int
+    ) -> int:
+        """Write one block of this topic's messages (``lost`` found missing before them); returns how many."""
         if lost:
             writer.note_dropped(self.topic, lost)
         try:
@@ -299,16 +305,7 @@ class _ClockRecordSink(_Sink):
             lost += self.index_gaps.update(int(rec.index), len(rec.clock_ns))
             datas += [encode_clock(int(ns)) for ns in rec.clock_ns]
             times += [int(t) for t in rec.publish_time_ns]
-        if lost:
-            writer.note_dropped(self.topic, lost)
-        try:
-            writer.write_batch(self.topic, times, datas, times)
-        except OSError as exc:
-            self.node.fail(exc)
-            return 0
-        self.count += len(datas)
-        self.node.recorded_clocks(datas)
-        return len(datas)
+        return self._commit(writer, datas, times, times, lost)
 
 
 _MIN_PERIOD_S = 0.01  # shorter timer periods only burn CPU (a 0 period would be a busy loop)
