@@ -60,11 +60,7 @@ def road_vehicle_overrides(config):
         # ... and for the bag logger on the lockstep topics it records (its topics/exclude in
         # params_file), so the bag starts at step 0; the vehicle never runs further ahead of the
         # /clock the logger wrote than recorder_window (back-pressure)
-        from regen_suspension.bringup import recording_gates
-        from regen_suspension.config import load_yaml
-
-        prefix = config.get("namespace", "").strip().strip("/")
-        gates = recording_gates(load_yaml(config["params_file"]), prefix)
+        gates = recording_gates(config)
         values["startup_subscribers"] = gates.startup_subscribers
         values["startup_battery_subscribers"] += gates.battery_subscribers
         values["recorder_window"] = gates.recorder_window_s
@@ -76,11 +72,16 @@ def bag_logger_overrides(config):
     """/bag_logger values regen-suspension up sets: /clock from the vehicle's records when it records /clock."""
     if str(config.get("bag", "false")).lower() != "true":
         return {}
-    from regen_suspension.bringup import recording_gates
+    return {"clock_record": recording_gates(config).clock_record}
+
+
+def recording_gates(config):
+    """What the vehicle waits for from the bag logger, by the logger's topics/exclude in params_file (as up)."""
+    from regen_suspension.bringup import recording_gates as gates_of
     from regen_suspension.config import load_yaml
 
     prefix = config.get("namespace", "").strip().strip("/")
-    return {"clock_record": recording_gates(load_yaml(config["params_file"]), prefix).clock_record}
+    return gates_of(load_yaml(config["params_file"]), prefix)
 
 
 def vehicle(context):

@@ -23,7 +23,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from regen_suspension import topics
 from regen_suspension.commands.args import (
@@ -34,6 +34,9 @@ from regen_suspension.commands.args import (
     positive_float,
 )
 from regen_suspension.faults import FAULT_NAMES
+
+if TYPE_CHECKING:
+    from regen_suspension.bringup import RecordingGates
 
 __all__ = ["UpOptions", "add_up_arguments", "format_summary", "register", "run", "run_up"]
 
@@ -230,15 +233,17 @@ def _overrides(
     bag_dir: str | None,
     prefix: str = "",
     monitor: bool = True,
-    params: Mapping[str, Any] | None = None,
+    gates: RecordingGates | None = None,
 ) -> dict[str, Any]:
     """The parameter file ``up`` writes after the user's: start-up gates, options, output paths
     (node sections under the vehicle namespace ``prefix``; ``monitor``: up's own monitor subscribes to the
-    battery, a launch file has none; ``params``: the user's parameter file, whose bag logger section
-    decides which lockstep topics the logger records, :func:`regen_suspension.bringup.recording_gates`)."""
-    from regen_suspension.bringup import recording_gates
+    battery, a launch file has none; ``gates``: what the vehicle waits for from the bag logger, from the
+    user's parameter file by :func:`regen_suspension.bringup.recording_gates`; with ``bag_dir`` and no
+    ``gates``, those of a logger that records every topic)."""
+    if bag_dir and gates is None:
+        from regen_suspension.bringup import recording_gates
 
-    gates = recording_gates(params or {}, prefix, in_process_corners=bool(args.single_process)) if bag_dir else None
+        gates = recording_gates({}, prefix, in_process_corners=bool(args.single_process))
     rv: dict[str, Any] = {"summary_path": str(summary_path)}
     for opt, name in _RV_OPTIONS.items():
         v = getattr(args, opt, None)
@@ -563,12 +568,12 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     rv = _road_vehicle_values(args, params)
     if args.bag and not bag_logger_available():
         raise UserError("--bag: the bag_logger node is not available in this installation")
-    gate_notes: list[str] = []
+    gates = None
     if args.bag:
         from regen_suspension.bringup import recording_gates
 
         try:  # the logger's topics/exclude decide what the vehicle waits for (and a bad one stops here)
-            gate_notes = recording_gates(params, prefix, in_process_corners=bool(args.single_process)).notes()
+            gates = recording_gates(params, prefix, in_process_corners=bool(args.single_process))
         except UserError as exc:
             raise UserError(f"{params_file}: {topics.NODE_BAG_LOGGER}: {exc}") from None
     claim = None
@@ -589,8 +594,8 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     import yaml
 
     over_path = run_dir / "overrides.yaml"
-    overrides = _overrides(args, summary_path, bag_dir, prefix, params=params)
-    for line in gate_notes:
+    overrides = _overrides(args, summary_path, bag_dir, prefix, gates=gates)
+    for line in gates.notes() if gates else []:
         print(f"regen-suspension up: --bag: {line}", file=sys.stderr, flush=True)
     over_path.write_text(yaml.safe_dump(overrides))
     if prefix:

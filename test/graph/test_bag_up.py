@@ -134,4 +134,9 @@ def test_up_bag_recording_a_few_topics_starts_at_once_with_every_corner(procs: P
     assert "note" not in extra["uncertainty"], extra["uncertainty"]  # the band from the monitor instead
     with Bag(bag) as b:
         assert set(b.topics) == {T.VEHICLE_STATE, T.FAULTS}, b.topics  # what it was told to record
-        assert b.read_fields(T.VEHICLE_STATE, ["header.stamp.sec"])["header.stamp.sec"].size >= 250  # 100 Hz
+        # the 100 Hz states without a gap to the end of the 3-s run (the first step did not wait for the
+        # logger, so it may have matched a few states late)
+        st = b.read_fields(T.VEHICLE_STATE, ["header.stamp.sec", "header.stamp.nanosec"])
+        t = st["header.stamp.sec"] + 1e-9 * st["header.stamp.nanosec"]
+        end_s = summary["steps"] * extra["config"]["dt_s"]
+        assert np.allclose(np.diff(t), 0.01) and end_s - 0.021 <= t[-1] <= end_s + 1e-9, (t[:3], t[-3:], end_s)

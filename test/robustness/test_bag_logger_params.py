@@ -174,3 +174,57 @@ def test_disk_full_in_a_recording_pass_stops_with_one_error(tmp_path: Path, monk
     node.finish()
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)
+
+
+def test_clock_records_become_clock_messages_and_a_lost_record_is_counted(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``clock_record``: the road vehicle's ClockRecords are written as /clock, value by value (its bytes
+    rclpy's, its log time the time it was due); a record that never came counts its values as lost, and
+    the recorded sim time the logger acknowledges is the latest value written."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import deserialize_message
+    from rosgraph_msgs.msg import Clock
+
+    from regen_suspension import topics
+    from regen_suspension.bags.drops import dropped_messages
+    from regen_suspension.bags.reader import Bag
+    from regen_suspension.nodes.bag_logger import BagLoggerNode, _ClockRecordSink
+    from regen_suspension_msgs.msg import ClockRecord
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ctx = rclpy.Context()
+    rclpy.init(args=[], context=ctx)
+    bag = tmp_path / "bag"
+    node = BagLoggerNode(
+        context=ctx, parameter_overrides=[Parameter("output", value=str(bag)), Parameter("clock_record", value=True)]
+    )
+    assert node.writer is not None and node.clock_record
+    node.writer.add_topic(topics.CLOCK, "rosgraph_msgs/msg/Clock")
+    dt, wall0 = 2_000_000, 1_798_000_000_000_000_000
+
+    def record(index: int, n: int) -> ClockRecord:
+        ks = range(index, index + n)
+        return ClockRecord(index=index, clock_ns=[k * dt for k in ks], publish_time_ns=[wall0 + k * 1000 for k in ks])
+
+    held: list[tuple[ClockRecord, dict[str, int]]] = [
+        (record(0, 10), {}),
+        (record(20, 10), {}),
+    ]  # the record of values 10..19 was lost
+    sink = _ClockRecordSink(node, topics.CLOCK)
+    sink.take = lambda _type, _raw: held.pop(0) if held else None
+    node.sinks[topics.CLOCK] = sink
+    node._drain_order = [sink]
+    node.drain()
+    sink(record(30, 3), {})  # the subscription callback's path: the same write
+    assert node._recorded_ns == 32 * dt
+    node.finish()
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+    with Bag(bag) as b:
+        got = [(t, deserialize_message(data, Clock).clock) for _, t, _, data in b.messages([topics.CLOCK])]
+        assert (dropped_messages(b) or {}).get(topics.CLOCK) == 10
+    want = [*range(0, 10), *range(20, 33)]
+    assert [c.sec * 1_000_000_000 + c.nanosec for _, c in got] == [k * dt for k in want]
+    assert [t for t, _ in got] == [wall0 + k * 1000 for k in want]

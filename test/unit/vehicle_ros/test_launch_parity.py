@@ -222,7 +222,8 @@ def test_road_vehicle_gets_the_values_and_gates_up_sets(
     prefix = config.get("namespace", "")
     # the same gates as up, less the subscriber up adds itself (its monitor): a launch has none
     opts = UpOptions(**options, bag="b" if bag else None)
-    want = _overrides(opts, summary, "b" if bag else None, prefix, monitor=False, params=params)
+    gates = bringup.recording_gates(params, prefix) if bag else None
+    want = _overrides(opts, summary, "b" if bag else None, prefix, monitor=False, gates=gates)
     got = module.road_vehicle_overrides(
         {**config, "bag": "true" if bag else "false", "summary_path": str(summary), "params_file": str(params_file)}
     )

@@ -92,13 +92,14 @@ def test_a_logger_of_a_few_topics_gates_nothing() -> None:
 def test_up_writes_the_gates_of_the_users_logger_section() -> None:
     opts = UpOptions(bag="b", duration=1.0)
     summary = Path("/tmp/run/summary.json")
-    default = _overrides(opts, summary, "b", params=load_yaml(REPO / "config" / "nodes.yaml"))
+    default = _overrides(opts, summary, "b", gates=bringup.recording_gates(load_yaml(REPO / "config" / "nodes.yaml")))
+    assert _overrides(opts, summary, "b") == default  # no gates given: a logger that records everything
     rv = default["/road_vehicle"]["ros__parameters"]
     assert rv["startup_subscribers"] == 2 and rv["recorder_window"] == bringup.RECORDER_WINDOW_S
     assert rv["startup_battery_subscribers"] == len(topics.AXLES) + 2  # the ECUs, up's monitor, the logger
     # both ends of the ClockRecord hand-over, or neither
     assert rv["clock_record"] is True and default["/bag_logger"]["ros__parameters"]["clock_record"] is True
-    few = _overrides(opts, summary, "b", params=_logger(topics=["/vehicle/state"]))
+    few = _overrides(opts, summary, "b", gates=bringup.recording_gates(_logger(topics=["/vehicle/state"])))
     rv = few["/road_vehicle"]["ros__parameters"]
     assert rv["startup_subscribers"] == 1 and rv["recorder_window"] == 0.0
     assert rv["startup_battery_subscribers"] == len(topics.AXLES) + 1
