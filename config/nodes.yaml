@@ -45,6 +45,7 @@
     recorder_window: 0.0                # [s sim] ahead of the bag logger's recorded /clock (`up --bag` sets 0.1)
     recorder_timeout: 10.0              # [s wall] without logger progress, then it is no longer waited for
     clock_record: false                 # /clock to the bag logger in ClockRecords (`up --bag` sets true)
+    lockstep_record: false              # ... with the excitations and replies (`up --bag` sets true)
     failsafe.calibration: prototype     # corner model (bridge off) for fail-safe loss damping
     dissipative_on_full: true           # §2.1.2: full battery -> DC power to the dissipative load
     state_rate_hz: 100.0                # [Hz] /vehicle/state

@@ -65,6 +65,7 @@ def road_vehicle_overrides(config):
         values["startup_battery_subscribers"] += gates.battery_subscribers
         values["recorder_window"] = gates.recorder_window_s
         values["clock_record"] = gates.clock_record
+        values["lockstep_record"] = gates.lockstep_record
     return values
 
 
@@ -72,7 +73,8 @@ def bag_logger_overrides(config):
     """/bag_logger values regen-suspension up sets: /clock from the vehicle's records when it records /clock."""
     if str(config.get("bag", "false")).lower() != "true":
         return {}
-    return {"clock_record": recording_gates(config).clock_record}
+    gates = recording_gates(config)
+    return {"clock_record": gates.clock_record, "lockstep_record": gates.lockstep_record}
 
 
 def recording_gates(config):

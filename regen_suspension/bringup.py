@@ -129,8 +129,9 @@ class RecordingGates(NamedTuple):
     leaves out would hold the first step for ``startup_timeout`` and then start the corners as lost.
     """
 
-    #: /road_vehicle ``startup_subscribers``: 2 when the logger records every excitation (and, with
-    #: in-process corners, every reply) from step 0, else 1
+    #: /road_vehicle ``startup_subscribers``: 2 when the logger subscribes to every excitation (and,
+    #: with in-process corners, every reply) to record them from step 0, else 1 (with
+    #: ``lockstep_record`` the first step waits for its ClockRecord subscription instead)
     startup_subscribers: int
     #: subscribers of /vehicle/battery the logger adds to ``startup_battery_subscribers`` (0 or 1)
     battery_subscribers: int
@@ -139,6 +140,10 @@ class RecordingGates(NamedTuple):
     recorder_window_s: float
     #: the vehicle's lockstep topics (/clock, the excitations and replies, the battery) the logger leaves out
     unrecorded: tuple[str, ...]
+    #: ``lockstep_record`` of /road_vehicle and /bag_logger: the vehicle's ClockRecords also carry the
+    #: excitations and replies (the logger records some of them, /clock too, and the corners run in
+    #: their own processes); the logger then subscribes to none of the eight
+    lockstep_record: bool = False
 
     @property
     def clock_record(self) -> bool:
@@ -152,7 +157,7 @@ class RecordingGates(NamedTuple):
         out = []
         if self.unrecorded:
             out.append(f"the bag logger does not record {', '.join(self.unrecorded)} (its topics/exclude)")
-        if self.startup_subscribers < 2:
+        if self.startup_subscribers < 2 and not self.lockstep_record:
             out.append("the first step does not wait for the logger: its recording of the lockstep may start late")
         if self.recorder_window_s <= 0.0:
             out.append("no /clock in the bag: the vehicle is not held back for the logger (losses are counted)")
@@ -190,11 +195,17 @@ def recording_gates(params: Mapping[Any, Any], prefix: str = "", in_process_corn
     clock, battery = name(topics.CLOCK), name(topics.VEHICLE_BATTERY)
     unrecorded = sel.left_out([clock, *excitations, *replies, battery])
     gated = excitations + (replies if in_process_corners else [])
+    # the excitations and replies in the vehicle's records (docs/performance.md, change 17): with /clock
+    # in records and the replies arriving at the vehicle as bytes (corners in their own processes)
+    lockstep = (
+        clock not in unrecorded and not in_process_corners and any(t not in unrecorded for t in excitations + replies)
+    )
     return RecordingGates(
-        startup_subscribers=1 if any(t in unrecorded for t in gated) else 2,
+        startup_subscribers=1 if lockstep or any(t in unrecorded for t in gated) else 2,
         battery_subscribers=0 if battery in unrecorded else 1,
         recorder_window_s=0.0 if clock in unrecorded else RECORDER_WINDOW_S,
         unrecorded=unrecorded,
+        lockstep_record=lockstep,
     )
 
 
@@ -336,6 +347,7 @@ def render_launch_file() -> str:
         '        values["startup_battery_subscribers"] += gates.battery_subscribers',
         '        values["recorder_window"] = gates.recorder_window_s',
         '        values["clock_record"] = gates.clock_record',
+        '        values["lockstep_record"] = gates.lockstep_record',
         "    return values",
         "",
         "",
@@ -343,7 +355,8 @@ def render_launch_file() -> str:
         '    """/bag_logger values regen-suspension up sets: /clock from the vehicle\'s records when it records /clock."""',
         '    if str(config.get("bag", "false")).lower() != "true":',
         "        return {}",
-        '    return {"clock_record": recording_gates(config).clock_record}',
+        "    gates = recording_gates(config)",
+        '    return {"clock_record": gates.clock_record, "lockstep_record": gates.lockstep_record}',
         "",
         "",
         "def recording_gates(config):",

@@ -271,9 +271,15 @@ def _overrides(
     if bag_dir and gates:
         # /clock handed to the logger a few values at a time (bringup.RecordingGates.clock_record)
         over[f"{root}/{topics.NODE_BAG_LOGGER}"] = {
-            "ros__parameters": {"output": bag_dir, "clock_record": gates.clock_record}
+            "ros__parameters": {
+                "output": bag_dir,
+                "clock_record": gates.clock_record,
+                # ... and the excitations and replies with it (separate processes)
+                "lockstep_record": gates.lockstep_record,
+            }
         }
         rv["clock_record"] = gates.clock_record
+        rv["lockstep_record"] = gates.lockstep_record
         # the first step waits until the logger subscribes too (on the lockstep topics it records), so
         # the bag starts at step 0
         rv["startup_subscribers"] = gates.startup_subscribers

@@ -19,7 +19,9 @@ Parameters (all read-only after start): ``output`` (bag directory), ``topics``
 ``discovery_period_s``, ``max_bag_size_mb``, ``max_bag_duration_s``,
 ``chunk_size_kb``, ``queue_depth``, ``status_period_s``, ``ack_period_s``, ``clock_record``
 (``up --bag``: /clock from the road vehicle's ClockRecords, a few values a message, instead of a
-/clock subscription; :class:`_ClockRecordSink`).
+/clock subscription; :class:`_ClockRecordSink`), ``lockstep_record`` (``up --bag`` with the corners in
+their own processes: the four excitations and the four damper_force replies from those records too,
+the same bytes, instead of eight subscriptions of their own).
 
 In a namespace (``-r __ns:=/car1``, ``up --namespace car1``) the logger records only
 the topics under it: one vehicle of a graph that may hold several.
@@ -90,6 +92,7 @@ BAG_LOGGER_PARAMETERS: tuple[str, ...] = (
     "status_period_s",
     "ack_period_s",
     "clock_record",
+    "lockstep_record",
 )
 
 # Fast DDS participant profile of the logger process: shared memory with a deep port
@@ -277,6 +280,8 @@ class _ClockRecordSink(_Sink):
         super().__init__(node, topic)
         self.is_clock = True
         self.index_gaps = IndexGapCounter()
+        # lockstep_record: the carried messages' losses per topic t (ClockRecord.msg), from message_index
+        self.message_gaps = [IndexGapCounter() for _ in node.lockstep_topics]
 
     def __call__(self, *args: Any) -> None:
         msg, _info = args[0] if len(args) == 1 else args
@@ -301,12 +306,40 @@ class _ClockRecordSink(_Sink):
         datas: list[bytes] = []
         times: list[int] = []
         lost = 0
+        n_topics = len(self.message_gaps)
+        carried: list[tuple[list[bytes], list[int]]] = [([], []) for _ in range(n_topics)]
+        carried_lost = [0] * n_topics
         for rec in records:
             lost += self.index_gaps.update(int(rec.index), len(rec.clock_ns))
             datas += [encode_clock(int(ns)) for ns in rec.clock_ns]
             times += [int(t) for t in rec.publish_time_ns]
-        return self._commit(writer, datas, times, times, lost)
+            if len(rec.message_index) == n_topics:  # lockstep messages carried (ClockRecord.msg)
+                data = memoryview(bytes(rec.message_data))
+                counts = [0] * n_topics
+                start = 0
+                for t, size, stamp in zip(rec.message_topic, rec.message_size, rec.message_time_ns, strict=True):
+                    end = start + size
+                    box = carried[t]
+                    box[0].append(data[start:end].tobytes())
+                    box[1].append(int(stamp))
+                    counts[t] += 1
+                    start = end
+                for t, gaps in enumerate(self.message_gaps):
+                    carried_lost[t] += gaps.update(int(rec.message_index[t]), counts[t])
+        n = 0
+        for t, (t_datas, t_times) in enumerate(carried):
+            if not (t_datas or carried_lost[t]):
+                continue
+            sink = self.node.lockstep_sink(t)
+            if sink is not None:
+                n += sink._commit(writer, t_datas, t_times, t_times, carried_lost[t]) if t_datas else 0
+                if not t_datas:
+                    writer.note_dropped(sink.topic, carried_lost[t])
+        return n + self._commit(writer, datas, times, times, lost)
 
+
+#: the message types of a ClockRecord's carried topics: excitations (t = 0..3), replies (t = 4..7)
+_LOCKSTEP_TYPES = ("regen_suspension_msgs/msg/CornerExcitation", "regen_suspension_msgs/msg/DamperForce")
 
 _MIN_PERIOD_S = 0.01  # shorter timer periods only burn CPU (a 0 period would be a busy loop)
 
@@ -401,6 +434,16 @@ class BagLoggerNode(Node):
         self.clock_record = bool(
             param("clock_record", False, "take /clock from the road vehicle's ~/_clock_record (up --bag sets it)")
         )
+        self.lockstep_record = bool(
+            param(
+                "lockstep_record",
+                False,
+                "take the excitations and damper_force replies from the road vehicle's records too "
+                "(needs clock_record; up --bag sets it)",
+            )
+        )
+        if self.lockstep_record and not self.clock_record:
+            raise UserError("parameter lockstep_record: needs clock_record true")
 
         self.writer: BagWriter | None = BagWriter(
             self.output,
@@ -420,6 +463,13 @@ class BagLoggerNode(Node):
         self.clock_topic = topics.in_namespace(self.get_namespace(), topics.CLOCK)
         self.recorded_topic = self.resolve_topic_name(f"~/{topics.RECORDED}")
         self.clock_record_topic = self.resolve_topic_name(topics.CLOCK_RECORD_BY_VEHICLE)
+        # topic t of a ClockRecord's carried messages (ClockRecord.msg): excitations, then replies
+        ns = self.get_namespace()
+        self.lockstep_topics = tuple(
+            topics.in_namespace(ns, topics.corner_topic(c, kind))
+            for kind in (topics.EXCITATION, topics.DAMPER_FORCE)
+            for c in topics.CORNERS
+        )
         self._recorded_ns = -1
         self._acked_ns = -(2**62)
         # pass pacing (:meth:`poll`): the wall time of the next pass, the last pass and its recorded /clock
@@ -601,6 +651,10 @@ class BagLoggerNode(Node):
                 self._drain_order = sorted(self.sinks.values(), key=lambda k: k.is_clock)
                 self.get_logger().debug(f"recording {topic} from {self.clock_record_topic}")
                 continue
+            if self.lockstep_record and topic in self.lockstep_topics:
+                # written from the vehicle's records (_ClockRecordSink): no subscription of its own
+                self._adopt(topic, typename, offered, definition)
+                continue
             self.writer.add_topic(topic, typename, offered or None, definition=definition)
             sink = _Sink(self, topic)
             sub = self.create_subscription(msg_type, topic, sink, qos, raw=True)
@@ -612,6 +666,27 @@ class BagLoggerNode(Node):
             self.sinks[topic] = sink
             self._drain_order = sorted(self.sinks.values(), key=lambda k: k.is_clock)
             self.get_logger().debug(f"recording {topic} ({typename})")
+
+    def _adopt(self, topic: str, typename: str, offered: list[dict[str, Any]], definition: tuple[str, str]) -> _Sink:
+        """A topic whose messages come in the vehicle's records (``lockstep_record``): in the bag, no subscription."""
+        assert self.writer is not None
+        self.writer.add_topic(topic, typename, offered or None, definition=definition)
+        sink = _Sink(self, topic)  # take None: drain() finds nothing; _ClockRecordSink commits its messages
+        self.sinks[topic] = sink
+        self._drain_order = sorted(self.sinks.values(), key=lambda k: k.is_clock)
+        self.get_logger().debug(f"recording {topic} from {self.clock_record_topic}")
+        return sink
+
+    def lockstep_sink(self, t: int) -> _Sink | None:
+        """The sink of topic t of the vehicle's records (adopted now if discovery has not seen it yet);
+        None when this logger does not record it (``topics``/``exclude``)."""
+        topic = self.lockstep_topics[t]
+        sink = self.sinks.get(topic)
+        if sink is not None or self.writer is None or not self.selection.records(topic):
+            return sink
+        typename = _LOCKSTEP_TYPES[t // len(topics.CORNERS)]
+        _qos, offered = self._qos_for(topic)
+        return self._adopt(topic, typename, offered, message_definition(typename))
 
     def status(self) -> None:
         """Log new drops (warning) and the running totals (debug)."""

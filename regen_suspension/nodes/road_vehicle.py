@@ -21,7 +21,9 @@ that window ahead of the last ``/clock`` the logger reports written
 graph is no longer waited for (a warning). With ``clock_record`` (``up --bag``) the logger gets the
 ``/clock`` values as ClockRecords on ``~/_clock_record``, :data:`CLOCK_RECORD_VALUES` a message and
 at once before any wait and at the end, instead of a ``/clock`` delivery every step; the first step
-also waits for its subscription. ``/vehicle/state`` (100 Hz), ``/vehicle/battery``
+also waits for its subscription. With ``lockstep_record`` too (``up --bag``, separate processes) the
+records also carry the bytes of every excitation it sent and every reply it received since the record
+before (the logger then needs no subscription of its own to these eight topics). ``/vehicle/state`` (100 Hz), ``/vehicle/battery``
 (10 Hz) and ``/diagnostics`` (1 Hz) are decimated by step count (this node owns
 time). At the end of ``duration`` (sim s) it stops stepping and writes the run
 summary (:func:`regen_suspension.plant.run.summarize`) to ``summary_path``
@@ -37,6 +39,7 @@ import math
 import signal
 import sys
 import time
+from array import array
 from pathlib import Path
 from typing import Any
 
@@ -140,6 +143,13 @@ ROAD_VEHICLE_PARAMETERS: tuple[ParamSpec, ...] = (
         "clock_record",
         False,
         "hand /clock to the bag logger a few values at a time on ~/_clock_record (up --bag sets it)",
+        read_only=True,
+    ),
+    ParamSpec(
+        "lockstep_record",
+        False,
+        "also hand the excitations sent and the replies received to the bag logger in those records "
+        "(needs clock_record and corners in their own processes; up --bag sets it)",
         read_only=True,
     ),
     ParamSpec("exit_on_complete", True, "end the process after a finished run (summary written first)", read_only=True),
@@ -272,6 +282,17 @@ class RoadVehicleNode(Node):
         self._record_clock_ns: list[int] = []
         self._record_wall_ns: list[int] = []
         self._record_index = 0
+        # lockstep_record: the excitations and replies since the last record (topic t, time, CDR bytes)
+        # and, per topic t, how many earlier records carried (ClockRecord.msg)
+        if p["lockstep_record"] and not p["clock_record"]:
+            raise UserError("road_vehicle: parameter lockstep_record: needs clock_record true")
+        self._lockstep_record = bool(p["lockstep_record"])
+        self._record_topics = array("B")
+        self._record_times = array("q")
+        self._record_sizes = array("I")
+        self._record_datas: list[bytes] = []
+        self._record_counts = [0] * (2 * len(topics.CORNERS))
+        self._record_sent = array("Q", self._record_counts)
         if p["clock_record"]:
             self.pub_clock_record = self.create_publisher(
                 ClockRecord,
@@ -435,15 +456,34 @@ class RoadVehicleNode(Node):
                 self._flush_clock_record()
 
     def _flush_clock_record(self) -> None:
-        """Send the /clock values not sent yet as one ClockRecord."""
-        if self.pub_clock_record is None or not self._record_clock_ns:
+        """Send the /clock values (and lockstep messages) not sent yet as one ClockRecord."""
+        if self.pub_clock_record is None or not (self._record_clock_ns or self._record_datas):
             return
         msg = ClockRecord(
             index=self._record_index, clock_ns=self._record_clock_ns, publish_time_ns=self._record_wall_ns
         )
+        if self._lockstep_record:
+            # array fields: rosidl's setters take them without a per-element check
+            msg.message_index = self._record_sent
+            msg.message_topic = self._record_topics
+            msg.message_time_ns = self._record_times
+            msg.message_size = self._record_sizes
+            msg.message_data = array("B", b"".join(self._record_datas))
         self.pub_clock_record.publish(msg)
         self._record_index += len(self._record_clock_ns)
         self._record_clock_ns, self._record_wall_ns = [], []
+        if self._lockstep_record:
+            self._record_sent = array("Q", self._record_counts)
+            self._record_topics, self._record_times, self._record_sizes = array("B"), array("q"), array("I")
+            self._record_datas = []
+
+    def _record_lockstep(self, topic: int, data: bytes) -> None:
+        """A lockstep message (topic t of ClockRecord.msg) for the next record, stamped now."""
+        self._record_topics.append(topic)
+        self._record_times.append(time.time_ns())
+        self._record_sizes.append(len(data))
+        self._record_datas.append(data)
+        self._record_counts[topic] += 1
 
     def _publish_step(self, now: float) -> None:
         self._publish_due = False
@@ -471,10 +511,12 @@ class RoadVehicleNode(Node):
                 # parameter changes already waiting: the graph interleaves with the lockstep
                 self.executor.create_task(self._local_step)
             return
+        record = self._lockstep_record
         for i, name in enumerate(topics.CORNERS):
-            self.pub_exc[i].publish(
-                encode_excitation(sec, nsec, name, i, k, (dt, s[i], v[i], ha[i], ba[i], rd[i], speed))
-            )
+            data = encode_excitation(sec, nsec, name, i, k, (dt, s[i], v[i], ha[i], ba[i], rd[i], speed))
+            self.pub_exc[i].publish(data)
+            if record:
+                self._record_lockstep(i, data)
 
     def use_local_corners(self, corners: list[Any]) -> None:
         """``--single-process``: step these corner nodes (index = corner id) by direct calls.
@@ -488,6 +530,8 @@ class RoadVehicleNode(Node):
         """
         if len(corners) != len(topics.CORNERS):
             raise ValueError(f"corners: expected {len(topics.CORNERS)}, got {len(corners)}")
+        if self._lockstep_record:
+            raise ValueError("lockstep_record needs the corners in their own processes (not --single-process)")
         for sub in self._reply_subs:
             self.destroy_subscription(sub)
         self._reply_subs = []
@@ -535,6 +579,8 @@ class RoadVehicleNode(Node):
                 self.executor.create_task(self._local_step)
 
     def _on_reply(self, corner: int, raw: bytes) -> None:
+        if self._lockstep_record:
+            self._record_lockstep(len(topics.CORNERS) + corner, raw)
         _s, _ns, _fid, _cid, step, force, slope, p_d, p_dc, cs, failsafe = decode_damper_force(raw)
         self._offer(corner, CornerReply(step, force, slope, p_d, p_dc, cs, failsafe))
 

@@ -56,6 +56,13 @@ def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path) -
             gaps = int(s[-1] - s[0] + 1 - s.size)
             assert gaps == dropped.get(topic, 0), (topic, gaps, dropped)  # every loss is reported
             assert gaps <= 0.25 * steps  # losses only under CPU starvation of the shared machine
+            # the excitations and replies come to the logger in the road vehicle's records (lockstep_record):
+            # every one of the run, steps 0 .. N-1 once each and in log-time order, with the offered QoS
+            reply = T.corner_topic(c, T.DAMPER_FORCE)
+            for t in (topic, reply):
+                got_steps = b.read_fields(t, ["step"])["step"]
+                assert np.array_equal(got_steps, np.arange(steps)) or dropped.get(t), (t, got_steps[:5], steps)
+                assert "reliable" in b.topics[t].qos, b.topics[t].qos
         # /clock comes to the logger in the road vehicle's ClockRecords (clock_record): every value of the
         # run, t_0 .. t_N, once and in log-time order, as the bytes /clock carries
         clock = b.read_fields(T.CLOCK, ["clock.sec", "clock.nanosec"])

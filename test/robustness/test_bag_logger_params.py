@@ -33,6 +33,7 @@ BAD: list[tuple[str, Any]] = [
     ("queue_depth", 0),
     ("include_hidden", "yes"),
     ("topics", "not-a-list"),
+    ("lockstep_record", True),  # without clock_record: the records it would read are not asked for
 ]
 
 
@@ -228,3 +229,96 @@ def test_clock_records_become_clock_messages_and_a_lost_record_is_counted(
     want = [*range(0, 10), *range(20, 33)]
     assert [c.sec * 1_000_000_000 + c.nanosec for _, c in got] == [k * dt for k in want]
     assert [t for t, _ in got] == [wall0 + k * 1000 for k in want]
+
+
+def test_lockstep_records_become_their_topics_messages_and_losses_are_counted_per_topic(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``lockstep_record``: the excitations and replies a ClockRecord carries are written as messages of
+    their eight topics (the same bytes, the vehicle's send or receive time as log time), topics the
+    logger was not told to record are left out, a topic is in the bag from its first carried message
+    even before discovery saw it, and a lost record counts, per topic, the messages it carried."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from regen_suspension import topics
+    from regen_suspension.bags.drops import dropped_messages
+    from regen_suspension.bags.reader import Bag
+    from regen_suspension.nodes._cdr import encode_damper_force, encode_excitation
+    from regen_suspension.nodes.bag_logger import BagLoggerNode, _ClockRecordSink
+    from regen_suspension_msgs.msg import ClockRecord
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ctx = rclpy.Context()
+    rclpy.init(args=[], context=ctx)
+    bag = tmp_path / "bag"
+    left_out = topics.corner_topic("rr", topics.DAMPER_FORCE)
+    overrides = [
+        Parameter("output", value=str(bag)),
+        Parameter("clock_record", value=True),
+        Parameter("lockstep_record", value=True),
+        Parameter("exclude", value=[left_out]),
+    ]
+    node = BagLoggerNode(context=ctx, parameter_overrides=overrides)
+    assert node.writer is not None and node.lockstep_record
+    node.writer.add_topic(topics.CLOCK, "rosgraph_msgs/msg/Clock")
+    n_corners = len(topics.CORNERS)
+    dt, wall0 = 2_000_000, 1_798_000_000_000_000_000
+    sent: dict[str, list[tuple[int, bytes]]] = {t: [] for t in node.lockstep_topics}
+    counts = [0] * (2 * n_corners)
+
+    def message(t: int, k: int) -> bytes:
+        c = topics.CORNERS[t % n_corners]
+        sec, nsec = divmod(k * dt, 1_000_000_000)
+        if t < n_corners:
+            return encode_excitation(sec, nsec, c, t, k, (0.002, 0.01 * k, 0.1, 1.0, 0.5, 0.0, 13.9))
+        return encode_damper_force(sec, nsec, c, t - n_corners, k, -100.0 * k, 1500.0, 20.0, 5.0, 2, False)
+
+    def record(first: int, n: int) -> ClockRecord:
+        """Steps first .. first+n-1: their /clock, four excitations each and the replies (fl's every other step)."""
+        ks = range(first, first + n)
+        msg = ClockRecord(index=first, clock_ns=[k * dt for k in ks], publish_time_ns=[wall0 + k * 1000 for k in ks])
+        msg.message_index = list(counts)
+        carried = [(t, k) for k in ks for t in range(2 * n_corners) if t != n_corners or k % 2 == 0]
+        datas = [message(t, k) for t, k in carried]
+        msg.message_topic = [t for t, _ in carried]
+        msg.message_time_ns = [wall0 + k * 1000 + t for t, k in carried]
+        msg.message_size = [len(d) for d in datas]
+        msg.message_data = b"".join(datas)
+        for (t, k), d in zip(carried, datas, strict=True):
+            sent[node.lockstep_topics[t]].append((wall0 + k * 1000 + t, d))
+            counts[t] += 1
+        return msg
+
+    first, lost, last = record(0, 10), record(10, 10), record(20, 10)
+    assert lost.index == 10
+    # what the lost record carried of each topic (steps 10..19, stamped wall0 + k*1000 + t)
+    lost_counts = {t: sum(1 for w, _ in sent[t] if wall0 + 10 * 1000 <= w < wall0 + 20 * 1000) for t in sent}
+    held = [(first, {}), (last, {})]
+    sink = _ClockRecordSink(node, topics.CLOCK)
+    sink.take = lambda _type, _raw: held.pop(0) if held else None
+    node.sinks[topics.CLOCK] = sink
+    node._drain_order = [sink]
+    assert not set(node.lockstep_topics) & set(node.sinks)  # no discovery yet: adopted on the first record
+    node.drain()
+    node.finish()
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+    with Bag(bag) as b:
+        assert set(b.topics) == {topics.CLOCK, *node.lockstep_topics} - {left_out}
+        assert (
+            b.topics[topics.corner_topic("fl", topics.EXCITATION)].type == "regen_suspension_msgs/msg/CornerExcitation"
+        )
+        assert b.topics[topics.corner_topic("fl", topics.DAMPER_FORCE)].type == "regen_suspension_msgs/msg/DamperForce"
+        drops = dropped_messages(b) or {}
+        for t in node.lockstep_topics:
+            if t == left_out:
+                continue
+            got = [(log, pub, data) for _, log, pub, data in b.messages([t])]
+            want = [(w, d) for w, d in sent[t] if not wall0 + 10 * 1000 <= w < wall0 + 20 * 1000]
+            assert [(log, data) for log, _, data in got] == want, t
+            assert all(log == pub for log, pub, _ in got)
+            assert drops.get(t) == lost_counts[t], (t, drops.get(t), lost_counts[t])
+        assert drops.get(topics.CLOCK) == 10
+    assert lost_counts[topics.corner_topic("fl", topics.DAMPER_FORCE)] == 5  # every other step
+    assert lost_counts[topics.corner_topic("fr", topics.EXCITATION)] == 10

@@ -58,28 +58,40 @@ def test_a_bad_selection_is_refused_naming_the_parameter(values: dict[str, objec
 
 def test_the_shipped_logger_records_every_lockstep_topic_so_every_gate_waits_for_it() -> None:
     gates = bringup.recording_gates(load_yaml(REPO / "config" / "nodes.yaml"))
-    assert gates == bringup.RecordingGates(2, 1, bringup.RECORDER_WINDOW_S, ())
-    assert gates.notes() == [] and gates.clock_record  # /clock from the vehicle's ClockRecords
-    assert bringup.recording_gates({}, "car1", in_process_corners=True) == gates
+    # /clock, the excitations and the replies from the vehicle's ClockRecords: the first step waits for
+    # the record subscription, not for the logger on each excitation
+    assert gates == bringup.RecordingGates(1, 1, bringup.RECORDER_WINDOW_S, (), lockstep_record=True)
+    assert gates.notes() == [] and gates.clock_record
+    # in one process the replies are no bytes at the vehicle: the logger subscribes to the eight topics
+    in_process = bringup.recording_gates({}, "car1", in_process_corners=True)
+    assert in_process == bringup.RecordingGates(2, 1, bringup.RECORDER_WINDOW_S, (), lockstep_record=False)
+    assert in_process.notes() == [] and in_process.clock_record
 
 
 def test_a_left_out_excitation_opens_the_start_gate_without_the_logger() -> None:
-    gates = bringup.recording_gates(_logger(exclude=["/rr/excitation"]))
+    gates = bringup.recording_gates(_logger(exclude=["/rr/excitation"]), in_process_corners=True)
     assert gates.startup_subscribers == 1 and gates.unrecorded == ("/rr/excitation",)
     assert gates.recorder_window_s == bringup.RECORDER_WINDOW_S and gates.battery_subscribers == 1
     assert any("/rr/excitation" in n for n in gates.notes()) and any("start late" in n for n in gates.notes())
+    # separate processes: the other seven come in the vehicle's records, gated by their subscription
+    gates = bringup.recording_gates(_logger(exclude=["/rr/excitation"]))
+    assert gates.lockstep_record and gates.startup_subscribers == 1
+    assert [n for n in gates.notes() if "start late" in n] == []
 
 
 def test_left_out_replies_matter_only_to_in_process_corners() -> None:
     params = _logger(exclude=REPLIES[:1])
-    assert bringup.recording_gates(params).startup_subscribers == 2  # distributed: counted by publishers
     assert bringup.recording_gates(params, in_process_corners=True).startup_subscribers == 1
+    assert not bringup.recording_gates(params, in_process_corners=True).lockstep_record
+    # separate processes: the other seven from the vehicle's records, the first step gated by their subscription
+    gates = bringup.recording_gates(params)
+    assert gates.lockstep_record and gates.startup_subscribers == 1 and gates.notes()[1:] == []
 
 
 def test_no_clock_in_the_bag_means_no_back_pressure() -> None:
     gates = bringup.recording_gates({"/**": {"ros__parameters": {"exclude": ["/car1/clock"]}}}, "car1")
     assert gates.recorder_window_s == 0.0 and gates.unrecorded == ("/car1/clock",) and not gates.clock_record
-    assert gates.startup_subscribers == 2
+    assert gates.startup_subscribers == 2 and not gates.lockstep_record  # no records without /clock
     assert any("held back" in n for n in gates.notes())
 
 
@@ -95,16 +107,18 @@ def test_up_writes_the_gates_of_the_users_logger_section() -> None:
     default = _overrides(opts, summary, "b", gates=bringup.recording_gates(load_yaml(REPO / "config" / "nodes.yaml")))
     assert _overrides(opts, summary, "b") == default  # no gates given: a logger that records everything
     rv = default["/road_vehicle"]["ros__parameters"]
-    assert rv["startup_subscribers"] == 2 and rv["recorder_window"] == bringup.RECORDER_WINDOW_S
+    assert rv["startup_subscribers"] == 1 and rv["recorder_window"] == bringup.RECORDER_WINDOW_S
     assert rv["startup_battery_subscribers"] == len(topics.AXLES) + 2  # the ECUs, up's monitor, the logger
     # both ends of the ClockRecord hand-over, or neither
-    assert rv["clock_record"] is True and default["/bag_logger"]["ros__parameters"]["clock_record"] is True
+    logger = default["/bag_logger"]["ros__parameters"]
+    assert rv["clock_record"] is True and logger["clock_record"] is True
+    assert rv["lockstep_record"] is True and logger["lockstep_record"] is True
     few = _overrides(opts, summary, "b", gates=bringup.recording_gates(_logger(topics=["/vehicle/state"])))
     rv = few["/road_vehicle"]["ros__parameters"]
     assert rv["startup_subscribers"] == 1 and rv["recorder_window"] == 0.0
     assert rv["startup_battery_subscribers"] == len(topics.AXLES) + 1
-    assert few["/bag_logger"]["ros__parameters"] == {"output": "b", "clock_record": False}
-    assert rv["clock_record"] is False
+    assert few["/bag_logger"]["ros__parameters"] == {"output": "b", "clock_record": False, "lockstep_record": False}
+    assert rv["clock_record"] is False and rv["lockstep_record"] is False
 
 
 def test_up_refuses_a_logger_selection_that_is_not_a_list_before_starting_anything(
