@@ -21,15 +21,27 @@ CLI = str(Path(sys.executable).parent / "regen-suspension")
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
-def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path) -> None:
+def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path, ros_domain: int) -> None:
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader
 
+    from regen_suspension.nodes._cdr import decode_damper_force, decode_excitation
+
+    # a second logger beside up's, subscribed to the eight lockstep topics as any recorder is, to check
+    # that the messages up's logger takes from the road vehicle's records are the published ones
+    lockstep = [T.corner_topic(c, n) for n in (T.EXCITATION, T.DAMPER_FORCE) for c in T.CORNERS]
+    direct = tmp_path / "direct"
+    logger_exe = str(Path(sys.executable).parent / "bag_logger")
+    dl = procs.start([logger_exe, "--ros-args", "-p", f"output:={direct}", "-p", f"topics:=[{','.join(lockstep)}]"])
+    procs.wait_line(dl, "recording to")
     bag = tmp_path / "run"
-    up = procs.start([CLI, "up", "--duration", "2", "--bag", str(bag), "--json", str(tmp_path / "up.json"), "--quiet"])
+    cmd = [CLI, "up", "--duration", "2", "--bag", str(bag), "--json", str(tmp_path / "up.json"), "--quiet"]
+    up = procs.start([*cmd, "--domain-id", str(ros_domain)])
     _, err = up.communicate(timeout=180)
     assert up.returncode == 0, err[-2000:]
+    dl.send_signal(signal.SIGINT)
+    dl.communicate(timeout=30)
     summary = json.loads((tmp_path / "up.json").read_text())
     expected = (
         {T.CLOCK, T.VEHICLE_STATE, T.VEHICLE_BATTERY, T.DIAGNOSTICS}
@@ -70,6 +82,14 @@ def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path) -
         dt_ns = round(summary["extra"]["config"]["dt_s"] * 1e9)
         assert np.array_equal(clock_ns, np.arange(steps + 1, dtype=np.int64) * dt_ns) or dropped.get(T.CLOCK)
         assert b.topics[T.CLOCK].type == "rosgraph_msgs/msg/Clock" and "reliable" in b.topics[T.CLOCK].qos
+        with Bag(direct) as d:
+            for t in lockstep:
+                decode = decode_excitation if t.endswith(T.EXCITATION) else decode_damper_force
+                ours = {decode(data)[4]: data for _, _, _, data in b.messages([t])}
+                theirs = {decode(data)[4]: data for _, _, _, data in d.messages([t])}
+                both = ours.keys() & theirs.keys()
+                assert len(both) >= 0.9 * steps, (t, len(both))  # the direct logger may join a step late
+                assert all(ours[k] == theirs[k] for k in both), t  # the same bytes, message by message
     r = procs.start([CLI, "analyze", str(bag), "--out", str(tmp_path / "a"), "--json", str(tmp_path / "a.json")])
     _, err = r.communicate(timeout=120)
     assert r.returncode == 0, err
@@ -87,7 +107,7 @@ def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path) -
     hil = tmp_path / "hil"
     logger = procs.start(
         [
-            str(Path(sys.executable).parent / "bag_logger"),
+            logger_exe,
             "--ros-args",
             "-p",
             f"output:={hil}",

@@ -294,7 +294,7 @@ def test_lockstep_records_become_their_topics_messages_and_losses_are_counted_pe
     assert lost.index == 10
     # what the lost record carried of each topic (steps 10..19, stamped wall0 + k*1000 + t)
     lost_counts = {t: sum(1 for w, _ in sent[t] if wall0 + 10 * 1000 <= w < wall0 + 20 * 1000) for t in sent}
-    held = [(first, {}), (last, {})]
+    held: list[tuple[ClockRecord, dict[str, int]]] = [(first, {}), (last, {})]
     sink = _ClockRecordSink(node, topics.CLOCK)
     sink.take = lambda _type, _raw: held.pop(0) if held else None
     node.sinks[topics.CLOCK] = sink
@@ -305,7 +305,8 @@ def test_lockstep_records_become_their_topics_messages_and_losses_are_counted_pe
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)
     with Bag(bag) as b:
-        assert set(b.topics) == {topics.CLOCK, *node.lockstep_topics} - {left_out}
+        own = {"/rosout", "/parameter_events"}  # the logger's own node's, found by its first discovery
+        assert set(b.topics) - own == {topics.CLOCK, *node.lockstep_topics} - {left_out}
         assert (
             b.topics[topics.corner_topic("fl", topics.EXCITATION)].type == "regen_suspension_msgs/msg/CornerExcitation"
         )
