@@ -40,7 +40,7 @@ DEFAULT_PARAMS_FILE = "nodes.yaml"
 # /road_vehicle recorder_window of a bring-up with the bag logger [sim s]: the vehicle waits while
 # it is further ahead of the last /clock the logger wrote (50 steps of 2 ms; the publishers keep
 # 200 samples, the logger's subscriptions 1000, so no history overflows while it waits). Larger
-# than the logger's ack_period_s (0.01 s), else the vehicle would wait for an ack still due.
+# than the logger's ack_period_s (0.04 s), else the vehicle would wait for an ack still due.
 RECORDER_WINDOW_S = 0.1
 
 

@@ -286,6 +286,7 @@ class _ClockRecordSink(_Sink):
     def __call__(self, *args: Any) -> None:
         msg, _info = args[0] if len(args) == 1 else args
         self._write([msg])
+        self.node.ack_if_due()
 
     def drain(self, limit: int) -> int:
         take = self.take
@@ -310,6 +311,8 @@ class _ClockRecordSink(_Sink):
         carried: list[tuple[list[bytes], list[int]]] = [([], []) for _ in range(n_topics)]
         carried_lost = [0] * n_topics
         for rec in records:
+            if rec.acknowledge:  # the vehicle waits for this record's acknowledgement (back-pressure, the end)
+                self.node.ack_requested = True
             lost += self.index_gaps.update(int(rec.index), len(rec.clock_ns))
             datas += [encode_clock(int(ns)) for ns in rec.clock_ns]
             times += [int(t) for t in rec.publish_time_ns]
@@ -377,7 +380,7 @@ POLL_PERIOD_S = 0.005
 #: longest wall time between two passes [s] (the subscriptions hold 1000 messages a topic)
 POLL_PERIOD_MAX_S = 0.02
 #: sim time a pass aims to cover at the speed the recorded /clock advances [s]: a fifth of
-#: ``up``'s ``recorder_window`` (0.1 s), two ``ack_period_s``
+#: ``up``'s ``recorder_window`` (0.1 s), half an ``ack_period_s``
 PASS_SIM_S = 0.02
 
 
@@ -420,7 +423,12 @@ class BagLoggerNode(Node):
         self.depth = int(param("queue_depth", 1000, "subscription history depth [messages]"))
         status = float(param("status_period_s", 5.0, "period of the drop check and status log [s] (0: off)"))
         ack = float(
-            param("ack_period_s", 0.01, "publish ~/recorded each time the recorded /clock advanced this much [s]")
+            param(
+                "ack_period_s",
+                0.04,
+                "publish ~/recorded each time the recorded /clock advanced this much [s] (and at once when "
+                "the road vehicle's ClockRecord asks: it waits)",
+            )
         )
         _check_range("discovery_period_s", period, _MIN_PERIOD_S, 3600.0)
         _check_range("max_bag_size_mb", max_mb, 0.0, 1e9)
@@ -472,6 +480,7 @@ class BagLoggerNode(Node):
         )
         self._recorded_ns = -1
         self._acked_ns = -(2**62)
+        self.ack_requested = False  # a ClockRecord asked for an acknowledgement (the vehicle waits)
         # pass pacing (:meth:`poll`): the wall time of the next pass, the last pass and its recorded /clock
         self._next_pass_ns = 0
         self._pass_wall_ns = time.monotonic_ns()
@@ -551,16 +560,14 @@ class BagLoggerNode(Node):
             if self.writer is None:
                 break
             n += sink.drain(depth)
-        if self._recorded_ns - self._acked_ns >= self.ack_period_ns:
-            self.ack()
+        self.ack_if_due()
         return n
 
     # -- back-pressure -----------------------------------------------------------
     def recorded_clock(self, data: bytes) -> None:
         """A /clock message is in the bag: publish ``~/recorded`` once it advanced ``ack_period_s``."""
         self.recorded_clocks((data,))
-        if self._recorded_ns - self._acked_ns >= self.ack_period_ns:
-            self.ack()
+        self.ack_if_due()
 
     def recorded_clocks(self, datas: Sequence[bytes]) -> None:
         """These /clock messages are in the bag: the latest recorded sim time (acknowledged by :meth:`drain`)."""
@@ -575,8 +582,15 @@ class BagLoggerNode(Node):
                 latest = ns
         self._recorded_ns = latest
 
+    def ack_if_due(self) -> None:
+        """:meth:`ack` once the recorded /clock advanced ``ack_period_s``, or at once when a ClockRecord
+        asked for it (the vehicle waits: back-pressure, the end of the run)."""
+        if self.ack_requested or self._recorded_ns - self._acked_ns >= self.ack_period_ns:
+            self.ack()
+
     def ack(self) -> None:
         """Publish the latest recorded /clock on ``~/recorded`` (also at the end: nothing left waiting)."""
+        self.ack_requested = False
         if self._recorded_ns < 0:
             return
         self._acked_ns = self._recorded_ns

@@ -185,11 +185,13 @@ class RoadVehicleNode(Node):
     """The time master: road profile, full car, battery, lockstep with the four corners."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(topics.NODE_ROAD_VEHICLE, **kwargs)
+        # the time master: its own clock is not driven by the /clock it publishes (stamps are k·dt), whatever
+        # the parameter files say (up's /** sets use_sim_time); an override, not a set_parameters() call, so
+        # that no parameter change is published (a bag recording /parameter_events would show one)
+        overrides = [*kwargs.pop("parameter_overrides", []), Parameter("use_sim_time", value=False)]
+        super().__init__(topics.NODE_ROAD_VEHICLE, parameter_overrides=overrides, **kwargs)
         p = declare_all(self, ROAD_VEHICLE_PARAMETERS)
         self.params = p
-        # the time master: its own clock is not driven by the /clock it publishes (stamps are k·dt)
-        self.set_parameters([Parameter("use_sim_time", value=False)])
         self.add_on_set_parameters_callback(self._on_set_parameters)
         from regen_suspension.errors import UserError
 
@@ -442,9 +444,10 @@ class RoadVehicleNode(Node):
         pace = self.params["pace"]
         return self.wall_start + self.plant.k * self.dt / pace if pace > 0 else 0.0
 
-    def _publish_clock(self, flush: bool = False) -> None:
+    def _publish_clock(self, flush: bool = False, acknowledge: bool = False) -> None:
         """/clock = the plant's time, to its readers and (``clock_record``) into the bag logger's record;
-        ``flush``: send the record now (the vehicle is about to wait, or the run ends)."""
+        ``flush``: send the record now (the vehicle is about to wait, or the run ends); ``acknowledge``:
+        it waits for the logger (back-pressure, the end), which then acknowledges at once."""
         out = self._clock_out
         if out.ready():  # the message is filled only while someone listens
             _stamp(self._clock_msg.clock, self.plant.time_s)
@@ -453,14 +456,18 @@ class RoadVehicleNode(Node):
             self._record_clock_ns.append(round(self.plant.time_s * 1e9))  # as _stamp
             self._record_wall_ns.append(time.time_ns())
             if flush or len(self._record_clock_ns) >= CLOCK_RECORD_VALUES:
-                self._flush_clock_record()
+                self._flush_clock_record(acknowledge)
 
-    def _flush_clock_record(self) -> None:
-        """Send the /clock values (and lockstep messages) not sent yet as one ClockRecord."""
+    def _flush_clock_record(self, acknowledge: bool = False) -> None:
+        """Send the /clock values (and lockstep messages) not sent yet as one ClockRecord; ``acknowledge``:
+        the vehicle waits for the logger's acknowledgement of them."""
         if self.pub_clock_record is None or not (self._record_clock_ns or self._record_datas):
             return
         msg = ClockRecord(
-            index=self._record_index, clock_ns=self._record_clock_ns, publish_time_ns=self._record_wall_ns
+            index=self._record_index,
+            clock_ns=self._record_clock_ns,
+            publish_time_ns=self._record_wall_ns,
+            acknowledge=acknowledge,
         )
         if self._lockstep_record:
             # array fields: rosidl's setters take them without a per-element check
@@ -619,10 +626,10 @@ class RoadVehicleNode(Node):
             self._update_rtf(now)
             self._publish_diagnostics()
         if done:
-            self._publish_clock(flush=True)
+            self._publish_clock(flush=True, acknowledge=True)
             self._finish_run()
         elif paced or held:
-            self._publish_clock(flush=True)
+            self._publish_clock(flush=True, acknowledge=held)
             self._publish_due = True
 
     def _update_rtf(self, now: float) -> None:
@@ -808,7 +815,7 @@ class RoadVehicleNode(Node):
         """At shutdown: the partial summary if the run did not complete (and the last /clock values to the bag)."""
         self.write_summary()
         try:
-            self._flush_clock_record()
+            self._flush_clock_record(acknowledge=True)
         except Exception as exc:  # a context already shut down: the values are lost with it
             from regen_suspension.nodes._runtime import is_shutdown_error
 

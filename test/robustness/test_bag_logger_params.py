@@ -323,3 +323,61 @@ def test_lockstep_records_become_their_topics_messages_and_losses_are_counted_pe
         assert drops.get(topics.CLOCK) == 10
     assert lost_counts[topics.corner_topic("fl", topics.DAMPER_FORCE)] == 5  # every other step
     assert lost_counts[topics.corner_topic("fr", topics.EXCITATION)] == 10
+
+
+def test_a_clock_record_that_asks_is_acknowledged_at_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The road vehicle waits (the end of the run, back-pressure) and says so in its ClockRecord: the
+    logger acknowledges what it wrote at the end of that pass, whatever ``ack_period_s``; records that do
+    not ask are acknowledged only once the recorded /clock advanced ``ack_period_s``."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from regen_suspension import topics
+    from regen_suspension.nodes.bag_logger import BagLoggerNode, _ClockRecordSink
+    from regen_suspension_msgs.msg import ClockRecord
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ctx = rclpy.Context()
+    rclpy.init(args=[], context=ctx)
+    overrides = [
+        Parameter("output", value=str(tmp_path / "bag")),
+        Parameter("clock_record", value=True),
+        Parameter("ack_period_s", value=1.0),
+    ]
+    node = BagLoggerNode(context=ctx, parameter_overrides=overrides)
+    assert node.writer is not None
+    node.writer.add_topic(topics.CLOCK, "rosgraph_msgs/msg/Clock")
+    dt = 2_000_000
+    acked: list[int] = []
+
+    def ack() -> None:  # what BagLoggerNode.ack books, without publishing
+        node.ack_requested = False
+        acked.append(node._recorded_ns)
+
+    node.ack = ack  # type: ignore[method-assign]
+    held: list[tuple[ClockRecord, dict[str, int]]] = []
+    sink = _ClockRecordSink(node, topics.CLOCK)
+    sink.take = lambda _type, _raw: held.pop(0) if held else None
+    node.sinks[topics.CLOCK] = sink
+    node._drain_order = [sink]
+
+    def record(first: int, n: int, acknowledge: bool) -> ClockRecord:
+        ks = range(first, first + n)
+        return ClockRecord(
+            index=first, clock_ns=[k * dt for k in ks], publish_time_ns=[k for k in ks], acknowledge=acknowledge
+        )
+
+    held += [(record(0, 10, False), {}), (record(10, 10, False), {})]
+    node.drain()
+    assert acked == [19 * dt]  # the first values recorded: acknowledged at once (nothing acked before)
+    node._acked_ns = 19 * dt
+    held += [(record(20, 10, False), {})]
+    node.drain()
+    assert acked == [19 * dt]  # 20 ms of sim later: short of the 1-s ack period
+    held += [(record(30, 3, True), {})]  # the run's last values: the vehicle waits for them
+    node.drain()
+    assert acked == [19 * dt, 32 * dt] and not node.ack_requested
+    node.ack = BagLoggerNode.ack.__get__(node)  # type: ignore[method-assign]
+    node.finish()
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
