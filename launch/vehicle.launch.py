@@ -56,11 +56,11 @@ def road_vehicle_overrides(config):
         text = str(config.get(arg, "")).strip()
         if text:
             values[name] = float(text) if kind == "float" else int(text) if kind == "int" else text.upper()
-    if str(config.get("bag", "false")).lower() == "true":
+    gates = recording_gates(config)
+    if gates is not None:
         # ... and for the bag logger on the lockstep topics it records (its topics/exclude in
         # params_file), so the bag starts at step 0; the vehicle never runs further ahead of the
         # /clock the logger wrote than recorder_window (back-pressure)
-        gates = recording_gates(config)
         values["startup_subscribers"] = gates.startup_subscribers
         values["startup_battery_subscribers"] += gates.battery_subscribers
         values["recorder_window"] = gates.recorder_window_s
@@ -71,14 +71,17 @@ def road_vehicle_overrides(config):
 
 def bag_logger_overrides(config):
     """/bag_logger values regen-suspension up sets: /clock from the vehicle's records when it records /clock."""
-    if str(config.get("bag", "false")).lower() != "true":
-        return {}
     gates = recording_gates(config)
+    if gates is None:
+        return {}
     return {"clock_record": gates.clock_record, "lockstep_record": gates.lockstep_record}
 
 
 def recording_gates(config):
-    """What the vehicle waits for from the bag logger, by the logger's topics/exclude in params_file (as up)."""
+    """What the vehicle waits for from the bag logger, by the logger's topics/exclude in params_file (as up);
+    None without bag:=true."""
+    if str(config.get("bag", "false")).lower() != "true":
+        return None
     from regen_suspension.bringup import recording_gates as gates_of
     from regen_suspension.config import load_yaml
 

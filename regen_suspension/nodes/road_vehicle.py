@@ -23,7 +23,9 @@ graph is no longer waited for (a warning). With ``clock_record`` (``up --bag``) 
 at once before any wait and at the end, instead of a ``/clock`` delivery every step; the first step
 also waits for its subscription. With ``lockstep_record`` too (``up --bag``, separate processes) the
 records also carry the bytes of every excitation it sent and every reply it received since the record
-before (the logger then needs no subscription of its own to these eight topics). ``/vehicle/state`` (100 Hz), ``/vehicle/battery``
+before (the logger then needs no subscription of its own to these eight topics); a record sent before
+the vehicle waits for the logger asks to be acknowledged at once (``acknowledge``).
+``/vehicle/state`` (100 Hz), ``/vehicle/battery``
 (10 Hz) and ``/diagnostics`` (1 Hz) are decimated by step count (this node owns
 time). At the end of ``duration`` (sim s) it stops stepping and writes the run
 summary (:func:`regen_suspension.plant.run.summarize`) to ``summary_path``
