@@ -334,10 +334,14 @@ class _ClockRecordSink(_Sink):
             if not (t_datas or carried_lost[t]):
                 continue
             sink = self.node.lockstep_sink(t)
-            if sink is not None:
-                n += sink._commit(writer, t_datas, t_times, t_times, carried_lost[t]) if t_datas else 0
-                if not t_datas:
-                    writer.note_dropped(sink.topic, carried_lost[t])
+            if sink is None:  # a topic this logger does not record (topics/exclude)
+                continue
+            if t_datas:
+                n += sink._commit(writer, t_datas, t_times, t_times, carried_lost[t])
+                if self.node.writer is None:  # writing failed (node.fail): the bag is closed
+                    return n
+            else:
+                writer.note_dropped(sink.topic, carried_lost[t])
         return n + self._commit(writer, datas, times, times, lost)
 
 
