@@ -40,7 +40,7 @@
     pace: 0.0                           # real-time factor; 0 = as fast as possible
     deadline: 0.5                       # [s wall] per step before fail-safe substitution  # assumed
     startup_timeout: 30.0               # [s wall] to wait for the four corners
-    startup_subscribers: 1              # per excitation topic before step 0 (`up --bag` sets 2 when it records them)
+    startup_subscribers: 1              # per excitation topic before step 0 (`up --bag` sets 2 when its logger subscribes to them)
     startup_battery_subscribers: 0      # on /vehicle/battery before step 0 (`up` sets 3: ECUs + its monitor; 4 with a --bag that records it)
     recorder_window: 0.0                # [s sim] ahead of the bag logger's recorded /clock (`up --bag` sets 0.1)
     recorder_timeout: 10.0              # [s wall] without logger progress, then it is no longer waited for

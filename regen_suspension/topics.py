@@ -32,6 +32,7 @@ __all__ = [
     "DIAGNOSTICS",
     "EXCITATION",
     "FAULTS",
+    "LOCKSTEP_RECORD_KINDS",
     "NODE_AXLE_ECU",
     "NODE_BAG_LOGGER",
     "NODE_CORNER_CONTROLLER",
@@ -44,6 +45,7 @@ __all__ = [
     "VEHICLE_STATE",
     "corner_topic",
     "in_namespace",
+    "lockstep_record_topics",
     "vehicle_prefix",
 ]
 
@@ -88,6 +90,18 @@ RECORDED_BY_LOGGER = f"{NODE_BAG_LOGGER}/{RECORDED}"
 # logger subscribes to it by its name relative to the namespace and writes /clock from it.
 CLOCK_RECORD = "_clock_record"
 CLOCK_RECORD_BY_VEHICLE = f"{NODE_ROAD_VEHICLE}/{CLOCK_RECORD}"
+
+
+#: the per-corner lockstep topics a ClockRecord can carry (``lockstep_record``), in the order of its topic
+#: numbers t (ClockRecord.msg): t = kind's position * 4 + corner id, i.e. the four excitations, then the
+#: four damper_force replies (:func:`lockstep_record_topics`)
+LOCKSTEP_RECORD_KINDS = (EXCITATION, DAMPER_FORCE)
+
+
+def lockstep_record_topics(prefix: str = "") -> tuple[str, ...]:
+    """The absolute names of the lockstep topics of a ClockRecord under a vehicle namespace prefix, by
+    topic number t: ``/fl/excitation`` .. ``/rr/excitation``, ``/fl/damper_force`` .. ``/rr/damper_force``."""
+    return tuple(in_namespace(prefix, corner_topic(c, kind)) for kind in LOCKSTEP_RECORD_KINDS for c in CORNERS)
 
 
 def corner_topic(corner: str, name: str) -> str:

@@ -317,13 +317,13 @@ class _ClockRecordSink(_Sink):
             datas += [encode_clock(int(ns)) for ns in rec.clock_ns]
             times += [int(t) for t in rec.publish_time_ns]
             if len(rec.message_index) == n_topics:  # lockstep messages carried (ClockRecord.msg)
-                data = memoryview(bytes(rec.message_data))
+                data = bytes(rec.message_data)
                 counts = [0] * n_topics
                 start = 0
                 for t, size, stamp in zip(rec.message_topic, rec.message_size, rec.message_time_ns, strict=True):
                     end = start + size
                     box = carried[t]
-                    box[0].append(data[start:end].tobytes())
+                    box[0].append(data[start:end])
                     box[1].append(int(stamp))
                     counts[t] += 1
                     start = end
@@ -345,8 +345,11 @@ class _ClockRecordSink(_Sink):
         return n + self._commit(writer, datas, times, times, lost)
 
 
-#: the message types of a ClockRecord's carried topics: excitations (t = 0..3), replies (t = 4..7)
-_LOCKSTEP_TYPES = ("regen_suspension_msgs/msg/CornerExcitation", "regen_suspension_msgs/msg/DamperForce")
+#: the message types of a ClockRecord's carried topics, by kind (topics.LOCKSTEP_RECORD_KINDS)
+_LOCKSTEP_TYPES = {
+    topics.EXCITATION: "regen_suspension_msgs/msg/CornerExcitation",
+    topics.DAMPER_FORCE: "regen_suspension_msgs/msg/DamperForce",
+}
 
 _MIN_PERIOD_S = 0.01  # shorter timer periods only burn CPU (a 0 period would be a busy loop)
 
@@ -477,11 +480,7 @@ class BagLoggerNode(Node):
         self.clock_record_topic = self.resolve_topic_name(topics.CLOCK_RECORD_BY_VEHICLE)
         # topic t of a ClockRecord's carried messages (ClockRecord.msg): excitations, then replies
         ns = self.get_namespace()
-        self.lockstep_topics = tuple(
-            topics.in_namespace(ns, topics.corner_topic(c, kind))
-            for kind in (topics.EXCITATION, topics.DAMPER_FORCE)
-            for c in topics.CORNERS
-        )
+        self.lockstep_topics = topics.lockstep_record_topics(ns)
         self._recorded_ns = -1
         self._acked_ns = -(2**62)
         self.ack_requested = False  # a ClockRecord asked for an acknowledgement (the vehicle waits)
@@ -702,7 +701,7 @@ class BagLoggerNode(Node):
         sink = self.sinks.get(topic)
         if sink is not None or self.writer is None or not self.selection.records(topic):
             return sink
-        typename = _LOCKSTEP_TYPES[t // len(topics.CORNERS)]
+        typename = _LOCKSTEP_TYPES[topics.LOCKSTEP_RECORD_KINDS[t // len(topics.CORNERS)]]
         _qos, offered = self._qos_for(topic)
         return self._adopt(topic, typename, offered, message_definition(typename))
 

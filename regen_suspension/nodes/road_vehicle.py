@@ -176,6 +176,9 @@ LOCAL_SLICE_S = 0.002
 #: one DDS delivery to the bag logger every 10 steps instead of every step. A record also goes out
 #: whenever the vehicle waits (pace, back-pressure) and at the end of the run.
 CLOCK_RECORD_VALUES = 10
+#: topic number t of corner 0's excitation and of its reply in a ClockRecord (topics.LOCKSTEP_RECORD_KINDS)
+_EXCITATION_T0 = topics.LOCKSTEP_RECORD_KINDS.index(topics.EXCITATION) * len(topics.CORNERS)
+_REPLY_T0 = topics.LOCKSTEP_RECORD_KINDS.index(topics.DAMPER_FORCE) * len(topics.CORNERS)
 
 
 def _stamp(msg_stamp: Any, t_s: float) -> None:
@@ -295,7 +298,7 @@ class RoadVehicleNode(Node):
         self._record_times = array("q")
         self._record_sizes = array("I")
         self._record_datas: list[bytes] = []
-        self._record_counts = [0] * (2 * len(topics.CORNERS))
+        self._record_counts = [0] * (len(topics.LOCKSTEP_RECORD_KINDS) * len(topics.CORNERS))
         self._record_sent = array("Q", self._record_counts)
         if p["clock_record"]:
             self.pub_clock_record = self.create_publisher(
@@ -525,7 +528,7 @@ class RoadVehicleNode(Node):
             data = encode_excitation(sec, nsec, name, i, k, (dt, s[i], v[i], ha[i], ba[i], rd[i], speed))
             self.pub_exc[i].publish(data)
             if record:
-                self._record_lockstep(i, data)
+                self._record_lockstep(_EXCITATION_T0 + i, data)
 
     def use_local_corners(self, corners: list[Any]) -> None:
         """``--single-process``: step these corner nodes (index = corner id) by direct calls.
@@ -589,7 +592,7 @@ class RoadVehicleNode(Node):
 
     def _on_reply(self, corner: int, raw: bytes) -> None:
         if self._lockstep_record:
-            self._record_lockstep(len(topics.CORNERS) + corner, raw)
+            self._record_lockstep(_REPLY_T0 + corner, raw)
         _s, _ns, _fid, _cid, step, force, slope, p_d, p_dc, cs, failsafe = decode_damper_force(raw)
         self._offer(corner, CornerReply(step, force, slope, p_d, p_dc, cs, failsafe))
 

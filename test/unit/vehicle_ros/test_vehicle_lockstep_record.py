@@ -73,6 +73,8 @@ def test_records_carry_every_excitation_sent_with_running_counts(ros_domain: int
             assert t < n_corners  # excitations only: no corner replied
             _s, _ns, frame_id, corner, step, *_ = decode_excitation(data[start : start + size])
             assert (frame_id, corner) == (topics.CORNERS[t], t)
+            # the vehicle's topic numbers are the logger's (topics.lockstep_record_topics, ClockRecord.msg)
+            assert topics.lockstep_record_topics()[t] == topics.corner_topic(frame_id, topics.EXCITATION)
             steps[t].append(step)
             counts[t] += 1
             start += size
@@ -94,3 +96,11 @@ def test_lockstep_record_without_clock_record_is_refused(ros_domain: int) -> Non
             RoadVehicleNode(context=ctx, parameter_overrides=[Parameter("lockstep_record", value=True)])
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def test_lockstep_record_topics_are_numbered_as_clock_record_msg_says() -> None:
+    from regen_suspension import topics
+
+    names = topics.lockstep_record_topics("/car1")
+    assert names[0] == "/car1/fl/excitation" and names[3] == "/car1/rr/excitation"
+    assert names[4] == "/car1/fl/damper_force" and names[7] == "/car1/rr/damper_force" and len(names) == 8
