@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import math
 import os
 import signal
 import subprocess
@@ -23,11 +24,11 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, NamedTuple
 
 from regen_suspension.bringup import NodeSpec, ros_args
 
-__all__ = ["NodeProcess", "VehicleProcesses", "die_with_parent"]
+__all__ = ["CpuReport", "NodeCpuMeter", "NodeProcess", "VehicleProcesses", "die_with_parent"]
 
 _PR_SET_PDEATHSIG = 1
 #: wall time a stuck node gets to write its thread stacks (SIGUSR1) before SIGKILL [s]
@@ -43,6 +44,14 @@ def _load_prctl() -> object | None:
 
 
 _PRCTL = _load_prctl()  # looked up before any fork: the child only calls it
+
+
+def _clock_ticks_per_s() -> int:
+    """``SC_CLK_TCK``, the unit of the CPU times in ``/proc/<pid>/stat``; 0 where there is none."""
+    try:
+        return int(os.sysconf("SC_CLK_TCK"))
+    except (AttributeError, ValueError, OSError):  # pragma: no cover - not POSIX
+        return 0
 
 
 def die_with_parent(parent_pid: int, sig: int = signal.SIGTERM) -> None:
@@ -157,6 +166,32 @@ class VehicleProcesses:
         processes that map it) [bytes]: the memory the node processes take together."""
         return self._sum_kib("smaps_rollup", "Pss:") * 1024
 
+    def cpu_seconds(self) -> dict[str, float]:
+        """CPU time (user + system) each running child has used so far [s], by label.
+
+        From ``/proc/<pid>/stat`` (Linux); a child that has exited or cannot be read is left out,
+        and so is everything on a system without ``/proc``.
+        """
+        tick = _clock_ticks_per_s()
+        out: dict[str, float] = {}
+        if tick <= 0:
+            return out
+        for p in self.procs:
+            if not p.alive():
+                continue
+            try:
+                stat = Path(f"/proc/{p.pid}/stat").read_text()
+            except OSError:
+                continue
+            # the fields after the command name in parentheses (which may itself hold spaces)
+            fields = stat.rsplit(")", 1)[-1].split()
+            try:
+                utime, stime = int(fields[11]), int(fields[12])  # fields 14 and 15 of proc(5)
+            except (IndexError, ValueError):
+                continue
+            out[p.label] = out.get(p.label, 0.0) + (utime + stime) / tick
+        return out
+
     def _sum_kib(self, proc_file: str, key: str) -> int:
         total = 0
         for p in self.procs:
@@ -229,3 +264,55 @@ class VehicleProcesses:
             subprocess.run(cmd, env=self.env, capture_output=True, timeout=30, check=False)
         except (OSError, subprocess.SubprocessError):
             pass
+
+
+class CpuReport(NamedTuple):
+    """CPU time of the node processes over a span of wall time (:class:`NodeCpuMeter`)."""
+
+    cpu_s: dict[str, float]  # by process label [s]
+    wall_s: float  # the span [s]
+    cores: int  # CPUs of the machine
+
+    @property
+    def share(self) -> float:
+        """The processes' CPU as a share of all cores over the span (1.0: every core busy)."""
+        return sum(self.cpu_s.values()) / (self.wall_s * self.cores) if self.wall_s > 0 and self.cores else math.nan
+
+
+class NodeCpuMeter:
+    """CPU time each node process spends between :meth:`start` and the last :meth:`sample`.
+
+    ``up`` samples it every progress tick: a process that exits (the road vehicle at the end of
+    its run) keeps its last sample, at most one tick old.
+    """
+
+    def __init__(self, procs: VehicleProcesses) -> None:
+        self.procs = procs
+        self._first: dict[str, float] | None = None
+        self._latest: dict[str, float] = {}
+        self._t_first = self._t_latest = 0.0
+
+    @property
+    def running(self) -> bool:
+        return self._first is not None
+
+    def start(self) -> None:
+        """The span starts now (the run's first step)."""
+        self._first = self.procs.cpu_seconds()
+        self._latest = dict(self._first)
+        self._t_first = self._t_latest = time.monotonic()
+
+    def sample(self) -> None:
+        """Read every running process's CPU time again (nothing before :meth:`start`)."""
+        if self._first is None:
+            return
+        self._latest.update(self.procs.cpu_seconds())
+        self._t_latest = time.monotonic()
+
+    def report(self) -> CpuReport | None:
+        """The CPU of each process over the span; None before :meth:`start` or without ``/proc``."""
+        if self._first is None or not self._latest:
+            return None
+        first = self._first
+        cpu = {label: max(0.0, t - first.get(label, 0.0)) for label, t in self._latest.items()}
+        return CpuReport(cpu, self._t_latest - self._t_first, os.cpu_count() or 0)

@@ -101,9 +101,17 @@ def _rtf(summary: dict[str, Any]) -> float:
     return float(summary["extra"]["real_time_factor"])
 
 
-def _pairs_detail(pairs: list[tuple[dict[str, Any], float]]) -> list[dict[str, float]]:
-    """Every (run, reference) pair's real-time factors, for the JSON details."""
-    return [{"real_time_factor": _rtf(r), "reference_real_time_factor": b} for r, b in pairs]
+def _pairs_detail(pairs: list[tuple[dict[str, Any], float]]) -> list[dict[str, Any]]:
+    """Every (run, reference) pair's real-time factors and the run's CPU by node process, for the JSON details."""
+    return [
+        {
+            "real_time_factor": _rtf(r),
+            "reference_real_time_factor": b,
+            "node_cpu_s": r["extra"].get("node_cpu_s"),
+            "node_cpu_share": r["extra"].get("node_cpu_share"),
+        }
+        for r, b in pairs
+    ]
 
 
 def _measure(quick: bool, single_process: bool, target: float) -> Measurement:
@@ -193,6 +201,7 @@ def vehicle_bag(quick: bool) -> Measurement:
             "dropped_messages": all_drops,
             "killed_nodes": _killed([p[0] for p in pairs]),
             "killed_nodes_without_bag": _killed(references),
+            "node_cpu_s_without_bag": [r["extra"].get("node_cpu_s") for r in references],
         },
     )
 

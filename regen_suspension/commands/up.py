@@ -551,7 +551,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     from regen_suspension.commands._params import check_params_file
     from regen_suspension.config import find_config, load_yaml
     from regen_suspension.errors import UserError
-    from regen_suspension.launcher import VehicleProcesses
+    from regen_suspension.launcher import NodeCpuMeter, VehicleProcesses
     from regen_suspension.progress import Progress
     from regen_suspension.ros_env import claim_domain_id, ros_child_env
 
@@ -612,6 +612,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     files = [params_file, str(over_path)]
     env = ros_child_env(domain_id)
     procs = VehicleProcesses(env, run_dir)
+    cpu = NodeCpuMeter(procs)  # each node process's CPU from the first step to the end of the run
     mode = "one process" if args.single_process else "separate processes"
     pace_text = "max" if rv["pace"] <= 0 else f"{rv['pace']:g}x"
     print(
@@ -664,6 +665,9 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
         with Progress(float(rv["duration"]), label="vehicle", unit="s sim", enabled=show) as bar:
             while stop["signal"] is None:
                 monitor.spin(0.25)
+                if monitor.started and not cpu.running:
+                    cpu.start()
+                cpu.sample()
                 if summary_path.exists():
                     break
                 for p in procs.dead():
@@ -689,6 +693,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
                     f"faults {sum(monitor.faults.values())}",
                 )
             bar.update(monitor.sim_time)
+        cpu.sample()  # the end of the run: before any wait below
         if _awaits_last_diagnostics(bool(bag_dir), stop["signal"] is not None, error):
             # the corners' last /diagnostics (the band's energies) may still be on the way
             t_end = math.floor(float(rv["duration"]) + 1e-9)
@@ -745,6 +750,13 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
             "dead_nodes": dead_nodes,
         }
     )
+    report = cpu.report()
+    if report is not None:
+        # CPU of each node process from the first step the monitor saw to the end of the run (a 0.25 s tick)
+        extra["node_cpu_s"] = {label: round(t, 3) for label, t in sorted(report.cpu_s.items())}
+        extra["node_cpu_wall_s"] = round(report.wall_s, 3)
+        extra["node_cpu_share"] = report.share
+        extra["cpu_count"] = report.cores
     summary["faults"] = dict(monitor.faults) if monitor else {}
     if error:
         extra["error"] = error
@@ -910,6 +922,14 @@ def format_summary(s: dict[str, Any]) -> str:
         lines.append(
             f"bag: {extra['bag']}; dropped messages: {text}"
             + (f"; the vehicle waited {waited:.2f} s wall for the logger" if waited else "")
+        )
+    node_cpu = extra.get("node_cpu_s")
+    if node_cpu and extra.get("node_cpu_wall_s"):
+        busiest = sorted(node_cpu.items(), key=lambda kv: -kv[1])
+        lines.append(
+            f"CPU of the node processes over the run: {sum(node_cpu.values()):.1f} s in "
+            f"{extra['node_cpu_wall_s']:.1f} s wall ({100 * extra.get('node_cpu_share', math.nan):.0f} % of "
+            f"{extra.get('cpu_count', '?')} cores): " + ", ".join(f"{label} {t:.2f} s" for label, t in busiest)
         )
     if extra.get("resident_memory_bytes"):
         lines.append(

@@ -31,8 +31,9 @@ def test_axle_energies_equal_the_sums_of_their_corners(procs: Processes, tmp_pat
     bag = tmp_path / "run"
     argv = [CLI, "up", *mode, "--duration", "12", "--bag", str(bag), "--json", str(tmp_path / "up.json"), "--quiet"]
     up = procs.start(argv)
-    _, err = up.communicate(timeout=300)
+    out, err = up.communicate(timeout=300)
     assert up.returncode == 0, err[-2000:]
+    _check_node_cpu(json.loads((tmp_path / "up.json").read_text())["extra"], out, bool(mode))
     with Bag(bag) as b:
         for axle in T.AXLES:
             power = b.read_fields(f"/{axle}/{T.AXLE_POWER}", ["energy_sum", "energy_damper_sum"])
@@ -54,6 +55,27 @@ def test_axle_energies_equal_the_sums_of_their_corners(procs: Processes, tmp_pat
         for key in ("power_regen_mean_W", "power_suspension_mean_W"):
             total = sum(doc["corners"][c][key] for c in members)
             assert doc["axles"][axle][key] == pytest.approx(total, rel=5e-3, abs=0.05), (axle, key)
+
+
+def _check_node_cpu(extra: dict, out: str, single_process: bool) -> None:
+    """``up``'s CPU of each node process over the run (``NodeCpuMeter``): every process of the
+    bring-up, each busy, together no more than the machine had, over about the run's wall time."""
+    from regen_suspension.bringup import vehicle_nodes
+
+    labels = {"vehicle"} if single_process else {spec.label for spec in vehicle_nodes(bag=True)}
+    cpu = extra["node_cpu_s"]
+    assert set(cpu) == labels, cpu
+    assert all(t > 0.05 for t in cpu.values()), cpu
+    run_wall = extra["wall_time_s"]
+    span = extra["node_cpu_wall_s"]
+    # the span starts at the first step the monitor hears and ends when the summary is written
+    assert 0.5 * run_wall < span < run_wall + 2.0, (span, run_wall)
+    assert sum(cpu.values()) <= span * extra["cpu_count"] * 1.05 + 0.5, (cpu, span)
+    assert 0.0 < extra["node_cpu_share"] <= 1.05
+    # the lockstep's time master works every step: never the idlest process
+    if not single_process:
+        assert cpu["road_vehicle"] > min(cpu.values()), cpu
+    assert "CPU of the node processes over the run:" in out, out[-1500:]
 
 
 def _check_diagnostics_power(bag: Path) -> None:
