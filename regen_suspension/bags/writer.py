@@ -34,6 +34,7 @@ __all__ = [
     "bag_metadata",
     "default_qos",
     "dump_qos",
+    "existing_bag_error",
     "write_metadata_yaml",
 ]
 
@@ -170,6 +171,17 @@ class _Target(NamedTuple):
             f.end = hi
 
 
+def existing_bag_error(directory: str | Path) -> str | None:
+    """Why ``directory`` cannot take a new bag (it exists and is a file or not empty), or None.
+
+    :class:`BagWriter` refuses such a directory; ``up --bag`` asks before it starts any node.
+    """
+    d = Path(directory)
+    if d.exists() and (not d.is_dir() or any(d.iterdir())):
+        return f"bag directory {d} exists already; not overwriting"
+    return None
+
+
 class BagWriter:
     """Write a rosbag2 MCAP bag directory from serialized messages.
 
@@ -202,8 +214,9 @@ class BagWriter:
         custom_data: Mapping[str, str] | None = None,
     ) -> None:
         self.directory = Path(directory)
-        if self.directory.exists() and (not self.directory.is_dir() or any(self.directory.iterdir())):
-            raise UserError(f"bag directory {self.directory} exists already; not overwriting")
+        taken = existing_bag_error(self.directory)
+        if taken:
+            raise UserError(taken)
         created = not self.directory.exists()
         try:
             self.directory.mkdir(parents=True, exist_ok=True)

@@ -134,7 +134,7 @@ def add_up_arguments(p: argparse.ArgumentParser) -> None:
         const="auto",
         default=None,
         metavar="DIR",
-        help="also record every topic with the bag_logger (to DIR, default bags/vehicle-<time>)",
+        help="also record every topic with the bag_logger (to DIR, a new or empty directory; default bags/vehicle-<time>)",
     )
     add_dashboard_argument(p)
     p.add_argument("--single-process", action="store_true", help="all nodes in one process on one executor")
@@ -574,6 +574,12 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     rv = _road_vehicle_values(args, params)
     if args.bag and not bag_logger_available():
         raise UserError("--bag: the bag_logger node is not available in this installation")
+    if args.bag and args.bag != "auto":
+        from regen_suspension.bags.writer import existing_bag_error
+
+        taken = existing_bag_error(args.bag)
+        if taken:  # before any node starts (the logger would refuse it once the vehicle is up)
+            raise UserError(f"--bag: {taken}")
     gates = None
     if args.bag:
         from regen_suspension.bringup import recording_gates

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -75,3 +76,21 @@ def test_console_script_installed() -> None:
     assert exe.exists(), "tools/setup.sh installs the console script into the venv"
     r = subprocess.run([str(exe), "--version"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and __version__ in r.stdout
+
+
+def test_up_refuses_a_bag_directory_in_use_before_it_starts_a_node(tmp_path: Path) -> None:
+    """``up --bag DIR`` where DIR holds files (an earlier bag) or is a file: exit 2 in one line naming
+    the option, before any node starts (no log directory, the DIR untouched)."""
+    old = tmp_path / "old_bag"
+    old.mkdir()
+    (old / "old_bag_0.mcap").write_bytes(b"earlier run")
+    a_file = tmp_path / "notes.txt"
+    a_file.write_text("mine")
+    logs = tmp_path / "logs"
+    for target in (old, a_file):
+        r = run_cli("up", "--duration", "1", "--bag", str(target), "--log-dir", str(logs))
+        assert r.returncode == 2, r.stderr
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        assert lines == [f"regen-suspension: error: --bag: bag directory {target} exists already; not overwriting"]
+        assert not logs.exists(), "a node was started"
+    assert (old / "old_bag_0.mcap").read_bytes() == b"earlier run" and a_file.read_text() == "mine"
