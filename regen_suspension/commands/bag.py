@@ -1,4 +1,4 @@
-"""``regen-suspension bag info|recover|export``: inspect, repair and export MCAP bags."""
+"""``regen-suspension bag info|recover|export|lockstep``: inspect, repair and export MCAP bags, time the lockstep."""
 
 from __future__ import annotations
 
@@ -6,13 +6,13 @@ import argparse
 import json
 from typing import Any
 
-__all__ = ["register", "run_export", "run_info", "run_recover"]
+__all__ = ["register", "run_export", "run_info", "run_lockstep", "run_recover"]
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "bag",
-        help="inspect (info), repair (recover) and export (CSV/Parquet) MCAP bags",
+        help="inspect (info), repair (recover), export (CSV/Parquet) MCAP bags and time the lockstep in them (lockstep)",
         description="Work with rosbag2 MCAP bags (a bag directory with metadata.yaml, or a bare .mcap). "
         "Record them with the bag_logger node or 'regen-suspension up --bag'.",
     )
@@ -63,6 +63,21 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     exp.add_argument("-o", "--out", default="export", help="output directory (default ./export)")
     exp.set_defaults(func=run_export)
 
+    lock = bsub.add_parser(
+        "lockstep",
+        help="where a lockstep step's wall time goes: excitations, corners, vehicle, each corner's round trip",
+        description="Time the vehicle's lockstep from a bag that holds its eight lockstep topics "
+        "(/fl/excitation ... /rr/damper_force): per step, the wall time to the next step, the spread of the "
+        "four excitations, the corners' phase (first excitation to last reply), the vehicle's phase (last reply "
+        "to the next excitations) and each corner's round trip, as median, p90, p99 and max in microseconds. "
+        "With 'up --bag' the times are the road vehicle's own send and receive times; with a logger that "
+        "subscribed to the topics itself, its receive times. The first start-up steps are left out.",
+    )
+    lock.add_argument("bag", help="bag directory or .mcap file")
+    lock.add_argument("--namespace", metavar="NAME", help="the vehicle's namespace (needed when the bag holds several)")
+    lock.add_argument("--json", action="store_true", help="print the figures as JSON")
+    lock.set_defaults(func=run_lockstep)
+
     def usage(_: argparse.Namespace) -> int:
         p.print_help()
         return 2
@@ -105,6 +120,26 @@ def run_info(args: argparse.Namespace) -> int:
         print(json.dumps(info, indent=2, default=str))
     else:
         print(format_info(info))
+    return 0
+
+
+def run_lockstep(args: argparse.Namespace) -> int:
+    from regen_suspension.bags.lockstep_timing import format_lockstep_timing, lockstep_timing
+    from regen_suspension.bags.reader import Bag, BagError
+    from regen_suspension.errors import UserError
+    from regen_suspension.plant.lockstep import STARTUP_STEPS
+
+    with Bag(args.bag) as bag:
+        try:
+            timing = lockstep_timing(bag, args.namespace, skip_steps=STARTUP_STEPS)
+        except BagError as exc:
+            raise UserError(f"{args.bag}: {exc}") from None
+    if timing.steps == 0:
+        raise UserError(f"{args.bag}: no step with all four excitations and replies after the start-up steps")
+    if args.json:
+        print(json.dumps(timing.as_dict(), indent=2))
+    else:
+        print(format_lockstep_timing(timing))
     return 0
 
 

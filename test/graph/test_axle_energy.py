@@ -33,7 +33,10 @@ def test_axle_energies_equal_the_sums_of_their_corners(procs: Processes, tmp_pat
     up = procs.start(argv)
     out, err = up.communicate(timeout=300)
     assert up.returncode == 0, err[-2000:]
-    _check_node_cpu(json.loads((tmp_path / "up.json").read_text())["extra"], out, bool(mode))
+    summary = json.loads((tmp_path / "up.json").read_text())
+    _check_node_cpu(summary["extra"], out, bool(mode))
+    if not mode:
+        _check_lockstep_timing(bag, summary)
     with Bag(bag) as b:
         for axle in T.AXLES:
             power = b.read_fields(f"/{axle}/{T.AXLE_POWER}", ["energy_sum", "energy_damper_sum"])
@@ -55,6 +58,23 @@ def test_axle_energies_equal_the_sums_of_their_corners(procs: Processes, tmp_pat
         for key in ("power_regen_mean_W", "power_suspension_mean_W"):
             total = sum(doc["corners"][c][key] for c in members)
             assert doc["axles"][axle][key] == pytest.approx(total, rel=5e-3, abs=0.05), (axle, key)
+
+
+def _check_lockstep_timing(bag: Path, summary: dict) -> None:
+    """``bag lockstep`` on the run's bag (the vehicle's own send and receive times, in its records):
+    every step after the start-up ones, and step times that add up to about the run's wall time."""
+    from regen_suspension.bags.lockstep_timing import lockstep_timing
+    from regen_suspension.plant.lockstep import STARTUP_STEPS
+
+    with Bag(bag) as b:
+        t = lockstep_timing(b, skip_steps=STARTUP_STEPS)
+    assert t.steps == summary["steps"] - STARTUP_STEPS, t
+    per_step_s = summary["extra"]["wall_time_s"] / summary["steps"]
+    # the median step is below the mean one (a long tail) but of its size
+    assert 0.3 * per_step_s < t.step.median_us * 1e-6 < 1.2 * per_step_s, (t.step, per_step_s)
+    assert t.corners_phase.median_us < t.step.median_us and t.vehicle_phase.median_us < t.step.median_us
+    assert all(0.0 < p.median_us <= p.p90_us <= p.p99_us <= p.max_us for p in t.round_trip.values()), t
+    assert sum(t.last_reply_share.values()) == pytest.approx(1.0)
 
 
 def _check_node_cpu(extra: dict, out: str, single_process: bool) -> None:
