@@ -54,6 +54,14 @@ def _clock_ticks_per_s() -> int:
         return 0
 
 
+def _usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity: a container's share), else the machine's."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return os.cpu_count() or 0
+
+
 def die_with_parent(parent_pid: int, sig: int = signal.SIGTERM) -> None:
     """``preexec_fn``: have the kernel send ``sig`` to this child when ``parent_pid`` dies.
 
@@ -271,7 +279,7 @@ class CpuReport(NamedTuple):
 
     cpu_s: dict[str, float]  # by process label [s]
     wall_s: float  # the span [s]
-    cores: int  # CPUs of the machine
+    cores: int  # CPUs the processes may use (the affinity of up's process)
 
     @property
     def share(self) -> float:
@@ -315,4 +323,4 @@ class NodeCpuMeter:
             return None
         first = self._first
         cpu = {label: max(0.0, t - first.get(label, 0.0)) for label, t in self._latest.items()}
-        return CpuReport(cpu, self._t_latest - self._t_first, os.cpu_count() or 0)
+        return CpuReport(cpu, self._t_latest - self._t_first, _usable_cpus())

@@ -757,7 +757,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
         }
     )
     report = cpu.report()
-    if report is not None:
+    if report is not None and report.wall_s > 0:
         # CPU of each node process from the first step the monitor saw to the end of the run (a 0.25 s tick)
         extra["node_cpu_s"] = {label: round(t, 3) for label, t in sorted(report.cpu_s.items())}
         extra["node_cpu_wall_s"] = round(report.wall_s, 3)
