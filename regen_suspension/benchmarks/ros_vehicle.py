@@ -60,6 +60,8 @@ def _up(duration_s: float, single_process: bool, bag: bool = False, pace: float 
         )
         with redirect_stdout(io.StringIO()):
             summary = run_up(opts, progress=False)
+        if bag and not single_process:
+            summary["extra"]["lockstep_timing"] = _lockstep_timing(f"{d}/bag")
         if summary["extra"].get("killed_nodes"):
             # a node that ignored SIGINT and SIGTERM left its threads' stacks in its log: keep the logs
             # (not the bag) past the temporary directory, for the hang to be diagnosed
@@ -72,6 +74,21 @@ def _up(duration_s: float, single_process: bool, bag: bool = False, pace: float 
                 file=sys.stderr,
             )
         return summary
+
+
+def _lockstep_timing(bag_dir: str) -> dict[str, Any] | None:
+    """Where the run's lockstep steps went (``bag lockstep``: the vehicle's send and receive times in the
+    bag), for the JSON details; None if the bag has no complete lockstep."""
+    from regen_suspension.bags.lockstep_timing import lockstep_timing
+    from regen_suspension.bags.reader import Bag
+    from regen_suspension.errors import UserError
+    from regen_suspension.plant.lockstep import STARTUP_STEPS
+
+    try:
+        with Bag(bag_dir) as b:
+            return lockstep_timing(b, skip_steps=STARTUP_STEPS).as_dict()
+    except UserError:  # BagError: an unfinished bag, or one without the lockstep topics
+        return None
 
 
 def _batch_rtf(duration_s: float) -> float:
@@ -109,6 +126,7 @@ def _pairs_detail(pairs: list[tuple[dict[str, Any], float]]) -> list[dict[str, A
             "reference_real_time_factor": b,
             "node_cpu_s": r["extra"].get("node_cpu_s"),
             "node_cpu_share": r["extra"].get("node_cpu_share"),
+            **({"lockstep_timing": r["extra"]["lockstep_timing"]} if "lockstep_timing" in r["extra"] else {}),
         }
         for r, b in pairs
     ]

@@ -91,3 +91,15 @@ def test_the_command_prints_the_table_and_refuses_a_bag_without_a_lockstep(tmp_p
     assert r.returncode == 2
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "no lockstep in this bag" in lines[0] and "Traceback" not in r.stderr, r.stderr
+
+
+def test_the_bag_benchmark_keeps_it_in_its_details(tmp_path: Path) -> None:
+    """``ros.vehicle_bag`` times each run's lockstep from its bag before the bag is removed; a bag
+    that cannot be read (unfinished, none) gives None, not an error that would lose the benchmark."""
+    from regen_suspension.benchmarks.ros_vehicle import _lockstep_timing
+
+    _write(tmp_path / "b")
+    d = _lockstep_timing(str(tmp_path / "b"))
+    assert d is not None and d["steps"] == STEPS - 10 - 1
+    assert d["round_trip"]["rl"]["median_us"] == pytest.approx(ROUND_TRIP_NS[2] / 1e3)
+    assert _lockstep_timing(str(tmp_path / "no_such_bag")) is None
