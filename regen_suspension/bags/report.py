@@ -317,6 +317,30 @@ def write_report(
         for ch in res.parameter_changes:
             value = "(deleted)" if ch["change"] == "deleted" else ch["value"]
             lines.append(f"| {ch['t_s']:.2f} | {ch['node']} | {ch['parameter']} | {value} |")
+    timing = s.get("lockstep_timing")
+    if timing:
+        lines += [
+            "",
+            "## Lockstep timing",
+            "",
+            f"Wall time of the vehicle's lockstep steps ({timing['steps']} steps, the first "
+            f"{timing['skipped_steps']} left out) from the log times of the excitations and replies "
+            "(`regen-suspension bag lockstep`).",
+            "",
+            "| span | median [µs] | p90 [µs] | p99 [µs] | max [µs] |",
+            "|---|---|---|---|---|",
+        ]
+        spans = [
+            ("step (to the next excitations)", timing["step"]),
+            ("excitations sent over", timing["excitations_spread"]),
+            ("corners (first sent, last reply)", timing["corners_phase"]),
+            ("vehicle (last reply, next sent)", timing["vehicle_phase"]),
+            *((f"{c} round trip", p) for c, p in timing["round_trip"].items()),
+        ]
+        for name, p in spans:
+            lines.append(
+                f"| {name} | {p['median_us']:.1f} | {p['p90_us']:.1f} | {p['p99_us']:.1f} | {p['max_us']:.1f} |"
+            )
     if res.warnings:
         lines += ["", "## Notes", ""] + [f"- {w}" for w in res.warnings]
     report = out / "report.md"

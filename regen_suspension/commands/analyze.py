@@ -68,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise UserError(f"analyze: {exc}") from None
         _add_band(bag, mapping, res, args.skip)
+        _add_lockstep_timing(bag, res)
     emap = None
     if not args.no_plots and args.efficiency_map != "bag" and any("force" in s for s in res.series.values()):
         # the map covers the recorded operating points (99.5 % of them)
@@ -165,6 +166,23 @@ def summary_band_from_bag(bag_dir: str, summary: Mapping[str, Any]) -> dict[str,
     alt = [p + deltas[c] for p, c in zip(p_dc, CORNERS, strict=True)]
     how = "speed-end difference sampled from the bag's corner states"
     return band_document(p_dc, p_d, alt, speed_loss_W_per_radps("prototype"), how)
+
+
+def _add_lockstep_timing(bag: Any, res: Any) -> None:
+    """A bag of the vehicle's lockstep (its eight topics, one vehicle): where its steps went (``bag lockstep``)."""
+    from regen_suspension.bags.lockstep_timing import lockstep_prefixes, lockstep_timing
+    from regen_suspension.bags.reader import BagError
+    from regen_suspension.plant.lockstep import STARTUP_STEPS
+
+    if len(lockstep_prefixes(bag)) != 1:
+        return
+    try:
+        timing = lockstep_timing(bag, skip_steps=STARTUP_STEPS)
+    except BagError as exc:  # the physics above stands without it
+        res.warnings.append(f"lockstep timing left out: {exc}")
+        return
+    if timing.steps:
+        res.summary["lockstep_timing"] = timing.as_dict()
 
 
 def _add_band(bag: object, mapping: object, res: object, skip_s: float) -> None:

@@ -100,6 +100,12 @@ def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path, r
         pd = doc["corners"][c]["power_suspension_mean_W"]
         assert pd == pytest.approx(summary["mean_power_damper_W"][i], rel=0.3)
         assert "one_dof_model" in doc["corners"][c]
+    # where the lockstep's steps went (bag lockstep), in the analysis and its report
+    from regen_suspension.plant.lockstep import STARTUP_STEPS
+
+    assert doc["lockstep_timing"]["steps"] == steps - STARTUP_STEPS, doc["lockstep_timing"]
+    assert 0 < doc["lockstep_timing"]["corners_phase"]["median_us"] < doc["lockstep_timing"]["step"]["median_us"]
+    assert "## Lockstep timing" in (tmp_path / "a" / "report.md").read_text()
     # hardware-in-the-loop style: the recorded road run drives a live corner controller with another law
     ctl = procs.start(
         [CLI, "run", "corner_controller", "--ros-args", "-r", "__ns:=/fl", "-p", "damping.mode:=short_circuit"]
