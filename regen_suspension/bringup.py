@@ -190,8 +190,8 @@ def recording_gates(params: Mapping[Any, Any], prefix: str = "", in_process_corn
     def name(topic: str) -> str:
         return topics.in_namespace(ns, topic)
 
-    excitations = [name(topics.corner_topic(c, topics.EXCITATION)) for c in topics.CORNERS]
-    replies = [name(topics.corner_topic(c, topics.DAMPER_FORCE)) for c in topics.CORNERS]
+    excitations = list(topics.corner_topics(topics.EXCITATION, ns))
+    replies = list(topics.corner_topics(topics.DAMPER_FORCE, ns))
     clock, battery = name(topics.CLOCK), name(topics.VEHICLE_BATTERY)
     unrecorded = sel.left_out([clock, *excitations, *replies, battery])
     gated = excitations + (replies if in_process_corners else [])

@@ -44,6 +44,7 @@ __all__ = [
     "VEHICLE_HARDWARE_ID",
     "VEHICLE_STATE",
     "corner_topic",
+    "corner_topics",
     "in_namespace",
     "lockstep_record_topics",
     "vehicle_prefix",
@@ -101,7 +102,13 @@ LOCKSTEP_RECORD_KINDS = (EXCITATION, DAMPER_FORCE)
 def lockstep_record_topics(prefix: str = "") -> tuple[str, ...]:
     """The absolute names of the lockstep topics of a ClockRecord under a vehicle namespace prefix, by
     topic number t: ``/fl/excitation`` .. ``/rr/excitation``, ``/fl/damper_force`` .. ``/rr/damper_force``."""
-    return tuple(in_namespace(prefix, corner_topic(c, kind)) for kind in LOCKSTEP_RECORD_KINDS for c in CORNERS)
+    return tuple(t for kind in LOCKSTEP_RECORD_KINDS for t in corner_topics(kind, prefix))
+
+
+def corner_topics(name: str, prefix: str = "") -> tuple[str, ...]:
+    """The four corners' absolute names of a per-corner topic under a vehicle namespace prefix, in
+    corner id order: ``corner_topics(EXCITATION)`` is ``/fl/excitation`` .. ``/rr/excitation``."""
+    return tuple(in_namespace(prefix, corner_topic(c, name)) for c in CORNERS)
 
 
 def corner_topic(corner: str, name: str) -> str:

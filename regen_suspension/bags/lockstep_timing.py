@@ -27,7 +27,15 @@ import numpy as np
 from regen_suspension import topics
 from regen_suspension.bags.reader import Bag, BagError
 
-__all__ = ["LockstepTiming", "Percentiles", "format_lockstep_timing", "lockstep_prefixes", "lockstep_timing"]
+__all__ = [
+    "SPANS",
+    "LockstepTiming",
+    "Percentiles",
+    "format_lockstep_timing",
+    "lockstep_prefixes",
+    "lockstep_timing",
+    "timing_rows",
+]
 
 #: the percentiles reported [%]
 PERCENTILES = (50.0, 90.0, 99.0)
@@ -124,12 +132,13 @@ def lockstep_timing(bag: Bag, prefix: str | None = None, skip_steps: int = 0) ->
         if prefix not in found:
             listed = ", ".join(p or "/" for p in found) or "none"
             raise BagError(f"no lockstep of namespace {prefix or '/'} in this bag (vehicles: {listed})")
-    names = topics.lockstep_record_topics(prefix)
-    cols = bag.read_topics({t: ["step"] for t in names})
+    excitations = topics.corner_topics(topics.EXCITATION, prefix)
+    replies = topics.corner_topics(topics.DAMPER_FORCE, prefix)
+    cols = bag.read_topics({t: ["step"] for t in (*excitations, *replies)})
     n = max((int(c["step"].max()) + 1 for c in cols.values() if c["step"].size), default=0)
-    n_c = len(topics.CORNERS)
-    times = np.vstack([_by_step(cols[t], n) for t in names])  # rows: excitations, then replies
-    sent, replied = times[:n_c], times[n_c:]
+    sent = np.vstack([_by_step(cols[t], n) for t in excitations])  # rows: the corners in id order
+    replied = np.vstack([_by_step(cols[t], n) for t in replies])
+    times = np.vstack([sent, replied])
     complete: np.ndarray = np.asarray((times >= 0).all(axis=0))
     complete[: max(0, skip_steps)] = False
     ks = np.flatnonzero(complete)
@@ -157,21 +166,37 @@ def lockstep_timing(bag: Bag, prefix: str | None = None, skip_steps: int = 0) ->
     )
 
 
+#: the spans of a step as the tables name them: (label, field of :class:`LockstepTiming`), the step first
+SPANS = (
+    ("step (to the next excitations)", "step"),
+    ("excitations sent over", "excitations_spread"),
+    ("corners (first sent, last reply)", "corners_phase"),
+    ("vehicle (last reply, next sent)", "vehicle_phase"),
+)
+
+
+def timing_rows(timing: Mapping[str, Any]) -> list[tuple[str, Mapping[str, float]]]:
+    """(label, percentiles) of each span, then of each corner's round trip, from :meth:`LockstepTiming.as_dict`:
+    the rows ``bag lockstep`` prints and ``analyze``'s report tabulates."""
+    rows = [(label, timing[key]) for label, key in SPANS]
+    return rows + [(f"{c} round trip", p) for c, p in timing["round_trip"].items()]
+
+
 def format_lockstep_timing(t: LockstepTiming) -> str:
     """A readable table of :func:`lockstep_timing`'s figures."""
-
-    def row(name: str, p: Percentiles, note: str = "") -> str:
-        return f"{name:<34} {p.median_us:9.1f} {p.p90_us:9.1f} {p.p99_us:9.1f} {p.max_us:10.1f}  {note}".rstrip()
-
+    notes = {SPANS[3][0]: "physics, bookkeeping, pace, bag waits"}
+    notes.update(
+        {f"{c} round trip": f"last reply in {100 * s:.0f} % of the steps" for c, s in t.last_reply_share.items()}
+    )
     lines = [
         f"lockstep of {t.prefix or '/'}: {t.steps} steps (the first {t.skipped_steps} left out), wall time [µs] "
         "from the bag's log times",
         f"{'':<34} {'median':>9} {'p90':>9} {'p99':>9} {'max':>10}",
-        row("step (to the next excitations)", t.step),
-        row("  excitations sent over", t.excitations_spread),
-        row("  corners (first sent, last reply)", t.corners_phase),
-        row("  vehicle (last reply, next sent)", t.vehicle_phase, "physics, bookkeeping, pace, bag waits"),
     ]
-    for c, p in t.round_trip.items():
-        lines.append(row(f"  {c} round trip", p, f"last reply in {100 * t.last_reply_share[c]:.0f} % of the steps"))
+    for i, (label, p) in enumerate(timing_rows(t.as_dict())):
+        name = label if i == 0 else f"  {label}"  # the parts under the step
+        lines.append(
+            f"{name:<34} {p['median_us']:9.1f} {p['p90_us']:9.1f} {p['p99_us']:9.1f} {p['max_us']:10.1f}  "
+            f"{notes.get(label, '')}".rstrip()
+        )
     return "\n".join(lines)

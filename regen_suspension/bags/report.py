@@ -330,14 +330,9 @@ def write_report(
             "| span | median [µs] | p90 [µs] | p99 [µs] | max [µs] |",
             "|---|---|---|---|---|",
         ]
-        spans = [
-            ("step (to the next excitations)", timing["step"]),
-            ("excitations sent over", timing["excitations_spread"]),
-            ("corners (first sent, last reply)", timing["corners_phase"]),
-            ("vehicle (last reply, next sent)", timing["vehicle_phase"]),
-            *((f"{c} round trip", p) for c, p in timing["round_trip"].items()),
-        ]
-        for name, p in spans:
+        from regen_suspension.bags.lockstep_timing import timing_rows
+
+        for name, p in timing_rows(timing):
             lines.append(
                 f"| {name} | {p['median_us']:.1f} | {p['p90_us']:.1f} | {p['p99_us']:.1f} | {p['max_us']:.1f} |"
             )

@@ -126,7 +126,7 @@ def _pairs_detail(pairs: list[tuple[dict[str, Any], float]]) -> list[dict[str, A
             "reference_real_time_factor": b,
             "node_cpu_s": r["extra"].get("node_cpu_s"),
             "node_cpu_share": r["extra"].get("node_cpu_share"),
-            **({"lockstep_timing": r["extra"]["lockstep_timing"]} if "lockstep_timing" in r["extra"] else {}),
+            "lockstep_timing": r["extra"].get("lockstep_timing"),  # the runs of ros.vehicle_bag only
         }
         for r, b in pairs
     ]
