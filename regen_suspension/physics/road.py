@@ -369,6 +369,38 @@ class _StreamState(NamedTuple):
     zi_b: FloatArray  # B filter of track 2
 
 
+class _CoherenceFilters(NamedTuple):
+    h1: tuple[FloatArray, FloatArray]  # (b, a) of H_1
+    b: tuple[FloatArray, FloatArray]  # (b, a) of B
+    zi_h1: FloatArray  # lfilter_zi of H_1 (steady state for a unit input)
+    zi_b: FloatArray
+    lookahead: int  # samples the backward pass of H_1 starts ahead of a block
+
+
+@functools.lru_cache(maxsize=64)
+def _coherence_filters(wc: float, fs: float) -> _CoherenceFilters:
+    """The two coherence filters of the thesis generator, designed once per (ω_c [rad/m], f_s [1/m]).
+
+    Every road of a study shares them (a design cost 3 ms, as much as generating a block of the road);
+    the arrays are read-only, so the cached ones cannot be changed by a caller.
+    """
+    from scipy.signal import bilinear, lfilter_zi
+
+    # γ = |H_1|², H_1(p) = ω_c/(p + ω_c) (bilinear)
+    h1 = bilinear([wc], [1.0, wc], fs)
+    # |B|² = 1 − γ², B(p) = p·(p + √2·ω_c)/(p + ω_c)² (its causal, minimum-phase factor)
+    b = bilinear([1.0, math.sqrt(2.0) * wc, 0.0], [1.0, 2.0 * wc, wc * wc], fs)
+    zi1 = np.asarray(lfilter_zi(*h1), dtype=float)
+    zib = np.asarray(lfilter_zi(*b), dtype=float)
+    pole = abs(float((2.0 * fs - wc) / (2.0 * fs + wc)))
+    # the backward pass starts this far ahead: its start-up error decays as pole^M < e^-40
+    lookahead = 1 if pole == 0.0 else math.ceil(40.0 / -math.log(pole)) + 1
+    arrays = (*h1, *b, zi1, zib)
+    for a in arrays:
+        a.flags.writeable = False
+    return _CoherenceFilters((arrays[0], arrays[1]), (arrays[2], arrays[3]), zi1, zib, lookahead)
+
+
 class _ThesisStream:
     """Both tracks of the thesis generator, generated a block of samples at a time.
 
@@ -389,8 +421,6 @@ class _ThesisStream:
         seed: int | np.random.Generator | None,
         block: int = _BLOCK,
     ) -> None:
-        from scipy.signal import bilinear, lfilter_zi
-
         self.block = int(block)
         # the left track draws from the seed's own stream (the same numbers as before streaming),
         # the independent track from a child stream of it; a Generator passed in gives a child
@@ -404,27 +434,21 @@ class _ThesisStream:
         self._same = track_m == 0.0
         fs = 1.0 / ds_m
         wc = 2.0 * math.pi * rho / track_m if track_m > 0 else 1.0
-        # γ = |H_1|², H_1(p) = ω_c/(p + ω_c) (bilinear)
-        self._h1 = bilinear([wc], [1.0, wc], fs)
-        # |B|² = 1 − γ², B(p) = p·(p + √2·ω_c)/(p + ω_c)² (its causal, minimum-phase factor)
-        self._b = bilinear([1.0, math.sqrt(2.0) * wc, 0.0], [1.0, 2.0 * wc, wc * wc], fs)
-        self._zi1 = np.asarray(lfilter_zi(*self._h1), dtype=float)
-        self._zib = np.asarray(lfilter_zi(*self._b), dtype=float)
-        pole = abs(float((2.0 * fs - wc) / (2.0 * fs + wc)))
-        # the backward pass starts this far ahead: its start-up error decays as pole^M < e^-40
-        self._lookahead = 1 if pole == 0.0 else math.ceil(40.0 / -math.log(pole)) + 1
+        self._h1, self._b, self._zi1, self._zib, self._lookahead = _coherence_filters(wc, fs)
         self._ckpt: list[_StreamState | None] = [None]  # state at the start of block b (None: the start)
         self._first_rngs = (rng, second)
         self._base: OrderedDict[int, tuple[FloatArray, FloatArray, FloatArray]] = OrderedDict()
         self._tracks: OrderedDict[int, tuple[FloatArray, FloatArray]] = OrderedDict()
 
-    def _ou(self, rng: np.random.Generator, z_last: float | None) -> FloatArray:
+    def _ou(self, rng: np.random.Generator, z_last: float | None, n: int | None = None) -> FloatArray:
+        """The first ``n`` (default a block) samples of a track's OU process, drawing from ``rng``."""
         from scipy.signal import lfilter
 
         phi, var = self._phi, self._var
-        xi = rng.standard_normal(self.block)
+        n = self.block if n is None else n
+        xi = rng.standard_normal(n)
         c = math.sqrt(var * (1.0 - phi * phi))
-        out = np.empty(self.block)
+        out = np.empty(n)
         if z_last is None:
             z0 = math.sqrt(var) * xi[0]  # the stationary distribution at the start
             out[0] = z0
@@ -466,6 +490,23 @@ class _ThesisStream:
             self._base.popitem(last=False)
         return out
 
+    def _forward_h1(self, b: int, n: int) -> FloatArray:
+        """The first ``n`` samples of block ``b``'s forward H_1 (the left track filtered).
+
+        The backward pass of a block needs ``_lookahead`` samples of the next one; when that block is
+        not cached, only those are generated, from its checkpoint (a road of one block then costs one
+        block, not two). The same bits as the whole block's: the normals are drawn and the filters run
+        sample by sample, so a prefix of either is the prefix of the whole.
+        """
+        if b in self._base or n >= self.block or len(self._ckpt) <= b or self._ckpt[b] is None:
+            return self._base_block(b)[1][:n]
+        from scipy.signal import lfilter
+
+        state = self._ckpt[b]
+        assert state is not None
+        z1 = self._ou(copy.deepcopy(state.rngs[0]), state.z_last[0], n)
+        return np.asarray(lfilter(*self._h1, z1, zi=state.zi_h1)[0], dtype=float)
+
     def block_tracks(self, b: int) -> tuple[FloatArray, FloatArray]:
         """Left and right track of block ``b`` (samples ``b·block .. (b+1)·block - 1``)."""
         hit = self._tracks.get(b)
@@ -479,11 +520,12 @@ class _ThesisStream:
             out = (z1, z1)
         else:
             ahead = [y1]
-            k = b
-            while sum(a.shape[0] for a in ahead) < self.block + self._lookahead:
+            k, missing = b, self._lookahead
+            while missing > 0:
                 k += 1
-                ahead.append(self._base_block(k)[1])
-            y = np.concatenate(ahead)[: self.block + self._lookahead]
+                ahead.append(self._forward_h1(k, missing))
+                missing -= ahead[-1].shape[0]
+            y = np.concatenate(ahead)
             # backward pass of H_1 (zero phase: γ = |H_1|²), from its steady state far ahead
             back = lfilter(*self._h1, y[::-1], zi=self._zi1 * y[-1])[0][::-1]
             # Z_R = γ·Z_L + B·Z_2

@@ -47,6 +47,24 @@ def test_a_longer_road_starts_with_the_shorter_one_and_reads_back_to_the_same_bi
     assert not np.allclose(other[0], left[:1000])
 
 
+def test_the_next_blocks_lookahead_alone_gives_the_same_bits() -> None:
+    """A road read from its start generates only the look-ahead of the next block (not all of it) for the
+    right track's backward pass: the same bits as with that block generated whole, whichever is read first."""
+    cfg = road.load_road_config()
+    args = (road.iso_class("D").G_r, cfg.ds_m, cfg.lambda0_m, 1.55, cfg.coherence_rho, 8)
+    lean = _ThesisStream(*args)
+    first = lean.samples(0, 1000)
+    assert 1 not in lean._base  # only the look-ahead of block 1 was generated
+    whole = _ThesisStream(*args)
+    whole.samples(lean.block, lean.block + 10)  # block 1 (and its own look-ahead into block 2) first
+    assert 1 in whole._base
+    for a, b in zip(first, whole.samples(0, 1000), strict=True):
+        assert np.array_equal(a, b)
+    across = lean.samples(lean.block - 500, lean.block + 500)  # now block 1 whole: still one road
+    ref = whole.samples(lean.block - 500, lean.block + 500)
+    assert np.array_equal(across[0], ref[0]) and np.array_equal(across[1], ref[1])
+
+
 def test_block_boundaries_leave_no_seam() -> None:
     """Blocks of 4096 and of 65536 samples give the same road (to rounding of the backward pass)."""
     cfg = road.load_road_config()
