@@ -48,7 +48,6 @@ road_vehicle node and :func:`regen_suspension.physics.vehicle.simulate`) ;
 
 from __future__ import annotations
 
-import copy
 import functools
 import itertools
 import math
@@ -298,8 +297,14 @@ def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
     return np.random.default_rng(seed)
 
 
-# Samples per generated block of a streamed profile (1.3 km at 0.02 m; ~1.5 MB per cached block).
-_BLOCK = 1 << 16
+# Samples per generated block of a streamed profile (328 m at 0.02 m; ~0.7 MB per cached block with its
+# tracks). Small enough that a road generates about what a run reads (a 60-s run at 50 km/h reads 42,000
+# samples: with 65,536-sample blocks it generated 67,500 and its set-up cost 2.6x as much, 5.8 against
+# 2.2 ms of CPU a car), large enough that a long road costs about the same a sample (104 against 98 ns
+# with 65,536; 115 with 8,192).
+_BLOCK = 1 << 14
+# Blocks kept (tracks, and their base with the look-ahead), at least the span of the widest read so far
+# (a vehicle reads the four wheels' heights over the same span one after the other).
 _CACHED_BLOCKS = 4
 # Bytes per sample at the peak of generate_profile (tracemalloc, 2 M samples: thesis 44,
 # harmonic 65 with its FFT work space), with a margin.
@@ -369,6 +374,14 @@ class _StreamState(NamedTuple):
     zi_b: FloatArray  # B filter of track 2
 
 
+def _copy_rng(rng: np.random.Generator) -> np.random.Generator:
+    """A generator that draws what ``rng`` would draw next (``rng`` keeps its state): its bit
+    generator's state copied, a third of ``copy.deepcopy``'s cost (the draws are identical, tested)."""
+    bits = type(rng.bit_generator)(0)
+    bits.state = rng.bit_generator.state
+    return np.random.Generator(bits)
+
+
 class _CoherenceFilters(NamedTuple):
     h1: tuple[FloatArray, FloatArray]  # (b, a) of H_1
     b: tuple[FloatArray, FloatArray]  # (b, a) of B
@@ -435,6 +448,7 @@ class _ThesisStream:
         fs = 1.0 / ds_m
         wc = 2.0 * math.pi * rho / track_m if track_m > 0 else 1.0
         self._h1, self._b, self._zi1, self._zib, self._lookahead = _coherence_filters(wc, fs)
+        self._cached_blocks = _CACHED_BLOCKS
         self._ckpt: list[_StreamState | None] = [None]  # state at the start of block b (None: the start)
         self._first_rngs = (rng, second)
         self._base: OrderedDict[int, tuple[FloatArray, FloatArray, FloatArray]] = OrderedDict()
@@ -462,7 +476,7 @@ class _ThesisStream:
         """One block from the state at its start; the checkpoint itself is left as it was."""
         from scipy.signal import lfilter
 
-        r1, r2 = (copy.deepcopy(r) for r in (state.rngs if state else self._first_rngs))
+        r1, r2 = (_copy_rng(r) for r in (state.rngs if state else self._first_rngs))
         z1 = self._ou(r1, state.z_last[0] if state else None)
         z2 = self._ou(r2, state.z_last[1] if state else None)
         # filters start in their steady state for the first samples (no start-up transient)
@@ -486,7 +500,7 @@ class _ThesisStream:
         if len(self._ckpt) == b + 1:
             self._ckpt.append(nxt)
         self._base[b] = out
-        while len(self._base) > _CACHED_BLOCKS + math.ceil(self._lookahead / self.block):
+        while len(self._base) > self._cached_blocks + math.ceil(self._lookahead / self.block):
             self._base.popitem(last=False)
         return out
 
@@ -504,7 +518,7 @@ class _ThesisStream:
 
         state = self._ckpt[b]
         assert state is not None
-        z1 = self._ou(copy.deepcopy(state.rngs[0]), state.z_last[0], n)
+        z1 = self._ou(_copy_rng(state.rngs[0]), state.z_last[0], n)
         return np.asarray(lfilter(*self._h1, z1, zi=state.zi_h1)[0], dtype=float)
 
     def block_tracks(self, b: int) -> tuple[FloatArray, FloatArray]:
@@ -531,7 +545,7 @@ class _ThesisStream:
             # Z_R = γ·Z_L + B·Z_2
             out = (z1, np.asarray(back[: self.block] + w2, dtype=float))
         self._tracks[b] = out
-        while len(self._tracks) > _CACHED_BLOCKS:
+        while len(self._tracks) > self._cached_blocks:
             self._tracks.popitem(last=False)
         return out
 
@@ -540,6 +554,8 @@ class _ThesisStream:
         if i1 <= i0:
             return np.zeros(0), np.zeros(0)
         b0, b1 = i0 // self.block, (i1 - 1) // self.block
+        # keep the whole span cached: the next read (another wheel) is over the same blocks
+        self._cached_blocks = max(self._cached_blocks, b1 - b0 + 2)
         if b0 == b1:
             left, right = self.block_tracks(b0)
             j = i0 - b0 * self.block

@@ -8,6 +8,7 @@ the model γ(n), the block decomposition against another block size.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -65,12 +66,40 @@ def test_the_next_blocks_lookahead_alone_gives_the_same_bits() -> None:
     assert np.array_equal(across[0], ref[0]) and np.array_equal(across[1], ref[1])
 
 
+def test_a_copied_generator_draws_what_the_original_draws() -> None:
+    rng = np.random.default_rng(4)
+    child = rng.spawn(1)[0]
+    for g in (rng, child):
+        ahead = road._copy_rng(g).standard_normal(500)
+        assert np.array_equal(ahead, g.standard_normal(500))  # and g itself was not advanced by the copy
+
+
+def test_a_span_read_again_is_not_generated_again(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The four wheels read the same span one after the other: the blocks of the widest read stay cached."""
+    cfg = road.load_road_config()
+    stream = _ThesisStream(road.iso_class("C").G_r, cfg.ds_m, cfg.lambda0_m, 1.55, cfg.coherence_rho, 2, block=1024)
+    calls: list[int] = []
+    generate = stream._generate
+
+    def counted(state: Any) -> Any:
+        calls.append(1)
+        return generate(state)
+
+    monkeypatch.setattr(stream, "_generate", counted)
+    first = stream.samples(100, 100 + 12 * 1024)  # 13 blocks, more than the 4 kept by default
+    n = len(calls)
+    assert n >= 13
+    again = stream.samples(100, 100 + 12 * 1024)
+    assert len(calls) == n
+    assert np.array_equal(first[0], again[0]) and np.array_equal(first[1], again[1])
+
+
 def test_block_boundaries_leave_no_seam() -> None:
     """Blocks of 4096 and of 65536 samples give the same road (to rounding of the backward pass)."""
     cfg = road.load_road_config()
     args = (road.iso_class("C").G_r, cfg.ds_m, cfg.lambda0_m, 1.55, cfg.coherence_rho, 3)
     small = _ThesisStream(*args, block=4096).samples(0, 200_000)
-    big = _ThesisStream(*args).samples(0, 200_000)
+    big = _ThesisStream(*args, block=65536).samples(0, 200_000)
     assert np.array_equal(small[0], big[0])
     assert np.allclose(small[1], big[1], rtol=0, atol=1e-15)
 
