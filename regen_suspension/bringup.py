@@ -141,8 +141,8 @@ class RecordingGates(NamedTuple):
     #: the vehicle's lockstep topics (/clock, the excitations and replies, the battery) the logger leaves out
     unrecorded: tuple[str, ...]
     #: ``lockstep_record`` of /road_vehicle and /bag_logger: the vehicle's ClockRecords also carry the
-    #: excitations and replies (the logger records some of them, /clock too, and the corners run in
-    #: their own processes); the logger then subscribes to none of the eight
+    #: excitations and replies (the logger records some of them and /clock too; the corners in their own
+    #: processes, or in the vehicle's with ``--single-process``); the logger then subscribes to none of the eight
     lockstep_record: bool = False
 
     @property
@@ -195,11 +195,10 @@ def recording_gates(params: Mapping[Any, Any], prefix: str = "", in_process_corn
     clock, battery = name(topics.CLOCK), name(topics.VEHICLE_BATTERY)
     unrecorded = sel.left_out([clock, *excitations, *replies, battery])
     gated = excitations + (replies if in_process_corners else [])
-    # the excitations and replies in the vehicle's records (docs/performance.md, change 17): with /clock
-    # in records and the replies arriving at the vehicle as bytes (corners in their own processes)
-    lockstep = (
-        clock not in unrecorded and not in_process_corners and any(t not in unrecorded for t in excitations + replies)
-    )
+    # the excitations and replies in the vehicle's records (docs/performance.md, changes 17 and 19): with
+    # /clock in records; the replies as the vehicle receives them (corners in their own processes) or as
+    # the in-process corners encode them for it (--single-process)
+    lockstep = clock not in unrecorded and any(t not in unrecorded for t in excitations + replies)
     return RecordingGates(
         startup_subscribers=1 if lockstep or any(t in unrecorded for t in gated) else 2,
         battery_subscribers=0 if battery in unrecorded else 1,

@@ -31,6 +31,7 @@ __all__ = [
     "ExcitationFields",
     "LocalStateReader",
     "ReplyFields",
+    "as_delivered",
     "decode_damper_force",
     "decode_excitation",
     "encode_axle_power",
@@ -46,6 +47,14 @@ ExcitationFields = tuple[int, int, str, int, int, float, float, float, float, fl
 # stamp.sec, stamp.nanosec, frame_id, corner.id, step, force, force_slope, power_damper, power_dc,
 # control_state.value, failsafe
 ReplyFields = tuple[int, int, str, int, int, float, float, float, float, int, bool]
+
+
+def as_delivered(data: bytes) -> bytes:
+    """A message's CDR as a raw subscriber takes it: Fast DDS carries the serialized payload padded with
+    zeros to a multiple of 4 bytes (a DamperForce of 62 bytes arrives as 64; ``serialize_message`` and
+    the encoders here give the 62). What a bag records of a message the vehicle did not receive over DDS."""
+    pad = -len(data) % 4
+    return data + b"\0" * pad if pad else data
 
 
 def _pad_after_string(n: int) -> int:

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import operator
 import sys
+from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -147,6 +148,7 @@ class CornerControllerNode(Node):
             CornerExcitation, topics.EXCITATION, self._on_excitation, reliable_qos(), raw=True
         )
         self._force_out: Any = self.pub_force
+        self._reply_record: Callable[[bytes], None] | None = None  # use_local_lockstep
         self.create_service(CornerCommand, topics.CORNER_COMMAND, self._on_command, qos_profile=service_qos())
         self.create_service(InjectFault, topics.CORNER_INJECT_FAULT, self._on_inject, qos_profile=service_qos())
         # state and diagnostics by decimation on the excitations' sim time (no timers, no /clock)
@@ -197,17 +199,20 @@ class CornerControllerNode(Node):
             self.unit.request_damping(changed)  # acts from the next step
 
     # -- lockstep --------------------------------------------------------------------------
-    def use_local_lockstep(self) -> None:
+    def use_local_lockstep(self, reply_record: Callable[[bytes], None] | None = None) -> None:
         """``--single-process``: the road_vehicle of this process calls :meth:`lockstep_values` directly.
 
         The excitation subscription goes (the same values arrive by the call) and
         ``damper_force`` is still published, for whoever else subscribes
         (skipped while nobody does, :class:`~regen_suspension.nodes._runtime.ListenedPublisher`).
+        ``reply_record``: called with each reply's CDR, the bytes ``damper_force`` carries (the road
+        vehicle's records for the bag logger, ``lockstep_record``).
         """
         if self._exc_sub is not None:
             self.destroy_subscription(self._exc_sub)
             self._exc_sub = None
         self._force_out = ListenedPublisher(self.pub_force)
+        self._reply_record = reply_record
 
     def add_local_state_reader(self, reader: LocalStateReader) -> None:
         """``--single-process``: hand each ``state`` to ``reader`` by a direct call.
@@ -261,9 +266,14 @@ class CornerControllerNode(Node):
         if self.stall_until_s >= 0.0 and self._stalled(sec, nsec, dt):
             return None
         r = self._step_unit(step, dt, stroke, velocity, hub_a, body_a)
-        out = self._force_out
-        if out.ready():
-            out.pub.publish(self._reply_cdr(sec, nsec, r))
+        out, record = self._force_out, self._reply_record
+        listened = out.ready()
+        if listened or record is not None:
+            data = self._reply_cdr(sec, nsec, r)
+            if listened:
+                out.pub.publish(data)
+            if record is not None:
+                record(data)
         self._after_step(sec, nsec, dt)
         return r
 

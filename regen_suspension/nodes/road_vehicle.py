@@ -21,9 +21,9 @@ that window ahead of the last ``/clock`` the logger reports written
 graph is no longer waited for (a warning). With ``clock_record`` (``up --bag``) the logger gets the
 ``/clock`` values as ClockRecords on ``~/_clock_record``, :data:`CLOCK_RECORD_VALUES` a message and
 at once before any wait and at the end, instead of a ``/clock`` delivery every step; the first step
-also waits for its subscription. With ``lockstep_record`` too (``up --bag``, separate processes) the
-records also carry the bytes of every excitation it sent and every reply it received since the record
-before (the logger then needs no subscription of its own to these eight topics); a record sent before
+also waits for its subscription. With ``lockstep_record`` too (``up --bag``) the records also carry
+the bytes of every excitation it sent and every reply it received since the record before (with
+``--single-process``, the replies as the in-process corners encode them for it) (the logger then needs no subscription of its own to these eight topics); a record sent before
 the vehicle waits for the logger asks to be acknowledged at once (``acknowledge``).
 ``/vehicle/state`` (100 Hz), ``/vehicle/battery``
 (10 Hz) and ``/diagnostics`` (1 Hz) are decimated by step count (this node owns
@@ -36,6 +36,7 @@ writes the partial summary.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import signal
@@ -56,7 +57,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import BatteryState
 
 from regen_suspension import topics
-from regen_suspension.nodes._cdr import decode_damper_force, encode_excitation, encode_vehicle_state
+from regen_suspension.nodes._cdr import as_delivered, decode_damper_force, encode_excitation, encode_vehicle_state
 from regen_suspension.nodes._runtime import (
     ListenedPublisher,
     ParamSpec,
@@ -497,6 +498,10 @@ class RoadVehicleNode(Node):
         self._record_datas.append(data)
         self._record_counts[topic] += 1
 
+    def _record_delivered(self, topic: int, data: bytes) -> None:
+        """:meth:`_record_lockstep` of a message this process did not take from DDS (``--single-process``)."""
+        self._record_lockstep(topic, as_delivered(data))
+
     def _publish_step(self, now: float) -> None:
         self._publish_due = False
         e = self.plant.excitation()
@@ -510,12 +515,16 @@ class RoadVehicleNode(Node):
             # the values themselves (a new tuple: _local_step() may still be handing the previous one to
             # a late corner); the excitation bytes only for another subscriber (a probe, a bag)
             self._local_exc = (sec, nsec, k, dt, s, v, ha, ba)
+            record = self._lockstep_record
             for i, name in enumerate(topics.CORNERS):
                 out = self.pub_exc[i]
-                if out.ready():
-                    out.pub.publish(
-                        encode_excitation(sec, nsec, name, i, k, (dt, s[i], v[i], ha[i], ba[i], rd[i], speed))
-                    )
+                listened = out.ready()
+                if listened or record:
+                    data = encode_excitation(sec, nsec, name, i, k, (dt, s[i], v[i], ha[i], ba[i], rd[i], speed))
+                    if listened:
+                        out.pub.publish(data)
+                    if record:
+                        self._record_delivered(_EXCITATION_T0 + i, data)
             if self._in_local_step:
                 self._local_next = True  # the running _local_step() goes on with it
             elif not stop_requested():
@@ -542,13 +551,16 @@ class RoadVehicleNode(Node):
         """
         if len(corners) != len(topics.CORNERS):
             raise ValueError(f"corners: expected {len(topics.CORNERS)}, got {len(corners)}")
-        if self._lockstep_record:
-            raise ValueError("lockstep_record needs the corners in their own processes (not --single-process)")
         for sub in self._reply_subs:
             self.destroy_subscription(sub)
         self._reply_subs = []
-        for c in corners:
-            c.use_local_lockstep()
+        for i, c in enumerate(corners):
+            # lockstep_record: each reply's CDR into the next record as the corner returns it (the
+            # vehicle's receive time, as _on_reply records a reply from another process), as a
+            # subscriber would have received it
+            c.use_local_lockstep(
+                functools.partial(self._record_delivered, _REPLY_T0 + i) if self._lockstep_record else None
+            )
         self._local = list(corners)
         self.pub_exc = [ListenedPublisher(p) for p in self.pub_exc]
 

@@ -141,6 +141,64 @@ def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path, r
     assert not np.allclose(rec_force["force"][i_rec], live["force"][i_live])  # another damping law acted
 
 
+def test_single_process_bag_takes_the_lockstep_from_the_vehicles_records(
+    procs: Processes, tmp_path: Path, ros_domain: int
+) -> None:
+    """``up --single-process --bag``: the excitations and replies reach the logger in the road vehicle's
+    records (the in-process corners encode each reply for them), not by subscriptions of its own.
+
+    Run alone, nothing else subscribes to the eight topics, so nothing publishes them: every step of each
+    is in the bag all the same. Run again, longer and paced, with a second logger subscribed to them (they
+    are then also published; the vehicle does not wait for that logger, so it joins a few steps late),
+    the bag has the same bytes as that logger, message by message, and as the first run over its steps
+    (the lockstep is deterministic, and the same seed gives the same road whatever the duration).
+    """
+    from regen_suspension.nodes._cdr import decode_damper_force, decode_excitation
+
+    lockstep = [T.corner_topic(c, n) for n in (T.EXCITATION, T.DAMPER_FORCE) for c in T.CORNERS]
+    base = [CLI, "up", "--single-process", "--quiet", "--domain-id", str(ros_domain)]
+
+    def run(name: str, *more: str) -> tuple[Path, dict]:
+        bag = tmp_path / name
+        up = procs.start([*base, *more, "--bag", str(bag), "--json", str(tmp_path / f"{name}.json")])
+        _, err = up.communicate(timeout=180)
+        assert up.returncode == 0, err[-2000:]
+        summary = json.loads((tmp_path / f"{name}.json").read_text())
+        assert summary["extra"]["dropped_messages"] and not any(summary["extra"]["dropped_messages"].values())
+        return bag, summary
+
+    def by_step(bag: Path, topic: str) -> dict[int, bytes]:
+        decode = decode_excitation if topic.endswith(T.EXCITATION) else decode_damper_force
+        with Bag(bag) as b:
+            return {decode(data)[4]: data for _, _, _, data in b.messages([topic])}
+
+    alone, summary = run("alone", "--duration", "2")
+    steps = summary["steps"]
+    with Bag(alone) as b:
+        for t in lockstep:
+            assert np.array_equal(b.read_fields(t, ["step"])["step"], np.arange(steps)), t  # each once, in order
+            assert "reliable" in b.topics[t].qos, b.topics[t].qos
+            # from the records: the log time is the vehicle's send or receive time, and the publish time
+            # the same (a subscription's message has the writer's source time, earlier than its receipt)
+            assert all(log == pub for _, log, pub, _ in b.messages([t])), t
+    direct = tmp_path / "direct"
+    logger_exe = str(Path(sys.executable).parent / "bag_logger")
+    dl = procs.start([logger_exe, "--ros-args", "-p", f"output:={direct}", "-p", f"topics:=[{','.join(lockstep)}]"])
+    procs.wait_line(dl, "recording to")
+    beside, _ = run("beside", "--duration", "6", "--pace", "2")  # 3 s of wall time
+    dl.send_signal(signal.SIGINT)
+    dl.communicate(timeout=30)
+    with Bag(direct) as d:  # the positive control of the times above: a subscriber's messages
+        n_direct = sum(1 for _ in d.messages(lockstep))
+        assert n_direct > 8 * steps  # more than the first run's steps: it heard most of the 6 s
+        assert sum(log != pub for _, log, pub, _ in d.messages(lockstep)) > 0.9 * n_direct
+    for t in lockstep:
+        first, again, theirs = by_step(alone, t), by_step(beside, t), by_step(direct, t)
+        assert first == {k: again[k] for k in first}, t  # the same bytes whether the topics were published or not
+        assert set(theirs) <= set(again) and all(again[k] == theirs[k] for k in theirs), t  # what a subscriber gets
+        assert len(first.keys() & theirs.keys()) > 0, t  # the two runs' steps overlap
+
+
 def test_up_bag_recording_a_few_topics_starts_at_once_with_every_corner(procs: Processes, tmp_path: Path) -> None:
     """A bag logger told to record a few topics (``topics`` in --config) gates nothing it does not record.
 

@@ -157,3 +157,13 @@ def test_clock_matches_rclpy(ns: int) -> None:
     assert encode_clock(ns) == bytes(serialize_message(m))
     back = deserialize_message(encode_clock(ns), Clock)
     assert back.clock.sec * 1_000_000_000 + back.clock.nanosec == ns
+
+
+def test_as_delivered_pads_a_message_as_fast_dds_delivers_it() -> None:
+    from regen_suspension.nodes._cdr import as_delivered
+
+    reply = encode_damper_force(7, 9, "fl", 1, 123456, 812.5, 3100.0, 45.25, -3.5, 3, True)
+    assert len(reply) == 62  # as serialize_message gives it; a raw subscriber takes 64 (test_bag_up.py)
+    assert as_delivered(reply) == reply + b"\0\0"
+    exc = encode_excitation(7, 9, "fl", 1, 5, (0.002, 0.01, 0.1, 1.0, 2.0, 0.001, 13.9))
+    assert len(exc) % 4 == 0 and as_delivered(exc) == exc

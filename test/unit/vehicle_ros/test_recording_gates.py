@@ -62,30 +62,36 @@ def test_the_shipped_logger_records_every_lockstep_topic_so_every_gate_waits_for
     # the record subscription, not for the logger on each excitation
     assert gates == bringup.RecordingGates(1, 1, bringup.RECORDER_WINDOW_S, (), lockstep_record=True)
     assert gates.notes() == [] and gates.clock_record
-    # in one process the replies are no bytes at the vehicle: the logger subscribes to the eight topics
+    # in one process too: the in-process corners encode their replies for the vehicle's records
     in_process = bringup.recording_gates({}, "car1", in_process_corners=True)
-    assert in_process == bringup.RecordingGates(2, 1, bringup.RECORDER_WINDOW_S, (), lockstep_record=False)
+    assert in_process == gates
     assert in_process.notes() == [] and in_process.clock_record
 
 
 def test_a_left_out_excitation_opens_the_start_gate_without_the_logger() -> None:
-    gates = bringup.recording_gates(_logger(exclude=["/rr/excitation"]), in_process_corners=True)
-    assert gates.startup_subscribers == 1 and gates.unrecorded == ("/rr/excitation",)
-    assert gates.recorder_window_s == bringup.RECORDER_WINDOW_S and gates.battery_subscribers == 1
+    # without /clock there are no records: the logger subscribes to the lockstep topics it records
+    no_clock = _logger(exclude=["/rr/excitation", "/clock"])
+    gates = bringup.recording_gates(no_clock, in_process_corners=True)
+    assert gates.startup_subscribers == 1 and gates.unrecorded == ("/clock", "/rr/excitation")
+    assert not gates.lockstep_record and gates.battery_subscribers == 1
     assert any("/rr/excitation" in n for n in gates.notes()) and any("start late" in n for n in gates.notes())
-    # separate processes: the other seven come in the vehicle's records, gated by their subscription
-    gates = bringup.recording_gates(_logger(exclude=["/rr/excitation"]))
-    assert gates.lockstep_record and gates.startup_subscribers == 1
-    assert [n for n in gates.notes() if "start late" in n] == []
+    # with /clock, in one process or not: the other seven come in the vehicle's records, gated by their subscription
+    for in_process in (False, True):
+        gates = bringup.recording_gates(_logger(exclude=["/rr/excitation"]), in_process_corners=in_process)
+        assert gates.lockstep_record and gates.startup_subscribers == 1
+        assert gates.recorder_window_s == bringup.RECORDER_WINDOW_S
+        assert [n for n in gates.notes() if "start late" in n] == []
 
 
-def test_left_out_replies_matter_only_to_in_process_corners() -> None:
+def test_left_out_replies_matter_only_to_in_process_corners_without_records() -> None:
+    no_clock = _logger(exclude=[*REPLIES[:1], "/clock"])
+    assert bringup.recording_gates(no_clock, in_process_corners=True).startup_subscribers == 1
+    assert bringup.recording_gates(no_clock).startup_subscribers == 2  # separate processes: not a gate
+    # with records: the other seven from the vehicle's records, the first step gated by their subscription
     params = _logger(exclude=REPLIES[:1])
-    assert bringup.recording_gates(params, in_process_corners=True).startup_subscribers == 1
-    assert not bringup.recording_gates(params, in_process_corners=True).lockstep_record
-    # separate processes: the other seven from the vehicle's records, the first step gated by their subscription
-    gates = bringup.recording_gates(params)
-    assert gates.lockstep_record and gates.startup_subscribers == 1 and gates.notes()[1:] == []
+    for in_process in (False, True):
+        gates = bringup.recording_gates(params, in_process_corners=in_process)
+        assert gates.lockstep_record and gates.startup_subscribers == 1 and gates.notes()[1:] == []
 
 
 def test_no_clock_in_the_bag_means_no_back_pressure() -> None:
