@@ -14,11 +14,12 @@ memory of the bring-up < 1 GB; no deadline miss in either.
 
 Two more of the issue's targets: ``ros.vehicle_bag`` (``up --bag``, lossless, no more
 than 15 % slower than the same run without the bag, measured in the same call: ratio
->= 0.85, 0 dropped messages) and ``ros.vehicle_paced_under_load`` (``up --pace 1``
+>= 0.85, 0 dropped messages; ``ros.vehicle_single_process_bag`` the same for
+``up --single-process --bag`` against ``up --single-process``) and ``ros.vehicle_paced_under_load`` (``up --pace 1``
 with two CPU hogs, one per core: 0 deadline misses and 0 fail-safe steps over 60 s;
 its real-time factor against the pace is reported).
 
-The three ratio benchmarks alternate the run and its reference (:data:`PAIRS` pairs, one with
+The four ratio benchmarks alternate the run and its reference (:data:`PAIRS` pairs, one with
 ``--quick``) and report the median of each: on a shared 2-core machine one run moves by
 ±10-15 % against the next, a single pair's ratio by as much, and the median of alternated pairs
 is neither the luckiest nor the unluckiest minute. Every pair's numbers are in the JSON
@@ -40,7 +41,14 @@ from typing import Any
 
 from regen_suspension.benchmarks.harness import Check, Measurement, benchmark
 
-__all__ = ["PAIRS", "vehicle_bag", "vehicle_distributed", "vehicle_paced_under_load", "vehicle_single_process"]
+__all__ = [
+    "PAIRS",
+    "vehicle_bag",
+    "vehicle_distributed",
+    "vehicle_paced_under_load",
+    "vehicle_single_process",
+    "vehicle_single_process_bag",
+]
 
 #: alternated (run, reference) pairs of the ratio benchmarks without ``--quick``
 PAIRS = 3
@@ -60,7 +68,7 @@ def _up(duration_s: float, single_process: bool, bag: bool = False, pace: float 
         )
         with redirect_stdout(io.StringIO()):
             summary = run_up(opts, progress=False)
-        if bag and not single_process:
+        if bag:
             summary["extra"]["lockstep_timing"] = _lockstep_timing(f"{d}/bag")
         if summary["extra"].get("killed_nodes"):
             # a node that ignored SIGINT and SIGTERM left its threads' stacks in its log: keep the logs
@@ -189,21 +197,18 @@ def vehicle_single_process(quick: bool) -> Measurement:
     return _measure(quick, single_process=True, target=8.0)
 
 
-@benchmark(
-    "ros.vehicle_bag",
-    description="real-time factor of up --bag (7 node processes + the bag logger, lossless back-pressure) vs the same "
-    "run without the bag: no more than 15 % slower, 0 dropped messages",
-    target_ratio=0.85,
-)
-def vehicle_bag(quick: bool) -> Measurement:
+def _measure_bag(quick: bool, single_process: bool) -> Measurement:
+    """``up --bag`` against the same ``up`` without it, alternated (the ``ros.vehicle*_bag`` benchmarks)."""
     duration = 6.0 if quick else 20.0
     references: list[dict[str, Any]] = []
 
     def reference() -> float:
-        references.append(_up(duration, single_process=False))
+        references.append(_up(duration, single_process=single_process))
         return _rtf(references[-1])
 
-    pairs = _alternated(1 if quick else PAIRS, lambda: _up(duration, single_process=False, bag=True), reference)
+    pairs = _alternated(
+        1 if quick else PAIRS, lambda: _up(duration, single_process=single_process, bag=True), reference
+    )
     all_drops = [p[0]["extra"].get("dropped_messages") or {} for p in pairs]
     # every bag lossless: the drops of all runs together (a run that reports none as a mapping fails the check)
     dropped = sum(float(sum(int(n) for n in d.values())) if isinstance(d, dict) else float("nan") for d in all_drops)
@@ -211,7 +216,7 @@ def vehicle_bag(quick: bool) -> Measurement:
         value=statistics.median(_rtf(p[0]) for p in pairs),
         reference=statistics.median(p[1] for p in pairs),
         unit="x real time",
-        reference_name="the same up run without --bag",
+        reference_name=f"the same up{' --single-process' if single_process else ''} run without --bag",
         extra_checks=[Check("dropped messages in the bags", dropped, "<=", 0.0)],
         details={
             "sim_time_s": duration,
@@ -222,6 +227,26 @@ def vehicle_bag(quick: bool) -> Measurement:
             "node_cpu_s_without_bag": [r["extra"].get("node_cpu_s") for r in references],
         },
     )
+
+
+@benchmark(
+    "ros.vehicle_bag",
+    description="real-time factor of up --bag (7 node processes + the bag logger, lossless back-pressure) vs the same "
+    "run without the bag: no more than 15 % slower, 0 dropped messages",
+    target_ratio=0.85,
+)
+def vehicle_bag(quick: bool) -> Measurement:
+    return _measure_bag(quick, single_process=False)
+
+
+@benchmark(
+    "ros.vehicle_single_process_bag",
+    description="real-time factor of up --single-process --bag (the nodes and the bag logger in one process, lossless "
+    "back-pressure) vs the same run without the bag: no more than 15 % slower, 0 dropped messages",
+    target_ratio=0.85,
+)
+def vehicle_single_process_bag(quick: bool) -> Measurement:
+    return _measure_bag(quick, single_process=True)
 
 
 @benchmark(
