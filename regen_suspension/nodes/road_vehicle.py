@@ -23,8 +23,9 @@ graph is no longer waited for (a warning). With ``clock_record`` (``up --bag``) 
 at once before any wait and at the end, instead of a ``/clock`` delivery every step; the first step
 also waits for its subscription. With ``lockstep_record`` too (``up --bag``) the records also carry
 the bytes of every excitation it sent and every reply it received since the record before (with
-``--single-process``, the replies as the in-process corners encode them for it) (the logger then needs no subscription of its own to these eight topics); a record sent before
-the vehicle waits for the logger asks to be acknowledged at once (``acknowledge``).
+``--single-process``, as the in-process corners encode them for it); the logger then needs no
+subscription of its own to these eight topics. A record sent before the vehicle waits for the
+logger asks to be acknowledged at once (``acknowledge``).
 ``/vehicle/state`` (100 Hz), ``/vehicle/battery``
 (10 Hz) and ``/diagnostics`` (1 Hz) are decimated by step count (this node owns
 time). At the end of ``duration`` (sim s) it stops stepping and writes the run

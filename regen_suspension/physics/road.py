@@ -303,9 +303,9 @@ def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
 # 2.2 ms of CPU a car), large enough that a long road costs about the same a sample (104 against 98 ns
 # with 65,536; 115 with 8,192).
 _BLOCK = 1 << 14
-# Blocks kept (tracks, and their base with the look-ahead), at least the span of the widest read so far
-# (a vehicle reads the four wheels' heights over the same span one after the other).
-_CACHED_BLOCKS = 4
+# Blocks kept (tracks, and their base with the look-ahead): 262,144 samples (5.2 km), as many as the
+# four blocks of 65,536 kept before, ~10 MB at most.
+_CACHED_BLOCKS = 16
 # Bytes per sample at the peak of generate_profile (tracemalloc, 2 M samples: thesis 44,
 # harmonic 65 with its FFT work space), with a margin.
 _BYTES_PER_SAMPLE = {"thesis": 48, "harmonic": 80}
@@ -394,7 +394,7 @@ class _CoherenceFilters(NamedTuple):
 def _coherence_filters(wc: float, fs: float) -> _CoherenceFilters:
     """The two coherence filters of the thesis generator, designed once per (ω_c [rad/m], f_s [1/m]).
 
-    Every road of a study shares them (a design cost 3 ms, as much as generating a block of the road);
+    Every road of a study shares them (a design costs ≈ 3 ms, as much as generating a block of the road);
     the arrays are read-only, so the cached ones cannot be changed by a caller.
     """
     from scipy.signal import bilinear, lfilter_zi
@@ -448,7 +448,6 @@ class _ThesisStream:
         fs = 1.0 / ds_m
         wc = 2.0 * math.pi * rho / track_m if track_m > 0 else 1.0
         self._h1, self._b, self._zi1, self._zib, self._lookahead = _coherence_filters(wc, fs)
-        self._cached_blocks = _CACHED_BLOCKS
         self._ckpt: list[_StreamState | None] = [None]  # state at the start of block b (None: the start)
         self._first_rngs = (rng, second)
         self._base: OrderedDict[int, tuple[FloatArray, FloatArray, FloatArray]] = OrderedDict()
@@ -500,7 +499,7 @@ class _ThesisStream:
         if len(self._ckpt) == b + 1:
             self._ckpt.append(nxt)
         self._base[b] = out
-        while len(self._base) > self._cached_blocks + math.ceil(self._lookahead / self.block):
+        while len(self._base) > _CACHED_BLOCKS + math.ceil(self._lookahead / self.block):
             self._base.popitem(last=False)
         return out
 
@@ -545,7 +544,7 @@ class _ThesisStream:
             # Z_R = γ·Z_L + B·Z_2
             out = (z1, np.asarray(back[: self.block] + w2, dtype=float))
         self._tracks[b] = out
-        while len(self._tracks) > self._cached_blocks:
+        while len(self._tracks) > _CACHED_BLOCKS:
             self._tracks.popitem(last=False)
         return out
 
@@ -554,8 +553,6 @@ class _ThesisStream:
         if i1 <= i0:
             return np.zeros(0), np.zeros(0)
         b0, b1 = i0 // self.block, (i1 - 1) // self.block
-        # keep the whole span cached: the next read (another wheel) is over the same blocks
-        self._cached_blocks = max(self._cached_blocks, b1 - b0 + 2)
         if b0 == b1:
             left, right = self.block_tracks(b0)
             j = i0 - b0 * self.block
@@ -597,11 +594,9 @@ class StreamProfile(_WheelHeights):
         """Left and right grid samples ``i0 .. i1 - 1`` [m]."""
         return self._stream.samples(int(i0), int(i1))
 
-    def heights(self, distance_m: ArrayLike, side: Side = "left") -> FloatArray:
-        """Height [m] of one track at ``distance_m`` (any shape), linear interpolation."""
-        u = (np.asarray(distance_m, dtype=float) - self.start_m) / self.ds_m
-        if u.size == 0:
-            return np.zeros(u.shape)
+    def _grid(self, distance_m: FloatArray) -> tuple[NDArray[np.int64], FloatArray]:
+        """Grid sample at or before each distance and the fraction to the next (before the start: the first)."""
+        u = (distance_m - self.start_m) / self.ds_m
         if not np.all(np.isfinite(u)):
             raise ValueError("distance_m: must be finite")
         i0 = np.floor(u)
@@ -609,13 +604,34 @@ class StreamProfile(_WheelHeights):
         i = i0.astype(np.int64)
         before = i < 0
         frac = np.where(before, 0.0, frac)  # before the start the first sample holds
-        i = np.maximum(i, 0)
+        return np.maximum(i, 0), frac
+
+    def heights(self, distance_m: ArrayLike, side: Side = "left") -> FloatArray:
+        """Height [m] of one track at ``distance_m`` (any shape), linear interpolation."""
+        d = np.asarray(distance_m, dtype=float)
+        if d.size == 0:
+            return np.zeros(d.shape)
+        i, frac = self._grid(d)
         lo = int(i.min())
         left, right = self._stream.samples(lo, int(i.max()) + 2)
         z = left if side == "left" else right
         j = i - lo
         # linear interpolation between grid samples
         return np.asarray(z[j] * (1.0 - frac) + z[j + 1] * frac, dtype=float)
+
+    def wheel_heights(self, front_distance_m: ArrayLike, wheelbase_m: float) -> FloatArray:
+        """Road height under each wheel, shape ``(..., 4)`` ordered FL, FR, RL, RR [m]: the four from one
+        read of both tracks over the span (what :meth:`heights` per wheel gives, without reading it four times)."""
+        d = np.asarray(front_distance_m, dtype=float)
+        if d.size == 0:
+            return np.zeros((*d.shape, 4))
+        i, frac = self._grid(np.stack([d, d - wheelbase_m]))
+        lo = int(i.min())
+        left, right = self._stream.samples(lo, int(i.max()) + 2)
+        j = i - lo
+        # linear interpolation between grid samples, front then rear axle, left then right track
+        wheels = [z[j[a]] * (1.0 - frac[a]) + z[j[a] + 1] * frac[a] for a in (0, 1) for z in (left, right)]
+        return np.stack(wheels, axis=-1)
 
 
 def _road_params(

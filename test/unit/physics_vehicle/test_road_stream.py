@@ -74,24 +74,31 @@ def test_a_copied_generator_draws_what_the_original_draws() -> None:
         assert np.array_equal(ahead, g.standard_normal(500))  # and g itself was not advanced by the copy
 
 
-def test_a_span_read_again_is_not_generated_again(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The four wheels read the same span one after the other: the blocks of the widest read stay cached."""
+def test_the_four_wheels_come_from_one_read_of_the_road() -> None:
+    """``StreamProfile.wheel_heights`` reads both tracks once over the span of all four wheels: each block
+    of a span wider than the cache is generated once (four reads of one track each, the generic way,
+    generate the evicted blocks again), with the heights of :meth:`heights` per wheel to the bit."""
     cfg = road.load_road_config()
-    stream = _ThesisStream(road.iso_class("C").G_r, cfg.ds_m, cfg.lambda0_m, 1.55, cfg.coherence_rho, 2, block=1024)
-    calls: list[int] = []
-    generate = stream._generate
 
-    def counted(state: Any) -> Any:
-        calls.append(1)
-        return generate(state)
+    def profile() -> tuple[road.StreamProfile, list[int]]:
+        stream = _ThesisStream(road.iso_class("C").G_r, cfg.ds_m, cfg.lambda0_m, 1.55, cfg.coherence_rho, 2, block=1024)
+        calls: list[int] = []
+        generate = stream._generate
 
-    monkeypatch.setattr(stream, "_generate", counted)
-    first = stream.samples(100, 100 + 12 * 1024)  # 13 blocks, more than the 4 kept by default
-    n = len(calls)
-    assert n >= 13
-    again = stream.samples(100, 100 + 12 * 1024)
-    assert len(calls) == n
-    assert np.array_equal(first[0], again[0]) and np.array_equal(first[1], again[1])
+        def counted(state: Any) -> Any:
+            calls.append(1)
+            return generate(state)
+
+        stream._generate = counted  # type: ignore[method-assign]
+        return road.StreamProfile(stream, cfg.ds_m, -3.0, 1.0, "test"), calls
+
+    d = np.linspace(0.0, 30 * 1024 * cfg.ds_m, 40_001)  # 30 blocks, more than the 16 kept
+    one, calls_one = profile()
+    four, calls_four = profile()
+    got = one.wheel_heights(d, 2.57)
+    ref = road._WheelHeights.wheel_heights(four, d, 2.57)  # a track per wheel, read four times
+    assert np.array_equal(got, ref)
+    assert len(calls_one) <= 32 < len(calls_four), (len(calls_one), len(calls_four))
 
 
 def test_block_boundaries_leave_no_seam() -> None:
