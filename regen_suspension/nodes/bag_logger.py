@@ -19,9 +19,9 @@ Parameters (all read-only after start): ``output`` (bag directory), ``topics``
 ``discovery_period_s``, ``max_bag_size_mb``, ``max_bag_duration_s``,
 ``chunk_size_kb``, ``queue_depth``, ``status_period_s``, ``ack_period_s``, ``clock_record``
 (``up --bag``: /clock from the road vehicle's ClockRecords, a few values a message, instead of a
-/clock subscription; :class:`_ClockRecordSink`), ``lockstep_record`` (``up --bag`` with the corners in
-their own processes: the four excitations and the four damper_force replies from those records too,
-the same bytes, instead of eight subscriptions of their own).
+/clock subscription; :class:`_ClockRecordSink`), ``lockstep_record`` (``up --bag``, the corners in their
+own processes or in the vehicle's: the four excitations and the four damper_force replies from those
+records too, the same bytes, instead of eight subscriptions of their own).
 
 In a namespace (``-r __ns:=/car1``, ``up --namespace car1``) the logger records only
 the topics under it: one vehicle of a graph that may hold several.

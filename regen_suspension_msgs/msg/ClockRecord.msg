@@ -6,7 +6,7 @@ uint64 index             # running number of clock_ns[0] among the vehicle's /cl
 int64[] clock_ns         # each /clock value [ns of sim time]
 int64[] publish_time_ns  # system time at which each was due [ns since the epoch]: its log time in the bag
 bool acknowledge         # the vehicle waits for the logger now (back-pressure, end of the run): acknowledge at once
-# With the vehicle's lockstep_record (up --bag, separate processes) a record also carries the lockstep
+# With the vehicle's lockstep_record (up --bag, also --single-process) a record also carries the lockstep
 # messages the vehicle sent and received since the record before, as the same CDR bytes: topic t of
 # message_topic is <corner>/excitation for t = 0..3 (fl, fr, rl, rr) and <corner>/damper_force for
 # t = 4..7. The logger writes each as a message of its topic. Empty without lockstep_record.
