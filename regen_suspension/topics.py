@@ -42,11 +42,13 @@ __all__ = [
     "RECORDED_BY_LOGGER",
     "VEHICLE_BATTERY",
     "VEHICLE_HARDWARE_ID",
+    "VEHICLE_RECORD_TOPICS",
     "VEHICLE_STATE",
     "corner_topic",
     "corner_topics",
     "in_namespace",
     "lockstep_record_topics",
+    "record_topics",
     "vehicle_prefix",
 ]
 
@@ -97,6 +99,17 @@ CLOCK_RECORD_BY_VEHICLE = f"{NODE_ROAD_VEHICLE}/{CLOCK_RECORD}"
 #: numbers t (ClockRecord.msg): t = kind's position * 4 + corner id, i.e. the four excitations, then the
 #: four damper_force replies (:func:`lockstep_record_topics`)
 LOCKSTEP_RECORD_KINDS = (EXCITATION, DAMPER_FORCE)
+
+
+#: the road vehicle's own topics a ClockRecord can carry after the lockstep ones (topic numbers 8, ...):
+#: it builds their bytes anyway; the logger then needs no subscription of its own (:func:`record_topics`)
+VEHICLE_RECORD_TOPICS = (VEHICLE_STATE,)
+
+
+def record_topics(prefix: str = "") -> tuple[str, ...]:
+    """Every topic a ClockRecord can carry, by topic number t (ClockRecord.msg): the eight lockstep topics
+    (:func:`lockstep_record_topics`), then ``/vehicle/state`` (t = 8), under a vehicle namespace prefix."""
+    return lockstep_record_topics(prefix) + tuple(in_namespace(prefix, t) for t in VEHICLE_RECORD_TOPICS)
 
 
 def lockstep_record_topics(prefix: str = "") -> tuple[str, ...]:

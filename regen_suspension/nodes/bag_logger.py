@@ -20,8 +20,8 @@ Parameters (all read-only after start): ``output`` (bag directory), ``topics``
 ``chunk_size_kb``, ``queue_depth``, ``status_period_s``, ``ack_period_s``, ``clock_record``
 (``up --bag``: /clock from the road vehicle's ClockRecords, a few values a message, instead of a
 /clock subscription; :class:`_ClockRecordSink`), ``lockstep_record`` (``up --bag``, the corners in their
-own processes or in the vehicle's: the four excitations and the four damper_force replies from those
-records too, the same bytes, instead of eight subscriptions of their own).
+own processes or in the vehicle's: the four excitations, the four damper_force replies and
+/vehicle/state from those records too, the same bytes, instead of nine subscriptions of their own).
 
 In a namespace (``-r __ns:=/car1``, ``up --namespace car1``) the logger records only
 the topics under it: one vehicle of a graph that may hold several.
@@ -345,11 +345,18 @@ class _ClockRecordSink(_Sink):
         return n + self._commit(writer, datas, times, times, lost)
 
 
-#: the message types of a ClockRecord's carried topics, by kind (topics.LOCKSTEP_RECORD_KINDS)
-_LOCKSTEP_TYPES = {
-    topics.EXCITATION: "regen_suspension_msgs/msg/CornerExcitation",
-    topics.DAMPER_FORCE: "regen_suspension_msgs/msg/DamperForce",
-}
+#: the message types of a ClockRecord's carried topics, by topic number t (topics.record_topics)
+_RECORD_TYPES = (
+    *(
+        {
+            topics.EXCITATION: "regen_suspension_msgs/msg/CornerExcitation",
+            topics.DAMPER_FORCE: "regen_suspension_msgs/msg/DamperForce",
+        }[kind]
+        for kind in topics.LOCKSTEP_RECORD_KINDS
+        for _ in topics.CORNERS
+    ),
+    *({topics.VEHICLE_STATE: "regen_suspension_msgs/msg/VehicleState"}[t] for t in topics.VEHICLE_RECORD_TOPICS),
+)
 
 _MIN_PERIOD_S = 0.01  # shorter timer periods only burn CPU (a 0 period would be a busy loop)
 
@@ -480,7 +487,7 @@ class BagLoggerNode(Node):
         self.clock_record_topic = self.resolve_topic_name(topics.CLOCK_RECORD_BY_VEHICLE)
         # topic t of a ClockRecord's carried messages (ClockRecord.msg): excitations, then replies
         ns = self.get_namespace()
-        self.lockstep_topics = topics.lockstep_record_topics(ns)
+        self.lockstep_topics = topics.record_topics(ns)  # the lockstep topics, then /vehicle/state
         self._recorded_ns = -1
         self._acked_ns = -(2**62)
         self.ack_requested = False  # a ClockRecord asked for an acknowledgement (the vehicle waits)
@@ -701,7 +708,7 @@ class BagLoggerNode(Node):
         sink = self.sinks.get(topic)
         if sink is not None or self.writer is None or not self.selection.records(topic):
             return sink
-        typename = _LOCKSTEP_TYPES[topics.LOCKSTEP_RECORD_KINDS[t // len(topics.CORNERS)]]
+        typename = _RECORD_TYPES[t]
         _qos, offered = self._qos_for(topic)
         return self._adopt(topic, typename, offered, message_definition(typename))
 

@@ -23,8 +23,8 @@ graph is no longer waited for (a warning). With ``clock_record`` (``up --bag``) 
 at once before any wait and at the end, instead of a ``/clock`` delivery every step; the first step
 also waits for its subscription. With ``lockstep_record`` too (``up --bag``) the records also carry
 the bytes of every excitation it sent and every reply it received since the record before (with
-``--single-process``, as the in-process corners encode them for it); the logger then needs no
-subscription of its own to these eight topics. A record sent before the vehicle waits for the
+``--single-process``, as the in-process corners encode them for it) and its ``/vehicle/state``; the
+logger then needs no subscription of its own to these nine topics. A record sent before the vehicle waits for the
 logger asks to be acknowledged at once (``acknowledge``).
 ``/vehicle/state`` (100 Hz), ``/vehicle/battery``
 (10 Hz) and ``/diagnostics`` (1 Hz) are decimated by step count (this node owns
@@ -181,6 +181,10 @@ CLOCK_RECORD_VALUES = 10
 #: topic number t of corner 0's excitation and of its reply in a ClockRecord (topics.LOCKSTEP_RECORD_KINDS)
 _EXCITATION_T0 = topics.LOCKSTEP_RECORD_KINDS.index(topics.EXCITATION) * len(topics.CORNERS)
 _REPLY_T0 = topics.LOCKSTEP_RECORD_KINDS.index(topics.DAMPER_FORCE) * len(topics.CORNERS)
+#: topic number t of /vehicle/state in a ClockRecord (topics.record_topics)
+_STATE_T = len(topics.LOCKSTEP_RECORD_KINDS) * len(topics.CORNERS) + topics.VEHICLE_RECORD_TOPICS.index(
+    topics.VEHICLE_STATE
+)
 
 
 def _stamp(msg_stamp: Any, t_s: float) -> None:
@@ -300,7 +304,7 @@ class RoadVehicleNode(Node):
         self._record_times = array("q")
         self._record_sizes = array("I")
         self._record_datas: list[bytes] = []
-        self._record_counts = [0] * (len(topics.LOCKSTEP_RECORD_KINDS) * len(topics.CORNERS))
+        self._record_counts = [0] * len(topics.record_topics())
         self._record_sent = array("Q", self._record_counts)
         if p["clock_record"]:
             self.pub_clock_record = self.create_publisher(
@@ -636,8 +640,10 @@ class RoadVehicleNode(Node):
             self._link_fault(ev.corner, ev.lost, ev.waited_s)
         self._failsafe_now = out.substituted
         k = self.plant.k
-        if k % self._every_state == 0 and self._state_out.ready():
-            self._publish_vehicle_state(exc, out)
+        if k % self._every_state == 0:
+            listened = self._state_out.ready()
+            if listened or self._lockstep_record:  # built while someone listens, or for the bag's records
+                self._publish_vehicle_state(exc, out, listened)
         if k % self._every_batt == 0:
             self._publish_battery()
         if k % self._every_diag == 0:
@@ -702,7 +708,9 @@ class RoadVehicleNode(Node):
         )
         self.pub_fault.publish(f)
 
-    def _publish_vehicle_state(self, exc: Any, out: Any) -> None:
+    def _publish_vehicle_state(self, exc: Any, out: Any, listened: bool = True) -> None:
+        """``/vehicle/state`` of the step just taken: published if ``listened``, into the next record
+        with ``lockstep_record`` (the logger then needs no subscription of its own)."""
         v = self.vehicle
         x = self.plant.state.x
         nd = v.n_dof
@@ -739,9 +747,11 @@ class RoadVehicleNode(Node):
         ).tolist()
         flags = [bool(t > 0.0) for t in exc.tyre_force_N] + [bool(s) for s in out.substituted]
         # raw CDR (nodes/_cdr.py): the 30-field message object cost more than publishing it
-        self.pub_state.publish(
-            encode_vehicle_state(ns // 1_000_000_000, ns % 1_000_000_000, k, scalars, arrays, flags, self.rtf)
-        )
+        data = encode_vehicle_state(ns // 1_000_000_000, ns % 1_000_000_000, k, scalars, arrays, flags, self.rtf)
+        if listened:
+            self.pub_state.publish(data)
+        if self._lockstep_record:
+            self._record_delivered(_STATE_T, data)
 
     def _publish_battery(self) -> None:
         b = self.battery

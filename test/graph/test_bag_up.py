@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import signal
+import struct
 import sys
 import time
 from pathlib import Path
@@ -21,16 +22,25 @@ CLI = str(Path(sys.executable).parent / "regen-suspension")
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
+def _step_of(topic: str, data: bytes) -> int:
+    """The step of a lockstep message or of a /vehicle/state (its CDR read as the vehicle wrote it)."""
+    from regen_suspension.nodes._cdr import decode_damper_force, decode_excitation
+
+    if topic.endswith(T.VEHICLE_STATE):
+        return int(struct.unpack_from("<Q", data, 20)[0])  # after the encapsulation, stamp and frame_id ""
+    decode = decode_excitation if topic.endswith(T.EXCITATION) else decode_damper_force
+    return int(decode(data)[4])
+
+
 def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path, ros_domain: int) -> None:
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader
 
-    from regen_suspension.nodes._cdr import decode_damper_force, decode_excitation
-
-    # a second logger beside up's, subscribed to the eight lockstep topics as any recorder is, to check
-    # that the messages up's logger takes from the road vehicle's records are the published ones
-    lockstep = [T.corner_topic(c, n) for n in (T.EXCITATION, T.DAMPER_FORCE) for c in T.CORNERS]
+    # a second logger beside up's, subscribed to the eight lockstep topics and /vehicle/state as any
+    # recorder is, to check that the messages up's logger takes from the road vehicle's records are the
+    # published ones
+    lockstep = [*T.lockstep_record_topics(), T.VEHICLE_STATE]
     direct = tmp_path / "direct"
     logger_exe = str(Path(sys.executable).parent / "bag_logger")
     dl = procs.start([logger_exe, "--ros-args", "-p", f"output:={direct}", "-p", f"topics:=[{','.join(lockstep)}]"])
@@ -84,11 +94,13 @@ def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path, r
         assert b.topics[T.CLOCK].type == "rosgraph_msgs/msg/Clock" and "reliable" in b.topics[T.CLOCK].qos
         with Bag(direct) as d:
             for t in lockstep:
-                decode = decode_excitation if t.endswith(T.EXCITATION) else decode_damper_force
-                ours = {decode(data)[4]: data for _, _, _, data in b.messages([t])}
-                theirs = {decode(data)[4]: data for _, _, _, data in d.messages([t])}
+                ours = {_step_of(t, data): data for _, _, _, data in b.messages([t])}
+                theirs = {_step_of(t, data): data for _, _, _, data in d.messages([t])}
+                # from the records: the vehicle's send or receive time is both its log and publish time
+                assert all(log == pub for _, log, pub, _ in b.messages([t])), t
                 both = ours.keys() & theirs.keys()
-                assert len(both) >= 0.9 * steps, (t, len(both))  # the direct logger may join a step late
+                every = 5 if t == T.VEHICLE_STATE else 1  # /vehicle/state at 100 Hz
+                assert len(both) >= 0.9 * steps / every, (t, len(both))  # the direct logger may join a step late
                 assert all(ours[k] == theirs[k] for k in both), t  # the same bytes, message by message
     r = procs.start([CLI, "analyze", str(bag), "--out", str(tmp_path / "a"), "--json", str(tmp_path / "a.json")])
     _, err = r.communicate(timeout=120)
@@ -153,9 +165,8 @@ def test_single_process_bag_takes_the_lockstep_from_the_vehicles_records(
     the bag has the same bytes as that logger, message by message, and as the first run over its steps
     (the lockstep is deterministic, and the same seed gives the same road whatever the duration).
     """
-    from regen_suspension.nodes._cdr import decode_damper_force, decode_excitation
 
-    lockstep = [T.corner_topic(c, n) for n in (T.EXCITATION, T.DAMPER_FORCE) for c in T.CORNERS]
+    lockstep = [*T.lockstep_record_topics(), T.VEHICLE_STATE]
     base = [CLI, "up", "--single-process", "--quiet", "--domain-id", str(ros_domain)]
 
     def run(name: str, *more: str) -> tuple[Path, dict]:
@@ -168,15 +179,16 @@ def test_single_process_bag_takes_the_lockstep_from_the_vehicles_records(
         return bag, summary
 
     def by_step(bag: Path, topic: str) -> dict[int, bytes]:
-        decode = decode_excitation if topic.endswith(T.EXCITATION) else decode_damper_force
         with Bag(bag) as b:
-            return {decode(data)[4]: data for _, _, _, data in b.messages([topic])}
+            return {_step_of(topic, data): data for _, _, _, data in b.messages([topic])}
 
     alone, summary = run("alone", "--duration", "2")
     steps = summary["steps"]
     with Bag(alone) as b:
         for t in lockstep:
-            assert np.array_equal(b.read_fields(t, ["step"])["step"], np.arange(steps)), t  # each once, in order
+            every = 5 if t == T.VEHICLE_STATE else 1  # /vehicle/state at 100 Hz, after steps 5, 10, ...
+            want = np.arange(every, steps + 1, every) if every > 1 else np.arange(steps)
+            assert np.array_equal(b.read_fields(t, ["step"])["step"], want), t  # each once, in order
             assert "reliable" in b.topics[t].qos, b.topics[t].qos
             # from the records: the log time is the vehicle's send or receive time, and the publish time
             # the same (a subscription's message has the writer's source time, earlier than its receipt)
@@ -190,11 +202,12 @@ def test_single_process_bag_takes_the_lockstep_from_the_vehicles_records(
     dl.communicate(timeout=30)
     with Bag(direct) as d:  # the positive control of the times above: a subscriber's messages
         n_direct = sum(1 for _ in d.messages(lockstep))
-        assert n_direct > 8 * steps  # more than the first run's steps: it heard most of the 6 s
+        assert n_direct > 8.2 * steps  # more than the first run's steps: it heard most of the 6 s
         assert sum(log != pub for _, log, pub, _ in d.messages(lockstep)) > 0.9 * n_direct
     for t in lockstep:
         first, again, theirs = by_step(alone, t), by_step(beside, t), by_step(direct, t)
-        assert first == {k: again[k] for k in first}, t  # the same bytes whether the topics were published or not
+        if t != T.VEHICLE_STATE:  # (which carries the run's real-time factor: not the same in two runs)
+            assert first == {k: again[k] for k in first}, t  # the same bytes whether the topics were published or not
         assert set(theirs) <= set(again) and all(again[k] == theirs[k] for k in theirs), t  # what a subscriber gets
         assert len(first.keys() & theirs.keys()) > 0, t  # the two runs' steps overlap
 

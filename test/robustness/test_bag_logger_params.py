@@ -265,7 +265,7 @@ def test_lockstep_records_become_their_topics_messages_and_losses_are_counted_pe
     n_corners = len(topics.CORNERS)
     dt, wall0 = 2_000_000, 1_798_000_000_000_000_000
     sent: dict[str, list[tuple[int, bytes]]] = {t: [] for t in node.lockstep_topics}
-    counts = [0] * (2 * n_corners)
+    counts = [0] * len(node.lockstep_topics)  # the eight lockstep topics and /vehicle/state (none here)
 
     def message(t: int, k: int) -> bytes:
         c = topics.CORNERS[t % n_corners]
@@ -306,13 +306,14 @@ def test_lockstep_records_become_their_topics_messages_and_losses_are_counted_pe
     rclpy.try_shutdown(context=ctx)
     with Bag(bag) as b:
         own = {"/rosout", "/parameter_events"}  # the logger's own node's, found by its first discovery
-        assert set(b.topics) - own == {topics.CLOCK, *node.lockstep_topics} - {left_out}
+        lockstep = node.lockstep_topics[: 2 * n_corners]  # the records here carry no /vehicle/state
+        assert set(b.topics) - own == {topics.CLOCK, *lockstep} - {left_out}
         assert (
             b.topics[topics.corner_topic("fl", topics.EXCITATION)].type == "regen_suspension_msgs/msg/CornerExcitation"
         )
         assert b.topics[topics.corner_topic("fl", topics.DAMPER_FORCE)].type == "regen_suspension_msgs/msg/DamperForce"
         drops = dropped_messages(b) or {}
-        for t in node.lockstep_topics:
+        for t in lockstep:
             if t == left_out:
                 continue
             got = [(log, pub, data) for _, log, pub, data in b.messages([t])]

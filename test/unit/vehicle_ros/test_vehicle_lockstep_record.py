@@ -5,6 +5,7 @@ corners are lost, fail-safe damping, the excitations still go out every step).""
 
 from __future__ import annotations
 
+import struct
 import time
 from pathlib import Path
 from typing import Any
@@ -59,8 +60,9 @@ def test_records_carry_every_excitation_sent_with_running_counts(ros_domain: int
         rclpy.try_shutdown(context=ctx)
     n_corners = len(topics.CORNERS)
     assert got and got[-1].acknowledge and not any(r.acknowledge for r in got[:-1])  # the end waits for it
-    counts = [0] * (2 * n_corners)
+    counts = [0] * len(topics.record_topics())
     steps: list[list[int]] = [[] for _ in range(n_corners)]
+    states: list[int] = []
     clock = 0
     for rec in got:
         assert rec.index == clock  # the /clock values, none missing
@@ -70,6 +72,12 @@ def test_records_carry_every_excitation_sent_with_running_counts(ros_domain: int
         assert sum(rec.message_size) == len(data) and len(rec.message_time_ns) == len(rec.message_topic)
         start = 0
         for t, size in zip(rec.message_topic, rec.message_size, strict=True):
+            if topics.record_topics()[t] == topics.VEHICLE_STATE:  # its own /vehicle/state (100 Hz)
+                (k,) = struct.unpack_from("<Q", data, start + 20)  # the step, after the stamp and frame_id
+                states.append(k)
+                counts[t] += 1
+                start += size
+                continue
             assert t < n_corners  # excitations only: no corner replied
             _s, _ns, frame_id, corner, step, *_ = decode_excitation(data[start : start + size])
             assert (frame_id, corner) == (topics.CORNERS[t], t)
@@ -80,6 +88,8 @@ def test_records_carry_every_excitation_sent_with_running_counts(ros_domain: int
             start += size
     assert clock == node.plant.k + 1  # t_0 .. t_N
     assert all(s == list(range(node.plant.k)) for s in steps), steps  # every step's excitation, once
+    every = round(1.0 / (100.0 * node.dt))  # the 100 Hz of /vehicle/state, by step count
+    assert states == list(range(every, node.plant.k + 1, every)), states  # each state once, in order
 
 
 def test_lockstep_record_without_clock_record_is_refused(ros_domain: int) -> None:
@@ -104,3 +114,5 @@ def test_lockstep_record_topics_are_numbered_as_clock_record_msg_says() -> None:
     names = topics.lockstep_record_topics("/car1")
     assert names[0] == "/car1/fl/excitation" and names[3] == "/car1/rr/excitation"
     assert names[4] == "/car1/fl/damper_force" and names[7] == "/car1/rr/damper_force" and len(names) == 8
+    carried = topics.record_topics("/car1")
+    assert carried[:8] == names and carried[8:] == ("/car1/vehicle/state",)
