@@ -142,7 +142,8 @@ class RecordingGates(NamedTuple):
     unrecorded: tuple[str, ...]
     #: ``lockstep_record`` of /road_vehicle and /bag_logger: the vehicle's ClockRecords also carry the
     #: excitations and replies (the logger records some of them and /clock too; the corners in their own
-    #: processes, or in the vehicle's with ``--single-process``); the logger then subscribes to none of the eight (nor to /vehicle/state, which they carry too)
+    #: processes, or in the vehicle's with ``--single-process``); the logger then subscribes to none of the
+    #: eight, nor to /vehicle/state, which the records carry too
     lockstep_record: bool = False
 
     @property

@@ -4,9 +4,11 @@ Every step k the road vehicle sends four ``<corner>/excitation`` messages and wa
 the four ``<corner>/damper_force`` replies (``step`` = k). The bag's log times of these
 eight topics time each step:
 
-* with ``up --bag`` (separate processes) the road vehicle hands them to the logger in its
-  records (docs/bags.md): the log time is the vehicle's own send time of an excitation and
-  receive time of a reply, so the figures are the vehicle's view of its lockstep;
+* with ``up --bag`` the road vehicle hands them to the logger in its records (docs/bags.md):
+  the log time is the vehicle's own send time of an excitation and receive time of a reply, so
+  the figures are the vehicle's view of its lockstep (with ``--single-process`` it calls the
+  corners one after another, all four excitations sent first: a corner's round trip includes the
+  corners before it);
 * with a logger that subscribed to them itself, the log time is the logger's receive time
   (each later than the vehicle's by a DDS delivery to the logger).
 
@@ -184,7 +186,7 @@ def timing_rows(timing: Mapping[str, Any]) -> list[tuple[str, Mapping[str, float
 
 def format_lockstep_timing(t: LockstepTiming) -> str:
     """A readable table of :func:`lockstep_timing`'s figures."""
-    notes = {SPANS[3][0]: "physics, bookkeeping, pace, bag waits"}
+    notes = {label: "physics, bookkeeping, pace, bag waits" for label, key in SPANS if key == "vehicle_phase"}
     notes.update(
         {f"{c} round trip": f"last reply in {100 * s:.0f} % of the steps" for c, s in t.last_reply_share.items()}
     )

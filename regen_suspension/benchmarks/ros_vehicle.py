@@ -134,7 +134,7 @@ def _pairs_detail(pairs: list[tuple[dict[str, Any], float]]) -> list[dict[str, A
             "reference_real_time_factor": b,
             "node_cpu_s": r["extra"].get("node_cpu_s"),
             "node_cpu_share": r["extra"].get("node_cpu_share"),
-            "lockstep_timing": r["extra"].get("lockstep_timing"),  # the runs of ros.vehicle_bag only
+            "lockstep_timing": r["extra"].get("lockstep_timing"),  # the runs with a bag only
         }
         for r, b in pairs
     ]

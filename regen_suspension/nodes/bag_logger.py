@@ -281,7 +281,7 @@ class _ClockRecordSink(_Sink):
         self.is_clock = True
         self.index_gaps = IndexGapCounter()
         # lockstep_record: the carried messages' losses per topic t (ClockRecord.msg), from message_index
-        self.message_gaps = [IndexGapCounter() for _ in node.lockstep_topics]
+        self.message_gaps = [IndexGapCounter() for _ in node.record_topics]
 
     def __call__(self, *args: Any) -> None:
         msg, _info = args[0] if len(args) == 1 else args
@@ -333,7 +333,7 @@ class _ClockRecordSink(_Sink):
         for t, (t_datas, t_times) in enumerate(carried):
             if not (t_datas or carried_lost[t]):
                 continue
-            sink = self.node.lockstep_sink(t)
+            sink = self.node.record_sink(t)
             if sink is None:  # a topic this logger does not record (topics/exclude)
                 continue
             if t_datas:
@@ -345,17 +345,14 @@ class _ClockRecordSink(_Sink):
         return n + self._commit(writer, datas, times, times, lost)
 
 
+_TYPE_OF = {
+    topics.EXCITATION: "regen_suspension_msgs/msg/CornerExcitation",
+    topics.DAMPER_FORCE: "regen_suspension_msgs/msg/DamperForce",
+    topics.VEHICLE_STATE: "regen_suspension_msgs/msg/VehicleState",
+}
 #: the message types of a ClockRecord's carried topics, by topic number t (topics.record_topics)
-_RECORD_TYPES = (
-    *(
-        {
-            topics.EXCITATION: "regen_suspension_msgs/msg/CornerExcitation",
-            topics.DAMPER_FORCE: "regen_suspension_msgs/msg/DamperForce",
-        }[kind]
-        for kind in topics.LOCKSTEP_RECORD_KINDS
-        for _ in topics.CORNERS
-    ),
-    *({topics.VEHICLE_STATE: "regen_suspension_msgs/msg/VehicleState"}[t] for t in topics.VEHICLE_RECORD_TOPICS),
+_RECORD_TYPES = tuple(_TYPE_OF[k] for k in topics.LOCKSTEP_RECORD_KINDS for _ in topics.CORNERS) + tuple(
+    _TYPE_OF[t] for t in topics.VEHICLE_RECORD_TOPICS
 )
 
 _MIN_PERIOD_S = 0.01  # shorter timer periods only burn CPU (a 0 period would be a busy loop)
@@ -485,9 +482,9 @@ class BagLoggerNode(Node):
         self.clock_topic = topics.in_namespace(self.get_namespace(), topics.CLOCK)
         self.recorded_topic = self.resolve_topic_name(f"~/{topics.RECORDED}")
         self.clock_record_topic = self.resolve_topic_name(topics.CLOCK_RECORD_BY_VEHICLE)
-        # topic t of a ClockRecord's carried messages (ClockRecord.msg): excitations, then replies
+        # topic t of a ClockRecord's carried messages (ClockRecord.msg): excitations, replies, /vehicle/state
         ns = self.get_namespace()
-        self.lockstep_topics = topics.record_topics(ns)  # the lockstep topics, then /vehicle/state
+        self.record_topics = topics.record_topics(ns)
         self._recorded_ns = -1
         self._acked_ns = -(2**62)
         self.ack_requested = False  # a ClockRecord asked for an acknowledgement (the vehicle waits)
@@ -675,7 +672,7 @@ class BagLoggerNode(Node):
                 self._drain_order = sorted(self.sinks.values(), key=lambda k: k.is_clock)
                 self.get_logger().debug(f"recording {topic} from {self.clock_record_topic}")
                 continue
-            if self.lockstep_record and topic in self.lockstep_topics:
+            if self.lockstep_record and topic in self.record_topics:
                 # written from the vehicle's records (_ClockRecordSink): no subscription of its own
                 self._adopt(topic, typename, offered, definition)
                 continue
@@ -701,10 +698,10 @@ class BagLoggerNode(Node):
         self.get_logger().debug(f"recording {topic} from {self.clock_record_topic}")
         return sink
 
-    def lockstep_sink(self, t: int) -> _Sink | None:
+    def record_sink(self, t: int) -> _Sink | None:
         """The sink of topic t of the vehicle's records (adopted now if discovery has not seen it yet);
         None when this logger does not record it (``topics``/``exclude``)."""
-        topic = self.lockstep_topics[t]
+        topic = self.record_topics[t]
         sink = self.sinks.get(topic)
         if sink is not None or self.writer is None or not self.selection.records(topic):
             return sink

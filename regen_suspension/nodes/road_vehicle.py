@@ -24,8 +24,8 @@ at once before any wait and at the end, instead of a ``/clock`` delivery every s
 also waits for its subscription. With ``lockstep_record`` too (``up --bag``) the records also carry
 the bytes of every excitation it sent and every reply it received since the record before (with
 ``--single-process``, as the in-process corners encode them for it) and its ``/vehicle/state``; the
-logger then needs no subscription of its own to these nine topics. A record sent before the vehicle waits for the
-logger asks to be acknowledged at once (``acknowledge``).
+logger then needs no subscription of its own to these nine topics. A record sent before the vehicle
+waits for the logger asks to be acknowledged at once (``acknowledge``).
 ``/vehicle/state`` (100 Hz), ``/vehicle/battery``
 (10 Hz) and ``/diagnostics`` (1 Hz) are decimated by step count (this node owns
 time). At the end of ``duration`` (sim s) it stops stepping and writes the run
@@ -182,9 +182,7 @@ CLOCK_RECORD_VALUES = 10
 _EXCITATION_T0 = topics.LOCKSTEP_RECORD_KINDS.index(topics.EXCITATION) * len(topics.CORNERS)
 _REPLY_T0 = topics.LOCKSTEP_RECORD_KINDS.index(topics.DAMPER_FORCE) * len(topics.CORNERS)
 #: topic number t of /vehicle/state in a ClockRecord (topics.record_topics)
-_STATE_T = len(topics.LOCKSTEP_RECORD_KINDS) * len(topics.CORNERS) + topics.VEHICLE_RECORD_TOPICS.index(
-    topics.VEHICLE_STATE
-)
+_STATE_T = topics.record_topics().index(topics.VEHICLE_STATE)
 
 
 def _stamp(msg_stamp: Any, t_s: float) -> None:

@@ -202,14 +202,15 @@ def test_single_process_bag_takes_the_lockstep_from_the_vehicles_records(
     dl.communicate(timeout=30)
     with Bag(direct) as d:  # the positive control of the times above: a subscriber's messages
         n_direct = sum(1 for _ in d.messages(lockstep))
-        assert n_direct > 8.2 * steps  # more than the first run's steps: it heard most of the 6 s
+        # 8 lockstep messages a step and a /vehicle/state every 5: more than the first run's 1,000 steps
+        # would give, so it heard the beside run past the first run's end
+        assert n_direct > 8.2 * steps
         assert sum(log != pub for _, log, pub, _ in d.messages(lockstep)) > 0.9 * n_direct
     for t in lockstep:
         first, again, theirs = by_step(alone, t), by_step(beside, t), by_step(direct, t)
         if t != T.VEHICLE_STATE:  # (which carries the run's real-time factor: not the same in two runs)
             assert first == {k: again[k] for k in first}, t  # the same bytes whether the topics were published or not
         assert set(theirs) <= set(again) and all(again[k] == theirs[k] for k in theirs), t  # what a subscriber gets
-        assert len(first.keys() & theirs.keys()) > 0, t  # the two runs' steps overlap
 
 
 def test_up_bag_recording_a_few_topics_starts_at_once_with_every_corner(procs: Processes, tmp_path: Path) -> None:

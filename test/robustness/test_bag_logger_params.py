@@ -264,8 +264,8 @@ def test_lockstep_records_become_their_topics_messages_and_losses_are_counted_pe
     node.writer.add_topic(topics.CLOCK, "rosgraph_msgs/msg/Clock")
     n_corners = len(topics.CORNERS)
     dt, wall0 = 2_000_000, 1_798_000_000_000_000_000
-    sent: dict[str, list[tuple[int, bytes]]] = {t: [] for t in node.lockstep_topics}
-    counts = [0] * len(node.lockstep_topics)  # the eight lockstep topics and /vehicle/state (none here)
+    sent: dict[str, list[tuple[int, bytes]]] = {t: [] for t in node.record_topics}
+    counts = [0] * len(node.record_topics)  # the eight lockstep topics and /vehicle/state (none here)
 
     def message(t: int, k: int) -> bytes:
         c = topics.CORNERS[t % n_corners]
@@ -286,7 +286,7 @@ def test_lockstep_records_become_their_topics_messages_and_losses_are_counted_pe
         msg.message_size = [len(d) for d in datas]
         msg.message_data = b"".join(datas)
         for (t, k), d in zip(carried, datas, strict=True):
-            sent[node.lockstep_topics[t]].append((wall0 + k * 1000 + t, d))
+            sent[node.record_topics[t]].append((wall0 + k * 1000 + t, d))
             counts[t] += 1
         return msg
 
@@ -299,14 +299,14 @@ def test_lockstep_records_become_their_topics_messages_and_losses_are_counted_pe
     sink.take = lambda _type, _raw: held.pop(0) if held else None
     node.sinks[topics.CLOCK] = sink
     node._drain_order = [sink]
-    assert not set(node.lockstep_topics) & set(node.sinks)  # no discovery yet: adopted on the first record
+    assert not set(node.record_topics) & set(node.sinks)  # no discovery yet: adopted on the first record
     node.drain()
     node.finish()
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)
     with Bag(bag) as b:
         own = {"/rosout", "/parameter_events"}  # the logger's own node's, found by its first discovery
-        lockstep = node.lockstep_topics[: 2 * n_corners]  # the records here carry no /vehicle/state
+        lockstep = node.record_topics[: 2 * n_corners]  # the records here carry no /vehicle/state
         assert set(b.topics) - own == {topics.CLOCK, *lockstep} - {left_out}
         assert (
             b.topics[topics.corner_topic("fl", topics.EXCITATION)].type == "regen_suspension_msgs/msg/CornerExcitation"

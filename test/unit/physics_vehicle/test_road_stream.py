@@ -98,7 +98,9 @@ def test_the_four_wheels_come_from_one_read_of_the_road() -> None:
     got = one.wheel_heights(d, 2.57)
     ref = road._WheelHeights.wheel_heights(four, d, 2.57)  # a track per wheel, read four times
     assert np.array_equal(got, ref)
-    assert len(calls_one) <= 32 < len(calls_four), (len(calls_one), len(calls_four))
+    # the blocks the span touches (start -3 m: the rear wheels' first sample is in block 0), each once
+    touched = int((d[-1] + 3.0) / cfg.ds_m) // 1024 + 1
+    assert len(calls_one) == touched < len(calls_four), (touched, len(calls_one), len(calls_four))
 
 
 def test_block_boundaries_leave_no_seam() -> None:
