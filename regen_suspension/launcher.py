@@ -22,6 +22,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, NamedTuple
@@ -184,13 +185,7 @@ class VehicleProcesses:
         out: dict[str, float] = {}
         if tick <= 0:
             return out
-        for p in self.procs:
-            if not p.alive():
-                continue
-            try:
-                stat = Path(f"/proc/{p.pid}/stat").read_text()
-            except OSError:
-                continue
+        for p, stat in self._proc_files("stat"):
             # the fields after the command name in parentheses (which may itself hold spaces)
             fields = stat.rsplit(")", 1)[-1].split()
             try:
@@ -202,17 +197,24 @@ class VehicleProcesses:
 
     def _sum_kib(self, proc_file: str, key: str) -> int:
         total = 0
+        for _p, text in self._proc_files(proc_file):
+            for line in text.splitlines():
+                if line.startswith(key):
+                    total += int(line.split()[1])
+                    break
+        return total
+
+    def _proc_files(self, name: str) -> Iterator[tuple[NodeProcess, str]]:
+        """``/proc/<pid>/<name>`` of each running child, with the child; one that has exited or cannot
+        be read is left out."""
         for p in self.procs:
             if not p.alive():
                 continue
             try:
-                for line in Path(f"/proc/{p.pid}/{proc_file}").read_text().splitlines():
-                    if line.startswith(key):
-                        total += int(line.split()[1])
-                        break
+                text = Path(f"/proc/{p.pid}/{name}").read_text()
             except OSError:
                 continue
-        return total
+            yield p, text
 
     def _signal(self, procs: list[NodeProcess], sig: int) -> None:
         for p in procs:
