@@ -14,13 +14,16 @@
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import faulthandler
 import math
+import os
 import signal
 import sys
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -35,6 +38,7 @@ __all__ = [
     "PUBLISH_DEPTH",
     "RELEASE_SPIN_S",
     "SERVICE_DEPTH",
+    "SHUTDOWN_WATCHDOG_S",
     "SPIN_SLICE_S",
     "ListenedPublisher",
     "ParamSpec",
@@ -43,6 +47,7 @@ __all__ = [
     "diagnostic_array",
     "diagnostics_qos",
     "drop_clock_subscription",
+    "exit_process",
     "fault_qos",
     "init_ros",
     "is_shutdown_error",
@@ -52,6 +57,7 @@ __all__ = [
     "release_executor",
     "reliable_qos",
     "service_qos",
+    "shutdown_watchdog",
     "spin_nodes",
     "stamp_to_s",
     "stop_requested",
@@ -401,10 +407,32 @@ def spin_nodes(nodes: Sequence[Node], on_exit: Callable[[], None] | None = None)
                 except Exception as exc:  # pragma: no cover - best effort at exit
                     if not is_shutdown_error(exc):
                         print(f"{n.get_name()}: error at shutdown: {exc}", file=sys.stderr)
-        release_executor(executor, nodes)
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown()
+        with shutdown_watchdog():
+            release_executor(executor, nodes)
+            for n in nodes:
+                n.destroy_node()
+            rclpy.try_shutdown()
+
+
+#: wall time a node process may take to take its nodes down once their work is done (the bag
+#: closed, the summary written) before :func:`shutdown_watchdog` ends it [s]
+SHUTDOWN_WATCHDOG_S = 3.0
+
+
+@contextlib.contextmanager
+def shutdown_watchdog(timeout_s: float = SHUTDOWN_WATCHDOG_S) -> Iterator[None]:
+    """End the process (status 1, every thread's stack into its log first) if the block takes longer
+    than ``timeout_s``: destroying the nodes and shutting rclpy down, after the work is done.
+
+    Rarely (about one ``up`` in a hundred) an axle ECU's ``destroy_node`` never returned, inside rcl's
+    node destruction; ``up`` then waited 13 s for SIGINT and SIGTERM before killing it. The watchdog is
+    faulthandler's own thread, which runs whatever the main thread holds (the GIL included).
+    """
+    faulthandler.dump_traceback_later(timeout_s, exit=True)
+    try:
+        yield
+    finally:
+        faulthandler.cancel_dump_traceback_later()
 
 
 #: wall time the executor gets to drop the entities of removed nodes at shutdown [s]
@@ -432,6 +460,26 @@ def release_executor(executor: Any, nodes: Sequence[Node]) -> None:
         if not is_shutdown_error(exc):
             raise
     executor.shutdown()
+
+
+def exit_process(status: int) -> NoReturn:
+    """End a node process started as ``python -m`` (``up``, ``make demo``) with ``status``, once its
+    ``main()`` has shut it down in order (the bag closed, the summary written, rclpy shut down).
+
+    The ``atexit`` handlers run and stdout/stderr are flushed as at a normal exit; the interpreter's
+    own finalisation, which tears down every module (numba's LLVM among them) and cost a corner
+    process ≈ 0.55 s of wall time and ≈ 0.8 s of CPU after its last line of work, is skipped
+    (``os._exit``). The console scripts (``ros2 run``, launch files) exit as usual.
+    """
+    run_exit_functions = getattr(atexit, "_run_exitfuncs", None)  # CPython's own exit path runs them so
+    if run_exit_functions is not None:
+        run_exit_functions()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed or broken pipe: nothing more to say
+            pass
+    os._exit(status)
 
 
 def main_for(factory: Callable[[], Node], prog: str, args: list[str] | None = None) -> int:

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import functools
 import math
-import sys
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -539,4 +538,6 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    from regen_suspension.nodes._runtime import exit_process
+
+    exit_process(main())  # without the interpreter's slow finalisation (up starts the nodes so)

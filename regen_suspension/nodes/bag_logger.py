@@ -782,7 +782,7 @@ def main(args: list[str] | None = None) -> int:
     from rclpy.signals import SignalHandlerOptions
     from rclpy.task import Future
 
-    from regen_suspension.nodes._runtime import release_executor
+    from regen_suspension.nodes._runtime import release_executor, shutdown_watchdog
 
     use_logger_dds_profile()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -810,10 +810,12 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             node.finish()
-            if executor is not None:
-                release_executor(executor, [node])
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with shutdown_watchdog():  # the bag is closed: taking the node down may not hang the process
+            if node is not None:
+                if executor is not None:
+                    release_executor(executor, [node])
+                node.destroy_node()
+            rclpy.try_shutdown()
     if node is not None and node.error:
         print(f"bag_logger: error: {node.error}", file=sys.stderr)
         return 1
@@ -821,4 +823,6 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    from regen_suspension.nodes._runtime import exit_process
+
+    exit_process(main())  # without the interpreter's slow finalisation (up starts the nodes so)

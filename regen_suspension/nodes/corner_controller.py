@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 import operator
-import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -479,4 +478,6 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    from regen_suspension.nodes._runtime import exit_process
+
+    exit_process(main())  # without the interpreter's slow finalisation (up starts the nodes so)

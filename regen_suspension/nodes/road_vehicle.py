@@ -41,7 +41,6 @@ import functools
 import json
 import math
 import signal
-import sys
 import time
 from array import array
 from pathlib import Path
@@ -855,4 +854,6 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    from regen_suspension.nodes._runtime import exit_process
+
+    exit_process(main())  # without the interpreter's slow finalisation (up starts the nodes so)

@@ -78,4 +78,6 @@ def _link_lockstep(nodes: list[Node]) -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    from regen_suspension.nodes._runtime import exit_process
+
+    exit_process(main())  # without the interpreter's slow finalisation (up starts the nodes so)
