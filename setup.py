@@ -9,7 +9,7 @@ PACKAGE = "regen_suspension"
 # One console script per node (ros2/demos convention) plus the project CLI.
 # The node table in regen_suspension/bringup.py names the same entry points.
 CONSOLE_SCRIPTS = [
-    "regen-suspension = regen_suspension.cli:main",
+    "regen-suspension = regen_suspension.cli:console_main",
     "bag_logger = regen_suspension.nodes.bag_logger:main",
     "corner_controller = regen_suspension.nodes.corner_controller:main",
     "axle_ecu = regen_suspension.nodes.axle_ecu:main",

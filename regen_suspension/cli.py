@@ -120,5 +120,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)", 1)
 
 
+def console_main() -> None:
+    """The ``regen-suspension`` console script: :func:`main`, then the process ends at once
+    (:func:`regen_suspension.process.exit_process`)."""
+    from regen_suspension.process import exit_process
+
+    exit_process(main())
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console_main()

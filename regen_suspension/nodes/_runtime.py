@@ -14,16 +14,14 @@
 
 from __future__ import annotations
 
-import atexit
 import contextlib
 import faulthandler
 import math
-import os
 import signal
 import sys
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, NoReturn
+from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -33,6 +31,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from regen_suspension.errors import UserError
+from regen_suspension.process import exit_process
 
 __all__ = [
     "PUBLISH_DEPTH",
@@ -460,26 +459,6 @@ def release_executor(executor: Any, nodes: Sequence[Node]) -> None:
         if not is_shutdown_error(exc):
             raise
     executor.shutdown()
-
-
-def exit_process(status: int) -> NoReturn:
-    """End a node process started as ``python -m`` (``up``, ``make demo``) with ``status``, once its
-    ``main()`` has shut it down in order (the bag closed, the summary written, rclpy shut down).
-
-    The ``atexit`` handlers run and stdout/stderr are flushed as at a normal exit; the interpreter's
-    own finalisation, which tears down every module (numba's LLVM among them) and cost a corner
-    process ≈ 0.55 s of wall time and ≈ 0.8 s of CPU after its last line of work, is skipped
-    (``os._exit``). The console scripts (``ros2 run``, launch files) exit as usual.
-    """
-    run_exit_functions = getattr(atexit, "_run_exitfuncs", None)  # CPython's own exit path runs them so
-    if run_exit_functions is not None:
-        run_exit_functions()
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):  # a closed or broken pipe: nothing more to say
-            pass
-    os._exit(status)
 
 
 def main_for(factory: Callable[[], Node], prog: str, args: list[str] | None = None) -> int:

@@ -71,7 +71,7 @@ def test_corner_order_is_the_same_everywhere() -> None:
 # Layer order: pure models <- control <- plant <- studies / bags <- nodes <- commands.
 # A module may import modules of its own layer or below, never above; every import counts,
 # also the ones inside functions (they run too).
-_BASE = {"errors", "config", "topics", "progress", "faults", "py"}  # leaf utilities every layer may use
+_BASE = {"errors", "config", "topics", "progress", "faults", "process", "py"}  # leaf utilities every layer may use
 _LAYERS: dict[str, int] = {
     "physics": 1,
     "control": 2,

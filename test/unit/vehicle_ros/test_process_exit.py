@@ -26,7 +26,7 @@ def test_exit_process_runs_the_exit_handlers_flushes_and_keeps_the_status(tmp_pa
     done = tmp_path / "atexit.txt"
     code = f"""
 import atexit, sys
-from regen_suspension.nodes._runtime import exit_process
+from regen_suspension.process import exit_process
 atexit.register(lambda: open({str(done)!r}, "w").write("ran"))
 sys.stdout.write("summary without a newline")  # buffered: lost unless flushed before os._exit
 sys.stderr.write("a last warning")
@@ -45,7 +45,7 @@ def test_exit_process_skips_the_interpreters_finalisation(tmp_path: Path) -> Non
     # node processes' teardown of numba's LLVM and the modules took ~0.55 s instead); skipped
     code = """
 import threading, time
-from regen_suspension.nodes._runtime import exit_process
+from regen_suspension.process import exit_process
 
 threading.Thread(target=time.sleep, args=(4.0,)).start()  # not a daemon: a normal exit waits for it
 exit_process(0)
