@@ -415,7 +415,7 @@ def spin_nodes(nodes: Sequence[Node], on_exit: Callable[[], None] | None = None)
 
 #: wall time a node process may take to take its nodes down once their work is done (the bag
 #: closed, the summary written) before :func:`shutdown_watchdog` ends it [s]
-SHUTDOWN_WATCHDOG_S = 3.0
+SHUTDOWN_WATCHDOG_S = 5.0
 
 
 @contextlib.contextmanager
