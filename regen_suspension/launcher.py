@@ -120,6 +120,9 @@ class VehicleProcesses:
         self.python = python or sys.executable
         self.procs: list[NodeProcess] = []
         self.killed: list[str] = []
+        #: (label, exit status) of the children that :meth:`stop` asked to end and that ended by
+        #: themselves with an error status (> 0; 1 from a shutdown watchdog: a hang in their teardown)
+        self.failed_stops: list[tuple[str, int]] = []
 
     def start(self, label: str, args: list[str]) -> NodeProcess:
         """Start ``args`` as a child in its own process group."""
@@ -234,14 +237,19 @@ class VehicleProcesses:
         return [p for p in procs if p.alive()]
 
     def stop(self, procs: list[NodeProcess] | None = None, sigint_s: float = 10.0, sigterm_s: float = 3.0) -> bool:
-        """Stop children: SIGINT, then SIGTERM, then SIGKILL; returns True if none had to be killed."""
+        """Stop children: SIGINT, then SIGTERM, then SIGKILL; returns True if none had to be killed (those
+        that ended by themselves with an error status are in :attr:`failed_stops`)."""
         targets = list(self.procs if procs is None else procs)
+        asked = [p for p in targets if p.alive()]
         self._signal(targets, signal.SIGINT)
         left = self._wait(targets, sigint_s)
         if left:
             self._signal(left, signal.SIGTERM)
             left = self._wait(left, sigterm_s)
         clean = not left
+        self.failed_stops += [
+            (p.label, int(p.popen.returncode)) for p in asked if p not in left and (p.popen.returncode or 0) > 0
+        ]
         if left:
             self.killed += [p.label for p in left]
             # where they hang, into their logs (nodes/_runtime.init_ros: faulthandler on SIGUSR1)

@@ -732,6 +732,14 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
             f"where each hung (its threads' stacks, dumped before the kill) is at the end of its log in {run_dir}",
             file=sys.stderr,
         )
+    for label, status in procs.failed_stops:
+        # nodes/_runtime.shutdown_watchdog: a node whose teardown hung ends with status 1, its stacks in its log
+        clean = False
+        print(
+            f"regen-suspension up: warning: {label} ended with status {status} when stopped (1 is also its "
+            f"shutdown watchdog's: its teardown hung, its stacks are at the end of its log); its log is kept in {run_dir}",
+            file=sys.stderr,
+        )
     if not summary_path.exists():
         raise UserError(error or "the road_vehicle wrote no summary (see the logs in " + str(run_dir) + ")")
     summary: dict[str, Any] = json.loads(summary_path.read_text())
@@ -749,6 +757,8 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
             "clean_shutdown": clean,
             # the nodes that ignored SIGINT and SIGTERM (killed), or left a process in their group
             "killed_nodes": list(procs.killed),
+            # the nodes that, asked to stop, ended by themselves with an error status
+            "failed_stops": [{"node": label, "exit_status": status} for label, status in procs.failed_stops],
             "log_dir": str(run_dir),
             "bag": bag_dir,
             "fault_log": monitor.fault_log if monitor else [],

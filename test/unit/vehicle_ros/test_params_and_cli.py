@@ -104,6 +104,37 @@ def test_param_values_parse_like_ros2_param_set() -> None:
     assert parse_value("{a: 1}") == "{a: 1}"  # a string the node rejects with its reason, not a mapping
 
 
+def test_launcher_lists_children_that_end_with_an_error_status_when_stopped(tmp_path: Path) -> None:
+    """A node's shutdown watchdog ends it with status 1 (its teardown hung): stop() counts it in
+    failed_stops, not one that ends with 0, dies of the SIGINT itself, or had died before."""
+    from regen_suspension.launcher import VehicleProcesses
+
+    procs = VehicleProcesses({"PATH": "/usr/bin:/bin"}, tmp_path)
+
+    def on_sigint(status: int) -> list[str]:
+        code = (
+            "import os, signal, time\n"
+            f"signal.signal(signal.SIGINT, lambda *a: os._exit({status}))\n"
+            "print('ready', flush=True)\n"
+            "time.sleep(60)\n"
+        )
+        return [sys.executable, "-c", code]
+
+    watchdog = procs.start("watchdog", on_sigint(1))
+    fine = procs.start("fine", on_sigint(0))
+    procs.start("plain", [sys.executable, "-c", "import time; print('ready', flush=True); time.sleep(60)"])
+    early = procs.start("early", [sys.executable, "-c", "raise SystemExit(3)"])
+    early.popen.wait(10)
+    end = time.monotonic() + 10
+    while time.monotonic() < end and not all(
+        "ready" in p.log_path.read_text() for p in procs.procs if p.label != "early"
+    ):
+        time.sleep(0.05)
+    assert procs.stop(sigint_s=5.0, sigterm_s=1.0)  # none had to be killed
+    assert procs.failed_stops == [("watchdog", 1)]
+    assert watchdog.popen.returncode == 1 and fine.popen.returncode == 0
+
+
 def test_launcher_escalates_sigint_sigterm_sigkill(tmp_path: Path) -> None:
     """SIGINT, SIGTERM, then (after SIGUSR1, the stack dump: ignored here) SIGKILL."""
     from regen_suspension.launcher import VehicleProcesses
