@@ -40,6 +40,7 @@ __all__ = [
     "PARAMETER_EVENTS",
     "RECORDED",
     "RECORDED_BY_LOGGER",
+    "ROSOUT",
     "VEHICLE_BATTERY",
     "VEHICLE_HARDWARE_ID",
     "VEHICLE_RECORD_TOPICS",
@@ -70,6 +71,8 @@ FAULTS = "/faults"
 DIAGNOSTICS = "/diagnostics"
 #: where every node announces its parameter declarations and changes (rcl_interfaces/ParameterEvent)
 PARAMETER_EVENTS = "/parameter_events"
+#: every node's log lines (rcl_interfaces/Log)
+ROSOUT = "/rosout"
 VEHICLE_STATE = "/vehicle/state"
 VEHICLE_BATTERY = "/vehicle/battery"
 

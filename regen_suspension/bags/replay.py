@@ -8,14 +8,59 @@ logic is testable without ROS.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from regen_suspension.bags.reader import Bag, BagError
+from regen_suspension.topics import CLOCK, PARAMETER_EVENTS, ROSOUT
 
-__all__ = ["ReplayItem", "replay_schedule", "sim_clock"]
+__all__ = ["NOT_REPLAYED_BY_DEFAULT", "ReplayItem", "ReplayTopics", "replay_schedule", "replay_topics", "sim_clock"]
+
+#: topics a replay of the whole bag leaves out unless they are named with ``--topics``: the graph's own
+#: event streams. Republished, a recorded parameter change would reach the live nodes' parameter
+#: caches (the dashboard, ``up``'s monitor, a user's ``ParameterEventHandler``) as a change made now,
+#: and recorded log lines would mix with the live ones under their old nodes' names.
+NOT_REPLAYED_BY_DEFAULT: tuple[str, ...] = (PARAMETER_EVENTS, ROSOUT)
+
+
+class ReplayTopics(NamedTuple):
+    """What a replay publishes (``topics``, sorted) and what of the bag it leaves out by default (``left_out``)."""
+
+    topics: tuple[str, ...]
+    left_out: tuple[str, ...]
+
+
+def replay_topics(
+    bag_topics: Iterable[str],
+    only: Sequence[str] | None = None,
+    *,
+    exclude: Sequence[str] = (),
+    clock: bool = False,
+) -> ReplayTopics:
+    """The topics a replay publishes: ``only`` if given (each must be in the bag), else every topic of the
+    bag but :data:`NOT_REPLAYED_BY_DEFAULT`; never those of ``exclude`` (each must be in the bag); never
+    the recorded ``/clock`` when the player publishes its own (``clock``).
+
+    Raises BagError naming the option and the topic for a topic the bag does not hold.
+    """
+    present = set(bag_topics)
+    for option, names in (("--topics", only or ()), ("--exclude", exclude)):
+        for t in names:
+            if t not in present:
+                raise BagError(f"{option}: the bag has no topic {t!r} (it has {', '.join(sorted(present))})")
+    if only:
+        chosen = set(only)
+        left_out: tuple[str, ...] = ()
+    else:
+        left_out = tuple(t for t in NOT_REPLAYED_BY_DEFAULT if t in present and t not in exclude)
+        chosen = present - set(left_out)
+    chosen -= set(exclude)
+    if clock:
+        chosen.discard(CLOCK)
+    return ReplayTopics(tuple(sorted(chosen)), left_out)
 
 
 def sim_clock(bag: Bag) -> Callable[[int], int] | None:
@@ -24,8 +69,6 @@ def sim_clock(bag: Bag) -> Callable[[int], int] | None:
     What ``replay --clock`` publishes: the last ``/clock`` recorded at or before that log time
     (what a subscriber saw then; the sim time before the first one is that first value).
     """
-    from regen_suspension.topics import CLOCK
-
     if CLOCK not in bag.topics or bag.topics[CLOCK].count == 0:
         return None
     d = bag.read_fields(CLOCK, ["clock.sec", "clock.nanosec"])

@@ -25,7 +25,7 @@ from rosgraph_msgs.msg import Clock
 
 from regen_suspension.bags.msgdefs import MessageDefinitionError, import_message_type
 from regen_suspension.bags.reader import Bag, BagError
-from regen_suspension.bags.replay import replay_schedule, sim_clock
+from regen_suspension.bags.replay import replay_schedule, replay_topics, sim_clock
 from regen_suspension.topics import CLOCK
 
 __all__ = ["BagPlayerNode"]
@@ -54,18 +54,30 @@ def _qos(text: str) -> QoSProfile:
 
 
 class BagPlayerNode(Node):
-    """Publishes a bag's messages; :meth:`play` runs the playback loop."""
+    """Publishes a bag's messages; :meth:`play` runs the playback loop.
 
-    def __init__(self, bag: Bag, topics: Iterable[str] | None = None, *, clock_hz: float = 0.0) -> None:
+    ``topics``/``exclude`` choose what it publishes as :func:`regen_suspension.bags.replay.replay_topics`
+    does (without ``topics``: the whole bag but ``/parameter_events`` and ``/rosout``).
+    """
+
+    def __init__(
+        self,
+        bag: Bag,
+        topics: Iterable[str] | None = None,
+        *,
+        exclude: Iterable[str] = (),
+        clock_hz: float = 0.0,
+    ) -> None:
         super().__init__("bag_player")
         self.bag = bag
-        chosen = sorted(topics) if topics else sorted(bag.topics)
-        if clock_hz > 0:
-            chosen = [t for t in chosen if t != CLOCK]
-        self.topics = chosen
+        chosen = replay_topics(bag.topics, list(topics) if topics else None, exclude=list(exclude), clock=clock_hz > 0)
+        self.topics = list(chosen.topics)
+        #: topics of the bag left out because they are the graph's own event streams (not named)
+        self.left_out = chosen.left_out
+        chosen_topics = self.topics
         self.clock_hz = clock_hz
         self.pubs: dict[str, Any] = {}
-        for name in chosen:
+        for name in chosen_topics:
             info = bag.topic(name)
             try:
                 # checked against the installed interface packages before anything is imported

@@ -114,3 +114,80 @@ def test_replay_unknown_topic_is_one_line_error(tmp_path: Path) -> None:
         [CLI, "replay", str(tmp_path / "e"), "--topics", "/nope"], capture_output=True, text=True, timeout=60
     )
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "/nope" in r.stderr, r.stderr
+
+
+def _graph_event_bag(path: Path) -> None:
+    """/a and /b (10 each), and a recorded /parameter_events and /rosout whose payloads carry a marker."""
+    from rcl_interfaces.msg import Log, Parameter, ParameterEvent, ParameterValue
+    from std_msgs.msg import Float64
+
+    w = BagWriter(path)
+    for topic, typename in (
+        ("/a", "std_msgs/msg/Float64"),
+        ("/b", "std_msgs/msg/Float64"),
+        ("/parameter_events", "rcl_interfaces/msg/ParameterEvent"),
+        ("/rosout", "rcl_interfaces/msg/Log"),
+    ):
+        w.add_topic(topic, typename)
+    t0 = 1_000_000_000_000
+    for i in range(10):
+        t = t0 + i * 20_000_000
+        w.write("/a", t, serialize_message(Float64(data=float(i))))
+        w.write("/b", t + 1_000_000, serialize_message(Float64(data=-float(i))))
+        event = ParameterEvent(
+            node="/fl/RECORDED_MARKER",
+            changed_parameters=[Parameter(name="ceq", value=ParameterValue(type=3, double_value=20.0))],
+        )
+        w.write("/parameter_events", t + 2_000_000, serialize_message(event))
+        w.write("/rosout", t + 3_000_000, serialize_message(Log(name="RECORDED_MARKER", msg="recorded line")))
+    w.close()
+
+
+def _replay_and_listen(procs: Processes, bag: Path, *flags: str) -> tuple[str, dict[str, list[str]]]:
+    # the player's own parameter declarations and log lines arrive before the replay starts: wait longer
+    listener = procs.python(
+        PEERS / "replay_listener.py",
+        "100000",
+        "/a=std_msgs/msg/Float64",
+        "/b=std_msgs/msg/Float64",
+        "/parameter_events=rcl_interfaces/msg/ParameterEvent",
+        "/rosout=rcl_interfaces/msg/Log",
+        env={**procs.env, "REPLAY_LISTENER_QUIET_S": "4"},
+    )
+    procs.wait_line(listener, "READY")
+    player = procs.start([CLI, "replay", str(bag), *flags, "--wait-for-subscribers", "10", "--delay", "1.0"])
+    out, err = player.communicate(timeout=60)
+    assert player.returncode == 0, err
+    got = json.loads(listener.communicate(timeout=30)[0].strip().splitlines()[-1])
+    return out, got
+
+
+def test_replay_leaves_the_graphs_event_streams_out_unless_named(procs: Processes, tmp_path: Path) -> None:
+    """A whole-bag replay must not republish recorded parameter changes or log lines into the live graph
+    (a live dashboard would show the recorded c_eq as the corner's value); named, they are replayed."""
+    bag = tmp_path / "events"
+    _graph_event_bag(bag)
+    marker = b"RECORDED_MARKER".hex()
+
+    def marked(got: dict[str, list[str]], topic: str) -> int:
+        return sum(marker in h for h in got.get(topic + "#data", []))
+
+    out, got = _replay_and_listen(procs, bag, "--exclude", "/b")
+    assert "replayed 10 messages" in out, out  # /a only: /b excluded, the event streams left out
+    assert "not replayed: /parameter_events, /rosout" in out, out
+    assert len(got["/a"]) == 10 and got["/b"] == []
+    assert marked(got, "/parameter_events") == 0 and marked(got, "/rosout") == 0
+    # positive control: named, the recorded events do reach a subscriber (the listener works for them)
+    out, got = _replay_and_listen(procs, bag, "--topics", "/a", "/parameter_events", "/rosout")
+    assert "replayed 30 messages" in out and "not replayed" not in out, out
+    assert marked(got, "/parameter_events") == 10 and marked(got, "/rosout") == 10
+
+
+def test_replay_exclude_unknown_topic_is_one_line_error(tmp_path: Path) -> None:
+    import subprocess
+
+    _bag(tmp_path / "e")
+    r = subprocess.run(
+        [CLI, "replay", str(tmp_path / "e"), "--exclude", "/nope"], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--exclude" in r.stderr and "/nope" in r.stderr, r.stderr

@@ -39,6 +39,25 @@ def test_due_times_follow_log_times_and_rate(tmp_path: Path) -> None:
             next(replay_schedule(bag, rate=0.0))
 
 
+def test_replay_topics_leave_the_graph_event_streams_out_unless_named() -> None:
+    from regen_suspension.bags.reader import BagError
+    from regen_suspension.bags.replay import NOT_REPLAYED_BY_DEFAULT, replay_topics
+
+    bag = ["/a", "/clock", "/parameter_events", "/rosout", "/b"]
+    assert NOT_REPLAYED_BY_DEFAULT == ("/parameter_events", "/rosout")
+    assert replay_topics(bag) == (("/a", "/b", "/clock"), ("/parameter_events", "/rosout"))
+    assert replay_topics(bag, clock=True).topics == ("/a", "/b")  # the player's own /clock replaces it
+    assert replay_topics(bag, exclude=["/b", "/rosout"]) == (("/a", "/clock"), ("/parameter_events",))
+    # named: replayed, nothing left out by default
+    assert replay_topics(bag, ["/parameter_events", "/a"]) == (("/a", "/parameter_events"), ())
+    assert replay_topics(bag, ["/a", "/b"], exclude=["/b"]).topics == ("/a",)
+    assert replay_topics(["/a"]) == (("/a",), ())  # a bag without them: nothing to say
+    with pytest.raises(BagError, match=r"--topics: .*'/nope'"):
+        replay_topics(bag, ["/nope"])
+    with pytest.raises(BagError, match=r"--exclude: .*'/nope'"):
+        replay_topics(bag, exclude=["/nope"])
+
+
 def test_bag_modules_do_not_import_rclpy() -> None:
     import subprocess
     import sys

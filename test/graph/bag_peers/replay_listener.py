@@ -1,15 +1,18 @@
 """Subscribe raw to topics and print their DDS receive times as JSON (replay timing tests).
 
 Usage: replay_listener.py COUNT TOPIC=pkg/msg/Type ...
-Exits after COUNT messages, 1.5 s without a message once some arrived, or 30 s.
+Exits after COUNT messages, 1.5 s (env REPLAY_LISTENER_QUIET_S) without a message once some arrived, or 30 s. For each topic it also
+prints the messages' CDR as hex under "<topic>#data".
 """
 
 from __future__ import annotations
 
 import importlib
 import json
+import os
 import sys
 import time
+from typing import Any
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -17,9 +20,10 @@ from rclpy.executors import SingleThreadedExecutor
 
 def main() -> int:
     want = int(sys.argv[1])
+    quiet_s = float(os.environ.get("REPLAY_LISTENER_QUIET_S", "1.5"))
     rclpy.init()
     node = rclpy.create_node("replay_listener")
-    got: dict[str, list[int]] = {}
+    got: dict[str, list[Any]] = {}
     total = [0]
     last = [0.0]
     subs = []
@@ -33,6 +37,7 @@ def main() -> int:
             last[0] = time.monotonic()
             got[topic].append(int(info["received_timestamp"]))
             got.setdefault(topic + "#source", []).append(int(info["source_timestamp"]))
+            got.setdefault(topic + "#data", []).append(msg.hex())
             total[0] += 1
 
         subs.append(node.create_subscription(cls, topic, cb, 100, raw=True))
@@ -42,7 +47,7 @@ def main() -> int:
     end = time.monotonic() + 30
     while total[0] < want and time.monotonic() < end and rclpy.ok():
         ex.spin_once(timeout_sec=0.05)
-        if total[0] and time.monotonic() - last[0] > 1.5:
+        if total[0] and time.monotonic() - last[0] > quiet_s:
             break
     print(json.dumps(got), flush=True)
     ex.shutdown()
