@@ -228,22 +228,6 @@ def _template_key(cfg: RunConfig, damping: dict[str, Any], stage: str | None, lo
     return (cfg.calibration, cfg.fidelity, tuple(sorted(damping.items())), cfg.enable, stage, load_R)
 
 
-def _slice_recorder(rec: RunRecorder, lanes: slice, vehicle: Any) -> RunRecorder:
-    """The recorder of one variant (its lanes of the batched recorder), for :func:`summarize`."""
-    rec.flush()
-    n = lanes.stop - lanes.start
-    out = RunRecorder(max(rec.n_steps, 1), n, rec.dt_s, vehicle)
-    out.k = rec.k
-    out.energy_dc_J = rec.energy_dc_J[lanes].copy()
-    out.energy_damper_J = rec.energy_damper_J[lanes].copy()
-    out.energy_load_J = rec.energy_load_J[lanes].copy()
-    out._sum_aw2 = rec._sum_aw2[lanes].copy()
-    out._sum_eta2 = rec._sum_eta2[lanes].copy()
-    out.failsafe_steps = rec.failsafe_steps[lanes].copy()
-    out._iso = rec._iso
-    return out
-
-
 def run_batched(
     variants: Sequence[CarVariant | RunConfig],
     *,
@@ -332,13 +316,15 @@ def run_batched(
     k_u = np.ones(N * n_c + pad)
     m_s = np.ones(N * n_c + pad)
     m_u = np.ones(N * n_c + pad)
+    grav = np.full(N * n_c + pad, 9.81)
     for g in groups:
         ms_g, mu_g = _corner_masses(g.vehicle)
         for j in g.members:
             sl = slice(j * n_c, (j + 1) * n_c)
             k_u[sl] = np.broadcast_to(g.vehicle.k_u, (n_c,))
             m_s[sl], m_u[sl] = ms_g, mu_g
-    rec._rh = (k_u, m_s, m_u)
+            grav[sl] = float(getattr(g.vehicle, "gravity_mps2", 9.81))
+    rec.road_holding_parameters = (k_u, m_s, m_u, grav)
     leak = math.exp(-dt / VELOCITY_LEAK_S)
     vb = np.zeros(N * n_c)
     vh = np.zeros(N * n_c)
@@ -408,16 +394,13 @@ def run_batched(
             p_load = np.where(np.repeat(to_load, n_c), np.maximum(p_dc, 0.0), 0.0) if to_load.any() else None
             p_bus = p_dc - p_load if p_load is not None else p_dc
             if pad:
-                rec.record(
-                    _Exc(*(np.append(c, 0.0) for c in (a_b, z_hub, road_m))),
-                    np.append(force, 0.0),
-                    np.append(p_d, 0.0),
-                    np.append(p_dc, 0.0),
-                    np.append(no_sub, False),
-                    None if p_load is None else np.append(p_load, 0.0),
+                rec.record_values(
+                    *(np.append(c, 0.0) for c in (a_b, z_hub, road_m, p_d, p_dc)),
+                    power_load_W=None if p_load is None else np.append(p_load, 0.0),
+                    failsafe=np.append(no_sub, False),
                 )
             else:
-                rec.record(_Exc(a_b, z_hub, road_m), force, p_d, p_dc, None, p_load)
+                rec.record_values(a_b, z_hub, road_m, p_d, p_dc, power_load_W=p_load)
             battery.step(p_bus.reshape(N, n_c).sum(axis=1), dt)
             if progress is not None and (k + 1) % every == 0:
                 progress((k + 1) * dt)
@@ -426,7 +409,7 @@ def run_batched(
     for j in range(N):
         g = next(g for g in groups if j in g.members)
         final = g.x[g.members.index(j)].copy()
-        s = summarize(_slice_recorder(rec, slice(j * n_c, (j + 1) * n_c), g.vehicle), g.vehicle, dt, final)
+        s = summarize(rec.lanes(slice(j * n_c, (j + 1) * n_c), g.vehicle), g.vehicle, dt, final)
         s.battery_soc = float(battery.soc[j])
         s.battery_energy_in_J = float(battery.energy_in_J[j])
         fj = dict(faults[j])
@@ -437,12 +420,3 @@ def run_batched(
         s.extra["real_time_factor"] = n * dt / wall if wall > 0 else float("nan")
         summaries.append(s)
     return summaries
-
-
-@dataclass
-class _Exc:
-    """The recorder's view of a step's excitation (flattened lanes)."""
-
-    body_accel_mps2: FloatArray
-    z_hub_m: FloatArray
-    road_m: FloatArray

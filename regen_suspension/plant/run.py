@@ -361,36 +361,53 @@ def build_units(cfg: RunConfig) -> list[CornerUnit]:
 
 
 class RunRecorder:
-    """What :func:`summarize` needs of a run, accumulated in blocks: memory does not grow with the run.
+    """The run metrics, accumulated in blocks: memory does not grow with the run.
 
     Each step's values go into a block buffer; a full block is folded into running
     sums (energies, Σ a_w² of the ISO 2631-weighted body acceleration with the filter
-    state carried across blocks, Σ η_rh²), so a 10 h run needs no more memory than a
-    10 s one. ``vehicle`` gives the road-holding parameters (Eq. 2.46).
+    state carried across blocks, Σ η_rh², Σ stroke² and the peak stroke), so a 10 h run
+    needs no more memory than a 10 s one. The one recorder of every way of running the
+    car: :func:`summarize` (``up``, ``up --batch``, ``simulate``) and the design studies'
+    rows (``study sweep``, with ``k_settle``).
 
     Parameters
     ----------
     n_steps
         Steps the run will record (more are ignored).
     n_corners
-        Corners (4 for the full car, 1 for the quarter car).
+        Corners (4 for the full car, 1 for the quarter car), or lanes of a batch.
     dt_s
         Step [s] (the ISO 2631 filter's sample period).
     vehicle
-        The vehicle (``k_u`` and the corner masses); ``None``: road holding is NaN.
+        The vehicle (``k_u``, the corner masses and ``gravity_mps2``: Eq. 2.46); ``None``: road
+        holding is NaN (or set :attr:`road_holding_parameters` later).
     block
-        Steps per block.
+        Steps per block (the sums of a lane do not depend on the other lanes for a fixed block).
+    k_settle
+        Steps filtered but not counted at the start (the studies' settling time): every sum and
+        RMS is over the steps from ``k_settle`` on; the ISO 2631 filter runs from step 0, so a_w
+        equals ``metrics.weighted_rms(..., settle_s=k_settle·dt)`` of the whole record.
     """
 
-    CHANNELS = ("a_body", "z_hub", "z_road", "power_damper", "power_dc", "power_load")
+    CHANNELS = ("a_body", "z_hub", "z_road", "power_damper", "power_dc", "power_load", "stroke")
 
     def __init__(
-        self, n_steps: int, n_corners: int = 4, dt_s: float = 0.002, vehicle: Any = None, block: int = 4096
+        self,
+        n_steps: int,
+        n_corners: int = 4,
+        dt_s: float = 0.002,
+        vehicle: Any = None,
+        block: int = 4096,
+        k_settle: int = 0,
     ) -> None:
         self.k = 0
         self.n_steps = n_steps
         self.n_corners = n_corners
         self.dt_s = dt_s
+        self.k_settle = max(0, int(k_settle))
+        #: steps folded into the sums (those from ``k_settle`` on)
+        self.counted = 0
+        self._folded = 0
         self._block = max(1, min(block, n_steps))
         self._buf: dict[str, FloatArray] = {c: np.zeros((self._block, n_corners)) for c in self.CHANNELS}
         self._i = 0
@@ -400,10 +417,14 @@ class RunRecorder:
         self.energy_load_J = np.zeros(n_corners)
         self._sum_aw2 = np.zeros(n_corners)
         self._sum_eta2 = np.zeros(n_corners)
-        self._rh: tuple[Any, Any, Any] | None = None
+        self._sum_x2 = np.zeros(n_corners)
+        #: largest |stroke| over the counted steps [m] (0 when no stroke was given)
+        self.stroke_peak_m = np.zeros(n_corners)
+        #: (k_u [N/m], m_s [kg], m_u [kg], g [m/s²]) per corner for η_rh (Eq. 2.46); None: no road holding
+        self.road_holding_parameters: tuple[Any, Any, Any, Any] | None = None
         if vehicle is not None:
             m_s, m_u = _corner_masses(vehicle)
-            self._rh = (vehicle.k_u, m_s, m_u)
+            self.road_holding_parameters = (vehicle.k_u, m_s, m_u, float(getattr(vehicle, "gravity_mps2", 9.81)))
         self._iso: tuple[FloatArray, FloatArray] | None = None
         self._zi: FloatArray | None = None
 
@@ -417,16 +438,41 @@ class RunRecorder:
         power_load: FloatArray | None = None,
     ) -> None:
         """Record step k from the vehicle excitation and the corners' replies (arrays of ``n_corners``)."""
+        self.record_values(
+            exc.body_accel_mps2,
+            exc.z_hub_m,
+            exc.road_m,
+            power_damper,
+            power_dc,
+            power_load_W=power_load,
+            failsafe=failsafe,
+        )
+
+    def record_values(
+        self,
+        body_accel_mps2: Any,
+        z_hub_m: Any,
+        z_road_m: Any,
+        power_damper_W: Any,
+        power_dc_W: Any,
+        *,
+        power_load_W: Any = None,
+        stroke_m: Any = None,
+        failsafe: NDArray[np.bool_] | None = None,
+    ) -> None:
+        """Record the next step from per-corner values (arrays of ``n_corners``); ``power_dc_W`` is the
+        power whose energy is :attr:`energy_dc_J` (a study books the harvested power there)."""
         if self.k >= self.n_steps:
             return
         i = self._i
         b = self._buf
-        b["a_body"][i] = exc.body_accel_mps2
-        b["z_hub"][i] = exc.z_hub_m
-        b["z_road"][i] = exc.road_m
-        b["power_damper"][i] = power_damper
-        b["power_dc"][i] = power_dc
-        b["power_load"][i] = 0.0 if power_load is None else power_load
+        b["a_body"][i] = body_accel_mps2
+        b["z_hub"][i] = z_hub_m
+        b["z_road"][i] = z_road_m
+        b["power_damper"][i] = power_damper_W
+        b["power_dc"][i] = power_dc_W
+        b["power_load"][i] = 0.0 if power_load_W is None else power_load_W
+        b["stroke"][i] = 0.0 if stroke_m is None else stroke_m
         if failsafe is not None:
             self.failsafe_steps += failsafe
         self.k += 1
@@ -445,37 +491,70 @@ class RunRecorder:
 
         b = self._buf
         dt = self.dt_s
-        self.energy_dc_J += b["power_dc"][:m].sum(axis=0) * dt
-        self.energy_damper_J += b["power_damper"][:m].sum(axis=0) * dt
-        self.energy_load_J += b["power_load"][:m].sum(axis=0) * dt
         if self._iso is None:
             self._iso = weighted_acceleration_filter(1.0 / dt)
             # the filter starts at rest, as a one-shot lfilter over the whole record does
             self._zi = np.zeros((max(len(self._iso[0]), len(self._iso[1])) - 1, self.n_corners))
         num, den = self._iso
         aw, self._zi = lfilter(num, den, b["a_body"][:m], axis=0, zi=self._zi)
-        self._sum_aw2 += (np.asarray(aw) ** 2).sum(axis=0)
-        if self._rh is not None:
-            eta = road_holding(b["z_hub"][:m], b["z_road"][:m], *self._rh)
-            self._sum_eta2 += (eta**2).sum(axis=0)
+        j = max(0, self.k_settle - self._folded)  # the first buffered row from k_settle on
+        self._folded += m
         self._i = 0
+        if j >= m:
+            return
+        sl = slice(j, m)
+        self.counted += m - j
+        self.energy_dc_J += b["power_dc"][sl].sum(axis=0) * dt
+        self.energy_damper_J += b["power_damper"][sl].sum(axis=0) * dt
+        self.energy_load_J += b["power_load"][sl].sum(axis=0) * dt
+        self._sum_aw2 += (np.asarray(aw)[sl] ** 2).sum(axis=0)
+        if self.road_holding_parameters is not None:
+            # η_rh = k_u (x_u − x_r) / ((m_s + m_u) g)   (Eq. 2.46)
+            eta = road_holding(b["z_hub"][sl], b["z_road"][sl], *self.road_holding_parameters)
+            self._sum_eta2 += (eta**2).sum(axis=0)
+        x = b["stroke"][sl]
+        self._sum_x2 += (x**2).sum(axis=0)
+        self.stroke_peak_m = np.maximum(self.stroke_peak_m, np.abs(x).max(axis=0))
 
     def comfort_rms_mps2(self) -> FloatArray:
         """ISO 2631 weighted RMS of the body acceleration so far [m/s²] (Eq. 2.45)."""
         self.flush()
-        return np.sqrt(self._sum_aw2 / self.k) if self.k else np.full(self.n_corners, np.nan)
+        return np.sqrt(self._sum_aw2 / self.counted) if self.counted else np.full(self.n_corners, np.nan)
 
     def road_holding_rms(self) -> FloatArray:
         """RMS of the road-holding index so far (Eq. 2.46); NaN without the vehicle."""
         self.flush()
-        if not self.k or self._rh is None:
+        if not self.counted or self.road_holding_parameters is None:
             return np.full(self.n_corners, np.nan)
-        return np.asarray(np.sqrt(self._sum_eta2 / self.k))
+        return np.asarray(np.sqrt(self._sum_eta2 / self.counted))
+
+    def stroke_rms_m(self) -> FloatArray:
+        """RMS of the stroke so far [m] (the suspension working space; 0 when no stroke was given)."""
+        self.flush()
+        return np.sqrt(self._sum_x2 / self.counted) if self.counted else np.full(self.n_corners, np.nan)
 
     def energies(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(DC, damper, to the load) energy per corner so far [J]."""
         self.flush()
         return self.energy_dc_J, self.energy_damper_J, self.energy_load_J
+
+    def lanes(self, sl: slice, vehicle: Any = None) -> RunRecorder:
+        """A recorder holding the sums of lanes ``sl`` so far (one variant of a batch), for :func:`summarize`;
+        its road-holding parameters are ``vehicle``'s, or without one those lanes' of this recorder."""
+        self.flush()
+        n = len(range(self.n_corners)[sl])
+        out = RunRecorder(max(self.n_steps, 1), n, self.dt_s, vehicle, k_settle=self.k_settle)
+        if vehicle is None and self.road_holding_parameters is not None:
+            k_u, m_s, m_u, g = (np.broadcast_to(v, (self.n_corners,))[sl].copy() for v in self.road_holding_parameters)
+            out.road_holding_parameters = (k_u, m_s, m_u, g)
+        out.k, out.counted, out._folded = self.k, self.counted, self._folded
+        for name in ("energy_dc_J", "energy_damper_J", "energy_load_J", "failsafe_steps", "stroke_peak_m"):
+            setattr(out, name, getattr(self, name)[sl].copy())
+        out._sum_aw2 = self._sum_aw2[sl].copy()
+        out._sum_eta2 = self._sum_eta2[sl].copy()
+        out._sum_x2 = self._sum_x2[sl].copy()
+        out._iso = self._iso
+        return out
 
 
 class ExcitationValues(NamedTuple):
@@ -704,8 +783,10 @@ def _corner_masses(vehicle: Any) -> tuple[Any, Any]:
 
 def summarize(rec: RunRecorder, vehicle: Any, dt_s: float, final_state: FloatArray | None = None) -> Summary:
     """Summary of a recorded run (the same function for distributed and batch runs)."""
-    if rec._rh is None and vehicle is not None and rec.k:
+    if rec.road_holding_parameters is None and vehicle is not None and rec.k:
         raise ValueError("summarize: the recorder was made without the vehicle (road holding needs it)")
+    if rec.k_settle:
+        raise ValueError("summarize: a run's summary counts every step (the recorder has k_settle > 0)")
     k = rec.k
     n = rec.n_corners
     T = k * dt_s

@@ -23,14 +23,17 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["CORNER_METRICS", "SETTINGS_KEYS", "VariantRecorder", "run_chunk", "run_variant", "run_variants_batched"]
+__all__ = ["CORNER_METRICS", "SETTINGS_KEYS", "run_chunk", "run_variant", "run_variants_batched", "variant_metrics"]
 
 FloatArray = NDArray[np.float64]
+
+if TYPE_CHECKING:
+    from regen_suspension.plant.run import RunRecorder
 # the run settings a chunk needs besides the variants (from SweepSpec)
 SETTINGS_KEYS: tuple[str, ...] = ("model", "corner", "settle_s", "dt_s", "fidelity")
 # per-corner metrics (the full car also gets <name>_<corner> columns)
@@ -46,96 +49,29 @@ CORNER_METRICS: tuple[str, ...] = (
 )
 
 
-class VariantRecorder:
-    """Block recorder of one variant: energies, ISO 2631 a_w, η_rh and stroke after ``k_settle``.
+#: steps per block of a variant's recorder in :func:`run_variant` and in the batched chunks
+#: (:func:`run_variants_batched`: a fixed block, so a lane's sums do not depend on the batch)
+_BLOCK_SCALAR, _BLOCK_BATCHED = 2048, 256
 
-    The ISO 2631 filter runs from step 0 (its state carried across blocks), so a_w
-    after settling equals ``metrics.weighted_rms(..., settle_s=settle_s)`` of the whole record.
-    """
 
-    BLOCK = 2048
-
-    def __init__(self, n_corners: int, dt_s: float, k_settle: int, vehicle: Any) -> None:
-        from regen_suspension.physics.metrics import weighted_acceleration_filter
-
-        self.n = n_corners
-        self.dt = dt_s
-        self.k_settle = k_settle
-        self.k = 0
-        self._i = 0
-        shape = (self.BLOCK, n_corners)
-        self._buf = {c: np.zeros(shape) for c in ("a_body", "z_hub", "z_road", "stroke", "p_d", "p_h")}
-        self._b, self._a = weighted_acceleration_filter(1.0 / dt_s)
-        self._zi = np.zeros((max(len(self._a), len(self._b)) - 1, n_corners))
-        if hasattr(vehicle, "corner_sprung_mass_kg"):
-            m_s, m_u = vehicle.corner_sprung_mass_kg, vehicle.corner_unsprung_mass_kg
-        else:
-            m_s, m_u = np.array([vehicle.params.m_s_kg]), np.array([vehicle.params.m_u_kg])
-        self._rh = (vehicle.k_u, m_s, m_u, float(getattr(vehicle, "gravity_mps2", 9.81)))
-        self.counted = 0
-        z = np.zeros(n_corners)
-        self.e_d, self.e_h, self.aw2, self.eta2, self.x2 = z.copy(), z.copy(), z.copy(), z.copy(), z.copy()
-        self.x_peak = z.copy()
-
-    def record(self, a_body: Any, z_hub: Any, z_road: Any, stroke: Any, p_d: Any, p_h: Any) -> None:
-        """One step's per-corner values (arrays of ``n_corners``)."""
-        i = self._i
-        b = self._buf
-        b["a_body"][i] = a_body
-        b["z_hub"][i] = z_hub
-        b["z_road"][i] = z_road
-        b["stroke"][i] = stroke
-        b["p_d"][i] = p_d
-        b["p_h"][i] = p_h
-        self._i = i + 1
-        if self._i == self.BLOCK:
-            self.flush()
-
-    def flush(self) -> None:
-        """Fold the buffered steps into the running sums."""
-        from scipy.signal import lfilter
-
-        from regen_suspension.physics.metrics import road_holding
-
-        m = self._i
-        if m == 0:
-            return
-        b = self._buf
-        aw, self._zi = lfilter(self._b, self._a, b["a_body"][:m], axis=0, zi=self._zi)
-        j = max(0, self.k_settle - self.k)  # first buffered row after settling
-        self.k += m
-        self._i = 0
-        if j >= m:
-            return
-        sl = slice(j, m)
-        self.counted += m - j
-        self.e_d += b["p_d"][sl].sum(axis=0) * self.dt
-        self.e_h += b["p_h"][sl].sum(axis=0) * self.dt
-        self.aw2 += (np.asarray(aw)[sl] ** 2).sum(axis=0)
-        # η_rh = k_u (x_u − x_r) / ((m_s + m_u) g)   (Eq. 2.46)
-        eta = road_holding(b["z_hub"][sl], b["z_road"][sl], *self._rh)
-        self.eta2 += (eta**2).sum(axis=0)
-        x = b["stroke"][sl]
-        self.x2 += (x**2).sum(axis=0)
-        self.x_peak = np.maximum(self.x_peak, np.abs(x).max(axis=0))
-
-    def metrics(self) -> dict[str, FloatArray]:
-        """Per-corner means after settling: P_g, P_d [W], η_g, a_w [m/s²], η_rh RMS, stroke RMS/peak [m]."""
-        self.flush()
-        n = max(self.counted, 1)
-        T = n * self.dt
-        p_h, p_d = self.e_h / T, self.e_d / T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            eta = np.where(p_d > 0, p_h / p_d, np.nan)
-        return {
-            "harvested_power_W": p_h,
-            "damper_power_W": p_d,
-            "eta_g": eta,
-            "comfort_aw_rms_mps2": np.sqrt(self.aw2 / n),
-            "road_holding_rms": np.sqrt(self.eta2 / n),
-            "sws_rms_m": np.sqrt(self.x2 / n),
-            "sws_peak_m": self.x_peak,
-        }
+def variant_metrics(rec: RunRecorder) -> dict[str, FloatArray]:
+    """Per-corner means of a variant after settling from its recorder (``k_settle``; the harvested power
+    booked as the recorder's DC power): P_g, P_d [W], η_g, a_w [m/s²], η_rh RMS, stroke RMS/peak [m]."""
+    e_h, e_d, _ = rec.energies()
+    T = max(rec.counted, 1) * rec.dt_s
+    p_h, p_d = e_h / T, e_d / T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # η_g = P_g / P_d (Eq. 2.44)
+        eta = np.where(p_d > 0, p_h / p_d, np.nan)
+    return {
+        "harvested_power_W": p_h,
+        "damper_power_W": p_d,
+        "eta_g": eta,
+        "comfort_aw_rms_mps2": rec.comfort_rms_mps2(),
+        "road_holding_rms": rec.road_holding_rms(),
+        "sws_rms_m": rec.stroke_rms_m(),
+        "sws_peak_m": rec.stroke_peak_m,
+    }
 
 
 def _road(settings: Mapping[str, Any], v: Mapping[str, Any], vehicle: Any, n_steps: int) -> FloatArray:
@@ -228,7 +164,7 @@ def run_variant(settings: Mapping[str, Any], values: Mapping[str, Any]) -> dict[
     """
     from regen_suspension.physics.vehicle import load_quarter_car
     from regen_suspension.plant.corner_unit import CornerUnit
-    from regen_suspension.plant.run import VehiclePlant, run_plant
+    from regen_suspension.plant.run import RunRecorder, VehiclePlant, run_plant
 
     t0 = time.perf_counter()
     dt = float(settings["dt_s"])
@@ -247,7 +183,7 @@ def run_variant(settings: Mapping[str, Any], values: Mapping[str, Any]) -> dict[
             u.corner.set_power_stage("shunt", float(damping["damping.shunt_resistance"]))
     n = len(units)
     k_settle = round(float(settings["settle_s"]) / dt)
-    rec = VariantRecorder(n, dt, k_settle, vehicle)
+    rec = RunRecorder(cfg.n_steps, n, dt, vehicle, block=_BLOCK_SCALAR, k_settle=k_settle)
     from regen_suspension.studies.uncertainty import LossSplitMeter
 
     meter = LossSplitMeter(n, cfg.calibration)  # the loss-split band (the shunt stage has no inverter)
@@ -268,12 +204,12 @@ def run_variant(settings: Mapping[str, Any], values: Mapping[str, Any]) -> dict[
                 t_peak[1][i] = tm
             if th > t_peak[2][i]:
                 t_peak[2][i] = th
-        rec.record(exc.body_accel_mps2, exc.z_hub_m, exc.road_m, exc.stroke_m, out.power_damper, p_h)
+        rec.record_values(exc.body_accel_mps2, exc.z_hub_m, exc.road_m, out.power_damper, p_h, stroke_m=exc.stroke_m)
         if not shunt_stage and plant.k >= k_settle:
             meter.record((u.out for u in units), dt)
 
     summary = run_plant(plant, units, on_step=on_step)
-    m = rec.metrics()
+    m = variant_metrics(rec)
     m["temperature_winding_peak_C"] = np.array(t_peak[0])
     alt = float(np.sum(meter.alternative_power_W(m["harvested_power_W"].tolist()))) if meter.time_s > 0 else None
     row = _row(m, t_peak, summary, alt)
@@ -296,7 +232,7 @@ def run_variants_batched(settings: Mapping[str, Any], variants: Sequence[Mapping
 
     from regen_suspension.physics.vehicle import load_quarter_car
     from regen_suspension.plant.batch_run import BatchStep, CarVariant, run_batched
-    from regen_suspension.plant.run import _corner_masses, build_vehicle
+    from regen_suspension.plant.run import RunRecorder, _corner_masses, build_vehicle
     from regen_suspension.studies.uncertainty import LossSplitMeter, speed_loss_W_per_radps
 
     t0 = time.perf_counter()
@@ -344,9 +280,7 @@ def run_variants_batched(settings: Mapping[str, Any], variants: Sequence[Mapping
         gravity_mps2=float(getattr(vehicle, "gravity_mps2", 9.81)),
     )
     k_settle = round(float(settings["settle_s"]) / dt)
-    # a fixed block of 256 steps (6 channels x 256 x lanes): the sums do not depend on the batch
-    rec_cls = type("_BatchRecorder", (VariantRecorder,), {"BLOCK": 256})
-    rec = rec_cls(n_rec, dt, k_settle, shim)
+    rec = RunRecorder(cars[0].cfg.n_steps, n_rec, dt, shim, block=_BLOCK_BATCHED, k_settle=k_settle)
     shunt = np.array(stage_lane)
     t_peak = np.full((3, lanes), -np.inf)
     k_of = {c: speed_loss_W_per_radps(c) for c in set(cals)}
@@ -362,8 +296,9 @@ def run_variants_batched(settings: Mapping[str, Any], variants: Sequence[Mapping
         np.maximum(t_peak[0], o["temperature_winding"], out=t_peak[0])
         np.maximum(t_peak[1], o["temperature_magnet"], out=t_peak[1])
         np.maximum(t_peak[2], o["temperature_housing"], out=t_peak[2])
-        chans = (st.body_accel_mps2, st.z_hub_m, st.road_m, st.stroke_m, st.power_damper, p_h)
-        rec.record(*((np.append(c, 0.0) for c in chans) if pad else chans))
+        chans = (st.body_accel_mps2, st.z_hub_m, st.road_m, st.power_damper, p_h, st.stroke_m)
+        a_b, z_hub, z_road, p_d, p_g, x = (np.append(c, 0.0) for c in chans) if pad else chans
+        rec.record_values(a_b, z_hub, z_road, p_d, p_g, stroke_m=x)
         if st.k >= k_settle:
             # LossSplitMeter.record on every lane: the bridge conducts (S2, non-zero dq current)
             on = (~shunt) & (o["control_state"] == 2) & ((o["current_q"] != 0.0) | (o["current_d"] != 0.0))
@@ -372,7 +307,7 @@ def run_variants_batched(settings: Mapping[str, Any], variants: Sequence[Mapping
             metered[0] += dt
 
     summaries = run_batched(cars, on_step=on_step)
-    m_all = rec.metrics()
+    m_all = variant_metrics(rec)
     wall = (time.perf_counter() - t0) / N
     rows = []
     for j, summary in enumerate(summaries):
