@@ -144,7 +144,8 @@ def _graph_event_bag(path: Path) -> None:
 
 
 def _replay_and_listen(procs: Processes, bag: Path, *flags: str) -> tuple[str, dict[str, list[str]]]:
-    # the player's own parameter declarations and log lines arrive before the replay starts: wait longer
+    # the player's own parameter declarations and log lines arrive before the replay starts: the listener
+    # ends 1.5 s after the last /a (the recorded events come within 3 ms of an /a)
     listener = procs.python(
         PEERS / "replay_listener.py",
         "100000",
@@ -152,10 +153,10 @@ def _replay_and_listen(procs: Processes, bag: Path, *flags: str) -> tuple[str, d
         "/b=std_msgs/msg/Float64",
         "/parameter_events=rcl_interfaces/msg/ParameterEvent",
         "/rosout=rcl_interfaces/msg/Log",
-        env={**procs.env, "REPLAY_LISTENER_QUIET_S": "4"},
+        env={**procs.env, "REPLAY_LISTENER_QUIET_TOPIC": "/a"},
     )
     procs.wait_line(listener, "READY")
-    player = procs.start([CLI, "replay", str(bag), *flags, "--wait-for-subscribers", "10", "--delay", "1.0"])
+    player = procs.start([CLI, "replay", str(bag), *flags, "--wait-for-subscribers", "10", "--delay", "0.5"])
     out, err = player.communicate(timeout=60)
     assert player.returncode == 0, err
     got = json.loads(listener.communicate(timeout=30)[0].strip().splitlines()[-1])
@@ -181,13 +182,3 @@ def test_replay_leaves_the_graphs_event_streams_out_unless_named(procs: Processe
     out, got = _replay_and_listen(procs, bag, "--topics", "/a", "/parameter_events", "/rosout")
     assert "replayed 30 messages" in out and "not replayed" not in out, out
     assert marked(got, "/parameter_events") == 10 and marked(got, "/rosout") == 10
-
-
-def test_replay_exclude_unknown_topic_is_one_line_error(tmp_path: Path) -> None:
-    import subprocess
-
-    _bag(tmp_path / "e")
-    r = subprocess.run(
-        [CLI, "replay", str(tmp_path / "e"), "--exclude", "/nope"], capture_output=True, text=True, timeout=60
-    )
-    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--exclude" in r.stderr and "/nope" in r.stderr, r.stderr

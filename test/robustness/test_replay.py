@@ -123,6 +123,14 @@ def test_replay_bad_numbers(tmp_path: Path, cli, flag: str, value: str) -> None:
     assert_user_error(code, err, flag)
 
 
+@pytest.mark.parametrize("option", ["--topics", "--exclude"])
+def test_replay_unknown_topic_names_the_option(tmp_path: Path, cli, option: str) -> None:  # type: ignore[no-untyped-def]
+    bag = _huge_time_bag(tmp_path / "h")
+    code, _, err = cli("replay", str(bag), option, "/nope")
+    assert_user_error(code, err, option)
+    assert "/nope" in err and "/a" in err  # the topic asked for and those the bag has
+
+
 def test_replay_schedule_loop_over_nothing_raises(tmp_path: Path) -> None:
     from regen_suspension.bags.reader import Bag
     from regen_suspension.bags.replay import replay_schedule

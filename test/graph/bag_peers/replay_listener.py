@@ -1,7 +1,8 @@
 """Subscribe raw to topics and print their DDS receive times as JSON (replay timing tests).
 
 Usage: replay_listener.py COUNT TOPIC=pkg/msg/Type ...
-Exits after COUNT messages, 1.5 s (env REPLAY_LISTENER_QUIET_S) without a message once some arrived, or 30 s. For each topic it also
+Exits after COUNT messages, 1.5 s without a message once some arrived (with env REPLAY_LISTENER_QUIET_TOPIC:
+without a message of that topic once one arrived), or 30 s. For each topic it also
 prints the messages' CDR as hex under "<topic>#data".
 """
 
@@ -20,7 +21,7 @@ from rclpy.executors import SingleThreadedExecutor
 
 def main() -> int:
     want = int(sys.argv[1])
-    quiet_s = float(os.environ.get("REPLAY_LISTENER_QUIET_S", "1.5"))
+    quiet_topic = os.environ.get("REPLAY_LISTENER_QUIET_TOPIC")
     rclpy.init()
     node = rclpy.create_node("replay_listener")
     got: dict[str, list[Any]] = {}
@@ -34,7 +35,8 @@ def main() -> int:
         got[topic] = []
 
         def cb(msg: bytes, info: dict, topic: str = topic) -> None:
-            last[0] = time.monotonic()
+            if quiet_topic is None or topic == quiet_topic:
+                last[0] = time.monotonic()
             got[topic].append(int(info["received_timestamp"]))
             got.setdefault(topic + "#source", []).append(int(info["source_timestamp"]))
             got.setdefault(topic + "#data", []).append(msg.hex())
@@ -47,7 +49,7 @@ def main() -> int:
     end = time.monotonic() + 30
     while total[0] < want and time.monotonic() < end and rclpy.ok():
         ex.spin_once(timeout_sec=0.05)
-        if total[0] and time.monotonic() - last[0] > quiet_s:
+        if last[0] and time.monotonic() - last[0] > 1.5:
             break
     print(json.dumps(got), flush=True)
     ex.shutdown()
