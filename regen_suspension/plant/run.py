@@ -420,6 +420,7 @@ class RunRecorder:
         self._sum_x2 = np.zeros(n_corners)
         #: largest |stroke| over the counted steps [m] (0 when no stroke was given)
         self.stroke_peak_m = np.zeros(n_corners)
+        self._has_stroke = False
         #: (k_u [N/m], m_s [kg], m_u [kg], g [m/s²]) per corner for η_rh (Eq. 2.46); None: no road holding
         self.road_holding_parameters: tuple[Any, Any, Any, Any] | None = None
         if vehicle is not None:
@@ -472,7 +473,11 @@ class RunRecorder:
         b["power_damper"][i] = power_damper_W
         b["power_dc"][i] = power_dc_W
         b["power_load"][i] = 0.0 if power_load_W is None else power_load_W
-        b["stroke"][i] = 0.0 if stroke_m is None else stroke_m
+        if stroke_m is not None:
+            b["stroke"][i] = stroke_m
+            self._has_stroke = True
+        elif self._has_stroke:
+            b["stroke"][i] = 0.0
         if failsafe is not None:
             self.failsafe_steps += failsafe
         self.k += 1
@@ -512,9 +517,10 @@ class RunRecorder:
             # η_rh = k_u (x_u − x_r) / ((m_s + m_u) g)   (Eq. 2.46)
             eta = road_holding(b["z_hub"][sl], b["z_road"][sl], *self.road_holding_parameters)
             self._sum_eta2 += (eta**2).sum(axis=0)
-        x = b["stroke"][sl]
-        self._sum_x2 += (x**2).sum(axis=0)
-        self.stroke_peak_m = np.maximum(self.stroke_peak_m, np.abs(x).max(axis=0))
+        if self._has_stroke:  # the runs' summaries give none: no sums over a column of zeros
+            x = b["stroke"][sl]
+            self._sum_x2 += (x**2).sum(axis=0)
+            self.stroke_peak_m = np.maximum(self.stroke_peak_m, np.abs(x).max(axis=0))
 
     def comfort_rms_mps2(self) -> FloatArray:
         """ISO 2631 weighted RMS of the body acceleration so far [m/s²] (Eq. 2.45)."""
@@ -547,7 +553,7 @@ class RunRecorder:
         if vehicle is None and self.road_holding_parameters is not None:
             k_u, m_s, m_u, g = (np.broadcast_to(v, (self.n_corners,))[sl].copy() for v in self.road_holding_parameters)
             out.road_holding_parameters = (k_u, m_s, m_u, g)
-        out.k, out.counted, out._folded = self.k, self.counted, self._folded
+        out.k, out.counted, out._folded, out._has_stroke = self.k, self.counted, self._folded, self._has_stroke
         for name in ("energy_dc_J", "energy_damper_J", "energy_load_J", "failsafe_steps", "stroke_peak_m"):
             setattr(out, name, getattr(self, name)[sl].copy())
         out._sum_aw2 = self._sum_aw2[sl].copy()
