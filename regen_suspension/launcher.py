@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import IO, NamedTuple
 
 from regen_suspension.bringup import NodeSpec, ros_args
+from regen_suspension.process import SHUTDOWN_WATCHDOG_SIGNAL
 
 __all__ = ["CpuReport", "NodeCpuMeter", "NodeProcess", "VehicleProcesses", "die_with_parent"]
 
@@ -121,8 +122,11 @@ class VehicleProcesses:
         self.procs: list[NodeProcess] = []
         self.killed: list[str] = []
         #: (label, exit status) of the children that :meth:`stop` asked to end and that ended by
-        #: themselves with an error status (> 0; 1 from a shutdown watchdog: a hang in their teardown)
+        #: themselves with an error status (> 0)
         self.failed_stops: list[tuple[str, int]] = []
+        #: the children that :meth:`stop` asked to end and that their shutdown watchdog ended (their
+        #: teardown hung after the work was done: ``nodes._runtime.shutdown_watchdog``)
+        self.watchdog_stops: list[str] = []
 
     def start(self, label: str, args: list[str]) -> NodeProcess:
         """Start ``args`` as a child in its own process group."""
@@ -250,6 +254,8 @@ class VehicleProcesses:
         self.failed_stops += [
             (p.label, int(p.popen.returncode)) for p in asked if p not in left and (p.popen.returncode or 0) > 0
         ]
+        watchdog = [p for p in asked if p not in left and p.popen.returncode == -SHUTDOWN_WATCHDOG_SIGNAL]
+        self.watchdog_stops += [p.label for p in watchdog]
         if left:
             self.killed += [p.label for p in left]
             # where they hang, into their logs (nodes/_runtime.init_ros: faulthandler on SIGUSR1)
@@ -270,7 +276,7 @@ class VehicleProcesses:
             if p.log is not None:
                 p.log.close()
                 p.log = None
-        if not clean:
+        if not clean or watchdog:  # a process ended before deleting its DDS participant
             self.shm_clean()
         return clean
 

@@ -8,10 +8,16 @@ from __future__ import annotations
 
 import atexit
 import os
+import signal
 import sys
 from typing import NoReturn
 
-__all__ = ["exit_process"]
+__all__ = ["SHUTDOWN_WATCHDOG_SIGNAL", "exit_process"]
+
+#: the signal a node process's shutdown watchdog ends it with (``nodes._runtime.shutdown_watchdog``),
+#: at its default action: a status that nothing else in the project gives, so that ``up`` (the launcher)
+#: tells a teardown that hung after the work from a node that failed
+SHUTDOWN_WATCHDOG_SIGNAL = signal.SIGALRM
 
 
 def exit_process(status: int) -> NoReturn:

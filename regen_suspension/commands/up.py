@@ -733,11 +733,19 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
             file=sys.stderr,
         )
     for label, status in procs.failed_stops:
-        # nodes/_runtime.shutdown_watchdog: a node whose teardown hung ends with status 1, its stacks in its log
         clean = False
         print(
-            f"regen-suspension up: warning: {label} ended with status {status} when stopped (1 is also its "
-            f"shutdown watchdog's: its teardown hung, its stacks are at the end of its log); its log is kept in {run_dir}",
+            f"regen-suspension up: warning: {label} ended with status {status} when stopped; its log is kept in "
+            f"{run_dir}",
+            file=sys.stderr,
+        )
+    for label in procs.watchdog_stops:
+        # nodes/_runtime.shutdown_watchdog: its work was done (outputs written), then destroying its DDS
+        # participant hung; the shutdown stays clean, the log (its stacks) is kept
+        print(
+            f"regen-suspension up: note: {label}'s teardown hung in rclpy/Fast DDS after its work was done "
+            f"(about one run in 150); its shutdown watchdog ended it, the run's results are complete; its stacks "
+            f"are at the end of its log in {run_dir}",
             file=sys.stderr,
         )
     if not summary_path.exists():
@@ -759,6 +767,8 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
             "killed_nodes": list(procs.killed),
             # the nodes that, asked to stop, ended by themselves with an error status
             "failed_stops": [{"node": label, "exit_status": status} for label, status in procs.failed_stops],
+            # the nodes whose teardown hung after their work and that their shutdown watchdog ended
+            "teardown_hangs": list(procs.watchdog_stops),
             "log_dir": str(run_dir),
             "bag": bag_dir,
             "fault_log": monitor.fault_log if monitor else [],
@@ -793,7 +803,8 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
     else:
         extra["uncertainty"] = _band_from_monitor(monitor, summary) or {"note": "no corner states received"}
     lost = sum((drops or {}).values())
-    if not error and not dead_nodes and not args.log_dir and clean and extra.get("complete") and not lost:
+    keep = bool(error or dead_nodes or args.log_dir or not clean or lost or procs.watchdog_stops)
+    if not keep and extra.get("complete"):
         import shutil
 
         shutil.rmtree(run_dir, ignore_errors=True)  # the temporary logs of a clean run

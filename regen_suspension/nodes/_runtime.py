@@ -31,7 +31,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from regen_suspension.errors import UserError
-from regen_suspension.process import exit_process
+from regen_suspension.process import SHUTDOWN_WATCHDOG_SIGNAL, exit_process
 
 __all__ = [
     "PUBLISH_DEPTH",
@@ -420,18 +420,30 @@ SHUTDOWN_WATCHDOG_S = 5.0
 
 @contextlib.contextmanager
 def shutdown_watchdog(timeout_s: float = SHUTDOWN_WATCHDOG_S) -> Iterator[None]:
-    """End the process (status 1, every thread's stack into its log first) if the block takes longer
-    than ``timeout_s``: destroying the nodes and shutting rclpy down, after the work is done.
+    """End the process if the block takes longer than ``timeout_s``: destroying the nodes and shutting
+    rclpy down, after the work is done. Every thread's stack goes into its log first (faulthandler's
+    own thread, at ``timeout_s``); half a second later :data:`~regen_suspension.process.SHUTDOWN_WATCHDOG_SIGNAL`
+    at its default action ends the process, so ``up`` sees a status no other ending gives. Both act
+    whatever the main thread holds (the GIL included). Main thread only (it sets a signal disposition).
 
-    Rarely (about one ``up`` in a hundred) an axle ECU's ``destroy_node`` never returned, inside rcl's
-    node destruction; ``up`` then waited 13 s for SIGINT and SIGTERM before killing it. The watchdog is
-    faulthandler's own thread, which runs whatever the main thread holds (the GIL included).
+    Rarely (about one distributed ``up`` in 150, session 18) an axle ECU's ``destroy_node`` never returns,
+    inside rcl's node destruction (``Node.destroy_when_not_in_use``: the DDS participant's deletion);
+    ``up`` waited 13 s for SIGINT and SIGTERM before killing it, before this watchdog.
     """
-    faulthandler.dump_traceback_later(timeout_s, exit=True)
+    faulthandler.dump_traceback_later(timeout_s, exit=False)
+    previous = signal.signal(SHUTDOWN_WATCHDOG_SIGNAL, signal.SIG_DFL)
+    signal.setitimer(signal.ITIMER_REAL, timeout_s + WATCHDOG_DUMP_S)
     try:
         yield
     finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
         faulthandler.cancel_dump_traceback_later()
+        if previous is not None:
+            signal.signal(SHUTDOWN_WATCHDOG_SIGNAL, previous)
+
+
+#: time the watchdog's stack dump gets before the process is ended [s]
+WATCHDOG_DUMP_S = 0.5
 
 
 #: wall time the executor gets to drop the entities of removed nodes at shutdown [s]

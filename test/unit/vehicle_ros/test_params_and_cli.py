@@ -105,9 +105,11 @@ def test_param_values_parse_like_ros2_param_set() -> None:
 
 
 def test_launcher_lists_children_that_end_with_an_error_status_when_stopped(tmp_path: Path) -> None:
-    """A node's shutdown watchdog ends it with status 1 (its teardown hung): stop() counts it in
-    failed_stops, not one that ends with 0, dies of the SIGINT itself, or had died before."""
+    """stop() counts a child that ends with an error status in failed_stops, one that its shutdown
+    watchdog ended (its signal: a teardown that hung after the work) in watchdog_stops, and neither
+    one that ends with 0, dies of the SIGINT itself, or had died before."""
     from regen_suspension.launcher import VehicleProcesses
+    from regen_suspension.process import SHUTDOWN_WATCHDOG_SIGNAL
 
     procs = VehicleProcesses({"PATH": "/usr/bin:/bin"}, tmp_path)
 
@@ -120,7 +122,15 @@ def test_launcher_lists_children_that_end_with_an_error_status_when_stopped(tmp_
         )
         return [sys.executable, "-c", code]
 
-    watchdog = procs.start("watchdog", on_sigint(1))
+    failing = procs.start("failing", on_sigint(1))
+    hung_code = (
+        "import os, signal, time\n"
+        f"signal.signal(signal.SIGINT, lambda *a: os.kill(os.getpid(), {int(SHUTDOWN_WATCHDOG_SIGNAL)}))\n"
+        f"signal.signal({int(SHUTDOWN_WATCHDOG_SIGNAL)}, signal.SIG_DFL)\n"
+        "print('ready', flush=True)\n"
+        "time.sleep(60)\n"
+    )
+    hung = procs.start("hung", [sys.executable, "-c", hung_code])
     fine = procs.start("fine", on_sigint(0))
     procs.start("plain", [sys.executable, "-c", "import time; print('ready', flush=True); time.sleep(60)"])
     early = procs.start("early", [sys.executable, "-c", "raise SystemExit(3)"])
@@ -131,8 +141,10 @@ def test_launcher_lists_children_that_end_with_an_error_status_when_stopped(tmp_
     ):
         time.sleep(0.05)
     assert procs.stop(sigint_s=5.0, sigterm_s=1.0)  # none had to be killed
-    assert procs.failed_stops == [("watchdog", 1)]
-    assert watchdog.popen.returncode == 1 and fine.popen.returncode == 0
+    assert procs.failed_stops == [("failing", 1)]
+    assert procs.watchdog_stops == ["hung"]
+    assert failing.popen.returncode == 1 and fine.popen.returncode == 0
+    assert hung.popen.returncode == -SHUTDOWN_WATCHDOG_SIGNAL
 
 
 def test_launcher_escalates_sigint_sigterm_sigkill(tmp_path: Path) -> None:

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from regen_suspension.process import SHUTDOWN_WATCHDOG_SIGNAL
+
 pytestmark = pytest.mark.timeout(120)
 
 
@@ -63,13 +65,17 @@ exit_process(0)
     assert fast < normal - 2.0
 
 
-def test_shutdown_watchdog_ends_a_process_that_hangs_and_says_where(tmp_path: Path) -> None:
-    code = """
-import time
+@pytest.mark.parametrize("holds_gil", [False, True])
+def test_shutdown_watchdog_ends_a_process_that_hangs_and_says_where(tmp_path: Path, holds_gil: bool) -> None:
+    """The watchdog ends a block that hangs, with its own signal (up tells it from a failure), after the
+    stacks; also when the hang holds the GIL (a C call that never returns, as rcl's node destruction)."""
+    hang = "ctypes.PyDLL(None).sleep(60)" if holds_gil else "time.sleep(60)"
+    code = f"""
+import ctypes, time
 from regen_suspension.nodes._runtime import shutdown_watchdog
 
 def stuck_in_destroy_node():
-    time.sleep(60)
+    {hang}
 
 with shutdown_watchdog(0.5):
     stuck_in_destroy_node()
@@ -78,7 +84,7 @@ print("not reached")
     t0 = time.monotonic()
     r = _run(code, tmp_path)
     took = time.monotonic() - t0
-    assert r.returncode == 1
+    assert r.returncode == -SHUTDOWN_WATCHDOG_SIGNAL, (r.returncode, r.stderr)
     assert "not reached" not in r.stdout
     assert "stuck_in_destroy_node" in r.stderr  # the stack, for the log
     assert took < 30.0
