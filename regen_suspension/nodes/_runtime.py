@@ -19,6 +19,7 @@ import faulthandler
 import math
 import signal
 import sys
+import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -432,7 +433,8 @@ def shutdown_watchdog(timeout_s: float = SHUTDOWN_WATCHDOG_S) -> Iterator[None]:
     """
     faulthandler.dump_traceback_later(timeout_s, exit=False)
     previous = signal.signal(SHUTDOWN_WATCHDOG_SIGNAL, signal.SIG_DFL)
-    signal.setitimer(signal.ITIMER_REAL, timeout_s + WATCHDOG_DUMP_S)
+    t0 = time.monotonic()
+    outer_delay, outer_interval = signal.setitimer(signal.ITIMER_REAL, timeout_s + WATCHDOG_DUMP_S)
     try:
         yield
     finally:
@@ -440,6 +442,8 @@ def shutdown_watchdog(timeout_s: float = SHUTDOWN_WATCHDOG_S) -> Iterator[None]:
         faulthandler.cancel_dump_traceback_later()
         if previous is not None:
             signal.signal(SHUTDOWN_WATCHDOG_SIGNAL, previous)
+        if outer_delay > 0.0:  # someone else's timer (an embedding process's): what is left of it
+            signal.setitimer(signal.ITIMER_REAL, max(outer_delay - (time.monotonic() - t0), 1e-6), outer_interval)
 
 
 #: time the watchdog's stack dump gets before the process is ended [s]

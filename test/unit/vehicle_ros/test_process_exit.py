@@ -103,3 +103,22 @@ print("still here")
     r = _run(code, tmp_path)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "still here"
+
+
+def test_shutdown_watchdog_gives_an_outer_timer_back(tmp_path: Path) -> None:
+    """A process's own SIGALRM timer (pytest-timeout's signal method, an embedding program) still fires
+    after the block, with its own handler."""
+    code = """
+import signal, time
+from regen_suspension.nodes._runtime import shutdown_watchdog
+
+signal.signal(signal.SIGALRM, lambda *a: print("outer fired", flush=True))
+signal.setitimer(signal.ITIMER_REAL, 1.5)
+with shutdown_watchdog(0.5):
+    pass
+time.sleep(3.0)
+print("done")
+"""
+    r = _run(code, tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["outer", "fired", "done"], r.stdout
