@@ -49,3 +49,24 @@ def test_a_killed_bag_logger_makes_up_fail_and_the_summary_says_so(procs: Proces
     assert [d["node"] for d in dead] == ["bag_logger"] and dead[0]["exit_status"] == -signal.SIGKILL, dead
     assert "bag_logger died during the run" in err
     assert s["extra"]["log_dir"]  # the logs are kept
+
+
+def test_a_teardown_that_hangs_after_the_work_is_ended_and_reported_not_failed(
+    procs: Processes, tmp_path: Path
+) -> None:
+    """The front ECU's destroy_node never returns (a C call holding the GIL, as rcl's node destruction in
+    ~1 of 160 runs): its shutdown watchdog ends it with its own signal after its stacks; up notes it, lists
+    it in teardown_hangs, keeps the logs, and the run stays clean and complete (exit 0)."""
+    out = tmp_path / "s.json"
+    site = Path(__file__).parent / "peers" / "hung_teardown"
+    env = {**procs.env, "PYTHONPATH": os.pathsep.join(p for p in (str(site), procs.env.get("PYTHONPATH", "")) if p)}
+    up = procs.start([CLI, "up", "--duration", "1", "--json", str(out), "--quiet"], env=env)
+    _, err = up.communicate(timeout=120)
+    assert up.returncode == 0, err[-2000:]
+    extra = json.loads(out.read_text())["extra"]
+    # ended by its watchdog (no SIGKILL after up's SIGINT and SIGTERM: killed_nodes is empty), not failed
+    assert extra["teardown_hangs"] == ["front"] and extra["failed_stops"] == [] and extra["killed_nodes"] == []
+    assert extra["clean_shutdown"] and extra["complete"]
+    assert "front's teardown hung" in err, err[-2000:]
+    log = (Path(extra["log_dir"]) / "front.log").read_text()
+    assert "Timeout (0:00:05)" in log and "in hang" in log, log[-2000:]  # its stacks, where it hung
