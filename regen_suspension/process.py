@@ -1,4 +1,5 @@
-"""How the project's processes end: :func:`exit_process` after their ``main()``.
+"""How the project's processes end: :func:`exit_process` after their ``main()``, and the signal of a
+node's shutdown watchdog (:data:`SHUTDOWN_WATCHDOG_SIGNAL`).
 
 A leaf utility (no rclpy): the CLI (``regen-suspension``, ``python -m regen_suspension.cli``) and
 the node processes ``up`` starts (``python -m regen_suspension.nodes.<node>``) end through it.

@@ -744,7 +744,7 @@ def run_up(args: UpOptions, progress: bool | None = None) -> dict[str, Any]:
         # participant hung; the shutdown stays clean, the log (its stacks) is kept
         print(
             f"regen-suspension up: note: {label}'s teardown hung in rclpy/Fast DDS after its work was done "
-            f"(about one run in 150); its shutdown watchdog ended it, the run's results are complete; its stacks "
+            f"(a rare DDS shutdown hang); its shutdown watchdog ended it, the run's results are complete; its stacks "
             f"are at the end of its log in {run_dir}",
             file=sys.stderr,
         )

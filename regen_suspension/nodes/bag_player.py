@@ -74,10 +74,9 @@ class BagPlayerNode(Node):
         self.topics = list(chosen.topics)
         #: topics of the bag left out because they are the graph's own event streams (not named)
         self.left_out = chosen.left_out
-        chosen_topics = self.topics
         self.clock_hz = clock_hz
         self.pubs: dict[str, Any] = {}
-        for name in chosen_topics:
+        for name in self.topics:
             info = bag.topic(name)
             try:
                 # checked against the installed interface packages before anything is imported

@@ -316,14 +316,14 @@ def run_batched(
     k_u = np.ones(N * n_c + pad)
     m_s = np.ones(N * n_c + pad)
     m_u = np.ones(N * n_c + pad)
-    grav = np.full(N * n_c + pad, 9.81)
+    grav = np.ones(N * n_c + pad)
     for g in groups:
         ms_g, mu_g = _corner_masses(g.vehicle)
         for j in g.members:
             sl = slice(j * n_c, (j + 1) * n_c)
             k_u[sl] = np.broadcast_to(g.vehicle.k_u, (n_c,))
             m_s[sl], m_u[sl] = ms_g, mu_g
-            grav[sl] = float(getattr(g.vehicle, "gravity_mps2", 9.81))
+            grav[sl] = float(g.vehicle.gravity_mps2)
     rec.road_holding_parameters = (k_u, m_s, m_u, grav)
     leak = math.exp(-dt / VELOCITY_LEAK_S)
     vb = np.zeros(N * n_c)
@@ -338,7 +338,6 @@ def run_batched(
     reply = [tuple(np.empty(N * n_c) for _ in range(4)) for _ in range(2)]
     flags_prev = np.zeros(N * n_c, dtype=np.int64)
     faults: list[dict[str, int]] = [{} for _ in range(N)]
-    no_sub = np.zeros(N * n_c, dtype=bool)
     every = max(1, round(0.5 / dt))
     t0 = time.perf_counter()
     # one BLAS thread: a sweep runs one batch per worker process on each core
@@ -397,7 +396,6 @@ def run_batched(
                 rec.record_values(
                     *(np.append(c, 0.0) for c in (a_b, z_hub, road_m, p_d, p_dc)),
                     power_load_W=None if p_load is None else np.append(p_load, 0.0),
-                    failsafe=np.append(no_sub, False),
                 )
             else:
                 rec.record_values(a_b, z_hub, road_m, p_d, p_dc, power_load_W=p_load)

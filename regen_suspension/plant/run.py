@@ -425,7 +425,7 @@ class RunRecorder:
         self.road_holding_parameters: tuple[Any, Any, Any, Any] | None = None
         if vehicle is not None:
             m_s, m_u = _corner_masses(vehicle)
-            self.road_holding_parameters = (vehicle.k_u, m_s, m_u, float(getattr(vehicle, "gravity_mps2", 9.81)))
+            self.road_holding_parameters = (vehicle.k_u, m_s, m_u, float(vehicle.gravity_mps2))
         self._iso: tuple[FloatArray, FloatArray] | None = None
         self._zi: FloatArray | None = None
 

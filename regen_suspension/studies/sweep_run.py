@@ -277,7 +277,7 @@ def run_variants_batched(settings: Mapping[str, Any], variants: Sequence[Mapping
         corner_sprung_mass_kg=tile(m_s),
         corner_unsprung_mass_kg=tile(m_u),
         k_u=tile(vehicle.k_u),
-        gravity_mps2=float(getattr(vehicle, "gravity_mps2", 9.81)),
+        gravity_mps2=float(vehicle.gravity_mps2),
     )
     k_settle = round(float(settings["settle_s"]) / dt)
     rec = RunRecorder(cars[0].cfg.n_steps, n_rec, dt, shim, block=_BLOCK_BATCHED, k_settle=k_settle)
