@@ -17,7 +17,7 @@ import importlib
 import sys
 import traceback
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from regen_suspension import __version__
 from regen_suspension.errors import UserError
@@ -102,6 +102,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help(sys.stderr)
         return 2
+    out, err = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = _ClosedPipeTolerant(out), _ClosedPipeTolerant(err)
     try:
         return int(args.func(args) or 0)
     except UserError as exc:
@@ -118,6 +120,37 @@ def main(argv: Sequence[str] | None = None) -> int:
             traceback.print_exc()
             return 1
         return _fail(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)", 1)
+    finally:
+        sys.stdout, sys.stderr = out, err
+
+
+class _ClosedPipeTolerant:
+    """``sys.stdout`` and ``sys.stderr`` while a command runs: once the reader of a pipe has gone
+    (``| head``, ``2>&1 | tail``), what is printed there is dropped and the command goes on, so that its
+    files are still written (a sweep's results, a bag's export); before, the first print after the pipe
+    closed ended the command with nothing written (exit 0)."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+        self._gone = False
+
+    def write(self, text: str) -> int:
+        if not self._gone:
+            try:
+                return int(self._stream.write(text))
+            except BrokenPipeError:
+                self._gone = True
+        return len(text)
+
+    def flush(self) -> None:
+        if not self._gone:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._gone = True
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
 
 
 def console_main() -> None:

@@ -135,3 +135,34 @@ def test_bag_and_analyze(cli, files: dict[str, str], argv: list[str], name: str)
     code, _, err = cli(*[a.format(**files) for a in argv])
     assert_user_error(code, err, name)
     assert not Path(files["out"]).exists()
+
+
+def test_a_command_whose_output_pipe_closed_still_writes_its_files(tmp_path: Path) -> None:
+    """``study sweep ... 2>&1 | head -c0``: the reader of stdout and stderr is gone before the first line;
+    the sweep still runs to its end and writes its results (before: ended at its first status line, exit
+    0, nothing but the plan written)."""
+    import os
+    import subprocess
+
+    from test.robustness.conftest import CLI, isolated_env
+
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(
+        "model: quarter\ncorner: rear\nduration_s: 0.6\nsettle_s: 0.2\nfidelity: detailed\nsampling: grid\n"
+        "factors:\n  law: ['constant_ceq:5']\n  road_class: [C]\n  speed_kmh: [50]\n"
+    )
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # every write to the pipe now fails with EPIPE
+    try:
+        r = subprocess.run(
+            [CLI, "study", "sweep", str(spec), "--out", str(tmp_path / "out"), "--workers", "0"],
+            stdout=write_end,
+            stderr=write_end,
+            env=isolated_env(tmp_path),
+            timeout=300,
+        )
+    finally:
+        os.close(write_end)
+    assert r.returncode == 0
+    assert (tmp_path / "out" / "results.parquet").is_file()
+    assert (tmp_path / "out" / "summary.md").is_file()
