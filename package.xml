@@ -29,6 +29,7 @@
   <exec_depend>python3-lz4</exec_depend>
   <exec_depend>python3-pyarrow-pip</exec_depend>
   <exec_depend>python3-numba-pip</exec_depend>
+  <exec_depend>python3-setproctitle</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -31,6 +31,7 @@ INSTALL_REQUIRES = [
     "rosbags",
     "pyarrow",
     "numba",
+    "setproctitle",
 ]
 # Optional: `study sweep --workers N` / `--scheduler` (a Dask cluster and its dashboard).
 EXTRAS_REQUIRE = {"sweep": ["dask[distributed]", "bokeh"]}

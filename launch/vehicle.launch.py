@@ -74,7 +74,11 @@ def bag_logger_overrides(config):
     gates = recording_gates(config)
     if gates is None:
         return {}
-    return {"clock_record": gates.clock_record, "lockstep_record": gates.lockstep_record}
+    return {
+        "clock_record": gates.clock_record,
+        "lockstep_record": gates.lockstep_record,
+        "startup_topics": list(gates.startup_topics) or [""],
+    }
 
 
 def recording_gates(config):

@@ -145,6 +145,11 @@ class RecordingGates(NamedTuple):
     #: processes, or in the vehicle's with ``--single-process``); the logger then subscribes to none of the
     #: eight, nor to /vehicle/state, which the records carry too
     lockstep_record: bool = False
+    #: /bag_logger ``startup_topics``: the topics published from the first step by other processes than the
+    #: vehicle's (the corners' ``state``, the axles' ``power``) that the logger records; it subscribes to the
+    #: vehicle's records (which the first step waits for) only once it is matched with their publishers, so
+    #: that the bag has them from step 0 whichever process came up first
+    startup_topics: tuple[str, ...] = ()
 
     @property
     def clock_record(self) -> bool:
@@ -200,12 +205,17 @@ def recording_gates(params: Mapping[Any, Any], prefix: str = "", in_process_corn
     # /clock in records; the replies as the vehicle receives them (corners in their own processes) or as
     # the in-process corners encode them for it (--single-process)
     lockstep = clock not in unrecorded and any(t not in unrecorded for t in excitations + replies)
+    published = [
+        *topics.corner_topics(topics.CORNER_STATE, ns),
+        *(name(f"/{a}/{topics.AXLE_POWER}") for a in topics.AXLES),
+    ]
     return RecordingGates(
         startup_subscribers=1 if lockstep or any(t in unrecorded for t in gated) else 2,
         battery_subscribers=0 if battery in unrecorded else 1,
         recorder_window_s=0.0 if clock in unrecorded else RECORDER_WINDOW_S,
         unrecorded=unrecorded,
         lockstep_record=lockstep,
+        startup_topics=tuple(t for t in published if sel.records(t)) if clock not in unrecorded else (),
     )
 
 
@@ -356,7 +366,11 @@ def render_launch_file() -> str:
         "    gates = recording_gates(config)",
         "    if gates is None:",
         "        return {}",
-        '    return {"clock_record": gates.clock_record, "lockstep_record": gates.lockstep_record}',
+        "    return {",
+        '        "clock_record": gates.clock_record,',
+        '        "lockstep_record": gates.lockstep_record,',
+        '        "startup_topics": list(gates.startup_topics) or [""],',
+        "    }",
         "",
         "",
         "def recording_gates(config):",

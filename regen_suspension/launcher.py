@@ -10,18 +10,28 @@ No orphans, even if ``up`` itself is SIGKILLed: each child asks the kernel for
 SIGTERM when its parent dies (``prctl(PR_SET_PDEATHSIG)``, set between fork and
 exec) and exits at once if the parent is already gone by then. rclpy turns that
 SIGTERM into a clean shutdown (the bag logger still finalises its bag).
+
+The nodes of a distributed bring-up (:meth:`VehicleProcesses.start_node`) are forked by the node fork
+server (:class:`ForkServer`, ``nodes/_forkserver.py``), a child of ``up`` that has imported them once:
+each is still its own process (group, log, title, exit status), without the ≈ 1.3 s of CPU of imports
+and set-up every one of seven processes repeated on two cores. ``fork=False`` starts them with
+``python -m`` as before.
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import json
 import math
 import os
+import shlex
 import signal
 import subprocess
 import sys
+import threading
 import time
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,11 +40,22 @@ from typing import IO, NamedTuple
 from regen_suspension.bringup import NodeSpec, ros_args
 from regen_suspension.process import SHUTDOWN_WATCHDOG_SIGNAL
 
-__all__ = ["CpuReport", "NodeCpuMeter", "NodeProcess", "VehicleProcesses", "die_with_parent"]
+__all__ = [
+    "CpuReport",
+    "ForkServer",
+    "ForkServerError",
+    "ForkedProcess",
+    "NodeCpuMeter",
+    "NodeProcess",
+    "VehicleProcesses",
+    "die_with_parent",
+]
 
 _PR_SET_PDEATHSIG = 1
 #: wall time a stuck node gets to write its thread stacks (SIGUSR1) before SIGKILL [s]
 STACK_DUMP_S = 1.0
+#: wall time the node fork server may take to import the nodes and answer a request [s] (≈ 1.5 s idle)
+FORK_SERVER_START_S = 120.0
 
 
 def _load_prctl() -> object | None:
@@ -76,6 +97,176 @@ def die_with_parent(parent_pid: int, sig: int = signal.SIGTERM) -> None:
         os._exit(1)
 
 
+class ForkServerError(RuntimeError):
+    """The node fork server could not start a node (it failed to import the nodes, or it died)."""
+
+
+class ForkServer:
+    """The client of the node fork server (``python -m regen_suspension.nodes._forkserver``).
+
+    The server is a child of this process in its own process group, with its log at ``log_path``; it
+    imports the nodes at once, so starting it early overlaps that with whatever comes before the first
+    :meth:`spawn`. A reader thread takes its replies (the pids it forked, their exit statuses).
+    """
+
+    def __init__(self, python: str, env: dict[str, str], log_path: Path) -> None:
+        self.log_path = Path(log_path)
+        self._log = open(self.log_path, "wb")
+        parent = os.getpid()
+        self.popen = subprocess.Popen(
+            [python, "-m", "regen_suspension.nodes._forkserver"],
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=self._log,
+            start_new_session=True,
+            preexec_fn=lambda: die_with_parent(parent),
+        )
+        self._cond = threading.Condition()
+        self._started: deque[int | str] = deque()  # a pid, or why the request failed
+        self._exited: dict[int, int] = {}
+        self._eof = False
+        self.ready_s: float | None = None  # the server's import time [s], once it has said so
+        self._reader = threading.Thread(target=self._read, name="forkserver-replies", daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        stdout = self.popen.stdout
+        assert stdout is not None
+        fd = stdout.fileno()
+        pending = b""
+        while True:
+            try:
+                chunk = os.read(fd, 65536)
+            except OSError:
+                chunk = b""
+            if not chunk:
+                break
+            pending += chunk
+            *lines, pending = pending.split(b"\n")
+            with self._cond:
+                for line in lines:
+                    msg = json.loads(line)
+                    if "started" in msg:
+                        self._started.append(int(msg["started"]))
+                    elif "error" in msg:
+                        self._started.append(str(msg["error"]))
+                    elif "exited" in msg:
+                        self._exited[int(msg["exited"])] = int(msg["status"])
+                    elif "ready" in msg:
+                        self.ready_s = float(msg["ready"])
+                self._cond.notify_all()
+        with self._cond:
+            self._eof = True
+            self._cond.notify_all()
+
+    def _failure(self, what: str) -> ForkServerError:
+        try:
+            tail = "\n".join(self.log_path.read_text(errors="replace").splitlines()[-15:])
+        except OSError:
+            tail = ""
+        return ForkServerError(
+            f"the node fork server {what} (its log: {self.log_path})" + (f":\n{tail}" if tail else "")
+        )
+
+    def spawn(self, module: str, argv: list[str], log_path: Path, title: str) -> ForkedProcess:
+        """Fork a node process that runs ``module``'s ``main()`` with ``sys.argv = [module, *argv]``."""
+        req = {"module": module, "argv": argv, "log": str(log_path), "title": title}
+        stdin = self.popen.stdin
+        assert stdin is not None
+        try:
+            stdin.write((json.dumps(req) + "\n").encode())
+            stdin.flush()
+        except (BrokenPipeError, ValueError) as exc:
+            raise self._failure(f"is gone ({exc})") from None
+        with self._cond:
+            if not self._cond.wait_for(lambda: self._started or self._eof, FORK_SERVER_START_S):
+                raise self._failure(f"did not answer within {FORK_SERVER_START_S:g} s")
+            if not self._started:
+                raise self._failure(f"exited with status {self.popen.wait()}")
+            pid = self._started.popleft()
+        if isinstance(pid, str):
+            raise ForkServerError(f"the node fork server could not start {module}: {pid}")
+        return ForkedProcess(pid, self)
+
+    def exit_status(self, pid: int) -> int | None:
+        """``pid``'s exit status (−signal if a signal ended it) once the server has reaped it, else None.
+
+        Should the server itself be gone, a child that no longer exists counts as ended with status 1."""
+        with self._cond:
+            if pid in self._exited:
+                return self._exited[pid]
+            gone = self._eof
+        if gone:
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                return 1
+            except PermissionError:
+                pass
+        return None
+
+    def wait_exit(self, pid: int, timeout_s: float | None) -> int:
+        """Wait for ``pid`` to end (``subprocess.TimeoutExpired`` after ``timeout_s``)."""
+        end = None if timeout_s is None else time.monotonic() + timeout_s
+        while True:
+            status = self.exit_status(pid)
+            if status is not None:
+                return status
+            left = 0.1 if end is None else min(0.1, end - time.monotonic())
+            if left <= 0.0:
+                raise subprocess.TimeoutExpired(f"pid {pid}", timeout_s or 0.0)
+            with self._cond:
+                self._cond.wait(left)
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        """No more requests: the server ends once its children have (killed after ``timeout_s``)."""
+        if self.popen.stdin is not None and not self.popen.stdin.closed:
+            try:
+                self.popen.stdin.close()
+            except OSError:
+                pass
+        try:
+            self.popen.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            self.popen.wait()
+        self._reader.join(timeout=5.0)
+        self._log.close()
+
+
+class ForkedProcess:
+    """A node process the fork server started: what the launcher uses of ``subprocess.Popen``."""
+
+    def __init__(self, pid: int, server: ForkServer) -> None:
+        self.pid = pid
+        self.returncode: int | None = None
+        self._server = server
+
+    def poll(self) -> int | None:
+        if self.returncode is None:
+            self.returncode = self._server.exit_status(self.pid)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        if self.returncode is None:
+            self.returncode = self._server.wait_exit(self.pid, timeout)
+        return self.returncode
+
+    def send_signal(self, sig: int) -> None:
+        if self.poll() is None:  # never a pid the server has reaped (it may have been reused)
+            try:
+                os.kill(self.pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def terminate(self) -> None:
+        self.send_signal(signal.SIGTERM)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+
 @dataclass
 class NodeProcess:
     """One child process and its log file."""
@@ -83,7 +274,7 @@ class NodeProcess:
     label: str
     args: list[str]
     log_path: Path
-    popen: subprocess.Popen[bytes]
+    popen: subprocess.Popen[bytes] | ForkedProcess
     log: IO[bytes] | None = field(default=None, repr=False)
 
     @property
@@ -112,13 +303,18 @@ class VehicleProcesses:
         One ``<label>.log`` per process (stdout and stderr).
     python
         Interpreter for the children (default: this one).
+    fork
+        Start the nodes of :meth:`start_node` from the node fork server (default); False: each with
+        ``python -m`` (the fork server's log is ``forkserver.log``).
     """
 
-    def __init__(self, env: dict[str, str], log_dir: Path, python: str | None = None) -> None:
+    def __init__(self, env: dict[str, str], log_dir: Path, python: str | None = None, fork: bool = True) -> None:
         self.env = env
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.python = python or sys.executable
+        self.fork = fork
+        self.server: ForkServer | None = None
         self.procs: list[NodeProcess] = []
         self.killed: list[str] = []
         #: (label, exit status) of the children that :meth:`stop` asked to end and that ended by
@@ -147,8 +343,23 @@ class VehicleProcesses:
         return p
 
     def start_node(self, spec: NodeSpec, params_files: list[str]) -> NodeProcess:
-        """Start one node of the table as ``python -m <module> --ros-args ...``."""
-        return self.start(spec.label, [self.python, "-m", spec.module, *ros_args(spec, params_files)])
+        """Start one node of the table as ``python -m <module> --ros-args ...`` would (forked from the
+        fork server unless ``fork`` is False)."""
+        argv = list(ros_args(spec, params_files))
+        args = [self.python, "-m", spec.module, *argv]
+        if not self.fork:
+            return self.start(spec.label, args)
+        server = self.start_fork_server()
+        log_path = self.log_dir / f"{spec.label}.log"
+        p = NodeProcess(spec.label, args, log_path, server.spawn(spec.module, argv, log_path, shlex.join(args)))
+        self.procs.append(p)
+        return p
+
+    def start_fork_server(self) -> ForkServer:
+        """The node fork server, started now if it is not running (it imports the nodes at once)."""
+        if self.server is None:
+            self.server = ForkServer(self.python, self.env, self.log_dir / "forkserver.log")
+        return self.server
 
     def start_single(self, params_files: list[str], bag: bool, prefix: str = "") -> NodeProcess:
         """Start every node in one process on one executor (under the vehicle namespace ``prefix``)."""
@@ -252,7 +463,7 @@ class VehicleProcesses:
             left = self._wait(left, sigterm_s)
         clean = not left
         self.failed_stops += [
-            (p.label, int(p.popen.returncode)) for p in asked if p not in left and (p.popen.returncode or 0) > 0
+            (p.label, int(p.popen.returncode or 0)) for p in asked if p not in left and (p.popen.returncode or 0) > 0
         ]
         watchdog = [p for p in asked if p not in left and p.popen.returncode == -SHUTDOWN_WATCHDOG_SIGNAL]
         self.watchdog_stops += [p.label for p in watchdog]
@@ -276,6 +487,9 @@ class VehicleProcesses:
             if p.log is not None:
                 p.log.close()
                 p.log = None
+        if self.server is not None and not any(p.alive() for p in self.procs if isinstance(p.popen, ForkedProcess)):
+            self.server.close()  # every node it forked has ended: it ends too
+            self.server = None
         if not clean or watchdog:  # a process ended before deleting its DDS participant
             self.shm_clean()
         return clean

@@ -141,6 +141,17 @@ def child_pids(pid: int) -> list[int]:
     return out
 
 
+def descendant_pids(pid: int) -> list[int]:
+    """Children of ``pid``, their children and so on (``up``'s nodes are children of its node fork server)."""
+    out: list[int] = []
+    todo = [pid]
+    while todo:
+        kids = child_pids(todo.pop())
+        out += kids
+        todo += kids
+    return out
+
+
 def process_cmdline(pid: int) -> str:
     """``pid``'s command line joined by spaces, "" once it has gone."""
     try:

@@ -276,6 +276,8 @@ def _overrides(
                 "clock_record": gates.clock_record,
                 # ... and the excitations and replies with it (separate processes)
                 "lockstep_record": gates.lockstep_record,
+                # matched with the corners' and axles' publishers before the first step (RecordingGates)
+                "startup_topics": list(gates.startup_topics) or [""],
             }
         }
         rv["clock_record"] = gates.clock_record

@@ -21,7 +21,10 @@ Parameters (all read-only after start): ``output`` (bag directory), ``topics``
 (``up --bag``: /clock from the road vehicle's ClockRecords, a few values a message, instead of a
 /clock subscription; :class:`_ClockRecordSink`), ``lockstep_record`` (``up --bag``, the corners in their
 own processes or in the vehicle's: the four excitations, the four damper_force replies and
-/vehicle/state from those records too, the same bytes, instead of nine subscriptions of their own).
+/vehicle/state from those records too, the same bytes, instead of nine subscriptions of their own),
+``startup_topics`` and ``startup_wait_s`` (``up --bag``: the records, which the vehicle's first step
+waits for, are subscribed only once the logger is matched with these topics' publishers, the corners'
+state and the axles' power, at most ``startup_wait_s`` after its start).
 
 In a namespace (``-r __ns:=/car1``, ``up --namespace car1``) the logger records only
 the topics under it: one vehicle of a graph that may hold several.
@@ -93,6 +96,8 @@ BAG_LOGGER_PARAMETERS: tuple[str, ...] = (
     "ack_period_s",
     "clock_record",
     "lockstep_record",
+    "startup_topics",
+    "startup_wait_s",
 )
 
 # Fast DDS participant profile of the logger process: shared memory with a deep port
@@ -386,6 +391,8 @@ def _check_range(name: str, value: float, lo: float, hi: float, *, zero_ok: bool
 #: instead of ~3.2 ms at 3 (ratio 1.80 instead of 1.84)
 ZSTD_LEVEL = 1
 
+#: wall period of the logger's topic discovery until it subscribes to the vehicle's records [s]
+STARTUP_DISCOVERY_S = 0.02
 #: wall period of the timer that may start a pass taking every recorded subscription's messages [s]
 POLL_PERIOD_S = 0.005
 #: longest wall time between two passes [s] (the subscriptions hold 1000 messages a topic)
@@ -463,6 +470,24 @@ class BagLoggerNode(Node):
         )
         if self.lockstep_record and not self.clock_record:
             raise UserError("parameter lockstep_record: needs clock_record true")
+        waited = param(
+            "startup_topics",
+            [""],
+            "with clock_record: subscribe to the road vehicle's records (its first step waits for that) only once "
+            "matched with the publishers of these topics, so the bag has them from step 0 (up --bag sets the "
+            "corners' state and the axles' power)",
+        )
+        self.startup_topics = tuple(
+            self.resolve_topic_name(str(t)) for t in (waited if isinstance(waited, list) else []) if str(t).strip()
+        )
+        self.startup_wait_s = float(
+            param(
+                "startup_wait_s",
+                10.0,
+                "wall time to wait for the startup_topics' publishers before recording without them [s]",
+            )
+        )
+        _check_range("startup_wait_s", self.startup_wait_s, 0.0, 3600.0)
 
         self.writer: BagWriter | None = BagWriter(
             self.output,
@@ -508,6 +533,13 @@ class BagLoggerNode(Node):
         # fire before the first /clock, and the vehicle sends none before the logger has subscribed
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(period, self.discover, clock=steady)
+        # until the vehicle's records are subscribed (its first step waits for that), discovery at a short
+        # period: the gate opens as soon as the startup topics' publishers are matched
+        self._startup_timer = (
+            self.create_timer(STARTUP_DISCOVERY_S, self._discover_until_recording, clock=steady)
+            if self.clock_record and period > STARTUP_DISCOVERY_S
+            else None
+        )
         self.create_timer(POLL_PERIOD_S, self.poll, clock=steady)
         if status > 0:
             self.create_timer(status, self.status, clock=steady)
@@ -631,6 +663,23 @@ class BagLoggerNode(Node):
         )
         return qos, [qos_to_dict(q) for q in offered]
 
+    def _discover_until_recording(self) -> None:
+        if self.clock_topic in self.sinks or self.writer is None:
+            if self._startup_timer is not None:
+                self._startup_timer.cancel()
+                self.destroy_timer(self._startup_timer)
+                self._startup_timer = None
+            return
+        self.discover()
+
+    def _startup_missing(self) -> list[str]:
+        """The startup topics the logger records whose publishers it is not matched with yet."""
+        return [
+            t
+            for t in self.startup_topics
+            if self.selection.records(t) and not (t in self.sinks and self.sinks[t].publisher_count() > 0)
+        ]
+
     def discover(self) -> None:
         """Subscribe to topics that appeared since the last call; refresh publisher counts."""
         if self.writer is None:
@@ -661,6 +710,14 @@ class BagLoggerNode(Node):
                 # /clock from the road vehicle's records (module docstring): no /clock subscription
                 if self.count_publishers(self.clock_record_topic) == 0:
                     continue  # come back when the vehicle's record publisher is discovered
+                missing = self._startup_missing()
+                if missing:
+                    if time.monotonic() - self._t0 < self.startup_wait_s:
+                        continue  # the first step waits for this subscription: not before they are matched
+                    self.get_logger().warning(
+                        f"recording without the start of {', '.join(missing)}: no publisher matched within "
+                        f"startup_wait_s ({self.startup_wait_s:g} s)"
+                    )
                 self.writer.add_topic(topic, typename, offered or None, definition=definition)
                 sink = _ClockRecordSink(self, topic)
                 sub = self.create_subscription(ClockRecord, self.clock_record_topic, sink, qos)

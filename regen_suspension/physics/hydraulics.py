@@ -40,6 +40,7 @@ m³/s, the pump pressure ``ΔP_g`` is inlet minus outlet (outlet = reservoir).
 from __future__ import annotations
 
 import bisect
+import functools
 import itertools
 import math
 from collections.abc import Callable, Mapping
@@ -339,6 +340,41 @@ class CheckValve:
         return cd * a * self._sqrt2rho * dp_Pa / (dp_Pa * dp_Pa + dp_cr * dp_cr) ** 0.25
 
 
+def _valve_drop(valve: CheckValve, q_m3ps: float) -> float:
+    """Drop across ``valve`` that passes ``q >= 0`` (bisection on its flow law) [Pa]."""
+    if q_m3ps <= 0.0:
+        return 0.0
+    lo, hi = 0.0, 1e5
+    while valve.flow(hi) < q_m3ps:
+        hi *= 2.0
+        if hi > 1e10:
+            return hi
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if valve.flow(mid) < q_m3ps:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+@functools.lru_cache(maxsize=64)
+def _valve_table(params: ValveParams, oil: OilProperties, q_max_m3ps: float, n: int) -> tuple[MonotoneTable, float]:
+    """The drop table of a valve assembly (valve + port; knots at Q = q_max·(i/n)², i = 0..n) and its
+    last drop [Pa].
+
+    Computed once per (parameters, oil, q_max, n) in a process (≈ 0.1 s of bisections a table, two a
+    corner): the other corners of the same design (the rest of a car, a study's variants, the road
+    vehicle's fail-safe models, the node processes ``up`` forks from one template) take the same
+    immutable table.
+    """
+    valve = CheckValve(params, oil)
+    port = Orifice(params.port_area_m2, oil, params.discharge_coefficient) if params.port_area_m2 > 0.0 else None
+    qs = [q_max_m3ps * (i / n) ** 2 for i in range(n + 1)]
+    dps = [_valve_drop(valve, q) + (port.pressure_drop(q) if port is not None else 0.0) for q in qs]
+    return MonotoneTable(qs, dps), dps[-1]
+
+
 class ValveAssembly:
     """A check valve in series with its port orifice; ``pressure_drop(Q)`` tabulated for Q >= 0.
 
@@ -363,33 +399,11 @@ class ValveAssembly:
         )
         self.name = name
         self.q_max = q_max_m3ps
-        qs = [q_max_m3ps * (i / n) ** 2 for i in range(n + 1)]
-        dps = [self._drop_exact(q) for q in qs]
-        self._table = MonotoneTable(qs, dps)
-        self._dp_max = dps[-1]
+        self._table, self._dp_max = _valve_table(params, oil, q_max_m3ps, n)
 
     def valve_drop(self, q_m3ps: float) -> float:
         """Drop across the check valve alone that passes ``q >= 0`` (bisection) [Pa]."""
-        if q_m3ps <= 0.0:
-            return 0.0
-        lo, hi = 0.0, 1e5
-        while self.valve.flow(hi) < q_m3ps:
-            hi *= 2.0
-            if hi > 1e10:
-                return hi
-        for _ in range(80):
-            mid = 0.5 * (lo + hi)
-            if self.valve.flow(mid) < q_m3ps:
-                lo = mid
-            else:
-                hi = mid
-        return 0.5 * (lo + hi)
-
-    def _drop_exact(self, q: float) -> float:
-        dp = self.valve_drop(q)
-        if self.port is not None:
-            dp += self.port.pressure_drop(q)
-        return dp
+        return _valve_drop(self.valve, q_m3ps)
 
     def pressure_drop(self, q_m3ps: float) -> float:
         """Total drop (valve + port) passing ``q >= 0`` [Pa]; 0 for q <= 0."""

@@ -29,7 +29,10 @@ def assert_bag_holds_every_message(bag: Path, summary: dict[str, Any]) -> None:
             for name in (T.EXCITATION, T.DAMPER_FORCE):
                 got = b.read_fields(T.corner_topic(c, name), ["step"])["step"]
                 assert np.array_equal(np.sort(got), np.arange(steps)), (c, name)
-            assert count[T.corner_topic(c, T.CORNER_STATE)] == steps // 5
-        assert count[T.CLOCK] == steps + 1
-        assert count[T.VEHICLE_STATE] == steps // 5
-        assert count[T.VEHICLE_BATTERY] == steps // 50
+            state = T.corner_topic(c, T.CORNER_STATE)
+            if count[state] != steps // 5:  # which ones: their sim-time stamps, for the report
+                stamps = b.read_fields(state, ["header.stamp.sec", "header.stamp.nanosec"])
+                raise AssertionError(f"{state}: {count[state]} messages for {steps} steps: {stamps}")
+        assert count[T.CLOCK] == steps + 1, count[T.CLOCK]
+        assert count[T.VEHICLE_STATE] == steps // 5, count[T.VEHICLE_STATE]
+        assert count[T.VEHICLE_BATTERY] == steps // 50, count[T.VEHICLE_BATTERY]

@@ -32,7 +32,7 @@ from regen_suspension import topics as T
 from regen_suspension.bags.drops import dropped_messages
 from regen_suspension.bags.reader import Bag
 from regen_suspension.bringup import RECORDER_WINDOW_S
-from test.conftest import Processes, child_pids
+from test.conftest import Processes, descendant_pids
 from test.graph.bag_checks import assert_bag_holds_every_message
 
 CLI = str(Path(sys.executable).parent / "regen-suspension")
@@ -51,14 +51,14 @@ RECORDER_REACT_NS = 500_000_000
 def _logger_of(up: subprocess.Popen[str]) -> int:
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
-        for c in child_pids(up.pid):
+        for c in descendant_pids(up.pid):
             try:
                 if b"bag_logger" in Path(f"/proc/{c}/cmdline").read_bytes():
                     return c
             except OSError:
                 continue
         time.sleep(0.2)
-    raise AssertionError("no bag_logger child of up")
+    raise AssertionError("no bag_logger process under up")
 
 
 def test_up_bag_waits_for_a_frozen_logger_and_loses_nothing(procs: Processes, tmp_path: Path) -> None:

@@ -108,3 +108,34 @@ def test_sigkill_then_recover_loses_at_most_one_chunk(procs: Processes, tmp_path
         rate = size * ratio / max(span, 1e-3)  # uncompressed bytes per second recorded
         fill_s = 32 * 1024 / rate
         assert (t_kill - b.end_ns) * 1e-9 <= fill_s + 0.3, ((t_kill - b.end_ns) * 1e-9, fill_s)
+
+
+def _gate(procs: Processes, out: Path, *probe: str, wait_s: str = "20.0") -> tuple[dict[str, float | None], str]:
+    logger = _logger(procs, out, "clock_record:=true", "startup_topics:=['/fl/state']", f"startup_wait_s:={wait_s}")
+    p = procs.python(PEERS / "gate_probe.py", *probe)
+    stdout, stderr = p.communicate(timeout=60)
+    assert p.returncode == 0, stderr
+    logger.send_signal(signal.SIGINT)
+    _out, err = logger.communicate(timeout=20)
+    return json.loads(stdout.strip().splitlines()[-1]), err
+
+
+def test_the_logger_subscribes_to_the_vehicles_records_only_once_matched_with_its_startup_topics(
+    procs: Processes, tmp_path: Path
+) -> None:
+    """up --bag's start gate (startup_topics): a corner's state that appears after the vehicle's records holds
+    the logger's records subscription, which the vehicle's first step waits for, until it is matched."""
+    times, _ = _gate(procs, tmp_path / "bag", "--state-after", "2.0", "--until", "10")
+    sub, state = times["records_subscribed_s"], times["state_publisher_s"]
+    assert sub is not None and state is not None, times
+    # not before the state's publisher; soon after it: the logger looks every 20 ms, and a new endpoint's
+    # discovery and matching took 0.08 s or, about one time in three, 1.05 s (Fast DDS's discovery rounds)
+    assert state <= sub < state + 3.0, times
+
+
+def test_the_logger_records_without_a_startup_topic_that_never_appears_after_startup_wait_s(
+    procs: Processes, tmp_path: Path
+) -> None:
+    times, err = _gate(procs, tmp_path / "bag", "--state-after", "100", "--until", "8", wait_s="1.0")
+    assert times["records_subscribed_s"] is not None and times["state_publisher_s"] is None, times
+    assert "recording without the start of /fl/state" in err, err[-2000:]

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from test.conftest import Processes, child_pids, process_cmdline
+from test.conftest import Processes, descendant_pids, process_cmdline
 
 CLI = str(Path(sys.executable).parent / "regen-suspension")
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
@@ -29,7 +29,7 @@ def test_a_killed_bag_logger_makes_up_fail_and_the_summary_says_so(procs: Proces
     while logger is None and time.monotonic() < deadline:
         time.sleep(0.5)
         logger = next(
-            (c for c in child_pids(up.pid) if "regen_suspension.nodes.bag_logger " in process_cmdline(c)), None
+            (c for c in descendant_pids(up.pid) if "regen_suspension.nodes.bag_logger " in process_cmdline(c)), None
         )
     assert logger is not None, "no bag_logger child found"
     # recording is under way once the logger has written its first chunk (1 MiB of messages: the car

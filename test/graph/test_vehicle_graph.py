@@ -94,7 +94,8 @@ class Vehicle:
                 cmd = (d / "cmdline").read_bytes().split(b"\0")
             except OSError:
                 continue
-            text = [c.decode(errors="replace") for c in cmd]
+            # the words of the command line (a forked node's title is one string: split it too)
+            text = b" ".join(cmd).decode(errors="replace").split()
             if any(str(self.run_dir) in c for c in text) and (namespace is None or f"__ns:=/{namespace}" in text):
                 pids.append(int(d.name))
         return pids

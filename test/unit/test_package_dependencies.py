@@ -38,6 +38,7 @@ IMPORTS: dict[str, tuple[str, str | None, bool]] = {
     "rosbags": ("python3-rosbags-pip", "rosbags", False),
     "pyarrow": ("python3-pyarrow-pip", "pyarrow", False),
     "numba": ("python3-numba-pip", "numba", False),  # the batched corner's compiled kernel
+    "setproctitle": ("python3-setproctitle", "setproctitle", False),  # the titles of the node processes up forks
     "distributed": ("", "dask[distributed]", True),  # study sweep --workers only
 }
 

@@ -60,12 +60,24 @@ def test_the_shipped_logger_records_every_lockstep_topic_so_every_gate_waits_for
     gates = bringup.recording_gates(load_yaml(REPO / "config" / "nodes.yaml"))
     # /clock, the excitations and the replies from the vehicle's ClockRecords: the first step waits for
     # the record subscription, not for the logger on each excitation
-    assert gates == bringup.RecordingGates(1, 1, bringup.RECORDER_WINDOW_S, (), lockstep_record=True)
+    # ... and the logger subscribes to those records once matched with the publishers of the topics that
+    # other processes publish from step 0 (the corners' state, the axles' power)
+    published = ("/fl/state", "/fr/state", "/rl/state", "/rr/state", "/front/power", "/rear/power")
+    assert gates == bringup.RecordingGates(
+        1, 1, bringup.RECORDER_WINDOW_S, (), lockstep_record=True, startup_topics=published
+    )
     assert gates.notes() == [] and gates.clock_record
     # in one process too: the in-process corners encode their replies for the vehicle's records
     in_process = bringup.recording_gates({}, "car1", in_process_corners=True)
-    assert in_process == gates
+    assert in_process == gates._replace(startup_topics=tuple(f"/car1{t}" for t in published))
     assert in_process.notes() == [] and in_process.clock_record
+    # only the topics the logger records
+    assert bringup.recording_gates(_logger(exclude=["/fr/state", "/rear/power"])).startup_topics == (
+        "/fl/state",
+        "/rl/state",
+        "/rr/state",
+        "/front/power",
+    )
 
 
 def test_a_left_out_excitation_opens_the_start_gate_without_the_logger() -> None:
@@ -119,11 +131,17 @@ def test_up_writes_the_gates_of_the_users_logger_section() -> None:
     logger = default["/bag_logger"]["ros__parameters"]
     assert rv["clock_record"] is True and logger["clock_record"] is True
     assert rv["lockstep_record"] is True and logger["lockstep_record"] is True
+    assert logger["startup_topics"] == [*topics.corner_topics(topics.CORNER_STATE), "/front/power", "/rear/power"]
     few = _overrides(opts, summary, "b", gates=bringup.recording_gates(_logger(topics=["/vehicle/state"])))
     rv = few["/road_vehicle"]["ros__parameters"]
     assert rv["startup_subscribers"] == 1 and rv["recorder_window"] == 0.0
     assert rv["startup_battery_subscribers"] == len(topics.AXLES) + 1
-    assert few["/bag_logger"]["ros__parameters"] == {"output": "b", "clock_record": False, "lockstep_record": False}
+    assert few["/bag_logger"]["ros__parameters"] == {
+        "output": "b",
+        "clock_record": False,
+        "lockstep_record": False,
+        "startup_topics": [""],  # none (a string array parameter cannot be empty)
+    }
     assert rv["clock_record"] is False and rv["lockstep_record"] is False
 
 

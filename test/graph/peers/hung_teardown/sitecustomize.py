@@ -9,7 +9,9 @@ import sys
 def _patch() -> None:
     with open("/proc/self/cmdline", "rb") as f:
         cmd = f.read().replace(b"\0", b" ").decode()
-    if "regen_suspension.nodes.axle_ecu" not in cmd:
+    # an ECU started with python -m, or the fork server up forks its nodes from (they inherit the patch;
+    # only the front ECU's destroy_node hangs)
+    if "regen_suspension.nodes.axle_ecu" not in cmd and "regen_suspension.nodes._forkserver" not in cmd:
         return
     import ctypes
 
