@@ -112,7 +112,7 @@ from regen_suspension.plant.run import RunConfig
 run_batched([RunConfig(duration_s=0.01)])
 print("batched corner kernel compiled")'
 }
-step kernels "$(hash_of "$ROOT/regen_suspension/plant/_batch_kernels.py" "$ROOT/requirements/lock.txt")" warm_kernels
+step kernels "$(hash_of "$ROOT/regen_suspension/plant/_batch_kernels.py" "$ROOT/regen_suspension/physics/iir.py" "$ROOT/requirements/lock.txt")" warm_kernels
 
 # 7. Debian's chromium for the dashboard's browser test (Playwright drives it; its own browser
 #    download is not used). Skipped when present; needs root (or sudo) to install.

@@ -3,8 +3,8 @@ imported them.
 
 Started as ``python -m regen_suspension.nodes._forkserver`` by the launcher
 (:class:`regen_suspension.launcher.ForkServer`), it imports rclpy and the vehicle's node modules once and
-sets up a fast corner (numba's compiled kernel loaded from its on-disk cache, the valve tables), then
-forks each node process of the bring-up from itself. A node process started so is the same as one
+sets up a fast corner (numba's compiled kernel loaded from its on-disk cache, the valve tables) and the
+roads' filter recursion, then forks each node process of the bring-up from itself. A node process started so is the same as one
 started with ``python -m <module> --ros-args ...``: its own process, process group, log file (stdout and
 stderr), command line (the process title), ``rclpy.init`` and DDS participant, exit status; only the
 imports it would have repeated are done (≈ 1.3 s of CPU a process, seven processes on two cores, and the
@@ -42,13 +42,16 @@ def _preload() -> None:
     import rclpy  # noqa: F401  (imported, never initialised here)
 
     from regen_suspension.bringup import vehicle_nodes
+    from regen_suspension.physics.iir import lfilter
     from regen_suspension.plant.corner_unit import CornerUnit
 
     for spec in vehicle_nodes(bag=True):
         importlib.import_module(spec.module)
     # the compiled kernel (numba's target set-up and the cached machine code) and the default
-    # corner's valve tables (hydraulics._valve_table), which the corners then find done
+    # corner's valve tables (hydraulics._valve_table), which the corners then find done; the roads'
+    # and the ISO filter's compiled recursion, which the road vehicle then finds loaded
     CornerUnit.from_settings()
+    lfilter([1.0], [1.0, -0.5], [0.0, 1.0])
 
 
 def _title(title: str) -> None:

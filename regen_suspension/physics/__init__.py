@@ -1,1 +1,2 @@
-"""Physics models as plain numpy/scipy. Nothing in this package imports rclpy."""
+"""Physics models as plain numpy/scipy (and one numba-compiled recursion, the IIR filter of physics/iir.py). Nothing in
+this package imports rclpy."""

@@ -90,12 +90,10 @@ def iso2631_gain(f_hz: ArrayLike) -> FloatArray:
 
 @functools.lru_cache(maxsize=16)
 def _iso2631_digital(fs: float) -> tuple[FloatArray, FloatArray]:
-    from scipy.signal import bilinear_zpk, tf2zpk, zpk2tf
+    from regen_suspension.physics.iir import iso_bilinear_tf
 
-    z, p, k = tf2zpk(ISO2631_NUM, ISO2631_DEN)
-    zd, pd, kd = bilinear_zpk(z, p, k, fs)
-    b, a = zpk2tf(zd, pd, kd)
-    return np.real(b), np.real(a)
+    # zeros, poles and gain mapped by the bilinear transform (scipy.signal's numbers, physics/iir.py)
+    return iso_bilinear_tf(ISO2631_NUM, ISO2631_DEN, fs)
 
 
 def _check_fs(fs: float) -> float:
@@ -116,7 +114,7 @@ def weighted_acceleration(a_body_mps2: ArrayLike, fs: float, axis: int = 0) -> F
     The filter is discretised with the bilinear transform at ``fs`` [Hz] (gain error
     below 0.6 % up to 20 Hz at 500 Hz sampling, smaller at higher rates).
     """
-    from scipy.signal import lfilter
+    from regen_suspension.physics.iir import lfilter
 
     b, a = _iso2631_digital(_check_fs(fs))
     return np.asarray(lfilter(b, a, np.asarray(a_body_mps2, dtype=float), axis=axis), dtype=float)

@@ -397,7 +397,7 @@ def _coherence_filters(wc: float, fs: float) -> _CoherenceFilters:
     Every road of a study shares them (a design costs ≈ 3 ms, as much as generating a block of the road);
     the arrays are read-only, so the cached ones cannot be changed by a caller.
     """
-    from scipy.signal import bilinear, lfilter_zi
+    from regen_suspension.physics.iir import bilinear, lfilter_zi
 
     # γ = |H_1|², H_1(p) = ω_c/(p + ω_c) (bilinear)
     h1 = bilinear([wc], [1.0, wc], fs)
@@ -455,7 +455,7 @@ class _ThesisStream:
 
     def _ou(self, rng: np.random.Generator, z_last: float | None, n: int | None = None) -> FloatArray:
         """The first ``n`` (default a block) samples of a track's OU process, drawing from ``rng``."""
-        from scipy.signal import lfilter
+        from regen_suspension.physics.iir import lfilter
 
         phi, var = self._phi, self._var
         n = self.block if n is None else n
@@ -473,7 +473,7 @@ class _ThesisStream:
 
     def _generate(self, state: _StreamState | None) -> tuple[tuple[FloatArray, FloatArray, FloatArray], _StreamState]:
         """One block from the state at its start; the checkpoint itself is left as it was."""
-        from scipy.signal import lfilter
+        from regen_suspension.physics.iir import lfilter
 
         r1, r2 = (_copy_rng(r) for r in (state.rngs if state else self._first_rngs))
         z1 = self._ou(r1, state.z_last[0] if state else None)
@@ -513,7 +513,7 @@ class _ThesisStream:
         """
         if b in self._base or n >= self.block or len(self._ckpt) <= b or self._ckpt[b] is None:
             return self._base_block(b)[1][:n]
-        from scipy.signal import lfilter
+        from regen_suspension.physics.iir import lfilter
 
         state = self._ckpt[b]
         assert state is not None
@@ -526,7 +526,7 @@ class _ThesisStream:
         if hit is not None:
             self._tracks.move_to_end(b)
             return hit
-        from scipy.signal import lfilter
+        from regen_suspension.physics.iir import lfilter
 
         z1, y1, w2 = self._base_block(b)
         if self._same:

@@ -490,8 +490,7 @@ class RunRecorder:
         m = self._i
         if m == 0:
             return
-        from scipy.signal import lfilter
-
+        from regen_suspension.physics.iir import lfilter
         from regen_suspension.physics.metrics import road_holding, weighted_acceleration_filter
 
         b = self._buf

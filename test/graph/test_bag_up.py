@@ -46,7 +46,22 @@ def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path, r
     dl = procs.start([logger_exe, "--ros-args", "-p", f"output:={direct}", "-p", f"topics:=[{','.join(lockstep)}]"])
     procs.wait_line(dl, "recording to")
     bag = tmp_path / "run"
-    cmd = [CLI, "up", "--duration", "2", "--bag", str(bag), "--json", str(tmp_path / "up.json"), "--quiet"]
+    # at real time: the direct logger, whose discovery the vehicle does not wait for, finds each corner's
+    # topics up to about a second after they appear (a 0.25 s discovery period, and Fast DDS's discovery
+    # rounds, 0.08 or 1.05 s); the run gives it 3 s of wall time, not the ~0.7 s of a run at full speed
+    cmd = [
+        CLI,
+        "up",
+        "--duration",
+        "3",
+        "--pace",
+        "1",
+        "--bag",
+        str(bag),
+        "--json",
+        str(tmp_path / "up.json"),
+        "--quiet",
+    ]
     up = procs.start([*cmd, "--domain-id", str(ros_domain)])
     _, err = up.communicate(timeout=180)
     assert up.returncode == 0, err[-2000:]
@@ -100,7 +115,7 @@ def test_up_bag_records_decodes_and_analyses(procs: Processes, tmp_path: Path, r
                 assert all(log == pub for _, log, pub, _ in b.messages([t])), t
                 both = ours.keys() & theirs.keys()
                 every = 5 if t == T.VEHICLE_STATE else 1  # /vehicle/state at 100 Hz
-                assert len(both) >= 0.9 * steps / every, (t, len(both))  # the direct logger may join a step late
+                assert len(both) >= 0.5 * steps / every, (t, len(both))  # the direct logger may join late
                 assert all(ours[k] == theirs[k] for k in both), t  # the same bytes, message by message
     r = procs.start([CLI, "analyze", str(bag), "--out", str(tmp_path / "a"), "--json", str(tmp_path / "a.json")])
     _, err = r.communicate(timeout=120)
