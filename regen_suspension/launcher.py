@@ -384,13 +384,14 @@ class VehicleProcesses:
         return None
 
     def resident_memory_bytes(self) -> int:
-        """Sum of the children's resident set sizes (VmRSS) [bytes]: shared libraries count once
-        per process (numba's LLVM, ≈ 115 MB, in each corner node)."""
+        """Sum of the children's resident set sizes (VmRSS) [bytes], the node fork server's included: shared
+        libraries and pages count once per process (numba's LLVM, ≈ 115 MB, in each corner node)."""
         return self._sum_kib("status", "VmRSS:") * 1024
 
     def proportional_memory_bytes(self) -> int:
         """Sum of the children's proportional set sizes (Pss: each shared page divided among the
-        processes that map it) [bytes]: the memory the node processes take together."""
+        processes that map it) [bytes], the node fork server's included: the memory the node processes
+        take together."""
         return self._sum_kib("smaps_rollup", "Pss:") * 1024
 
     def cpu_seconds(self) -> dict[str, float]:
@@ -414,8 +415,14 @@ class VehicleProcesses:
         return out
 
     def _sum_kib(self, proc_file: str, key: str) -> int:
+        texts = [text for _p, text in self._proc_files(proc_file)]
+        if self.server is not None and self.server.popen.poll() is None:
+            try:  # the pages it shares with the nodes it forked are theirs as much as its own
+                texts.append(Path(f"/proc/{self.server.popen.pid}/{proc_file}").read_text())
+            except OSError:
+                pass
         total = 0
-        for _p, text in self._proc_files(proc_file):
+        for text in texts:
             for line in text.splitlines():
                 if line.startswith(key):
                     total += int(line.split()[1])

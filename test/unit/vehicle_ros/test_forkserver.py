@@ -125,3 +125,32 @@ def test_a_log_that_cannot_be_opened_is_an_error_and_the_server_carries_on(serve
     with pytest.raises(ForkServerError, match="cannot open the log"):
         server.spawn(CHILD, ["exit:0"], tmp_path / "no" / "such" / "dir.log", "t")
     assert server.spawn(CHILD, ["exit:4"], tmp_path / "ok.log", "t").wait(timeout=20) == 4
+
+
+def _kib(pid: int, proc_file: str, key: str) -> int:
+    for line in Path(f"/proc/{pid}/{proc_file}").read_text().splitlines():
+        if line.startswith(key):
+            return int(line.split()[1])
+    raise AssertionError(key)
+
+
+def test_the_memory_of_the_node_processes_counts_the_fork_server(tmp_path: Path) -> None:
+    """The pages the nodes share with the server are theirs as much as its own: up's memory line and the
+    memory benchmark sum the server's PSS and RSS with the nodes'."""
+    from regen_suspension.launcher import NodeProcess, VehicleProcesses
+
+    procs = VehicleProcesses(_env(), tmp_path)
+    server = procs.start_fork_server()
+    log = tmp_path / "c.log"
+    procs.procs.append(NodeProcess("c", ["t"], log, server.spawn(CHILD, ["sleep"], log, "t")))
+    _until(lambda: "ready" in log.read_text())
+    child, srv = procs.procs[0].pid, server.popen.pid
+    try:
+        rss = _kib(child, "status", "VmRSS:") + _kib(srv, "status", "VmRSS:")
+        assert procs.resident_memory_bytes() == pytest.approx(rss * 1024, rel=0.05)
+        pss = _kib(child, "smaps_rollup", "Pss:") + _kib(srv, "smaps_rollup", "Pss:")
+        assert procs.proportional_memory_bytes() == pytest.approx(pss * 1024, rel=0.05)
+        assert pss > _kib(child, "smaps_rollup", "Pss:") * 1.2  # the server's share is not negligible
+    finally:
+        assert procs.stop(sigint_s=10.0)
+    assert procs.server is None and server.popen.returncode == 0  # it ended with its last node
