@@ -24,7 +24,7 @@ own processes or in the vehicle's: the four excitations, the four damper_force r
 /vehicle/state from those records too, the same bytes, instead of nine subscriptions of their own),
 ``startup_topics`` and ``startup_wait_s`` (``up --bag``: the records, which the vehicle's first step
 waits for, are subscribed only once the logger is matched with these topics' publishers, the corners'
-state and the axles' power, at most ``startup_wait_s`` after its start).
+state and the axles' power, at most ``startup_wait_s`` after the road vehicle's records appeared).
 
 In a namespace (``-r __ns:=/car1``, ``up --namespace car1``) the logger records only
 the topics under it: one vehicle of a graph that may hold several.
@@ -484,10 +484,12 @@ class BagLoggerNode(Node):
             param(
                 "startup_wait_s",
                 10.0,
-                "wall time to wait for the startup_topics' publishers before recording without them [s]",
+                "wall time to wait for the startup_topics' publishers, from the road vehicle's appearance, before "
+                "recording without them [s]",
             )
         )
         _check_range("startup_wait_s", self.startup_wait_s, 0.0, 3600.0)
+        self._records_seen_s: float | None = None  # monotonic time the vehicle's records were first seen
 
         self.writer: BagWriter | None = BagWriter(
             self.output,
@@ -712,11 +714,13 @@ class BagLoggerNode(Node):
                     continue  # come back when the vehicle's record publisher is discovered
                 missing = self._startup_missing()
                 if missing:
-                    if time.monotonic() - self._t0 < self.startup_wait_s:
+                    if self._records_seen_s is None:  # the wait runs from the vehicle's appearance
+                        self._records_seen_s = time.monotonic()
+                    if time.monotonic() - self._records_seen_s < self.startup_wait_s:
                         continue  # the first step waits for this subscription: not before they are matched
                     self.get_logger().warning(
                         f"recording without the start of {', '.join(missing)}: no publisher matched within "
-                        f"startup_wait_s ({self.startup_wait_s:g} s)"
+                        f"startup_wait_s ({self.startup_wait_s:g} s) of the road vehicle's"
                     )
                 self.writer.add_topic(topic, typename, offered or None, definition=definition)
                 sink = _ClockRecordSink(self, topic)
