@@ -340,22 +340,30 @@ class CheckValve:
         return cd * a * self._sqrt2rho * dp_Pa / (dp_Pa * dp_Pa + dp_cr * dp_cr) ** 0.25
 
 
-def _valve_drop(valve: CheckValve, q_m3ps: float) -> float:
-    """Drop across ``valve`` that passes ``q >= 0`` (bisection on its flow law) [Pa]."""
-    if q_m3ps <= 0.0:
-        return 0.0
-    lo, hi = 0.0, 1e5
-    while valve.flow(hi) < q_m3ps:
+def _invert_increasing(
+    f: Callable[[float], float], y: float, hi: float, iterations: int, cap: float = math.inf
+) -> float:
+    """``x >= 0`` with ``f(x) = y`` for an increasing ``f`` with ``f(0) <= y``: the bracket [0, hi] doubled
+    until ``f(hi) >= y`` (``hi`` itself once it passes ``cap``), then ``iterations`` bisections."""
+    lo = 0.0
+    while f(hi) < y:
         hi *= 2.0
-        if hi > 1e10:
+        if hi > cap:
             return hi
-    for _ in range(80):
+    for _ in range(iterations):
         mid = 0.5 * (lo + hi)
-        if valve.flow(mid) < q_m3ps:
+        if f(mid) < y:
             lo = mid
         else:
             hi = mid
     return 0.5 * (lo + hi)
+
+
+def _valve_drop(valve: CheckValve, q_m3ps: float) -> float:
+    """Drop across ``valve`` that passes ``q >= 0`` (bisection on its flow law) [Pa]."""
+    if q_m3ps <= 0.0:
+        return 0.0
+    return _invert_increasing(valve.flow, q_m3ps, 1e5, 80, cap=1e10)
 
 
 @functools.lru_cache(maxsize=64)
@@ -426,16 +434,7 @@ class ValveAssembly:
         """Flow passed at a total drop ``dp`` (inverse of :meth:`pressure_drop`) [m³/s]."""
         if dp_Pa <= 0.0:
             return 0.0
-        lo, hi = 0.0, self.q_max
-        while self.pressure_drop(hi) < dp_Pa:
-            hi *= 2.0
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            if self.pressure_drop(mid) < dp_Pa:
-                lo = mid
-            else:
-                hi = mid
-        return 0.5 * (lo + hi)
+        return _invert_increasing(self.pressure_drop, dp_Pa, self.q_max, 60)
 
 
 # --------------------------------------------------------------------------------------------
