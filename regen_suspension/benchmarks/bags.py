@@ -37,6 +37,7 @@ BIN = Path(sys.executable).parent
 _COUNTER = r"""
 import sys, time, json, rclpy
 from rclpy.experimental import EventsExecutor
+from regen_suspension import topics as T
 rclpy.init()
 node = rclpy.create_node("raw_counter")
 import importlib
@@ -56,7 +57,7 @@ rss = []
 next_rss = time.monotonic()
 while time.monotonic() < end and rclpy.ok():
     for topic, types in node.get_topic_names_and_types():
-        if topic in subs or topic.startswith("/rosout") or topic.startswith("/parameter_events"):
+        if topic in subs or topic.startswith((T.ROSOUT, T.PARAMETER_EVENTS)):  # the graph's own, not the vehicle's
             continue
         if not node.get_publishers_info_by_topic(topic):
             continue
