@@ -14,8 +14,7 @@ SIGTERM into a clean shutdown (the bag logger still finalises its bag).
 The nodes of a distributed bring-up (:meth:`VehicleProcesses.start_node`) are forked by the node fork
 server (:class:`ForkServer`, ``nodes/_forkserver.py``), a child of ``up`` that has imported them once:
 each is still its own process (group, log, title, exit status), without the ≈ 1.3 s of CPU of imports
-and set-up every one of seven processes repeated on two cores. ``fork=False`` starts them with
-``python -m`` as before.
+and set-up every one of seven processes repeated on two cores.
 """
 
 from __future__ import annotations
@@ -126,7 +125,6 @@ class ForkServer:
         self._started: deque[int | str] = deque()  # a pid, or why the request failed
         self._exited: dict[int, int] = {}
         self._eof = False
-        self.ready_s: float | None = None  # the server's import time [s], once it has said so
         self._reader = threading.Thread(target=self._read, name="forkserver-replies", daemon=True)
         self._reader.start()
 
@@ -153,8 +151,6 @@ class ForkServer:
                         self._started.append(str(msg["error"]))
                     elif "exited" in msg:
                         self._exited[int(msg["exited"])] = int(msg["status"])
-                    elif "ready" in msg:
-                        self.ready_s = float(msg["ready"])
                 self._cond.notify_all()
         with self._cond:
             self._eof = True
@@ -303,17 +299,13 @@ class VehicleProcesses:
         One ``<label>.log`` per process (stdout and stderr).
     python
         Interpreter for the children (default: this one).
-    fork
-        Start the nodes of :meth:`start_node` from the node fork server (default); False: each with
-        ``python -m`` (the fork server's log is ``forkserver.log``).
     """
 
-    def __init__(self, env: dict[str, str], log_dir: Path, python: str | None = None, fork: bool = True) -> None:
+    def __init__(self, env: dict[str, str], log_dir: Path, python: str | None = None) -> None:
         self.env = env
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.python = python or sys.executable
-        self.fork = fork
         self.server: ForkServer | None = None
         self.procs: list[NodeProcess] = []
         self.killed: list[str] = []
@@ -343,12 +335,10 @@ class VehicleProcesses:
         return p
 
     def start_node(self, spec: NodeSpec, params_files: list[str]) -> NodeProcess:
-        """Start one node of the table as ``python -m <module> --ros-args ...`` would (forked from the
-        fork server unless ``fork`` is False)."""
+        """Start one node of the table as ``python -m <module> --ros-args ...`` would, forked from the node
+        fork server (its log: ``forkserver.log``)."""
         argv = list(ros_args(spec, params_files))
         args = [self.python, "-m", spec.module, *argv]
-        if not self.fork:
-            return self.start(spec.label, args)
         server = self.start_fork_server()
         log_path = self.log_dir / f"{spec.label}.log"
         p = NodeProcess(spec.label, args, log_path, server.spawn(spec.module, argv, log_path, shlex.join(args)))

@@ -16,8 +16,7 @@ Protocol (one JSON object a line). Requests on stdin::
     {"module": "regen_suspension.nodes.corner_controller", "argv": ["--ros-args", ...],
      "log": "/path/fl.log", "title": "python -m regen_suspension.nodes.corner_controller --ros-args ..."}
 
-Replies on stdout: ``{"ready": seconds}`` once the imports are done, ``{"started": pid}`` (or
-``{"error": message}``) for each request in order, ``{"exited": pid, "status": code}`` when a child has ended (``code`` as ``subprocess`` gives it:
+Replies on stdout: ``{"started": pid}`` (or ``{"error": message}``) for each request in order, ``{"exited": pid, "status": code}`` when a child has ended (``code`` as ``subprocess`` gives it:
 the exit status, or −signal). The server ends when its stdin is closed and its last child has ended; it
 dies with the launcher (``PR_SET_PDEATHSIG``), and its children die with it.
 """
@@ -56,10 +55,8 @@ def _preload() -> None:
 
 def _title(title: str) -> None:
     """The process title ``ps`` and ``/proc/<pid>/cmdline`` show (the command the node would have run)."""
-    try:
-        import setproctitle
-    except ImportError:  # pragma: no cover - a declared dependency; without it ps shows the server's line
-        return
+    import setproctitle
+
     setproctitle.setproctitle(title)
     setproctitle.setthreadtitle("python")  # the command name (top, ps -o comm) an exec'd node has
 
@@ -114,7 +111,7 @@ def main() -> int:
     _preload()
     out = sys.stdout.fileno()
     inp = sys.stdin.fileno()
-    _send(out, {"ready": round(time.perf_counter() - t0, 3)})
+    print(f"node fork server: imports and set-up done in {time.perf_counter() - t0:.2f} s", file=sys.stderr, flush=True)
     wake_r, wake_w = os.pipe()
     os.set_blocking(wake_w, False)
     signal.set_wakeup_fd(wake_w)

@@ -477,9 +477,7 @@ class BagLoggerNode(Node):
             "matched with the publishers of these topics, so the bag has them from step 0 (up --bag sets the "
             "corners' state and the axles' power)",
         )
-        self.startup_topics = tuple(
-            self.resolve_topic_name(str(t)) for t in (waited if isinstance(waited, list) else []) if str(t).strip()
-        )
+        self.startup_topics = tuple(self.resolve_topic_name(str(t)) for t in waited if str(t).strip())
         self.startup_wait_s = float(
             param(
                 "startup_wait_s",

@@ -188,9 +188,11 @@ def lfilter(
     if zi is None:
         z = np.zeros((rows.shape[0], max(kk - 1, 1)))
     else:
+        want = list(xx.shape)
+        want[axis] = kk - 1
         zz = np.moveaxis(np.asarray(zi, dtype=float), axis, -1)
         if zz.shape != (*shape[:-1], kk - 1):
-            raise ValueError(f"lfilter: zi must have the shape {(*shape[:-1], kk - 1)} along axis -1, got {zz.shape}")
+            raise ValueError(f"lfilter: zi must have the shape {tuple(want)} (x's, axis {axis} of length {kk - 1})")
         z = np.array(zz.reshape(rows.shape[0], kk - 1), dtype=float) if kk > 1 else np.zeros((rows.shape[0], 1))
     y = np.empty_like(rows)
     _kernel()(bb, aa, rows, z, y)

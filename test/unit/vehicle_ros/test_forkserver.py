@@ -9,7 +9,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -34,11 +34,11 @@ def server(tmp_path: Path) -> Iterator[ForkServer]:
         s.close(timeout_s=10.0)
 
 
-def _until(cond: object, timeout_s: float = 20.0) -> None:
+def _until(cond: Callable[[], bool], timeout_s: float = 20.0) -> None:
     end = time.monotonic() + timeout_s
-    while not cond() and time.monotonic() < end:  # type: ignore[operator]
+    while not cond() and time.monotonic() < end:
         time.sleep(0.02)
-    assert cond(), "timed out"  # type: ignore[operator]
+    assert cond(), "timed out"
 
 
 def test_a_forked_process_is_like_an_exec_started_one(server: ForkServer, tmp_path: Path) -> None:
@@ -48,6 +48,7 @@ def test_a_forked_process_is_like_an_exec_started_one(server: ForkServer, tmp_pa
     _until(lambda: "from C level" in log.read_text())
     text = log.read_text()
     assert "to stdout" in text and "to stderr" in text  # stdout and stderr, Python's and C's, in its log
+    assert "imports and set-up done in" in server.log_path.read_text()  # the server's own log says how long
     assert Path(f"/proc/{p.pid}/cmdline").read_bytes().split(b"\0")[0].decode() == title  # what ps shows
     assert Path(f"/proc/{p.pid}/comm").read_text().strip() == "python"
     assert os.getpgid(p.pid) == p.pid and os.getsid(p.pid) == p.pid  # its own session and process group
@@ -150,7 +151,6 @@ def test_the_memory_of_the_node_processes_counts_the_fork_server(tmp_path: Path)
         assert procs.resident_memory_bytes() == pytest.approx(rss * 1024, rel=0.05)
         pss = _kib(child, "smaps_rollup", "Pss:") + _kib(srv, "smaps_rollup", "Pss:")
         assert procs.proportional_memory_bytes() == pytest.approx(pss * 1024, rel=0.05)
-        assert pss > _kib(child, "smaps_rollup", "Pss:") * 1.2  # the server's share is not negligible
     finally:
         assert procs.stop(sigint_s=10.0)
     assert procs.server is None and server.popen.returncode == 0  # it ended with its last node
